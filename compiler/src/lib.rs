@@ -1,0 +1,5 @@
+//! gmpc-compiler: resolves and flattens a parsed PROCESS into one checked, index-1 DAE
+//! `F(x', x, z, u, p, t) = 0` with outputs, structural analysis (matching, Dulmage–Mendelsohn,
+//! block-triangular order, index) and exact sparse Jacobians by forward-mode AD.
+//!
+//! Not built yet: see issue "Compiler: flattening, units, structural analysis and exact sparse Jacobians".

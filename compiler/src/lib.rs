@@ -3,3 +3,5 @@
 //! block-triangular order, index) and exact sparse Jacobians by forward-mode AD.
 //!
 //! Not built yet: see issue "Compiler: flattening, units, structural analysis and exact sparse Jacobians".
+
+pub mod expr;

@@ -5,3 +5,5 @@
 //! Not built yet: see issue "Compiler: flattening, units, structural analysis and exact sparse Jacobians".
 
 pub mod expr;
+pub mod tape;
+pub mod structure;

@@ -9,6 +9,7 @@
 //!      ΔU_min ≤ ΔU_t ≤ ΔU_max,  U_min ≤ δU_t ≤ U_max,  Y_min ≤ δY_{t+1} ≤ Y_max.
 //! ```
 
+pub mod condensed;
 pub mod problem;
 pub mod status;
 

@@ -1,0 +1,664 @@
+//! A dense dual active-set QP solver (Goldfarb–Idnani) for
+//! `min ½ z'Hz + g'z  s.t.  lb ≤ z ≤ ub,  lbA ≤ A z ≤ ubA`, with H positive definite.
+//!
+//! Why dual: every iterate is the minimiser of the Lagrangian for non-negative multipliers, so
+//! the method starts from the unconstrained minimum (or from a previous working set) and adds the
+//! most violated constraint until none is violated — few iterations on MPC QPs, where few
+//! constraints switch between samples, and a certificate of infeasibility when a violated
+//! constraint can be neither reached nor traded for an active one.
+//!
+//! Factorisation (Goldfarb & Idnani 1983, in the `J`/`R` form): `H = LL'`, and with the active
+//! normals N (n×q), `L⁻¹N = Q[R; 0]`, `J = L⁻ᵀQ`, so `J'HJ = I` and `J₁'N = R`. Adding a constraint
+//! is one Givens sweep on `J'n` (O(n(n−q))); dropping one restores R's triangle by Givens on
+//! adjacent rows (O(n(q−l))). Bounds on z are handled as constraints whose normal is a unit
+//! vector: `J'e_k` is a row of J (O(n) instead of O(n²)).
+//!
+//! Warm start: the final working set and its `J`, `R` stay in the workspace. When H and A have
+//! not changed (linear MPC: only g and the bounds change), the next solve reuses them directly and
+//! costs one equality-constrained solve (O(n²)) before the first check; when H changes (SL-MPC),
+//! H is refactorised and the previous working set re-added. Constraints of the guessed working set
+//! with negative multipliers are dropped one by one (most negative first) until the point is dual
+//! feasible, after which the usual iteration runs.
+//!
+//! Degeneracy: a violated constraint linearly dependent on the active ones (in the H⁻¹ metric,
+//! relative test `dependence_tolerance`) triggers a pure dual step that drops a blocking active
+//! constraint; ties in the dual ratio test go to the largest step component (a lexicographic
+//! rule), and an iteration budget caps any remaining cycling with status `MaxIterations`.
+//!
+//! Nothing is allocated after [`ActiveSet::new`].
+
+/// Settings of the dense active-set solver (defaults in [`Default`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActiveSetSettings {
+    /// Maximum number of working-set changes (constraint additions and removals) per solve.
+    /// Default 2000.
+    pub max_iterations: usize,
+    /// A constraint counts as violated when its violation, divided by the Euclidean norm of its
+    /// row, exceeds this. Default 1e-9.
+    pub primal_tolerance: f64,
+    /// A violated constraint is linearly dependent on the working set when the squared norm of
+    /// its null-space component is at most this times the squared norm of `J'n`. Default 1e-12.
+    pub dependence_tolerance: f64,
+    /// Refactorise H from scratch (and re-add the working set) after this many warm solves that
+    /// reused the factors, to bound the drift of the Givens updates; 0 = never. Default 100.
+    pub refactor_period: usize,
+}
+
+impl Default for ActiveSetSettings {
+    fn default() -> Self {
+        Self {
+            max_iterations: 2000,
+            primal_tolerance: 1e-9,
+            dependence_tolerance: 1e-12,
+            refactor_period: 100,
+        }
+    }
+}
+
+/// How a QP solve ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpStatus {
+    /// No constraint is violated; the multipliers are non-negative (KKT point).
+    Solved,
+    /// The iteration budget ran out; the current (dual feasible, primal infeasible) iterate is kept.
+    MaxIterations,
+    /// A violated constraint that no step can reach: the constraints are inconsistent.
+    Infeasible,
+    /// H is not numerically positive definite.
+    NumericalError,
+}
+
+/// The QP data, borrowed: H (n×n column-major), g, the bounds, A (m×n row-major) with the number
+/// of leading possibly non-zero columns of each row.
+#[derive(Clone, Copy, Debug)]
+pub struct QpData<'a> {
+    /// Hessian (n×n, column-major, symmetric positive definite).
+    pub h: &'a [f64],
+    /// Linear term (n).
+    pub g: &'a [f64],
+    /// Lower bounds on z (n; `-inf` where none).
+    pub lb: &'a [f64],
+    /// Upper bounds on z (n; `+inf` where none).
+    pub ub: &'a [f64],
+    /// General rows (m×n, row-major).
+    pub a: &'a [f64],
+    /// Lower bounds of the rows (m).
+    pub lba: &'a [f64],
+    /// Upper bounds of the rows (m).
+    pub uba: &'a [f64],
+    /// Leading non-zero length of each row (m; ≤ n).
+    pub row_len: &'a [usize],
+}
+
+/// Workspace and state of the dual active-set solver.
+#[derive(Clone, Debug)]
+pub struct ActiveSet {
+    n: usize,
+    m: usize,
+    settings: ActiveSetSettings,
+    /// Cholesky factor L (column-major, lower).
+    l: Vec<f64>,
+    /// L⁻ᵀ (column-major), the J of an empty working set.
+    j0: Vec<f64>,
+    /// J = L⁻ᵀQ (column-major).
+    j: Vec<f64>,
+    /// R (column-major, leading dimension n; the leading q×q upper triangle is used).
+    r: Vec<f64>,
+    /// Working set: constraint ids (0..n bounds, n..n+m rows), sides (+1 lower, −1 upper) and
+    /// multipliers, q entries used.
+    active: Vec<usize>,
+    side: Vec<f64>,
+    lambda: Vec<f64>,
+    q: usize,
+    /// Side on which each constraint is active (0 = inactive).
+    state: Vec<i8>,
+    row_norm: Vec<f64>,
+    x: Vec<f64>,
+    d: Vec<f64>,
+    step: Vec<f64>,
+    rv: Vec<f64>,
+    w: Vec<f64>,
+    y: Vec<f64>,
+    factorised: bool,
+    warm_solves: usize,
+    iterations: usize,
+    primal_residual: f64,
+    dual_residual: f64,
+}
+
+impl ActiveSet {
+    /// A workspace for QPs with n variables and m general rows.
+    pub fn new(n: usize, m: usize, settings: ActiveSetSettings) -> Self {
+        Self {
+            n,
+            m,
+            settings,
+            l: vec![0.0; n * n],
+            j0: vec![0.0; n * n],
+            j: vec![0.0; n * n],
+            r: vec![0.0; n * n],
+            active: vec![0; n],
+            side: vec![0.0; n],
+            lambda: vec![0.0; n],
+            q: 0,
+            state: vec![0; n + m],
+            row_norm: vec![1.0; m],
+            x: vec![0.0; n],
+            d: vec![0.0; n],
+            step: vec![0.0; n],
+            rv: vec![0.0; n],
+            w: vec![0.0; n],
+            y: vec![0.0; n],
+            factorised: false,
+            warm_solves: 0,
+            iterations: 0,
+            primal_residual: 0.0,
+            dual_residual: 0.0,
+        }
+    }
+
+    /// The primal iterate of the last solve.
+    pub fn x(&self) -> &[f64] {
+        &self.x
+    }
+    /// Working-set changes of the last solve (additions and removals, warm-start drops included).
+    pub fn iterations(&self) -> usize {
+        self.iterations
+    }
+    /// Largest normalised constraint violation at the last iterate.
+    pub fn primal_residual(&self) -> f64 {
+        self.primal_residual
+    }
+    /// ‖Hz + g − Σ λᵢnᵢ‖∞ at the last iterate.
+    pub fn dual_residual(&self) -> f64 {
+        self.dual_residual
+    }
+    /// Size of the final working set.
+    pub fn working_set_size(&self) -> usize {
+        self.q
+    }
+    /// The working set: (constraint id, side, multiplier); ids 0..n are the bounds on z
+    /// (side +1 lower, −1 upper), n.. the general rows.
+    pub fn working_set(&self) -> impl Iterator<Item = (usize, f64, f64)> + '_ {
+        (0..self.q).map(|i| (self.active[i], self.side[i], self.lambda[i]))
+    }
+
+    /// Forgets the working set (and, with it, the warm start).
+    pub fn reset(&mut self) {
+        for i in 0..self.q {
+            self.state[self.active[i]] = 0;
+        }
+        self.q = 0;
+        if self.factorised {
+            self.j.copy_from_slice(&self.j0);
+        }
+    }
+
+    /// Solves the QP. `matrices_changed`: H or A differ from the previous call (forces a
+    /// refactorisation). `warm`: start from the previous working set.
+    pub fn solve(&mut self, qp: &QpData<'_>, matrices_changed: bool, warm: bool) -> QpStatus {
+        self.iterations = 0;
+        self.primal_residual = f64::INFINITY;
+        self.dual_residual = f64::INFINITY;
+        let refactor_due =
+            self.settings.refactor_period > 0 && self.warm_solves >= self.settings.refactor_period;
+        if matrices_changed || !self.factorised || (warm && refactor_due) {
+            if !self.factorise(qp) {
+                self.reset_state();
+                self.x.fill(0.0);
+                return QpStatus::NumericalError;
+            }
+            self.warm_solves = 0;
+            if warm {
+                self.readd_working_set(qp);
+            } else {
+                self.reset_state();
+            }
+        } else if warm {
+            self.warm_solves += 1;
+        } else {
+            self.reset();
+        }
+        self.make_dual_feasible(qp);
+        self.iterate(qp)
+    }
+
+    fn reset_state(&mut self) {
+        for i in 0..self.q {
+            self.state[self.active[i]] = 0;
+        }
+        self.q = 0;
+    }
+
+    /// H = LL', J0 = L⁻ᵀ, J = J0, row norms. False if H is not positive definite.
+    fn factorise(&mut self, qp: &QpData<'_>) -> bool {
+        let n = self.n;
+        let l = &mut self.l;
+        l.copy_from_slice(&qp.h[..n * n]);
+        for k in 0..n {
+            let mut dkk = l[k * n + k];
+            for p in 0..k {
+                dkk -= l[p * n + k] * l[p * n + k];
+            }
+            if dkk <= 0.0 || !dkk.is_finite() {
+                self.factorised = false;
+                return false;
+            }
+            let lkk = dkk.sqrt();
+            l[k * n + k] = lkk;
+            for i in k + 1..n {
+                let mut s = l[k * n + i];
+                for p in 0..k {
+                    s -= l[p * n + i] * l[p * n + k];
+                }
+                l[k * n + i] = s / lkk;
+            }
+            for i in 0..k {
+                l[k * n + i] = 0.0;
+            }
+        }
+        // J0 = L⁻ᵀ: column c of J0 is row c of L⁻¹, i.e. solve L' j = e_c (upper triangular J0).
+        let j0 = &mut self.j0;
+        j0.fill(0.0);
+        for c in 0..n {
+            // Solve L' v = e_c by back substitution; v_r = 0 for r > c.
+            for r in (0..=c).rev() {
+                let mut s = if r == c { 1.0 } else { 0.0 };
+                for p in r + 1..=c {
+                    s -= l[r * n + p] * j0[c * n + p];
+                }
+                j0[c * n + r] = s / l[r * n + r];
+            }
+        }
+        self.j.copy_from_slice(&self.j0);
+        for row in 0..self.m {
+            let a = &qp.a[row * n..row * n + qp.row_len[row]];
+            let norm = a.iter().map(|v| v * v).sum::<f64>().sqrt();
+            self.row_norm[row] = if norm > 0.0 { norm } else { 1.0 };
+        }
+        self.factorised = true;
+        true
+    }
+
+    /// After a refactorisation: J = J0 and the previous working set added back in order,
+    /// skipping constraints that have become dependent or unbounded.
+    fn readd_working_set(&mut self, qp: &QpData<'_>) {
+        let old_q = self.q;
+        self.q = 0;
+        for i in 0..old_q {
+            let (c, s, lam) = (self.active[i], self.side[i], self.lambda[i]);
+            self.state[c] = 0;
+            if !self.bound_of(qp, c, s).is_finite() {
+                continue;
+            }
+            self.compute_d(qp, c, s);
+            let dn: f64 = self.d.iter().map(|v| v * v).sum();
+            let d2: f64 = self.d[self.q..].iter().map(|v| v * v).sum();
+            if d2 <= self.settings.dependence_tolerance * dn || dn == 0.0 {
+                continue;
+            }
+            self.add_constraint(c, s, lam);
+        }
+    }
+
+    /// Drops constraints whose bound became infinite, then the most negative multiplier until
+    /// the equality-constrained minimiser on the working set is dual feasible.
+    fn make_dual_feasible(&mut self, qp: &QpData<'_>) {
+        let mut i = 0;
+        while i < self.q {
+            if self.bound_of(qp, self.active[i], self.side[i]).is_finite() {
+                i += 1;
+            } else {
+                self.drop_constraint(i);
+                self.iterations += 1;
+            }
+        }
+        loop {
+            self.solve_working_set(qp);
+            let mut worst = None;
+            let mut most_negative = 0.0;
+            for i in 0..self.q {
+                if self.lambda[i] < most_negative {
+                    most_negative = self.lambda[i];
+                    worst = Some(i);
+                }
+            }
+            match worst {
+                Some(i) => {
+                    self.drop_constraint(i);
+                    self.iterations += 1;
+                }
+                None => break,
+            }
+        }
+    }
+
+    /// The GI iteration from a dual feasible (x, λ).
+    fn iterate(&mut self, qp: &QpData<'_>) -> QpStatus {
+        let n = self.n;
+        loop {
+            let (worst, violation) = self.most_violated(qp);
+            self.primal_residual = violation.max(0.0);
+            let Some((p, sigma)) = worst else {
+                self.compute_dual_residual(qp);
+                return QpStatus::Solved;
+            };
+            let mut u_plus = 0.0;
+            loop {
+                if self.iterations >= self.settings.max_iterations {
+                    self.compute_dual_residual(qp);
+                    return QpStatus::MaxIterations;
+                }
+                self.iterations += 1;
+                self.compute_d(qp, p, sigma);
+                let q = self.q;
+                // Primal step direction z = J₂ d₂ and its curvature ‖d₂‖².
+                self.step.fill(0.0);
+                let mut d2 = 0.0;
+                for i in q..n {
+                    let di = self.d[i];
+                    if di != 0.0 {
+                        d2 += di * di;
+                        let col = &self.j[i * n..(i + 1) * n];
+                        for (s, jv) in self.step.iter_mut().zip(col) {
+                            *s += di * jv;
+                        }
+                    }
+                }
+                let dn: f64 = d2 + self.d[..q].iter().map(|v| v * v).sum::<f64>();
+                // Dual step direction r = R⁻¹ d₁.
+                for i in (0..q).rev() {
+                    let mut s = self.d[i];
+                    for k in i + 1..q {
+                        s -= self.r[k * n + i] * self.rv[k];
+                    }
+                    self.rv[i] = s / self.r[i * n + i];
+                }
+                // Dual ratio test (ties: the largest r component).
+                let mut t1 = f64::INFINITY;
+                let mut blocking = None;
+                let rv_floor = f64::EPSILON * dn.sqrt();
+                for i in 0..q {
+                    let ri = self.rv[i];
+                    if ri > rv_floor {
+                        let ratio = self.lambda[i] / ri;
+                        let better = match blocking {
+                            None => true,
+                            Some(b) => ratio < t1 || (ratio == t1 && ri > self.rv[b]),
+                        };
+                        if better {
+                            t1 = ratio;
+                            blocking = Some(i);
+                        }
+                    }
+                }
+                let dependent = d2 <= self.settings.dependence_tolerance * dn;
+                let t2 = if dependent {
+                    f64::INFINITY
+                } else {
+                    (-self.slack(qp, p, sigma) / d2).max(0.0)
+                };
+                let t = t1.min(t2);
+                if !t.is_finite() {
+                    self.compute_dual_residual(qp);
+                    return QpStatus::Infeasible;
+                }
+                for i in 0..q {
+                    self.lambda[i] -= t * self.rv[i];
+                }
+                u_plus += t;
+                if t2.is_finite() {
+                    for (x, s) in self.x.iter_mut().zip(&self.step) {
+                        *x += t * s;
+                    }
+                }
+                if t2 <= t1 {
+                    // Full step: p joins the working set (d is J'n_p from above).
+                    self.add_constraint(p, sigma, u_plus);
+                    break;
+                }
+                // t1 < t2 means t1 is finite, so a blocking constraint exists.
+                let Some(b) = blocking else {
+                    return QpStatus::NumericalError;
+                };
+                self.lambda[b] = 0.0;
+                self.drop_constraint(b);
+            }
+        }
+    }
+
+    /// The bound value b of constraint c on side s, in the form n'z ≥ b (n = s·a).
+    fn bound_of(&self, qp: &QpData<'_>, c: usize, s: f64) -> f64 {
+        let n = self.n;
+        match (c < n, s > 0.0) {
+            (true, true) => qp.lb[c],
+            (true, false) => -qp.ub[c],
+            (false, true) => qp.lba[c - n],
+            (false, false) => -qp.uba[c - n],
+        }
+    }
+
+    /// n'x − b for constraint c on side s (negative when violated).
+    fn slack(&self, qp: &QpData<'_>, c: usize, s: f64) -> f64 {
+        let n = self.n;
+        let ax = if c < n {
+            self.x[c]
+        } else {
+            let row = c - n;
+            let len = qp.row_len[row];
+            dot(&qp.a[row * n..row * n + len], &self.x[..len])
+        };
+        s * ax - self.bound_of(qp, c, s)
+    }
+
+    /// d = J'n for constraint c on side s.
+    fn compute_d(&mut self, qp: &QpData<'_>, c: usize, s: f64) {
+        let n = self.n;
+        if c < n {
+            for i in 0..n {
+                self.d[i] = s * self.j[i * n + c];
+            }
+        } else {
+            let row = c - n;
+            let len = qp.row_len[row];
+            let a = &qp.a[row * n..row * n + len];
+            for i in 0..n {
+                self.d[i] = s * dot(&self.j[i * n..i * n + len], a);
+            }
+        }
+    }
+
+    /// Adds c (side s, multiplier lam) using d = J'n_c: Givens rotations zero d[q+1..], applied
+    /// to the columns of J; R gains the column d[0..=q].
+    fn add_constraint(&mut self, c: usize, s: f64, lam: f64) {
+        let n = self.n;
+        let q = self.q;
+        for i in (q + 1..n).rev() {
+            let (a, b) = (self.d[i - 1], self.d[i]);
+            if b == 0.0 {
+                continue;
+            }
+            let h = a.hypot(b);
+            let (cs, sn) = (a / h, b / h);
+            self.d[i - 1] = h;
+            self.d[i] = 0.0;
+            rotate_columns(&mut self.j, n, i - 1, i, cs, sn);
+        }
+        for k in 0..=q {
+            self.r[q * n + k] = self.d[k];
+        }
+        self.active[q] = c;
+        self.side[q] = s;
+        self.lambda[q] = lam;
+        self.state[c] = if s > 0.0 { 1 } else { -1 };
+        self.q = q + 1;
+    }
+
+    /// Removes working-set entry l: shift R's columns, restore the triangle by Givens on rows
+    /// (k, k+1), applied to the columns of J as well.
+    fn drop_constraint(&mut self, l: usize) {
+        let n = self.n;
+        let q = self.q;
+        self.state[self.active[l]] = 0;
+        for k in l..q - 1 {
+            self.active[k] = self.active[k + 1];
+            self.side[k] = self.side[k + 1];
+            self.lambda[k] = self.lambda[k + 1];
+            for i in 0..=k + 1 {
+                self.r[k * n + i] = self.r[(k + 1) * n + i];
+            }
+        }
+        for k in l..q - 1 {
+            let (a, b) = (self.r[k * n + k], self.r[k * n + k + 1]);
+            if b == 0.0 {
+                continue;
+            }
+            let h = a.hypot(b);
+            let (cs, sn) = (a / h, b / h);
+            self.r[k * n + k] = h;
+            self.r[k * n + k + 1] = 0.0;
+            for col in k + 1..q - 1 {
+                let (u, v) = (self.r[col * n + k], self.r[col * n + k + 1]);
+                self.r[col * n + k] = cs * u + sn * v;
+                self.r[col * n + k + 1] = -sn * u + cs * v;
+            }
+            rotate_columns(&mut self.j, n, k, k + 1, cs, sn);
+        }
+        self.q = q - 1;
+    }
+
+    /// The minimiser on the working set and its multipliers:
+    /// `x = J₁R⁻ᵀb − J₂J₂'g`, `Rλ = R⁻ᵀb + J₁'g`.
+    fn solve_working_set(&mut self, qp: &QpData<'_>) {
+        let n = self.n;
+        let q = self.q;
+        for i in 0..n {
+            self.w[i] = dot(&self.j[i * n..(i + 1) * n], qp.g);
+        }
+        for i in 0..q {
+            let mut s = self.bound_of(qp, self.active[i], self.side[i]);
+            for k in 0..i {
+                s -= self.r[i * n + k] * self.y[k];
+            }
+            self.y[i] = s / self.r[i * n + i];
+        }
+        for i in q..n {
+            self.y[i] = -self.w[i];
+        }
+        self.x.fill(0.0);
+        for i in 0..n {
+            let yi = self.y[i];
+            if yi != 0.0 {
+                let col = &self.j[i * n..(i + 1) * n];
+                for (x, jv) in self.x.iter_mut().zip(col) {
+                    *x += yi * jv;
+                }
+            }
+        }
+        for i in (0..q).rev() {
+            let mut s = self.y[i] + self.w[i];
+            for k in i + 1..q {
+                s -= self.r[k * n + i] * self.lambda[k];
+            }
+            self.lambda[i] = s / self.r[i * n + i];
+        }
+    }
+
+    /// The most violated inactive constraint (normalised by its row norm) and the largest
+    /// normalised violation overall.
+    fn most_violated(&self, qp: &QpData<'_>) -> (Option<(usize, f64)>, f64) {
+        let n = self.n;
+        let tol = self.settings.primal_tolerance;
+        let mut best = None;
+        let mut worst = f64::NEG_INFINITY;
+        for k in 0..n {
+            let x = self.x[k];
+            let v_lo = qp.lb[k] - x;
+            let v_hi = x - qp.ub[k];
+            let (v, s) = if v_lo >= v_hi { (v_lo, 1.0) } else { (v_hi, -1.0) };
+            if v > worst {
+                worst = v;
+                if self.state[k] == 0 && v > tol {
+                    best = Some((k, s));
+                }
+            }
+        }
+        let mut best_row = None;
+        let mut worst_row = f64::NEG_INFINITY;
+        for row in 0..self.m {
+            let (lo, hi) = (qp.lba[row], qp.uba[row]);
+            if lo == f64::NEG_INFINITY && hi == f64::INFINITY {
+                continue;
+            }
+            let len = qp.row_len[row];
+            let ax = dot(&qp.a[row * n..row * n + len], &self.x[..len]);
+            let inv = 1.0 / self.row_norm[row];
+            let v_lo = (lo - ax) * inv;
+            let v_hi = (ax - hi) * inv;
+            let (v, s) = if v_lo >= v_hi { (v_lo, 1.0) } else { (v_hi, -1.0) };
+            if v > worst_row {
+                worst_row = v;
+                if self.state[n + row] == 0 && v > tol {
+                    best_row = Some((n + row, s));
+                }
+            }
+        }
+        // The overall most violated among the candidates of both kinds.
+        let pick = match (best, best_row) {
+            (Some(b), Some(r)) => {
+                let vb = self.violation_of(qp, b);
+                let vr = self.violation_of(qp, r);
+                Some(if vr > vb { r } else { b })
+            }
+            (b, r) => b.or(r),
+        };
+        (pick, worst.max(worst_row))
+    }
+
+    fn violation_of(&self, qp: &QpData<'_>, (c, s): (usize, f64)) -> f64 {
+        let v = -self.slack(qp, c, s);
+        if c < self.n {
+            v
+        } else {
+            v / self.row_norm[c - self.n]
+        }
+    }
+
+    /// ‖Hx + g − Σ λᵢ sᵢ aᵢ‖∞.
+    fn compute_dual_residual(&mut self, qp: &QpData<'_>) {
+        let n = self.n;
+        for i in 0..n {
+            self.w[i] = qp.g[i] + dot(&qp.h[i * n..(i + 1) * n], &self.x);
+        }
+        for i in 0..self.q {
+            let (c, s, lam) = (self.active[i], self.side[i], self.lambda[i]);
+            if c < n {
+                self.w[c] -= lam * s;
+            } else {
+                let row = c - n;
+                let len = qp.row_len[row];
+                for (w, a) in self.w[..len].iter_mut().zip(&qp.a[row * n..row * n + len]) {
+                    *w -= lam * s * a;
+                }
+            }
+        }
+        self.dual_residual = self.w.iter().fold(0.0, |m, v| m.max(v.abs()));
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Columns (i, k) of the column-major n×n matrix m ← (c·col_i + s·col_k, −s·col_i + c·col_k).
+fn rotate_columns(m: &mut [f64], n: usize, i: usize, k: usize, c: f64, s: f64) {
+    debug_assert!(i < k);
+    let (left, right) = m.split_at_mut(k * n);
+    let ci = &mut left[i * n..(i + 1) * n];
+    let ck = &mut right[..n];
+    for (u, v) in ci.iter_mut().zip(ck.iter_mut()) {
+        let (a, b) = (*u, *v);
+        *u = c * a + s * b;
+        *v = -s * a + c * b;
+    }
+}

@@ -9,9 +9,13 @@
 //!      ΔU_min ≤ ΔU_t ≤ ΔU_max,  U_min ≤ δU_t ≤ U_max,  Y_min ≤ δY_{t+1} ≤ Y_max.
 //! ```
 
+pub mod cdal;
+pub mod clarabel;
 pub mod condensed;
+pub mod discretize;
 pub mod problem;
 pub mod status;
+pub mod test_problems;
 
 pub use problem::{MpcError, MpcProblem};
 pub use status::{MpcSolver, Solution, SolveInfo, SolveStatus};

@@ -94,6 +94,14 @@ pub enum MpcError {
     /// The horizon is zero.
     #[error("`horizon` must be at least 1")]
     Horizon,
+    /// Any other invalid value (e.g. a non-positive sample time, a non-zero feed-through).
+    #[error("`{field}` {reason}")]
+    Invalid {
+        /// The field.
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 impl MpcProblem {

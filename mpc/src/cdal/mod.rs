@@ -1,0 +1,364 @@
+//! CDAL: coordinate descent inside an accelerated augmented Lagrangian (Wu & Bemporad), the
+//! sparse, construction-free, matrix-free QP path of `mpc.md` §2.2.
+//!
+//! The dynamics stay equalities `r_k = s_{k+1} − Ã s_k − B̃ v_k − ẽ = 0` (stage form in
+//! [`stage`]); every other constraint is a box on one coordinate. The outer loop is the method
+//! of multipliers on those equalities with a Nesterov extrapolation of the multipliers and
+//! adaptive restart; the inner loop minimises the augmented Lagrangian by exact coordinate
+//! minimisation in reverse cyclic order (stages N…1, states then inputs, each in reverse), with
+//! the residuals r updated incrementally. No matrix is built or factorised; the only data are
+//! the model matrices, and a sweep costs O(N·(ns² + ns·nu)).
+//!
+//! **Stopping** (all in unscaled units): `pres = max_k ‖E⁻¹ r_k‖∞ ≤ eps_primal` and
+//! `dres = ‖Δz‖∞ ≤ eps_dual` over the last outer iteration, and then — because on
+//! ill-conditioned problems a small step is not convergence — the KKT certificate of §2.3
+//! check 2: with `γ = ∇J(z) + Gᵀλ`, the projected gradient (γ_i where z_i is strictly inside
+//! its box, its infeasible sign at a bound) must be ≤ `eps_dual` in every coordinate. If the
+//! certificate fails, iterations continue and the certificate is retried after
+//! `kkt_interval` more iterations. After `max_iter` outer iterations the status is
+//! `MaxIterations`, with the iterate of smallest `pres + dres` seen.
+//!
+//! **Infeasibility**: for an infeasible QP the multipliers grow without bound along the
+//! minimum-violation residual. Every 10 iterations (while `pres > eps_primal`) the multiplier
+//! step `y = λ − λ_prev` is tested as a Farkas certificate: `min_{z ∈ box} yᵀ(G z − h) > 0`
+//! with `Gᵀy ≈ 0` on unbounded coordinates (as OSQP does).
+//!
+//! **Output**: the move sequence is read from the input coordinates v and made feasible for the
+//! input bounds exactly (each move clipped into its Δu box intersected with the room the u
+//! bounds leave), so the applied input always respects its bounds, even at `MaxIterations`.
+//!
+//! **Warm start**: the previous primal and dual solution (kept unscaled), shifted one stage
+//! (the last stage repeated) and clipped into the new bounds; the residuals are recomputed from
+//! scratch at the start of every solve.
+//!
+//! `solve` allocates nothing: the workspace is built once by [`Cdal::new`].
+
+#![allow(non_snake_case)]
+
+pub(crate) mod stage;
+mod sweep;
+
+use crate::{MpcProblem, MpcSolver, Solution, SolveStatus};
+use stage::StageData;
+use std::time::Instant;
+
+/// CDAL settings; defaults in brackets.
+#[derive(Clone, Copy, Debug)]
+pub struct Settings {
+    /// Augmented-Lagrangian penalty ρ on the scaled dynamics residual [1.0].
+    pub rho: f64,
+    /// Outer (multiplier) iteration budget [20 000].
+    pub max_iter: usize,
+    /// Coordinate sweeps per outer iteration before the multiplier step [1].
+    pub inner_sweeps: usize,
+    /// Adaptive CD–AL coupling: after `inner_sweeps`, keep sweeping (up to this many in all)
+    /// while the largest coordinate change exceeds `max(eps_dual, coupling · pres)` [1 = off].
+    pub max_inner_sweeps: usize,
+    /// The κ of the adaptive coupling [0.1].
+    pub coupling: f64,
+    /// Dynamics-residual tolerance, unscaled ∞-norm [1e-6].
+    pub eps_primal: f64,
+    /// Iterate-change and KKT (projected gradient) tolerance, unscaled ∞-norm [1e-6].
+    pub eps_dual: f64,
+    /// Nesterov restart factor η [0.999].
+    pub restart: f64,
+    /// Outer iterations between failed KKT certificate attempts [10].
+    pub kkt_interval: usize,
+    /// Column-norm preconditioner E of §2.2 step 0 [true].
+    pub precondition: bool,
+    /// Warm start from the shifted previous solution [true].
+    pub warm_start: bool,
+    /// Run the Farkas infeasibility test every 10 iterations [true].
+    pub detect_infeasibility: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            rho: 1.0,
+            max_iter: 20_000,
+            inner_sweeps: 1,
+            max_inner_sweeps: 1,
+            coupling: 0.1,
+            eps_primal: 1e-6,
+            eps_dual: 1e-6,
+            restart: 0.999,
+            kkt_interval: 10,
+            precondition: true,
+            warm_start: true,
+            detect_infeasibility: true,
+        }
+    }
+}
+
+/// The CDAL workspace (see the module doc).
+pub struct Cdal {
+    settings: Settings,
+    data: StageData,
+    /// s̃_0 … s̃_N (s̃_0 fixed), (N+1)·ns.
+    s: Vec<f64>,
+    /// v_0 … v_{N−1}, N·nv.
+    v: Vec<f64>,
+    /// Dynamics residuals r_0 … r_{N−1}, N·ns.
+    r: Vec<f64>,
+    lam: Vec<f64>,
+    lam_hat: Vec<f64>,
+    lam_prev: Vec<f64>,
+    s_old: Vec<f64>,
+    v_old: Vec<f64>,
+    v_best: Vec<f64>,
+    /// Unscaled warm-start copies of the last solution.
+    warm_s: Vec<f64>,
+    warm_v: Vec<f64>,
+    warm_lam: Vec<f64>,
+    has_warm: bool,
+    /// Scratch for `Gᵀy` (N·ns + N·nv).
+    scratch: Vec<f64>,
+    solution: Solution,
+}
+
+impl Cdal {
+    /// A workspace for problems with `problem`'s dimensions and output structure.
+    pub fn new(problem: &MpcProblem, settings: Settings) -> Self {
+        let data = StageData::new(problem);
+        let (ns, nv, n) = (data.ns, data.nv, problem.horizon);
+        Self {
+            settings,
+            s: vec![0.0; (n + 1) * ns],
+            v: vec![0.0; n * nv],
+            r: vec![0.0; n * ns],
+            lam: vec![0.0; n * ns],
+            lam_hat: vec![0.0; n * ns],
+            lam_prev: vec![0.0; n * ns],
+            s_old: vec![0.0; (n + 1) * ns],
+            v_old: vec![0.0; n * nv],
+            v_best: vec![0.0; n * nv],
+            warm_s: vec![0.0; (n + 1) * ns],
+            warm_v: vec![0.0; n * nv],
+            warm_lam: vec![0.0; n * ns],
+            has_warm: false,
+            scratch: vec![0.0; n * (ns + nv)],
+            solution: Solution::zeros(n, nv),
+            data,
+        }
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// Changes the settings (keeps the warm start).
+    pub fn set_settings(&mut self, settings: Settings) {
+        self.settings = settings;
+    }
+
+    /// The multipliers of the dynamics equalities of the last solve, unscaled, stage-major
+    /// (`N·ns`, ns = nx + nu (+ ny when the outputs extend the state)).
+    pub fn multipliers(&self) -> &[f64] {
+        &self.warm_lam
+    }
+
+    /// Initialises z and λ (scaled) from the warm start or zero, clipped into the boxes.
+    fn initialise(&mut self) {
+        let (ns, nv, n) = (self.data.ns, self.data.nv, self.data.horizon);
+        let d = &self.data;
+        let warm = self.settings.warm_start && self.has_warm;
+        for k in 1..=n {
+            // Shift: stage k takes the previous stage k+1 (the last is repeated).
+            let src = (k + 1).min(n);
+            for j in 0..ns {
+                let x = if warm {
+                    self.warm_s[src * ns + j] * d.scale[j]
+                } else {
+                    0.0
+                };
+                self.s[k * ns + j] = x.clamp(d.s_lo[j], d.s_hi[j]);
+            }
+        }
+        self.s[..ns].copy_from_slice(&d.s0);
+        for k in 0..n {
+            let src = (k + 1).min(n - 1);
+            for j in 0..nv {
+                let x = if warm { self.warm_v[src * nv + j] } else { 0.0 };
+                self.v[k * nv + j] = x.clamp(d.v_lo[j], d.v_hi[j]);
+            }
+            for i in 0..ns {
+                // λ̃ = E⁻¹ λ keeps λᵀr invariant.
+                let l = if warm {
+                    self.warm_lam[src * ns + i] / d.scale[i]
+                } else {
+                    0.0
+                };
+                self.lam[k * ns + i] = l;
+            }
+        }
+        self.lam_hat.copy_from_slice(&self.lam);
+        self.lam_prev.copy_from_slice(&self.lam);
+        sweep::residuals(d, &self.s, &self.v, &mut self.r);
+    }
+
+    /// Stores the unscaled solution for the next warm start and fills `self.solution`.
+    fn finish(&mut self, problem: &MpcProblem, status: SolveStatus, use_best: bool) {
+        let (ns, nv, n) = (self.data.ns, self.data.nv, self.data.horizon);
+        let d = &self.data;
+        for k in 0..=n {
+            for j in 0..ns {
+                self.warm_s[k * ns + j] = self.s[k * ns + j] / d.scale[j];
+            }
+        }
+        for k in 0..n {
+            for i in 0..ns {
+                self.warm_lam[k * ns + i] = self.lam[k * ns + i] * d.scale[i];
+            }
+        }
+        self.warm_v.copy_from_slice(&self.v);
+        self.has_warm = status != SolveStatus::Infeasible && status != SolveStatus::NumericalError;
+        let v = if use_best { &self.v_best } else { &self.v };
+        // Moves made exactly feasible for the Δu and u bounds.
+        let du = &mut self.solution.du;
+        for j in 0..nv {
+            let mut u = problem.u_prev[j];
+            for k in 0..n {
+                let lo = problem.du_min[j].max(problem.u_min[j] - u);
+                let hi = problem.du_max[j].min(problem.u_max[j] - u);
+                let x = v[k * nv + j];
+                let m = if lo <= hi {
+                    x.clamp(lo, hi)
+                } else {
+                    x.clamp(problem.du_min[j], problem.du_max[j])
+                };
+                du[k * nv + j] = if status == SolveStatus::Infeasible {
+                    0.0
+                } else {
+                    m
+                };
+                u += du[k * nv + j];
+            }
+        }
+        self.solution.status = status;
+        self.solution.objective = problem.objective(&self.solution.du);
+    }
+}
+
+impl MpcSolver for Cdal {
+    fn solve(&mut self, problem: &MpcProblem) -> &Solution {
+        let start = Instant::now();
+        let set = self.settings;
+        if problem.horizon != self.data.horizon
+            || problem.nu() != self.data.nv
+            || !self.data.map.fits(problem)
+        {
+            // A workspace is built for one structure; say so rather than index out of bounds.
+            self.solution.du.iter_mut().for_each(|v| *v = 0.0);
+            self.solution.status = SolveStatus::NumericalError;
+            self.solution.info = Default::default();
+            return &self.solution;
+        }
+        self.data.load(problem, set.precondition);
+        self.initialise();
+        let rho = set.rho;
+        let (mut t, mut c_prev) = (1.0f64, f64::INFINITY);
+        let (mut best_c, mut sweeps) = (f64::INFINITY, 0usize);
+        let mut next_kkt = 0usize;
+        let (mut pres, mut dres, mut kkt) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+        let mut status = SolveStatus::MaxIterations;
+        let mut iterations = 0;
+        let mut use_best = true;
+        for ell in 1..=set.max_iter {
+            iterations = ell;
+            self.s_old.copy_from_slice(&self.s);
+            self.v_old.copy_from_slice(&self.v);
+            let mut change = f64::INFINITY;
+            let mut m = 0;
+            while m < set.inner_sweeps
+                || (m < set.max_inner_sweeps
+                    && change > set.eps_dual.max(set.coupling * pres.min(1e300)))
+            {
+                change = sweep::sweep(
+                    &self.data,
+                    rho,
+                    &mut self.s,
+                    &mut self.v,
+                    &mut self.r,
+                    &self.lam_hat,
+                );
+                m += 1;
+            }
+            sweeps += m;
+            if ell % 50 == 0 {
+                // Limit the drift of the incremental residuals.
+                sweep::residuals(&self.data, &self.s, &self.v, &mut self.r);
+            }
+            for ((l, lh), r) in self.lam.iter_mut().zip(&self.lam_hat).zip(&self.r) {
+                *l = lh + rho * r;
+            }
+            pres = sweep::primal_residual(&self.data, &self.r);
+            dres = sweep::change(&self.data, &self.s, &self.s_old, &self.v, &self.v_old);
+            let c = pres + dres;
+            if !c.is_finite() {
+                status = SolveStatus::NumericalError;
+                break;
+            }
+            if c < best_c {
+                best_c = c;
+                self.v_best.copy_from_slice(&self.v);
+            }
+            if pres <= set.eps_primal && dres <= set.eps_dual && ell >= next_kkt {
+                sweep::residuals(&self.data, &self.s, &self.v, &mut self.r);
+                pres = sweep::primal_residual(&self.data, &self.r);
+                kkt = sweep::kkt_residual(&self.data, &self.s, &self.v, &self.lam);
+                if pres <= set.eps_primal && kkt <= set.eps_dual {
+                    status = SolveStatus::Solved;
+                    use_best = false;
+                    break;
+                }
+                next_kkt = ell + set.kkt_interval;
+            }
+            if set.detect_infeasibility
+                && ell % 10 == 0
+                && pres > set.eps_primal
+                && sweep::infeasible(
+                    &self.data,
+                    &self.s,
+                    &self.lam,
+                    &self.lam_prev,
+                    &mut self.scratch,
+                )
+            {
+                status = SolveStatus::Infeasible;
+                break;
+            }
+            // Nesterov step on the multipliers with adaptive restart.
+            if c < set.restart * c_prev {
+                let t_next = 0.5 * (1.0 + (1.0 + 4.0 * t * t).sqrt());
+                let beta = (t - 1.0) / t_next;
+                for ((lh, l), lp) in self.lam_hat.iter_mut().zip(&self.lam).zip(&self.lam_prev) {
+                    *lh = l + beta * (l - lp);
+                }
+                t = t_next;
+                c_prev = c;
+            } else {
+                t = 1.0;
+                self.lam_hat.copy_from_slice(&self.lam);
+                c_prev /= set.restart;
+            }
+            self.lam_prev.copy_from_slice(&self.lam);
+        }
+        if status == SolveStatus::NumericalError || status == SolveStatus::Infeasible {
+            use_best = status == SolveStatus::NumericalError && best_c.is_finite();
+        }
+        self.finish(problem, status, use_best);
+        let info = &mut self.solution.info;
+        info.iterations = iterations;
+        info.inner_iterations = sweeps;
+        info.primal_residual = pres;
+        info.dual_residual = if kkt.is_finite() { kkt } else { dres };
+        info.solve_time_s = start.elapsed().as_secs_f64();
+        &self.solution
+    }
+
+    fn reset_warm_start(&mut self) {
+        self.has_warm = false;
+    }
+}

@@ -1,0 +1,285 @@
+//! The stage form CDAL works on (`mpc.md` §2.2 "data per solve"), built from an
+//! [`MpcProblem`] into preallocated buffers, and its diagonal preconditioner.
+//!
+//! State `s = [δX; δU_{t−1}]`, extended by `δY` when the output matrix does not simply select
+//! states (§1 "sparse form"), so that every bound is a box on one coordinate and every
+//! coordinate update stays closed-form:
+//!
+//! ```text
+//! s_{k+1} = Ā s_k + B̄ v_k + ē,   v_k = ΔU_k,
+//! Ā = [[Ad, Bd, 0], [0, I, 0], [Cd Ad, Cd Bd, 0]],  B̄ = [Bd; I; Cd Bd],  ē = [e; 0; Cd e]
+//! J = Σ_{k=1..N} (½ s_kᵀ Q s_k + qᵀ s_k) + Σ_k ½ v_kᵀ R v_k  (+ const)
+//! ```
+//!
+//! With a selecting Cd (every row one unit entry, distinct columns), Wy sits on the selected
+//! states directly and the output bounds become bounds on them (no extension).
+//!
+//! Matrices are stored column-major and dense, with a per-column list of nonzero rows so that a
+//! coordinate update touches only the nonzeros (the δU block is an identity, the δY columns of
+//! Ā are zero, Q is zero outside the output block).
+
+#![allow(non_snake_case)]
+
+use crate::MpcProblem;
+
+/// A dense column-major matrix with, per column, the rows holding nonzeros.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ColMatrix {
+    pub nrows: usize,
+    pub ncols: usize,
+    /// `val[j * nrows + i]`.
+    pub val: Vec<f64>,
+    /// Nonzero rows of column j: `idx[ptr[j]..ptr[j + 1]]`.
+    pub ptr: Vec<usize>,
+    pub idx: Vec<usize>,
+}
+
+impl ColMatrix {
+    pub fn new(nrows: usize, ncols: usize) -> Self {
+        Self {
+            nrows,
+            ncols,
+            val: vec![0.0; nrows * ncols],
+            ptr: vec![0; ncols + 1],
+            idx: Vec::with_capacity(nrows * ncols),
+        }
+    }
+    #[inline]
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.val[j * self.nrows + i]
+    }
+    #[inline]
+    pub fn set(&mut self, i: usize, j: usize, v: f64) {
+        self.val[j * self.nrows + i] = v;
+    }
+    /// Recomputes the nonzero pattern from the values (no allocation: `idx` has full capacity).
+    pub fn refresh_pattern(&mut self) {
+        self.idx.clear();
+        for j in 0..self.ncols {
+            self.ptr[j] = self.idx.len();
+            for i in 0..self.nrows {
+                if self.val[j * self.nrows + i] != 0.0 {
+                    self.idx.push(i);
+                }
+            }
+        }
+        self.ptr[self.ncols] = self.idx.len();
+    }
+    /// Column j's (row, value) nonzeros.
+    #[inline]
+    pub fn col(&self, j: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let base = j * self.nrows;
+        self.idx[self.ptr[j]..self.ptr[j + 1]]
+            .iter()
+            .map(move |&i| (i, self.val[base + i]))
+    }
+}
+
+/// How outputs enter the state.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum OutputMap {
+    /// Output k is state `sel[k]`.
+    Selection(Vec<usize>),
+    /// The state is extended by the ny outputs.
+    Extended,
+}
+
+impl OutputMap {
+    /// Selection when every row of Cd has a single unit entry in distinct columns.
+    pub fn detect(p: &MpcProblem) -> Self {
+        let (nx, ny) = (p.nx(), p.ny());
+        let mut sel = Vec::with_capacity(ny);
+        for k in 0..ny {
+            let nz: Vec<usize> = (0..nx).filter(|&i| p.Cd[(k, i)] != 0.0).collect();
+            if nz.len() != 1 || p.Cd[(k, nz[0])] != 1.0 || sel.contains(&nz[0]) {
+                return Self::Extended;
+            }
+            sel.push(nz[0]);
+        }
+        Self::Selection(sel)
+    }
+
+    /// Whether `p`'s output matrix has the structure this map was built for.
+    pub fn fits(&self, p: &MpcProblem) -> bool {
+        match self {
+            Self::Extended => true,
+            Self::Selection(sel) => *self == Self::detect(p) && sel.len() == p.ny(),
+        }
+    }
+}
+
+/// The (scaled) stage data of one solve.
+#[derive(Clone, Debug)]
+pub(crate) struct StageData {
+    pub ns: usize,
+    pub nv: usize,
+    pub horizon: usize,
+    pub map: OutputMap,
+    /// Scaled Ã = E Ā E⁻¹ (ns×ns), B̃ = E B̄ (ns×nv), Q̃ = E⁻¹ Q E⁻¹, R.
+    pub A: ColMatrix,
+    pub B: ColMatrix,
+    pub Q: ColMatrix,
+    pub R: ColMatrix,
+    /// Scaled ẽ, q̃ (ns), s̃_0 (ns).
+    pub e: Vec<f64>,
+    pub q: Vec<f64>,
+    pub s0: Vec<f64>,
+    /// Scaled state bounds (ns) and input bounds (nv).
+    pub s_lo: Vec<f64>,
+    pub s_hi: Vec<f64>,
+    pub v_lo: Vec<f64>,
+    pub v_hi: Vec<f64>,
+    /// The preconditioner E (ns); s̃ = E s.
+    pub scale: Vec<f64>,
+    /// Squared column norms a_j of Ã and b_j of B̃.
+    pub a_sq: Vec<f64>,
+    pub b_sq: Vec<f64>,
+}
+
+impl StageData {
+    pub fn new(p: &MpcProblem) -> Self {
+        let map = OutputMap::detect(p);
+        let (nx, nu, ny) = (p.nx(), p.nu(), p.ny());
+        let ns = nx + nu + if map == OutputMap::Extended { ny } else { 0 };
+        Self {
+            ns,
+            nv: nu,
+            horizon: p.horizon,
+            map,
+            A: ColMatrix::new(ns, ns),
+            B: ColMatrix::new(ns, nu),
+            Q: ColMatrix::new(ns, ns),
+            R: ColMatrix::new(nu, nu),
+            e: vec![0.0; ns],
+            q: vec![0.0; ns],
+            s0: vec![0.0; ns],
+            s_lo: vec![0.0; ns],
+            s_hi: vec![0.0; ns],
+            v_lo: vec![0.0; nu],
+            v_hi: vec![0.0; nu],
+            scale: vec![1.0; ns],
+            a_sq: vec![0.0; ns],
+            b_sq: vec![0.0; ns.max(nu)],
+        }
+    }
+
+    /// Fills the data from `p` (same dimensions and output structure) and scales it; `precondition`
+    /// = false keeps E = I (for the invariance check of §2.3).
+    pub fn load(&mut self, p: &MpcProblem, precondition: bool) {
+        let (nx, nu, ny) = (p.nx(), p.nu(), p.ny());
+        let ns = self.ns;
+        let ext = self.map == OutputMap::Extended;
+        self.A.val.iter_mut().for_each(|v| *v = 0.0);
+        self.B.val.iter_mut().for_each(|v| *v = 0.0);
+        self.Q.val.iter_mut().for_each(|v| *v = 0.0);
+        // Unscaled Ā, B̄, ē, s0.
+        for j in 0..nx {
+            for i in 0..nx {
+                self.A.set(i, j, p.Ad[(i, j)]);
+            }
+        }
+        for j in 0..nu {
+            for i in 0..nx {
+                self.A.set(i, nx + j, p.Bd[(i, j)]);
+                self.B.set(i, j, p.Bd[(i, j)]);
+            }
+            self.A.set(nx + j, nx + j, 1.0);
+            self.B.set(nx + j, j, 1.0);
+        }
+        for i in 0..nx {
+            self.e[i] = p.e[i];
+            self.s0[i] = p.x0[i];
+        }
+        for j in 0..nu {
+            self.e[nx + j] = 0.0;
+            self.s0[nx + j] = p.u_prev[j];
+        }
+        for i in 0..ns {
+            self.s_lo[i] = f64::NEG_INFINITY;
+            self.s_hi[i] = f64::INFINITY;
+            self.q[i] = 0.0;
+        }
+        for j in 0..nu {
+            self.s_lo[nx + j] = p.u_min[j];
+            self.s_hi[nx + j] = p.u_max[j];
+            self.v_lo[j] = p.du_min[j];
+            self.v_hi[j] = p.du_max[j];
+            for i in 0..nu {
+                self.R.set(i, j, p.Wdu[(i, j)]);
+            }
+        }
+        // Output block: where output k lives in s.
+        let out = |k: usize, map: &OutputMap| match map {
+            OutputMap::Selection(sel) => sel[k],
+            OutputMap::Extended => nx + nu + k,
+        };
+        if ext {
+            let y0 = nx + nu;
+            for k in 0..ny {
+                // Rows of Cd Ā (first nx + nu columns) and Cd B̄, Cd e, Cd x0.
+                for j in 0..nx + nu {
+                    let v: f64 = (0..nx).map(|i| p.Cd[(k, i)] * self.A.get(i, j)).sum();
+                    self.A.set(y0 + k, j, v);
+                }
+                for j in 0..nu {
+                    let v: f64 = (0..nx).map(|i| p.Cd[(k, i)] * p.Bd[(i, j)]).sum();
+                    self.B.set(y0 + k, j, v);
+                }
+                self.e[y0 + k] = (0..nx).map(|i| p.Cd[(k, i)] * p.e[i]).sum();
+                self.s0[y0 + k] = (0..nx).map(|i| p.Cd[(k, i)] * p.x0[i]).sum();
+            }
+        }
+        for k in 0..ny {
+            let sk = out(k, &self.map);
+            self.s_lo[sk] = self.s_lo[sk].max(p.y_min[k]);
+            self.s_hi[sk] = self.s_hi[sk].min(p.y_max[k]);
+            let mut wr = 0.0;
+            for l in 0..ny {
+                let sl = out(l, &self.map);
+                self.Q.set(sk, sl, p.Wy[(k, l)]);
+                wr += p.Wy[(k, l)] * p.dr[l];
+            }
+            self.q[sk] = -wr;
+        }
+        // Preconditioner E_j = ‖Ā_{:,j}‖₂ (1 for a zero column).
+        for j in 0..ns {
+            let n2: f64 = (0..ns)
+                .map(|i| self.A.get(i, j).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            self.scale[j] = if precondition && n2 > 1e-12 { n2 } else { 1.0 };
+        }
+        for j in 0..ns {
+            for i in 0..ns {
+                let (ei, ej) = (self.scale[i], self.scale[j]);
+                let a = self.A.get(i, j);
+                self.A.set(i, j, ei * a / ej);
+                let q = self.Q.get(i, j);
+                self.Q.set(i, j, q / (ei * ej));
+            }
+        }
+        for j in 0..nu {
+            for i in 0..ns {
+                let b = self.B.get(i, j);
+                self.B.set(i, j, self.scale[i] * b);
+            }
+        }
+        for i in 0..ns {
+            let ei = self.scale[i];
+            self.e[i] *= ei;
+            self.s0[i] *= ei;
+            self.q[i] /= ei;
+            self.s_lo[i] *= ei;
+            self.s_hi[i] *= ei;
+        }
+        for m in [&mut self.A, &mut self.B, &mut self.Q, &mut self.R] {
+            m.refresh_pattern();
+        }
+        for j in 0..ns {
+            self.a_sq[j] = self.A.col(j).map(|(_, v)| v * v).sum();
+        }
+        for j in 0..nu {
+            self.b_sq[j] = self.B.col(j).map(|(_, v)| v * v).sum();
+        }
+    }
+}

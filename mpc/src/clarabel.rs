@@ -1,0 +1,262 @@
+//! The reference QP path: the sparse MPC QP handed to clarabel (an interior-point method) at
+//! tight tolerances. It is the robust yardstick the fast solvers are tested against, not a fast
+//! solver: every `solve` assembles the QP afresh (clarabel has no warm start, and under SL-MPC
+//! the matrices change every sample anyway).
+//!
+//! Variables, stage t = 0..T−1: `(ΔU_t, δX_{t+1}, δU_t)`. Equalities: the dynamics
+//! `δX_{t+1} = Ad δX_t + Bd δU_t + e` and `δU_t = δU_{t−1} + ΔU_t`. Inequalities: one row per
+//! finite bound on ΔU_t, δU_t and `Cd δX_{t+1}` (infinite bounds produce no row).
+//! Cost: `½‖Cd δX_{t+1} − δr‖²_{Wy} + ½‖ΔU_t‖²_{WΔu}` (P upper triangle only, as clarabel wants).
+
+use crate::{MpcProblem, MpcSolver, Solution, SolveStatus};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
+};
+use std::time::Instant;
+
+/// Settings of the reference path.
+#[derive(Clone, Copy, Debug)]
+pub struct ClarabelSettings {
+    /// Absolute and relative duality-gap tolerance and feasibility tolerance (default 1e-10).
+    pub tolerance: f64,
+    /// Interior-point iteration limit (default 200).
+    pub max_iter: u32,
+}
+
+impl Default for ClarabelSettings {
+    fn default() -> Self {
+        Self {
+            tolerance: 1e-10,
+            max_iter: 200,
+        }
+    }
+}
+
+/// The clarabel adapter (see the module doc).
+pub struct ClarabelMpc {
+    settings: ClarabelSettings,
+    solution: Solution,
+}
+
+impl ClarabelMpc {
+    /// An adapter for problems of `problem`'s dimensions.
+    pub fn new(problem: &MpcProblem, settings: ClarabelSettings) -> Self {
+        Self {
+            settings,
+            solution: Solution::zeros(problem.horizon, problem.nu()),
+        }
+    }
+}
+
+/// Column-wise triplets with a row counter.
+struct Triplets {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Triplets {
+    fn push(&mut self, r: usize, c: usize, v: f64) {
+        if v != 0.0 {
+            self.rows.push(r);
+            self.cols.push(c);
+            self.vals.push(v);
+        }
+    }
+}
+
+/// The sparse QP (P upper, q, A, b, number of equality rows).
+struct SparseQp {
+    p: CscMatrix<f64>,
+    q: Vec<f64>,
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+    n_eq: usize,
+}
+
+fn assemble(p: &MpcProblem) -> SparseQp {
+    let (nx, nu, ny, t_h) = (p.nx(), p.nu(), p.ny(), p.horizon);
+    let stage = 2 * nu + nx;
+    let n = t_h * stage;
+    let du_at = |t: usize| t * stage;
+    let x_at = |t: usize| t * stage + nu; // δX_{t+1}
+    let u_at = |t: usize| t * stage + nu + nx;
+
+    // Cost: CᵀWyC on δX_{t+1}, WΔu on ΔU_t, q = −CᵀWy δr.
+    let mut ctwc = vec![0.0; nx * nx];
+    let mut ctw_r = vec![0.0; nx];
+    for i in 0..nx {
+        for k in 0..ny {
+            let mut wc_k = 0.0; // (Wy C)_{k,i}
+            for l in 0..ny {
+                wc_k += p.Wy[(k, l)] * p.Cd[(l, i)];
+            }
+            ctw_r[i] += wc_k * p.dr[k];
+            for j in 0..nx {
+                ctwc[j * nx + i] += p.Cd[(k, j)] * wc_k;
+            }
+        }
+    }
+    let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
+    let mut q = vec![0.0; n];
+    for t in 0..t_h {
+        for j in 0..nu {
+            for i in 0..=j {
+                if p.Wdu[(i, j)] != 0.0 {
+                    pi.push(du_at(t) + i);
+                    pj.push(du_at(t) + j);
+                    pv.push(p.Wdu[(i, j)]);
+                }
+            }
+        }
+        for j in 0..nx {
+            for i in 0..=j {
+                if ctwc[j * nx + i] != 0.0 {
+                    pi.push(x_at(t) + i);
+                    pj.push(x_at(t) + j);
+                    pv.push(ctwc[j * nx + i]);
+                }
+            }
+            q[x_at(t) + j] = -ctw_r[j];
+        }
+    }
+
+    let mut a = Triplets {
+        rows: Vec::new(),
+        cols: Vec::new(),
+        vals: Vec::new(),
+        b: Vec::new(),
+    };
+    let mut row = 0;
+    for t in 0..t_h {
+        for i in 0..nx {
+            a.push(row, x_at(t) + i, 1.0);
+            let mut rhs = p.e[i];
+            for k in 0..nx {
+                if t == 0 {
+                    rhs += p.Ad[(i, k)] * p.x0[k];
+                } else {
+                    a.push(row, x_at(t - 1) + k, -p.Ad[(i, k)]);
+                }
+            }
+            for k in 0..nu {
+                a.push(row, u_at(t) + k, -p.Bd[(i, k)]);
+            }
+            a.b.push(rhs);
+            row += 1;
+        }
+        for j in 0..nu {
+            a.push(row, u_at(t) + j, 1.0);
+            a.push(row, du_at(t) + j, -1.0);
+            if t == 0 {
+                a.b.push(p.u_prev[j]);
+            } else {
+                a.push(row, u_at(t - 1) + j, -1.0);
+                a.b.push(0.0);
+            }
+            row += 1;
+        }
+    }
+    let n_eq = row;
+    for t in 0..t_h {
+        for (lo, hi, at) in [
+            (&p.du_min, &p.du_max, du_at(t)),
+            (&p.u_min, &p.u_max, u_at(t)),
+        ] {
+            for j in 0..lo.len() {
+                if hi[j].is_finite() {
+                    a.push(row, at + j, 1.0);
+                    a.b.push(hi[j]);
+                    row += 1;
+                }
+                if lo[j].is_finite() {
+                    a.push(row, at + j, -1.0);
+                    a.b.push(-lo[j]);
+                    row += 1;
+                }
+            }
+        }
+        for k in 0..ny {
+            for (bound, sign) in [(p.y_max[k], 1.0), (-p.y_min[k], -1.0)] {
+                if bound.is_finite() {
+                    for i in 0..nx {
+                        a.push(row, x_at(t) + i, sign * p.Cd[(k, i)]);
+                    }
+                    a.b.push(bound);
+                    row += 1;
+                }
+            }
+        }
+    }
+    SparseQp {
+        p: CscMatrix::new_from_triplets(n, n, pi, pj, pv),
+        q,
+        a: CscMatrix::new_from_triplets(row, n, a.rows, a.cols, a.vals),
+        b: a.b,
+        n_eq,
+    }
+}
+
+impl MpcSolver for ClarabelMpc {
+    fn solve(&mut self, problem: &MpcProblem) -> &Solution {
+        let (nu, nx) = (problem.nu(), problem.nx());
+        let stage = 2 * nu + nx;
+        let qp = assemble(problem);
+        let n_ineq = qp.b.len() - qp.n_eq;
+        let cones = [ZeroConeT(qp.n_eq), NonnegativeConeT(n_ineq)];
+        let tol = self.settings.tolerance;
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .max_iter(self.settings.max_iter)
+            .tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .tol_feas(tol)
+            .build()
+            .expect("the settings above are valid");
+        let sol = &mut self.solution;
+        let start = Instant::now();
+        let mut solver = match DefaultSolver::new(&qp.p, &qp.q, &qp.a, &qp.b, &cones, settings) {
+            Ok(s) => s,
+            Err(_) => {
+                sol.du.iter_mut().for_each(|v| *v = 0.0);
+                sol.status = SolveStatus::NumericalError;
+                sol.objective = problem.objective(&sol.du);
+                sol.info = Default::default();
+                return sol;
+            }
+        };
+        solver.solve();
+        let elapsed = start.elapsed().as_secs_f64();
+        let s = &solver.solution;
+        sol.status = match s.status {
+            // AlmostSolved = met clarabel's reduced-accuracy tolerances.
+            SolverStatus::Solved | SolverStatus::AlmostSolved => SolveStatus::Solved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                SolveStatus::Infeasible
+            }
+            SolverStatus::MaxIterations | SolverStatus::MaxTime => SolveStatus::MaxIterations,
+            _ => SolveStatus::NumericalError,
+        };
+        for t in 0..problem.horizon {
+            for j in 0..nu {
+                let v = s.x[t * stage + j];
+                sol.du[t * nu + j] = if sol.status == SolveStatus::Infeasible || !v.is_finite() {
+                    0.0
+                } else {
+                    v
+                };
+            }
+        }
+        sol.objective = problem.objective(&sol.du);
+        sol.info.iterations = s.iterations as usize;
+        sol.info.inner_iterations = 0;
+        sol.info.solve_time_s = elapsed;
+        sol.info.primal_residual = s.r_prim;
+        sol.info.dual_residual = s.r_dual;
+        sol
+    }
+
+    fn reset_warm_start(&mut self) {}
+}

@@ -4,6 +4,7 @@
 //!
 //! Not built yet: see issue "Compiler: flattening, units, structural analysis and exact sparse Jacobians".
 
+pub mod ad;
 pub mod expr;
 pub mod tape;
 pub mod structure;

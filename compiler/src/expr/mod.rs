@@ -35,8 +35,9 @@
 //!
 //! The builder folds constants (only when the result is finite, so `1/0` or `LOG(-1)` stay as nodes
 //! for the flattener to diagnose with a span), applies identities (`x+0`, `x*1`, `x*0`, `x-x`,
-//! `x^0`, `x^1`, `--x`), orders the operands of commutative operators, and turns `x^c` with an
-//! integer constant `c` into [`Node::PowI`]. Builder methods never fail and never panic.
+//! `x^0`, `x^1`, `--x`) and turns `x^c` with an integer constant `c` into [`Node::PowI`]. Operand
+//! order is kept as written (no canonical reordering), so dumps read like the source. Builder
+//! methods never fail and never panic (the arena holds at most `u32::MAX` nodes).
 
 mod diff;
 mod display;
@@ -159,15 +160,6 @@ pub enum BinaryOp {
     Min,
     /// `MAX(a, b)` (ties choose `a`)
     Max,
-}
-
-impl BinaryOp {
-    fn is_commutative(self) -> bool {
-        matches!(
-            self,
-            BinaryOp::Add | BinaryOp::Mul | BinaryOp::Min | BinaryOp::Max
-        )
-    }
 }
 
 /// Comparison operators of conditions.
@@ -459,11 +451,6 @@ impl ExprArena {
         {
             return self.powi(a, n as i32);
         }
-        let (a, b) = if op.is_commutative() && b < a {
-            (b, a)
-        } else {
-            (a, b)
-        };
         self.real(Node::Binary(op, a, b))
     }
 

@@ -19,8 +19,6 @@ fn identical_nodes_are_stored_once() {
     let x0 = a.var(VarId(0));
     let x1 = a.var(VarId(1));
     let s1 = a.add(x0, x1);
-    let s2 = a.add(x1, x0);
-    assert_eq!(s1, s2, "commutative operands are ordered");
     let n = a.len();
     let again = a.add(x0, x1);
     assert_eq!(again, s1);

@@ -1,0 +1,183 @@
+//! Forward-mode sparse Jacobian: K colour groups per tape pass with `DualSVec64<K>`.
+//!
+//! [`SparseJacobian`] is prepared once for a tape and a list of slots (pattern, colouring, seeded
+//! value buffer, dual workspace) and then refilled in place by [`SparseJacobian::evaluate`], which
+//! allocates nothing. Each pass seeds the columns of up to K colours with unit directions, runs
+//! the tape once, and scatters each residual's derivative parts into the CSC values; because
+//! columns of one colour share no row, every entry is read from exactly one direction with no
+//! subtraction, so the result is exact to rounding. The residual values come for free from the
+//! real parts of the first pass.
+
+use num_dual::DualSVec64;
+
+use super::{Coloring, SparsityPattern, color_columns};
+use crate::tape::{EvalError, SlotId, Tape, TapeWorkspace};
+
+/// Why a Jacobian could not be prepared or evaluated.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum JacobianError {
+    /// `K = 0` directions per pass.
+    #[error("a Jacobian pass needs at least one direction (K = 0)")]
+    NoDirections,
+    /// A requested slot is outside the tape's value vector.
+    #[error("slot {slot} is outside the value vector of {n_slots} slots", slot = .slot.0)]
+    SlotOutOfRange {
+        /// The slot.
+        slot: SlotId,
+        /// Number of slots.
+        n_slots: usize,
+    },
+    /// A slot was requested twice.
+    #[error("slot {} appears twice in the list of Jacobian columns", .0.0)]
+    DuplicateSlot(SlotId),
+    /// The evaluation was refused.
+    #[error(transparent)]
+    Eval(#[from] EvalError),
+}
+
+/// ∂F/∂(slots) with a fixed pattern, values refilled in place.
+#[derive(Clone, Debug)]
+pub struct SparseJacobian<const K: usize> {
+    wrt: Vec<SlotId>,
+    pattern: SparsityPattern,
+    coloring: Coloring,
+    values: Vec<f64>,
+    residual: Vec<f64>,
+    seeded: Vec<DualSVec64<K>>,
+    out: Vec<DualSVec64<K>>,
+    workspace: TapeWorkspace<DualSVec64<K>>,
+}
+
+impl<const K: usize> SparseJacobian<K> {
+    /// Prepares the Jacobian of `tape`'s residuals with respect to `wrt` (column `j` = `wrt[j]`).
+    pub fn new(tape: &Tape, wrt: &[SlotId]) -> Result<Self, JacobianError> {
+        if K == 0 {
+            return Err(JacobianError::NoDirections);
+        }
+        let mut used = vec![false; tape.n_slots()];
+        for &slot in wrt {
+            match used.get_mut(slot.index()) {
+                None => {
+                    return Err(JacobianError::SlotOutOfRange {
+                        slot,
+                        n_slots: tape.n_slots(),
+                    });
+                }
+                Some(true) => return Err(JacobianError::DuplicateSlot(slot)),
+                Some(flag) => *flag = true,
+            }
+        }
+        let pattern = SparsityPattern::of_tape(tape, wrt);
+        let coloring = color_columns(&pattern);
+        Ok(SparseJacobian {
+            wrt: wrt.to_vec(),
+            values: vec![0.0; pattern.nnz()],
+            residual: vec![0.0; tape.n_outputs()],
+            seeded: vec![DualSVec64::from_re(0.0); tape.n_slots()],
+            out: vec![DualSVec64::from_re(0.0); tape.n_outputs()],
+            workspace: tape.workspace(),
+            pattern,
+            coloring,
+        })
+    }
+
+    /// Recomputes the values (and the residual) at `values`. Allocation-free.
+    pub fn evaluate(&mut self, tape: &Tape, values: &[f64]) -> Result<(), JacobianError> {
+        if values.len() != self.seeded.len() {
+            return Err(EvalError::Inputs {
+                expected: self.seeded.len(),
+                got: values.len(),
+            }
+            .into());
+        }
+        for (s, &v) in self.seeded.iter_mut().zip(values) {
+            *s = DualSVec64::from_re(v);
+        }
+        let n_colors = self.coloring.n_colors();
+        for pass in 0..self.n_passes() {
+            let first = pass * K;
+            let last = (first + K).min(n_colors);
+            for c in first..last {
+                for &col in self.coloring.columns_of(c) {
+                    let slot = self.wrt[col as usize].index();
+                    self.seeded[slot] = DualSVec64::from_re(values[slot]).derivative(c - first);
+                }
+            }
+            tape.eval(&self.seeded, &mut self.workspace, &mut self.out)?;
+            if pass == 0 {
+                for (r, o) in self.residual.iter_mut().zip(&self.out) {
+                    *r = o.re;
+                }
+            }
+            let col_ptr = self.pattern.col_ptr();
+            let row_idx = self.pattern.row_idx();
+            for c in first..last {
+                let k = c - first;
+                for &col in self.coloring.columns_of(c) {
+                    let col = col as usize;
+                    for p in col_ptr[col]..col_ptr[col + 1] {
+                        let eps = &self.out[row_idx[p] as usize].eps.0;
+                        self.values[p] = eps.as_ref().map_or(0.0, |e| e[k]);
+                    }
+                    let slot = self.wrt[col].index();
+                    self.seeded[slot] = DualSVec64::from_re(values[slot]);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Number of tape passes per evaluation: `ceil(colours / K)`, at least one.
+    pub fn n_passes(&self) -> usize {
+        self.coloring.n_colors().div_ceil(K).max(1)
+    }
+
+    /// The fixed pattern.
+    pub fn pattern(&self) -> &SparsityPattern {
+        &self.pattern
+    }
+
+    /// The column colouring.
+    pub fn coloring(&self) -> &Coloring {
+        &self.coloring
+    }
+
+    /// The columns' slots.
+    pub fn wrt(&self) -> &[SlotId] {
+        &self.wrt
+    }
+
+    /// Values in CSC order (aligned with [`SparsityPattern::row_idx`]).
+    pub fn values(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// The residual at the last evaluated point.
+    pub fn residual(&self) -> &[f64] {
+        &self.residual
+    }
+
+    /// Writes the values in CSR order (aligned with [`SparsityPattern::col_idx`]) into `out`,
+    /// which must have `nnz` entries; returns false (and writes nothing) otherwise.
+    pub fn csr_values(&self, out: &mut [f64]) -> bool {
+        if out.len() != self.values.len() {
+            return false;
+        }
+        for (o, &p) in out.iter_mut().zip(self.pattern.csr_to_csc()) {
+            *o = self.values[p];
+        }
+        true
+    }
+
+    /// The entry `(row, col)`, zero outside the pattern (a binary search; for tests and dumps).
+    pub fn get(&self, row: usize, col: usize) -> f64 {
+        if col >= self.pattern.n_cols() {
+            return 0.0;
+        }
+        let start = self.pattern.col_ptr()[col];
+        match self.pattern.column(col).binary_search(&(row as u32)) {
+            Ok(k) => self.values[start + k],
+            Err(_) => 0.0,
+        }
+    }
+}

@@ -1,0 +1,381 @@
+//! A compiled, linear form of a set of residual expressions, evaluated without allocation.
+//!
+//! Why a tape: walking the arena per evaluation would chase ids through a hash-consed DAG and
+//! revisit shared nodes. Compiling once gives a flat instruction list in topological order over
+//! a register file, so one evaluation is a single forward sweep with no recursion, no branching
+//! on node kinds beyond one `match`, and no allocation: the registers live in a
+//! [`TapeWorkspace`] created once per number type and reused.
+//!
+//! Register file layout: `[loads | constants | one register per instruction]`. Loads copy the
+//! value-vector slots the tape reads; constants are written when the workspace is created and
+//! never change; instruction `k` writes register `first_instr + k` and reads only lower registers.
+//!
+//! Evaluation is generic over `D: DualNum<Primitive = f64> + Copy`: `f64` for residuals, `Dual64`
+//! for one directional derivative (J·v), `DualSVec64<K>` for K seeded Jacobian columns at once
+//! (see [`crate::ad`]). Conditions are evaluated on real parts; booleans are stored as 0 or 1.
+//!
+//! A tape covers any list of residuals: the whole DAE, one equation, or one block of the
+//! block-triangular order (compile one tape per block).
+
+mod layout;
+
+pub use layout::{DuplicateLeaf, SlotId, SlotKind, SlotLayout};
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use num_dual::DualNum;
+
+use crate::expr::{BinaryOp, CmpOp, ExprArena, ExprId, Leaf, Node, UnaryOp, apply_unary};
+
+/// Why a tape could not be compiled.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum TapeError {
+    /// An expression reads a leaf the layout gives no slot.
+    #[error("{0:?} appears in a residual but has no slot in the layout")]
+    UnmappedLeaf(Leaf),
+    /// A root id is not a real expression of the arena.
+    #[error("expression {0} is not a real expression of this arena")]
+    BadRoot(u32),
+}
+
+/// Why an evaluation was refused (wrong buffer sizes or a foreign workspace).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum EvalError {
+    /// The value vector has the wrong length.
+    #[error("value vector has {got} entries, the layout has {expected}")]
+    Inputs {
+        /// Length of the layout.
+        expected: usize,
+        /// Length given.
+        got: usize,
+    },
+    /// The output buffer has the wrong length.
+    #[error("output buffer has {got} entries, the tape has {expected} residuals")]
+    Outputs {
+        /// Number of residuals.
+        expected: usize,
+        /// Length given.
+        got: usize,
+    },
+    /// The workspace was created by another tape.
+    #[error("workspace belongs to another tape")]
+    ForeignWorkspace,
+}
+
+/// One tape instruction; register operands are indices into the register file.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Instr {
+    Unary(UnaryOp, u32),
+    Binary(BinaryOp, u32, u32),
+    AddConst(u32, f64),
+    MulConst(u32, f64),
+    /// `c - a`
+    ConstSub(f64, u32),
+    /// `c / a`
+    ConstDiv(f64, u32),
+    PowI(u32, i32),
+    PowF(u32, f64),
+    Select(u32, u32, u32),
+    Compare(CmpOp, u32, u32),
+    And(u32, u32),
+    Or(u32, u32),
+    Not(u32),
+}
+
+impl Instr {
+    /// Operands that carry derivatives (conditions and `SGN` carry none).
+    pub(crate) fn for_each_differentiable_operand(&self, mut f: impl FnMut(u32)) {
+        match *self {
+            Instr::Unary(UnaryOp::Sgn, _) => {}
+            Instr::Unary(_, a)
+            | Instr::AddConst(a, _)
+            | Instr::MulConst(a, _)
+            | Instr::ConstSub(_, a)
+            | Instr::ConstDiv(_, a)
+            | Instr::PowI(a, _)
+            | Instr::PowF(a, _) => f(a),
+            Instr::Binary(_, a, b) => {
+                f(a);
+                f(b);
+            }
+            Instr::Select(_, a, b) => {
+                f(a);
+                f(b);
+            }
+            Instr::Compare(..) | Instr::And(..) | Instr::Or(..) | Instr::Not(_) => {}
+        }
+    }
+}
+
+static NEXT_TAPE_ID: AtomicU64 = AtomicU64::new(1);
+
+/// A compiled list of residuals.
+#[derive(Clone, Debug)]
+pub struct Tape {
+    id: u64,
+    n_slots: usize,
+    /// Slot read by load register `i`.
+    loads: Vec<u32>,
+    consts: Vec<f64>,
+    instrs: Vec<Instr>,
+    /// Register holding residual `i`.
+    outputs: Vec<u32>,
+}
+
+/// The register file of one tape for one number type, reused across evaluations.
+#[derive(Clone, Debug)]
+pub struct TapeWorkspace<D> {
+    tape_id: u64,
+    registers: Vec<D>,
+}
+
+impl Tape {
+    /// Compiles `roots` (one residual each, in order) against `layout`.
+    pub fn compile(
+        arena: &ExprArena,
+        roots: &[ExprId],
+        layout: &SlotLayout,
+    ) -> Result<Tape, TapeError> {
+        if let Some(bad) = roots
+            .iter()
+            .find(|r| r.index() >= arena.len() || arena.nodes()[r.index()].is_boolean())
+        {
+            return Err(TapeError::BadRoot(bad.0));
+        }
+        let mut order: Vec<(u32, Node)> = Vec::new();
+        arena.for_each_reachable(roots.iter().map(|r| r.0), |id, node| order.push((id, node)));
+
+        let mut register: HashMap<u32, u32> = HashMap::with_capacity(order.len());
+        let mut loads = Vec::new();
+        for &(id, node) in &order {
+            if let Node::Leaf(leaf) = node {
+                let slot = layout.slot(leaf).ok_or(TapeError::UnmappedLeaf(leaf))?;
+                register.insert(id, loads.len() as u32);
+                loads.push(slot.0);
+            }
+        }
+        let mut consts = Vec::new();
+        for &(id, node) in &order {
+            let value = match node {
+                Node::Const(c) => c.value(),
+                Node::Bool(b) => f64::from(u8::from(b)),
+                _ => continue,
+            };
+            register.insert(id, (loads.len() + consts.len()) as u32);
+            consts.push(value);
+        }
+        let first_instr = (loads.len() + consts.len()) as u32;
+        let constant = |id: u32| match arena.nodes()[id as usize] {
+            Node::Const(c) => Some(c.value()),
+            _ => None,
+        };
+        let mut instrs = Vec::with_capacity(order.len());
+        for &(id, node) in &order {
+            let r = |x: u32| register[&x];
+            let instr = match node {
+                Node::Const(_) | Node::Leaf(_) | Node::Bool(_) => continue,
+                Node::Unary(op, a) => Instr::Unary(op, r(a.0)),
+                Node::Binary(op, a, b) => match (op, constant(a.0), constant(b.0)) {
+                    (BinaryOp::Add, Some(c), None) => Instr::AddConst(r(b.0), c),
+                    (BinaryOp::Add, None, Some(c)) => Instr::AddConst(r(a.0), c),
+                    (BinaryOp::Sub, None, Some(c)) => Instr::AddConst(r(a.0), -c),
+                    (BinaryOp::Sub, Some(c), None) => Instr::ConstSub(c, r(b.0)),
+                    (BinaryOp::Mul, Some(c), None) => Instr::MulConst(r(b.0), c),
+                    (BinaryOp::Mul, None, Some(c)) => Instr::MulConst(r(a.0), c),
+                    (BinaryOp::Div, None, Some(c)) if c != 0.0 => Instr::MulConst(r(a.0), 1.0 / c),
+                    (BinaryOp::Div, Some(c), None) => Instr::ConstDiv(c, r(b.0)),
+                    (BinaryOp::Pow, None, Some(c)) => Instr::PowF(r(a.0), c),
+                    _ => Instr::Binary(op, r(a.0), r(b.0)),
+                },
+                Node::PowI(a, n) => Instr::PowI(r(a.0), n),
+                Node::Select(c, a, b) => Instr::Select(r(c.0), r(a.0), r(b.0)),
+                Node::Compare(op, a, b) => Instr::Compare(op, r(a.0), r(b.0)),
+                Node::And(c, d) => Instr::And(r(c.0), r(d.0)),
+                Node::Or(c, d) => Instr::Or(r(c.0), r(d.0)),
+                Node::Not(c) => Instr::Not(r(c.0)),
+            };
+            register.insert(id, first_instr + instrs.len() as u32);
+            instrs.push(instr);
+        }
+        let outputs = roots.iter().map(|root| register[&root.0]).collect();
+        Ok(Tape {
+            id: NEXT_TAPE_ID.fetch_add(1, Ordering::Relaxed),
+            n_slots: layout.len(),
+            loads,
+            consts,
+            instrs,
+            outputs,
+        })
+    }
+
+    /// Number of residuals.
+    pub fn n_outputs(&self) -> usize {
+        self.outputs.len()
+    }
+
+    /// Length of the value vector (the layout's slot count).
+    pub fn n_slots(&self) -> usize {
+        self.n_slots
+    }
+
+    /// Number of instructions (a measure of evaluation cost).
+    pub fn n_instructions(&self) -> usize {
+        self.instrs.len()
+    }
+
+    fn first_instr(&self) -> usize {
+        self.loads.len() + self.consts.len()
+    }
+
+    pub(crate) fn n_registers(&self) -> usize {
+        self.first_instr() + self.instrs.len()
+    }
+
+    pub(crate) fn loads(&self) -> &[u32] {
+        &self.loads
+    }
+
+    pub(crate) fn instrs(&self) -> &[Instr] {
+        &self.instrs
+    }
+
+    pub(crate) fn outputs(&self) -> &[u32] {
+        &self.outputs
+    }
+
+    /// A register file for number type `D` (allocates once; reuse it for every evaluation).
+    pub fn workspace<D: DualNum<Primitive = f64> + Copy>(&self) -> TapeWorkspace<D> {
+        let mut registers = vec![D::from(0.0); self.first_instr() + self.instrs.len()];
+        for (r, &c) in registers[self.loads.len()..].iter_mut().zip(&self.consts) {
+            *r = D::from(c);
+        }
+        TapeWorkspace {
+            tape_id: self.id,
+            registers,
+        }
+    }
+
+    /// Evaluates every residual: `out[i] = F_i(values)`. Allocation-free.
+    pub fn eval<D: DualNum<Primitive = f64> + Copy>(
+        &self,
+        values: &[D],
+        ws: &mut TapeWorkspace<D>,
+        out: &mut [D],
+    ) -> Result<(), EvalError> {
+        if values.len() != self.n_slots {
+            return Err(EvalError::Inputs {
+                expected: self.n_slots,
+                got: values.len(),
+            });
+        }
+        if out.len() != self.outputs.len() {
+            return Err(EvalError::Outputs {
+                expected: self.outputs.len(),
+                got: out.len(),
+            });
+        }
+        if ws.tape_id != self.id {
+            return Err(EvalError::ForeignWorkspace);
+        }
+        let regs = &mut ws.registers;
+        for (r, &slot) in regs.iter_mut().zip(&self.loads) {
+            *r = values[slot as usize];
+        }
+        let first = self.first_instr();
+        for (k, instr) in self.instrs.iter().enumerate() {
+            regs[first + k] = step(instr, regs);
+        }
+        for (o, &r) in out.iter_mut().zip(&self.outputs) {
+            *o = regs[r as usize];
+        }
+        Ok(())
+    }
+}
+
+fn truth<D: DualNum<Primitive = f64>>(b: bool) -> D {
+    D::from(f64::from(u8::from(b)))
+}
+
+/// Executes one instruction on the register file.
+#[inline]
+fn step<D: DualNum<Primitive = f64> + Copy>(instr: &Instr, r: &[D]) -> D {
+    let re = |i: u32| r[i as usize].re();
+    match *instr {
+        Instr::Unary(op, a) => unary(op, r[a as usize]),
+        Instr::Binary(op, a, b) => binary(op, r[a as usize], r[b as usize]),
+        Instr::AddConst(a, c) => r[a as usize] + c,
+        Instr::MulConst(a, c) => r[a as usize] * c,
+        Instr::ConstSub(c, a) => -r[a as usize] + c,
+        Instr::ConstDiv(c, a) => r[a as usize].recip() * c,
+        Instr::PowI(a, n) => r[a as usize].powi(n),
+        Instr::PowF(a, c) => r[a as usize].powf(c),
+        Instr::Select(c, a, b) => {
+            if re(c) != 0.0 {
+                r[a as usize]
+            } else {
+                r[b as usize]
+            }
+        }
+        Instr::Compare(op, a, b) => truth(op.apply(re(a), re(b))),
+        Instr::And(a, b) => truth(re(a) != 0.0 && re(b) != 0.0),
+        Instr::Or(a, b) => truth(re(a) != 0.0 || re(b) != 0.0),
+        Instr::Not(a) => truth(re(a) == 0.0),
+    }
+}
+
+#[inline]
+fn unary<D: DualNum<Primitive = f64> + Copy>(op: UnaryOp, a: D) -> D {
+    match op {
+        UnaryOp::Neg => -a,
+        UnaryOp::Exp => a.exp(),
+        UnaryOp::Ln => a.ln(),
+        UnaryOp::Log10 => a.log10(),
+        UnaryOp::Sqrt => a.sqrt(),
+        UnaryOp::Abs => {
+            if a.re() < 0.0 {
+                -a
+            } else {
+                a
+            }
+        }
+        UnaryOp::Sgn => D::from(apply_unary(UnaryOp::Sgn, a.re())),
+        UnaryOp::Sin => a.sin(),
+        UnaryOp::Cos => a.cos(),
+        UnaryOp::Tan => a.tan(),
+        UnaryOp::Tanh => a.tanh(),
+        UnaryOp::Asin => a.asin(),
+        UnaryOp::Acos => a.acos(),
+        UnaryOp::Atan => a.atan(),
+        UnaryOp::Sinh => a.sinh(),
+        UnaryOp::Cosh => a.cosh(),
+    }
+}
+
+#[inline]
+fn binary<D: DualNum<Primitive = f64> + Copy>(op: BinaryOp, a: D, b: D) -> D {
+    match op {
+        BinaryOp::Add => a + b,
+        BinaryOp::Sub => a - b,
+        BinaryOp::Mul => a * b,
+        BinaryOp::Div => a / b,
+        BinaryOp::Pow => a.powd(b),
+        BinaryOp::Min => {
+            if b.re() < a.re() {
+                b
+            } else {
+                a
+            }
+        }
+        BinaryOp::Max => {
+            if b.re() > a.re() {
+                b
+            } else {
+                a
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

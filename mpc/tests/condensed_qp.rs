@@ -2,6 +2,9 @@
 //! on small random QPs, an exact KKT certificate on larger ones, warm starts, degenerate and
 //! infeasible cases.
 
+// Reference code indexes matrices explicitly: clearer than iterator chains here.
+#![allow(clippy::needless_range_loop)]
+
 mod condensed_common;
 
 use condensed_common::{INF, Rng};
@@ -391,7 +394,10 @@ fn iteration_budget_gives_max_iterations() {
         ..Default::default()
     };
     let mut capped = ActiveSet::new(30, 40, settings);
-    assert_eq!(capped.solve(&qp.data(), true, false), QpStatus::MaxIterations);
+    assert_eq!(
+        capped.solve(&qp.data(), true, false),
+        QpStatus::MaxIterations
+    );
     assert_eq!(capped.iterations(), 1);
 }
 

@@ -575,7 +575,11 @@ impl ActiveSet {
             let x = self.x[k];
             let v_lo = qp.lb[k] - x;
             let v_hi = x - qp.ub[k];
-            let (v, s) = if v_lo >= v_hi { (v_lo, 1.0) } else { (v_hi, -1.0) };
+            let (v, s) = if v_lo >= v_hi {
+                (v_lo, 1.0)
+            } else {
+                (v_hi, -1.0)
+            };
             if v > worst {
                 worst = v;
                 if self.state[k] == 0 && v > tol {
@@ -595,7 +599,11 @@ impl ActiveSet {
             let inv = 1.0 / self.row_norm[row];
             let v_lo = (lo - ax) * inv;
             let v_hi = (ax - hi) * inv;
-            let (v, s) = if v_lo >= v_hi { (v_lo, 1.0) } else { (v_hi, -1.0) };
+            let (v, s) = if v_lo >= v_hi {
+                (v_lo, 1.0)
+            } else {
+                (v_hi, -1.0)
+            };
             if v > worst_row {
                 worst_row = v;
                 if self.state[n + row] == 0 && v > tol {

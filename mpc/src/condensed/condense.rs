@@ -358,12 +358,13 @@ impl CondensedQp {
                 self.free_err[s * ny + r] = y - p.dr[r];
             }
             let err = &self.free_err[s * ny..(s + 1) * ny];
-            for r in 0..ny {
-                let mut wr = 0.0;
-                for l in 0..ny {
-                    wr += p.Wy[(r, l)] * err[l];
-                }
-                constant += 0.5 * err[r] * wr;
+            for (r, er) in err.iter().enumerate() {
+                let wr: f64 = err
+                    .iter()
+                    .enumerate()
+                    .map(|(l, el)| p.Wy[(r, l)] * el)
+                    .sum();
+                constant += 0.5 * er * wr;
             }
         }
         self.constant = constant;

@@ -4,7 +4,8 @@
 //! `mpc.md` §2.3, a mass–spring chain, random MPC problems, naive condensing by simulating unit
 //! moves, and the closed-loop step.
 
-#![allow(non_snake_case, dead_code)]
+// Reference code indexes matrices explicitly: clearer than iterator chains here.
+#![allow(non_snake_case, dead_code, clippy::needless_range_loop)]
 
 use faer::Mat;
 use gmpc_mpc::MpcProblem;
@@ -251,7 +252,10 @@ pub fn simulate_outputs(p: &MpcProblem, du: &[f64]) -> Vec<f64> {
 
 /// Naive condensing by explicit simulation: Γ column j = response to a unit move j minus the
 /// free response; Hc = Γ'W̄Γ + R̄ and hc = Γ'W̄(free − R) by dense products.
-pub fn naive_condense(p: &MpcProblem) -> (Vec<Vec<f64>>, Vec<f64>, Vec<Vec<f64>>, Vec<f64>) {
+/// (Hc, hc, Γ, free response), dense row-major `Vec<Vec<_>>` for Hc and Γ.
+pub type Naive = (Vec<Vec<f64>>, Vec<f64>, Vec<Vec<f64>>, Vec<f64>);
+
+pub fn naive_condense(p: &MpcProblem) -> Naive {
     let (nu, ny, t) = (p.nu(), p.ny(), p.horizon);
     let n = t * nu;
     let free = simulate_outputs(p, &vec![0.0; n]);

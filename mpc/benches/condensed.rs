@@ -1,0 +1,301 @@
+//! Benchmarks of the condensed path (condensing + warm-started dual active set).
+//!
+//! Three modes, one binary:
+//! - `cargo bench -p gmpc-mpc --bench condensed` — divan: one 200-sample closed-loop replay
+//!   (AFTI-16 at T = 10, 20, 50; mass–spring chains) per iteration, the full `MpcSolver::solve`
+//!   path, from a fresh solver; divide by 200 for the mean per QP.
+//! - `<binary> stats` — per-QP median and p95 (minimum over 5 replays per QP, QP 0 excluded, as
+//!   the shared harness does) of the same closed loops, full path.
+//! - `<binary> qp PROBLEM.json OUT.json` — the shared harness's external-tool protocol
+//!   (`/work/shared/bench/README.md`, `mpc-qp-sequence/1`): solves the exported condensed QPs in
+//!   order with our active-set solver, timing each solve in-process, so that DAQP and qpOASES
+//!   are measured on identical QPs in the same run.
+
+#![allow(non_snake_case)]
+
+#[path = "../tests/condensed_common/mod.rs"]
+mod condensed_common;
+
+use std::time::Instant;
+
+use condensed_common::{INF, Rng, afti16, diag, mass_spring, next_sample, zoh};
+use faer::Mat;
+use gmpc_mpc::condensed::{
+    ActiveSet, ActiveSetSettings, CondensedSolver, QpData, QpStatus, Settings,
+};
+use gmpc_mpc::{MpcProblem, MpcSolver};
+
+const SAMPLES: usize = 200;
+
+/// AFTI-16 with the harness's closed-loop settings (`bench/README.md` §A): Wy = 100·I,
+/// WΔu = 0.1·I, |Δu| ≤ 5, |u| ≤ 25, |α| ≤ 0.5, |θ| ≤ 100.
+fn afti16_harness(horizon: usize) -> MpcProblem {
+    let mut p = afti16(horizon);
+    p.Wy = diag(&[100.0, 100.0]);
+    p.du_min = vec![-5.0; 2];
+    p.du_max = vec![5.0; 2];
+    p
+}
+
+/// Mass–spring chain of `masses` masses with ZOH at Ts = 0.5 (dense Ad), one force per mass,
+/// outputs = all states, |u| ≤ 0.2, |p| ≤ 1, |v| ≤ 1.5, WΔu = I, Wy = I (our Δu formulation; the
+/// harness's chain weights u instead of Δu, so these are comparable in size, not identical).
+fn mass_spring_zoh(masses: usize, horizon: usize) -> MpcProblem {
+    let (m, nx) = (masses, 2 * masses);
+    let mut a = Mat::<f64>::zeros(nx, nx);
+    for i in 0..m {
+        a[(i, m + i)] = 1.0;
+        a[(m + i, i)] = -2.0;
+        if i > 0 {
+            a[(m + i, i - 1)] = 1.0;
+        }
+        if i + 1 < m {
+            a[(m + i, i + 1)] = 1.0;
+        }
+    }
+    let b = Mat::from_fn(nx, m, |i, j| if i == m + j { 1.0 } else { 0.0 });
+    let (Ad, Bd) = zoh(&a, &b, 0.5);
+    let mut base = mass_spring(masses, horizon, 7);
+    base.Ad = Ad;
+    base.Bd = Bd;
+    base.Cd = Mat::from_fn(nx, nx, |i, j| if i == j { 1.0 } else { 0.0 });
+    base.Wy = diag(&vec![1.0; nx]);
+    base.Wdu = diag(&vec![1.0; m]);
+    base.u_prev = vec![0.0; m];
+    base.dr = vec![0.0; nx];
+    base.du_min = vec![-INF; m];
+    base.du_max = vec![INF; m];
+    base.u_min = vec![-0.2; m];
+    base.u_max = vec![0.2; m];
+    base.y_min = (0..nx).map(|i| if i < m { -1.0 } else { -1.5 }).collect();
+    base.y_max = (0..nx).map(|i| if i < m { 1.0 } else { 1.5 }).collect();
+    base
+}
+
+/// The 200 problems of a closed loop driven by our solver (plant = model). AFTI: r = (0, 10)
+/// for k < 100, then 0. Chains: velocity kicks U(−0.6, 0.6) every 20 samples.
+fn sequence(name: &str) -> Vec<MpcProblem> {
+    let (mut p, afti) = match name {
+        "afti16_T10" => (afti16_harness(10), true),
+        "afti16_T20" => (afti16_harness(20), true),
+        "afti16_T50" => (afti16_harness(50), true),
+        "massspring_nx4_T10" => (mass_spring_zoh(2, 10), false),
+        "massspring_nx16_T10" => (mass_spring_zoh(8, 10), false),
+        "massspring_nx64_T10" => (mass_spring_zoh(32, 10), false),
+        other => panic!("unknown benchmark problem {other}"),
+    };
+    let mut solver = CondensedSolver::new(&p, Settings::default()).expect("valid problem");
+    let mut rng = Rng::new(21);
+    let mut out = Vec::with_capacity(SAMPLES);
+    for k in 0..SAMPLES {
+        if afti {
+            p.dr = if k < 100 {
+                vec![0.0, 10.0]
+            } else {
+                vec![0.0, 0.0]
+            };
+        } else if k > 0 && k % 20 == 0 {
+            let m = p.nu();
+            for i in 0..m {
+                p.x0[m + i] += rng.range(-0.6, 0.6);
+            }
+        }
+        out.push(p.clone());
+        let du0 = solver.solve(&p).first_move(p.nu()).to_vec();
+        next_sample(&mut p, &du0);
+    }
+    out
+}
+
+const PROBLEMS: &[&str] = &[
+    "afti16_T10",
+    "afti16_T20",
+    "afti16_T50",
+    "massspring_nx4_T10",
+    "massspring_nx16_T10",
+    "massspring_nx64_T10",
+];
+
+#[divan::bench(args = PROBLEMS, sample_count = 20, sample_size = 1)]
+fn closed_loop_200(bencher: divan::Bencher, name: &str) {
+    let problems = sequence(name);
+    bencher
+        .with_inputs(|| CondensedSolver::new(&problems[0], Settings::default()).unwrap())
+        .bench_local_refs(|solver| {
+            for p in &problems {
+                divan::black_box(solver.solve(p).du[0]);
+            }
+        });
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    let pos = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
+/// Per-QP median / p95 of the full path (min over replays per QP, warm QPs 1..N−1).
+fn stats() {
+    println!(
+        "| problem | n | rows | median µs | p95 µs | max µs | QP0 (cold) µs | iters median / max | not solved |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for name in PROBLEMS {
+        let problems = sequence(name);
+        let mut best = vec![f64::INFINITY; problems.len()];
+        let mut iters = vec![0usize; problems.len()];
+        let mut failures = 0;
+        for replay in 0..5 {
+            let mut solver = CondensedSolver::new(&problems[0], Settings::default()).unwrap();
+            for (k, p) in problems.iter().enumerate() {
+                let start = Instant::now();
+                let sol = solver.solve(p);
+                let t = start.elapsed().as_secs_f64();
+                best[k] = best[k].min(t);
+                if replay == 0 {
+                    iters[k] = sol.info.iterations;
+                    failures += usize::from(sol.status != gmpc_mpc::SolveStatus::Solved);
+                }
+            }
+        }
+        let mut warm = best[1..].to_vec();
+        warm.sort_by(f64::total_cmp);
+        let mut it = iters[1..].to_vec();
+        it.sort_unstable();
+        let solver = CondensedSolver::new(&problems[0], Settings::default()).unwrap();
+        println!(
+            "| {name} | {} | {} | {:.2} | {:.2} | {:.2} | {:.1} | {} / {} | {failures} |",
+            solver.qp().n,
+            solver.qp().m,
+            1e6 * percentile(&warm, 0.5),
+            1e6 * percentile(&warm, 0.95),
+            1e6 * warm[warm.len() - 1],
+            1e6 * best[0],
+            it[it.len() / 2],
+            it[it.len() - 1],
+        );
+    }
+}
+
+fn matrix(v: &serde_json::Value) -> Vec<Vec<f64>> {
+    v.as_array().expect("matrix").iter().map(vector).collect()
+}
+
+fn vector(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .expect("vector")
+        .iter()
+        .map(|x| x.as_f64().unwrap_or(f64::NAN))
+        .collect()
+}
+
+/// Bounds with JSON null (or |b| ≥ 1e20) read as infinite.
+fn bound_vector(v: &serde_json::Value, sign: f64) -> Vec<f64> {
+    v.as_array()
+        .expect("vector")
+        .iter()
+        .map(|x| match x.as_f64() {
+            Some(b) if b.abs() < 1e20 => b,
+            _ => sign * INF,
+        })
+        .collect()
+}
+
+/// The harness protocol on the exported condensed QP sequence.
+fn external_qp(problem: &str, out: &str) -> Result<(), String> {
+    let text = std::fs::read_to_string(problem).map_err(|e| format!("{problem}: {e}"))?;
+    let d: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+    let c = d
+        .get("condensed")
+        .filter(|c| !c.is_null())
+        .ok_or("no condensed block in the problem file (not supported)")?;
+    let h_rows = matrix(&c["H"]);
+    let g_rows = matrix(&c["G"]);
+    let n = h_rows.len();
+    let m = g_rows.len();
+    let mut h = vec![0.0; n * n];
+    for (i, row) in h_rows.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            // Symmetrise exactly (the file is symmetric up to rounding).
+            h[j * n + i] = 0.5 * (v + h_rows[j][i]);
+        }
+    }
+    let a: Vec<f64> = g_rows.iter().flatten().copied().collect();
+    let row_len: Vec<usize> = g_rows
+        .iter()
+        .map(|r| r.iter().rposition(|v| *v != 0.0).map_or(0, |p| p + 1))
+        .collect();
+    let lb = bound_vector(&c["vlo"], -1.0);
+    let ub = bound_vector(&c["vhi"], 1.0);
+    let fs: Vec<Vec<f64>> = matrix(&c["f"]);
+    let glo: Vec<Vec<f64>> = c["glo"]
+        .as_array()
+        .ok_or("glo")?
+        .iter()
+        .map(|v| bound_vector(v, -1.0))
+        .collect();
+    let ghi: Vec<Vec<f64>> = c["ghi"]
+        .as_array()
+        .ok_or("ghi")?
+        .iter()
+        .map(|v| bound_vector(v, 1.0))
+        .collect();
+    let nsim = fs.len();
+    let replays = 5;
+    let mut times = Vec::with_capacity(replays);
+    let (mut iters, mut oks, mut solutions) = (Vec::new(), Vec::new(), Vec::new());
+    let mut g = vec![0.0; n];
+    let mut lba = vec![0.0; m];
+    let mut uba = vec![0.0; m];
+    for replay in 0..replays {
+        let mut solver = ActiveSet::new(n, m, ActiveSetSettings::default());
+        let mut t = Vec::with_capacity(nsim);
+        for k in 0..nsim {
+            let start = Instant::now();
+            g.copy_from_slice(&fs[k]);
+            lba.copy_from_slice(&glo[k]);
+            uba.copy_from_slice(&ghi[k]);
+            let data = QpData {
+                h: &h,
+                g: &g,
+                lb: &lb,
+                ub: &ub,
+                a: &a,
+                lba: &lba,
+                uba: &uba,
+                row_len: &row_len,
+            };
+            let status = solver.solve(&data, k == 0, true);
+            t.push(start.elapsed().as_secs_f64());
+            if replay == 0 {
+                iters.push(solver.iterations());
+                oks.push(status == QpStatus::Solved);
+                solutions.push(solver.x().to_vec());
+            }
+        }
+        times.push(t);
+    }
+    let json = serde_json::json!({
+        "solver": "gmpc-active-set",
+        "form": "condensed",
+        "solve_time_s": times,
+        "iters": iters,
+        "ok": oks,
+        "V": solutions,
+    });
+    std::fs::write(out, json.to_string()).map_err(|e| format!("{out}: {e}"))
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    match args.get(1).map(String::as_str) {
+        Some("stats") => stats(),
+        Some("qp") if args.len() >= 4 => {
+            if let Err(e) = external_qp(&args[2], &args[3]) {
+                eprintln!("error: {e}");
+                std::process::exit(1);
+            }
+        }
+        _ => divan::main(),
+    }
+}

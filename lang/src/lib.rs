@@ -8,6 +8,9 @@
 
 pub mod ast;
 pub mod diagnostic;
+pub mod keywords;
+mod parser;
+pub mod print;
 pub mod source;
 pub mod span;
 
@@ -32,14 +35,22 @@ impl Parsed {
     }
 }
 
-/// Parses the text of file `file`.
+/// Parses the text of file `file`. Never fails and never panics: problems are diagnostics.
 pub fn parse(file: FileId, text: &str) -> Parsed {
-    let _ = (file, text);
-    Parsed {
-        ast: ast::File {
-            items: Vec::new(),
-            span: Span::new(file, 0, text.len()),
-        },
-        diagnostics: Vec::new(),
-    }
+    parser::parse(file, text)
+}
+
+/// Decodes file bytes as UTF-8, or returns an `E012` diagnostic at the first invalid byte.
+pub fn decode(file: FileId, bytes: &[u8]) -> Result<&str, Diagnostic> {
+    std::str::from_utf8(bytes).map_err(|e| {
+        let at = e.valid_up_to();
+        let len = e.error_len().unwrap_or(1);
+        Diagnostic::error(
+            diagnostic::codes::INVALID_UTF8,
+            Span::new(file, at, at + len),
+            "file is not valid UTF-8",
+        )
+        .with_label(format!("invalid byte sequence at byte {at}"))
+        .with_hint("save the file as UTF-8")
+    })
 }

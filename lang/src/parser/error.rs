@@ -1,0 +1,251 @@
+//! Turns a pest error into a [`Diagnostic`] a user can act on: it names the token found (not a
+//! grammar rule), lists what was expected in the language's own words, puts a missing `;` after
+//! the previous token, and picks a specific code (`E002` missing `;`, `E005` keyword used as a
+//! name, `E010` missing `END`, `E011` nesting, `E015` deferred keyword) where one applies.
+
+use super::Rule;
+use super::lexer::{TokenKind, Tokens};
+use crate::diagnostic::{Diagnostic, codes};
+use crate::keywords;
+use crate::source::FileId;
+use crate::span::Span;
+use pest::error::{ErrorVariant, InputLocation};
+
+/// Where in the grammar an error happened, for the `expected ';' after …` hint.
+#[derive(Clone, Copy)]
+pub(crate) enum Context {
+    Item,
+    Declaration,
+    Equation,
+    Specification,
+    Connection,
+    ControllerItem,
+    Task,
+    Header,
+    TypeDefinition,
+}
+
+impl Context {
+    fn noun(self) -> &'static str {
+        match self {
+            Context::Item => "the statement",
+            Context::Declaration => "the declaration",
+            Context::Equation => "the equation",
+            Context::Specification => "the specification",
+            Context::Connection => "the connection",
+            Context::ControllerItem => "the controller item",
+            Context::Task => "the task",
+            Context::Header => "the header",
+            Context::TypeDefinition => "the type definition",
+        }
+    }
+}
+
+/// What an expected rule is called in a message; `None` for rules not worth naming.
+fn describe(rule: Rule) -> Option<&'static str> {
+    use Rule::*;
+    Some(match rule {
+        semi => "';'",
+        ident | ident_list => "a name",
+        string | string_body => "a string",
+        expr | cond | number | bool_lit | time | builtin_call | builtin_name | reduce
+        | reduce_name | derivative | path | segment | op_neg | op_plus | op_not => "an expression",
+        op_add | op_sub | op_mul | op_div | op_pow | op_eq | op_ne | op_le | op_ge | op_lt
+        | op_gt | op_and | op_or => "an operator",
+        param_kind => "REAL, INTEGER or LOGICAL",
+        port_direction => "INLET or OUTLET",
+        controller_role => "MANIPULATED, CONTROLLED or DISTURBANCE",
+        control_attr | control_attr_kw | target_attr => "a controller attribute",
+        attr | default_attr | lower_attr | upper_attr | unit_attr => "an attribute",
+        dims => "ARRAY",
+        item | use_item | type_block | port_type | model | process => {
+            "an item (MODEL, PROCESS, TYPE, PORT_TYPE, USE)"
+        }
+        parameter_section | variable_section | port_section | unit_section | set_section
+        | equation_section | topology_section | assign_section | preset_section
+        | initial_section | solution_section | controller | schedule_section => "a section",
+        equation | simple_eqn | for_eqn | if_eqn | within_eqn => "an equation",
+        spec | assign_spec | within_spec => "a specification",
+        connection => "a connection",
+        param_decl | var_decl | port_decl | unit_decl => "a declaration",
+        type_def => "a type definition",
+        controller_item | sample_item | prediction_item | control_item | variable_item
+        | options_item => "a controller item",
+        task | sequence_task | continue_for | continue_until | reset_task | linearise_task
+        | activate_task | deactivate_task | message_task | stop_task => "a task",
+        lin_item | lin_inputs | lin_outputs | lin_file => "INPUTS, OUTPUTS or FILE",
+        steady_state => "STEADY_STATE",
+        EOI => "end of file",
+        r => {
+            let name = format!("{r:?}");
+            let kw = name.strip_prefix("kw_")?;
+            return keywords::KEYWORDS
+                .iter()
+                .copied()
+                .find(|k| k.eq_ignore_ascii_case(kw));
+        }
+    })
+}
+
+/// The literal tokens worth listing (punctuation of statements; keywords come from rules).
+const LISTED_PUNCTUATION: &[&str] = &["=", ":=", "(", ")", ",", "->", ":", ";"];
+
+/// Converts `err`, raised while parsing `text[base..]`, into a diagnostic; returns it with the
+/// absolute byte offset of the error.
+pub(crate) fn convert(
+    file: FileId,
+    text: &str,
+    base: usize,
+    err: &pest::error::Error<Rule>,
+    context: Context,
+) -> (Diagnostic, usize) {
+    let pos = base
+        + match err.location {
+            InputLocation::Pos(p) => p,
+            InputLocation::Span((s, _)) => s,
+        };
+    let positives: Vec<Rule> = match &err.variant {
+        ErrorVariant::ParsingError { positives, .. } => positives.clone(),
+        ErrorVariant::CustomError { message } => {
+            let code = if message.contains("limit") {
+                codes::NESTING_TOO_DEEP
+            } else {
+                codes::SYNTAX
+            };
+            let d = Diagnostic::error(
+                code,
+                Span::new(file, pos, pos + 1),
+                "input nested too deeply to parse",
+            )
+            .with_label(message.clone())
+            .with_hint("split deeply nested blocks or expressions");
+            return (d, pos);
+        }
+    };
+    let mut expected: Vec<&'static str> = Vec::new();
+    let mut add = |s: &'static str| {
+        if !expected.contains(&s) {
+            expected.push(s);
+        }
+    };
+    for &r in &positives {
+        if let Some(s) = describe(r) {
+            add(s);
+        }
+    }
+    if let Some(attempts) = err.parse_attempts() {
+        for token in attempts.expected_tokens() {
+            let t = token.to_string();
+            let t = t.as_str();
+            if let Some(&p) = LISTED_PUNCTUATION.iter().find(|&&p| p == t) {
+                add(if p == ";" { "';'" } else { p });
+            } else if let Some(&k) = keywords::KEYWORDS
+                .iter()
+                .find(|k| k.eq_ignore_ascii_case(t))
+            {
+                add(k);
+            }
+        }
+    }
+    let found_token = Tokens::new(text, pos).next();
+    let found = match found_token {
+        None => "end of file".to_owned(),
+        Some(t) => format!("`{}`", t.text(text).chars().take(40).collect::<String>()),
+    };
+    let at = found_token.map_or(Span::new(file, text.len(), text.len()), |t| {
+        Span::new(file, t.start, t.end)
+    });
+    let word = found_token
+        .filter(|t| t.kind == TokenKind::Word)
+        .map(|t| t.text(text));
+
+    if let Some(w) = word.filter(|w| keywords::is_deferred(w)) {
+        let d = Diagnostic::error(
+            codes::DEFERRED_KEYWORD,
+            at,
+            format!(
+                "`{}` is reserved for a later version of the language",
+                w.to_ascii_uppercase()
+            ),
+        )
+        .with_label("not supported in v1")
+        .with_hint("deferred keywords cannot be used, not even as names");
+        return (d, pos);
+    }
+    if let Some(w) = word.filter(|w| keywords::is_keyword(w)) {
+        // A keyword written like a name (not all upper case) where a name or an expression
+        // could stand is almost certainly meant as a name.
+        let name_like = w.chars().any(|c| c.is_ascii_lowercase());
+        let name_expected = expected.contains(&"a name") && expected.len() <= 2;
+        if name_expected || (name_like && expected.contains(&"an expression")) {
+            let d = Diagnostic::error(
+                codes::RESERVED_KEYWORD,
+                at,
+                format!("`{w}` is a keyword and cannot be used as a name"),
+            )
+            .with_label("expected a name here")
+            .with_hint(format!(
+                "keywords are reserved in any letter case; rename it, e.g. `{w}_1`"
+            ));
+            return (d, pos);
+        }
+    }
+    let list = join_expected(&expected);
+    if found_token.is_none() && expected.iter().any(|e| *e == "END") {
+        let d = Diagnostic::error(codes::MISSING_END, at, "unexpected end of file: a block is not closed")
+            .with_label(format!("expected {list}"))
+            .with_hint("every MODEL, PROCESS, TYPE, PORT_TYPE, CONTROLLER, FOR, IF, WITHIN, SEQUENCE, RESET and LINEARISE ends with END");
+        return (d, pos);
+    }
+    if expected.contains(&"';'") {
+        if let Some(prev_end) = previous_token_end(text, base, pos) {
+            let newline_between = text[prev_end..pos].contains('\n') || found_token.is_none();
+            if newline_between {
+                let prev = Span::new(file, prev_end.saturating_sub(1).max(base), prev_end);
+                let d = Diagnostic::error(
+                    codes::MISSING_SEMICOLON,
+                    prev,
+                    format!("expected ';' after {}", context.noun()),
+                )
+                .with_label("add ';' here")
+                .with_secondary(at, format!("{found} starts the next line"))
+                .with_hint(format!("statements end with ';' (expected {list})"));
+                return (d, pos);
+            }
+        }
+    }
+    let d = Diagnostic::error(codes::SYNTAX, at, format!("expected {list}, found {found}"))
+        .with_label(format!("unexpected {found}"));
+    (d, pos)
+}
+
+fn join_expected(expected: &[&str]) -> String {
+    const MAX: usize = 8;
+    if expected.is_empty() {
+        return "something else".to_owned();
+    }
+    let shown = &expected[..expected.len().min(MAX)];
+    let mut s = String::new();
+    for (i, e) in shown.iter().enumerate() {
+        if i > 0 {
+            s.push_str(if i + 1 == shown.len() && expected.len() <= MAX {
+                " or "
+            } else {
+                ", "
+            });
+        }
+        s.push_str(e);
+    }
+    if expected.len() > MAX {
+        s.push_str(", …");
+    }
+    s
+}
+
+/// End offset of the last token before `pos` (searching from `base`).
+fn previous_token_end(text: &str, base: usize, pos: usize) -> Option<usize> {
+    Tokens::new(text, base)
+        .take_while(|t| t.start < pos)
+        .last()
+        .map(|t| t.end)
+}

@@ -1,0 +1,82 @@
+//! The parser: the pest grammar (`grammar.pest`), the tree builder, and error recovery. This is
+//! the only module that names pest's `Rule` and `Pair`.
+//!
+//! Strategy: a lexical pre-scan ([`lexer`]) reports unterminated comments and strings, invalid
+//! characters and runaway nesting, and blanks them so the grammar can continue. Then the whole
+//! file is parsed with the `file` rule (the fast path). If that fails, the recovering driver
+//! ([`recover`]) re-parses item by item, section by section and statement by statement, so that
+//! one file reports several errors.
+
+mod build;
+mod error;
+mod expr;
+mod lexer;
+mod recover;
+
+use crate::Parsed;
+use crate::ast;
+use crate::diagnostic::{Diagnostic, codes};
+use crate::source::FileId;
+use crate::span::Span;
+use pest::Parser as _;
+
+#[derive(pest_derive::Parser)]
+#[grammar = "parser/grammar.pest"]
+pub(crate) struct GpmParser;
+
+/// Parses one file. See [`crate::parse`].
+pub(crate) fn parse(file: FileId, text: &str) -> Parsed {
+    let whole = Span::new(file, 0, text.len());
+    if u32::try_from(text.len()).is_err() {
+        let d = Diagnostic::error(
+            codes::FILE_TOO_LARGE,
+            Span::new(file, 0, 0),
+            "file is too large",
+        )
+        .with_label("larger than 4 GiB");
+        return Parsed {
+            ast: ast::File {
+                items: Vec::new(),
+                span: whole,
+            },
+            diagnostics: vec![d],
+        };
+    }
+    let mut diagnostics = Vec::new();
+    let scanned = lexer::prescan(file, text, &mut diagnostics);
+    let text = scanned.text();
+    let items = if scanned.too_deep {
+        Vec::new()
+    } else {
+        match GpmParser::parse(Rule::file, text) {
+            Ok(mut pairs) => {
+                let file_pair = pairs.next().expect("invariant: the file rule matched");
+                let mut builder = build::Builder::new(file, 0, &mut diagnostics);
+                file_pair
+                    .into_inner()
+                    .filter(|p| p.as_rule() == Rule::item)
+                    .map(|p| builder.item(p))
+                    .collect()
+            }
+            Err(whole_file_error) => {
+                recover::parse_recovering(file, text, whole_file_error, &mut diagnostics)
+            }
+        }
+    };
+    if items.is_empty() && diagnostics.is_empty() {
+        diagnostics.push(
+            Diagnostic::warning(
+                codes::EMPTY_FILE,
+                Span::new(file, 0, 0),
+                "file holds no items",
+            )
+            .with_hint("a .gpm file declares TYPEs, PORT_TYPEs, MODELs and PROCESSes"),
+        );
+    }
+    diagnostics.sort_by_key(|d| (d.primary.span.start, d.primary.span.end));
+    diagnostics.dedup_by(|a, b| a.primary.span == b.primary.span && a.code == b.code);
+    Parsed {
+        ast: ast::File { items, span: whole },
+        diagnostics,
+    }
+}

@@ -1,0 +1,54 @@
+//! Structural analysis (matching + Dulmage–Mendelsohn + BLT) on a generated distributed model.
+//!
+//! The incidence pattern is a steady-state tray column: per tray a component balance coupling the
+//! trays above and below, a phase equilibrium, a summation and a weir equation, four unknowns
+//! (x, y, T, L). All trays form one large algebraic loop, which exercises the iterative Tarjan
+//! search at full depth, and the greedy start of Hopcroft–Karp leaves work for the augmenting phases.
+//!
+//! Run: `cargo bench -p gmpc-compiler --bench structure`
+
+use gmpc_compiler::structure::{Incidence, IncidenceBuilder, VarIdx, analyze};
+
+fn main() {
+    divan::main();
+}
+
+const VARS_PER_TRAY: u32 = 4;
+
+/// Incidence of an `n_eqs`-equation tray column (rounded down to whole trays).
+fn tray_column(n_eqs: usize) -> Incidence {
+    let trays = (n_eqs / VARS_PER_TRAY as usize) as u32;
+    let var = |tray: u32, k: u32| VarIdx::new(tray * VARS_PER_TRAY + k);
+    let (x, y, t, l) = (0, 1, 2, 3);
+    let mut b = IncidenceBuilder::with_capacity((trays * VARS_PER_TRAY) as usize, n_eqs, 4 * n_eqs);
+    for i in 0..trays {
+        let mut balance = vec![var(i, x), var(i, y), var(i, l)];
+        if i > 0 {
+            balance.extend([var(i - 1, x), var(i - 1, l)]);
+        }
+        if i + 1 < trays {
+            balance.push(var(i + 1, y));
+        }
+        b.add_equation(balance);
+        b.add_equation([var(i, y), var(i, t), var(i, x)]);
+        b.add_equation([var(i, t), var(i, y)]);
+        b.add_equation([var(i, l), var(i, t)]);
+    }
+    b.build().expect("generated column is well formed")
+}
+
+#[divan::bench(args = [10_000, 30_000, 100_000], sample_count = 10)]
+fn build_incidence(bencher: divan::Bencher, n_eqs: usize) {
+    bencher.bench(|| tray_column(divan::black_box(n_eqs)));
+}
+
+#[divan::bench(args = [10_000, 30_000, 100_000], sample_count = 10)]
+fn matching_dm_blt(bencher: divan::Bencher, n_eqs: usize) {
+    bencher
+        .with_inputs(|| tray_column(n_eqs))
+        .bench_refs(|graph| {
+            let report = analyze(graph);
+            assert!(report.is_nonsingular());
+            report
+        });
+}

@@ -1,0 +1,353 @@
+//! Sparse AD Jacobians against central finite differences of the same residual, on the CSTR of
+//! mpc.md §5.2 (also against its published linearisation) and on a stiff nonlinear DAE with
+//! algebraic loops, plus colouring validity on random patterns.
+
+use gmpc_compiler::ad::{SparseJacobian, SparsityPattern, color_columns};
+use gmpc_compiler::expr::{CmpOp, ExprArena, ExprId, Leaf, UnaryOp, VarId};
+use gmpc_compiler::tape::{SlotId, SlotKind, SlotLayout, Tape};
+use proptest::prelude::*;
+
+/// A model built with the builder API: residuals, layout and a point away from branch switches.
+struct Model {
+    arena: ExprArena,
+    residuals: Vec<ExprId>,
+    layout: SlotLayout,
+    point: Vec<f64>,
+}
+
+fn slot_of(layout: &SlotLayout, leaf: Leaf) -> usize {
+    layout.slot(leaf).expect("leaf has a slot").index()
+}
+
+/// Compares every column of the sparse Jacobian with central differences of the f64 tape, and
+/// checks that entries outside the pattern are zero in the finite-difference Jacobian too.
+fn check_against_finite_differences<const K: usize>(model: &Model, wrt: &[SlotId]) -> usize {
+    let tape = Tape::compile(&model.arena, &model.residuals, &model.layout).unwrap();
+    let mut jac = SparseJacobian::<K>::new(&tape, wrt).unwrap();
+    jac.evaluate(&tape, &model.point).unwrap();
+    let mut ws = tape.workspace::<f64>();
+    let n = tape.n_outputs();
+    let (mut plus, mut minus) = (vec![0.0; n], vec![0.0; n]);
+    let mut x = model.point.clone();
+    for (j, s) in wrt.iter().enumerate() {
+        let s = s.index();
+        let h: f64 = 1e-6 * model.point[s].abs().max(1e-2);
+        x[s] = model.point[s] + h;
+        tape.eval(&x, &mut ws, &mut plus).unwrap();
+        x[s] = model.point[s] - h;
+        tape.eval(&x, &mut ws, &mut minus).unwrap();
+        x[s] = model.point[s];
+        for i in 0..n {
+            let fd = (plus[i] - minus[i]) / (2.0 * h);
+            let ad = jac.get(i, j);
+            let scale = fd.abs().max(ad.abs()).max(1e-3);
+            assert!(
+                (ad - fd).abs() <= 1e-7 * scale,
+                "d residual {i} / d slot {s}: AD {ad} vs FD {fd}"
+            );
+        }
+    }
+    // The residual from the first pass equals the plain evaluation.
+    let mut r = vec![0.0; n];
+    tape.eval(&model.point, &mut ws, &mut r).unwrap();
+    assert_eq!(jac.residual(), &r[..]);
+    assert!(jac.coloring().is_valid_for(jac.pattern()));
+    jac.n_passes()
+}
+
+/// The CSTR of mpc.md §5.2 as a semi-explicit DAE with the reaction rate as algebraic variable:
+/// x = (C_A, T), z = r, u = (C_Af, T_f, T_c).
+fn cstr() -> Model {
+    let mut a = ExprArena::new();
+    let v = |i| VarId(i);
+    let (ca, t, r, caf, tf, tc) = (v(0), v(1), v(2), v(3), v(4), v(5));
+    let mut layout = SlotLayout::new();
+    layout.push(Leaf::Der(ca), SlotKind::Derivative).unwrap();
+    layout.push(Leaf::Der(t), SlotKind::Derivative).unwrap();
+    layout.push(Leaf::Var(ca), SlotKind::State).unwrap();
+    layout.push(Leaf::Var(t), SlotKind::State).unwrap();
+    layout.push(Leaf::Var(r), SlotKind::Algebraic).unwrap();
+    for u in [caf, tf, tc] {
+        layout.push(Leaf::Var(u), SlotKind::Input).unwrap();
+    }
+    let (e_ca, e_t, e_r) = (a.var(ca), a.var(t), a.var(r));
+    let (e_caf, e_tf, e_tc) = (a.var(caf), a.var(tf), a.var(tc));
+    let f_v = a.constant(1.0);
+    let ua = a.constant(0.3);
+    let dh = a.constant(-11.92);
+    let e_over_r = a.constant(5963.6);
+    let k0 = a.constant(34_930_800.0);
+    // $C_A = F/V (C_Af - C_A) - r
+    let d = a.sub(e_caf, e_ca);
+    let inflow = a.mul(f_v, d);
+    let rhs = a.sub(inflow, e_r);
+    let dca = a.der(ca);
+    let f1 = a.sub(dca, rhs);
+    // $T = F/V (T_f - T) - dH r - UA (T - T_c)
+    let d = a.sub(e_tf, e_t);
+    let inflow = a.mul(f_v, d);
+    let heat = a.mul(dh, e_r);
+    let dt_c = a.sub(e_t, e_tc);
+    let cool = a.mul(ua, dt_c);
+    let rhs = a.sub(inflow, heat);
+    let rhs = a.sub(rhs, cool);
+    let dtt = a.der(t);
+    let f2 = a.sub(dtt, rhs);
+    // r = k0 EXP(-E/R / T) C_A
+    let q = a.div(e_over_r, e_t);
+    let nq = a.neg(q);
+    let ex = a.exp(nq);
+    let k = a.mul(k0, ex);
+    let rate = a.mul(k, e_ca);
+    let f3 = a.sub(e_r, rate);
+    let (ca0, t0) = (8.56909, 311.2742);
+    let r0 = 34_930_800.0 * (-5963.6f64 / t0).exp() * ca0;
+    Model {
+        arena: a,
+        residuals: vec![f1, f2, f3],
+        layout,
+        point: vec![0.0, 0.0, ca0, t0, r0, 10.0, 300.0, 292.0],
+    }
+}
+
+#[test]
+fn cstr_jacobians_match_finite_differences() {
+    let m = cstr();
+    for kinds in [
+        &[SlotKind::Derivative][..],
+        &[SlotKind::State],
+        &[SlotKind::Algebraic],
+        &[SlotKind::Input],
+        &[
+            SlotKind::Derivative,
+            SlotKind::State,
+            SlotKind::Algebraic,
+            SlotKind::Input,
+        ],
+    ] {
+        let wrt = m.layout.slots_of_kind(kinds);
+        check_against_finite_differences::<4>(&m, &wrt);
+        check_against_finite_differences::<1>(&m, &wrt);
+    }
+}
+
+#[test]
+fn cstr_linearisation_matches_the_published_matrix() {
+    // A = -(F_x - F_z (f3_x / f3_z)) over the two state equations (F_x' = I).
+    let m = cstr();
+    let tape = Tape::compile(&m.arena, &m.residuals, &m.layout).unwrap();
+    let wrt: Vec<SlotId> = m.layout.slots_of_kind(&[SlotKind::State, SlotKind::Algebraic]);
+    let mut jac = SparseJacobian::<4>::new(&tape, &wrt).unwrap();
+    jac.evaluate(&tape, &m.point).unwrap();
+    let dr = [-jac.get(2, 0) / jac.get(2, 2), -jac.get(2, 1) / jac.get(2, 2)];
+    let a: Vec<f64> = (0..2)
+        .flat_map(|i| (0..2).map(move |j| (i, j)))
+        .map(|(i, j)| -(jac.get(i, j) + jac.get(i, 2) * dr[j]))
+        .collect();
+    // Published to five digits (and 1.99047 is itself 6e-5 off 11.92 * 0.16699 = 1.99052).
+    let published = [-1.16699, -0.08807, 1.99047, -0.25018];
+    for (got, want) in a.iter().zip(published) {
+        assert!(
+            (got - want).abs() < 1e-4 * want.abs().max(1.0),
+            "A entry {got} vs published {want}"
+        );
+    }
+    assert_eq!(slot_of(&m.layout, Leaf::Var(VarId(0))), 2);
+}
+
+/// Robertson's stiff kinetics in DAE form, coupled to an algebraic loop (z0, z1 defined
+/// implicitly through each other), a switched residual and MIN/MAX/SQRT/POW/TANH terms.
+fn stiff_with_loops(n_copies: u32) -> Model {
+    let mut a = ExprArena::new();
+    let mut layout = SlotLayout::new();
+    let mut residuals = Vec::new();
+    let mut point = Vec::new();
+    for c in 0..n_copies {
+        let base = c * 6;
+        let y: Vec<VarId> = (0..3).map(|i| VarId(base + i)).collect();
+        let z: Vec<VarId> = (3..6).map(|i| VarId(base + i)).collect();
+        for &v in &y[..2] {
+            layout.push(Leaf::Der(v), SlotKind::Derivative).unwrap();
+            point.push(-0.01 * f64::from(c + 1));
+        }
+        for &v in &y {
+            layout.push(Leaf::Var(v), SlotKind::State).unwrap();
+        }
+        point.extend([0.9, 3e-5, 0.1 - 3e-5]);
+        for &v in &z {
+            layout.push(Leaf::Var(v), SlotKind::Algebraic).unwrap();
+        }
+        point.extend([0.7, 1.3, 0.4]);
+        let (y1, y2, y3) = (a.var(y[0]), a.var(y[1]), a.var(y[2]));
+        let (z0, z1, z2) = (a.var(z[0]), a.var(z[1]), a.var(z[2]));
+        let k1 = a.constant(0.04);
+        let k2 = a.constant(1e4);
+        let k3 = a.constant(3e7);
+        let t1 = a.mul(k1, y1);
+        let y23 = a.mul(y2, y3);
+        let t2 = a.mul(k2, y23);
+        let y2sq = a.powi(y2, 2);
+        let t3 = a.mul(k3, y2sq);
+        // $y1 = -0.04 y1 + 1e4 y2 y3 + 0.01 z0
+        let centi = a.constant(0.01);
+        let cz = a.mul(centi, z0);
+        let r = a.sub(t2, t1);
+        let r = a.add(r, cz);
+        let d1 = a.der(y[0]);
+        residuals.push(a.sub(d1, r));
+        // $y2 = 0.04 y1 - 1e4 y2 y3 - 3e7 y2^2
+        let r = a.sub(t1, t2);
+        let r = a.sub(r, t3);
+        let d2 = a.der(y[1]);
+        residuals.push(a.sub(d2, r));
+        // 0 = y1 + y2 + y3 - 1
+        let s = a.sum([y1, y2, y3]);
+        let one = a.constant(1.0);
+        residuals.push(a.sub(s, one));
+        // Algebraic loop: z0 = TANH(z1) * y1 + SQRT(z2),  z1 = EXP(-z0) + z0^1.5 * y3 + MAX(z2, y3)
+        let th = a.unary(UnaryOp::Tanh, z1);
+        let p = a.mul(th, y1);
+        let sq = a.sqrt(z2);
+        let rhs = a.add(p, sq);
+        residuals.push(a.sub(z0, rhs));
+        let nz0 = a.neg(z0);
+        let e = a.exp(nz0);
+        let c15 = a.constant(1.5);
+        let pw = a.pow(z0, c15);
+        let pw = a.mul(pw, y3);
+        let mx = a.max(z2, y3);
+        let rhs = a.sum([e, pw, mx]);
+        residuals.push(a.sub(z1, rhs));
+        // Switched: IF z0 > 0.5 THEN z2 * z1 = y1 ELSE z2 = LOG(1 + y2)
+        let half = a.constant(0.5);
+        let cond = a.compare(CmpOp::Gt, z0, half);
+        let prod = a.mul(z2, z1);
+        let on = a.sub(prod, y1);
+        let one_y2 = a.add(one, y2);
+        let lg = a.ln(one_y2);
+        let off = a.sub(z2, lg);
+        let sw = a.select(cond, on, off);
+        // Couple copies in a chain so that colouring is exercised across them.
+        let coupled = if c > 0 {
+            let prev = a.var(VarId(base - 3));
+            let m = a.min(prev, z2);
+            let eps = a.constant(1e-3);
+            let m = a.mul(eps, m);
+            a.add(sw, m)
+        } else {
+            sw
+        };
+        residuals.push(coupled);
+    }
+    Model {
+        arena: a,
+        residuals,
+        layout,
+        point,
+    }
+}
+
+#[test]
+fn stiff_model_with_algebraic_loops_matches_finite_differences() {
+    let m = stiff_with_loops(5);
+    let all = m.layout.slots_of_kind(&[
+        SlotKind::Derivative,
+        SlotKind::State,
+        SlotKind::Algebraic,
+    ]);
+    let passes_k2 = check_against_finite_differences::<2>(&m, &all);
+    let passes_k8 = check_against_finite_differences::<8>(&m, &all);
+    assert!(passes_k8 < passes_k2, "wider duals need fewer passes");
+    let z = m.layout.slots_of_kind(&[SlotKind::Algebraic]);
+    check_against_finite_differences::<4>(&m, &z);
+}
+
+#[test]
+fn the_pattern_follows_the_active_structure_only() {
+    let m = stiff_with_loops(1);
+    let tape = Tape::compile(&m.arena, &m.residuals, &m.layout).unwrap();
+    let all = m.layout.slots_of_kind(&[
+        SlotKind::Derivative,
+        SlotKind::State,
+        SlotKind::Algebraic,
+    ]);
+    let p = SparsityPattern::of_tape(&tape, &all);
+    // Row 2 (y1 + y2 + y3 = 1) touches exactly the three states (columns 2, 3, 4).
+    assert_eq!(p.row(2), &[2, 3, 4]);
+    // The switched row depends on both branches (z1, z2, y1, y2) but not on its condition's z0.
+    assert_eq!(p.row(5), &[2, 3, 6, 7]);
+}
+
+fn random_pattern() -> impl Strategy<Value = (usize, usize, Vec<(u32, u32)>)> {
+    (1usize..40, 1usize..40).prop_flat_map(|(rows, cols)| {
+        let entry = (0..rows as u32, 0..cols as u32);
+        (
+            Just(rows),
+            Just(cols),
+            proptest::collection::vec(entry, 0..200),
+        )
+    })
+}
+
+proptest! {
+    #[test]
+    fn colourings_never_share_a_row((rows, cols, entries) in random_pattern()) {
+        let p = SparsityPattern::from_entries(rows, cols, &entries);
+        let coloring = color_columns(&p);
+        prop_assert!(coloring.is_valid_for(&p));
+        let widest_row = (0..rows).map(|i| p.row(i).len()).max().unwrap_or(0);
+        prop_assert!(coloring.n_colors() >= widest_row);
+        prop_assert!(coloring.n_colors() <= cols);
+        // CSR and CSC describe the same entries.
+        for i in 0..rows {
+            for (k, &j) in p.row(i).iter().enumerate() {
+                let csc = p.csr_to_csc()[p.row_ptr()[i] + k];
+                prop_assert_eq!(p.row_idx()[csc] as usize, i);
+                prop_assert!(p.column(j as usize).contains(&(i as u32)));
+            }
+        }
+    }
+
+    #[test]
+    fn sparse_jacobian_of_random_tapes_matches_dense_directional_derivatives(
+        (rows, cols, entries) in random_pattern(),
+        seed in 0.1f64..2.0,
+    ) {
+        // Row i: sum over its entries (i, j) of c_ij * x_j * EXP(x_j / 4) + x_j^2 products.
+        let mut a = ExprArena::new();
+        let mut layout = SlotLayout::new();
+        for j in 0..cols as u32 {
+            layout.push(Leaf::Var(VarId(j)), SlotKind::Algebraic).unwrap();
+        }
+        let mut terms: Vec<Vec<ExprId>> = vec![Vec::new(); rows];
+        for (k, &(i, j)) in entries.iter().enumerate() {
+            let x = a.var(VarId(j));
+            let quarter = a.constant(0.25);
+            let q = a.mul(x, quarter);
+            let e = a.exp(q);
+            let c = a.constant(1.0 + k as f64);
+            let t = a.mul(c, x);
+            terms[i as usize].push(a.mul(t, e));
+        }
+        let residuals: Vec<ExprId> = terms.into_iter().map(|t| a.sum(t)).collect();
+        let tape = Tape::compile(&a, &residuals, &layout).unwrap();
+        let wrt = layout.slots_of_kind(&[SlotKind::Algebraic]);
+        let mut jac = SparseJacobian::<3>::new(&tape, &wrt).unwrap();
+        let point: Vec<f64> = (0..cols).map(|j| seed + 0.1 * j as f64).collect();
+        jac.evaluate(&tape, &point).unwrap();
+        let mut ws = tape.workspace::<num_dual::Dual64>();
+        let mut out = vec![num_dual::Dual64::from(0.0); rows];
+        for j in 0..cols {
+            let x: Vec<num_dual::Dual64> = point
+                .iter()
+                .enumerate()
+                .map(|(k, &v)| num_dual::Dual64::new(v, if k == j { 1.0 } else { 0.0 }))
+                .collect();
+            tape.eval(&x, &mut ws, &mut out).unwrap();
+            for (i, o) in out.iter().enumerate() {
+                let diff = (jac.get(i, j) - o.eps).abs();
+                prop_assert!(diff <= 1e-12 * o.eps.abs().max(1.0), "({i},{j}) {} vs {}", jac.get(i, j), o.eps);
+            }
+        }
+    }
+}

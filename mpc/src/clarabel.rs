@@ -7,6 +7,14 @@
 //! `δX_{t+1} = Ad δX_t + Bd δU_t + e` and `δU_t = δU_{t−1} + ΔU_t`. Inequalities: one row per
 //! finite bound on ΔU_t, δU_t and `Cd δX_{t+1}` (infinite bounds produce no row).
 //! Cost: `½‖Cd δX_{t+1} − δr‖²_{Wy} + ½‖ΔU_t‖²_{WΔu}` (P upper triangle only, as clarabel wants).
+//!
+//! **Polish.** An interior-point solution at gap tolerance ε is accurate only to about √ε in
+//! directions of small curvature (on a double integrator with a long active output bound,
+//! ~2e-6 in Δu at ε = 1e-12), too coarse to referee a 1e-6 agreement. So after clarabel
+//! succeeds, the inequality rows whose dual exceeds their slack are taken as active and the
+//! equality-constrained KKT system `[[P, Aᵀ_act], [A_act, 0]]` is solved by a sparse LU; the
+//! polished point replaces clarabel's if it is feasible (rows within 1e-9) and its active
+//! multipliers have the right sign (≥ −1e-9), as the benchmark harness's reference does.
 
 use crate::{MpcProblem, MpcSolver, Solution, SolveStatus};
 use clarabel::algebra::CscMatrix;
@@ -27,7 +35,7 @@ pub struct ClarabelSettings {
 impl Default for ClarabelSettings {
     fn default() -> Self {
         Self {
-            tolerance: 1e-10,
+            tolerance: 1e-12,
             max_iter: 200,
         }
     }
@@ -74,6 +82,99 @@ struct SparseQp {
     a: CscMatrix<f64>,
     b: Vec<f64>,
     n_eq: usize,
+    /// The triplets of P (upper) and A, kept for the polish.
+    p_trip: (Vec<usize>, Vec<usize>, Vec<f64>),
+    a_trip: (Vec<usize>, Vec<usize>, Vec<f64>),
+}
+
+/// The polish of the module doc: `Some(x)` when the active-set KKT solve gives a feasible
+/// point with correctly signed multipliers.
+fn polish(qp: &SparseQp, x: &[f64], z: &[f64], s: &[f64]) -> Option<Vec<f64>> {
+    use faer::Col;
+    use faer::prelude::Solve;
+    use faer::sparse::{SparseColMat, Triplet};
+    let n = qp.q.len();
+    let m = qp.b.len();
+    let active: Vec<bool> = (0..m).map(|i| i < qp.n_eq || z[i] > s[i]).collect();
+    let mut pos = vec![usize::MAX; m];
+    let mut k = 0;
+    for i in 0..m {
+        if active[i] {
+            pos[i] = n + k;
+            k += 1;
+        }
+    }
+    let dim = n + k;
+    let mut trip = Vec::new();
+    let (pi, pj, pv) = &qp.p_trip;
+    for ((&i, &j), &v) in pi.iter().zip(pj).zip(pv) {
+        trip.push(Triplet::new(i, j, v));
+        if i != j {
+            trip.push(Triplet::new(j, i, v));
+        }
+    }
+    let (ai, aj, av) = &qp.a_trip;
+    for ((&i, &j), &v) in ai.iter().zip(aj).zip(av) {
+        if active[i] {
+            trip.push(Triplet::new(pos[i], j, v));
+            trip.push(Triplet::new(j, pos[i], v));
+        }
+    }
+    // A tiny negative (2,2) diagonal keeps the LU well-posed for dependent active rows.
+    for i in n..dim {
+        trip.push(Triplet::new(i, i, -1e-14));
+    }
+    let kkt = SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &trip).ok()?;
+    let lu = kkt.sp_lu().ok()?;
+    let mut rhs = Col::<f64>::zeros(dim);
+    for i in 0..n {
+        rhs[i] = -qp.q[i];
+    }
+    for i in 0..m {
+        if active[i] {
+            rhs[pos[i]] = qp.b[i];
+        }
+    }
+    let sol = lu.solve(&rhs);
+    let xp: Vec<f64> = (0..n).map(|i| sol[i]).collect();
+    if xp.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    // Feasibility of every row, sign of the active inequality multipliers.
+    let mut ax = vec![0.0; m];
+    for ((&i, &j), &v) in ai.iter().zip(aj).zip(av) {
+        ax[i] += v * xp[j];
+    }
+    let scale = 1.0 + x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let mut signs_ok = true;
+    for i in 0..m {
+        let viol = ax[i] - qp.b[i];
+        if (i < qp.n_eq && viol.abs() > 1e-9 * scale) || (i >= qp.n_eq && viol > 1e-9 * scale) {
+            return None;
+        }
+        if i >= qp.n_eq && active[i] && sol[pos[i]] < -1e-9 {
+            signs_ok = false;
+        }
+    }
+    // Dependent active rows (e.g. a u bound and a Δu bound active together) leave the
+    // multipliers non-unique, so a wrong sign is not proof of a wrong active set: then the
+    // polished point is kept only if it is no worse than clarabel's (feasible, lower cost).
+    let cost = |v: &[f64]| {
+        let mut c: f64 = qp.q.iter().zip(v).map(|(a, b)| a * b).sum();
+        for ((&i, &j), &p) in pi.iter().zip(pj).zip(pv) {
+            c += if i == j {
+                0.5 * p * v[i] * v[i]
+            } else {
+                p * v[i] * v[j]
+            };
+        }
+        c
+    };
+    if signs_ok || cost(&xp) <= cost(x) + 1e-12 * (1.0 + cost(x).abs()) {
+        Some(xp)
+    } else {
+        None
+    }
 }
 
 fn assemble(p: &MpcProblem) -> SparseQp {
@@ -191,11 +292,13 @@ fn assemble(p: &MpcProblem) -> SparseQp {
         }
     }
     SparseQp {
-        p: CscMatrix::new_from_triplets(n, n, pi, pj, pv),
+        p: CscMatrix::new_from_triplets(n, n, pi.clone(), pj.clone(), pv.clone()),
         q,
-        a: CscMatrix::new_from_triplets(row, n, a.rows, a.cols, a.vals),
+        a: CscMatrix::new_from_triplets(row, n, a.rows.clone(), a.cols.clone(), a.vals.clone()),
         b: a.b,
         n_eq,
+        p_trip: (pi, pj, pv),
+        a_trip: (a.rows, a.cols, a.vals),
     }
 }
 
@@ -228,8 +331,14 @@ impl MpcSolver for ClarabelMpc {
             }
         };
         solver.solve();
-        let elapsed = start.elapsed().as_secs_f64();
         let s = &solver.solution;
+        let polished = if matches!(s.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            polish(&qp, &s.x, &s.z, &s.s)
+        } else {
+            None
+        };
+        let elapsed = start.elapsed().as_secs_f64();
+        let x = polished.as_deref().unwrap_or(&s.x);
         sol.status = match s.status {
             // AlmostSolved = met clarabel's reduced-accuracy tolerances.
             SolverStatus::Solved | SolverStatus::AlmostSolved => SolveStatus::Solved,
@@ -241,7 +350,7 @@ impl MpcSolver for ClarabelMpc {
         };
         for t in 0..problem.horizon {
             for j in 0..nu {
-                let v = s.x[t * stage + j];
+                let v = x[t * stage + j];
                 sol.du[t * nu + j] = if sol.status == SolveStatus::Infeasible || !v.is_finite() {
                     0.0
                 } else {

@@ -13,6 +13,7 @@ pub mod cdal;
 pub mod clarabel;
 pub mod condensed;
 pub mod discretize;
+pub mod file;
 pub mod problem;
 pub mod status;
 pub mod test_problems;

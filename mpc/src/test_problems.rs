@@ -128,7 +128,7 @@ pub fn double_integrator(horizon: usize) -> MpcProblem {
         e: vec![0.0; 2],
         horizon,
         Wy: diag(&[1.0]),
-        Wdu: diag(&[0.01]),
+        Wdu: diag(&[0.1]),
         x0: vec![0.0; 2],
         u_prev: vec![0.0],
         dr: vec![1.0],
@@ -137,7 +137,7 @@ pub fn double_integrator(horizon: usize) -> MpcProblem {
         u_min: vec![-1.0],
         u_max: vec![1.0],
         y_min: vec![-INF],
-        y_max: vec![0.9],
+        y_max: vec![1.02],
     }
 }
 

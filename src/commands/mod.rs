@@ -1,22 +1,29 @@
 //! Subcommands of `gmpc`, one module each. Exit codes: 0 success, 1 user errors (diagnostics,
 //! failed solves), 2 usage or IO errors.
 
+pub mod check;
+pub mod compile;
+pub mod qp;
+
 use clap::Subcommand;
 use std::process::ExitCode;
 
 /// The subcommands.
 #[derive(Subcommand)]
 pub enum Command {
-    /// Print the version and the crates of the pipeline.
-    Version,
+    /// Parse `.gpm` files and report every diagnostic (exit 0 clean, 1 errors, 2 IO errors).
+    Check(check::CheckArgs),
+    /// Run the pipeline up to a stage and print its output (`--emit ast`).
+    Compile(compile::CompileArgs),
+    /// Solve one saved MPC QP (problem file) and print the result as JSON.
+    Qp(qp::QpArgs),
 }
 
 /// Runs one subcommand and maps its outcome to the process exit code.
 pub fn run(command: Command) -> ExitCode {
     match command {
-        Command::Version => {
-            println!("gmpc {}", env!("CARGO_PKG_VERSION"));
-            ExitCode::SUCCESS
-        }
+        Command::Check(args) => check::run(&args),
+        Command::Compile(args) => compile::run(&args),
+        Command::Qp(args) => qp::run(&args),
     }
 }

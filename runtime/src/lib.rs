@@ -1,4 +1,22 @@
 //! gmpc-runtime: runs a compiled DAE — consistent initialisation, integration with diffsol
-//! (semi-explicit index-1 form with a singular mass matrix), schedules and results.
+//! (semi-explicit index-1 form with a singular mass matrix), and results.
 //!
-//! Not built yet: see issue "Runtime: initialisation, DAE integration, schedules and `gmpc simulate`".
+//! The compiler hands over a [`SemiExplicitDae`] (residuals, a fixed Jacobian pattern with
+//! values refilled in place, bounds, names). [`initialise`] makes a state consistent,
+//! [`Simulator`] integrates it — stopping exactly at given times, taking discontinuous input
+//! changes and re-initialising the algebraic variables (the schedule / MPC pattern) — and
+//! records a [`Trajectory`] that survives a failure. diffsol's generics stay inside this crate.
+
+mod dae;
+mod equations;
+mod error;
+mod init;
+mod linsolve;
+mod simulate;
+mod trajectory;
+
+pub use dae::SemiExplicitDae;
+pub use error::{InitError, InitFailure, SimError};
+pub use init::{BltBlock, InitOptions, InitReport, InitSpec, StateInit, initialise};
+pub use simulate::{LinearSolverKind, Method, SimulationOptions, Simulator, Statistics};
+pub use trajectory::{Trajectory, write_atomic};

@@ -1,0 +1,177 @@
+//! Errors of initialisation and integration. Each says where (time, variable or equation),
+//! what (the numbers reached) and a hint, because "did not converge" helps nobody.
+
+use std::fmt;
+
+/// Why a Newton solve of the initial system stopped.
+#[derive(Debug, Clone, PartialEq)]
+pub enum InitFailure {
+    /// The iteration limit was reached with the residual still above tolerance.
+    MaxIterations,
+    /// The Jacobian block could not be factorised (structurally or numerically singular).
+    SingularJacobian,
+    /// No step along the (bound-projected) Newton direction reduced the residual.
+    LineSearch,
+    /// A residual or Jacobian entry was NaN or infinite at the current iterate.
+    NonFinite,
+    /// The BLT blocks supplied do not partition the unknowns and equations.
+    InvalidBlocks(String),
+}
+
+/// A failed consistent initialisation: the block, its variables, its worst equations and the
+/// residual norm reached.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InitError {
+    pub failure: InitFailure,
+    /// Index of the BLT block that failed (0 when the whole system was solved at once).
+    pub block: usize,
+    /// Number of blocks.
+    pub n_blocks: usize,
+    /// Names of the unknowns of the failing block.
+    pub variables: Vec<String>,
+    /// The largest residuals of the block at the last iterate, largest first: (equation, value).
+    pub worst_equations: Vec<(String, f64)>,
+    /// Max-norm of the block's residual at the last iterate.
+    pub residual_norm: f64,
+    pub iterations: usize,
+    pub time: f64,
+}
+
+impl fmt::Display for InitError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let why = match &self.failure {
+            InitFailure::MaxIterations => "Newton reached its iteration limit".to_string(),
+            InitFailure::SingularJacobian => "the Jacobian of the block is singular".to_string(),
+            InitFailure::LineSearch => "no damped Newton step reduced the residual".to_string(),
+            InitFailure::NonFinite => "a residual or Jacobian entry is NaN or infinite".to_string(),
+            InitFailure::InvalidBlocks(m) => format!("invalid BLT blocks: {m}"),
+        };
+        write!(
+            f,
+            "initialisation failed at t = {} in block {}/{}: {why}, after {} iterations with residual norm {:.3e}",
+            self.time,
+            self.block + 1,
+            self.n_blocks,
+            self.iterations,
+            self.residual_norm
+        )?;
+        if !self.variables.is_empty() {
+            let shown: Vec<&str> = self.variables.iter().take(8).map(String::as_str).collect();
+            let more = self.variables.len().saturating_sub(shown.len());
+            write!(f, "; unknowns: {}", shown.join(", "))?;
+            if more > 0 {
+                write!(f, " (+{more} more)")?;
+            }
+        }
+        if !self.worst_equations.is_empty() {
+            let eqs: Vec<String> = self
+                .worst_equations
+                .iter()
+                .map(|(e, r)| format!("{e} = {r:.3e}"))
+                .collect();
+            write!(f, "; worst equations: {}", eqs.join(", "))?;
+        }
+        let hint = match self.failure {
+            InitFailure::SingularJacobian => {
+                "check that the block's equations determine its unknowns (index > 1, or a variable that does not appear)"
+            }
+            InitFailure::NonFinite => {
+                "check the initial guesses and bounds: an expression is evaluated outside its domain"
+            }
+            InitFailure::InvalidBlocks(_) => "the compiler's BLT order does not match the system",
+            _ => {
+                "give better initial guesses (DEFAULT/PRESET) or tighter bounds for these unknowns"
+            }
+        };
+        write!(f, ". Hint: {hint}")
+    }
+}
+
+impl std::error::Error for InitError {}
+
+/// An error of the simulator. Time, variable and a hint wherever they exist.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SimError {
+    /// The DAE object is inconsistent (dimensions, pattern, bounds).
+    InvalidModel { message: String },
+    /// A caller error: wrong vector length, time going backwards, bad option.
+    InvalidArgument { message: String },
+    /// Consistent initialisation (at the start or after an input change) failed.
+    Init(InitError),
+    /// The integrator could not take a step (step-size collapse, Newton failures).
+    StepFailed {
+        time: f64,
+        step_size: f64,
+        /// The variable changing fastest relative to its tolerance: the likely culprit.
+        variable: String,
+        solver_message: String,
+    },
+    /// A residual evaluated to NaN or infinity and the integrator could not recover.
+    NonFiniteResidual {
+        time: f64,
+        equation: String,
+        solver_message: String,
+    },
+    /// A variable left its bounds.
+    BoundsViolated {
+        time: f64,
+        variable: String,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
+    /// Writing results failed.
+    Io { path: String, message: String },
+}
+
+impl fmt::Display for SimError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SimError::InvalidModel { message } => write!(f, "invalid model: {message}"),
+            SimError::InvalidArgument { message } => write!(f, "invalid argument: {message}"),
+            SimError::Init(e) => e.fmt(f),
+            SimError::StepFailed {
+                time,
+                step_size,
+                variable,
+                solver_message,
+            } => write!(
+                f,
+                "integration failed at t = {time} (step size {step_size:.3e}): {solver_message}; \
+                 fastest-changing variable: {variable}. Hint: the step size collapsed — look for a \
+                 discontinuity, a singularity or a variable leaving its physical range near this time, \
+                 or loosen the tolerances"
+            ),
+            SimError::NonFiniteResidual {
+                time,
+                equation,
+                solver_message,
+            } => write!(
+                f,
+                "integration failed at t = {time}: {equation} evaluated to NaN or infinity ({solver_message}). \
+                 Hint: an expression left its domain (log or sqrt of a negative number, division by zero); \
+                 add bounds to the variables involved"
+            ),
+            SimError::BoundsViolated {
+                time,
+                variable,
+                value,
+                lower,
+                upper,
+            } => write!(
+                f,
+                "variable {variable} = {value} left its bounds [{lower}, {upper}] at t = {time}. \
+                 Hint: check the model near this time, or widen the bounds if the value is physical"
+            ),
+            SimError::Io { path, message } => write!(f, "cannot write {path}: {message}"),
+        }
+    }
+}
+
+impl std::error::Error for SimError {}
+
+impl From<InitError> for SimError {
+    fn from(e: InitError) -> Self {
+        SimError::Init(e)
+    }
+}

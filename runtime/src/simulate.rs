@@ -1,0 +1,710 @@
+//! The [`Simulator`]: integrates a [`SemiExplicitDae`] with diffsol (BDF by default, TR-BDF2 or
+//! ESDIRK3(4) on request) on the mass-matrix form `M y' = [f; g]`, `M = diag(I, 0)`, with the
+//! model's exact sparse Jacobian.
+//!
+//! It follows the stop / change / continue pattern of dependencies.md §3.4 (pattern A): the
+//! diffsol problem and solver state live here, a solver is created per [`Simulator::advance_to`]
+//! and turned back into its state at the stop time, which it reaches exactly. An input change
+//! ([`Simulator::set_inputs`]) re-solves the algebraic equations with the states held (our own
+//! bounded Newton, [`crate::init`]), writes `y` and `y'` into the state and forces diffsol to
+//! restart its history at order 1 — without that, BDF would integrate across the discontinuity
+//! with stale differences (§9.3).
+//!
+//! diffsol has no maximum step option; [`SimulationOptions::max_step`] is enforced by stop times
+//! every `max_step`, which clamp the step without restarting the history.
+//!
+//! Linear algebra: dense nalgebra LU for small systems, faer sparse LU above
+//! [`SimulationOptions::dense_limit`] states (dependencies.md §3.3: dense storage is ~300× slower
+//! at n = 1000; BENCHMARKS.md records where the crossover lies on this machine).
+
+use diffsol::{
+    BdfState, FaerSparseLU, FaerSparseMat, MatrixCommon, NalgebraLU, NalgebraMat, OdeBuilder,
+    OdeSolverMethod, OdeSolverProblem, OdeSolverState, OdeSolverStopReason, RkState, Tableau,
+    Vector,
+};
+
+use crate::SimError;
+use crate::dae::{SemiExplicitDae, Structure};
+use crate::equations::{DaeEquations, Storage};
+use crate::init::{BltBlock, InitOptions, InitSpec, Initialiser};
+use crate::trajectory::Trajectory;
+
+/// Integration method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Variable-order (1–5) BDF: the default for stiff DAEs.
+    #[default]
+    Bdf,
+    /// TR-BDF2, an L-stable singly diagonally implicit RK method of order 2.
+    TrBdf2,
+    /// ESDIRK3(4): order-3 explicit-first-stage SDIRK with an embedded order-4 estimate.
+    Esdirk34,
+}
+
+/// Which linear algebra the Newton iterations use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LinearSolverKind {
+    /// Dense up to [`SimulationOptions::dense_limit`] variables, sparse above.
+    #[default]
+    Auto,
+    /// nalgebra dense LU.
+    Dense,
+    /// faer sparse LU with the symbolic factorisation reused.
+    Sparse,
+}
+
+/// Solver settings (SOLUTIONPARAMETERS). Defaults: BDF, rtol 1e-6, atol 1e-8, no reporting
+/// grid (only the stop times are recorded), no maximum step, 500 000 steps per advance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulationOptions {
+    pub method: Method,
+    pub linear_solver: LinearSolverKind,
+    pub rtol: f64,
+    pub atol: f64,
+    /// Record the solution every this much time (from the start time), besides every stop time.
+    pub reporting_interval: Option<f64>,
+    /// Largest step the integrator may take.
+    pub max_step: Option<f64>,
+    /// First step size (diffsol's estimate when `None`).
+    pub initial_step: Option<f64>,
+    /// Step budget of one [`Simulator::advance_to`] call.
+    pub max_steps: usize,
+    /// Number of variables up to which [`LinearSolverKind::Auto`] uses dense algebra.
+    pub dense_limit: usize,
+    /// Fail when a variable leaves its bounds by more than its tolerance.
+    pub check_bounds: bool,
+    pub init: InitOptions,
+}
+
+impl Default for SimulationOptions {
+    fn default() -> Self {
+        Self {
+            method: Method::Bdf,
+            linear_solver: LinearSolverKind::Auto,
+            rtol: 1e-6,
+            atol: 1e-8,
+            reporting_interval: None,
+            max_step: None,
+            initial_step: None,
+            max_steps: 500_000,
+            dense_limit: 50,
+            check_bounds: true,
+            init: InitOptions::default(),
+        }
+    }
+}
+
+/// Work done so far (summed over every advance).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Statistics {
+    pub steps: usize,
+    pub error_test_failures: usize,
+    pub newton_iterations: usize,
+    pub newton_failures: usize,
+    /// LU factorisations of the Newton matrix (diffsol's linear-solver setups).
+    pub lu_factorisations: usize,
+    /// Evaluations of the model's Jacobian values.
+    pub jacobian_evaluations: usize,
+    /// Evaluations of the model's residual by the integrator.
+    pub residual_evaluations: usize,
+    /// Restarts after an input change.
+    pub restarts: usize,
+    /// Newton iterations of the consistent initialisations.
+    pub init_iterations: usize,
+    /// Residual evaluations of the consistent initialisations.
+    pub init_residual_evaluations: usize,
+}
+
+/// The recorded rows and the reporting grid.
+struct Recorder {
+    trajectory: Trajectory,
+    t0: f64,
+    interval: Option<f64>,
+    next_k: u64,
+}
+
+impl Recorder {
+    fn next_time(&self) -> Option<f64> {
+        self.interval.map(|h| self.t0 + self.next_k as f64 * h)
+    }
+    /// Skip grid points up to and including `t` (they coincide with a recorded stop time).
+    fn skip_through(&mut self, t: f64) {
+        while let Some(tr) = self.next_time() {
+            if tr <= t + 1e-12 * t.abs().max(1.0) {
+                self.next_k += 1;
+            } else {
+                break;
+            }
+        }
+    }
+}
+
+/// Everything the stepping loop needs besides the solver.
+struct Drive<'r> {
+    t_end: f64,
+    max_step: Option<f64>,
+    check_bounds: bool,
+    rtol: f64,
+    atol: f64,
+    lower: &'r [f64],
+    upper: &'r [f64],
+    inputs: &'r [f64],
+    recorder: &'r mut Recorder,
+    y: &'r mut [f64],
+    dy: &'r mut [f64],
+}
+
+/// The object-safe face of one diffsol configuration (matrix type × linear solver).
+trait Engine {
+    fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError>;
+    /// Replace inputs and state (consistent `y`, `y'`) and restart the history.
+    fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]);
+    fn time(&self) -> f64;
+    fn read_state(&self, y: &mut [f64]);
+    fn statistics(&self) -> Statistics;
+}
+
+enum SolverState<V: Vector + diffsol::DefaultDenseMatrix> {
+    Bdf(BdfState<V>),
+    Rk(RkState<V>),
+}
+
+fn diffsol_error(e: diffsol::error::DiffsolError) -> SimError {
+    SimError::InvalidModel {
+        message: format!("diffsol rejected the problem: {e}"),
+    }
+}
+
+/// Write a host slice into a diffsol vector.
+fn write_vec<V: Vector<T = f64>>(v: &mut V, src: &[f64]) {
+    v.for_each_batch_host([], |v, [], _| v.copy_from_slice(src));
+}
+
+fn add_statistics(stats: &mut Statistics, s: &diffsol::ode_solver::OdeSolverStatistics) {
+    stats.steps += s.number_of_steps;
+    stats.error_test_failures += s.number_of_error_test_failures;
+    stats.newton_iterations += s.number_of_nonlinear_solver_iterations;
+    stats.newton_failures += s.number_of_nonlinear_solver_fails;
+    stats.lu_factorisations += s.number_of_linear_solver_setups;
+}
+
+/// One concrete diffsol configuration (matrix type × linear solver). A macro rather than a
+/// generic type: diffsol's solver constructors carry long where-clauses that concrete types
+/// satisfy for free.
+macro_rules! diffsol_engine {
+    ($name:ident, $mat:ty, $ls:ty) => {
+        struct $name<'d> {
+            problem: OdeSolverProblem<DaeEquations<'d, $mat>>,
+            state: Option<SolverState<<$mat as MatrixCommon>::V>>,
+            method: Method,
+            restart: bool,
+            stats: Statistics,
+        }
+
+        impl<'d> $name<'d> {
+            fn new(
+                eqn: DaeEquations<'d, $mat>,
+                t0: f64,
+                options: &SimulationOptions,
+            ) -> Result<Self, SimError> {
+                let mut problem = OdeBuilder::<$mat>::new()
+                    .t0(t0)
+                    .rtol(options.rtol)
+                    .atol([options.atol])
+                    .p(eqn.inputs.clone())
+                    .build_from_eqn(eqn)
+                    .map_err(diffsol_error)?;
+                problem.ode_options.max_number_timesteps = options.max_steps;
+                let mut state = match options.method {
+                    Method::Bdf => {
+                        SolverState::Bdf(problem.bdf_state::<$ls>().map_err(diffsol_error)?)
+                    }
+                    Method::TrBdf2 => SolverState::Rk(
+                        problem
+                            .rk_state_and_consistent::<$ls>(&Tableau::tr_bdf2())
+                            .map_err(diffsol_error)?,
+                    ),
+                    Method::Esdirk34 => SolverState::Rk(
+                        problem
+                            .rk_state_and_consistent::<$ls>(&Tableau::esdirk34())
+                            .map_err(diffsol_error)?,
+                    ),
+                };
+                // diffsol's builder `h0` only gives the direction of its own estimate; an
+                // explicit first step is written into the state.
+                if let Some(h0) = options.initial_step {
+                    match &mut state {
+                        SolverState::Bdf(s) => *s.as_mut().h = h0,
+                        SolverState::Rk(s) => *s.as_mut().h = h0,
+                    }
+                }
+                Ok(Self {
+                    problem,
+                    state: Some(state),
+                    method: options.method,
+                    restart: false,
+                    stats: Statistics::default(),
+                })
+            }
+        }
+
+        impl Engine for $name<'_> {
+            fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError> {
+                let state = self
+                    .state
+                    .take()
+                    .expect("engine state present between advances");
+                let problem = &self.problem;
+                let restart = std::mem::take(&mut self.restart);
+                let (result, stats, state) = match state {
+                    SolverState::Bdf(st) => {
+                        let mut s = problem.bdf_solver::<$ls>(st).map_err(diffsol_error)?;
+                        if restart {
+                            let _ = s.state_mut();
+                        }
+                        let r = drive(&mut s, problem, d);
+                        let stats = s.get_statistics().clone();
+                        (r, stats, SolverState::Bdf(s.into_state()))
+                    }
+                    SolverState::Rk(st) => {
+                        let tableau = match self.method {
+                            Method::Esdirk34 => Tableau::esdirk34(),
+                            _ => Tableau::tr_bdf2(),
+                        };
+                        let mut s = problem
+                            .sdirk_solver::<$ls, _>(st, tableau)
+                            .map_err(diffsol_error)?;
+                        if restart {
+                            let _ = s.state_mut();
+                        }
+                        let r = drive(&mut s, problem, d);
+                        let stats = s.get_statistics().clone();
+                        (r, stats, SolverState::Rk(s.into_state()))
+                    }
+                };
+                add_statistics(&mut self.stats, &stats);
+                self.state = Some(state);
+                result
+            }
+
+            fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
+                self.problem.eqn_mut().inputs.copy_from_slice(inputs);
+                let st = self.state.as_mut().expect("engine state present");
+                let s = match st {
+                    SolverState::Bdf(s) => s.as_mut(),
+                    SolverState::Rk(s) => s.as_mut(),
+                };
+                write_vec(s.y, y);
+                write_vec(s.dy, dy);
+                self.restart = true;
+                self.stats.restarts += 1;
+            }
+
+            fn time(&self) -> f64 {
+                match self.state.as_ref().expect("engine state present") {
+                    SolverState::Bdf(s) => s.as_ref().t,
+                    SolverState::Rk(s) => s.as_ref().t,
+                }
+            }
+
+            fn read_state(&self, y: &mut [f64]) {
+                match self.state.as_ref().expect("engine state present") {
+                    SolverState::Bdf(s) => <$mat as Storage>::read(s.as_ref().y, y),
+                    SolverState::Rk(s) => <$mat as Storage>::read(s.as_ref().y, y),
+                }
+            }
+
+            fn statistics(&self) -> Statistics {
+                let c = &self.problem.eqn().counters;
+                Statistics {
+                    jacobian_evaluations: c.jacobians.get(),
+                    residual_evaluations: c.residuals.get(),
+                    ..self.stats
+                }
+            }
+        }
+    };
+}
+
+diffsol_engine!(DenseEngine, NalgebraMat<f64>, NalgebraLU<f64>);
+diffsol_engine!(SparseEngine, FaerSparseMat<f64>, FaerSparseLU<f64>);
+
+/// Step `solver` to `d.t_end` exactly, recording the reporting grid and checking bounds.
+fn drive<'a, 'd, M, S>(
+    solver: &mut S,
+    problem: &'a OdeSolverProblem<DaeEquations<'d, M>>,
+    d: Drive<'_>,
+) -> Result<(), SimError>
+where
+    M: Storage,
+    S: OdeSolverMethod<'a, DaeEquations<'d, M>>,
+    'd: 'a,
+{
+    let eqn = problem.eqn();
+    let n = d.y.len();
+    let nx = d.dy.len();
+    let segment_end = |t: f64| match d.max_step {
+        Some(h) => (t + h).min(d.t_end),
+        None => d.t_end,
+    };
+    let mut stop = segment_end(solver.state().t);
+    solver
+        .set_stop_time(stop)
+        .map_err(|e| SimError::InvalidArgument {
+            message: format!("cannot stop at t = {stop}: {e}"),
+        })?;
+    let mut interp = <M::V as Vector>::zeros(n, problem.context().clone());
+    eqn.counters.non_finite.set(None);
+    loop {
+        let reason = match solver.step() {
+            Ok(r) => r,
+            Err(e) => return Err(step_error(solver, eqn, &d, e)),
+        };
+        eqn.counters.non_finite.set(None);
+        let t = solver.state().t;
+        // Reporting grid points passed by this step (the stop time itself is recorded below).
+        while let Some(tr) = d.recorder.next_time() {
+            if tr > t || tr >= d.t_end - 1e-12 * d.t_end.abs().max(1.0) {
+                break;
+            }
+            solver
+                .interpolate_inplace(tr, &mut interp)
+                .map_err(|e| SimError::InvalidArgument {
+                    message: format!("interpolation at t = {tr} failed: {e}"),
+                })?;
+            M::read(&interp, d.y);
+            d.recorder.trajectory.push_parts(tr, &[d.y, d.inputs]);
+            d.recorder.next_k += 1;
+        }
+        M::read(solver.state().y, d.y);
+        if let Some(i) = d.y.iter().position(|v| !v.is_finite()) {
+            return Err(SimError::NonFiniteResidual {
+                time: t,
+                equation: format!("variable {}", eqn.dae.variable_name(i)),
+                solver_message: "the state became NaN or infinite".into(),
+            });
+        }
+        if d.check_bounds {
+            for i in 0..n {
+                let (lo, hi, v) = (d.lower[i], d.upper[i], d.y[i]);
+                let tol_lo = d.atol + d.rtol * lo.abs();
+                let tol_hi = d.atol + d.rtol * hi.abs();
+                if v < lo - tol_lo || v > hi + tol_hi {
+                    d.recorder.trajectory.push_parts(t, &[d.y, d.inputs]);
+                    return Err(SimError::BoundsViolated {
+                        time: t,
+                        variable: eqn.dae.variable_name(i),
+                        value: v,
+                        lower: lo,
+                        upper: hi,
+                    });
+                }
+            }
+        }
+        if let OdeSolverStopReason::TstopReached = reason {
+            if stop >= d.t_end {
+                break;
+            }
+            stop = segment_end(stop);
+            solver
+                .set_stop_time(stop)
+                .map_err(|e| SimError::InvalidArgument {
+                    message: format!("cannot stop at t = {stop}: {e}"),
+                })?;
+        }
+    }
+    let _ = nx;
+    d.recorder.trajectory.push_parts(d.t_end, &[d.y, d.inputs]);
+    d.recorder.skip_through(d.t_end);
+    Ok(())
+}
+
+fn step_error<'a, 'd, M, S>(
+    solver: &S,
+    eqn: &DaeEquations<'d, M>,
+    d: &Drive<'_>,
+    e: diffsol::error::DiffsolError,
+) -> SimError
+where
+    M: Storage,
+    S: OdeSolverMethod<'a, DaeEquations<'d, M>>,
+    'd: 'a,
+{
+    let st = solver.state();
+    if let Some((t, row)) = eqn.counters.non_finite.get() {
+        return SimError::NonFiniteResidual {
+            time: t,
+            equation: eqn.dae.equation_name(row),
+            solver_message: e.to_string(),
+        };
+    }
+    // The differential state changing fastest relative to its tolerance.
+    let n = d.y.len();
+    let mut y = vec![0.0; n];
+    let mut dy = vec![0.0; n];
+    M::read(st.y, &mut y);
+    M::read(st.dy, &mut dy);
+    let nx = d.dy.len();
+    let mut worst = (0usize, -1.0f64);
+    for i in 0..nx.max(1).min(n) {
+        let rate = dy[i].abs() / (d.atol + d.rtol * y[i].abs());
+        if rate > worst.1 || rate.is_nan() {
+            worst = (i, rate);
+        }
+    }
+    SimError::StepFailed {
+        time: st.t,
+        step_size: st.h,
+        variable: eqn.dae.variable_name(worst.0),
+        solver_message: e.to_string(),
+    }
+}
+
+/// Integrates one DAE from a consistent initial state; see the module docs.
+pub struct Simulator<'d> {
+    dae: &'d dyn SemiExplicitDae,
+    structure: Structure,
+    engine: Box<dyn Engine + 'd>,
+    reinit: Initialiser,
+    options: SimulationOptions,
+    inputs: Vec<f64>,
+    y: Vec<f64>,
+    dy: Vec<f64>,
+    recorder: Recorder,
+    failed: Option<SimError>,
+    init_iterations: usize,
+    init_residuals: usize,
+}
+
+impl<'d> Simulator<'d> {
+    /// Initialise `dae` consistently at `t0` (from the guesses `y_guess`, with the differential
+    /// states fixed or at steady state as `spec` says, block by block when `blocks` is given)
+    /// and prepare the integrator. The initial point is the first row of the trajectory.
+    pub fn new(
+        dae: &'d dyn SemiExplicitDae,
+        t0: f64,
+        y_guess: &[f64],
+        inputs: &[f64],
+        spec: &InitSpec,
+        blocks: Option<&[BltBlock]>,
+        options: SimulationOptions,
+    ) -> Result<Self, SimError> {
+        let structure = Structure::of(dae)?;
+        let (n, nx, nu) = (structure.n, structure.nx, structure.nu);
+        check_options(&options, t0)?;
+        if y_guess.len() != n {
+            return Err(SimError::InvalidArgument {
+                message: format!(
+                    "{} initial values given, the model has {n} variables",
+                    y_guess.len()
+                ),
+            });
+        }
+        check_inputs(dae, inputs, nu)?;
+        let mut y = y_guess.to_vec();
+        let mut first = Initialiser::new(dae, &structure, spec, blocks, &options.init)?;
+        let report = first.solve(dae, t0, &mut y, inputs)?;
+        let reinit = Initialiser::new(dae, &structure, &InitSpec::fixed(nx), None, &options.init)?;
+        let dense = match options.linear_solver {
+            LinearSolverKind::Dense => true,
+            LinearSolverKind::Sparse => false,
+            LinearSolverKind::Auto => n <= options.dense_limit,
+        };
+        let engine: Box<dyn Engine + 'd> = if dense {
+            let ctx = Default::default();
+            let eqn = DaeEquations::<NalgebraMat<f64>>::new(
+                dae,
+                &structure,
+                y.clone(),
+                inputs.to_vec(),
+                ctx,
+            );
+            Box::new(DenseEngine::new(eqn, t0, &options)?)
+        } else {
+            let ctx = Default::default();
+            let eqn = DaeEquations::<FaerSparseMat<f64>>::new(
+                dae,
+                &structure,
+                y.clone(),
+                inputs.to_vec(),
+                ctx,
+            );
+            Box::new(SparseEngine::new(eqn, t0, &options)?)
+        };
+        let mut names: Vec<String> = (0..n).map(|i| dae.variable_name(i)).collect();
+        names.extend((0..nu).map(|i| dae.input_name(i)));
+        let mut recorder = Recorder {
+            trajectory: Trajectory::new(names),
+            t0,
+            interval: options.reporting_interval,
+            next_k: 0,
+        };
+        engine.read_state(&mut y);
+        recorder.trajectory.push_parts(t0, &[&y, inputs]);
+        recorder.skip_through(t0);
+        Ok(Self {
+            dae,
+            structure,
+            engine,
+            reinit,
+            options,
+            inputs: inputs.to_vec(),
+            y,
+            dy: vec![0.0; nx],
+            recorder,
+            failed: None,
+            init_iterations: report.iterations,
+            init_residuals: report.residual_evaluations,
+        })
+    }
+
+    /// Current time.
+    pub fn time(&self) -> f64 {
+        self.engine.time()
+    }
+
+    /// Current state `y = [x; z]`.
+    pub fn state(&self) -> Vec<f64> {
+        let mut y = vec![0.0; self.structure.n];
+        self.engine.read_state(&mut y);
+        y
+    }
+
+    /// Current inputs.
+    pub fn inputs(&self) -> &[f64] {
+        &self.inputs
+    }
+
+    /// Integrate to exactly `t_end` and record it (plus the reporting grid on the way). On a
+    /// failure the rows up to the failure stay in the trajectory and the simulator refuses to
+    /// continue.
+    pub fn advance_to(&mut self, t_end: f64) -> Result<(), SimError> {
+        if let Some(e) = &self.failed {
+            return Err(e.clone());
+        }
+        let t = self.engine.time();
+        if !t_end.is_finite() || t_end < t {
+            return Err(SimError::InvalidArgument {
+                message: format!("cannot advance from t = {t} to t = {t_end}"),
+            });
+        }
+        if t_end - t <= 1e-14 * t.abs().max(1.0) {
+            return Ok(());
+        }
+        let d = Drive {
+            t_end,
+            max_step: self.options.max_step,
+            check_bounds: self.options.check_bounds,
+            rtol: self.options.rtol,
+            atol: self.options.atol,
+            lower: &self.structure.lower,
+            upper: &self.structure.upper,
+            inputs: &self.inputs,
+            recorder: &mut self.recorder,
+            y: &mut self.y,
+            dy: &mut self.dy,
+        };
+        let r = self.engine.advance(d);
+        if let Err(e) = &r {
+            self.failed = Some(e.clone());
+        }
+        r
+    }
+
+    /// Change the inputs discontinuously at the current time: the differential states stay,
+    /// the algebraic variables are re-solved for the new inputs (bounded Newton), and the
+    /// integrator restarts at order 1. The new consistent point is recorded (a second row at
+    /// the same time).
+    pub fn set_inputs(&mut self, inputs: &[f64]) -> Result<(), SimError> {
+        if let Some(e) = &self.failed {
+            return Err(e.clone());
+        }
+        check_inputs(self.dae, inputs, self.structure.nu)?;
+        let t = self.engine.time();
+        self.engine.read_state(&mut self.y);
+        let report = match self.reinit.solve(self.dae, t, &mut self.y, inputs) {
+            Ok(r) => r,
+            Err(e) => {
+                let e = SimError::Init(e);
+                self.failed = Some(e.clone());
+                return Err(e);
+            }
+        };
+        self.init_iterations += report.iterations;
+        self.init_residuals += report.residual_evaluations;
+        let nx = self.structure.nx;
+        let mut r = vec![0.0; self.structure.n];
+        self.dae.residual(t, &self.y, inputs, &mut r);
+        let mut dy = vec![0.0; self.structure.n];
+        dy[..nx].copy_from_slice(&r[..nx]);
+        self.inputs.copy_from_slice(inputs);
+        self.engine.reset(inputs, &self.y, &dy);
+        self.recorder
+            .trajectory
+            .push_parts(t, &[&self.y, &self.inputs]);
+        Ok(())
+    }
+
+    /// Work done so far.
+    pub fn statistics(&self) -> Statistics {
+        Statistics {
+            init_iterations: self.init_iterations,
+            init_residual_evaluations: self.init_residuals,
+            ..self.engine.statistics()
+        }
+    }
+
+    /// The rows recorded so far: variables, then inputs.
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.recorder.trajectory
+    }
+
+    pub fn into_trajectory(self) -> Trajectory {
+        self.recorder.trajectory
+    }
+}
+
+fn check_options(o: &SimulationOptions, t0: f64) -> Result<(), SimError> {
+    let bad = |m: &str| {
+        Err(SimError::InvalidArgument {
+            message: m.to_string(),
+        })
+    };
+    if !t0.is_finite() {
+        return bad("the start time must be finite");
+    }
+    if !(o.rtol > 0.0 && o.rtol.is_finite()) || !(o.atol > 0.0 && o.atol.is_finite()) {
+        return bad("tolerances must be positive and finite");
+    }
+    for (name, v) in [
+        ("reporting interval", o.reporting_interval),
+        ("maximum step", o.max_step),
+        ("initial step", o.initial_step),
+    ] {
+        if let Some(v) = v
+            && !(v > 0.0 && v.is_finite())
+        {
+            return Err(SimError::InvalidArgument {
+                message: format!("the {name} must be positive and finite, not {v}"),
+            });
+        }
+    }
+    if o.max_steps == 0 {
+        return bad("the step budget must be positive");
+    }
+    Ok(())
+}
+
+fn check_inputs(dae: &dyn SemiExplicitDae, u: &[f64], nu: usize) -> Result<(), SimError> {
+    if u.len() != nu {
+        return Err(SimError::InvalidArgument {
+            message: format!("{} inputs given, the model has {nu}", u.len()),
+        });
+    }
+    if let Some(i) = u.iter().position(|v| !v.is_finite()) {
+        return Err(SimError::InvalidArgument {
+            message: format!("input {} is not finite ({})", dae.input_name(i), u[i]),
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,228 @@
+//! Robertson's problem as an index-1 DAE (y3 algebraic) against reference values.
+//!
+//! References: t = 1e11 is the published value of the IVP test set (Mazzia & Magherini,
+//! problem ROBER: y1 = 0.2083340149701255e-7, y2 = 0.8333360770334713e-13,
+//! y3 = 0.9999999791665050). The intermediate times were computed independently for this test
+//! with two other codes on the ODE form, scipy 1.17.1 Radau IIA (rtol 1e-13, atol 1e-22) and
+//! SUNDIALS CVODES via CasADi 3.8.2 (rtol 1e-13, atol 1e-20), which agree with each other to
+//! about 1e-11 relative and reproduce the published t = 1e11 value to 3e-11; the Radau values
+//! are listed. (At t = 0.4 they are the textbook 0.9851721, 3.386395e-5, 0.01479402.)
+mod common;
+
+use common::Robertson;
+use gmpc_runtime::{InitSpec, LinearSolverKind, Method, SimulationOptions, Simulator, Statistics};
+
+const REFERENCE: [(f64, [f64; 3]); 13] = [
+    (
+        0.4,
+        [
+            9.8517211386099079e-01,
+            3.3863953789749103e-05,
+            1.4794022185220213e-02,
+        ],
+    ),
+    (
+        4.0,
+        [
+            9.0551867858425550e-01,
+            2.2404756875601934e-05,
+            9.4458916658870740e-02,
+        ],
+    ),
+    (
+        4e1,
+        [
+            7.1582706871940682e-01,
+            9.1855347645577101e-06,
+            2.8416374574583109e-01,
+        ],
+    ),
+    (
+        4e2,
+        [
+            4.5051866847110628e-01,
+            3.2229014416746382e-06,
+            5.4947810862745494e-01,
+        ],
+    ),
+    (
+        4e3,
+        [
+            1.8320225777671167e-01,
+            8.9423712527760165e-07,
+            8.1679684798616570e-01,
+        ],
+    ),
+    (
+        4e4,
+        [
+            3.8983377085483266e-02,
+            1.6217683159096931e-07,
+            9.6101646073768887e-01,
+        ],
+    ),
+    (
+        4e5,
+        [
+            4.9382745209800355e-03,
+            1.9849940879544507e-08,
+            9.9506170562908614e-01,
+        ],
+    ),
+    (
+        4e6,
+        [
+            5.1680960149267231e-04,
+            2.0682944912253747e-09,
+            9.9948318833022010e-01,
+        ],
+    ),
+    (
+        4e7,
+        [
+            5.2030718441213037e-05,
+            2.0813357318928224e-10,
+            9.9994796907343153e-01,
+        ],
+    ),
+    (
+        4e8,
+        [
+            5.2077021035728762e-06,
+            2.0830915594152330e-11,
+            9.9999479227707178e-01,
+        ],
+    ),
+    (
+        4e9,
+        [
+            5.2082766114323774e-07,
+            2.0833117166031318e-12,
+            9.9999947917026366e-01,
+        ],
+    ),
+    (
+        4e10,
+        [
+            5.2083451767986912e-08,
+            2.0833381779252515e-13,
+            9.9999994791634883e-01,
+        ],
+    ),
+    (
+        1e11,
+        [
+            0.2083340149701255e-07,
+            0.8333360770334713e-13,
+            0.9999999791665050,
+        ],
+    ),
+];
+
+fn run(options: SimulationOptions) -> (Vec<[f64; 3]>, Statistics) {
+    let model = Robertson;
+    // y3 deliberately inconsistent: the initialisation must correct it to 0.
+    let mut sim = Simulator::new(
+        &model,
+        0.0,
+        &[1.0, 0.0, 0.3],
+        &[],
+        &InitSpec::fixed(2),
+        None,
+        options,
+    )
+    .expect("initialisation");
+    assert!(
+        sim.state()[2].abs() < 1e-14,
+        "y3 made consistent: {:?}",
+        sim.state()
+    );
+    let mut out = Vec::new();
+    for &(t, _) in &REFERENCE {
+        sim.advance_to(t).expect("integration");
+        assert_eq!(sim.time(), t, "stops exactly at the requested time");
+        let y = sim.state();
+        out.push([y[0], y[1], y[2]]);
+    }
+    (out, sim.statistics())
+}
+
+fn max_relative_error(values: &[[f64; 3]]) -> f64 {
+    let mut worst: f64 = 0.0;
+    for ((t, r), v) in REFERENCE.iter().zip(values) {
+        for c in 0..3 {
+            let e = (v[c] - r[c]).abs() / r[c].abs();
+            assert!(e.is_finite(), "t = {t}: y{} = {}", c + 1, v[c]);
+            worst = worst.max(e);
+        }
+    }
+    worst
+}
+
+fn tight() -> SimulationOptions {
+    SimulationOptions {
+        rtol: 1e-10,
+        atol: 1e-15,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn bdf_tight_tolerance_matches_reference_to_1e_6() {
+    let (values, stats) = run(tight());
+    let err = max_relative_error(&values);
+    assert!(err < 1e-6, "max relative error {err:e}");
+    // Work pinned (measured 2026-12-15): a slowdown or a change of behaviour shows up here.
+    // 3425 steps, 305 LU, 77 Jacobians, 4250 residuals; atol below 1e-15 makes diffsol's
+    // Newton fail in the first step (see BENCHMARKS.md).
+    assert!((3000..3900).contains(&stats.steps), "{stats:?}");
+    assert!(stats.lu_factorisations < 360, "{stats:?}");
+    assert!(stats.jacobian_evaluations < 95, "{stats:?}");
+    assert!(stats.residual_evaluations < 5000, "{stats:?}");
+}
+
+#[test]
+fn bdf_sparse_path_gives_the_same_solution() {
+    let (dense, _) = run(tight());
+    let (sparse, _) = run(SimulationOptions {
+        linear_solver: LinearSolverKind::Sparse,
+        ..tight()
+    });
+    for (d, s) in dense.iter().zip(&sparse) {
+        for c in 0..3 {
+            assert!((d[c] - s[c]).abs() <= 1e-9 * d[c].abs(), "{d:?} vs {s:?}");
+        }
+    }
+}
+
+#[test]
+fn bdf_standard_tolerance_statistics() {
+    let (values, stats) = run(SimulationOptions {
+        rtol: 1e-6,
+        atol: 1e-10,
+        ..Default::default()
+    });
+    let err = max_relative_error(&values);
+    assert!(err < 1e-2, "max relative error {err:e}");
+    assert!((500..1200).contains(&stats.steps), "{stats:?}");
+    assert!(stats.lu_factorisations < 250, "{stats:?}");
+    assert!(stats.jacobian_evaluations < 120, "{stats:?}");
+}
+
+#[test]
+fn sdirk_methods_solve_the_dae() {
+    for method in [Method::TrBdf2, Method::Esdirk34] {
+        let (values, stats) = run(SimulationOptions {
+            method,
+            rtol: 1e-8,
+            atol: 1e-16,
+            ..Default::default()
+        });
+        let err = max_relative_error(&values);
+        assert!(
+            err < 1e-3,
+            "{method:?}: max relative error {err:e}, {stats:?}"
+        );
+        assert!(stats.steps > 100, "{method:?}: {stats:?}");
+    }
+}

@@ -9,7 +9,8 @@
 //! - `<binary> qp PROBLEM.json OUT.json` — the shared harness's external-tool protocol
 //!   (`/work/shared/bench/README.md`, `mpc-qp-sequence/1`): solves the exported condensed QPs in
 //!   order with our active-set solver, timing each solve in-process, so that DAQP and qpOASES
-//!   are measured on identical QPs in the same run.
+//!   are measured on identical QPs in the same run. `--no-dual-residual` skips the final
+//!   residual certificate (`ActiveSetSettings::compute_dual_residual`).
 
 #![allow(non_snake_case)]
 
@@ -202,7 +203,7 @@ fn bound_vector(v: &serde_json::Value, sign: f64) -> Vec<f64> {
 }
 
 /// The harness protocol on the exported condensed QP sequence.
-fn external_qp(problem: &str, out: &str) -> Result<(), String> {
+fn external_qp(problem: &str, out: &str, settings: ActiveSetSettings) -> Result<(), String> {
     let text = std::fs::read_to_string(problem).map_err(|e| format!("{problem}: {e}"))?;
     let d: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
     let c = d
@@ -248,7 +249,7 @@ fn external_qp(problem: &str, out: &str) -> Result<(), String> {
     let mut lba = vec![0.0; m];
     let mut uba = vec![0.0; m];
     for replay in 0..replays {
-        let mut solver = ActiveSet::new(n, m, ActiveSetSettings::default());
+        let mut solver = ActiveSet::new(n, m, settings);
         let mut t = Vec::with_capacity(nsim);
         for k in 0..nsim {
             let start = Instant::now();
@@ -291,7 +292,11 @@ fn main() {
     match args.get(1).map(String::as_str) {
         Some("stats") => stats(),
         Some("qp") if args.len() >= 4 => {
-            if let Err(e) = external_qp(&args[2], &args[3]) {
+            let settings = ActiveSetSettings {
+                compute_dual_residual: !args.iter().any(|a| a == "--no-dual-residual"),
+                ..Default::default()
+            };
+            if let Err(e) = external_qp(&args[2], &args[3], settings) {
                 eprintln!("error: {e}");
                 std::process::exit(1);
             }

@@ -42,6 +42,10 @@ pub struct ActiveSetSettings {
     /// Refactorise H from scratch (and re-add the working set) after this many warm solves that
     /// reused the factors, to bound the drift of the Givens updates; 0 = never. Default 100.
     pub refactor_period: usize,
+    /// Compute the dual residual ‖Hz + g − Σλᵢnᵢ‖∞ at the end of each solve (one extra n×n
+    /// product; a numerical certificate, zero in exact arithmetic). When off, the residual is
+    /// reported as NaN. Default true.
+    pub compute_dual_residual: bool,
 }
 
 impl Default for ActiveSetSettings {
@@ -51,6 +55,7 @@ impl Default for ActiveSetSettings {
             primal_tolerance: 1e-9,
             dependence_tolerance: 1e-12,
             refactor_period: 100,
+            compute_dual_residual: true,
         }
     }
 }
@@ -181,6 +186,15 @@ impl ActiveSet {
     /// (side +1 lower, −1 upper), n.. the general rows.
     pub fn working_set(&self) -> impl Iterator<Item = (usize, f64, f64)> + '_ {
         (0..self.q).map(|i| (self.active[i], self.side[i], self.lambda[i]))
+    }
+
+    /// `½ x'Hx + g'x` at a KKT point, in O(n + q): stationarity `Hx = −g + Σλᵢnᵢ` and
+    /// `nᵢ'x = bᵢ` on the working set give `½(g'x + Σλᵢbᵢ)`. Only meaningful after `Solved`.
+    pub fn optimal_value(&self, qp: &QpData<'_>) -> f64 {
+        let lb: f64 = (0..self.q)
+            .map(|i| self.lambda[i] * self.bound_of(qp, self.active[i], self.side[i]))
+            .sum();
+        0.5 * (dot(qp.g, &self.x) + lb)
     }
 
     /// Forgets the working set (and, with it, the warm start).
@@ -527,36 +541,73 @@ impl ActiveSet {
         self.q = q - 1;
     }
 
-    /// The minimiser on the working set and its multipliers:
-    /// `x = J₁R⁻ᵀb − J₂J₂'g`, `Rλ = R⁻ᵀb + J₁'g`.
+    /// The minimiser on the working set and its multipliers. With `v = R⁻ᵀb + J₁'g`:
+    /// `x = −H⁻¹g + J₁v`, `λ = R⁻¹v` (as `J₂J₂' = H⁻¹ − J₁J₁'`). H⁻¹g costs two triangular
+    /// solves with L (n² flops), J₁'g and J₁v 2nq; for a large working set the equivalent
+    /// `x = J₁R⁻ᵀb − J₂J₂'g` (2n²) is cheaper and used instead.
     fn solve_working_set(&mut self, qp: &QpData<'_>) {
         let n = self.n;
         let q = self.q;
-        for i in 0..n {
+        let small = 2 * q <= n;
+        let w_len = if small { q } else { n };
+        for i in 0..w_len {
             self.w[i] = dot(&self.j[i * n..(i + 1) * n], qp.g);
         }
+        // y₁ = R⁻ᵀb (forward substitution; column i of R holds R[0..i, i]).
         for i in 0..q {
-            let mut s = self.bound_of(qp, self.active[i], self.side[i]);
-            for k in 0..i {
-                s -= self.r[i * n + k] * self.y[k];
-            }
+            let b = self.bound_of(qp, self.active[i], self.side[i]);
+            let s = b - dot(&self.r[i * n..i * n + i], &self.y[..i]);
             self.y[i] = s / self.r[i * n + i];
         }
-        for i in q..n {
-            self.y[i] = -self.w[i];
-        }
-        self.x.fill(0.0);
-        for i in 0..n {
-            let yi = self.y[i];
-            if yi != 0.0 {
-                let col = &self.j[i * n..(i + 1) * n];
-                for (x, jv) in self.x.iter_mut().zip(col) {
-                    *x += yi * jv;
+        if small {
+            // x = −H⁻¹g: L u = g (column axpys), then L' x = u (column dots).
+            self.x.copy_from_slice(qp.g);
+            for k in 0..n {
+                let uk = self.x[k] / self.l[k * n + k];
+                self.x[k] = uk;
+                let col = &self.l[k * n + k + 1..(k + 1) * n];
+                for (xi, li) in self.x[k + 1..].iter_mut().zip(col) {
+                    *xi -= li * uk;
                 }
             }
+            for k in (0..n).rev() {
+                let col = &self.l[k * n + k + 1..(k + 1) * n];
+                let s = self.x[k] - dot(col, &self.x[k + 1..]);
+                self.x[k] = s / self.l[k * n + k];
+            }
+            for xi in self.x.iter_mut() {
+                *xi = -*xi;
+            }
+            // v = y₁ + w₁ (kept in y), x += J₁v.
+            for i in 0..q {
+                self.y[i] += self.w[i];
+                let vi = self.y[i];
+                let col = &self.j[i * n..(i + 1) * n];
+                for (x, jv) in self.x.iter_mut().zip(col) {
+                    *x += vi * jv;
+                }
+            }
+        } else {
+            for i in q..n {
+                self.y[i] = -self.w[i];
+            }
+            self.x.fill(0.0);
+            for i in 0..n {
+                let yi = self.y[i];
+                if yi != 0.0 {
+                    let col = &self.j[i * n..(i + 1) * n];
+                    for (x, jv) in self.x.iter_mut().zip(col) {
+                        *x += yi * jv;
+                    }
+                }
+            }
+            for i in 0..q {
+                self.y[i] += self.w[i];
+            }
         }
+        // R λ = v (back substitution).
         for i in (0..q).rev() {
-            let mut s = self.y[i] + self.w[i];
+            let mut s = self.y[i];
             for k in i + 1..q {
                 s -= self.r[k * n + i] * self.lambda[k];
             }
@@ -634,6 +685,10 @@ impl ActiveSet {
 
     /// ‖Hx + g − Σ λᵢ sᵢ aᵢ‖∞.
     fn compute_dual_residual(&mut self, qp: &QpData<'_>) {
+        if !self.settings.compute_dual_residual {
+            self.dual_residual = f64::NAN;
+            return;
+        }
         let n = self.n;
         for i in 0..n {
             self.w[i] = qp.g[i] + dot(&qp.h[i * n..(i + 1) * n], &self.x);
@@ -654,8 +709,24 @@ impl ActiveSet {
     }
 }
 
+/// Dot product with eight independent partial sums (a fixed summation order the compiler can
+/// keep in vector registers; a single running sum serialises on the add latency).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let mut acc = [0.0; 8];
+    let (ac, bc) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ar, br) = (ac.remainder(), bc.remainder());
+    for (x, y) in ac.zip(bc) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ar.iter().zip(br) {
+        tail += x * y;
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
 /// Columns (i, k) of the column-major n×n matrix m ← (c·col_i + s·col_k, −s·col_i + c·col_k).

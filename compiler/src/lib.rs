@@ -8,3 +8,4 @@ pub mod ad;
 pub mod expr;
 pub mod tape;
 pub mod structure;
+pub mod units;

@@ -202,14 +202,22 @@ fn bound_vector(v: &serde_json::Value, sign: f64) -> Vec<f64> {
         .collect()
 }
 
-/// The harness protocol on the exported condensed QP sequence.
-fn external_qp(problem: &str, out: &str, settings: ActiveSetSettings) -> Result<(), String> {
-    let text = std::fs::read_to_string(problem).map_err(|e| format!("{problem}: {e}"))?;
-    let d: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
-    let c = d
-        .get("condensed")
-        .filter(|c| !c.is_null())
-        .ok_or("no condensed block in the problem file (not supported)")?;
+/// A QP sequence from the harness: fixed H, A and variable bounds; per-QP g and row bounds.
+struct Sequence {
+    n: usize,
+    m: usize,
+    h: Vec<f64>,
+    a: Vec<f64>,
+    row_len: Vec<usize>,
+    lb: Vec<f64>,
+    ub: Vec<f64>,
+    fs: Vec<Vec<f64>>,
+    glo: Vec<Vec<f64>>,
+    ghi: Vec<Vec<f64>>,
+}
+
+/// The exported `condensed` block (H, G, vlo, vhi, f[k], glo[k], ghi[k]).
+fn from_condensed_block(c: &serde_json::Value) -> Result<Sequence, String> {
     let h_rows = matrix(&c["H"]);
     let g_rows = matrix(&c["G"]);
     let n = h_rows.len();
@@ -222,25 +230,184 @@ fn external_qp(problem: &str, out: &str, settings: ActiveSetSettings) -> Result<
         }
     }
     let a: Vec<f64> = g_rows.iter().flatten().copied().collect();
-    let row_len: Vec<usize> = g_rows
+    let row_len = g_rows
         .iter()
         .map(|r| r.iter().rposition(|v| *v != 0.0).map_or(0, |p| p + 1))
         .collect();
-    let lb = bound_vector(&c["vlo"], -1.0);
-    let ub = bound_vector(&c["vhi"], 1.0);
-    let fs: Vec<Vec<f64>> = matrix(&c["f"]);
-    let glo: Vec<Vec<f64>> = c["glo"]
-        .as_array()
-        .ok_or("glo")?
-        .iter()
-        .map(|v| bound_vector(v, -1.0))
+    let bounds = |key: &str, sign: f64| -> Result<Vec<Vec<f64>>, String> {
+        Ok(c[key]
+            .as_array()
+            .ok_or(format!("missing {key}"))?
+            .iter()
+            .map(|v| bound_vector(v, sign))
+            .collect())
+    };
+    Ok(Sequence {
+        n,
+        m,
+        h,
+        a,
+        row_len,
+        lb: bound_vector(&c["vlo"], -1.0),
+        ub: bound_vector(&c["vhi"], 1.0),
+        fs: matrix(&c["f"]),
+        glo: bounds("glo", -1.0)?,
+        ghi: bounds("ghi", 1.0)?,
+    })
+}
+
+/// `H = Γ'Q̄Γ + R̄` block by block from the output Markov blocks `out[k] = Cz Az^k Bz` and
+/// `qout[k] = Qy out[k]`.
+fn model_hessian(
+    out: &[Vec<Vec<f64>>],
+    qout: &[Vec<Vec<f64>>],
+    rv: &[Vec<f64>],
+    t: usize,
+) -> Vec<f64> {
+    let (ny, nv) = (out[0].len(), rv.len());
+    let n = t * nv;
+    let mut h = vec![0.0; n * n];
+    for i in 0..t {
+        for j in 0..t {
+            for a in 0..nv {
+                for b in 0..nv {
+                    let mut s = if i == j { rv[a][b] } else { 0.0 };
+                    for st in i.max(j)..t {
+                        for r in 0..ny {
+                            s += out[st - i][r][a] * qout[st - j][r][b];
+                        }
+                    }
+                    h[(j * nv + b) * n + i * nv + a] = s;
+                }
+            }
+        }
+    }
+    h
+}
+
+/// Our own condensing of the harness's generic LTI MPC (README §A) when the file has no
+/// condensed block: `min Σ_{t=1..T} ‖Cz z_t − r‖²_Qy + Σ ‖v_t‖²_Rv`, `z_{t+1} = Az z_t + Bz v_t`,
+/// boxes on v and on z_t (rows only for entries with a finite bound). Set-up only, not timed.
+fn from_model(d: &serde_json::Value) -> Result<Sequence, String> {
+    let az = matrix(&d["Az"]);
+    let bz = matrix(&d["Bz"]);
+    let cz = matrix(&d["Cz"]);
+    let qy = matrix(&d["Qy"]);
+    let rv = matrix(&d["Rv"]);
+    let t = d["T"].as_u64().ok_or("T")? as usize;
+    let (nz, nv, ny) = (az.len(), bz[0].len(), cz.len());
+    let zmin = bound_vector(&d["zmin"], -1.0);
+    let zmax = bound_vector(&d["zmax"], 1.0);
+    let n = t * nv;
+    let mul = |a: &[Vec<f64>], b: &[Vec<f64>]| -> Vec<Vec<f64>> {
+        (0..a.len())
+            .map(|i| {
+                (0..b[0].len())
+                    .map(|j| (0..b.len()).map(|k| a[i][k] * b[k][j]).sum())
+                    .collect()
+            })
+            .collect()
+    };
+    // Markov blocks P_k = Az^k Bz and their outputs Cz P_k, by the recursion P_k = Az P_{k−1}.
+    let mut markov = vec![bz.clone()];
+    for k in 1..t {
+        markov.push(mul(&az, &markov[k - 1]));
+    }
+    let out: Vec<Vec<Vec<f64>>> = markov.iter().map(|p| mul(&cz, p)).collect();
+    let qout: Vec<Vec<Vec<f64>>> = out.iter().map(|o| mul(&qy, o)).collect();
+    let h = model_hessian(&out, &qout, &rv, t);
+    let bounded: Vec<usize> = (0..nz)
+        .filter(|&i| zmin[i].is_finite() || zmax[i].is_finite())
         .collect();
-    let ghi: Vec<Vec<f64>> = c["ghi"]
-        .as_array()
-        .ok_or("ghi")?
-        .iter()
-        .map(|v| bound_vector(v, 1.0))
-        .collect();
+    let m = t * bounded.len();
+    let mut a = vec![0.0; m * n];
+    let mut row_len = vec![0; m];
+    for s in 0..t {
+        for (bi, &i) in bounded.iter().enumerate() {
+            let row = s * bounded.len() + bi;
+            for j in 0..=s {
+                for c in 0..nv {
+                    a[row * n + j * nv + c] = markov[s - j][i][c];
+                }
+            }
+            row_len[row] = (s + 1) * nv;
+        }
+    }
+    let z0s = matrix(&d["z0"]);
+    let rs = matrix(&d["r"]);
+    let (mut fs, mut glo, mut ghi) = (Vec::new(), Vec::new(), Vec::new());
+    for (z0, r) in z0s.iter().zip(&rs) {
+        // Free response z_t = Az^t z0, t = 1..T.
+        let mut z = z0.clone();
+        let mut free = Vec::with_capacity(t);
+        for _ in 0..t {
+            z = (0..nz)
+                .map(|i| (0..nz).map(|k| az[i][k] * z[k]).sum())
+                .collect();
+            free.push(z.clone());
+        }
+        let mut f = vec![0.0; n];
+        for j in 0..t {
+            for c in 0..nv {
+                let mut v = 0.0;
+                for (st, zf) in free.iter().enumerate().skip(j) {
+                    for rr in 0..ny {
+                        let e: f64 = (0..nz).map(|k| cz[rr][k] * zf[k]).sum::<f64>() - r[rr];
+                        v += qout[st - j][rr][c] * e;
+                    }
+                }
+                f[j * nv + c] = v;
+            }
+        }
+        fs.push(f);
+        let (mut lo, mut hi) = (vec![0.0; m], vec![0.0; m]);
+        for (s, zf) in free.iter().enumerate() {
+            for (bi, &i) in bounded.iter().enumerate() {
+                lo[s * bounded.len() + bi] = zmin[i] - zf[i];
+                hi[s * bounded.len() + bi] = zmax[i] - zf[i];
+            }
+        }
+        glo.push(lo);
+        ghi.push(hi);
+    }
+    let v = |key: &str, sign: f64| -> Vec<f64> {
+        let one = bound_vector(&d[key], sign);
+        (0..n).map(|k| one[k % nv]).collect()
+    };
+    Ok(Sequence {
+        n,
+        m,
+        h,
+        a,
+        row_len,
+        lb: v("vmin", -1.0),
+        ub: v("vmax", 1.0),
+        fs,
+        glo,
+        ghi,
+    })
+}
+
+/// The harness protocol on the exported QP sequence.
+fn external_qp(problem: &str, out: &str, settings: ActiveSetSettings) -> Result<(), String> {
+    let text = std::fs::read_to_string(problem).map_err(|e| format!("{problem}: {e}"))?;
+    let d: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+    let seq = match d.get("condensed").filter(|c| !c.is_null()) {
+        Some(c) => from_condensed_block(c)?,
+        None => from_model(&d)?,
+    };
+    let Sequence {
+        n,
+        m,
+        h,
+        a,
+        row_len,
+        lb,
+        ub,
+        fs,
+        glo,
+        ghi,
+    } = seq;
     let nsim = fs.len();
     let replays = 5;
     let mut times = Vec::with_capacity(replays);

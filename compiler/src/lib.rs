@@ -5,7 +5,18 @@
 //! Not built yet: see issue "Compiler: flattening, units, structural analysis and exact sparse Jacobians".
 
 pub mod ad;
+mod compile;
+pub mod dae;
+pub mod emit;
 pub mod expr;
-pub mod tape;
+pub mod flat;
+pub mod flatten;
+pub mod library;
+pub mod linearize;
+pub mod resolve;
 pub mod structure;
+pub mod tape;
 pub mod units;
+
+pub use compile::{CompiledProcess, compile};
+pub use library::Library;

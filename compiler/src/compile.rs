@@ -1,0 +1,54 @@
+//! The compiler's public entry point: a [`Library`] and a PROCESS name → a [`CompiledProcess`]
+//! (the checked DAE, its structure and the resolved operating procedure), or every diagnostic.
+//!
+//! Pipeline: parse diagnostics of the library → [`flatten`](crate::flatten::flatten) (`E1xx`) →
+//! [`dae::lower`] (classification, `E205`, `E210` warnings) → [`dae::analyze`] (`E201`–`E204`).
+//! A stage runs only when the earlier ones produced no error, so diagnostics are never cascades.
+
+use crate::dae::{self, Analysis, DaeSystem};
+use crate::flat::Procedure;
+use crate::library::Library;
+use gmpc_lang::Diagnostic;
+
+/// A PROCESS compiled to an index-1 DAE with everything later stages need.
+#[derive(Clone, Debug)]
+pub struct CompiledProcess {
+    /// The DAE `F(x', x, z, u, p, t) = 0` (lean).
+    pub dae: DaeSystem,
+    /// Incidence, matching, Dulmage–Mendelsohn parts and BLT order of `dae`.
+    pub structure: Analysis,
+    /// SOLUTIONPARAMETERS, CONTROLLERs and SCHEDULE, resolved to flat variable ids.
+    pub procedure: Procedure,
+    /// Warnings (e.g. `E210` local balance).
+    pub warnings: Vec<Diagnostic>,
+}
+
+/// Compiles PROCESS `process` of `library` (the last PROCESS when `None`).
+///
+/// # Errors
+/// All diagnostics (errors and warnings) of the first stage that found an error.
+pub fn compile(
+    library: &Library,
+    process: Option<&str>,
+) -> Result<CompiledProcess, Vec<Diagnostic>> {
+    let parse = library.parse_diagnostics();
+    if parse.iter().any(Diagnostic::is_error) {
+        return Err(parse.to_vec());
+    }
+    let mut warnings: Vec<Diagnostic> = parse.to_vec();
+    let flat = crate::flatten::flatten(library, process)?;
+    let (dae, procedure, balance) = dae::lower(flat)?;
+    warnings.extend(balance);
+    match dae::analyze(&dae) {
+        Ok(structure) => Ok(CompiledProcess {
+            dae,
+            structure,
+            procedure,
+            warnings,
+        }),
+        Err(mut errors) => {
+            errors.extend(warnings);
+            Err(errors)
+        }
+    }
+}

@@ -1,0 +1,368 @@
+//! Structural analysis of a [`DaeSystem`]: incidence over the unknowns `(x', z)`, maximum
+//! matching, Dulmage–Mendelsohn parts, BLT order and the index check — with diagnostics that name
+//! the exact equations and variables at their source spans.
+//!
+//! Why the two graphs: the index-1 test is on the unknowns `(x', z)` alone (x is known from
+//! integration), while deciding between "structurally singular" and "high index" needs each state
+//! merged with its derivative; [`crate::structure::DaeStructure`] carries both (columns `x'`, `z`,
+//! then `x`, with the pairs `x → x'`).
+
+use super::{DaeSystem, VarKind, codes};
+use crate::expr::{Leaf, VarId};
+use crate::structure::index::reduce_index;
+use crate::structure::{
+    DaeStructure, EqIdx, Incidence, IncidenceBuilder, IndexError, StructuralReport, VarIdx,
+    analyze as structural_analyze, check_index_one,
+};
+use gmpc_lang::{Code, Diagnostic, Span};
+
+/// Most secondary labels one structural diagnostic carries (the message counts the rest).
+const MAX_LABELS: usize = 12;
+
+/// An unknown of the residual: a state derivative or an algebraic variable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Unknown {
+    /// `x'` of state `x`.
+    Derivative(VarId),
+    /// Algebraic `z`.
+    Algebraic(VarId),
+}
+
+impl Unknown {
+    /// The variable.
+    pub fn var(self) -> VarId {
+        match self {
+            Unknown::Derivative(v) | Unknown::Algebraic(v) => v,
+        }
+    }
+}
+
+/// The structure of an index-1 DAE (kept apart from the lean [`DaeSystem`]).
+#[derive(Clone, Debug)]
+pub struct Analysis {
+    /// Columns of `incidence`: `x'` of each state (ascending), then each `z` (ascending).
+    pub unknowns: Vec<Unknown>,
+    /// Equations × unknowns.
+    pub incidence: Incidence,
+    /// Matching, Dulmage–Mendelsohn parts and the BLT order.
+    pub report: StructuralReport,
+}
+
+impl Analysis {
+    /// The unknown of a column.
+    pub fn unknown(&self, column: VarIdx) -> Unknown {
+        self.unknowns[column.index()]
+    }
+}
+
+/// Builds the incidence graphs and checks that `dae` is square, structurally nonsingular and of
+/// index at most 1.
+///
+/// # Errors
+/// `E201`/`E202` (over-/under-determined subsets), `E203` (structurally singular), `E204`
+/// (high index, with the constraint equations and how often each must be differentiated).
+pub fn analyze(dae: &DaeSystem) -> Result<Analysis, Vec<Diagnostic>> {
+    let columns = Columns::new(dae);
+    let n_unknowns = columns.unknowns.len();
+    let n_eqs = dae.equations.len();
+    let mut full = IncidenceBuilder::with_capacity(n_unknowns + dae.states.len(), n_eqs, 4 * n_eqs);
+    let mut restricted = IncidenceBuilder::with_capacity(n_unknowns, n_eqs, 4 * n_eqs);
+    let mut row: Vec<VarIdx> = Vec::new();
+    for eq in &dae.equations {
+        row.clear();
+        for leaf in dae.arena.leaves(&[eq.residual]) {
+            if let Some(c) = columns.column(leaf) {
+                row.push(c);
+            }
+        }
+        full.add_equation(row.iter().copied());
+        restricted.add_equation(row.iter().copied().filter(|c| c.index() < n_unknowns));
+    }
+    let full = full.build().expect("invariant: columns are in range");
+    let restricted = restricted.build().expect("invariant: columns are in range");
+    let pairs: Vec<(VarIdx, VarIdx)> = (0..dae.states.len())
+        .map(|s| (VarIdx::from_usize(n_unknowns + s), VarIdx::from_usize(s)))
+        .collect();
+    let structure =
+        DaeStructure::new(full, &pairs).expect("invariant: each state has one derivative column");
+    match check_index_one(&structure) {
+        Ok(()) => {
+            let report = structural_analyze(&restricted);
+            Ok(Analysis {
+                unknowns: columns.unknowns,
+                incidence: restricted,
+                report,
+            })
+        }
+        Err(IndexError::StructurallySingular {
+            overdetermined,
+            underdetermined,
+        }) => Err(columns.singular(
+            &overdetermined.equations,
+            &overdetermined.variables,
+            &underdetermined.equations,
+            &underdetermined.variables,
+        )),
+        Err(IndexError::HighIndex {
+            constraint_equations,
+            variables,
+        }) => Err(vec![columns.high_index(
+            &structure,
+            &constraint_equations,
+            &variables,
+        )]),
+        Err(other) => Err(vec![Diagnostic::error(
+            codes::HIGH_INDEX,
+            dae.span,
+            format!("index reduction failed: {other}"),
+        )]),
+    }
+}
+
+/// Column numbering: unknowns (`x'` then `z`), then states `x`.
+struct Columns<'d> {
+    dae: &'d DaeSystem,
+    unknowns: Vec<Unknown>,
+    der_col: Vec<u32>,
+    var_col: Vec<u32>,
+}
+
+const NO_COLUMN: u32 = u32::MAX;
+
+impl<'d> Columns<'d> {
+    fn new(dae: &'d DaeSystem) -> Columns<'d> {
+        let n = dae.vars.len();
+        let mut der_col = vec![NO_COLUMN; n];
+        let mut var_col = vec![NO_COLUMN; n];
+        let mut unknowns = Vec::with_capacity(dae.n_unknowns());
+        for &x in &dae.states {
+            der_col[x.0 as usize] = unknowns.len() as u32;
+            unknowns.push(Unknown::Derivative(x));
+        }
+        for &z in &dae.algebraics {
+            var_col[z.0 as usize] = unknowns.len() as u32;
+            unknowns.push(Unknown::Algebraic(z));
+        }
+        for (s, &x) in dae.states.iter().enumerate() {
+            var_col[x.0 as usize] = (unknowns.len() + s) as u32;
+        }
+        Columns {
+            dae,
+            unknowns,
+            der_col,
+            var_col,
+        }
+    }
+
+    fn column(&self, leaf: Leaf) -> Option<VarIdx> {
+        let c = match leaf {
+            Leaf::Var(v) => self.var_col[v.0 as usize],
+            Leaf::Der(v) => self.der_col[v.0 as usize],
+            Leaf::Param(_) | Leaf::Time => NO_COLUMN,
+        };
+        (c != NO_COLUMN).then(|| VarIdx::new(c))
+    }
+
+    /// The variable and whether the column is a derivative.
+    fn var_of(&self, column: VarIdx) -> (VarId, bool) {
+        match self.unknowns.get(column.index()) {
+            Some(Unknown::Derivative(v)) => (*v, true),
+            Some(Unknown::Algebraic(v)) => (*v, false),
+            None => (self.dae.states[column.index() - self.unknowns.len()], false),
+        }
+    }
+
+    fn column_name(&self, column: VarIdx) -> String {
+        let (v, der) = self.var_of(column);
+        let name = &self.dae.var(v).name;
+        if der {
+            format!("${name}")
+        } else {
+            name.clone()
+        }
+    }
+
+    fn names(&self, columns: &[VarIdx]) -> String {
+        let mut names: Vec<String> = columns.iter().map(|&c| self.column_name(c)).collect();
+        if names.len() > MAX_LABELS {
+            let rest = names.len() - MAX_LABELS;
+            names.truncate(MAX_LABELS);
+            names.push(format!("… ({rest} more)"));
+        }
+        names.join(", ")
+    }
+
+    fn eq_span(&self, e: EqIdx) -> Span {
+        self.dae.equations[e.index()].span
+    }
+
+    fn with_equations(&self, mut d: Diagnostic, eqs: &[EqIdx], label: &str) -> Diagnostic {
+        let mut seen: Vec<Span> = vec![d.primary.span];
+        for &e in eqs {
+            let span = self.eq_span(e);
+            if seen.len() > MAX_LABELS {
+                break;
+            }
+            if !seen.contains(&span) {
+                seen.push(span);
+                d = d.with_secondary(span, label);
+            }
+        }
+        d
+    }
+
+    fn counts(&self) -> String {
+        format!(
+            "the PROCESS has {} equations for {} unknowns ({} variables, {} ASSIGNed)",
+            self.dae.equations.len(),
+            self.unknowns.len(),
+            self.dae.vars.len(),
+            self.dae.inputs.len()
+        )
+    }
+
+    fn singular(
+        &self,
+        over_eqs: &[EqIdx],
+        over_vars: &[VarIdx],
+        under_eqs: &[EqIdx],
+        under_vars: &[VarIdx],
+    ) -> Vec<Diagnostic> {
+        let square = self.dae.equations.len() == self.unknowns.len();
+        let mut out = Vec::new();
+        if square {
+            let primary = over_eqs.first().map_or(self.dae.span, |&e| self.eq_span(e));
+            let d = Diagnostic::error(
+                codes::STRUCTURALLY_SINGULAR,
+                primary,
+                format!(
+                    "structurally singular: {} equations determine only {} unknowns ({}), while {} \
+                     unknowns ({}) are left free",
+                    over_eqs.len(),
+                    over_vars.len(),
+                    self.names(over_vars),
+                    under_vars.len(),
+                    self.names(under_vars)
+                ),
+            )
+            .with_label("over-determined equations")
+            .with_hint(self.counts());
+            out.push(self.with_equations(d, over_eqs, "over-determined"));
+            return out;
+        }
+        if !over_eqs.is_empty() {
+            out.push(self.overdetermined(over_eqs, over_vars));
+        }
+        if !under_vars.is_empty() {
+            out.push(self.underdetermined(under_eqs, under_vars));
+        }
+        out
+    }
+
+    fn overdetermined(&self, eqs: &[EqIdx], vars: &[VarIdx]) -> Diagnostic {
+        let d = Diagnostic::error(
+            codes::OVERDETERMINED,
+            self.eq_span(eqs[0]),
+            format!(
+                "over-determined: {} equations for {} unknowns ({})",
+                eqs.len(),
+                vars.len(),
+                self.names(vars)
+            ),
+        )
+        .with_label("one of these equations is redundant or conflicting")
+        .with_hint(format!(
+            "{}; remove an equation or stop ASSIGNing one of these variables",
+            self.counts()
+        ));
+        self.with_equations(d, eqs, "over-determined")
+    }
+
+    fn underdetermined(&self, eqs: &[EqIdx], vars: &[VarIdx]) -> Diagnostic {
+        let (first, _) = self.var_of(vars[0]);
+        let d = Diagnostic::error(
+            codes::UNDERDETERMINED,
+            self.dae.var(first).span,
+            format!(
+                "under-determined: {} unknowns ({}) but only {} equations for them",
+                vars.len(),
+                self.names(vars),
+                eqs.len()
+            ),
+        )
+        .with_label("no equation is left to determine this variable")
+        .with_hint(format!(
+            "{}; ASSIGN {} of these variables or add equations",
+            self.counts(),
+            vars.len() - eqs.len()
+        ));
+        self.with_equations(d, eqs, "involved equation")
+    }
+
+    fn high_index(
+        &self,
+        structure: &DaeStructure,
+        constraints: &[EqIdx],
+        variables: &[VarIdx],
+    ) -> Diagnostic {
+        let code: Code = codes::HIGH_INDEX;
+        match reduce_index(structure) {
+            Ok(plan) => {
+                let index = plan.max_differentiations() + 1;
+                let mut eqs = plan.constraint_equations();
+                eqs.sort_by_key(|e| std::cmp::Reverse(plan.differentiations[e.index()]));
+                let worst = eqs[0];
+                let mut d = Diagnostic::error(
+                    code,
+                    self.eq_span(worst),
+                    format!(
+                        "the DAE has index {index}: this constraint must be differentiated {} \
+                         time(s) to determine {}",
+                        plan.differentiations[worst.index()],
+                        self.names(variables)
+                    ),
+                )
+                .with_label("constraint raising the index")
+                .with_hint(
+                    "index reduction is not applied automatically yet: write the constraint at \
+                     the differentiated level (e.g. velocities), or make one of its variables a \
+                     state",
+                );
+                for &e in &eqs[1..] {
+                    if d.secondary.len() >= MAX_LABELS {
+                        break;
+                    }
+                    d = d.with_secondary(
+                        self.eq_span(e),
+                        format!(
+                            "differentiated {} time(s)",
+                            plan.differentiations[e.index()]
+                        ),
+                    );
+                }
+                d
+            }
+            Err(e) => {
+                let primary = constraints
+                    .first()
+                    .map_or(self.dae.span, |&c| self.eq_span(c));
+                let d = Diagnostic::error(
+                    code,
+                    primary,
+                    format!(
+                        "index above 1 ({e}): these equations over-determine {}",
+                        self.names(variables)
+                    ),
+                );
+                self.with_equations(d, constraints, "constraint")
+            }
+        }
+    }
+}
+
+impl DaeSystem {
+    /// The kind of variable `v`.
+    pub fn kind(&self, v: VarId) -> VarKind {
+        self.kinds[v.0 as usize]
+    }
+}

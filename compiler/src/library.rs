@@ -1,0 +1,114 @@
+//! [`Library`]: the parsed files of one compilation — the user's file and every file it `USE`s.
+//!
+//! Why here and not in the CLI: resolution needs one place that owns every syntax tree and knows
+//! which file a `USE "lib.gpm"` refers to. The library does no IO (the architecture keeps IO in
+//! the `gmpc` binary): the caller adds file texts, asks [`Library::missing_uses`] which imported
+//! files it still has to load, and adds those too. The standard library folder will be embedded
+//! here later (`include_str!`), as more files added the same way.
+
+use gmpc_lang::ast::{self, Item};
+use gmpc_lang::{Code, Diagnostic, FileId, SourceMap, Span};
+
+/// A `USE` names a file that was not added to the library.
+pub const UNKNOWN_USE: Code = Code("E100");
+
+/// The parsed files of one compilation.
+#[derive(Debug, Default)]
+pub struct Library {
+    sources: SourceMap,
+    files: Vec<ast::File>,
+    parse_diagnostics: Vec<Diagnostic>,
+}
+
+impl Library {
+    /// An empty library.
+    pub fn new() -> Library {
+        Library::default()
+    }
+
+    /// A library of one file (the common case: `gmpc check model.gpm` without `USE`).
+    pub fn single(name: impl Into<String>, text: impl Into<String>) -> Library {
+        let mut lib = Library::new();
+        lib.add(name, text);
+        lib
+    }
+
+    /// Parses `text` as file `name` and adds it. Parse diagnostics are kept
+    /// ([`Library::parse_diagnostics`]).
+    pub fn add(&mut self, name: impl Into<String>, text: impl Into<String>) -> FileId {
+        let id = self.sources.add(name, text);
+        let parsed = gmpc_lang::parse(id, &self.sources.get(id).text);
+        self.parse_diagnostics.extend(parsed.diagnostics);
+        self.files.push(parsed.ast);
+        id
+    }
+
+    /// The source texts (for rendering diagnostics).
+    pub fn sources(&self) -> &SourceMap {
+        &self.sources
+    }
+
+    /// The syntax trees, in the order the files were added.
+    pub fn files(&self) -> &[ast::File] {
+        &self.files
+    }
+
+    /// Diagnostics of the parser, for all files.
+    pub fn parse_diagnostics(&self) -> &[Diagnostic] {
+        &self.parse_diagnostics
+    }
+
+    /// `USE` paths (as written) that name no file of the library yet, with the importing file.
+    /// A `USE "x.gpm"` matches a file whose name is `x.gpm` or ends in `/x.gpm`.
+    pub fn missing_uses(&self) -> Vec<(FileId, String)> {
+        let mut missing = Vec::new();
+        for (file, u) in self.uses() {
+            if self.find_file(&u.path.value).is_none()
+                && !missing.iter().any(|(_, p)| p == &u.path.value)
+            {
+                missing.push((file, u.path.value.clone()));
+            }
+        }
+        missing
+    }
+
+    /// `E100` for every `USE` that names no file of the library.
+    pub fn use_diagnostics(&self) -> Vec<Diagnostic> {
+        self.uses()
+            .filter(|(_, u)| self.find_file(&u.path.value).is_none())
+            .map(|(_, u)| {
+                Diagnostic::error(UNKNOWN_USE, u.path.span, "imported file not found")
+                    .with_label(format!("no file `{}` was loaded", u.path.value))
+                    .with_hint("USE paths are relative to the importing file")
+            })
+            .collect()
+    }
+
+    fn uses(&self) -> impl Iterator<Item = (FileId, &ast::Use)> {
+        self.files.iter().enumerate().flat_map(|(i, f)| {
+            f.items.iter().filter_map(move |item| match item {
+                Item::Use(u) => Some((FileId(i as u32), u)),
+                _ => None,
+            })
+        })
+    }
+
+    fn find_file(&self, path: &str) -> Option<FileId> {
+        let wanted = path.trim_start_matches("./");
+        self.sources
+            .files()
+            .iter()
+            .find(|f| f.name == wanted || f.name.ends_with(&format!("/{wanted}")))
+            .map(|f| f.id)
+    }
+
+    /// All items of all files, with the file they come from, in file order.
+    pub fn items(&self) -> impl Iterator<Item = &Item> {
+        self.files.iter().flat_map(|f| f.items.iter())
+    }
+
+    /// A span covering the start of the first file (for diagnostics without a better place).
+    pub fn origin(&self) -> Span {
+        Span::new(FileId(0), 0, 0)
+    }
+}

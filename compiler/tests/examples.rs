@@ -1,0 +1,65 @@
+//! The two examples of the language reference compile, with the counts stated there
+//! (CSTR: 9 variables, 5 equations, 4 DOF; flowsheet: 32 variables, 27 equations, 5 DOF).
+
+use gmpc_compiler::dae::VarKind;
+use gmpc_compiler::{CompiledProcess, Library, compile, emit};
+
+fn example(name: &str) -> (Library, CompiledProcess) {
+    let path = format!("{}/../examples/{name}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).expect("example exists");
+    let lib = Library::single(name, text);
+    let compiled = match compile(&lib, None) {
+        Ok(c) => c,
+        Err(d) => panic!("{name} does not compile: {d:#?}"),
+    };
+    (lib, compiled)
+}
+
+fn names(c: &CompiledProcess, kind: VarKind) -> Vec<String> {
+    (0..c.dae.vars.len())
+        .filter(|&i| c.dae.kinds[i] == kind)
+        .map(|i| c.dae.vars[i].name.clone())
+        .collect()
+}
+
+#[test]
+fn cstr_counts() {
+    let (lib, c) = example("cstr.gpm");
+    println!("{}", emit::dae(&c.dae, lib.sources()));
+    assert_eq!(c.dae.vars.len(), 9);
+    assert_eq!(c.dae.equations.len(), 5);
+    assert_eq!(c.dae.degrees_of_freedom(), 4);
+    assert_eq!(names(&c, VarKind::State), ["R1.Ca", "R1.T"]);
+    assert_eq!(names(&c, VarKind::Algebraic), ["R1.k", "R1.r", "R1.Q"]);
+    let inputs: Vec<&str> = c
+        .dae
+        .inputs
+        .iter()
+        .map(|&u| c.dae.var(u).name.as_str())
+        .collect();
+    assert_eq!(inputs, ["R1.F", "R1.Caf", "R1.Tf", "R1.Tc"]);
+    assert_eq!(c.dae.input_values, [0.1, 1.0, 350.0, 300.0]);
+    assert_eq!(c.dae.params.len(), 6);
+    assert!(c.warnings.is_empty(), "{:?}", c.warnings);
+}
+
+#[test]
+fn flowsheet_counts() {
+    let (lib, c) = example("flowsheet.gpm");
+    println!("{}", emit::dae(&c.dae, lib.sources()));
+    assert_eq!(c.dae.vars.len(), 32);
+    assert_eq!(c.dae.equations.len(), 27);
+    assert_eq!(c.dae.degrees_of_freedom(), 5);
+    assert_eq!(c.dae.inputs.len(), 5);
+    assert_eq!(
+        names(&c, VarKind::State),
+        [
+            "P.R101.N",
+            "P.R101.NA",
+            "P.R101.T",
+            "P.V201.ML",
+            "P.V201.NA"
+        ]
+    );
+    assert_eq!(c.dae.algebraics.len(), 32 - 5 - 5);
+}

@@ -9,7 +9,7 @@ use gmpc_compiler::units::{
 use proptest::prelude::*;
 
 /// Dimension from integer exponents [m, kg, s, A, K, mol, cd].
-fn d(exps: [i32; 7]) -> Dimension {
+fn d(exps: [i16; 7]) -> Dimension {
     Dimension::from_integers(exps)
 }
 
@@ -32,7 +32,7 @@ fn assert_unit(text: &str, dimension: Dimension, scale: f64) {
     assert_eq!(u.offset, 0.0);
 }
 
-const JOULE: [i32; 7] = [2, 1, -2, 0, 0, 0, 0];
+const JOULE: [i16; 7] = [2, 1, -2, 0, 0, 0, 0];
 
 #[test]
 fn unit_strings_from_the_issue() {

@@ -392,14 +392,17 @@ pub fn reduce_index(dae: &DaeStructure) -> Result<IndexReduction, IndexError> {
         .map(|(e, c)| (e, columns[c.index()]))
         .collect();
     let n_eqs = dae.incidence().n_equations();
-    let mut differentiations = vec![0u32; n_eqs];
-    for e in 0..n_eqs {
-        let mut d = state.eq_to_diff[e];
-        while d != NONE {
-            differentiations[e] += 1;
-            d = state.eq_to_diff[d as usize];
-        }
-    }
+    let differentiations: Vec<u32> = (0..n_eqs)
+        .map(|e| {
+            let mut count = 0;
+            let mut d = state.eq_to_diff[e];
+            while d != NONE {
+                count += 1;
+                d = state.eq_to_diff[d as usize];
+            }
+            count
+        })
+        .collect();
     Ok(IndexReduction {
         differentiations,
         new_equations: state.diff_to_eq[n_eqs..]

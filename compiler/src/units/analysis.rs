@@ -329,7 +329,7 @@ pub fn check_equation<E: DimensionalExpr>(
 
 fn leaf_value<Id>(node: &DimNode<'_, Id>) -> Option<Inferred> {
     match *node {
-        DimNode::Number(v) if v == 0.0 => Some(Inferred::Zero),
+        DimNode::Number(0.0) => Some(Inferred::Zero),
         DimNode::Number(v) => Some(Inferred::Dim {
             dimension: Dimension::DIMENSIONLESS,
             value: Some(v),

@@ -31,7 +31,7 @@ impl Dimension {
 
     /// From integer exponents `[m, kg, s, A, K, mol, cd]`.
     #[must_use]
-    pub const fn from_integers(exps: [i32; N_BASE]) -> Self {
+    pub const fn from_integers(exps: [i16; N_BASE]) -> Self {
         let mut exponents = [Rational::ZERO; N_BASE];
         let mut i = 0;
         while i < N_BASE {

@@ -217,7 +217,7 @@ impl Parser<'_> {
             self.bump();
         }
         let text = &self.text[start..self.pos];
-        let power: i32 = text.parse().map_err(|_| UnitError::BadExponent {
+        let power: i16 = text.parse().map_err(|_| UnitError::BadExponent {
             text: text.to_string(),
             at: start,
         })?;

@@ -1,6 +1,6 @@
 //! Small exact rationals for dimension exponents (`kmol^0.5`, `SQRT(m^3)`).
 //!
-//! Why our own: exponents are tiny (numerators and denominators well below 1000), so an `i32`
+//! Why our own: exponents are tiny (numerators and denominators well below 1000), so an `i16`
 //! pair in lowest terms with overflow-checked arithmetic is enough and keeps `Dimension` `Copy`.
 
 use std::fmt;
@@ -8,8 +8,8 @@ use std::fmt;
 /// A rational number `num/den` in lowest terms with `den > 0`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Rational {
-    num: i32,
-    den: i32,
+    num: i16,
+    den: i16,
 }
 
 fn gcd(mut a: i64, mut b: i64) -> i64 {
@@ -25,7 +25,7 @@ impl Rational {
     /// One.
     pub const ONE: Self = Self { num: 1, den: 1 };
 
-    /// `num/den` reduced; `None` if `den == 0` or the reduced value does not fit `i32`.
+    /// `num/den` reduced; `None` if `den == 0` or the reduced value does not fit `i16`.
     #[must_use]
     pub fn new(num: i64, den: i64) -> Option<Self> {
         if den == 0 {
@@ -34,26 +34,26 @@ impl Rational {
         let g = gcd(num, den).max(1);
         let sign = if den < 0 { -1 } else { 1 };
         Some(Self {
-            num: i32::try_from(sign * num / g).ok()?,
-            den: i32::try_from(sign * den / g).ok()?,
+            num: i16::try_from(sign * num / g).ok()?,
+            den: i16::try_from(sign * den / g).ok()?,
         })
     }
 
     /// An integer.
     #[must_use]
-    pub const fn integer(n: i32) -> Self {
+    pub const fn integer(n: i16) -> Self {
         Self { num: n, den: 1 }
     }
 
     /// Numerator (sign carrier).
     #[must_use]
-    pub const fn numerator(self) -> i32 {
+    pub const fn numerator(self) -> i16 {
         self.num
     }
 
     /// Denominator (positive).
     #[must_use]
-    pub const fn denominator(self) -> i32 {
+    pub const fn denominator(self) -> i16 {
         self.den
     }
 
@@ -100,7 +100,7 @@ impl Rational {
     /// of `x` (continued fractions). Used for exponents written as decimals (`0.5`, `0.333…`).
     #[must_use]
     pub fn approximate(x: f64, max_den: i64) -> Option<Self> {
-        if !x.is_finite() || x.abs() > f64::from(i32::MAX / 2) {
+        if !x.is_finite() || x.abs() > f64::from(i16::MAX / 2) {
             return None;
         }
         let (mut p0, mut q0, mut p1, mut q1) = (0i64, 1i64, 1i64, 0i64);

@@ -19,7 +19,7 @@ pub(crate) struct Symbol {
     pub prefixable: bool,
 }
 
-const fn sym(name: &'static str, exps: [i32; 7], scale: f64, prefixable: bool) -> Symbol {
+const fn sym(name: &'static str, exps: [i16; 7], scale: f64, prefixable: bool) -> Symbol {
     Symbol {
         name,
         dimension: Dimension::from_integers(exps),
@@ -39,9 +39,9 @@ const fn affine(name: &'static str, scale: f64, offset: f64) -> Symbol {
     }
 }
 
-const PA: [i32; 7] = [-1, 1, -2, 0, 0, 0, 0];
-const J: [i32; 7] = [2, 1, -2, 0, 0, 0, 0];
-const ONE: [i32; 7] = [0; 7];
+const PA: [i16; 7] = [-1, 1, -2, 0, 0, 0, 0];
+const J: [i16; 7] = [2, 1, -2, 0, 0, 0, 0];
+const ONE: [i16; 7] = [0; 7];
 
 /// All symbols (exponent order m, kg, s, A, K, mol, cd).
 pub(crate) const SYMBOLS: &[Symbol] = &[

@@ -1,17 +1,17 @@
-//! Forward-mode sparse Jacobian: K colour groups per tape pass with `DualSVec64<K>`.
+//! Forward-mode sparse Jacobian: K colour groups per tape pass.
 //!
-//! [`SparseJacobian`] is prepared once for a tape and a list of slots (pattern, colouring, seeded
-//! value buffer, dual workspace) and then refilled in place by [`SparseJacobian::evaluate`], which
-//! allocates nothing. Each pass seeds the columns of up to K colours with unit directions, runs
+//! [`SparseJacobian`] is prepared once for a tape and a list of slots (pattern, colouring, the
+//! colour of every load, a tangent register file) and then refilled in place by
+//! [`SparseJacobian::evaluate`], which allocates nothing. The sweep carries K derivative
+//! directions per register as `[f64; K]` (see `tangent` for why not `DualSVec64<K>`). Each pass seeds the columns of up to K colours with unit directions, runs
 //! the tape once, and scatters each residual's derivative parts into the CSC values; because
 //! columns of one colour share no row, every entry is read from exactly one direction with no
 //! subtraction, so the result is exact to rounding. The residual values come for free from the
 //! real parts of the first pass.
 
-use num_dual::DualSVec64;
-
+use super::tangent::{self, Tangent};
 use super::{Coloring, SparsityPattern, color_columns};
-use crate::tape::{EvalError, SlotId, Tape, TapeWorkspace};
+use crate::tape::{EvalError, SlotId, Tape};
 
 /// Why a Jacobian could not be prepared or evaluated.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -43,9 +43,12 @@ pub struct SparseJacobian<const K: usize> {
     coloring: Coloring,
     values: Vec<f64>,
     residual: Vec<f64>,
-    seeded: Vec<DualSVec64<K>>,
-    out: Vec<DualSVec64<K>>,
-    workspace: TapeWorkspace<DualSVec64<K>>,
+    /// Tape the Jacobian was prepared for.
+    tape_id: u64,
+    n_slots: usize,
+    /// Colour of the column of each load register (`u32::MAX`: not differentiated).
+    load_color: Vec<u32>,
+    registers: Vec<Tangent<K>>,
 }
 
 impl<const K: usize> SparseJacobian<K> {
@@ -54,28 +57,42 @@ impl<const K: usize> SparseJacobian<K> {
         if K == 0 {
             return Err(JacobianError::NoDirections);
         }
-        let mut used = vec![false; tape.n_slots()];
-        for &slot in wrt {
-            match used.get_mut(slot.index()) {
+        let mut column_of_slot = vec![u32::MAX; tape.n_slots()];
+        for (j, &slot) in wrt.iter().enumerate() {
+            match column_of_slot.get_mut(slot.index()) {
                 None => {
                     return Err(JacobianError::SlotOutOfRange {
                         slot,
                         n_slots: tape.n_slots(),
                     });
                 }
-                Some(true) => return Err(JacobianError::DuplicateSlot(slot)),
-                Some(flag) => *flag = true,
+                Some(c) if *c != u32::MAX => return Err(JacobianError::DuplicateSlot(slot)),
+                Some(c) => *c = j as u32,
             }
         }
         let pattern = SparsityPattern::of_tape(tape, wrt);
         let coloring = color_columns(&pattern);
+        let load_color = tape
+            .loads()
+            .iter()
+            .map(|&slot| match column_of_slot[slot as usize] {
+                u32::MAX => u32::MAX,
+                col => coloring.colors()[col as usize],
+            })
+            .collect();
+        let mut registers = vec![Tangent::constant(0.0); tape.n_registers()];
+        let n_loads = tape.loads().len();
+        for (r, &c) in registers[n_loads..].iter_mut().zip(tape.consts()) {
+            *r = Tangent::constant(c);
+        }
         Ok(SparseJacobian {
             wrt: wrt.to_vec(),
             values: vec![0.0; pattern.nnz()],
             residual: vec![0.0; tape.n_outputs()],
-            seeded: vec![DualSVec64::from_re(0.0); tape.n_slots()],
-            out: vec![DualSVec64::from_re(0.0); tape.n_outputs()],
-            workspace: tape.workspace(),
+            tape_id: tape.id(),
+            n_slots: tape.n_slots(),
+            load_color,
+            registers,
             pattern,
             coloring,
         })
@@ -83,30 +100,39 @@ impl<const K: usize> SparseJacobian<K> {
 
     /// Recomputes the values (and the residual) at `values`. Allocation-free.
     pub fn evaluate(&mut self, tape: &Tape, values: &[f64]) -> Result<(), JacobianError> {
-        if values.len() != self.seeded.len() {
+        if tape.id() != self.tape_id {
+            return Err(EvalError::ForeignWorkspace.into());
+        }
+        if values.len() != self.n_slots {
             return Err(EvalError::Inputs {
-                expected: self.seeded.len(),
+                expected: self.n_slots,
                 got: values.len(),
             }
             .into());
         }
-        for (s, &v) in self.seeded.iter_mut().zip(values) {
-            *s = DualSVec64::from_re(v);
-        }
+        let schedule = tape.schedule();
         let n_colors = self.coloring.n_colors();
         for pass in 0..self.n_passes() {
             let first = pass * K;
             let last = (first + K).min(n_colors);
-            for c in first..last {
-                for &col in self.coloring.columns_of(c) {
-                    let slot = self.wrt[col as usize].index();
-                    self.seeded[slot] = DualSVec64::from_re(values[slot]).derivative(c - first);
+            for ((r, &slot), &color) in self
+                .registers
+                .iter_mut()
+                .zip(tape.loads())
+                .zip(&self.load_color)
+            {
+                *r = Tangent::constant(values[slot as usize]);
+                let c = color as usize;
+                if (first..last).contains(&c) {
+                    r.eps[c - first] = 1.0;
                 }
             }
-            tape.eval(&self.seeded, &mut self.workspace, &mut self.out)?;
+            for (instr, dst) in &schedule.exec {
+                self.registers[*dst as usize] = tangent::step(instr, &self.registers);
+            }
             if pass == 0 {
-                for (r, o) in self.residual.iter_mut().zip(&self.out) {
-                    *r = o.re;
+                for (r, &o) in self.residual.iter_mut().zip(&schedule.outputs) {
+                    *r = self.registers[o as usize].re;
                 }
             }
             let col_ptr = self.pattern.col_ptr();
@@ -116,11 +142,9 @@ impl<const K: usize> SparseJacobian<K> {
                 for &col in self.coloring.columns_of(c) {
                     let col = col as usize;
                     for p in col_ptr[col]..col_ptr[col + 1] {
-                        let eps = &self.out[row_idx[p] as usize].eps.0;
-                        self.values[p] = eps.as_ref().map_or(0.0, |e| e[k]);
+                        let out = schedule.outputs[row_idx[p] as usize];
+                        self.values[p] = self.registers[out as usize].eps[k];
                     }
-                    let slot = self.wrt[col].index();
-                    self.seeded[slot] = DualSVec64::from_re(values[slot]);
                 }
             }
         }

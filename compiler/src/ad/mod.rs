@@ -5,7 +5,7 @@
 //! systems flowsheets produce. The incidence pattern is known from the tape, so columns that
 //! never share a row (structurally orthogonal columns) can be seeded in the same direction and
 //! recovered without cancellation (Curtis, Powell and Reid, *IMA J. Appl. Math.* 1974). With
-//! `DualSVec64<K>` each pass carries K such colour groups, so a Jacobian costs
+//! K derivative directions per register each pass carries K such colour groups, so a Jacobian costs
 //! `ceil(colours / K)` passes of about the cost of K+1 residual evaluations each.
 //!
 //! - [`sparsity`]: the incidence pattern ∂F/∂(chosen slots), as CSC with a CSR view.
@@ -19,6 +19,7 @@
 pub mod coloring;
 pub mod forward;
 pub mod sparsity;
+mod tangent;
 
 pub use coloring::{Coloring, color_columns};
 pub use forward::{JacobianError, SparseJacobian};

@@ -88,8 +88,8 @@ impl SparsityPattern {
             }
         }
         let loads = tape.loads();
-        let first_instr = tape.n_registers() - tape.instrs().len();
-        let mut stamp = vec![u32::MAX; tape.n_registers()];
+        let first_instr = tape.n_ssa_values() - tape.instrs().len();
+        let mut stamp = vec![u32::MAX; tape.n_ssa_values()];
         let mut stack: Vec<u32> = Vec::new();
         let mut entries: Vec<(u32, u32)> = Vec::new();
         for (row, &out) in tape.outputs().iter().enumerate() {

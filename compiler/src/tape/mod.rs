@@ -6,9 +6,11 @@
 //! on node kinds beyond one `match`, and no allocation: the registers live in a
 //! [`TapeWorkspace`] created once per number type and reused.
 //!
-//! Register file layout: `[loads | constants | one register per instruction]`. Loads copy the
-//! value-vector slots the tape reads; constants are written when the workspace is created and
-//! never change; instruction `k` writes register `first_instr + k` and reads only lower registers.
+//! The tape is kept in SSA form, `[loads | constants | one value per instruction]`, each
+//! instruction reading only earlier values; the sparsity analysis walks this form. For execution
+//! the values are mapped onto a much smaller register file by liveness (`regalloc`): loads copy
+//! the value-vector slots the tape reads at the start of each evaluation, constants are written
+//! when the workspace is created and never change, temporaries reuse dead registers.
 //!
 //! Evaluation is generic over `D: DualNum<Primitive = f64> + Copy`: `f64` for residuals, `Dual64`
 //! for one directional derivative (J·v), `DualSVec64<K>` for K seeded Jacobian columns at once
@@ -18,6 +20,7 @@
 //! block-triangular order (compile one tape per block).
 
 mod layout;
+pub(crate) mod regalloc;
 
 pub use layout::{DuplicateLeaf, SlotId, SlotKind, SlotLayout};
 
@@ -84,6 +87,51 @@ pub(crate) enum Instr {
 }
 
 impl Instr {
+    /// Every register operand, conditions included.
+    pub(crate) fn for_each_operand(&self, mut f: impl FnMut(u32)) {
+        match *self {
+            Instr::Unary(_, a)
+            | Instr::AddConst(a, _)
+            | Instr::MulConst(a, _)
+            | Instr::ConstSub(_, a)
+            | Instr::ConstDiv(_, a)
+            | Instr::PowI(a, _)
+            | Instr::PowF(a, _)
+            | Instr::Not(a) => f(a),
+            Instr::Binary(_, a, b)
+            | Instr::Compare(_, a, b)
+            | Instr::And(a, b)
+            | Instr::Or(a, b) => {
+                f(a);
+                f(b);
+            }
+            Instr::Select(c, a, b) => {
+                f(c);
+                f(a);
+                f(b);
+            }
+        }
+    }
+
+    /// The same instruction with every register operand renamed by `f`.
+    pub(crate) fn map_operands(&self, mut f: impl FnMut(u32) -> u32) -> Instr {
+        match *self {
+            Instr::Unary(op, a) => Instr::Unary(op, f(a)),
+            Instr::Binary(op, a, b) => Instr::Binary(op, f(a), f(b)),
+            Instr::AddConst(a, c) => Instr::AddConst(f(a), c),
+            Instr::MulConst(a, c) => Instr::MulConst(f(a), c),
+            Instr::ConstSub(c, a) => Instr::ConstSub(c, f(a)),
+            Instr::ConstDiv(c, a) => Instr::ConstDiv(c, f(a)),
+            Instr::PowI(a, n) => Instr::PowI(f(a), n),
+            Instr::PowF(a, c) => Instr::PowF(f(a), c),
+            Instr::Select(c, a, b) => Instr::Select(f(c), f(a), f(b)),
+            Instr::Compare(op, a, b) => Instr::Compare(op, f(a), f(b)),
+            Instr::And(a, b) => Instr::And(f(a), f(b)),
+            Instr::Or(a, b) => Instr::Or(f(a), f(b)),
+            Instr::Not(a) => Instr::Not(f(a)),
+        }
+    }
+
     /// Operands that carry derivatives (conditions and `SGN` carry none).
     pub(crate) fn for_each_differentiable_operand(&self, mut f: impl FnMut(u32)) {
         match *self {
@@ -119,8 +167,10 @@ pub struct Tape {
     loads: Vec<u32>,
     consts: Vec<f64>,
     instrs: Vec<Instr>,
-    /// Register holding residual `i`.
+    /// SSA value of residual `i`.
     outputs: Vec<u32>,
+    /// The executable form with reused registers.
+    schedule: regalloc::Schedule,
 }
 
 /// The register file of one tape for one number type, reused across evaluations.
@@ -198,7 +248,8 @@ impl Tape {
             register.insert(id, first_instr + instrs.len() as u32);
             instrs.push(instr);
         }
-        let outputs = roots.iter().map(|root| register[&root.0]).collect();
+        let outputs: Vec<u32> = roots.iter().map(|root| register[&root.0]).collect();
+        let schedule = regalloc::allocate(loads.len(), consts.len(), &instrs, &outputs);
         Ok(Tape {
             id: NEXT_TAPE_ID.fetch_add(1, Ordering::Relaxed),
             n_slots: layout.len(),
@@ -206,7 +257,13 @@ impl Tape {
             consts,
             instrs,
             outputs,
+            schedule,
         })
+    }
+
+    /// A process-unique id (workspaces and Jacobians check they are used with their tape).
+    pub fn id(&self) -> u64 {
+        self.id
     }
 
     /// Number of residuals.
@@ -228,12 +285,26 @@ impl Tape {
         self.loads.len() + self.consts.len()
     }
 
-    pub(crate) fn n_registers(&self) -> usize {
+    /// Number of SSA values (loads, constants, instructions), the index space of the analysis.
+    pub(crate) fn n_ssa_values(&self) -> usize {
         self.first_instr() + self.instrs.len()
+    }
+
+    /// Size of the register file an evaluation uses (after register reuse).
+    pub fn n_registers(&self) -> usize {
+        self.schedule.n_registers
     }
 
     pub(crate) fn loads(&self) -> &[u32] {
         &self.loads
+    }
+
+    pub(crate) fn consts(&self) -> &[f64] {
+        &self.consts
+    }
+
+    pub(crate) fn schedule(&self) -> &regalloc::Schedule {
+        &self.schedule
     }
 
     pub(crate) fn instrs(&self) -> &[Instr] {
@@ -246,7 +317,7 @@ impl Tape {
 
     /// A register file for number type `D` (allocates once; reuse it for every evaluation).
     pub fn workspace<D: DualNum<Primitive = f64> + Copy>(&self) -> TapeWorkspace<D> {
-        let mut registers = vec![D::from(0.0); self.first_instr() + self.instrs.len()];
+        let mut registers = vec![D::from(0.0); self.schedule.n_registers];
         for (r, &c) in registers[self.loads.len()..].iter_mut().zip(&self.consts) {
             *r = D::from(c);
         }
@@ -282,11 +353,10 @@ impl Tape {
         for (r, &slot) in regs.iter_mut().zip(&self.loads) {
             *r = values[slot as usize];
         }
-        let first = self.first_instr();
-        for (k, instr) in self.instrs.iter().enumerate() {
-            regs[first + k] = step(instr, regs);
+        for (instr, dst) in &self.schedule.exec {
+            regs[*dst as usize] = step(instr, regs);
         }
-        for (o, &r) in out.iter_mut().zip(&self.outputs) {
+        for (o, &r) in out.iter_mut().zip(&self.schedule.outputs) {
             *o = regs[r as usize];
         }
         Ok(())

@@ -1,0 +1,68 @@
+//! The condensed active-set path against the clarabel reference adapter (an interior-point
+//! method on the sparse form, with its polish step): the same moves on random stable and
+//! unstable systems, AFTI-16 and a mass–spring chain, with active input, rate and output bounds.
+
+mod condensed_common;
+
+use condensed_common::{afti16, mass_spring, random_problem};
+use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
+use gmpc_mpc::condensed::{CondensedSolver, Settings};
+use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
+
+/// Max |Δu − Δu*| / max(1, ‖Δu*‖∞), and whether any bound was active at our solution.
+fn compare(p: &MpcProblem) -> Option<(f64, bool)> {
+    let mut ours = CondensedSolver::new(p, Settings::default()).expect("valid problem");
+    let mut reference = ClarabelMpc::new(p, ClarabelSettings::default());
+    let a = ours.solve(p).clone();
+    let b = reference.solve(p);
+    if b.status != SolveStatus::Solved {
+        return None;
+    }
+    assert_eq!(a.status, SolveStatus::Solved);
+    let scale = b.du.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    let err =
+        a.du.iter()
+            .zip(&b.du)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+            / scale;
+    let rel_obj = (a.objective - b.objective).abs() / b.objective.abs().max(1.0);
+    assert!(
+        rel_obj < 1e-7,
+        "objective {} vs {}",
+        a.objective,
+        b.objective
+    );
+    Some((err, ours.active_set().working_set_size() > 0))
+}
+
+#[test]
+fn agrees_with_clarabel_on_random_systems() {
+    let (mut compared, mut constrained) = (0, 0);
+    for seed in 0..30u64 {
+        let (nx, nu, ny) = (
+            2 + seed as usize % 5,
+            1 + seed as usize % 3,
+            1 + seed as usize % 2,
+        );
+        let p = random_problem(nx, nu, ny, 5 + seed as usize % 10, 500 + seed);
+        if let Some((err, active)) = compare(&p) {
+            assert!(err <= 1e-6, "seed {seed}: relative move error {err:e}");
+            compared += 1;
+            constrained += usize::from(active);
+        }
+    }
+    assert!(compared >= 25, "clarabel solved only {compared} of 30");
+    assert!(
+        constrained >= 10,
+        "only {constrained} instances had active bounds"
+    );
+}
+
+#[test]
+fn agrees_with_clarabel_on_afti16_and_a_mass_spring_chain() {
+    for p in [afti16(10), mass_spring(4, 10, 3), mass_spring(8, 15, 4)] {
+        let (err, active) = compare(&p).expect("clarabel solves the benchmark problems");
+        assert!(err <= 1e-6, "relative move error {err:e}");
+        assert!(active, "bounds should be active");
+    }
+}

@@ -492,7 +492,8 @@ impl ActiveSet {
             if b == 0.0 {
                 continue;
             }
-            let h = a.hypot(b);
+            // Plain sqrt, not hypot (several times slower); entries are far from overflow.
+            let h = (a * a + b * b).sqrt();
             let (cs, sn) = (a / h, b / h);
             self.d[i - 1] = h;
             self.d[i] = 0.0;
@@ -527,7 +528,8 @@ impl ActiveSet {
             if b == 0.0 {
                 continue;
             }
-            let h = a.hypot(b);
+            // Plain sqrt, not hypot (several times slower); entries are far from overflow.
+            let h = (a * a + b * b).sqrt();
             let (cs, sn) = (a / h, b / h);
             self.r[k * n + k] = h;
             self.r[k * n + k + 1] = 0.0;

@@ -177,6 +177,7 @@ fn polish(qp: &SparseQp, x: &[f64], z: &[f64], s: &[f64]) -> Option<Vec<f64>> {
     }
 }
 
+#[allow(clippy::too_many_lines)] // one linear pass of data assembly, block by block
 fn assemble(p: &MpcProblem) -> SparseQp {
     let (nx, nu, ny, t_h) = (p.nx(), p.nu(), p.ny(), p.horizon);
     let stage = 2 * nu + nx;

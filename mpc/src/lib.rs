@@ -9,6 +9,9 @@
 //!      ΔU_min ≤ ΔU_t ≤ ΔU_max,  U_min ≤ δU_t ≤ U_max,  Y_min ≤ δY_{t+1} ≤ Y_max.
 //! ```
 
+// Index loops mirror the matrix formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod cdal;
 pub mod clarabel;
 pub mod condensed;

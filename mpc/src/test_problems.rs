@@ -242,7 +242,7 @@ pub fn random_system(
     let Wdu = diag(&(0..nu).map(|_| rng.range(0.05, 0.5)).collect::<Vec<_>>());
     let du: Vec<f64> = (0..nu).map(|_| rng.range(0.2, 0.6)).collect();
     let u: Vec<f64> = (0..nu).map(|_| rng.range(0.5, 1.5)).collect();
-    let y: Vec<f64> = (0..ny).map(|_| rng.range(1.0, 2.0)).collect();
+    let y: Vec<f64> = (0..ny).map(|_| rng.range(1.5, 3.0)).collect();
     MpcProblem {
         Ad,
         Bd,

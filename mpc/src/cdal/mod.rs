@@ -193,9 +193,55 @@ impl Cdal {
                 self.lam[k * ns + i] = l;
             }
         }
+        if warm && n > 1 {
+            // The appended stage holds the input (Δu = 0, clipped) and follows the model, so
+            // the shifted iterate has no dynamics residual at the tail.
+            for j in 0..nv {
+                self.v[(n - 1) * nv + j] = 0.0f64.clamp(d.v_lo[j], d.v_hi[j]);
+            }
+            let (head, tail) = self.s.split_at_mut(n * ns);
+            let prev = &head[(n - 1) * ns..];
+            for (i, t) in tail.iter_mut().enumerate() {
+                *t = d.e[i];
+            }
+            for (j, &x) in prev.iter().enumerate() {
+                for (i, a) in d.A.col(j) {
+                    tail[i] += a * x;
+                }
+            }
+            for j in 0..nv {
+                let x = self.v[(n - 1) * nv + j];
+                for (i, b) in d.B.col(j) {
+                    tail[i] += b * x;
+                }
+            }
+            for (i, t) in tail.iter_mut().enumerate() {
+                *t = t.clamp(d.s_lo[i], d.s_hi[i]);
+            }
+        }
         self.lam_hat.copy_from_slice(&self.lam);
         self.lam_prev.copy_from_slice(&self.lam);
         sweep::residuals(d, &self.s, &self.v, &mut self.r);
+    }
+
+    /// Nesterov step on the multipliers with adaptive restart (§2.2 step 4.5–4.6), for the
+    /// combined residual `c` of this iteration.
+    fn nesterov(&mut self, c: f64, t: &mut f64, c_prev: &mut f64) {
+        let eta = self.settings.restart;
+        if c < eta * *c_prev {
+            let t_next = 0.5 * (1.0 + (1.0 + 4.0 * *t * *t).sqrt());
+            let beta = (*t - 1.0) / t_next;
+            for ((lh, l), lp) in self.lam_hat.iter_mut().zip(&self.lam).zip(&self.lam_prev) {
+                *lh = l + beta * (l - lp);
+            }
+            *t = t_next;
+            *c_prev = c;
+        } else {
+            *t = 1.0;
+            self.lam_hat.copy_from_slice(&self.lam);
+            *c_prev /= eta;
+        }
+        self.lam_prev.copy_from_slice(&self.lam);
     }
 
     /// Stores the unscaled solution for the next warm start and fills `self.solution`.
@@ -329,21 +375,7 @@ impl MpcSolver for Cdal {
                 status = SolveStatus::Infeasible;
                 break;
             }
-            // Nesterov step on the multipliers with adaptive restart.
-            if c < set.restart * c_prev {
-                let t_next = 0.5 * (1.0 + (1.0 + 4.0 * t * t).sqrt());
-                let beta = (t - 1.0) / t_next;
-                for ((lh, l), lp) in self.lam_hat.iter_mut().zip(&self.lam).zip(&self.lam_prev) {
-                    *lh = l + beta * (l - lp);
-                }
-                t = t_next;
-                c_prev = c;
-            } else {
-                t = 1.0;
-                self.lam_hat.copy_from_slice(&self.lam);
-                c_prev /= set.restart;
-            }
-            self.lam_prev.copy_from_slice(&self.lam);
+            self.nesterov(c, &mut t, &mut c_prev);
         }
         if status == SolveStatus::NumericalError || status == SolveStatus::Infeasible {
             use_best = status == SolveStatus::NumericalError && best_c.is_finite();

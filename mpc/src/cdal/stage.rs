@@ -165,6 +165,7 @@ impl StageData {
 
     /// Fills the data from `p` (same dimensions and output structure) and scales it; `precondition`
     /// = false keeps E = I (for the invariance check of §2.3).
+    #[allow(clippy::too_many_lines)] // one linear pass of data assembly, block by block
     pub fn load(&mut self, p: &MpcProblem, precondition: bool) {
         let (nx, nu, ny) = (p.nx(), p.nu(), p.ny());
         let ns = self.ns;

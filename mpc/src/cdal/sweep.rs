@@ -31,8 +31,10 @@ pub(super) fn residuals(d: &StageData, s: &[f64], v: &[f64], r: &mut [f64]) {
     }
 }
 
-/// One coordinate sweep on L_ρ(z, λ̂) in reverse cyclic order (`mpc.md` §2.2 step 3); returns
-/// the largest scaled coordinate change.
+/// One coordinate sweep on L_ρ(z, λ̂) in reverse cyclic order (`mpc.md` §2.2 step 3: stages
+/// N…1, for each the states then the inputs, each in reverse); returns the largest scaled
+/// coordinate change. (A symmetric variant alternating with the mirror order was tried: it
+/// diverges with one sweep per multiplier step and needs 2.5× the sweeps with two.)
 pub(super) fn sweep(
     d: &StageData,
     rho: f64,
@@ -44,61 +46,91 @@ pub(super) fn sweep(
     let (ns, nv, n) = (d.ns, d.nv, d.horizon);
     let mut change = 0.0f64;
     for k in (1..=n).rev() {
-        let last = k == n;
         for j in (0..ns).rev() {
-            let mut g = d.q[j];
-            for (i, qv) in d.Q.col(j) {
-                g += qv * s[k * ns + i];
-            }
-            let prev = (k - 1) * ns;
-            g += lam_hat[prev + j] + rho * r[prev + j];
-            let mut curv = d.Q.get(j, j) + rho;
-            if !last {
-                let cur = k * ns;
-                for (i, a) in d.A.col(j) {
-                    g -= a * (lam_hat[cur + i] + rho * r[cur + i]);
-                }
-                curv += rho * d.a_sq[j];
-            }
-            let old = s[k * ns + j];
-            let new = (old - g / curv).clamp(d.s_lo[j], d.s_hi[j]);
-            let delta = new - old;
-            if delta != 0.0 {
-                s[k * ns + j] = new;
-                r[prev + j] += delta;
-                if !last {
-                    let cur = k * ns;
-                    for (i, a) in d.A.col(j) {
-                        r[cur + i] -= a * delta;
-                    }
-                }
-                change = change.max(delta.abs());
-            }
+            change = change.max(state_update(d, rho, k, j, s, r, lam_hat));
         }
-        let base = (k - 1) * nv;
-        let prev = (k - 1) * ns;
         for j in (0..nv).rev() {
-            let mut g = 0.0;
-            for (i, rv) in d.R.col(j) {
-                g += rv * v[base + i];
-            }
-            for (i, b) in d.B.col(j) {
-                g -= b * (lam_hat[prev + i] + rho * r[prev + i]);
-            }
-            let curv = d.R.get(j, j) + rho * d.b_sq[j];
-            let old = v[base + j];
-            let new = (old - g / curv).clamp(d.v_lo[j], d.v_hi[j]);
-            let delta = new - old;
-            if delta != 0.0 {
-                v[base + j] = new;
-                for (i, b) in d.B.col(j) {
-                    r[prev + i] -= b * delta;
-                }
-                change = change.max(delta.abs());
-            }
+            change = change.max(input_update(d, rho, k, j, v, r, lam_hat));
         }
     }
     change
+}
+
+/// Exact minimisation over state coordinate j of s_k, clipped to its box; returns |δ|.
+#[inline]
+fn state_update(
+    d: &StageData,
+    rho: f64,
+    k: usize,
+    j: usize,
+    s: &mut [f64],
+    r: &mut [f64],
+    lam_hat: &[f64],
+) -> f64 {
+    let ns = d.ns;
+    let last = k == d.horizon;
+    let mut g = d.q[j];
+    for (i, qv) in d.Q.col(j) {
+        g += qv * s[k * ns + i];
+    }
+    let prev = (k - 1) * ns;
+    g += lam_hat[prev + j] + rho * r[prev + j];
+    let mut curv = d.Q.get(j, j) + rho;
+    if !last {
+        let cur = k * ns;
+        for (i, a) in d.A.col(j) {
+            g -= a * (lam_hat[cur + i] + rho * r[cur + i]);
+        }
+        curv += rho * d.a_sq[j];
+    }
+    let old = s[k * ns + j];
+    let new = (old - g / curv).clamp(d.s_lo[j], d.s_hi[j]);
+    let delta = new - old;
+    if delta != 0.0 {
+        s[k * ns + j] = new;
+        r[prev + j] += delta;
+        if !last {
+            let cur = k * ns;
+            for (i, a) in d.A.col(j) {
+                r[cur + i] -= a * delta;
+            }
+        }
+    }
+    delta.abs()
+}
+
+/// Exact minimisation over input coordinate j of v_{k−1}, clipped to its box; returns |δ|.
+#[inline]
+fn input_update(
+    d: &StageData,
+    rho: f64,
+    k: usize,
+    j: usize,
+    v: &mut [f64],
+    r: &mut [f64],
+    lam_hat: &[f64],
+) -> f64 {
+    let (ns, nv) = (d.ns, d.nv);
+    let base = (k - 1) * nv;
+    let prev = (k - 1) * ns;
+    let mut g = 0.0;
+    for (i, rv) in d.R.col(j) {
+        g += rv * v[base + i];
+    }
+    for (i, b) in d.B.col(j) {
+        g -= b * (lam_hat[prev + i] + rho * r[prev + i]);
+    }
+    let curv = d.R.get(j, j) + rho * d.b_sq[j];
+    let old = v[base + j];
+    let new = (old - g / curv).clamp(d.v_lo[j], d.v_hi[j]);
+    let delta = new - old;
+    if delta != 0.0 {
+        v[base + j] = new;
+        for (i, b) in d.B.col(j) {
+            r[prev + i] -= b * delta;
+        }
+    }
+    delta.abs()
 }
 
 /// max_k ‖E⁻¹ r_k‖∞ (unscaled dynamics violation).
@@ -184,7 +216,7 @@ pub(super) fn infeasible(
     let (ns, nv, n) = (d.ns, d.nv, d.horizon);
     let y = |idx: usize| lam[idx] - lam_prev[idx];
     let ynorm = (0..n * ns).map(|i| y(i).abs()).fold(0.0, f64::max);
-    if !(ynorm > 0.0) || !ynorm.is_finite() {
+    if ynorm.is_nan() || ynorm <= 0.0 || !ynorm.is_finite() {
         return false;
     }
     // c = Gᵀy: state s_k (k = 1..N) at [(k−1)·ns + j], input v_k at [N·ns + k·nv + j].

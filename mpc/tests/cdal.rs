@@ -1,0 +1,377 @@
+//! CDAL and the clarabel reference against published values (`mpc.md` §2.3), against each other
+//! and the condensed active set on random and structured problems, plus the KKT certificate,
+//! determinism, warm start, bad input and infeasibility.
+
+#![allow(clippy::needless_range_loop)] // index loops mirror the formulas
+
+use gmpc_mpc::cdal::{Cdal, Settings};
+use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
+use gmpc_mpc::condensed::CondensedSolver;
+use gmpc_mpc::test_problems::*;
+use gmpc_mpc::{MpcError, MpcProblem, MpcSolver, Solution, SolveStatus};
+
+fn tight() -> Settings {
+    Settings {
+        eps_primal: 1e-9,
+        eps_dual: 1e-9,
+        max_iter: 100_000,
+        ..Settings::default()
+    }
+}
+
+fn cdal(p: &MpcProblem) -> Solution {
+    Cdal::new(p, tight()).solve(p).clone()
+}
+
+fn clarabel(p: &MpcProblem) -> Solution {
+    ClarabelMpc::new(p, ClarabelSettings::default())
+        .solve(p)
+        .clone()
+}
+
+fn active_set(p: &MpcProblem) -> Solution {
+    CondensedSolver::new(p, Default::default())
+        .unwrap()
+        .solve(p)
+        .clone()
+}
+
+/// ‖a − b‖∞ / max(1, ‖b‖∞).
+fn rel_err(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+        / scale
+}
+
+#[test]
+fn afti16_published_first_moves() {
+    // mpc.md §2.3 check 1 (ZOH, Ts = 0.05), published to 6 decimals.
+    let cases = [
+        (afti16(10), [-19.130074, 25.0]),
+        (afti16(20), [-19.959325, 25.0]),
+        (afti16_unconstrained(10), [-41.814373, 39.379900]),
+        (afti16_unconstrained(20), [-42.200755, 39.781058]),
+    ];
+    for (p, want) in cases {
+        for (name, sol) in [("cdal", cdal(&p)), ("clarabel", clarabel(&p))] {
+            assert_eq!(sol.status, SolveStatus::Solved, "{name} T={}", p.horizon);
+            for j in 0..2 {
+                assert!(
+                    (sol.du[j] - want[j]).abs() <= 2e-6,
+                    "{name} T={}: du0 = {:?}, published {want:?}",
+                    p.horizon,
+                    &sol.du[..2]
+                );
+            }
+        }
+    }
+}
+
+fn assert_agree(p: &MpcProblem, what: &str) {
+    p.validate().unwrap();
+    let (c, r, a) = (cdal(p), clarabel(p), active_set(p));
+    assert_eq!(r.status, SolveStatus::Solved, "{what}: clarabel");
+    assert_eq!(c.status, SolveStatus::Solved, "{what}: cdal");
+    assert_eq!(a.status, SolveStatus::Solved, "{what}: active set");
+    let e = rel_err(&c.du, &r.du);
+    assert!(e <= 1e-6, "{what}: cdal vs clarabel {e:.2e}");
+    let e = rel_err(&a.du, &r.du);
+    assert!(e <= 1e-6, "{what}: active set vs clarabel {e:.2e}");
+    assert!((c.objective - r.objective).abs() <= 1e-6 * (1.0 + r.objective.abs()));
+}
+
+/// How many bounds the reference solution holds active (to make sure the cases test bounds).
+fn active_bounds(p: &MpcProblem, du: &[f64]) -> usize {
+    let (nx, nu, ny) = (p.nx(), p.nu(), p.ny());
+    let mut x = p.x0.clone();
+    let mut u = p.u_prev.clone();
+    let mut count = 0;
+    let near = |v: f64, b: f64| (v - b).abs() <= 1e-7 * (1.0 + b.abs());
+    for t in 0..p.horizon {
+        for j in 0..nu {
+            let d = du[t * nu + j];
+            u[j] += d;
+            count += usize::from(near(d, p.du_min[j]) || near(d, p.du_max[j]));
+            count += usize::from(near(u[j], p.u_min[j]) || near(u[j], p.u_max[j]));
+        }
+        let xn: Vec<f64> = (0..nx)
+            .map(|i| {
+                p.e[i]
+                    + (0..nx).map(|k| p.Ad[(i, k)] * x[k]).sum::<f64>()
+                    + (0..nu).map(|k| p.Bd[(i, k)] * u[k]).sum::<f64>()
+            })
+            .collect();
+        x = xn;
+        for k in 0..ny {
+            let y: f64 = (0..nx).map(|i| p.Cd[(k, i)] * x[i]).sum();
+            count += usize::from(near(y, p.y_min[k]) || near(y, p.y_max[k]));
+        }
+    }
+    count
+}
+
+#[test]
+fn three_solvers_agree_on_structured_problems() {
+    for (p, what) in [
+        (afti16(10), "afti16 T=10"),
+        (double_integrator(20), "double integrator"),
+        (mass_spring_chain(2, 10, 3), "mass-spring nx=4"),
+        (mass_spring_chain(8, 10, 4), "mass-spring nx=16"),
+        (mass_spring_chain(32, 5, 5), "mass-spring nx=64"),
+    ] {
+        let r = clarabel(&p);
+        assert!(active_bounds(&p, &r.du) > 0, "{what}: no bound active");
+        assert_agree(&p, what);
+    }
+}
+
+#[test]
+fn three_solvers_agree_on_random_stable_and_unstable_systems() {
+    for seed in 0..6 {
+        let radius = if seed % 2 == 0 { 0.9 } else { 1.15 };
+        let p = random_system(3 + seed as usize, 1 + seed as usize % 3, 2, 8, radius, seed);
+        let r = clarabel(&p);
+        assert!(active_bounds(&p, &r.du) > 0, "seed {seed}: no bound active");
+        assert_agree(&p, &format!("random seed {seed}, radius {radius}"));
+    }
+    // Output matrix that does not select states (the y-extended stage form) with output bounds.
+    let mut p = random_system(5, 2, 2, 10, 1.05, 42);
+    p.y_min = vec![-0.8; 2];
+    p.y_max = vec![0.8; 2];
+    assert_agree(&p, "random with two-sided output bounds");
+}
+
+/// §2.3 check 2 on AFTI-16 (selected outputs, so s = [x; u] and λ has 6 entries per stage):
+/// with the returned moves, the simulated states and CDAL's multipliers, the projected
+/// gradient of the Lagrangian is small in every coordinate, computed here independently.
+#[test]
+fn afti16_kkt_certificate_holds_independently() {
+    let p = afti16(10);
+    let set = tight();
+    let mut solver = Cdal::new(&p, set);
+    let sol = solver.solve(&p).clone();
+    assert_eq!(sol.status, SolveStatus::Solved);
+    let lam = solver.multipliers().to_vec();
+    let (nx, nu, n) = (4, 2, p.horizon);
+    let ns = nx + nu;
+    assert_eq!(lam.len(), n * ns);
+    // States s_k = [x_k; u_{k−1}], k = 0..N.
+    let mut s = vec![vec![0.0; ns]; n + 1];
+    s[0][..nx].copy_from_slice(&p.x0);
+    s[0][nx..].copy_from_slice(&p.u_prev);
+    for k in 0..n {
+        let mut u = s[k][nx..].to_vec();
+        for j in 0..nu {
+            u[j] += sol.du[k * nu + j];
+        }
+        for i in 0..nx {
+            s[k + 1][i] = (0..nx).map(|c| p.Ad[(i, c)] * s[k][c]).sum::<f64>()
+                + (0..nu).map(|c| p.Bd[(i, c)] * u[c]).sum::<f64>();
+        }
+        s[k + 1][nx..].copy_from_slice(&u);
+    }
+    // Â = [[Ad, Bd], [0, I]], B̂ = [Bd; I].
+    let ahat = |i: usize, j: usize| -> f64 {
+        if i < nx {
+            if j < nx {
+                p.Ad[(i, j)]
+            } else {
+                p.Bd[(i, j - nx)]
+            }
+        } else {
+            f64::from(u8::from(i == j))
+        }
+    };
+    let bhat = |i: usize, j: usize| -> f64 {
+        if i < nx {
+            p.Bd[(i, j)]
+        } else {
+            f64::from(u8::from(i - nx == j))
+        }
+    };
+    let lo = [-f64::INFINITY, -0.5, -f64::INFINITY, -100.0, -25.0, -25.0];
+    let hi = [f64::INFINITY, 0.5, f64::INFINITY, 100.0, 25.0, 25.0];
+    let projected = |g: f64, x: f64, l: f64, h: f64| -> f64 {
+        let tol = 1e-7 * (1.0 + x.abs());
+        if x <= l + tol {
+            (-g).max(0.0)
+        } else if x >= h - tol {
+            g.max(0.0)
+        } else {
+            g.abs()
+        }
+    };
+    let sel = [1usize, 3];
+    let mut worst = 0.0f64;
+    for k in 1..=n {
+        for j in 0..ns {
+            // ∇J: Wy (y − r) on the selected states.
+            let mut g = 0.0;
+            if let Some(o) = sel.iter().position(|&c| c == j) {
+                g += p.Wy[(o, o)] * (s[k][j] - p.dr[o]);
+            }
+            g += lam[(k - 1) * ns + j];
+            if k < n {
+                g -= (0..ns).map(|i| ahat(i, j) * lam[k * ns + i]).sum::<f64>();
+            }
+            worst = worst.max(projected(g, s[k][j], lo[j], hi[j]));
+        }
+        for j in 0..nu {
+            let g = p.Wdu[(j, j)] * sol.du[(k - 1) * nu + j]
+                - (0..ns)
+                    .map(|i| bhat(i, j) * lam[(k - 1) * ns + i])
+                    .sum::<f64>();
+            worst = worst.max(g.abs());
+        }
+    }
+    // The bound follows from eps_dual = 1e-9 up to the amplification of the small dynamics
+    // residual (≤ 1e-9) by Q and Â over the horizon.
+    assert!(worst <= 1e-5, "projected Lagrangian gradient {worst:.2e}");
+}
+
+#[test]
+fn preconditioner_does_not_change_the_solution() {
+    // §2.3 check 3 (on a problem where the unpreconditioned method converges in budget).
+    let p = mass_spring_chain(3, 8, 9);
+    let with = cdal(&p);
+    let mut solver = Cdal::new(
+        &p,
+        Settings {
+            precondition: false,
+            ..tight()
+        },
+    );
+    let without = solver.solve(&p).clone();
+    assert_eq!(without.status, SolveStatus::Solved);
+    assert!(rel_err(&with.du, &without.du) <= 1e-6);
+}
+
+#[test]
+fn fixed_budget_is_deterministic_and_inside_the_input_bounds() {
+    // §2.3 check 6.
+    let p = afti16(10);
+    let budget = Settings {
+        max_iter: 40,
+        ..Settings::default()
+    };
+    let a = Cdal::new(&p, budget).solve(&p).clone();
+    let b = Cdal::new(&p, budget).solve(&p).clone();
+    assert_eq!(a.status, SolveStatus::MaxIterations);
+    assert_eq!(a.info.iterations, 40);
+    let bits = |s: &Solution| s.du.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&a), bits(&b));
+    let mut u = p.u_prev.clone();
+    for t in 0..p.horizon {
+        for j in 0..2 {
+            u[j] += a.du[t * 2 + j];
+            assert!(u[j] >= p.u_min[j] - 1e-12 && u[j] <= p.u_max[j] + 1e-12);
+        }
+    }
+}
+
+/// §2.3 check 4: AFTI-16 closed loop, r = (0, 10) for 50 steps, then (0, 0); first moves
+/// against clarabel at every step; warm start must cut the total iteration count.
+#[test]
+fn afti16_closed_loop_matches_clarabel_and_warm_start_helps() {
+    let settings = Settings {
+        eps_primal: 1e-8,
+        eps_dual: 1e-8,
+        ..Settings::default()
+    };
+    let mut total = [0usize; 2];
+    let mut final_y = [0.0; 2];
+    for (run, warm) in [true, false].into_iter().enumerate() {
+        let mut p = afti16(10);
+        let mut solver = Cdal::new(
+            &p,
+            Settings {
+                warm_start: warm,
+                ..settings
+            },
+        );
+        let mut reference = ClarabelMpc::new(&p, ClarabelSettings::default());
+        let mut worst = 0.0f64;
+        for k in 0..100 {
+            if k == 50 {
+                p.dr = vec![0.0, 0.0];
+            }
+            let sol = solver.solve(&p).clone();
+            assert_eq!(sol.status, SolveStatus::Solved, "step {k}");
+            total[run] += sol.info.iterations;
+            if warm {
+                let r = reference.solve(&p);
+                worst = worst.max(rel_err(&sol.du[..2], &r.du[..2]));
+            }
+            p = next_sample(&p, &sol.du[..2]);
+        }
+        if warm {
+            assert!(worst <= 1e-6, "max relative first-move error {worst:.2e}");
+            for (i, y) in final_y.iter_mut().enumerate() {
+                *y = (0..4).map(|c| p.Cd[(i, c)] * p.x0[c]).sum();
+            }
+        }
+    }
+    assert!(
+        final_y[0].abs() < 0.01 && final_y[1].abs() < 0.01,
+        "final y {final_y:?}"
+    );
+    // Measured: about 0.75 of the cold count at these tolerances (BENCHMARKS.md).
+    assert!(
+        10 * total[0] < 9 * total[1],
+        "warm {} vs cold {} iterations",
+        total[0],
+        total[1]
+    );
+}
+
+#[test]
+fn bad_input_names_the_field() {
+    let good = afti16(5);
+    let check = |p: MpcProblem, field: &str| {
+        let err = p.validate().unwrap_err();
+        assert!(err.to_string().contains(field), "{err} should name {field}");
+    };
+    let mut p = good.clone();
+    p.x0 = vec![0.0; 3];
+    check(p, "`x0`");
+    let mut p = good.clone();
+    p.Wy[(0, 1)] = 1.0;
+    check(p, "`Wy`");
+    let mut p = good.clone();
+    p.u_min[1] = 30.0;
+    check(p, "`u_min[1]`");
+    let mut p = good.clone();
+    p.Ad[(2, 3)] = f64::NAN;
+    check(p, "`Ad`");
+    let mut p = good.clone();
+    p.dr[0] = f64::NAN;
+    check(p, "`dr`");
+    let mut p = good;
+    p.horizon = 0;
+    assert_eq!(p.validate(), Err(MpcError::Horizon));
+}
+
+#[test]
+fn infeasible_output_bounds_give_the_infeasible_status() {
+    // No move allowed (Δu ∈ [0, 0]) and the free response leaves the output band at once.
+    let mut p = double_integrator(10);
+    p.x0 = vec![0.5, 1.0];
+    p.du_min = vec![0.0];
+    p.du_max = vec![0.0];
+    p.y_max = vec![0.6];
+    p.validate().unwrap();
+    let c = Cdal::new(&p, Settings::default()).solve(&p).clone();
+    assert_eq!(c.status, SolveStatus::Infeasible);
+    assert_eq!(clarabel(&p).status, SolveStatus::Infeasible);
+    // Infeasible through the interplay of rate and output bounds on AFTI-16.
+    let mut p = afti16(10);
+    p.x0 = vec![0.0, 3.0, 0.0, 0.0];
+    p.du_min = vec![-0.1; 2];
+    p.du_max = vec![0.1; 2];
+    let c = Cdal::new(&p, Settings::default()).solve(&p).clone();
+    assert_eq!(c.status, SolveStatus::Infeasible);
+    assert_eq!(clarabel(&p).status, SolveStatus::Infeasible);
+}

@@ -5,9 +5,14 @@
 //! (x, y, T, L). All trays form one large algebraic loop, which exercises the iterative Tarjan
 //! search at full depth, and the greedy start of Hopcroft–Karp leaves work for the augmenting phases.
 //!
+//! The index-reduction bench uses uncoupled Cartesian pendulums (index 3, three equations each):
+//! Pantelides differentiates every length constraint twice and selects two dummy derivatives per
+//! pendulum, then the reduced system is verified by a final matching.
+//!
 //! Run: `cargo bench -p gmpc-compiler --bench structure`
 
-use gmpc_compiler::structure::{Incidence, IncidenceBuilder, VarIdx, analyze};
+use gmpc_compiler::structure::index::reduce_index;
+use gmpc_compiler::structure::{DaeStructure, Incidence, IncidenceBuilder, VarIdx, analyze};
 
 fn main() {
     divan::main();
@@ -51,4 +56,28 @@ fn matching_dm_blt(bencher: divan::Bencher, n_eqs: usize) {
             assert!(report.is_nonsingular());
             report
         });
+}
+
+/// `n_eqs / 3` second-order pendulums: x'' = λx, y'' = λy − g, x² + y² = L².
+fn pendulums(n_eqs: usize) -> DaeStructure {
+    let n = (n_eqs / 3) as u32;
+    let mut b = IncidenceBuilder::with_capacity(7 * n as usize, n_eqs, 8 * n as usize);
+    let mut derivatives = Vec::with_capacity(4 * n as usize);
+    for p in 0..n {
+        let v = |k: u32| VarIdx::new(7 * p + k);
+        b.add_equation([v(2), v(6), v(0)]);
+        b.add_equation([v(5), v(6), v(3)]);
+        b.add_equation([v(0), v(3)]);
+        derivatives.extend([(v(0), v(1)), (v(1), v(2)), (v(3), v(4)), (v(4), v(5))]);
+    }
+    DaeStructure::new(b.build().expect("well formed"), &derivatives).expect("valid chains")
+}
+
+#[divan::bench(args = [10_000, 30_000, 100_000], sample_count = 10)]
+fn pantelides_dummy_derivatives(bencher: divan::Bencher, n_eqs: usize) {
+    bencher.with_inputs(|| pendulums(n_eqs)).bench_refs(|dae| {
+        let plan = reduce_index(dae).expect("pendulums reduce");
+        assert_eq!(plan.max_differentiations(), 2);
+        plan
+    });
 }

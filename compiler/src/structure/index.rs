@@ -463,7 +463,8 @@ impl Pantelides {
     }
 
     fn run(&mut self) -> Result<(), IndexError> {
-        for k in 0..self.n_input_eqs {
+        let matched = self.start_from_maximum_matching();
+        for k in (0..self.n_input_eqs).filter(|&k| !matched[k]) {
             let mut eq = k as u32;
             let mut depth = 0u32;
             while !self.augmenting_path(eq) {
@@ -480,6 +481,30 @@ impl Pantelides {
             self.clear_colours();
         }
         Ok(())
+    }
+
+    /// Seeds the matching with a Hopcroft–Karp maximum matching of the input in its unknowns, so
+    /// only equations left unmatched need the (one-path-at-a-time) Pantelides search. Returns which
+    /// input equations are matched.
+    fn start_from_maximum_matching(&mut self) -> Vec<bool> {
+        let n_vars = self.var_to_diff.len();
+        let unknowns: Vec<VarIdx> = (0..n_vars)
+            .map(VarIdx::from_usize)
+            .filter(|&v| self.is_unknown(v))
+            .collect();
+        let input = Incidence::from_equations(
+            n_vars,
+            self.adjacency.iter().map(|row| row.iter().copied()),
+        )
+        .expect("invariant: input columns are in range");
+        let (graph, columns) = restrict_columns(&input, &unknowns, |_| true);
+        let matching = Matching::maximum(&graph);
+        let mut matched = vec![false; self.n_input_eqs];
+        for (eq, column) in matching.pairs() {
+            self.var_to_eq[columns[column.index()].index()] = eq.raw();
+            matched[eq.index()] = true;
+        }
+        matched
     }
 
     fn is_unknown(&self, var: VarIdx) -> bool {

@@ -89,6 +89,8 @@ fn describe(rule: Rule) -> Option<&'static str> {
 
 /// The literal tokens worth listing (punctuation of statements; keywords come from rules).
 const LISTED_PUNCTUATION: &[&str] = &["=", ":=", "(", ")", ",", "->", ":", ";"];
+/// The same, as shown in messages.
+const QUOTED_PUNCTUATION: &[&str] = &["'='", "':='", "'('", "')'", "','", "'->'", "':'", "';'"];
 
 /// Converts `err`, raised while parsing `text[base..]`, into a diagnostic; returns it with the
 /// absolute byte offset of the error.
@@ -137,8 +139,8 @@ pub(crate) fn convert(
         for token in attempts.expected_tokens() {
             let t = token.to_string();
             let t = t.as_str();
-            if let Some(&p) = LISTED_PUNCTUATION.iter().find(|&&p| p == t) {
-                add(if p == ";" { "';'" } else { p });
+            if let Some(i) = LISTED_PUNCTUATION.iter().position(|&p| p == t) {
+                add(QUOTED_PUNCTUATION[i]);
             } else if let Some(&k) = keywords::KEYWORDS
                 .iter()
                 .find(|k| k.eq_ignore_ascii_case(t))
@@ -146,6 +148,14 @@ pub(crate) fn convert(
                 add(k);
             }
         }
+    }
+    if expected.contains(&"an expression") {
+        // Keywords and '(' that start an expression are covered by "an expression".
+        const EXPRESSION_START: &[&str] = &[
+            "'('", "MIN", "MAX", "EXP", "LOG", "LOG10", "SQRT", "ABS", "SGN", "SIN", "COS", "TAN",
+            "TANH", "OLD", "SIGMA", "PRODUCT", "TIME", "TRUE", "FALSE", "NOT",
+        ];
+        expected.retain(|e| !EXPRESSION_START.contains(e));
     }
     let found_token = Tokens::new(text, pos).next();
     let found = match found_token {
@@ -175,9 +185,16 @@ pub(crate) fn convert(
     if let Some(w) = word.filter(|w| keywords::is_keyword(w)) {
         // A keyword written like a name (not all upper case) where a name or an expression
         // could stand is almost certainly meant as a name.
+        const NAME_POSITIONS: &[&str] = &[
+            "a name",
+            "an expression",
+            "an equation",
+            "a specification",
+            "a declaration",
+            "a connection",
+        ];
         let name_like = w.chars().any(|c| c.is_ascii_lowercase());
-        let name_expected = expected.contains(&"a name") && expected.len() <= 2;
-        if name_expected || (name_like && expected.contains(&"an expression")) {
+        if name_like && expected.iter().any(|e| NAME_POSITIONS.contains(e)) {
             let d = Diagnostic::error(
                 codes::RESERVED_KEYWORD,
                 at,
@@ -199,8 +216,9 @@ pub(crate) fn convert(
     }
     if expected.contains(&"';'") {
         if let Some(prev_end) = previous_token_end(text, base, pos) {
-            let newline_between = text[prev_end..pos].contains('\n') || found_token.is_none();
-            if newline_between {
+            let newline_between = text[prev_end..pos].contains('\n');
+            let found_keyword = word.is_some_and(keywords::is_reserved);
+            if newline_between || found_keyword || found_token.is_none() {
                 let prev = Span::new(file, prev_end.saturating_sub(1).max(base), prev_end);
                 let d = Diagnostic::error(
                     codes::MISSING_SEMICOLON,

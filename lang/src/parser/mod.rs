@@ -63,11 +63,12 @@ pub(crate) fn parse(file: FileId, text: &str) -> Parsed {
             }
         }
     };
+    suppress_after_invalid_characters(text, &mut diagnostics);
     if items.is_empty() && diagnostics.is_empty() {
         diagnostics.push(
             Diagnostic::warning(
                 codes::EMPTY_FILE,
-                Span::new(file, 0, 0),
+                Span::new(file, text.len(), text.len()),
                 "file holds no items",
             )
             .with_hint("a .gpm file declares TYPEs, PORT_TYPEs, MODELs and PROCESSes"),
@@ -79,4 +80,35 @@ pub(crate) fn parse(file: FileId, text: &str) -> Parsed {
         ast: ast::File { items, span: whole },
         diagnostics,
     }
+}
+
+/// Drops syntax errors that follow an invalid character on the same line: they are echoes of
+/// the blanked character, not separate mistakes.
+fn suppress_after_invalid_characters(text: &str, diagnostics: &mut Vec<Diagnostic>) {
+    let line_end = |at: usize| {
+        text[at.min(text.len())..]
+            .find('\n')
+            .map_or(text.len(), |i| at + i)
+    };
+    let invalid: Vec<(usize, usize)> = diagnostics
+        .iter()
+        .filter(|d| d.code == codes::INVALID_CHARACTER)
+        .map(|d| {
+            (
+                d.primary.span.start as usize,
+                line_end(d.primary.span.start as usize),
+            )
+        })
+        .collect();
+    if invalid.is_empty() {
+        return;
+    }
+    diagnostics.retain(|d| {
+        let at = d.primary.span.start as usize;
+        let echo = matches!(
+            d.code,
+            codes::SYNTAX | codes::MISSING_SEMICOLON | codes::UNKNOWN_SECTION
+        ) && invalid.iter().any(|&(s, e)| at > s && at <= e);
+        !echo
+    });
 }

@@ -112,6 +112,37 @@ fn in_list(t: &Token, text: &str, list: &[&str]) -> Option<&'static str> {
         .find(|k| k.eq_ignore_ascii_case(w) && list.contains(k))
 }
 
+/// Every section keyword of MODEL and PROCESS: inside a section, one of them always ends it.
+const ALL_SECTIONS: &[&str] = &[
+    "PARAMETER",
+    "VARIABLE",
+    "PORT",
+    "UNIT",
+    "SET",
+    "EQUATION",
+    "TOPOLOGY",
+    "ASSIGN",
+    "PRESET",
+    "INITIAL",
+    "SOLUTIONPARAMETERS",
+    "CONTROLLER",
+    "SCHEDULE",
+];
+/// Keywords that open a block closed by `END` inside a section (v1 and deferred).
+const BLOCK_OPENERS: &[&str] = &[
+    "FOR",
+    "IF",
+    "WITHIN",
+    "SEQUENCE",
+    "RESET",
+    "LINEARISE",
+    "WHEN",
+    "CASE",
+    "SWITCH",
+    "WHILE",
+    "PARALLEL",
+    "SELECTOR",
+];
 const TASKS: &[&str] = &[
     "SEQUENCE",
     "CONTINUE",
@@ -426,9 +457,13 @@ impl<'t> Driver<'t, '_> {
         if keywords::suggest(t.text(self.text), sections).is_none() {
             return false;
         }
+        const CONTINUING: &[&str] = &[
+            ",", ".", "(", ":=", "=", "->", "+", "-", "*", "/", "^", "<", ">", "<=", ">=", "<>",
+            ":",
+        ];
         let continues = self.after(t).is_some_and(|n| {
             let nt = n.text(self.text);
-            n.kind == TokenKind::Punct || nt.eq_ignore_ascii_case("AS")
+            CONTINUING.contains(&nt) || nt.eq_ignore_ascii_case("AS")
         });
         !continues
     }
@@ -452,7 +487,10 @@ impl<'t> Driver<'t, '_> {
         let mut pos = s.end;
         let mut last_end = s.end;
         while let Some(t) = self.tok(pos) {
-            if self.is_boundary(&t, sections) || self.is_misspelt_section(&t, sections) {
+            if self.is_boundary(&t, sections)
+                || self.is_section_keyword(&t, ALL_SECTIONS)
+                || self.is_misspelt_section(&t, sections)
+            {
                 break;
             }
             match self.parse(body.rule(), t.start) {
@@ -488,14 +526,9 @@ impl<'t> Driver<'t, '_> {
         sections: &[&'static str],
     ) -> usize {
         let from = at.max(t.end);
-        let block = ["FOR", "IF", "WITHIN"]
-            .iter()
-            .any(|k| upper_is(t, self.text, k));
-        if block {
-            // The failure may be inside the block; its END is not ours.
-            return self.scan(from, |d, x| {
-                d.is_item_keyword(x) || d.is_section_keyword(x, sections)
-            });
+        if BLOCK_OPENERS.iter().any(|k| upper_is(t, self.text, k)) {
+            // The failure may be inside the block: skip to its matching END.
+            return self.skip_block(t, sections);
         }
         let mut after_semi = None;
         let stop = self.scan(from, |d, x| {
@@ -507,6 +540,32 @@ impl<'t> Driver<'t, '_> {
                 || (declaration && x.line_start && d.looks_like_declaration(x))
         });
         after_semi.unwrap_or(stop)
+    }
+
+    /// The end of the block opened at `t` (after its matching `END`), or the next section or
+    /// item keyword if the block is not closed before one.
+    fn skip_block(&self, t: &Token, sections: &[&'static str]) -> usize {
+        let mut depth = 0u32;
+        let mut previous_continue = false;
+        for x in Tokens::new(self.text, t.start) {
+            if x.start > t.start
+                && (self.is_item_keyword(&x) || self.is_section_keyword(&x, sections))
+            {
+                return x.start;
+            }
+            let opener = BLOCK_OPENERS.iter().any(|k| upper_is(&x, self.text, k))
+                && !(previous_continue && upper_is(&x, self.text, "FOR"));
+            if opener {
+                depth += 1;
+            } else if upper_is(&x, self.text, "END") {
+                depth = depth.saturating_sub(1);
+                if depth == 0 {
+                    return x.end;
+                }
+            }
+            previous_continue = upper_is(&x, self.text, "CONTINUE");
+        }
+        self.text.len()
     }
 
     /// `name (, name)* AS` starts at `t`.

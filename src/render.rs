@@ -1,0 +1,183 @@
+//! The one place diagnostics are rendered: for people with ariadne (source excerpt, marker,
+//! hint), and for editors as JSON carrying the same data (code, severity, message, file,
+//! line, column, byte range, labels, hint). Line and column are computed here, from the
+//! [`SourceMap`], and only here.
+
+use gmpc_lang::{Diagnostic, SourceMap, Span};
+use serde::Serialize;
+use std::io::{self, Write};
+use std::ops::Range;
+
+/// Output format of diagnostics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    /// Annotated source excerpts on stderr.
+    #[default]
+    Human,
+    /// One JSON array on stdout.
+    Json,
+}
+
+/// The byte range ariadne should underline: empty spans are widened to one character so the
+/// marker is visible (at the end of the file, the last character).
+fn display_range(span: Span, text: &str) -> Range<usize> {
+    let len = text.len();
+    let start = (span.start as usize).min(len);
+    let end = (span.end as usize).min(len);
+    if start < end {
+        return start..end;
+    }
+    if start < len {
+        let mut e = start + 1;
+        while !text.is_char_boundary(e) {
+            e += 1;
+        }
+        start..e
+    } else {
+        let mut s = len.saturating_sub(1);
+        while !text.is_char_boundary(s) {
+            s -= 1;
+        }
+        s..len
+    }
+}
+
+/// Writes `diagnostics` for people. `color` enables ANSI colours.
+pub fn human(
+    map: &SourceMap,
+    diagnostics: &[Diagnostic],
+    color: bool,
+    out: &mut impl Write,
+) -> io::Result<()> {
+    use ariadne::{Config, IndexType, Label, Report, ReportKind};
+    if diagnostics.is_empty() {
+        return Ok(());
+    }
+    let mut cache = ariadne::sources(map.files().iter().map(|f| (f.name.clone(), f.text.clone())));
+    for d in diagnostics {
+        let file = map.get(d.primary.span.file);
+        let kind = match d.severity {
+            gmpc_lang::Severity::Error => ReportKind::Error,
+            gmpc_lang::Severity::Warning => ReportKind::Warning,
+            gmpc_lang::Severity::Note => ReportKind::Advice,
+        };
+        let primary = (file.name.clone(), display_range(d.primary.span, &file.text));
+        let mut report = Report::build(kind, primary.clone())
+            .with_config(
+                Config::default()
+                    .with_index_type(IndexType::Byte)
+                    .with_color(color),
+            )
+            .with_code(d.code)
+            .with_message(&d.message)
+            .with_label(
+                Label::new(primary)
+                    .with_message(&d.primary.message)
+                    .with_order(0),
+            );
+        for (i, s) in d.secondary.iter().enumerate() {
+            let f = map.get(s.span.file);
+            let range = display_range(s.span, &f.text);
+            report = report.with_label(
+                Label::new((f.name.clone(), range))
+                    .with_message(&s.message)
+                    .with_order(i32::try_from(i + 1).unwrap_or(i32::MAX)),
+            );
+        }
+        if let Some(hint) = &d.hint {
+            report = report.with_help(hint);
+        }
+        report.finish().write(&mut cache, &mut *out)?;
+    }
+    Ok(())
+}
+
+/// A position for JSON output.
+#[derive(Serialize)]
+struct JsonLocation<'a> {
+    file: &'a str,
+    /// 1-based line.
+    line: u32,
+    /// 1-based column, in characters.
+    column: u32,
+    end_line: u32,
+    end_column: u32,
+    /// Byte range `[start, end)`.
+    start: u32,
+    end: u32,
+}
+
+#[derive(Serialize)]
+struct JsonLabel<'a> {
+    #[serde(flatten)]
+    location: JsonLocation<'a>,
+    message: &'a str,
+}
+
+#[derive(Serialize)]
+struct JsonDiagnostic<'a> {
+    code: &'a str,
+    severity: gmpc_lang::Severity,
+    message: &'a str,
+    #[serde(flatten)]
+    location: JsonLocation<'a>,
+    label: &'a str,
+    secondary: Vec<JsonLabel<'a>>,
+    hint: Option<&'a str>,
+}
+
+fn location(map: &SourceMap, span: Span) -> JsonLocation<'_> {
+    let f = map.get(span.file);
+    let (line, column) = f.line_index.line_col(&f.text, span.start);
+    let (end_line, end_column) = f.line_index.line_col(&f.text, span.end);
+    JsonLocation {
+        file: &f.name,
+        line,
+        column,
+        end_line,
+        end_column,
+        start: span.start,
+        end: span.end,
+    }
+}
+
+/// The diagnostics as a JSON array (see `docs/language.md` for the fields).
+pub fn json(map: &SourceMap, diagnostics: &[Diagnostic]) -> serde_json::Value {
+    let items: Vec<JsonDiagnostic<'_>> = diagnostics
+        .iter()
+        .map(|d| JsonDiagnostic {
+            code: d.code.as_str(),
+            severity: d.severity,
+            message: &d.message,
+            location: location(map, d.primary.span),
+            label: &d.primary.message,
+            secondary: d
+                .secondary
+                .iter()
+                .map(|s| JsonLabel {
+                    location: location(map, s.span),
+                    message: &s.message,
+                })
+                .collect(),
+            hint: d.hint.as_deref(),
+        })
+        .collect();
+    serde_json::to_value(items).expect("invariant: diagnostics serialise to JSON")
+}
+
+/// Renders in `format`: human to stderr, JSON to stdout.
+pub fn emit(map: &SourceMap, diagnostics: &[Diagnostic], format: Format) -> io::Result<()> {
+    match format {
+        Format::Human => {
+            use std::io::IsTerminal;
+            let stderr = io::stderr();
+            let color = stderr.is_terminal();
+            human(map, diagnostics, color, &mut stderr.lock())
+        }
+        Format::Json => {
+            let mut out = io::stdout().lock();
+            serde_json::to_writer_pretty(&mut out, &json(map, diagnostics))?;
+            writeln!(out)
+        }
+    }
+}

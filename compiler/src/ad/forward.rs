@@ -141,9 +141,10 @@ impl<const K: usize> SparseJacobian<K> {
                 let k = c - first;
                 for &col in self.coloring.columns_of(c) {
                     let col = col as usize;
-                    for p in col_ptr[col]..col_ptr[col + 1] {
-                        let out = schedule.outputs[row_idx[p] as usize];
-                        self.values[p] = self.registers[out as usize].eps[k];
+                    let range = col_ptr[col]..col_ptr[col + 1];
+                    for (v, &row) in self.values[range.clone()].iter_mut().zip(&row_idx[range]) {
+                        let out = schedule.outputs[row as usize];
+                        *v = self.registers[out as usize].eps[k];
                     }
                 }
             }

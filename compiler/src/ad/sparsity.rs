@@ -57,8 +57,13 @@ impl SparsityPattern {
         let mut col_idx = vec![0u32; row_idx.len()];
         let mut csr_to_csc = vec![0usize; row_idx.len()];
         for c in 0..n_cols {
-            for p in col_ptr[c]..col_ptr[c + 1] {
-                let r = row_idx[p] as usize;
+            for (p, &r) in row_idx
+                .iter()
+                .enumerate()
+                .take(col_ptr[c + 1])
+                .skip(col_ptr[c])
+            {
+                let r = r as usize;
                 col_idx[next[r]] = c as u32;
                 csr_to_csc[next[r]] = p;
                 next[r] += 1;

@@ -9,6 +9,9 @@
 
 use std::collections::HashMap;
 
+/// The callback giving each leaf's derivative to [`ExprArena::differentiate`].
+pub type LeafDerivative<'a, E> = dyn FnMut(&mut ExprArena, Leaf) -> Result<Option<ExprId>, E> + 'a;
+
 use super::{BinaryOp, CmpOp, ExprArena, ExprId, Leaf, Node, UnaryOp, VarId};
 
 /// Why a time derivative could not be formed.
@@ -25,7 +28,7 @@ impl ExprArena {
     pub fn differentiate<E>(
         &mut self,
         e: ExprId,
-        leaf_derivative: &mut dyn FnMut(&mut ExprArena, Leaf) -> Result<Option<ExprId>, E>,
+        leaf_derivative: &mut LeafDerivative<'_, E>,
     ) -> Result<ExprId, E> {
         let mut order = Vec::new();
         self.for_each_reachable([e.0], |id, node| {

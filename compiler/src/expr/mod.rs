@@ -42,7 +42,7 @@
 mod diff;
 mod display;
 
-pub use diff::TimeDerivativeError;
+pub use diff::{LeafDerivative, TimeDerivativeError};
 pub use display::ExprDisplay;
 
 use std::collections::HashMap;

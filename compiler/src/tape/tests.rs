@@ -40,7 +40,7 @@ fn residuals(a: &mut ExprArena) -> (Vec<ExprId>, Vec<f64>) {
     let s = a.add(s, rt);
     let pw = a.pow(x1, x0);
     roots.push(a.add(s, pw));
-    values.push(1.0 - 1.0 + 2f64.sqrt() + 2f64.sqrt());
+    values.push(2.0 * 2f64.sqrt()); // 2/2 - 2/2 + 2^0.5 + 2^0.5
     // 2 - EXP(TIME) * LOG(x1) + ABS(-x1) + SGN($x0)
     let e = a.exp(t);
     let l = a.ln(x1);

@@ -116,8 +116,10 @@ pub(crate) fn step<const K: usize>(instr: &Instr, r: &[Tangent<K>]) -> Tangent<K
         }
         Instr::ConstDiv(c, a) => {
             let x = at(a);
-            let v = c / x.re;
-            Tangent::chain(v, -v / x.re, x)
+            // Same rounding as the f64 path (`recip() * c`), so residuals agree bit for bit.
+            let inv = x.re.recip();
+            let v = inv * c;
+            Tangent::chain(v, -v * inv, x)
         }
         Instr::PowI(a, n) => {
             let x = at(a);
@@ -149,7 +151,7 @@ fn binary<const K: usize>(op: BinaryOp, x: &Tangent<K>, y: &Tangent<K>) -> Tange
         BinaryOp::Mul => Tangent::combine(x.re * y.re, y.re, x, x.re, y),
         BinaryOp::Div => {
             let inv = 1.0 / y.re;
-            let q = x.re * inv;
+            let q = x.re / y.re;
             Tangent::combine(q, inv, x, -q * inv, y)
         }
         BinaryOp::Pow => {

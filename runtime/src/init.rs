@@ -136,54 +136,9 @@ impl Initialiser {
         }
         is_unknown[nx..].iter_mut().for_each(|u| *u = true);
         let all: Vec<usize> = (0..n).filter(|&i| is_unknown[i]).collect();
-        let given: Vec<(Vec<usize>, Vec<usize>)> = match blocks {
-            None => vec![(all.clone(), all.clone())],
-            Some(bs) => {
-                let mut row_seen = vec![false; n];
-                let mut col_seen = vec![false; n];
-                for (b, blk) in bs.iter().enumerate() {
-                    if blk.equations.len() != blk.unknowns.len() {
-                        return Err(invalid(format!(
-                            "block {} has {} equations and {} unknowns",
-                            b + 1,
-                            blk.equations.len(),
-                            blk.unknowns.len()
-                        )));
-                    }
-                    for &r in &blk.equations {
-                        if r >= n || !is_unknown[r] || std::mem::replace(&mut row_seen[r], true) {
-                            return Err(invalid(format!(
-                                "block {}: equation {} is not an initial equation or appears twice",
-                                b + 1,
-                                dae.equation_name(r.min(n - 1))
-                            )));
-                        }
-                    }
-                    for &c in &blk.unknowns {
-                        if c >= n || !is_unknown[c] || std::mem::replace(&mut col_seen[c], true) {
-                            return Err(invalid(format!(
-                                "block {}: variable index {c} is not an unknown of the initial system or appears twice",
-                                b + 1
-                            )));
-                        }
-                    }
-                }
-                if let Some(&r) = all.iter().find(|&&r| !row_seen[r]) {
-                    return Err(invalid(format!(
-                        "equation {} is in no block",
-                        dae.equation_name(r)
-                    )));
-                }
-                if let Some(&c) = all.iter().find(|&&c| !col_seen[c]) {
-                    return Err(invalid(format!(
-                        "variable {} is in no block",
-                        dae.variable_name(c)
-                    )));
-                }
-                bs.iter()
-                    .map(|b| (b.equations.clone(), b.unknowns.clone()))
-                    .collect()
-            }
+        let given = match blocks {
+            None => vec![(all.clone(), all)],
+            Some(bs) => validate_blocks(dae, bs, &is_unknown, &all).map_err(invalid)?,
         };
         let mut local_row = vec![usize::MAX; n];
         let mut local_col = vec![usize::MAX; n];
@@ -399,6 +354,58 @@ impl Initialiser {
             .map(|&r| self.residual[r] * self.residual[r])
             .sum::<f64>()
     }
+}
+
+/// (equation rows, unknown columns) of one block.
+type EquationsAndUnknowns = (Vec<usize>, Vec<usize>);
+
+/// Check that the caller's blocks partition the unknowns and equations of the initial system.
+fn validate_blocks(
+    dae: &dyn SemiExplicitDae,
+    bs: &[BltBlock],
+    is_unknown: &[bool],
+    all: &[usize],
+) -> Result<Vec<EquationsAndUnknowns>, String> {
+    let n = is_unknown.len();
+    let mut row_seen = vec![false; n];
+    let mut col_seen = vec![false; n];
+    for (b, blk) in bs.iter().enumerate() {
+        if blk.equations.len() != blk.unknowns.len() {
+            return Err(format!(
+                "block {} has {} equations and {} unknowns",
+                b + 1,
+                blk.equations.len(),
+                blk.unknowns.len()
+            ));
+        }
+        for &r in &blk.equations {
+            if r >= n || !is_unknown[r] || std::mem::replace(&mut row_seen[r], true) {
+                return Err(format!(
+                    "block {}: equation {} is not an initial equation or appears twice",
+                    b + 1,
+                    dae.equation_name(r.min(n - 1))
+                ));
+            }
+        }
+        for &c in &blk.unknowns {
+            if c >= n || !is_unknown[c] || std::mem::replace(&mut col_seen[c], true) {
+                return Err(format!(
+                    "block {}: variable index {c} is not an unknown of the initial system or appears twice",
+                    b + 1
+                ));
+            }
+        }
+    }
+    if let Some(&r) = all.iter().find(|&&r| !row_seen[r]) {
+        return Err(format!("equation {} is in no block", dae.equation_name(r)));
+    }
+    if let Some(&c) = all.iter().find(|&&c| !col_seen[c]) {
+        return Err(format!("variable {} is in no block", dae.variable_name(c)));
+    }
+    Ok(bs
+        .iter()
+        .map(|b| (b.equations.clone(), b.unknowns.clone()))
+        .collect())
 }
 
 /// Make `y` consistent at time `t` with inputs `u`: solve the initial system described by

@@ -290,12 +290,16 @@ macro_rules! diffsol_engine {
             fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
                 self.problem.eqn_mut().inputs.copy_from_slice(inputs);
                 let st = self.state.as_mut().expect("engine state present");
-                let s = match st {
-                    SolverState::Bdf(s) => s.as_mut(),
-                    SolverState::Rk(s) => s.as_mut(),
+                let (mut s, order) = match st {
+                    SolverState::Bdf(s) => (s.as_mut(), 1),
+                    SolverState::Rk(s) => (s.as_mut(), 3),
                 };
                 write_vec(s.y, y);
                 write_vec(s.dy, dy);
+                // A fresh first-step estimate for the restart (dependencies.md §3.4: halves the
+                // rejected steps compared with keeping the last step size).
+                let p = &self.problem;
+                s.set_step_size(1.0, &p.atol, p.rtol, &p.eqn, order);
                 self.restart = true;
                 self.stats.restarts += 1;
             }
@@ -673,7 +677,7 @@ fn check_options(o: &SimulationOptions, t0: f64) -> Result<(), SimError> {
     if !t0.is_finite() {
         return bad("the start time must be finite");
     }
-    if !(o.rtol > 0.0 && o.rtol.is_finite()) || !(o.atol > 0.0 && o.atol.is_finite()) {
+    if !(o.rtol > 0.0 && o.rtol.is_finite() && o.atol > 0.0 && o.atol.is_finite()) {
         return bad("tolerances must be positive and finite");
     }
     for (name, v) in [

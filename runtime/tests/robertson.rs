@@ -7,6 +7,8 @@
 //! SUNDIALS CVODES via CasADi 3.8.2 (rtol 1e-13, atol 1e-20), which agree with each other to
 //! about 1e-11 relative and reproduce the published t = 1e11 value to 3e-11; the Radau values
 //! are listed. (At t = 0.4 they are the textbook 0.9851721, 3.386395e-5, 0.01479402.)
+#![allow(clippy::excessive_precision)] // reference values are quoted digit for digit
+
 mod common;
 
 use common::Robertson;

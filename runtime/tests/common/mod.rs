@@ -268,8 +268,8 @@ impl SemiExplicitDae for DiffReac {
     fn jacobian_values(&self, _t: f64, u: &[f64], _in: &[f64], v: &mut [f64]) {
         let (n, c) = (self.n, self.c());
         let mut k = 0;
-        for i in 0..n {
-            let mut diag = -2.0 * c + Self::K * (1.0 - 2.0 * u[i]);
+        for (i, &ui) in u.iter().enumerate().take(n) {
+            let mut diag = -2.0 * c + Self::K * (1.0 - 2.0 * ui);
             if i > 0 {
                 v[k] = c;
                 k += 1;

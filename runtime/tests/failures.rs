@@ -1,0 +1,112 @@
+//! Integration failures carry the time, the variable or equation and a hint.
+use gmpc_runtime::{InitSpec, SemiExplicitDae, SimError, SimulationOptions, Simulator};
+
+/// `x' = -1`, `0 = z - sqrt(x)`: the square root's argument turns negative at t = 1.
+struct Drain;
+
+impl SemiExplicitDae for Drain {
+    fn n_differential(&self) -> usize {
+        1
+    }
+    fn n_algebraic(&self) -> usize {
+        1
+    }
+    fn variable_name(&self, i: usize) -> String {
+        ["drum.level", "drum.flow"][i].into()
+    }
+    fn equation_name(&self, i: usize) -> String {
+        ["drum.balance", "drum.outlet_law"][i].into()
+    }
+    fn residual(&self, _t: f64, y: &[f64], _u: &[f64], r: &mut [f64]) {
+        r[0] = -1.0;
+        r[1] = y[1] - y[0].sqrt();
+    }
+    fn jacobian_pattern(&self) -> Vec<(usize, usize)> {
+        vec![(1, 0), (1, 1)]
+    }
+    fn jacobian_values(&self, _t: f64, y: &[f64], _u: &[f64], v: &mut [f64]) {
+        v[0] = -0.5 / y[0].sqrt();
+        v[1] = 1.0;
+    }
+}
+
+#[test]
+fn nan_in_a_residual_names_the_equation_and_time() {
+    let mut sim = Simulator::new(
+        &Drain,
+        0.0,
+        &[1.0, 1.0],
+        &[],
+        &InitSpec::fixed(1),
+        None,
+        SimulationOptions {
+            reporting_interval: Some(0.1),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let err = sim.advance_to(2.0).unwrap_err();
+    match &err {
+        SimError::NonFiniteResidual { time, equation, .. } => {
+            assert_eq!(equation, "drum.outlet_law");
+            assert!(*time > 0.9 && *time < 1.1, "{time}");
+        }
+        other => panic!("unexpected: {other}"),
+    }
+    assert!(err.to_string().contains("Hint"), "{err}");
+    // Results up to the failure survive: the grid up to about t = 0.9.
+    let traj = sim.trajectory();
+    assert!(traj.len() >= 10, "{:?}", traj.times());
+    let flow = traj.column("drum.flow").unwrap();
+    for (t, f) in traj.times().iter().zip(&flow) {
+        assert!((f - (1.0 - t).sqrt()).abs() < 1e-4, "t = {t}: flow {f}");
+    }
+}
+
+/// `x' = x²` from x = 1 blows up at t = 1.
+struct Blowup;
+
+impl SemiExplicitDae for Blowup {
+    fn n_differential(&self) -> usize {
+        1
+    }
+    fn n_algebraic(&self) -> usize {
+        0
+    }
+    fn variable_name(&self, _i: usize) -> String {
+        "reactor.T".into()
+    }
+    fn residual(&self, _t: f64, y: &[f64], _u: &[f64], r: &mut [f64]) {
+        r[0] = y[0] * y[0];
+    }
+    fn jacobian_pattern(&self) -> Vec<(usize, usize)> {
+        vec![(0, 0)]
+    }
+    fn jacobian_values(&self, _t: f64, y: &[f64], _u: &[f64], v: &mut [f64]) {
+        v[0] = 2.0 * y[0];
+    }
+}
+
+#[test]
+fn finite_time_blow_up_is_reported_near_the_singularity() {
+    let mut sim = Simulator::new(
+        &Blowup,
+        0.0,
+        &[1.0],
+        &[],
+        &InitSpec::fixed(1),
+        None,
+        Default::default(),
+    )
+    .unwrap();
+    let err = sim.advance_to(2.0).unwrap_err();
+    let time = match &err {
+        SimError::StepFailed { time, variable, .. } => {
+            assert_eq!(variable, "reactor.T");
+            *time
+        }
+        other => panic!("unexpected: {other}"),
+    };
+    assert!(time > 0.99 && time <= 1.0 + 1e-6, "{time}: {err}");
+    assert!(err.to_string().contains("reactor.T"), "{err}");
+}

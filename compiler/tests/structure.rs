@@ -56,6 +56,25 @@ fn pendulum_is_not_index_one_and_the_length_constraint_is_named() {
 }
 
 #[test]
+fn unknown_system_of_the_pendulum_names_the_constraint_as_overdetermined() {
+    // What the flattener runs to report a singular (x', z) system: analyse the unknowns only.
+    let (graph, columns) = pendulum_second_order().unknown_incidence();
+    assert_eq!(columns, vec![v(2), v(5), v(6)], "x'', y'', λ");
+    let report = analyze(&graph);
+    assert!(!report.is_nonsingular());
+    assert_eq!(report.overdetermined.equations, vec![e(2)]);
+    assert!(report.overdetermined.variables.is_empty());
+    assert_eq!(report.underdetermined.equations, vec![e(0), e(1)]);
+    let free: Vec<VarIdx> = report
+        .underdetermined
+        .variables
+        .iter()
+        .map(|c| columns[c.index()])
+        .collect();
+    assert_eq!(free, vec![v(2), v(5), v(6)]);
+}
+
+#[test]
 fn pendulum_second_order_constraint_differentiated_twice_one_dummy_per_level() {
     let dae = pendulum_second_order();
     let plan = reduce_index(&dae).unwrap();

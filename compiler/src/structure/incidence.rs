@@ -20,6 +20,12 @@ pub enum IncidenceError {
         /// The number of variables declared.
         n_vars: usize,
     },
+    /// A column selection names a variable twice or out of range.
+    #[error("column selection names variable {variable} twice or out of range")]
+    BadColumn {
+        /// The offending variable.
+        variable: VarIdx,
+    },
     /// More equations, variables or incidences than fit in `u32`.
     #[error("incidence graph too large for 32-bit indices")]
     TooLarge,
@@ -214,6 +220,39 @@ impl Incidence {
         (0..self.n_vars).map(VarIdx::from_usize)
     }
 
+    /// The subgraph of the equations selected by `rows` (renumbered in ascending order) over
+    /// `columns` (column `k` of the result is `columns[k]`); other variables are dropped. Used e.g.
+    /// to restrict a DAE to its unknowns.
+    ///
+    /// # Errors
+    /// A column out of range or listed twice.
+    pub fn subgraph(
+        &self,
+        rows: impl Fn(EqIdx) -> bool,
+        columns: &[VarIdx],
+    ) -> Result<Self, IncidenceError> {
+        const ABSENT: u32 = u32::MAX;
+        let mut position = vec![ABSENT; self.n_vars];
+        for (k, &v) in columns.iter().enumerate() {
+            match position.get_mut(v.index()) {
+                Some(slot) if *slot == ABSENT => {
+                    *slot = u32::try_from(k).map_err(|_| IncidenceError::TooLarge)?;
+                }
+                _ => return Err(IncidenceError::BadColumn { variable: v }),
+            }
+        }
+        let mut builder = IncidenceBuilder::new(columns.len());
+        for eq in self.equations().filter(|&e| rows(e)) {
+            builder.add_equation(
+                self.vars_of(eq)
+                    .iter()
+                    .filter(|v| position[v.index()] != ABSENT)
+                    .map(|v| VarIdx::new(position[v.index()])),
+            );
+        }
+        builder.build()
+    }
+
     /// The transposed graph (variables become rows), e.g. to match variables to equations.
     #[must_use]
     pub fn transposed(&self) -> TransposedView<'_> {
@@ -256,6 +295,25 @@ mod tests {
         assert_eq!(g.transposed().row(VarIdx::new(1)), &[EqIdx::new(1)]);
         assert!(g.contains(EqIdx::new(0), VarIdx::new(2)));
         assert!(!g.contains(EqIdx::new(1), VarIdx::new(2)));
+    }
+
+    #[test]
+    fn subgraph_renumbers_rows_and_columns() {
+        let g = Incidence::from_raw_rows(4, &[&[0, 1, 3], &[2], &[3, 2]]).unwrap();
+        let sub = g
+            .subgraph(|e| e.raw() != 1, &[VarIdx::new(3), VarIdx::new(1)])
+            .unwrap();
+        assert_eq!(sub.n_equations(), 2);
+        assert_eq!(
+            sub.vars_of(EqIdx::new(0)),
+            &[VarIdx::new(0), VarIdx::new(1)]
+        );
+        assert_eq!(sub.vars_of(EqIdx::new(1)), &[VarIdx::new(0)]);
+        assert!(matches!(
+            g.subgraph(|_| true, &[VarIdx::new(1), VarIdx::new(1)]),
+            Err(IncidenceError::BadColumn { .. })
+        ));
+        assert!(g.subgraph(|_| true, &[VarIdx::new(9)]).is_err());
     }
 
     #[test]

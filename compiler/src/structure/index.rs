@@ -140,6 +140,14 @@ impl DaeStructure {
             .collect()
     }
 
+    /// The system in its unknowns: all equations over [`DaeStructure::unknowns`] only (column `k`
+    /// is `unknowns()[k]`). Run [`super::analyze`] on it for the matching, DM parts and BLT order
+    /// of the `(x', z)` system; map its variables back through the returned list.
+    #[must_use]
+    pub fn unknown_incidence(&self) -> (Incidence, Vec<VarIdx>) {
+        restrict_columns(&self.incidence, &self.unknowns(), |_| true)
+    }
+
     fn family_root(&self, var: VarIdx) -> usize {
         let mut v = var.raw();
         while self.diff_to_var[v as usize] != NONE {
@@ -188,11 +196,15 @@ pub enum IndexError {
     },
     /// At a level of the dummy-derivative selection the differentiated equations (indices of the
     /// augmented system) have no structurally nonsingular choice of derivative columns.
-    #[error("no dummy derivatives at level {level} for equations {equations:?}")]
+    #[error(
+        "no valid dummy derivatives at level {level} for the derivatives of equations {equations:?}"
+    )]
     DummySelection {
-        /// Level, 1 being the most differentiated.
+        /// Level, 1 being the most differentiated; 0 when the final check of the reduced system
+        /// failed.
         level: u32,
-        /// The equations left without a dummy derivative (augmented indices).
+        /// The input equations whose derivatives are left without a valid dummy derivative,
+        /// ascending and without repetition.
         equations: Vec<EqIdx>,
     },
     /// Safety net: an equation was differentiated more often than there are unknowns.
@@ -211,8 +223,7 @@ pub enum IndexError {
 /// [`IndexError::HighIndex`] with the constraint equations when differentiation would help,
 /// [`IndexError::StructurallySingular`] when it cannot.
 pub fn check_index_one(dae: &DaeStructure) -> Result<(), IndexError> {
-    let unknowns = dae.unknowns();
-    let (graph, columns) = restrict_columns(dae.incidence(), &unknowns, |_| true);
+    let (graph, columns) = dae.unknown_incidence();
     let matching = Matching::maximum(&graph);
     if matching.is_perfect() {
         return Ok(());
@@ -225,30 +236,16 @@ pub fn check_index_one(dae: &DaeStructure) -> Result<(), IndexError> {
     })
 }
 
-/// Sub-graph of the equations selected by `rows` over the given columns (renumbered 0..k).
-/// Returns the graph and the original variable of each new column.
+/// Sub-graph of the equations selected by `rows` over `columns` (renumbered 0..k); returns the
+/// graph and the original variable of each new column.
 fn restrict_columns(
     graph: &Incidence,
     columns: &[VarIdx],
     rows: impl Fn(EqIdx) -> bool,
 ) -> (Incidence, Vec<VarIdx>) {
-    let mut position = vec![NONE; graph.n_variables()];
-    for (k, v) in columns.iter().enumerate() {
-        position[v.index()] = k as u32;
-    }
-    let mut builder = IncidenceBuilder::new(columns.len());
-    for eq in graph.equations().filter(|&e| rows(e)) {
-        builder.add_equation(
-            graph
-                .vars_of(eq)
-                .iter()
-                .filter(|v| position[v.index()] != NONE)
-                .map(|v| VarIdx::new(position[v.index()])),
-        );
-    }
-    let sub = builder
-        .build()
-        .expect("invariant: restricted columns are in range");
+    let sub = graph
+        .subgraph(rows, columns)
+        .expect("invariant: selected columns are distinct and in range");
     (sub, columns.to_vec())
 }
 
@@ -384,7 +381,7 @@ pub fn reduce_index(dae: &DaeStructure) -> Result<IndexReduction, IndexError> {
         let over = DmDecomposition::new(&graph, &matching).part(DmPart::Over);
         return Err(IndexError::DummySelection {
             level: 0,
-            equations: over.equations,
+            equations: input_ancestors(&state.diff_to_eq, over.equations.iter().map(|e| e.raw())),
         });
     }
     let assignment = matching
@@ -492,11 +489,9 @@ impl Pantelides {
             .map(VarIdx::from_usize)
             .filter(|&v| self.is_unknown(v))
             .collect();
-        let input = Incidence::from_equations(
-            n_vars,
-            self.adjacency.iter().map(|row| row.iter().copied()),
-        )
-        .expect("invariant: input columns are in range");
+        let input =
+            Incidence::from_equations(n_vars, self.adjacency.iter().map(|row| row.iter().copied()))
+                .expect("invariant: input columns are in range");
         let (graph, columns) = restrict_columns(&input, &unknowns, |_| true);
         let matching = Matching::maximum(&graph);
         let mut matched = vec![false; self.n_input_eqs];
@@ -631,6 +626,21 @@ impl Pantelides {
     }
 }
 
+/// The input equations that the given augmented equations are derivatives of (deduplicated).
+fn input_ancestors(diff_to_eq: &[u32], equations: impl Iterator<Item = u32>) -> Vec<EqIdx> {
+    let mut roots: Vec<EqIdx> = equations
+        .map(|mut e| {
+            while diff_to_eq[e as usize] != NONE {
+                e = diff_to_eq[e as usize];
+            }
+            EqIdx::new(e)
+        })
+        .collect();
+    roots.sort_unstable();
+    roots.dedup();
+    roots
+}
+
 /// Mattsson–Söderlind selection on the augmented structure, with its equation derivative chains.
 fn select_dummy_derivatives(
     augmented: &DaeStructure,
@@ -662,11 +672,10 @@ fn select_dummy_derivatives(
             let over = DmDecomposition::new(&sub, &matching).part(DmPart::Over);
             return Err(IndexError::DummySelection {
                 level,
-                equations: over
-                    .equations
-                    .iter()
-                    .map(|r| EqIdx::new(equations[r.index()]))
-                    .collect(),
+                equations: input_ancestors(
+                    diff_to_eq,
+                    over.equations.iter().map(|r| equations[r.index()]),
+                ),
             });
         }
         let mut chosen: Vec<VarIdx> = matching.pairs().map(|(_, c)| columns[c.index()]).collect();

@@ -713,7 +713,7 @@ impl ActiveSet {
 
 /// Dot product with eight independent partial sums (a fixed summation order the compiler can
 /// keep in vector registers; a single running sum serialises on the add latency).
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
     let (a, b) = (&a[..len], &b[..len]);
     let mut acc = [0.0; 8];

@@ -14,6 +14,7 @@
 //! rebuilt only when those change (every sample under SL-MPC, once for linear MPC). The vectors
 //! (hc, bounds) are rebuilt every sample. Nothing here allocates after [`CondensedQp::new`].
 
+use super::active_set::dot;
 use crate::MpcProblem;
 
 /// The condensed QP `min ½ z'Hz + h'z + c  s.t.  lb ≤ z ≤ ub,  lbA ≤ A z ≤ ubA` of one sample.
@@ -60,6 +61,8 @@ pub struct CondensedQp {
     free: Vec<f64>,
     x_cur: Vec<f64>,
     x_next: Vec<f64>,
+    /// Bd δU₋₁ + e, the constant drive of the free response.
+    drive: Vec<f64>,
     /// The model data the matrices were built from (Ad, Bd, Cd, Wy, WΔu, flattened).
     cached_model: Vec<f64>,
     built: bool,
@@ -121,6 +124,7 @@ impl CondensedQp {
             free: vec![0.0; t * ny],
             x_cur: vec![0.0; nx],
             x_next: vec![0.0; nx],
+            drive: vec![0.0; nx],
             cached_model: vec![0.0; dims.model_len()],
             built: false,
         }
@@ -334,52 +338,45 @@ impl CondensedQp {
             horizon: t,
         } = self.dims;
         let blk = ny * nu;
-        // Free response: zero moves, δU stays δU_{−1}.
+        // The model as flat row-major slices (bit-identical to `p`: stored on every rebuild).
+        let (ad, rest) = self.cached_model.split_at(nx * nx);
+        let (bd, rest) = rest.split_at(nx * nu);
+        let (cd, rest) = rest.split_at(ny * nx);
+        let wy = &rest[..ny * ny];
+        // Free response: zero moves, δU stays δU_{−1}, so Bd δU_{−1} + e is one constant drive.
+        for i in 0..nx {
+            self.drive[i] = p.e[i] + dot(&bd[i * nu..(i + 1) * nu], &p.u_prev);
+        }
         self.x_cur.copy_from_slice(&p.x0);
         let mut constant = 0.0;
         for s in 0..t {
             for i in 0..nx {
-                let mut v = p.e[i];
-                for l in 0..nx {
-                    v += p.Ad[(i, l)] * self.x_cur[l];
-                }
-                for c in 0..nu {
-                    v += p.Bd[(i, c)] * p.u_prev[c];
-                }
-                self.x_next[i] = v;
+                self.x_next[i] = self.drive[i] + dot(&ad[i * nx..(i + 1) * nx], &self.x_cur);
             }
             std::mem::swap(&mut self.x_cur, &mut self.x_next);
             for r in 0..ny {
-                let mut y = 0.0;
-                for l in 0..nx {
-                    y += p.Cd[(r, l)] * self.x_cur[l];
-                }
+                let y = dot(&cd[r * nx..(r + 1) * nx], &self.x_cur);
                 self.free[s * ny + r] = y;
                 self.free_err[s * ny + r] = y - p.dr[r];
             }
             let err = &self.free_err[s * ny..(s + 1) * ny];
             for (r, er) in err.iter().enumerate() {
-                let wr: f64 = err
-                    .iter()
-                    .enumerate()
-                    .map(|(l, el)| p.Wy[(r, l)] * el)
-                    .sum();
-                constant += 0.5 * er * wr;
+                constant += 0.5 * er * dot(&wy[r * ny..(r + 1) * ny], err);
             }
         }
         self.constant = constant;
-        // hc_j = Σ_{s ≥ j} (Wy G_{s−j})' (free_s − δr).
+        // hc_j = Σ_{s ≥ j} (Wy G_{s−j})' (free_s − δr), as axpys over the block rows.
+        self.g.fill(0.0);
         for j in 0..t {
-            for c in 0..nu {
-                let mut v = 0.0;
-                for s in j..t {
-                    let wg = &self.w_markov[(s - j) * blk..(s - j + 1) * blk];
-                    let err = &self.free_err[s * ny..(s + 1) * ny];
-                    for r in 0..ny {
-                        v += wg[r * nu + c] * err[r];
+            let gj = &mut self.g[j * nu..(j + 1) * nu];
+            for s in j..t {
+                let wg = &self.w_markov[(s - j) * blk..(s - j + 1) * blk];
+                let err = &self.free_err[s * ny..(s + 1) * ny];
+                for (r, e) in err.iter().enumerate() {
+                    for (gc, w) in gj.iter_mut().zip(&wg[r * nu..(r + 1) * nu]) {
+                        *gc += w * e;
                     }
                 }
-                self.g[j * nu + c] = v;
             }
         }
         for s in 0..t {

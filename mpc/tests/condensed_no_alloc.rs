@@ -1,0 +1,58 @@
+//! `CondensedSolver::solve` allocates nothing once the workspace exists: a closed loop (warm
+//! starts, working-set changes) and a model change every sample (rebuild of Hc and the rows,
+//! refactorisation, re-adding the working set) run under a counting global allocator. The
+//! problems are prepared before the region opens. One test in this file, so no other test
+//! thread allocates while the count is taken.
+
+mod condensed_common;
+
+use std::alloc::System;
+
+use condensed_common::{afti16, next_sample, random_problem};
+use gmpc_mpc::condensed::{CondensedSolver, Settings};
+use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
+use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
+
+#[global_allocator]
+static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+
+#[test]
+fn solve_does_not_allocate() {
+    // A closed-loop sequence of AFTI-16 problems and a sequence with a new model per sample.
+    let mut p = afti16(10);
+    let mut loop_problems: Vec<MpcProblem> = Vec::new();
+    let mut reference = CondensedSolver::new(&p, Settings::default()).unwrap();
+    for k in 0..60 {
+        p.dr = if k < 30 {
+            vec![0.0, 10.0]
+        } else {
+            vec![0.0, 0.0]
+        };
+        loop_problems.push(p.clone());
+        let du0 = reference.solve(&p).du[..2].to_vec();
+        next_sample(&mut p, &du0);
+    }
+    let varying: Vec<MpcProblem> = (0..10)
+        .map(|s| random_problem(4, 2, 2, 8, 40 + s))
+        .collect();
+
+    let mut solver = CondensedSolver::new(&loop_problems[0], Settings::default()).unwrap();
+    let mut varying_solver = CondensedSolver::new(&varying[0], Settings::default()).unwrap();
+    let mut iterations = 0;
+    let region = Region::new(GLOBAL);
+    for q in &loop_problems {
+        let sol = solver.solve(q);
+        assert_eq!(sol.status, SolveStatus::Solved);
+        iterations += sol.info.iterations;
+    }
+    for q in &varying {
+        assert_eq!(varying_solver.solve(q).status, SolveStatus::Solved);
+    }
+    let stats = region.change();
+    assert!(iterations > 20, "the sequence must change working sets");
+    assert_eq!(
+        (stats.allocations, stats.reallocations),
+        (0, 0),
+        "solve allocated: {stats:?}"
+    );
+}

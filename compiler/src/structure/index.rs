@@ -25,7 +25,7 @@
 
 use super::dm::{DmDecomposition, DmPart, Part};
 use super::idx::{EqIdx, NONE, VarIdx};
-use super::incidence::{Incidence, IncidenceBuilder};
+use super::incidence::Incidence;
 use super::matching::Matching;
 
 /// Why a derivative relation is not acceptable.

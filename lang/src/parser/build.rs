@@ -11,6 +11,9 @@ use crate::source::FileId;
 use crate::span::Span;
 use pest::iterators::Pair;
 
+/// The grammar's whitespace characters.
+const WHITESPACE: [char; 5] = [' ', '\t', '\r', '\n', '\u{feff}'];
+
 /// Deepest nesting of `FOR`/`IF`/`WITHIN`/`SEQUENCE` blocks accepted.
 pub(crate) const MAX_BLOCK_DEPTH: u32 = 64;
 
@@ -39,9 +42,16 @@ impl<'d> Builder<'d> {
         }
     }
 
+    /// The pair's byte range, without the trailing whitespace pest includes in rules that end
+    /// with a repetition.
     pub(crate) fn span(&self, pair: &Pair<'_, Rule>) -> Span {
         let s = pair.as_span();
-        Span::new(self.file, self.base + s.start(), self.base + s.end())
+        let trailing = s.as_str().len() - s.as_str().trim_end_matches(WHITESPACE).len();
+        Span::new(
+            self.file,
+            self.base + s.start(),
+            self.base + s.end() - trailing,
+        )
     }
 
     pub(crate) fn ident(&mut self, pair: Pair<'_, Rule>) -> Ident {

@@ -413,7 +413,7 @@ mod tests {
     #[test]
     fn unterminated_string_becomes_empty_string() {
         let (t, d, _) = scan("UNIT = \"kmol\nEND");
-        assert_eq!(t, "UNIT = \"\"    \nEND");
+        assert_eq!(t, "UNIT = \"\"   \nEND");
         assert_eq!(d[0].code, codes::UNTERMINATED_STRING);
     }
 

@@ -11,6 +11,7 @@ use divan::Bencher;
 use gmpc_compiler::ad::{SparseJacobian, SparsityPattern, color_columns};
 use gmpc_compiler::expr::{ExprArena, ExprId, Leaf, VarId};
 use gmpc_compiler::tape::{SlotId, SlotKind, SlotLayout, Tape};
+use num_dual::Dual64;
 
 fn main() {
     divan::main();
@@ -92,6 +93,20 @@ fn residual_f64(bencher: Bencher, n: u32) {
     let mut out = vec![0.0; tape.n_outputs()];
     bencher.bench_local(|| {
         tape.eval(divan::black_box(&m.point), &mut ws, &mut out)
+            .expect("sizes match");
+    });
+}
+
+/// One directional derivative J·v with the generic path and `Dual64` (what diffsol's `jac_mul`
+/// needs).
+#[divan::bench(args = SIZES)]
+fn jvp_dual64(bencher: Bencher, n: u32) {
+    let (m, tape) = prepared(n);
+    let mut ws = tape.workspace::<Dual64>();
+    let seeded: Vec<Dual64> = m.point.iter().map(|&x| Dual64::new(x, 0.5)).collect();
+    let mut out = vec![Dual64::from(0.0); tape.n_outputs()];
+    bencher.bench_local(|| {
+        tape.eval(divan::black_box(&seeded), &mut ws, &mut out)
             .expect("sizes match");
     });
 }

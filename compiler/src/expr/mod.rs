@@ -533,6 +533,35 @@ impl ExprArena {
         self.unary(UnaryOp::Sqrt, a)
     }
 
+    /// `LOG10(a)`
+    pub fn log10(&mut self, a: ExprId) -> ExprId {
+        self.unary(UnaryOp::Log10, a)
+    }
+    /// `ABS(a)`
+    pub fn abs(&mut self, a: ExprId) -> ExprId {
+        self.unary(UnaryOp::Abs, a)
+    }
+    /// `SGN(a)`
+    pub fn sgn(&mut self, a: ExprId) -> ExprId {
+        self.unary(UnaryOp::Sgn, a)
+    }
+    /// `SIN(a)`
+    pub fn sin(&mut self, a: ExprId) -> ExprId {
+        self.unary(UnaryOp::Sin, a)
+    }
+    /// `COS(a)`
+    pub fn cos(&mut self, a: ExprId) -> ExprId {
+        self.unary(UnaryOp::Cos, a)
+    }
+    /// `TAN(a)`
+    pub fn tan(&mut self, a: ExprId) -> ExprId {
+        self.unary(UnaryOp::Tan, a)
+    }
+    /// `TANH(a)`
+    pub fn tanh(&mut self, a: ExprId) -> ExprId {
+        self.unary(UnaryOp::Tanh, a)
+    }
+
     /// The sum of `terms` (SIGMA); zero for no terms.
     pub fn sum(&mut self, terms: impl IntoIterator<Item = ExprId>) -> ExprId {
         let mut acc: Option<ExprId> = None;

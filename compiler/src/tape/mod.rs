@@ -24,7 +24,6 @@ pub(crate) mod regalloc;
 
 pub use layout::{DuplicateLeaf, SlotId, SlotKind, SlotLayout};
 
-use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use num_dual::DualNum;
@@ -181,86 +180,15 @@ pub struct TapeWorkspace<D> {
 }
 
 impl Tape {
-    /// Compiles `roots` (one residual each, in order) against `layout`.
+    /// Compiles `roots` (one residual each, in order) against `layout`. To compile many small
+    /// tapes (one per block) from one large arena, reuse a [`TapeCompiler`] instead.
     pub fn compile(
         arena: &ExprArena,
         roots: &[ExprId],
         layout: &SlotLayout,
     ) -> Result<Tape, TapeError> {
-        if let Some(bad) = roots
-            .iter()
-            .find(|r| r.index() >= arena.len() || arena.nodes()[r.index()].is_boolean())
-        {
-            return Err(TapeError::BadRoot(bad.0));
-        }
-        let mut order: Vec<(u32, Node)> = Vec::new();
-        arena.for_each_reachable(roots.iter().map(|r| r.0), |id, node| order.push((id, node)));
-
-        let mut register: HashMap<u32, u32> = HashMap::with_capacity(order.len());
-        let mut loads = Vec::new();
-        for &(id, node) in &order {
-            if let Node::Leaf(leaf) = node {
-                let slot = layout.slot(leaf).ok_or(TapeError::UnmappedLeaf(leaf))?;
-                register.insert(id, loads.len() as u32);
-                loads.push(slot.0);
-            }
-        }
-        let mut consts = Vec::new();
-        for &(id, node) in &order {
-            let value = match node {
-                Node::Const(c) => c.value(),
-                Node::Bool(b) => f64::from(u8::from(b)),
-                _ => continue,
-            };
-            register.insert(id, (loads.len() + consts.len()) as u32);
-            consts.push(value);
-        }
-        let first_instr = (loads.len() + consts.len()) as u32;
-        let constant = |id: u32| match arena.nodes()[id as usize] {
-            Node::Const(c) => Some(c.value()),
-            _ => None,
-        };
-        let mut instrs = Vec::with_capacity(order.len());
-        for &(id, node) in &order {
-            let r = |x: u32| register[&x];
-            let instr = match node {
-                Node::Const(_) | Node::Leaf(_) | Node::Bool(_) => continue,
-                Node::Unary(op, a) => Instr::Unary(op, r(a.0)),
-                Node::Binary(op, a, b) => match (op, constant(a.0), constant(b.0)) {
-                    (BinaryOp::Add, Some(c), None) => Instr::AddConst(r(b.0), c),
-                    (BinaryOp::Add, None, Some(c)) => Instr::AddConst(r(a.0), c),
-                    (BinaryOp::Sub, None, Some(c)) => Instr::AddConst(r(a.0), -c),
-                    (BinaryOp::Sub, Some(c), None) => Instr::ConstSub(c, r(b.0)),
-                    (BinaryOp::Mul, Some(c), None) => Instr::MulConst(r(b.0), c),
-                    (BinaryOp::Mul, None, Some(c)) => Instr::MulConst(r(a.0), c),
-                    (BinaryOp::Div, None, Some(c)) if c != 0.0 => Instr::MulConst(r(a.0), 1.0 / c),
-                    (BinaryOp::Div, Some(c), None) => Instr::ConstDiv(c, r(b.0)),
-                    (BinaryOp::Pow, None, Some(c)) => Instr::PowF(r(a.0), c),
-                    _ => Instr::Binary(op, r(a.0), r(b.0)),
-                },
-                Node::PowI(a, n) => Instr::PowI(r(a.0), n),
-                Node::Select(c, a, b) => Instr::Select(r(c.0), r(a.0), r(b.0)),
-                Node::Compare(op, a, b) => Instr::Compare(op, r(a.0), r(b.0)),
-                Node::And(c, d) => Instr::And(r(c.0), r(d.0)),
-                Node::Or(c, d) => Instr::Or(r(c.0), r(d.0)),
-                Node::Not(c) => Instr::Not(r(c.0)),
-            };
-            register.insert(id, first_instr + instrs.len() as u32);
-            instrs.push(instr);
-        }
-        let outputs: Vec<u32> = roots.iter().map(|root| register[&root.0]).collect();
-        let schedule = regalloc::allocate(loads.len(), consts.len(), &instrs, &outputs);
-        Ok(Tape {
-            id: NEXT_TAPE_ID.fetch_add(1, Ordering::Relaxed),
-            n_slots: layout.len(),
-            loads,
-            consts,
-            instrs,
-            outputs,
-            schedule,
-        })
+        TapeCompiler::new(arena, layout).compile(roots)
     }
-
     /// A process-unique id (workspaces and Jacobians check they are used with their tape).
     pub fn id(&self) -> u64 {
         self.id
@@ -360,6 +288,132 @@ impl Tape {
             *o = regs[r as usize];
         }
         Ok(())
+    }
+}
+
+/// Compiles tapes from one arena with dense scratch buffers sized to the arena, allocated once
+/// and reset only where touched, so each compilation costs O(size of its roots' cone) — the
+/// way to build one tape per block of a large model.
+pub struct TapeCompiler<'a> {
+    arena: &'a ExprArena,
+    layout: &'a SlotLayout,
+    /// SSA register of each node in the current compilation (`UNSEEN` otherwise).
+    register: Vec<u32>,
+    order: Vec<u32>,
+    stack: Vec<u32>,
+}
+
+const UNSEEN: u32 = u32::MAX;
+const SEEN: u32 = u32::MAX - 1;
+
+impl<'a> TapeCompiler<'a> {
+    /// A compiler for expressions of `arena` read through `layout`.
+    pub fn new(arena: &'a ExprArena, layout: &'a SlotLayout) -> Self {
+        TapeCompiler {
+            arena,
+            layout,
+            register: vec![UNSEEN; arena.len()],
+            order: Vec::new(),
+            stack: Vec::new(),
+        }
+    }
+
+    /// Compiles `roots` (one residual each, in order).
+    pub fn compile(&mut self, roots: &[ExprId]) -> Result<Tape, TapeError> {
+        let arena = self.arena;
+        let nodes = arena.nodes();
+        if let Some(bad) = roots
+            .iter()
+            .find(|r| r.index() >= self.register.len() || nodes[r.index()].is_boolean())
+        {
+            return Err(TapeError::BadRoot(bad.0));
+        }
+        self.order.clear();
+        self.stack.extend(roots.iter().map(|r| r.0));
+        while let Some(id) = self.stack.pop() {
+            if self.register[id as usize] == UNSEEN {
+                self.register[id as usize] = SEEN;
+                self.order.push(id);
+                nodes[id as usize].for_each_operand(|o| self.stack.push(o));
+            }
+        }
+        self.order.sort_unstable();
+        let result = self.build(roots);
+        for &id in &self.order {
+            self.register[id as usize] = UNSEEN;
+        }
+        result
+    }
+
+    fn build(&mut self, roots: &[ExprId]) -> Result<Tape, TapeError> {
+        let nodes = self.arena.nodes();
+        let register = &mut self.register;
+        let mut loads = Vec::new();
+        for &id in &self.order {
+            if let Node::Leaf(leaf) = nodes[id as usize] {
+                let slot = self
+                    .layout
+                    .slot(leaf)
+                    .ok_or(TapeError::UnmappedLeaf(leaf))?;
+                register[id as usize] = loads.len() as u32;
+                loads.push(slot.0);
+            }
+        }
+        let mut consts = Vec::new();
+        for &id in &self.order {
+            let value = match nodes[id as usize] {
+                Node::Const(c) => c.value(),
+                Node::Bool(b) => f64::from(u8::from(b)),
+                _ => continue,
+            };
+            register[id as usize] = (loads.len() + consts.len()) as u32;
+            consts.push(value);
+        }
+        let first_instr = (loads.len() + consts.len()) as u32;
+        let constant = |id: u32| match nodes[id as usize] {
+            Node::Const(c) => Some(c.value()),
+            _ => None,
+        };
+        let mut instrs = Vec::with_capacity(self.order.len());
+        for &id in &self.order {
+            let node = nodes[id as usize];
+            let r = |x: u32| register[x as usize];
+            let instr = match node {
+                Node::Const(_) | Node::Leaf(_) | Node::Bool(_) => continue,
+                Node::Unary(op, a) => Instr::Unary(op, r(a.0)),
+                Node::Binary(op, a, b) => match (op, constant(a.0), constant(b.0)) {
+                    (BinaryOp::Add, Some(c), None) => Instr::AddConst(r(b.0), c),
+                    (BinaryOp::Add, None, Some(c)) => Instr::AddConst(r(a.0), c),
+                    (BinaryOp::Sub, None, Some(c)) => Instr::AddConst(r(a.0), -c),
+                    (BinaryOp::Sub, Some(c), None) => Instr::ConstSub(c, r(b.0)),
+                    (BinaryOp::Mul, Some(c), None) => Instr::MulConst(r(b.0), c),
+                    (BinaryOp::Mul, None, Some(c)) => Instr::MulConst(r(a.0), c),
+                    (BinaryOp::Div, None, Some(c)) if c != 0.0 => Instr::MulConst(r(a.0), 1.0 / c),
+                    (BinaryOp::Div, Some(c), None) => Instr::ConstDiv(c, r(b.0)),
+                    (BinaryOp::Pow, None, Some(c)) => Instr::PowF(r(a.0), c),
+                    _ => Instr::Binary(op, r(a.0), r(b.0)),
+                },
+                Node::PowI(a, n) => Instr::PowI(r(a.0), n),
+                Node::Select(c, a, b) => Instr::Select(r(c.0), r(a.0), r(b.0)),
+                Node::Compare(op, a, b) => Instr::Compare(op, r(a.0), r(b.0)),
+                Node::And(c, d) => Instr::And(r(c.0), r(d.0)),
+                Node::Or(c, d) => Instr::Or(r(c.0), r(d.0)),
+                Node::Not(c) => Instr::Not(r(c.0)),
+            };
+            register[id as usize] = first_instr + instrs.len() as u32;
+            instrs.push(instr);
+        }
+        let outputs: Vec<u32> = roots.iter().map(|root| register[root.index()]).collect();
+        let schedule = regalloc::allocate(loads.len(), consts.len(), &instrs, &outputs);
+        Ok(Tape {
+            id: NEXT_TAPE_ID.fetch_add(1, Ordering::Relaxed),
+            n_slots: self.layout.len(),
+            loads,
+            consts,
+            instrs,
+            outputs,
+            schedule,
+        })
     }
 }
 

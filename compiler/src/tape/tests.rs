@@ -169,3 +169,38 @@ fn bad_input_is_reported() {
     let mut l = layout(2);
     assert!(l.push(Leaf::Time, SlotKind::Time).is_err());
 }
+
+#[test]
+fn a_reused_compiler_builds_independent_block_tapes() {
+    let mut a = ExprArena::new();
+    let (roots, expected) = residuals(&mut a);
+    let x9 = a.var(VarId(9));
+    let layout = layout(2);
+    let mut compiler = TapeCompiler::new(&a, &layout);
+    // A failed compilation leaves the compiler usable.
+    assert_eq!(
+        compiler.compile(&[roots[0], x9]).unwrap_err(),
+        TapeError::UnmappedLeaf(Leaf::Var(VarId(9)))
+    );
+    for (i, &root) in roots.iter().enumerate() {
+        let tape = compiler.compile(&[root]).unwrap();
+        let mut ws = tape.workspace::<f64>();
+        let mut out = [0.0];
+        tape.eval(&POINT, &mut ws, &mut out).unwrap();
+        assert!((out[0] - expected[i]).abs() < 1e-14, "block {i}");
+    }
+    // Register reuse keeps the file smaller than one register per SSA value on a long chain.
+    let x0 = a.var(VarId(0));
+    let mut chain = x0;
+    for _ in 0..100 {
+        let e = a.exp(chain);
+        chain = a.sin(e);
+    }
+    let tape = Tape::compile(&a, &[chain], &layout).unwrap();
+    assert!(tape.n_registers() < 5, "{} registers", tape.n_registers());
+    let mut ws = tape.workspace::<f64>();
+    let mut out = [0.0];
+    tape.eval(&POINT, &mut ws, &mut out).unwrap();
+    let reference = a.eval_f64(chain, &mut |l| POINT[layout.slot(l).unwrap().index()]);
+    assert_eq!(out[0], reference);
+}

@@ -2,7 +2,7 @@
 //! and the condensed active set on random and structured problems, plus the KKT certificate,
 //! determinism, warm start, bad input and infeasibility.
 
-#![allow(clippy::needless_range_loop)] // index loops mirror the formulas
+#![allow(clippy::needless_range_loop, non_snake_case)] // index loops mirror the formulas
 
 use gmpc_mpc::cdal::{Cdal, Settings};
 use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
@@ -374,4 +374,58 @@ fn infeasible_output_bounds_give_the_infeasible_status() {
     let c = Cdal::new(&p, Settings::default()).solve(&p).clone();
     assert_eq!(c.status, SolveStatus::Infeasible);
     assert_eq!(clarabel(&p).status, SolveStatus::Infeasible);
+}
+
+/// The generic stage-form entry point on AFTI-16 written out by hand (s = [x; u₋₁],
+/// v = Δu) gives the MPC solution.
+#[test]
+fn stage_problem_entry_point_matches_the_mpc_path() {
+    use faer::Mat;
+    use gmpc_mpc::cdal::StageProblem;
+    let p = afti16(10);
+    let (nx, nu) = (4, 2);
+    let ns = nx + nu;
+    let A = Mat::from_fn(ns, ns, |i, j| match (i < nx, j < nx) {
+        (true, true) => p.Ad[(i, j)],
+        (true, false) => p.Bd[(i, j - nx)],
+        _ => f64::from(u8::from(i == j)),
+    });
+    let B = Mat::from_fn(ns, nu, |i, j| {
+        if i < nx {
+            p.Bd[(i, j)]
+        } else {
+            f64::from(u8::from(i - nx == j))
+        }
+    });
+    // Outputs x2, x4 with Wy = 10·I, reference (0, 10).
+    let Q = Mat::from_fn(ns, ns, |i, j| {
+        if i == j && (i == 1 || i == 3) {
+            10.0
+        } else {
+            0.0
+        }
+    });
+    let q = vec![0.0, 0.0, 0.0, -100.0, 0.0, 0.0];
+    let inf = f64::INFINITY;
+    let sp = StageProblem {
+        A,
+        B,
+        e: vec![0.0; ns],
+        Q,
+        q,
+        R: Mat::from_fn(nu, nu, |i, j| if i == j { 0.1 } else { 0.0 }),
+        s0: vec![0.0; ns],
+        horizon: 10,
+        s_min: vec![-inf, -0.5, -inf, -100.0, -25.0, -25.0],
+        s_max: vec![inf, 0.5, inf, 100.0, 25.0, 25.0],
+        v_min: vec![-inf; 2],
+        v_max: vec![inf; 2],
+    };
+    let mut solver = Cdal::new_stage(&sp, tight());
+    let sol = solver.solve_stage(&sp).clone();
+    assert_eq!(sol.status, SolveStatus::Solved);
+    let r = clarabel(&p);
+    assert!(rel_err(&sol.du, &r.du) <= 1e-6);
+    // Same cost up to the constant ½·Σ‖δr‖²_Wy = ½·10·100·10.
+    assert!((sol.objective + 5000.0 - r.objective).abs() <= 1e-6 * r.objective);
 }

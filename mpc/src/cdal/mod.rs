@@ -40,6 +40,17 @@ mod sweep;
 
 use crate::{MpcProblem, MpcSolver, Solution, SolveStatus};
 use stage::StageData;
+pub use stage::StageProblem;
+
+/// How the iterations of one solve ended.
+struct Outcome {
+    status: SolveStatus,
+    iterations: usize,
+    sweeps: usize,
+    pres: f64,
+    dual: f64,
+    use_best: bool,
+}
 use std::time::Instant;
 
 /// CDAL settings; defaults in brackets.
@@ -120,8 +131,17 @@ pub struct Cdal {
 impl Cdal {
     /// A workspace for problems with `problem`'s dimensions and output structure.
     pub fn new(problem: &MpcProblem, settings: Settings) -> Self {
-        let data = StageData::new(problem);
-        let (ns, nv, n) = (data.ns, data.nv, problem.horizon);
+        Self::with_data(StageData::new(problem), settings)
+    }
+
+    /// A workspace for [`StageProblem`]s of `problem`'s dimensions (solve them with
+    /// [`Cdal::solve_stage`]).
+    pub fn new_stage(problem: &StageProblem, settings: Settings) -> Self {
+        Self::with_data(StageData::new_stage(problem), settings)
+    }
+
+    fn with_data(data: StageData, settings: Settings) -> Self {
+        let (ns, nv, n) = (data.ns, data.nv, data.horizon);
         Self {
             settings,
             s: vec![0.0; (n + 1) * ns],
@@ -224,85 +244,9 @@ impl Cdal {
         sweep::residuals(d, &self.s, &self.v, &mut self.r);
     }
 
-    /// Nesterov step on the multipliers with adaptive restart (§2.2 step 4.5–4.6), for the
-    /// combined residual `c` of this iteration.
-    fn nesterov(&mut self, c: f64, t: &mut f64, c_prev: &mut f64) {
-        let eta = self.settings.restart;
-        if c < eta * *c_prev {
-            let t_next = 0.5 * (1.0 + (1.0 + 4.0 * *t * *t).sqrt());
-            let beta = (*t - 1.0) / t_next;
-            for ((lh, l), lp) in self.lam_hat.iter_mut().zip(&self.lam).zip(&self.lam_prev) {
-                *lh = l + beta * (l - lp);
-            }
-            *t = t_next;
-            *c_prev = c;
-        } else {
-            *t = 1.0;
-            self.lam_hat.copy_from_slice(&self.lam);
-            *c_prev /= eta;
-        }
-        self.lam_prev.copy_from_slice(&self.lam);
-    }
-
-    /// Stores the unscaled solution for the next warm start and fills `self.solution`.
-    fn finish(&mut self, problem: &MpcProblem, status: SolveStatus, use_best: bool) {
-        let (ns, nv, n) = (self.data.ns, self.data.nv, self.data.horizon);
-        let d = &self.data;
-        for k in 0..=n {
-            for j in 0..ns {
-                self.warm_s[k * ns + j] = self.s[k * ns + j] / d.scale[j];
-            }
-        }
-        for k in 0..n {
-            for i in 0..ns {
-                self.warm_lam[k * ns + i] = self.lam[k * ns + i] * d.scale[i];
-            }
-        }
-        self.warm_v.copy_from_slice(&self.v);
-        self.has_warm = status != SolveStatus::Infeasible && status != SolveStatus::NumericalError;
-        let v = if use_best { &self.v_best } else { &self.v };
-        // Moves made exactly feasible for the Δu and u bounds.
-        let du = &mut self.solution.du;
-        for j in 0..nv {
-            let mut u = problem.u_prev[j];
-            for k in 0..n {
-                let lo = problem.du_min[j].max(problem.u_min[j] - u);
-                let hi = problem.du_max[j].min(problem.u_max[j] - u);
-                let x = v[k * nv + j];
-                let m = if lo <= hi {
-                    x.clamp(lo, hi)
-                } else {
-                    x.clamp(problem.du_min[j], problem.du_max[j])
-                };
-                du[k * nv + j] = if status == SolveStatus::Infeasible {
-                    0.0
-                } else {
-                    m
-                };
-                u += du[k * nv + j];
-            }
-        }
-        self.solution.status = status;
-        self.solution.objective = problem.objective(&self.solution.du);
-    }
-}
-
-impl MpcSolver for Cdal {
-    fn solve(&mut self, problem: &MpcProblem) -> &Solution {
-        let start = Instant::now();
+    /// The outer loop of §2.2 step 4 on the loaded, initialised workspace.
+    fn iterate(&mut self) -> Outcome {
         let set = self.settings;
-        if problem.horizon != self.data.horizon
-            || problem.nu() != self.data.nv
-            || !self.data.map.fits(problem)
-        {
-            // A workspace is built for one structure; say so rather than index out of bounds.
-            self.solution.du.iter_mut().for_each(|v| *v = 0.0);
-            self.solution.status = SolveStatus::NumericalError;
-            self.solution.info = Default::default();
-            return &self.solution;
-        }
-        self.data.load(problem, set.precondition);
-        self.initialise();
         let rho = set.rho;
         let (mut t, mut c_prev) = (1.0f64, f64::INFINITY);
         let (mut best_c, mut sweeps) = (f64::INFINITY, 0usize);
@@ -380,13 +324,139 @@ impl MpcSolver for Cdal {
         if status == SolveStatus::NumericalError || status == SolveStatus::Infeasible {
             use_best = status == SolveStatus::NumericalError && best_c.is_finite();
         }
-        self.finish(problem, status, use_best);
+        Outcome {
+            status,
+            iterations,
+            sweeps,
+            pres,
+            dual: if kkt.is_finite() { kkt } else { dres },
+            use_best,
+        }
+    }
+
+    /// Nesterov step on the multipliers with adaptive restart (§2.2 step 4.5–4.6), for the
+    /// combined residual `c` of this iteration.
+    fn nesterov(&mut self, c: f64, t: &mut f64, c_prev: &mut f64) {
+        let eta = self.settings.restart;
+        if c < eta * *c_prev {
+            let t_next = 0.5 * (1.0 + (1.0 + 4.0 * *t * *t).sqrt());
+            let beta = (*t - 1.0) / t_next;
+            for ((lh, l), lp) in self.lam_hat.iter_mut().zip(&self.lam).zip(&self.lam_prev) {
+                *lh = l + beta * (l - lp);
+            }
+            *t = t_next;
+            *c_prev = c;
+        } else {
+            *t = 1.0;
+            self.lam_hat.copy_from_slice(&self.lam);
+            *c_prev /= eta;
+        }
+        self.lam_prev.copy_from_slice(&self.lam);
+    }
+
+    /// Stores the unscaled solution for the next warm start and fills `self.solution`.
+    fn finish(&mut self, problem: &MpcProblem, status: SolveStatus, use_best: bool) {
+        self.store_warm(status);
+        let (nv, n) = (self.data.nv, self.data.horizon);
+        let v = if use_best { &self.v_best } else { &self.v };
+        // Moves made exactly feasible for the Δu and u bounds.
+        let du = &mut self.solution.du;
+        for j in 0..nv {
+            let mut u = problem.u_prev[j];
+            for k in 0..n {
+                let lo = problem.du_min[j].max(problem.u_min[j] - u);
+                let hi = problem.du_max[j].min(problem.u_max[j] - u);
+                let x = v[k * nv + j];
+                let m = if lo <= hi {
+                    x.clamp(lo, hi)
+                } else {
+                    x.clamp(problem.du_min[j], problem.du_max[j])
+                };
+                du[k * nv + j] = if status == SolveStatus::Infeasible {
+                    0.0
+                } else {
+                    m
+                };
+                u += du[k * nv + j];
+            }
+        }
+        self.solution.status = status;
+        self.solution.objective = problem.objective(&self.solution.du);
+    }
+
+    /// Keeps the unscaled iterate and multipliers for the next warm start.
+    fn store_warm(&mut self, status: SolveStatus) {
+        let (ns, n) = (self.data.ns, self.data.horizon);
+        let d = &self.data;
+        for k in 0..=n {
+            for j in 0..ns {
+                self.warm_s[k * ns + j] = self.s[k * ns + j] / d.scale[j];
+            }
+        }
+        for k in 0..n {
+            for i in 0..ns {
+                self.warm_lam[k * ns + i] = self.lam[k * ns + i] * d.scale[i];
+            }
+        }
+        self.warm_v.copy_from_slice(&self.v);
+        self.has_warm = status != SolveStatus::Infeasible && status != SolveStatus::NumericalError;
+    }
+
+    /// Solves a [`StageProblem`] (workspace from [`Cdal::new_stage`]); the solution's `du`
+    /// holds the inputs v_0 … v_{N−1} (clipped into their boxes by construction) and
+    /// `objective` the stage cost of [`StageProblem::objective`].
+    pub fn solve_stage(&mut self, problem: &StageProblem) -> &Solution {
+        let start = Instant::now();
+        if !self.data.fits_stage(problem) {
+            self.solution.du.iter_mut().for_each(|v| *v = 0.0);
+            self.solution.status = SolveStatus::NumericalError;
+            self.solution.info = Default::default();
+            return &self.solution;
+        }
+        self.data.load_stage(problem, self.settings.precondition);
+        self.initialise();
+        let out = self.iterate();
+        self.store_warm(out.status);
+        let v = if out.use_best { &self.v_best } else { &self.v };
+        self.solution.du.copy_from_slice(v);
+        if out.status == SolveStatus::Infeasible {
+            self.solution.du.iter_mut().for_each(|v| *v = 0.0);
+        }
+        self.solution.status = out.status;
+        self.solution.objective = problem.objective(&self.solution.du);
+        self.record(&out, start);
+        &self.solution
+    }
+
+    fn record(&mut self, out: &Outcome, start: Instant) {
         let info = &mut self.solution.info;
-        info.iterations = iterations;
-        info.inner_iterations = sweeps;
-        info.primal_residual = pres;
-        info.dual_residual = if kkt.is_finite() { kkt } else { dres };
+        info.iterations = out.iterations;
+        info.inner_iterations = out.sweeps;
+        info.primal_residual = out.pres;
+        info.dual_residual = out.dual;
         info.solve_time_s = start.elapsed().as_secs_f64();
+    }
+}
+
+impl MpcSolver for Cdal {
+    fn solve(&mut self, problem: &MpcProblem) -> &Solution {
+        let start = Instant::now();
+        let set = self.settings;
+        if problem.horizon != self.data.horizon
+            || problem.nu() != self.data.nv
+            || !self.data.map.fits(problem)
+        {
+            // A workspace is built for one structure; say so rather than index out of bounds.
+            self.solution.du.iter_mut().for_each(|v| *v = 0.0);
+            self.solution.status = SolveStatus::NumericalError;
+            self.solution.info = Default::default();
+            return &self.solution;
+        }
+        self.data.load(problem, set.precondition);
+        self.initialise();
+        let out = self.iterate();
+        self.finish(problem, out.status, out.use_best);
+        self.record(&out, start);
         &self.solution
     }
 

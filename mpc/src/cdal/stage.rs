@@ -29,9 +29,10 @@ pub(crate) struct ColMatrix {
     pub ncols: usize,
     /// `val[j * nrows + i]`.
     pub val: Vec<f64>,
-    /// Nonzero rows of column j: `idx[ptr[j]..ptr[j + 1]]`.
+    /// Nonzero rows of column j: `idx[ptr[j]..ptr[j + 1]]`, their values packed in `packed`.
     pub ptr: Vec<usize>,
     pub idx: Vec<usize>,
+    pub packed: Vec<f64>,
 }
 
 impl ColMatrix {
@@ -42,6 +43,7 @@ impl ColMatrix {
             val: vec![0.0; nrows * ncols],
             ptr: vec![0; ncols + 1],
             idx: Vec::with_capacity(nrows * ncols),
+            packed: Vec::with_capacity(nrows * ncols),
         }
     }
     #[inline]
@@ -55,11 +57,14 @@ impl ColMatrix {
     /// Recomputes the nonzero pattern from the values (no allocation: `idx` has full capacity).
     pub fn refresh_pattern(&mut self) {
         self.idx.clear();
+        self.packed.clear();
         for j in 0..self.ncols {
             self.ptr[j] = self.idx.len();
             for i in 0..self.nrows {
-                if self.val[j * self.nrows + i] != 0.0 {
+                let v = self.val[j * self.nrows + i];
+                if v != 0.0 {
                     self.idx.push(i);
+                    self.packed.push(v);
                 }
             }
         }
@@ -68,10 +73,11 @@ impl ColMatrix {
     /// Column j's (row, value) nonzeros.
     #[inline]
     pub fn col(&self, j: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
-        let base = j * self.nrows;
-        self.idx[self.ptr[j]..self.ptr[j + 1]]
+        let range = self.ptr[j]..self.ptr[j + 1];
+        self.idx[range.clone()]
             .iter()
-            .map(move |&i| (i, self.val[base + i]))
+            .copied()
+            .zip(self.packed[range].iter().copied())
     }
 }
 
@@ -82,6 +88,8 @@ pub(crate) enum OutputMap {
     Selection(Vec<usize>),
     /// The state is extended by the ny outputs.
     Extended,
+    /// A [`StageProblem`] given directly (no MPC problem behind it).
+    Generic,
 }
 
 impl OutputMap {
@@ -103,6 +111,7 @@ impl OutputMap {
     pub fn fits(&self, p: &MpcProblem) -> bool {
         match self {
             Self::Extended => true,
+            Self::Generic => false,
             Self::Selection(sel) => *self == Self::detect(p) && sel.len() == p.ny(),
         }
     }
@@ -212,7 +221,8 @@ impl StageData {
         // Output block: where output k lives in s.
         let out = |k: usize, map: &OutputMap| match map {
             OutputMap::Selection(sel) => sel[k],
-            OutputMap::Extended => nx + nu + k,
+            // `load` is only called on MPC workspaces (`fits` rejects the generic map).
+            OutputMap::Extended | OutputMap::Generic => nx + nu + k,
         };
         if ext {
             let y0 = nx + nu;
@@ -242,7 +252,13 @@ impl StageData {
             }
             self.q[sk] = -wr;
         }
-        // Preconditioner E_j = ‖Ā_{:,j}‖₂ (1 for a zero column).
+        self.precondition_and_pack(precondition);
+    }
+
+    /// Scales the unscaled data in the buffers by the preconditioner E_j = ‖Ā_{:,j}‖₂ (1 for a
+    /// zero column, or everywhere when `precondition` is false) and refreshes the patterns.
+    fn precondition_and_pack(&mut self, precondition: bool) {
+        let (ns, nu) = (self.ns, self.nv);
         for j in 0..ns {
             let n2: f64 = (0..ns)
                 .map(|i| self.A.get(i, j).powi(2))
@@ -282,5 +298,147 @@ impl StageData {
         for j in 0..nu {
             self.b_sq[j] = self.B.col(j).map(|(_, v)| v * v).sum();
         }
+    }
+}
+
+/// A box-constrained linear MPC QP given directly in stage form (`mpc.md` §2.2 "data per
+/// solve"), for problems that are not Δu-tracking problems, e.g. the benchmark harness's
+/// generic LTI MPC:
+///
+/// ```text
+/// min Σ_{k=1..N} (½ s_kᵀ Q s_k + qᵀ s_k) + Σ_{k=0..N−1} ½ v_kᵀ R v_k
+/// s.t. s_{k+1} = A s_k + B v_k + e,  s_min ≤ s_k ≤ s_max (k ≥ 1),  v_min ≤ v_k ≤ v_max
+/// ```
+///
+/// Q symmetric PSD, R symmetric positive definite, every bound possibly infinite.
+#[derive(Clone, Debug)]
+pub struct StageProblem {
+    /// ns×ns.
+    pub A: faer::Mat<f64>,
+    /// ns×nv.
+    pub B: faer::Mat<f64>,
+    /// ns.
+    pub e: Vec<f64>,
+    /// ns×ns.
+    pub Q: faer::Mat<f64>,
+    /// ns.
+    pub q: Vec<f64>,
+    /// nv×nv.
+    pub R: faer::Mat<f64>,
+    /// The fixed initial state (ns).
+    pub s0: Vec<f64>,
+    /// N ≥ 1.
+    pub horizon: usize,
+    /// State bounds (ns each).
+    pub s_min: Vec<f64>,
+    /// See `s_min`.
+    pub s_max: Vec<f64>,
+    /// Input bounds (nv each).
+    pub v_min: Vec<f64>,
+    /// See `v_min`.
+    pub v_max: Vec<f64>,
+}
+
+impl StageProblem {
+    /// The cost of the input sequence `v` (stage-major), simulating the dynamics from s0.
+    pub fn objective(&self, v: &[f64]) -> f64 {
+        let (ns, nv) = (self.A.nrows(), self.B.ncols());
+        let mut s = self.s0.clone();
+        let mut next = vec![0.0; ns];
+        let mut j = 0.0;
+        for k in 0..self.horizon {
+            let vk = &v[k * nv..(k + 1) * nv];
+            for (i, n) in next.iter_mut().enumerate() {
+                *n = self.e[i]
+                    + (0..ns).map(|c| self.A[(i, c)] * s[c]).sum::<f64>()
+                    + (0..nv).map(|c| self.B[(i, c)] * vk[c]).sum::<f64>();
+            }
+            std::mem::swap(&mut s, &mut next);
+            for a in 0..ns {
+                j += self.q[a] * s[a];
+                for b in 0..ns {
+                    j += 0.5 * s[a] * self.Q[(a, b)] * s[b];
+                }
+            }
+            for a in 0..nv {
+                for b in 0..nv {
+                    j += 0.5 * vk[a] * self.R[(a, b)] * vk[b];
+                }
+            }
+        }
+        j
+    }
+}
+
+impl StageData {
+    /// A workspace for stage problems of `p`'s dimensions.
+    pub fn new_stage(p: &StageProblem) -> Self {
+        let (ns, nv) = (p.A.nrows(), p.B.ncols());
+        Self {
+            ns,
+            nv,
+            horizon: p.horizon,
+            map: OutputMap::Generic,
+            A: ColMatrix::new(ns, ns),
+            B: ColMatrix::new(ns, nv),
+            Q: ColMatrix::new(ns, ns),
+            R: ColMatrix::new(nv, nv),
+            e: vec![0.0; ns],
+            q: vec![0.0; ns],
+            s0: vec![0.0; ns],
+            s_lo: vec![0.0; ns],
+            s_hi: vec![0.0; ns],
+            v_lo: vec![0.0; nv],
+            v_hi: vec![0.0; nv],
+            scale: vec![1.0; ns],
+            a_sq: vec![0.0; ns],
+            b_sq: vec![0.0; ns.max(nv)],
+        }
+    }
+
+    /// Whether `p` has the dimensions of this workspace.
+    pub fn fits_stage(&self, p: &StageProblem) -> bool {
+        self.map == OutputMap::Generic
+            && p.horizon == self.horizon
+            && p.A.nrows() == self.ns
+            && p.A.ncols() == self.ns
+            && p.B.nrows() == self.ns
+            && p.B.ncols() == self.nv
+            && p.Q.nrows() == self.ns
+            && p.Q.ncols() == self.ns
+            && p.R.nrows() == self.nv
+            && p.R.ncols() == self.nv
+            && [&p.e, &p.q, &p.s0, &p.s_min, &p.s_max]
+                .iter()
+                .all(|v| v.len() == self.ns)
+            && p.v_min.len() == self.nv
+            && p.v_max.len() == self.nv
+    }
+
+    /// Fills the data from a stage problem and scales it.
+    pub fn load_stage(&mut self, p: &StageProblem, precondition: bool) {
+        let (ns, nv) = (self.ns, self.nv);
+        for j in 0..ns {
+            for i in 0..ns {
+                self.A.set(i, j, p.A[(i, j)]);
+                self.Q.set(i, j, p.Q[(i, j)]);
+            }
+        }
+        for j in 0..nv {
+            for i in 0..ns {
+                self.B.set(i, j, p.B[(i, j)]);
+            }
+            for i in 0..nv {
+                self.R.set(i, j, p.R[(i, j)]);
+            }
+        }
+        self.e.copy_from_slice(&p.e);
+        self.q.copy_from_slice(&p.q);
+        self.s0.copy_from_slice(&p.s0);
+        self.s_lo.copy_from_slice(&p.s_min);
+        self.s_hi.copy_from_slice(&p.s_max);
+        self.v_lo.copy_from_slice(&p.v_min);
+        self.v_hi.copy_from_slice(&p.v_max);
+        self.precondition_and_pack(precondition);
     }
 }

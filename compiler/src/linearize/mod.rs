@@ -1,0 +1,700 @@
+//! Linearisation of an index-1 DAE `F(x', x, z, u, p, t) = 0`, `y = h(x', x, z, u)` at a point,
+//! prepared once and re-evaluated cheaply (ModelingToolkit's `linearization_function` pattern).
+//!
+//! Why implicit form: the flat DAE is not solved for x'. With the unknowns `w = (x', z)` and
+//! `J = [F_x'  F_z]` (square and nonsingular for index 1), the implicit function theorem gives
+//! `S = ∂w/∂(x, u) = −J⁻¹ [F_x  F_u]`, whose x' rows are `A` and `B`; for outputs,
+//! `[C D] = H_(x,u) + H_w S`. For a semi-explicit DAE this is exactly
+//! `A = f_x − f_z g_z⁻¹ g_x` etc., without ever forming `g_z⁻¹`. The affine term is x' at the
+//! point: Newton on `w` with the same LU makes (x', z) consistent with the given (x, u), starting
+//! from the point's own x' and z (a consistent point costs one residual check).
+//!
+//! [`Linearizer::new`] does everything structural once: slot roles, the structural index-1 check
+//! (with the `u̇` diagnosis), the matching, the minimal state subset ([`reach`]), the sparsity
+//! patterns and colourings of `F_w`, `F_(x,u)` and `H`, and the symbolic LU ([`lu`]).
+//! [`Linearizer::at`] then re-evaluates the Jacobians, refactorises numerically and writes the
+//! owned [`LinearModel`] with no allocation — what successive-linearisation MPC calls every sample.
+//!
+//! What the DAE stage hands over (see [`LinearizerSpec`]): the residual tape of `F` and its
+//! [`SlotLayout`] (kinds Derivative/State/Algebraic/Input/Parameter/Time, each state `Var(v)`
+//! paired with a derivative slot `Der(v)`), the input slots chosen as U, the outputs (slots, or
+//! rows of a second tape compiled against the same layout), and the options.
+
+#![allow(non_snake_case)]
+
+mod error;
+mod lu;
+mod model;
+pub mod reach;
+
+pub use error::{LinearizeError, codes};
+pub use model::LinearModel;
+pub use reach::{DropReason, DroppedState, StateSelection, StateSubset};
+
+use faer::Mat;
+
+use crate::ad::{SparseJacobian, SparsityPattern};
+use crate::expr::Leaf;
+use crate::structure::{DmDecomposition, DmPart, EqIdx, Incidence, Matching, VarIdx};
+use crate::tape::{SlotId, SlotKind, SlotLayout, Tape, TapeWorkspace};
+use lu::PreparedLu;
+use reach::{SlotDigraph, select_states};
+
+/// Colour groups per tape pass in the Jacobians.
+const LANES: usize = 8;
+
+/// One output of the linear model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Output {
+    /// The value of a variable slot (a state, an algebraic variable or a derivative).
+    Slot(SlotId),
+    /// Row `k` of the output tape (an expression of x', x, z, u, p, t).
+    Expression(usize),
+}
+
+/// Tolerances and choices of a [`Linearizer`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinearizeOptions {
+    /// Which states the model keeps.
+    pub states: StateSelection,
+    /// Newton stops when max |F_i| is at most this.
+    pub residual_tolerance: f64,
+    /// ... or when a full Newton step satisfies |Δw_i| ≤ step_tolerance·(|w_i| + 1) for all i.
+    pub step_tolerance: f64,
+    /// Newton iterations allowed to make (x', z) consistent.
+    pub max_newton_iterations: usize,
+    /// A pivot of the LU of `J` at most this times the largest entry of its column is singular.
+    pub pivot_tolerance: f64,
+}
+
+impl Default for LinearizeOptions {
+    fn default() -> Self {
+        LinearizeOptions {
+            states: StateSelection::Minimal,
+            residual_tolerance: 1e-10,
+            step_tolerance: 1e-12,
+            max_newton_iterations: 20,
+            pivot_tolerance: 1e-13,
+        }
+    }
+}
+
+/// Everything [`Linearizer::new`] needs; what the DAE stage provides.
+#[derive(Clone, Debug)]
+pub struct LinearizerSpec<'a> {
+    /// The residual tape of `F(x', x, z, u, p, t) = 0`, one row per equation.
+    pub residuals: &'a Tape,
+    /// The layout both tapes were compiled against.
+    pub layout: &'a SlotLayout,
+    /// Input slots (kind [`SlotKind::Input`]) chosen as U, in the column order of B and D.
+    pub inputs: &'a [SlotId],
+    /// Outputs, in the row order of C and D.
+    pub outputs: &'a [Output],
+    /// The tape whose rows [`Output::Expression`] refers to (None if there are none).
+    pub output_tape: Option<&'a Tape>,
+    /// Options.
+    pub options: LinearizeOptions,
+}
+
+/// A prepared linearisation: structure once in `new`, numbers in each `at`.
+#[derive(Debug)]
+pub struct Linearizer {
+    residuals: Tape,
+    output_tape: Option<Tape>,
+    options: LinearizeOptions,
+    /// State slots (slot order) and their derivative slots.
+    states: Vec<SlotId>,
+    derivatives: Vec<SlotId>,
+    /// Unknowns w = derivatives then algebraic slots; the columns of J.
+    unknowns: Vec<SlotId>,
+    /// Slot → position in `unknowns` (u32::MAX if not an unknown).
+    unknown_pos: Vec<u32>,
+    inputs: Vec<SlotId>,
+    outputs: Vec<Output>,
+    subset: StateSubset,
+    /// Position in `unknowns` of the derivative of each kept state.
+    kept_derivative_pos: Vec<usize>,
+    /// Columns v = kept states then inputs.
+    v_slots: Vec<SlotId>,
+    jac_w: SparseJacobian<LANES>,
+    jac_v: SparseJacobian<LANES>,
+    /// Output tape Jacobian with respect to w then v.
+    jac_h: Option<SparseJacobian<LANES>>,
+    lu: PreparedLu,
+    values: Vec<f64>,
+    trial: Vec<f64>,
+    trial_residual: Vec<f64>,
+    residual_ws: TapeWorkspace<f64>,
+    step: Mat<f64>,
+    sensitivity: Mat<f64>,
+    model: LinearModel,
+    newton_iterations: usize,
+}
+
+impl Linearizer {
+    /// Prepares the linearisation: checks roles and structure, selects the states, builds the
+    /// patterns, colourings and the symbolic LU. Every later [`Linearizer::at`] reuses them.
+    pub fn new(spec: LinearizerSpec<'_>) -> Result<Self, LinearizeError> {
+        let LinearizerSpec {
+            residuals,
+            layout,
+            inputs,
+            outputs,
+            output_tape,
+            options,
+        } = spec;
+        let n_slots = layout.len();
+        for tape in std::iter::once(residuals).chain(output_tape) {
+            if tape.n_slots() != n_slots {
+                return Err(LinearizeError::LayoutMismatch {
+                    tape: tape.n_slots(),
+                    layout: n_slots,
+                });
+            }
+        }
+        let (states, derivatives) = pair_states(layout)?;
+        let algebraic = layout.slots_of_kind(&[SlotKind::Algebraic]);
+        let unknowns: Vec<SlotId> = derivatives.iter().chain(&algebraic).copied().collect();
+        let mut unknown_pos = vec![u32::MAX; n_slots];
+        for (k, s) in unknowns.iter().enumerate() {
+            unknown_pos[s.index()] = k as u32;
+        }
+        check_inputs(layout, inputs)?;
+        check_outputs(layout, outputs, output_tape)?;
+        if residuals.n_outputs() != unknowns.len() {
+            return Err(LinearizeError::NotSquare {
+                equations: residuals.n_outputs(),
+                unknowns: unknowns.len(),
+            });
+        }
+
+        // Structure of F over every slot, and the matching of J = [F_x' F_z].
+        let all_slots: Vec<SlotId> = (0..n_slots as u32).map(SlotId).collect();
+        let full = SparsityPattern::of_tape(residuals, &all_slots);
+        let rows_w = (0..full.n_rows()).map(|e| {
+            full.row(e)
+                .iter()
+                .filter(|&&s| unknown_pos[s as usize] != u32::MAX)
+                .map(|&s| VarIdx::new(unknown_pos[s as usize]))
+                .collect::<Vec<_>>()
+        });
+        let graph = Incidence::from_equations(unknowns.len(), rows_w).map_err(|_| {
+            LinearizeError::NotSquare {
+                equations: residuals.n_outputs(),
+                unknowns: unknowns.len(),
+            }
+        })?;
+        let matching = Matching::maximum(&graph);
+        if !matching.is_perfect() {
+            return Err(diagnose_singular_structure(
+                layout, &full, &graph, &matching, &unknowns,
+            ));
+        }
+
+        // Minimal state subset by structural reachability.
+        let digraph = SlotDigraph::new(
+            n_slots,
+            (0..full.n_rows()).map(|e| {
+                let m = matching
+                    .var_of(EqIdx::from_usize(e))
+                    .map(|v| unknowns[v.index()])
+                    .expect("perfect matching");
+                (m, full.row(e).iter().map(|&s| SlotId(s)).collect())
+            }),
+            derivatives.iter().copied().zip(states.iter().copied()),
+        );
+        let output_pattern = output_tape.map(|t| SparsityPattern::of_tape(t, &all_slots));
+        let seeds_of = |o: &Output| -> Vec<SlotId> {
+            match *o {
+                Output::Slot(s) => vec![s],
+                Output::Expression(r) => output_pattern
+                    .as_ref()
+                    .map(|p| p.row(r).iter().map(|&s| SlotId(s)).collect())
+                    .unwrap_or_default(),
+            }
+        };
+        for (k, o) in outputs.iter().enumerate() {
+            let reach = digraph.backward(seeds_of(o));
+            if !states.iter().any(|x| reach[x.index()]) {
+                return Err(LinearizeError::OutputWithoutState { output: k });
+            }
+        }
+        let moved = digraph.forward(inputs.iter().copied());
+        let seen = digraph.backward(outputs.iter().flat_map(seeds_of));
+        let subset = select_states(&states, &moved, &seen, options.states);
+
+        let state_index = |x: SlotId| states.iter().position(|&s| s == x).expect("a state");
+        let kept_derivative_pos: Vec<usize> = subset
+            .kept
+            .iter()
+            .map(|&x| unknown_pos[derivatives[state_index(x)].index()] as usize)
+            .collect();
+        let v_slots: Vec<SlotId> = subset.kept.iter().chain(inputs).copied().collect();
+        let jacobian = |tape: &Tape, wrt: &[SlotId]| {
+            SparseJacobian::<LANES>::new(tape, wrt).expect("slots were validated")
+        };
+        let jac_w = jacobian(residuals, &unknowns);
+        let jac_v = jacobian(residuals, &v_slots);
+        let wv: Vec<SlotId> = unknowns.iter().chain(&v_slots).copied().collect();
+        let jac_h = output_tape.map(|t| jacobian(t, &wv));
+        let p = jac_w.pattern();
+        let lu = PreparedLu::new(unknowns.len(), p.col_ptr(), p.row_idx(), v_slots.len()).ok_or(
+            LinearizeError::StructurallySingular {
+                equations: Vec::new(),
+                unknowns: Vec::new(),
+            },
+        )?;
+        let (nx, nu, ny) = (subset.kept.len(), inputs.len(), outputs.len());
+        Ok(Linearizer {
+            residual_ws: residuals.workspace(),
+            residuals: residuals.clone(),
+            output_tape: output_tape.cloned(),
+            options,
+            values: vec![0.0; n_slots],
+            trial: vec![0.0; n_slots],
+            trial_residual: vec![0.0; unknowns.len()],
+            step: Mat::zeros(unknowns.len(), 1),
+            sensitivity: Mat::zeros(unknowns.len(), v_slots.len()),
+            model: LinearModel::zeros(nx, nu, ny),
+            states,
+            derivatives,
+            unknowns,
+            unknown_pos,
+            inputs: inputs.to_vec(),
+            outputs: outputs.to_vec(),
+            subset,
+            kept_derivative_pos,
+            v_slots,
+            jac_w,
+            jac_v,
+            jac_h,
+            lu,
+            newton_iterations: 0,
+        })
+    }
+
+    /// Linearises at `point` (one value per slot; its x' and z are the Newton start), writing the
+    /// owned [`LinearModel`]. Allocation-free.
+    pub fn at(&mut self, point: &[f64]) -> Result<&LinearModel, LinearizeError> {
+        if point.len() != self.values.len() {
+            return Err(LinearizeError::PointLength {
+                expected: self.values.len(),
+                got: point.len(),
+            });
+        }
+        if let Some(bad) = point.iter().position(|v| !v.is_finite()) {
+            return Err(LinearizeError::NonFinitePoint {
+                slot: SlotId(bad as u32),
+            });
+        }
+        self.values.copy_from_slice(point);
+        self.make_consistent()?;
+        self.fill_model()?;
+        Ok(&self.model)
+    }
+
+    /// Newton on w = (x', z) with backtracking on max |F|; leaves `jac_w` evaluated and `lu`
+    /// factorised at the final point.
+    fn make_consistent(&mut self) -> Result<(), LinearizeError> {
+        let opts = self.options;
+        let mut small_step = false;
+        self.newton_iterations = 0;
+        loop {
+            self.jac_w
+                .evaluate(&self.residuals, &self.values)
+                .expect("validated shapes");
+            let (worst, norm) = max_abs(self.jac_w.residual());
+            if !norm.is_finite() || self.jac_w.values().iter().any(|v| !v.is_finite()) {
+                let equation = first_non_finite_row(&self.jac_w).unwrap_or(worst);
+                return Err(LinearizeError::NonFiniteEvaluation {
+                    equation,
+                    in_outputs: false,
+                });
+            }
+            self.factorize()?;
+            if norm <= opts.residual_tolerance || small_step {
+                return Ok(());
+            }
+            if self.newton_iterations == opts.max_newton_iterations {
+                return Err(LinearizeError::NotConsistent {
+                    iterations: self.newton_iterations,
+                    residual: norm,
+                    equation: worst,
+                });
+            }
+            self.newton_iterations += 1;
+            for (i, r) in self.jac_w.residual().iter().enumerate() {
+                self.step[(i, 0)] = -r;
+            }
+            self.lu.solve_in_place(self.step.as_mut());
+            small_step = (0..self.unknowns.len()).all(|i| {
+                let w = self.values[self.unknowns[i].index()];
+                self.step[(i, 0)].abs() <= opts.step_tolerance * (w.abs() + 1.0)
+            });
+            // Backtracking: halve the step until max |F| decreases.
+            let mut lambda = 1.0;
+            loop {
+                self.trial.copy_from_slice(&self.values);
+                for (i, w) in self.unknowns.iter().enumerate() {
+                    self.trial[w.index()] += lambda * self.step[(i, 0)];
+                }
+                self.residuals
+                    .eval(&self.trial, &mut self.residual_ws, &mut self.trial_residual)
+                    .expect("validated shapes");
+                let (_, trial_norm) = max_abs(&self.trial_residual);
+                if trial_norm < norm || small_step {
+                    break;
+                }
+                lambda *= 0.5;
+                if lambda < 1e-8 {
+                    return Err(LinearizeError::NotConsistent {
+                        iterations: self.newton_iterations,
+                        residual: norm,
+                        equation: worst,
+                    });
+                }
+            }
+            std::mem::swap(&mut self.values, &mut self.trial);
+        }
+    }
+
+    fn factorize(&mut self) -> Result<(), LinearizeError> {
+        self.lu
+            .factorize(self.jac_w.values(), self.options.pivot_tolerance)
+            .map_err(|p| LinearizeError::SingularAtPoint {
+                unknown: self.unknowns[p.col],
+                equation: p.row,
+                relative_pivot: p.relative_pivot,
+            })
+    }
+
+    /// Solves for the sensitivities and writes A, B, C, D, xdot, y0, x, u.
+    fn fill_model(&mut self) -> Result<(), LinearizeError> {
+        self.jac_v
+            .evaluate(&self.residuals, &self.values)
+            .expect("validated shapes");
+        if let Some(e) = first_non_finite_row(&self.jac_v) {
+            return Err(LinearizeError::NonFiniteEvaluation {
+                equation: e,
+                in_outputs: false,
+            });
+        }
+        // S = −J⁻¹ F_v.
+        let sens = &mut self.sensitivity;
+        sens.fill(0.0);
+        let pattern = self.jac_v.pattern();
+        let values = self.jac_v.values();
+        for j in 0..pattern.n_cols() {
+            for p in pattern.col_ptr()[j]..pattern.col_ptr()[j + 1] {
+                sens[(pattern.row_idx()[p] as usize, j)] = -values[p];
+            }
+        }
+        self.lu.solve_in_place(sens.as_mut());
+        let nx = self.subset.kept.len();
+        let nv = self.v_slots.len();
+        let m = &mut self.model;
+        for (i, &wi) in self.kept_derivative_pos.iter().enumerate() {
+            for j in 0..nx {
+                m.a[(i, j)] = sens[(wi, j)];
+            }
+            for j in nx..nv {
+                m.b[(i, j - nx)] = sens[(wi, j)];
+            }
+            m.xdot[i] = self.values[self.unknowns[wi].index()];
+            m.x[i] = self.values[self.subset.kept[i].index()];
+        }
+        for (j, u) in self.inputs.iter().enumerate() {
+            m.u[j] = self.values[u.index()];
+        }
+        if let (Some(jac), Some(tape)) = (self.jac_h.as_mut(), self.output_tape.as_ref()) {
+            jac.evaluate(tape, &self.values).expect("validated shapes");
+            if let Some(e) = first_non_finite_row(jac) {
+                return Err(LinearizeError::NonFiniteEvaluation {
+                    equation: e,
+                    in_outputs: true,
+                });
+            }
+        }
+        let nw = self.unknowns.len();
+        for (k, out) in self.outputs.iter().enumerate() {
+            // Row k of [C D] as a function of the column j of v = (kept x, u).
+            let value_at = |j: usize| -> f64 {
+                match *out {
+                    Output::Slot(s) => match self.unknown_pos[s.index()] {
+                        u32::MAX => f64::from(u8::from(self.v_slots[j] == s)),
+                        w => sens[(w as usize, j)],
+                    },
+                    Output::Expression(r) => {
+                        // H_v[r, j] + Σ_i H_w[r, i] S[i, j] over the CSR row of H.
+                        let jac = self.jac_h.as_ref().expect("checked in new");
+                        let p = jac.pattern();
+                        let start = p.row_ptr()[r];
+                        p.row(r)
+                            .iter()
+                            .enumerate()
+                            .map(|(q, &c)| {
+                                let h = jac.values()[p.csr_to_csc()[start + q]];
+                                let c = c as usize;
+                                if c < nw {
+                                    h * sens[(c, j)]
+                                } else if c - nw == j {
+                                    h
+                                } else {
+                                    0.0
+                                }
+                            })
+                            .sum()
+                    }
+                }
+            };
+            for j in 0..nx {
+                m.c[(k, j)] = value_at(j);
+            }
+            for j in nx..nv {
+                m.d[(k, j - nx)] = value_at(j);
+            }
+            m.y0[k] = match *out {
+                Output::Slot(s) => self.values[s.index()],
+                Output::Expression(r) => self.jac_h.as_ref().expect("checked in new").residual()[r],
+            };
+        }
+        let finite = |x: &Mat<f64>| x.col_iter().all(|c| c.iter().all(|v| v.is_finite()));
+        if !(finite(&m.a) && finite(&m.b) && finite(&m.c) && finite(&m.d)) {
+            let p = self.lu_worst_hint();
+            return Err(LinearizeError::SingularAtPoint {
+                unknown: p,
+                equation: None,
+                relative_pivot: 0.0,
+            });
+        }
+        Ok(())
+    }
+
+    /// The unknown whose sensitivity row is the first non-finite one.
+    fn lu_worst_hint(&self) -> SlotId {
+        (0..self.unknowns.len())
+            .find(|&i| (0..self.v_slots.len()).any(|j| !self.sensitivity[(i, j)].is_finite()))
+            .map_or(self.unknowns[0], |i| self.unknowns[i])
+    }
+
+    /// The model written by the last successful [`Linearizer::at`].
+    pub fn model(&self) -> &LinearModel {
+        &self.model
+    }
+
+    /// The kept and dropped states.
+    pub fn state_subset(&self) -> &StateSubset {
+        &self.subset
+    }
+
+    /// Every state slot of the DAE, in slot order, and its derivative slot.
+    pub fn states(&self) -> impl ExactSizeIterator<Item = (SlotId, SlotId)> + '_ {
+        self.states
+            .iter()
+            .copied()
+            .zip(self.derivatives.iter().copied())
+    }
+
+    /// The input slots (columns of B and D).
+    pub fn inputs(&self) -> &[SlotId] {
+        &self.inputs
+    }
+
+    /// The outputs (rows of C and D).
+    pub fn outputs(&self) -> &[Output] {
+        &self.outputs
+    }
+
+    /// The point after the last [`Linearizer::at`]: the caller's values with x' and z made
+    /// consistent.
+    pub fn consistent_point(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// Newton iterations the last [`Linearizer::at`] needed (0 for a consistent point).
+    pub fn newton_iterations(&self) -> usize {
+        self.newton_iterations
+    }
+
+    /// Colour passes of the three Jacobians (F_w, F_v, H): a measure of the cost per `at`.
+    pub fn jacobian_passes(&self) -> (usize, usize, usize) {
+        (
+            self.jac_w.n_passes(),
+            self.jac_v.n_passes(),
+            self.jac_h.as_ref().map_or(0, SparseJacobian::n_passes),
+        )
+    }
+}
+
+/// The states in slot order with their derivative slots; errors for unpaired slots and for
+/// derivatives of inputs.
+fn pair_states(layout: &SlotLayout) -> Result<(Vec<SlotId>, Vec<SlotId>), LinearizeError> {
+    let mut states = Vec::new();
+    let mut derivatives = Vec::new();
+    for s in layout.slots_of_kind(&[SlotKind::Derivative]) {
+        let Leaf::Der(v) = layout.leaf(s) else {
+            return Err(LinearizeError::UnpairedSlot {
+                slot: s,
+                kind: SlotKind::Derivative,
+            });
+        };
+        match layout.slot(Leaf::Var(v)).map(|x| (x, layout.kind(x))) {
+            Some((x, SlotKind::Input)) => {
+                return Err(LinearizeError::InputDerivativeNeeded {
+                    input: x,
+                    equation: None,
+                });
+            }
+            Some((_, SlotKind::State)) => {}
+            _ => {
+                return Err(LinearizeError::UnpairedSlot {
+                    slot: s,
+                    kind: SlotKind::Derivative,
+                });
+            }
+        }
+    }
+    for x in layout.slots_of_kind(&[SlotKind::State]) {
+        let d = match layout.leaf(x) {
+            Leaf::Var(v) => layout.slot(Leaf::Der(v)),
+            _ => None,
+        };
+        match d {
+            Some(d) if layout.kind(d) == SlotKind::Derivative => {
+                states.push(x);
+                derivatives.push(d);
+            }
+            _ => {
+                return Err(LinearizeError::UnpairedSlot {
+                    slot: x,
+                    kind: SlotKind::State,
+                });
+            }
+        }
+    }
+    Ok((states, derivatives))
+}
+
+fn check_slot(layout: &SlotLayout, slot: SlotId) -> Result<SlotKind, LinearizeError> {
+    if slot.index() >= layout.len() {
+        return Err(LinearizeError::UnknownSlot {
+            slot,
+            n_slots: layout.len(),
+        });
+    }
+    Ok(layout.kind(slot))
+}
+
+fn check_inputs(layout: &SlotLayout, inputs: &[SlotId]) -> Result<(), LinearizeError> {
+    for (k, &u) in inputs.iter().enumerate() {
+        let kind = check_slot(layout, u)?;
+        if kind != SlotKind::Input {
+            return Err(LinearizeError::NotAnInput { slot: u, kind });
+        }
+        if inputs[..k].contains(&u) {
+            return Err(LinearizeError::DuplicateInput { slot: u });
+        }
+    }
+    Ok(())
+}
+
+fn check_outputs(
+    layout: &SlotLayout,
+    outputs: &[Output],
+    output_tape: Option<&Tape>,
+) -> Result<(), LinearizeError> {
+    for (k, o) in outputs.iter().enumerate() {
+        match *o {
+            Output::Slot(s) => {
+                let kind = check_slot(layout, s)?;
+                if matches!(kind, SlotKind::Parameter | SlotKind::Time) {
+                    return Err(LinearizeError::OutputNotAVariable {
+                        output: k,
+                        slot: s,
+                        kind,
+                    });
+                }
+            }
+            Output::Expression(r) => {
+                let n_rows = output_tape.map_or(0, Tape::n_outputs);
+                if r >= n_rows {
+                    return Err(LinearizeError::UnknownOutputExpression {
+                        output: k,
+                        row: r,
+                        n_rows,
+                    });
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Explains a structurally singular J: an over-determined residual that reads an input means the
+/// realisation needs `u̇` (a constraint between states and inputs); otherwise the structure is
+/// singular (index above 1 or a modelling error).
+fn diagnose_singular_structure(
+    layout: &SlotLayout,
+    full: &SparsityPattern,
+    graph: &Incidence,
+    matching: &Matching,
+    unknowns: &[SlotId],
+) -> LinearizeError {
+    let dm = DmDecomposition::new(graph, matching);
+    let over = dm.part(DmPart::Over);
+    for e in &over.equations {
+        if let Some(&u) = full
+            .row(e.index())
+            .iter()
+            .find(|&&s| layout.kind(SlotId(s)) == SlotKind::Input)
+        {
+            return LinearizeError::InputDerivativeNeeded {
+                input: SlotId(u),
+                equation: Some(e.index()),
+            };
+        }
+    }
+    let mut equations: Vec<usize> = over.equations.iter().map(|e| e.index()).collect();
+    if equations.is_empty() {
+        equations = matching
+            .unmatched_equations()
+            .iter()
+            .map(|e| e.index())
+            .collect();
+    }
+    LinearizeError::StructurallySingular {
+        equations,
+        unknowns: matching
+            .unmatched_variables()
+            .iter()
+            .map(|v| unknowns[v.index()])
+            .collect(),
+    }
+}
+
+/// (row, value) of the largest |entry|; NaN wins so that it is reported.
+fn max_abs(values: &[f64]) -> (usize, f64) {
+    let mut best = (0, 0.0f64);
+    for (i, v) in values.iter().enumerate() {
+        let a = v.abs();
+        if a.is_nan() {
+            return (i, f64::NAN);
+        }
+        if a > best.1 {
+            best = (i, a);
+        }
+    }
+    best
+}
+
+/// The first residual row whose value or some derivative is not finite.
+fn first_non_finite_row<const K: usize>(jac: &SparseJacobian<K>) -> Option<usize> {
+    if let Some(i) = jac.residual().iter().position(|v| !v.is_finite()) {
+        return Some(i);
+    }
+    let p = jac.pattern();
+    jac.values()
+        .iter()
+        .position(|v| !v.is_finite())
+        .map(|k| p.row_idx()[k] as usize)
+}

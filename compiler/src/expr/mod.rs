@@ -677,6 +677,26 @@ impl ExprArena {
         }
     }
 
+    /// The switching functions of the conditions reachable from `roots`: for every distinct
+    /// comparison `a op b`, the expression `a - b`, whose sign change is the event the runtime
+    /// locates (root finding) before switching branches. Sorted by comparison node id.
+    pub fn switching_functions(&mut self, roots: &[ExprId]) -> Vec<ExprId> {
+        let mut comparisons = Vec::new();
+        self.for_each_reachable(roots.iter().map(|r| r.0), |_, node| {
+            if let Node::Compare(_, a, b) = node {
+                comparisons.push((a, b));
+            }
+        });
+        let mut out: Vec<ExprId> = Vec::with_capacity(comparisons.len());
+        for (a, b) in comparisons {
+            let g = self.sub(a, b);
+            if !out.contains(&g) && self.as_constant(g).is_none() {
+                out.push(g);
+            }
+        }
+        out
+    }
+
     /// Evaluates `e` with plain `f64` arithmetic, reading leaves from `leaf_value`. This is the
     /// reference evaluator (a straightforward walk, allocating); the fast path is the
     /// [`Tape`](crate::tape::Tape).

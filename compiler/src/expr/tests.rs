@@ -226,3 +226,20 @@ fn time_derivative_maps_variables_to_derivatives() {
     let leaves = a.leaves(&[d2]);
     assert_eq!(leaves, vec![x(0), x(9), Leaf::Der(VarId(0))]);
 }
+
+#[test]
+fn switching_functions_are_the_compared_differences() {
+    let mut a = ExprArena::new();
+    let x0 = a.var(VarId(0));
+    let x1 = a.var(VarId(1));
+    let one = a.constant(1.0);
+    let c1 = a.compare(CmpOp::Gt, x0, one);
+    let c2 = a.compare(CmpOp::Le, x1, x0);
+    let c = a.or(c1, c2);
+    let s = a.select(c, x0, x1);
+    let e = a.add(s, x1);
+    let g = a.switching_functions(&[e]);
+    let shown: Vec<String> = g.iter().map(|&g| a.display(g, names).to_string()).collect();
+    assert_eq!(shown, ["x0 - 1", "x1 - x0"]);
+    assert!(a.switching_functions(&[x0]).is_empty());
+}

@@ -9,6 +9,9 @@
 //! Pantelides differentiates every length constraint twice and selects two dummy derivatives per
 //! pendulum, then the reduced system is verified by a final matching.
 //!
+//! `rod_chain_reduction` does the same on a hanging chain of masses joined by rigid rods, where the
+//! constraints are coupled through the shared masses.
+//!
 //! Run: `cargo bench -p gmpc-compiler --bench structure`
 
 use gmpc_compiler::structure::index::reduce_index;
@@ -77,6 +80,49 @@ fn pendulums(n_eqs: usize) -> DaeStructure {
 fn pantelides_dummy_derivatives(bencher: divan::Bencher, n_eqs: usize) {
     bencher.with_inputs(|| pendulums(n_eqs)).bench_refs(|dae| {
         let plan = reduce_index(dae).expect("pendulums reduce");
+        assert_eq!(plan.max_differentiations(), 2);
+        plan
+    });
+}
+
+/// A hanging chain of point masses joined by rigid rods (index 3, coupled constraints).
+/// Per mass i: x_i'' and y_i'' equations coupling rods i and i+1, and rod i's length constraint.
+fn rod_chain(n_eqs: usize) -> DaeStructure {
+    let n = (n_eqs / 3) as u32;
+    // columns per mass: x, x', x'', y, y', y'', λ (rod tension to the previous mass)
+    let v = |i: u32, k: u32| VarIdx::new(7 * i + k);
+    let mut b = IncidenceBuilder::new(7 * n as usize);
+    let mut derivatives = Vec::new();
+    for i in 0..n {
+        let mut ex = vec![v(i, 2), v(i, 6), v(i, 0)];
+        let mut ey = vec![v(i, 5), v(i, 6), v(i, 3)];
+        let mut rod = vec![v(i, 0), v(i, 3)];
+        if i > 0 {
+            ex.push(v(i - 1, 0));
+            ey.push(v(i - 1, 3));
+            rod.extend([v(i - 1, 0), v(i - 1, 3)]);
+        }
+        if i + 1 < n {
+            ex.extend([v(i + 1, 6), v(i + 1, 0)]);
+            ey.extend([v(i + 1, 6), v(i + 1, 3)]);
+        }
+        b.add_equation(ex);
+        b.add_equation(ey);
+        b.add_equation(rod);
+        derivatives.extend([
+            (v(i, 0), v(i, 1)),
+            (v(i, 1), v(i, 2)),
+            (v(i, 3), v(i, 4)),
+            (v(i, 4), v(i, 5)),
+        ]);
+    }
+    DaeStructure::new(b.build().expect("well formed"), &derivatives).expect("valid chains")
+}
+
+#[divan::bench(args = [10_000, 30_000, 100_000], sample_count = 5)]
+fn rod_chain_reduction(bencher: divan::Bencher, n_eqs: usize) {
+    bencher.with_inputs(|| rod_chain(n_eqs)).bench_refs(|dae| {
+        let plan = reduce_index(dae).expect("chain reduces");
         assert_eq!(plan.max_differentiations(), 2);
         plan
     });

@@ -167,6 +167,55 @@ fn many_pendulums_reduce_independently() {
 }
 
 #[test]
+fn hanging_rod_chain_has_coupled_constraints_each_differentiated_twice() {
+    // n masses in the plane joined by rigid rods (the first rod to a fixed point): per mass
+    // x_i'' = f(λ_i, λ_{i+1}, positions), y_i'' likewise, and rod i's length constraint.
+    // Columns per mass: x, x', x'', y, y', y'', λ.
+    let n = 50u32;
+    let col = |i: u32, k: u32| 7 * i + k;
+    let mut rows: Vec<Vec<u32>> = Vec::new();
+    let mut ders = Vec::new();
+    for i in 0..n {
+        let mut ex = vec![col(i, 2), col(i, 6), col(i, 0)];
+        let mut ey = vec![col(i, 5), col(i, 6), col(i, 3)];
+        let mut rod = vec![col(i, 0), col(i, 3)];
+        if i > 0 {
+            ex.push(col(i - 1, 0));
+            ey.push(col(i - 1, 3));
+            rod.extend([col(i - 1, 0), col(i - 1, 3)]);
+        }
+        if i + 1 < n {
+            ex.extend([col(i + 1, 6), col(i + 1, 0)]);
+            ey.extend([col(i + 1, 6), col(i + 1, 3)]);
+        }
+        rows.extend([ex, ey, rod]);
+        ders.extend([
+            (col(i, 0), col(i, 1)),
+            (col(i, 1), col(i, 2)),
+            (col(i, 3), col(i, 4)),
+            (col(i, 4), col(i, 5)),
+        ]);
+    }
+    let refs: Vec<&[u32]> = rows.iter().map(Vec::as_slice).collect();
+    let dae = DaeStructure::new(graph(7 * n as usize, &refs), &pairs(&ders)).unwrap();
+    let plan = reduce_index(&dae).unwrap();
+    for i in 0..n as usize {
+        assert_eq!(
+            &plan.differentiations[3 * i..3 * i + 3],
+            &[0, 0, 2],
+            "mass {i}"
+        );
+    }
+    // One dummy per rod and level; n degrees of freedom remain, i.e. 2n states.
+    assert_eq!(
+        plan.dummy_levels.iter().map(Vec::len).collect::<Vec<_>>(),
+        vec![n as usize, n as usize]
+    );
+    assert_eq!(plan.states().len(), 2 * n as usize);
+    assert_reduced_system_is_nonsingular(&plan);
+}
+
+#[test]
 fn index_one_system_is_left_alone() {
     // x' = -z ; z = x   (columns 0 x, 1 x', 2 z)
     let dae = DaeStructure::new(graph(3, &[&[1, 2], &[2, 0]]), &pairs(&[(0, 1)])).unwrap();

@@ -97,6 +97,8 @@ fn pendulum_second_order_constraint_differentiated_twice_one_dummy_per_level() {
         plan.augmented.antiderivative(top),
         Some(plan.dummy_levels[1][0])
     );
+    // Level 1 belongs to C'' (equation 4), level 2 to C' (equation 3).
+    assert_eq!(plan.dummy_level_equations, vec![vec![e(4)], vec![e(3)]]);
     // Two states remain (one degree of freedom of a second-order system).
     assert_eq!(plan.states().len(), 2);
     assert_reduced_system_is_nonsingular(&plan);

@@ -304,6 +304,10 @@ pub struct IndexReduction {
     pub new_variables: Vec<VarIdx>,
     /// Dummy derivatives per level, level 1 (most differentiated) first; each level ascending.
     pub dummy_levels: Vec<Vec<VarIdx>>,
+    /// The differentiated equations of each level (augmented indices, ascending), parallel to
+    /// `dummy_levels`: level `i` chose one dummy per equation here. A runtime that re-selects
+    /// dummies numerically (pivoting) picks among the derivative columns of these equations.
+    pub dummy_level_equations: Vec<Vec<EqIdx>>,
     /// The augmented structure (all equations and variables, with the extended derivative relation).
     pub augmented: DaeStructure,
     /// Unknowns of the reduced index-1 system (augmented indices), ascending: variables without a
@@ -365,7 +369,8 @@ pub fn reduce_index(dae: &DaeStructure) -> Result<IndexReduction, IndexError> {
     let mut state = Pantelides::new(dae);
     state.run()?;
     let augmented = state.augmented_structure();
-    let dummy_levels = select_dummy_derivatives(&augmented, &state.eq_to_diff, &state.diff_to_eq)?;
+    let (dummy_levels, dummy_level_equations) =
+        select_dummy_derivatives(&augmented, &state.eq_to_diff, &state.diff_to_eq)?;
     let mut is_dummy = vec![false; augmented.incidence().n_variables()];
     for v in dummy_levels.iter().flatten() {
         is_dummy[v.index()] = true;
@@ -411,6 +416,7 @@ pub fn reduce_index(dae: &DaeStructure) -> Result<IndexReduction, IndexError> {
             .map(|&v| VarIdx::new(v))
             .collect(),
         dummy_levels,
+        dummy_level_equations,
         augmented,
         unknowns,
         assignment,
@@ -646,7 +652,7 @@ fn select_dummy_derivatives(
     augmented: &DaeStructure,
     eq_to_diff: &[u32],
     diff_to_eq: &[u32],
-) -> Result<Vec<Vec<VarIdx>>, IndexError> {
+) -> Result<(Vec<Vec<VarIdx>>, Vec<Vec<EqIdx>>), IndexError> {
     let g = augmented.incidence();
     let is_derivative_eq = |e: u32| diff_to_eq[e as usize] != NONE;
     let mut equations: Vec<u32> = (0..g.n_equations() as u32)
@@ -657,6 +663,7 @@ fn select_dummy_derivatives(
         .filter(|&v| augmented.is_unknown(v) && augmented.antiderivative(v).is_some())
         .collect();
     let mut levels = Vec::new();
+    let mut level_equations = Vec::new();
     let mut level = 1u32;
     while !equations.is_empty() {
         let rows: Vec<bool> = {
@@ -680,6 +687,7 @@ fn select_dummy_derivatives(
         }
         let mut chosen: Vec<VarIdx> = matching.pairs().map(|(_, c)| columns[c.index()]).collect();
         chosen.sort_unstable();
+        let rows_of_level: Vec<EqIdx> = equations.iter().map(|&e| EqIdx::new(e)).collect();
         equations = equations
             .iter()
             .map(|&e| diff_to_eq[e as usize])
@@ -693,7 +701,8 @@ fn select_dummy_derivatives(
             .collect();
         candidates.sort_unstable();
         levels.push(chosen);
+        level_equations.push(rows_of_level);
         level += 1;
     }
-    Ok(levels)
+    Ok((levels, level_equations))
 }

@@ -2,6 +2,7 @@
 //! (the checked DAE, its structure and the resolved operating procedure), or every diagnostic.
 //!
 //! Pipeline: parse diagnostics of the library → [`flatten`](crate::flatten::flatten) (`E1xx`) →
+//! [`check_units`](crate::flatten::check_units) (`E130`, `E131`) →
 //! [`dae::lower`] (classification, `E205`, `E210` warnings) → [`dae::analyze`] (`E201`–`E204`).
 //! A stage runs only when the earlier ones produced no error, so diagnostics are never cascades.
 
@@ -36,7 +37,12 @@ pub fn compile(
         return Err(parse.to_vec());
     }
     let mut warnings: Vec<Diagnostic> = parse.to_vec();
-    let flat = crate::flatten::flatten(library, process)?;
+    let mut flat = crate::flatten::flatten(library, process)?;
+    let unit_diags = crate::flatten::check_units(&mut flat);
+    if unit_diags.iter().any(Diagnostic::is_error) {
+        return Err(unit_diags);
+    }
+    warnings.extend(unit_diags);
     let (dae, procedure, balance) = dae::lower(flat)?;
     warnings.extend(balance);
     match dae::analyze(&dae) {

@@ -107,8 +107,15 @@ impl Library {
         self.files.iter().flat_map(|f| f.items.iter())
     }
 
-    /// A span covering the start of the first file (for diagnostics without a better place).
+    /// Where a diagnostic about the whole library points: the first item of the first file
+    /// (or its start when it has none).
     pub fn origin(&self) -> Span {
-        Span::new(FileId(0), 0, 0)
+        self.files
+            .first()
+            .and_then(|f| f.items.iter().find(|i| !matches!(i, Item::Use(_))))
+            .map_or(Span::new(FileId(0), 0, 0), |i| {
+                let s = i.span();
+                Span::new(s.file, s.start as usize, s.start as usize)
+            })
     }
 }

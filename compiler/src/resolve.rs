@@ -103,10 +103,11 @@ impl<'a> Declarations<'a> {
                     diags.push(
                         Diagnostic::error(
                             codes::CYCLIC_EXTENDS,
-                            base.span,
+                            model.extends.as_ref().map_or(base.span, |b| b.span),
                             format!("cyclic EXTENDS: {} -> {}", names.join(" -> "), base.name),
                         )
                         .with_label("this base leads back to the model")
+                        .with_secondary(base.span, "the cycle closes here")
                         .with_hint("EXTENDS is single inheritance and must form a chain"),
                     );
                     break;

@@ -63,3 +63,34 @@ fn flowsheet_counts() {
     );
     assert_eq!(c.dae.algebraics.len(), 32 - 5 - 5);
 }
+
+/// The high-index pendulum is reported with its index, the constraint and the differentiation
+/// counts of every equation involved.
+#[test]
+fn pendulum_reports_index_three_at_the_constraint() {
+    let path = format!(
+        "{}/tests/corpus/invalid/e204_high_index_pendulum.gpm",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(&path).expect("corpus file");
+    let lib = Library::single("pendulum.gpm", text.clone());
+    let errors = compile(&lib, None).expect_err("index 3 is not accepted");
+    assert_eq!(errors.len(), 1, "{errors:#?}");
+    let d = &errors[0];
+    assert_eq!(d.code.as_str(), "E204");
+    assert!(d.message.contains("index 3"), "{}", d.message);
+    assert!(
+        d.message.contains("differentiated 2 time(s)"),
+        "{}",
+        d.message
+    );
+    assert_eq!(&text[d.primary.span.range()], "x^2 + y^2 = L^2 ;");
+    // The velocity equations are differentiated once; they are named as secondary labels.
+    let once: Vec<&str> = d
+        .secondary
+        .iter()
+        .filter(|l| l.message.contains("1 time"))
+        .map(|l| &text[l.span.range()])
+        .collect();
+    assert_eq!(once, ["$x = u ;", "$y = v ;"], "{d:#?}");
+}

@@ -19,12 +19,14 @@
 //! are resolved to flat ids ([`process`]). Errors are collected (many per run) as `E1xx`
 //! diagnostics at source spans; a model with errors yields no [`FlatModel`].
 
+pub mod dimensions;
 mod equations;
 mod instantiate;
 mod lower;
 mod process;
 mod scope;
 
+pub use dimensions::check_units;
 pub use process::SOLUTION_PARAMETER_KEYS;
 
 use crate::expr::ExprArena;
@@ -120,6 +122,14 @@ pub mod codes {
         (UNUSED_SET, "SET target does not exist"),
         (BAD_VALUE, "value of the wrong kind"),
         (UNKNOWN_CONTROLLER, "unknown controller"),
+        (
+            super::dimensions::BAD_UNIT,
+            "unit string that does not parse",
+        ),
+        (
+            super::dimensions::UNIT_MISMATCH,
+            "dimension mismatch in an equation or RESET",
+        ),
     ];
 }
 

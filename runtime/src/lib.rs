@@ -7,6 +7,7 @@
 //! changes and re-initialising the algebraic variables (the schedule / MPC pattern) — and
 //! records a [`Trajectory`] that survives a failure. diffsol's generics stay inside this crate.
 
+mod banded;
 mod dae;
 mod equations;
 mod error;

@@ -18,12 +18,12 @@
 //! at n = 1000; BENCHMARKS.md records where the crossover lies on this machine).
 
 use diffsol::{
-    BdfState, FaerSparseLU, FaerSparseMat, MatrixCommon, NalgebraLU, NalgebraMat, OdeBuilder,
-    OdeSolverMethod, OdeSolverProblem, OdeSolverState, OdeSolverStopReason, RkState, Tableau,
-    Vector,
+    BdfState, FaerSparseMat, MatrixCommon, NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverMethod,
+    OdeSolverProblem, OdeSolverState, OdeSolverStopReason, RkState, Tableau, Vector,
 };
 
 use crate::SimError;
+use crate::banded::BandedOrSparseLu;
 use crate::dae::{SemiExplicitDae, Structure};
 use crate::equations::{DaeEquations, Storage};
 use crate::init::{BltBlock, InitOptions, InitSpec, Initialiser};
@@ -331,7 +331,7 @@ macro_rules! diffsol_engine {
 }
 
 diffsol_engine!(DenseEngine, NalgebraMat<f64>, NalgebraLU<f64>);
-diffsol_engine!(SparseEngine, FaerSparseMat<f64>, FaerSparseLU<f64>);
+diffsol_engine!(SparseEngine, FaerSparseMat<f64>, BandedOrSparseLu);
 
 /// Step `solver` to `d.t_end` exactly, recording the reporting grid and checking bounds.
 fn drive<'a, 'd, M, S>(

@@ -113,3 +113,33 @@ fn matches_the_continuous_solution_to_discretisation_accuracy() {
         }
     }
 }
+
+/// Fisher–KPP on 400 cells (the benchmark problem, tridiagonal): the banded LU path of the
+/// sparse solver must agree with the dense LU path.
+#[test]
+fn banded_sparse_path_agrees_with_dense() {
+    use common::DiffReac;
+    let model = DiffReac { n: 400 };
+    let y0 = model.initial();
+    let run = |kind| {
+        let options = SimulationOptions {
+            rtol: 1e-8,
+            atol: 1e-10,
+            linear_solver: kind,
+            ..Default::default()
+        };
+        let mut sim =
+            Simulator::new(&model, 0.0, &y0, &[], &InitSpec::fixed(400), None, options).unwrap();
+        sim.advance_to(0.5).unwrap();
+        (sim.state(), sim.statistics())
+    };
+    let (banded, s1) = run(LinearSolverKind::Sparse);
+    let (dense, s2) = run(LinearSolverKind::Dense);
+    for (a, b) in banded.iter().zip(&dense) {
+        assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+    }
+    assert_eq!(
+        s1.steps, s2.steps,
+        "same linear algebra up to rounding: {s1:?} {s2:?}"
+    );
+}

@@ -288,3 +288,49 @@ impl SemiExplicitDae for DiffReac {
         }
     }
 }
+
+/// Robertson's problem in its ODE form (three differential states).
+pub struct RobertsonOde;
+
+impl SemiExplicitDae for RobertsonOde {
+    fn n_differential(&self) -> usize {
+        3
+    }
+    fn n_algebraic(&self) -> usize {
+        0
+    }
+    fn residual(&self, _t: f64, y: &[f64], _u: &[f64], out: &mut [f64]) {
+        let (r1, r2, r3) = (0.04 * y[0], 1e4 * y[1] * y[2], 3e7 * y[1] * y[1]);
+        out[0] = -r1 + r2;
+        out[1] = r1 - r2 - r3;
+        out[2] = r3;
+    }
+    fn jacobian_pattern(&self) -> Vec<(usize, usize)> {
+        vec![(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2), (2, 1)]
+    }
+    fn jacobian_values(&self, _t: f64, y: &[f64], _u: &[f64], v: &mut [f64]) {
+        v[0] = -0.04;
+        v[1] = 1e4 * y[2];
+        v[2] = 1e4 * y[1];
+        v[3] = 0.04;
+        v[4] = -1e4 * y[2] - 6e7 * y[1];
+        v[5] = -1e4 * y[1];
+        v[6] = 6e7 * y[1];
+    }
+}
+
+/// A benchmark problem of the shared harness (`/work/shared/bench/problems_dae.py`), by name:
+/// the model, its initial values and its end time.
+pub fn bench_problem(name: &str) -> Option<(Box<dyn SemiExplicitDae>, Vec<f64>, f64)> {
+    Some(match name {
+        "robertson_ode" => (Box::new(RobertsonOde), vec![1.0, 0.0, 0.0], 4e10),
+        "robertson_dae" => (Box::new(Robertson), vec![1.0, 0.0, 0.0], 4e10),
+        "vdp_mu1000" => (Box::new(VanDerPol { mu: 1000.0 }), vec![2.0, 0.0], 3000.0),
+        _ => {
+            let n: usize = name.strip_prefix("diffreac_N")?.parse().ok()?;
+            let m = DiffReac { n };
+            let y0 = m.initial();
+            (Box::new(m), y0, 1.0)
+        }
+    })
+}

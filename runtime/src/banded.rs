@@ -1,0 +1,324 @@
+//! A banded LU linear solver for diffsol's sparse matrices, used when the Newton matrix is
+//! banded (method-of-lines models, chains of units): LAPACK's `dgbtf2`/`dgbtrs` algorithm
+//! (partial pivoting within the band) on band storage, O(n·kl·(kl+ku)) per factorisation and
+//! O(n·(2kl+ku)) per solve. On the 10 000-state diffusion–reaction benchmark faer's general
+//! sparse LU spent more than half the run in its solve (row permutations and triangular solves
+//! through index arrays); the band path removes most of that (BENCHMARKS.md).
+//!
+//! Matrices whose band would be too wide for their non-zeros fall back to faer's sparse LU.
+
+use diffsol::matrix::sparsity::MatrixSparsity;
+use diffsol::{Context, FaerSparseLU, FaerSparseMat, FaerVec, Matrix, MatrixCommon, Vector};
+use diffsol_la::{LaError, LinearOp, LinearSolver};
+
+/// Band storage of an n×n matrix with kl sub- and ku super-diagonals, with room for the
+/// fill-in of partial pivoting (another kl super-diagonals), column-major.
+struct Band {
+    n: usize,
+    kl: usize,
+    ku: usize,
+    /// Rows per column: 2 kl + ku + 1.
+    ld: usize,
+    ab: Vec<f64>,
+    pivots: Vec<usize>,
+    singular: bool,
+    a: FaerSparseMat<f64>,
+}
+
+impl Band {
+    /// Row `kv + i - j` of column `j` holds A(i, j), with kv = kl + ku.
+    #[inline]
+    fn at(&self, i: usize, j: usize) -> usize {
+        self.kl + self.ku + i - j + j * self.ld
+    }
+
+    fn load(&mut self) {
+        self.ab.iter_mut().for_each(|v| *v = 0.0);
+        let m = &self.a.inner()[0];
+        let (col_ptr, row_idx, val) = (m.symbolic().col_ptr(), m.symbolic().row_idx(), m.val());
+        for j in 0..self.n {
+            for k in col_ptr[j]..col_ptr[j + 1] {
+                let idx = self.at(row_idx[k], j);
+                self.ab[idx] = val[k];
+            }
+        }
+    }
+
+    /// `dgbtf2`: LU with partial pivoting inside the band.
+    fn factor(&mut self) {
+        let (n, kl, ku) = (self.n, self.kl, self.ku);
+        self.singular = false;
+        let mut ju = 0usize;
+        for j in 0..n {
+            let km = kl.min(n - 1 - j);
+            let mut jp = 0;
+            let mut best = self.ab[self.at(j, j)].abs();
+            for r in 1..=km {
+                let v = self.ab[self.at(j + r, j)].abs();
+                if v > best {
+                    best = v;
+                    jp = r;
+                }
+            }
+            self.pivots[j] = j + jp;
+            if best == 0.0 || !best.is_finite() {
+                self.singular = true;
+                continue;
+            }
+            ju = ju.max((j + ku + jp).min(n - 1));
+            if jp != 0 {
+                for c in j..=ju {
+                    let (a, b) = (self.at(j + jp, c), self.at(j, c));
+                    self.ab.swap(a, b);
+                }
+            }
+            if km > 0 {
+                let inv = 1.0 / self.ab[self.at(j, j)];
+                for r in 1..=km {
+                    let idx = self.at(j + r, j);
+                    self.ab[idx] *= inv;
+                }
+                for c in j + 1..=ju {
+                    let ajc = self.ab[self.at(j, c)];
+                    if ajc != 0.0 {
+                        for r in 1..=km {
+                            let l = self.ab[self.at(j + r, j)];
+                            let idx = self.at(j + r, c);
+                            self.ab[idx] -= l * ajc;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn solve(&self, b: &mut [f64]) {
+        let (n, kl) = (self.n, self.kl);
+        let kv = self.kl + self.ku;
+        for j in 0..n.saturating_sub(1) {
+            let p = self.pivots[j];
+            if p != j {
+                b.swap(p, j);
+            }
+            let bj = b[j];
+            for r in 1..=kl.min(n - 1 - j) {
+                b[j + r] -= self.ab[self.at(j + r, j)] * bj;
+            }
+        }
+        for j in (0..n).rev() {
+            b[j] /= self.ab[self.at(j, j)];
+            let bj = b[j];
+            let first = j.saturating_sub(kv);
+            for (i, bi) in b[first..j].iter_mut().enumerate() {
+                *bi -= self.ab[self.at(first + i, j)] * bj;
+            }
+        }
+    }
+
+    fn solve_transpose(&self, b: &mut [f64]) {
+        let (n, kl) = (self.n, self.kl);
+        let kv = self.kl + self.ku;
+        for j in 0..n {
+            let first = j.saturating_sub(kv);
+            let mut s = b[j];
+            for (i, bi) in b[first..j].iter().enumerate() {
+                s -= self.ab[self.at(first + i, j)] * bi;
+            }
+            b[j] = s / self.ab[self.at(j, j)];
+        }
+        for j in (0..n.saturating_sub(1)).rev() {
+            let mut s = b[j];
+            for r in 1..=kl.min(n - 1 - j) {
+                s -= self.ab[self.at(j + r, j)] * b[j + r];
+            }
+            b[j] = s;
+            let p = self.pivots[j];
+            if p != j {
+                b.swap(p, j);
+            }
+        }
+    }
+}
+
+/// Banded LU when the pattern is narrow enough, faer's sparse LU otherwise.
+#[derive(Default)]
+pub(crate) struct BandedOrSparseLu {
+    band: Option<Band>,
+    sparse: FaerSparseLU<f64>,
+}
+
+/// Whether a band of `2 kl + ku + 1` rows is worth it for this many non-zeros.
+fn band_pays(n: usize, kl: usize, ku: usize, nnz: usize) -> bool {
+    (2 * kl + ku + 1) * n <= 8 * nnz.max(n)
+}
+
+impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
+    fn set_sparsity<C>(&mut self, op: &C)
+    where
+        C: LinearOp<T = f64, V = FaerVec<f64>, M = FaerSparseMat<f64>, C = diffsol::FaerContext>,
+    {
+        let n = op.nrows();
+        let sparsity = op.sparsity();
+        let single_batch = op.context().nbatch() == 1;
+        if let Some(sp) = sparsity.as_ref().filter(|_| single_batch) {
+            let idx = <_ as MatrixSparsity<FaerSparseMat<f64>>>::indices(sp);
+            let kl = idx
+                .iter()
+                .map(|&(i, j)| i.saturating_sub(j))
+                .max()
+                .unwrap_or(0);
+            let ku = idx
+                .iter()
+                .map(|&(i, j)| j.saturating_sub(i))
+                .max()
+                .unwrap_or(0);
+            if n > 0 && band_pays(n, kl, ku, idx.len()) {
+                let ld = 2 * kl + ku + 1;
+                let a = FaerSparseMat::new_from_sparsity(n, n, sparsity.clone(), *op.context());
+                self.band = Some(Band {
+                    n,
+                    kl,
+                    ku,
+                    ld,
+                    ab: vec![0.0; ld * n],
+                    pivots: vec![0; n],
+                    singular: false,
+                    a,
+                });
+                return;
+            }
+        }
+        self.band = None;
+        self.sparse.set_sparsity(op);
+    }
+
+    fn set_linearisation<C>(&mut self, op: &C)
+    where
+        C: LinearOp<T = f64, V = FaerVec<f64>, M = FaerSparseMat<f64>, C = diffsol::FaerContext>,
+    {
+        match self.band.as_mut() {
+            Some(band) => {
+                op.matrix_inplace(&mut band.a);
+                band.load();
+                band.factor();
+            }
+            None => self.sparse.set_linearisation(op),
+        }
+    }
+
+    fn solve_in_place(&self, x: &mut FaerVec<f64>) -> Result<(), LaError> {
+        match self.band.as_ref() {
+            Some(band) => {
+                x.for_each_batch_host([], |b, [], _| band.solve(b));
+                finite_or_singular(band, x)
+            }
+            None => self.sparse.solve_in_place(x),
+        }
+    }
+
+    fn solve_transpose_in_place(&self, x: &mut FaerVec<f64>) -> Result<(), LaError> {
+        match self.band.as_ref() {
+            Some(band) => {
+                x.for_each_batch_host([], |b, [], _| band.solve_transpose(b));
+                finite_or_singular(band, x)
+            }
+            None => self.sparse.solve_transpose_in_place(x),
+        }
+    }
+}
+
+/// A singular band factorisation leaves non-finite values: report it as a linear-solver error
+/// so that diffsol reduces the step (as it does for a failed faer factorisation).
+fn finite_or_singular(band: &Band, _x: &FaerVec<f64>) -> Result<(), LaError> {
+    if band.singular {
+        Err(LaError::Other("singular matrix in banded LU".into()))
+    } else {
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn band_from_dense(a: &[Vec<f64>]) -> Band {
+        let n = a.len();
+        let mut kl = 0;
+        let mut ku = 0;
+        let mut trip = Vec::new();
+        let mut vals = Vec::new();
+        for (i, row) in a.iter().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                if v != 0.0 {
+                    kl = kl.max(i.saturating_sub(j));
+                    ku = ku.max(j.saturating_sub(i));
+                    trip.push((i, j));
+                    vals.push(v);
+                }
+            }
+        }
+        let m = FaerSparseMat::try_from_triplets(n, n, trip, vals, Default::default()).unwrap();
+        let ld = 2 * kl + ku + 1;
+        let mut band = Band {
+            n,
+            kl,
+            ku,
+            ld,
+            ab: vec![0.0; ld * n],
+            pivots: vec![0; n],
+            singular: false,
+            a: m,
+        };
+        band.load();
+        band.factor();
+        band
+    }
+
+    fn residual(a: &[Vec<f64>], x: &[f64], b: &[f64], transpose: bool) -> f64 {
+        let n = a.len();
+        (0..n)
+            .map(|i| {
+                let ax: f64 = (0..n)
+                    .map(|j| if transpose { a[j][i] } else { a[i][j] } * x[j])
+                    .sum();
+                (ax - b[i]).abs()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn pivoting_band_solve_matches_the_matrix() {
+        // A pentadiagonal-ish matrix with small diagonal entries, so that pivoting is needed.
+        let n = 12;
+        let mut a = vec![vec![0.0; n]; n];
+        for i in 0..n {
+            a[i][i] = 1e-3 * (i as f64 + 1.0);
+            if i + 1 < n {
+                a[i][i + 1] = 2.0 + i as f64;
+                a[i + 1][i] = -3.0 + 0.5 * i as f64;
+            }
+            if i + 2 < n {
+                a[i + 2][i] = 1.5;
+            }
+        }
+        let band = band_from_dense(&a);
+        assert!(!band.singular);
+        let b: Vec<f64> = (0..n).map(|i| (i as f64).sin() + 1.0).collect();
+        let mut x = b.clone();
+        band.solve(&mut x);
+        assert!(residual(&a, &x, &b, false) < 1e-10, "{x:?}");
+        let mut y = b.clone();
+        band.solve_transpose(&mut y);
+        assert!(residual(&a, &y, &b, true) < 1e-10, "{y:?}");
+    }
+
+    #[test]
+    fn singular_matrix_is_flagged() {
+        let a = vec![
+            vec![1.0, 2.0, 0.0],
+            vec![2.0, 4.0, 0.0],
+            vec![0.0, 0.0, 1.0],
+        ];
+        assert!(band_from_dense(&a).singular);
+    }
+}

@@ -171,6 +171,15 @@ fn malformed_unit_strings_are_errors_not_panics() {
             "{bad:?} gave {result:?}"
         );
     }
+    assert_eq!(Unit::parse("km^999"), Err(UnitError::Overflow));
+    assert!(matches!(
+        Unit::parse("m^99999"),
+        Err(UnitError::BadExponent { .. })
+    ));
+    assert_eq!(
+        Unit::parse("m^16000*m^16000*m^16000"),
+        Err(UnitError::Overflow)
+    );
     let deep = format!("{}m{}", "(".repeat(40), ")".repeat(40));
     assert!(matches!(Unit::parse(&deep), Err(UnitError::Syntax { .. })));
     let fine = format!("{}m{}", "(".repeat(10), ")".repeat(10));
@@ -214,6 +223,17 @@ fn printer_uses_si_base_symbols_and_parses_back() {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig::with_cases(2000))]
+
+    #[test]
+    fn the_parser_never_panics(text in "[kmgsKAJWNPa°Cµ%degol0-9 ^*/.()+\\-]{0,16}") {
+        // Any outcome is fine as long as it is a value, and accepted units are linear or a lone
+        // affine scale with a finite positive scale.
+        if let Ok(unit) = Unit::parse(&text) {
+            prop_assert!(unit.scale.is_finite() && unit.scale > 0.0, "{text:?} -> {unit:?}");
+        }
+    }
+
     #[test]
     fn any_dimension_round_trips_through_the_printer(
         exps in prop::collection::vec((-6i64..=6, 1i64..=4), 7)

@@ -88,8 +88,8 @@ pub enum UnitError {
         /// The offending offset.
         offset: f64,
     },
-    /// An exponent grew beyond the representable range.
-    #[error("unit exponent overflow")]
+    /// An exponent or the scale factor grew beyond the representable range.
+    #[error("unit exponent or scale overflow")]
     Overflow,
 }
 
@@ -154,7 +154,7 @@ impl Unit {
     pub fn checked_mul(&self, other: &Self) -> Result<Self, UnitError> {
         self.linear()?;
         other.linear()?;
-        Ok(Self::new(
+        finite(Self::new(
             self.dimension
                 .checked_mul(&other.dimension)
                 .ok_or(UnitError::Overflow)?,
@@ -176,7 +176,7 @@ impl Unit {
     /// An affine operand or exponent overflow.
     pub fn checked_pow(&self, power: Rational) -> Result<Self, UnitError> {
         self.linear()?;
-        Ok(Self::new(
+        finite(Self::new(
             self.dimension
                 .checked_pow(power)
                 .ok_or(UnitError::Overflow)?,
@@ -188,6 +188,15 @@ impl Unit {
     #[must_use]
     pub fn same_dimension(&self, other: &Self) -> bool {
         self.dimension == other.dimension
+    }
+}
+
+/// Rejects scales that left the `f64` range (e.g. `km^999`).
+fn finite(unit: Unit) -> Result<Unit, UnitError> {
+    if unit.scale.is_finite() && unit.scale > 0.0 {
+        Ok(unit)
+    } else {
+        Err(UnitError::Overflow)
     }
 }
 

@@ -11,7 +11,7 @@ use divan::Bencher;
 use gmpc_compiler::ad::{SparseJacobian, SparsityPattern, color_columns};
 use gmpc_compiler::expr::{ExprArena, ExprId, Leaf, VarId};
 use gmpc_compiler::tape::{SlotId, SlotKind, SlotLayout, Tape};
-use num_dual::Dual64;
+use num_dual::{Dual64, DualSVec64};
 
 fn main() {
     divan::main();
@@ -105,6 +105,25 @@ fn jvp_dual64(bencher: Bencher, n: u32) {
     let mut ws = tape.workspace::<Dual64>();
     let seeded: Vec<Dual64> = m.point.iter().map(|&x| Dual64::new(x, 0.5)).collect();
     let mut out = vec![Dual64::from(0.0); tape.n_outputs()];
+    bencher.bench_local(|| {
+        tape.eval(divan::black_box(&seeded), &mut ws, &mut out)
+            .expect("sizes match");
+    });
+}
+
+/// One generic pass with num-dual's `DualSVec64<4>` (4 directions), for comparison with the
+/// `[f64; K]` tangent sweep the sparse Jacobian uses.
+#[divan::bench(args = SIZES)]
+fn generic_pass_dualsvec4(bencher: Bencher, n: u32) {
+    let (m, tape) = prepared(n);
+    let mut ws = tape.workspace::<DualSVec64<4>>();
+    let seeded: Vec<DualSVec64<4>> = m
+        .point
+        .iter()
+        .enumerate()
+        .map(|(k, &x)| DualSVec64::from_re(x).derivative(k % 4))
+        .collect();
+    let mut out = vec![DualSVec64::from_re(0.0); tape.n_outputs()];
     bencher.bench_local(|| {
         tape.eval(divan::black_box(&seeded), &mut ws, &mut out)
             .expect("sizes match");

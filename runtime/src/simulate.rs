@@ -87,7 +87,7 @@ impl Default for SimulationOptions {
             max_step: None,
             initial_step: None,
             max_steps: 500_000,
-            dense_limit: 50,
+            dense_limit: 20,
             check_bounds: true,
             init: InitOptions::default(),
         }

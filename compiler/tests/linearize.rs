@@ -241,16 +241,19 @@ fn check_cstr_at(lin: &mut Linearizer, m: &Cstr, ca: f64, t: f64, tc: f64) -> Li
     assert_close("B", &dense(&model.b), &b, 1e-10);
     assert_close("C", &dense(&model.c), &c, 1e-10);
     assert_close("D", &dense(&model.d), &d, 1e-10);
-    for i in 0..2 {
+    assert_eq!(model.xdot.len(), 2);
+    for (i, (got, want)) in model.xdot.iter().zip(f).enumerate() {
         assert!(
-            (model.xdot[i] - f[i]).abs() <= 1e-10 * f[i].abs().max(1e-3),
-            "xdot[{i}] {} vs right-hand side {}",
-            model.xdot[i],
-            f[i]
+            (got - want).abs() <= 1e-10 * want.abs().max(1e-3),
+            "xdot[{i}] {got} vs right-hand side {want}"
         );
     }
-    for i in 0..3 {
-        assert!((model.y0[i] - y[i]).abs() <= 1e-12 * y[i].abs(), "y0[{i}]");
+    assert_eq!(model.y0.len(), 3);
+    for (i, (got, want)) in model.y0.iter().zip(y).enumerate() {
+        assert!(
+            (got - want).abs() <= 1e-12 * want.abs(),
+            "y0[{i}] {got} vs {want}"
+        );
     }
     assert_eq!(model.x, vec![ca, t]);
     assert_eq!(model.u, vec![caf, tf, tc]);

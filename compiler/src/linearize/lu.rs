@@ -159,7 +159,7 @@ impl PreparedLu {
         // search the column anyway so no layout assumption is needed.
         let u = self.factor.u_factor_unsorted();
         let mut worst: Option<FailedPivot> = None;
-        for j in 0..self.n {
+        for (j, &col) in fwd.iter().enumerate() {
             let rows = u.row_idx_of_col_raw(j);
             let vals = u.val_of_col(j);
             let pivot = rows
@@ -168,7 +168,6 @@ impl PreparedLu {
                 .rev()
                 .find(|(r, _)| **r == j)
                 .map_or(0.0, |(_, v)| v.abs());
-            let col = fwd[j];
             let scale = self.col_scale[col];
             let relative = if scale > 0.0 { pivot / scale } else { 0.0 };
             let bad = !relative.is_finite() || relative <= pivot_tolerance;

@@ -152,76 +152,30 @@ impl Linearizer {
                 });
             }
         }
-        let (states, derivatives) = pair_states(layout)?;
-        let algebraic = layout.slots_of_kind(&[SlotKind::Algebraic]);
-        let unknowns: Vec<SlotId> = derivatives.iter().chain(&algebraic).copied().collect();
-        let mut unknown_pos = vec![u32::MAX; n_slots];
-        for (k, s) in unknowns.iter().enumerate() {
-            unknown_pos[s.index()] = k as u32;
-        }
+        let roles = Roles::of(layout)?;
         check_inputs(layout, inputs)?;
         check_outputs(layout, outputs, output_tape)?;
-        if residuals.n_outputs() != unknowns.len() {
+        if residuals.n_outputs() != roles.unknowns.len() {
             return Err(LinearizeError::NotSquare {
                 equations: residuals.n_outputs(),
-                unknowns: unknowns.len(),
+                unknowns: roles.unknowns.len(),
             });
         }
-
-        // Structure of F over every slot, and the matching of J = [F_x' F_z].
-        let all_slots: Vec<SlotId> = (0..n_slots as u32).map(SlotId).collect();
-        let full = SparsityPattern::of_tape(residuals, &all_slots);
-        let rows_w = (0..full.n_rows()).map(|e| {
-            full.row(e)
-                .iter()
-                .filter(|&&s| unknown_pos[s as usize] != u32::MAX)
-                .map(|&s| VarIdx::new(unknown_pos[s as usize]))
-                .collect::<Vec<_>>()
-        });
-        let graph = Incidence::from_equations(unknowns.len(), rows_w).map_err(|_| {
-            LinearizeError::NotSquare {
-                equations: residuals.n_outputs(),
-                unknowns: unknowns.len(),
-            }
-        })?;
-        let matching = Matching::maximum(&graph);
-        if !matching.is_perfect() {
-            return Err(diagnose_singular_structure(
-                layout, &full, &graph, &matching, &unknowns,
-            ));
-        }
-
-        // Minimal state subset by structural reachability.
-        let digraph = SlotDigraph::new(
-            n_slots,
-            (0..full.n_rows()).map(|e| {
-                let m = matching
-                    .var_of(EqIdx::from_usize(e))
-                    .map(|v| unknowns[v.index()])
-                    .expect("perfect matching");
-                (m, full.row(e).iter().map(|&s| SlotId(s)).collect())
-            }),
-            derivatives.iter().copied().zip(states.iter().copied()),
-        );
-        let output_pattern = output_tape.map(|t| SparsityPattern::of_tape(t, &all_slots));
-        let seeds_of = |o: &Output| -> Vec<SlotId> {
-            match *o {
-                Output::Slot(s) => vec![s],
-                Output::Expression(r) => output_pattern
-                    .as_ref()
-                    .map(|p| p.row(r).iter().map(|&s| SlotId(s)).collect())
-                    .unwrap_or_default(),
-            }
-        };
-        for (k, o) in outputs.iter().enumerate() {
-            let reach = digraph.backward(seeds_of(o));
-            if !states.iter().any(|x| reach[x.index()]) {
-                return Err(LinearizeError::OutputWithoutState { output: k });
-            }
-        }
-        let moved = digraph.forward(inputs.iter().copied());
-        let seen = digraph.backward(outputs.iter().flat_map(seeds_of));
-        let subset = select_states(&states, &moved, &seen, options.states);
+        let subset = reachable_subset(
+            residuals,
+            output_tape,
+            layout,
+            &roles,
+            inputs,
+            outputs,
+            options.states,
+        )?;
+        let Roles {
+            states,
+            derivatives,
+            unknowns,
+            unknown_pos,
+        } = roles;
 
         let state_index = |x: SlotId| states.iter().position(|&s| s == x).expect("a state");
         let kept_derivative_pos: Vec<usize> = subset
@@ -524,6 +478,106 @@ impl Linearizer {
             self.jac_h.as_ref().map_or(0, SparseJacobian::n_passes),
         )
     }
+}
+
+/// The role of every slot in the linearisation.
+struct Roles {
+    /// State slots in slot order.
+    states: Vec<SlotId>,
+    /// The derivative slot of each state.
+    derivatives: Vec<SlotId>,
+    /// w = derivatives then algebraic slots.
+    unknowns: Vec<SlotId>,
+    /// Slot → position in `unknowns` (u32::MAX if not an unknown).
+    unknown_pos: Vec<u32>,
+}
+
+impl Roles {
+    fn of(layout: &SlotLayout) -> Result<Self, LinearizeError> {
+        let (states, derivatives) = pair_states(layout)?;
+        let algebraic = layout.slots_of_kind(&[SlotKind::Algebraic]);
+        let unknowns: Vec<SlotId> = derivatives.iter().chain(&algebraic).copied().collect();
+        let mut unknown_pos = vec![u32::MAX; layout.len()];
+        for (k, s) in unknowns.iter().enumerate() {
+            unknown_pos[s.index()] = k as u32;
+        }
+        Ok(Roles {
+            states,
+            derivatives,
+            unknowns,
+            unknown_pos,
+        })
+    }
+}
+
+/// Matches J = [F_x' F_z] (diagnosing a structurally singular one), builds the slot digraph and
+/// selects the states; rejects outputs that no state reaches.
+fn reachable_subset(
+    residuals: &Tape,
+    output_tape: Option<&Tape>,
+    layout: &SlotLayout,
+    roles: &Roles,
+    inputs: &[SlotId],
+    outputs: &[Output],
+    selection: StateSelection,
+) -> Result<StateSubset, LinearizeError> {
+    let Roles {
+        states,
+        derivatives,
+        unknowns,
+        unknown_pos,
+    } = roles;
+    let all_slots: Vec<SlotId> = (0..layout.len() as u32).map(SlotId).collect();
+    let full = SparsityPattern::of_tape(residuals, &all_slots);
+    let rows_w = (0..full.n_rows()).map(|e| {
+        full.row(e)
+            .iter()
+            .filter(|&&s| unknown_pos[s as usize] != u32::MAX)
+            .map(|&s| VarIdx::new(unknown_pos[s as usize]))
+            .collect::<Vec<_>>()
+    });
+    let graph = Incidence::from_equations(unknowns.len(), rows_w).map_err(|_| {
+        LinearizeError::NotSquare {
+            equations: residuals.n_outputs(),
+            unknowns: unknowns.len(),
+        }
+    })?;
+    let matching = Matching::maximum(&graph);
+    if !matching.is_perfect() {
+        return Err(diagnose_singular_structure(
+            layout, &full, &graph, &matching, unknowns,
+        ));
+    }
+    let digraph = SlotDigraph::new(
+        layout.len(),
+        (0..full.n_rows()).filter_map(|e| {
+            let m = matching.var_of(EqIdx::from_usize(e))?;
+            Some((
+                unknowns[m.index()],
+                full.row(e).iter().map(|&s| SlotId(s)).collect(),
+            ))
+        }),
+        derivatives.iter().copied().zip(states.iter().copied()),
+    );
+    let output_pattern = output_tape.map(|t| SparsityPattern::of_tape(t, &all_slots));
+    let seeds_of = |o: &Output| -> Vec<SlotId> {
+        match *o {
+            Output::Slot(s) => vec![s],
+            Output::Expression(r) => output_pattern
+                .as_ref()
+                .map(|p| p.row(r).iter().map(|&s| SlotId(s)).collect())
+                .unwrap_or_default(),
+        }
+    };
+    for (k, o) in outputs.iter().enumerate() {
+        let reach = digraph.backward(seeds_of(o));
+        if !states.iter().any(|x| reach[x.index()]) {
+            return Err(LinearizeError::OutputWithoutState { output: k });
+        }
+    }
+    let moved = digraph.forward(inputs.iter().copied());
+    let seen = digraph.backward(outputs.iter().flat_map(seeds_of));
+    Ok(select_states(states, &moved, &seen, selection))
 }
 
 /// The states in slot order with their derivative slots; errors for unpaired slots and for

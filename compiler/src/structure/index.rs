@@ -647,12 +647,15 @@ fn input_ancestors(diff_to_eq: &[u32], equations: impl Iterator<Item = u32>) -> 
     roots
 }
 
+/// Chosen dummy derivatives per level, and the differentiated equations of each level.
+type DummyLevels = (Vec<Vec<VarIdx>>, Vec<Vec<EqIdx>>);
+
 /// Mattsson–Söderlind selection on the augmented structure, with its equation derivative chains.
 fn select_dummy_derivatives(
     augmented: &DaeStructure,
     eq_to_diff: &[u32],
     diff_to_eq: &[u32],
-) -> Result<(Vec<Vec<VarIdx>>, Vec<Vec<EqIdx>>), IndexError> {
+) -> Result<DummyLevels, IndexError> {
     let g = augmented.incidence();
     let is_derivative_eq = |e: u32| diff_to_eq[e as usize] != NONE;
     let mut equations: Vec<u32> = (0..g.n_equations() as u32)

@@ -136,10 +136,15 @@ fn cstr_linearisation_matches_the_published_matrix() {
     // A = -(F_x - F_z (f3_x / f3_z)) over the two state equations (F_x' = I).
     let m = cstr();
     let tape = Tape::compile(&m.arena, &m.residuals, &m.layout).unwrap();
-    let wrt: Vec<SlotId> = m.layout.slots_of_kind(&[SlotKind::State, SlotKind::Algebraic]);
+    let wrt: Vec<SlotId> = m
+        .layout
+        .slots_of_kind(&[SlotKind::State, SlotKind::Algebraic]);
     let mut jac = SparseJacobian::<4>::new(&tape, &wrt).unwrap();
     jac.evaluate(&tape, &m.point).unwrap();
-    let dr = [-jac.get(2, 0) / jac.get(2, 2), -jac.get(2, 1) / jac.get(2, 2)];
+    let dr = [
+        -jac.get(2, 0) / jac.get(2, 2),
+        -jac.get(2, 1) / jac.get(2, 2),
+    ];
     let a: Vec<f64> = (0..2)
         .flat_map(|i| (0..2).map(move |j| (i, j)))
         .map(|(i, j)| -(jac.get(i, j) + jac.get(i, 2) * dr[j]))
@@ -250,11 +255,9 @@ fn stiff_with_loops(n_copies: u32) -> Model {
 #[test]
 fn stiff_model_with_algebraic_loops_matches_finite_differences() {
     let m = stiff_with_loops(5);
-    let all = m.layout.slots_of_kind(&[
-        SlotKind::Derivative,
-        SlotKind::State,
-        SlotKind::Algebraic,
-    ]);
+    let all = m
+        .layout
+        .slots_of_kind(&[SlotKind::Derivative, SlotKind::State, SlotKind::Algebraic]);
     let passes_k2 = check_against_finite_differences::<2>(&m, &all);
     let passes_k8 = check_against_finite_differences::<8>(&m, &all);
     assert!(passes_k8 < passes_k2, "wider duals need fewer passes");
@@ -266,11 +269,9 @@ fn stiff_model_with_algebraic_loops_matches_finite_differences() {
 fn the_pattern_follows_the_active_structure_only() {
     let m = stiff_with_loops(1);
     let tape = Tape::compile(&m.arena, &m.residuals, &m.layout).unwrap();
-    let all = m.layout.slots_of_kind(&[
-        SlotKind::Derivative,
-        SlotKind::State,
-        SlotKind::Algebraic,
-    ]);
+    let all = m
+        .layout
+        .slots_of_kind(&[SlotKind::Derivative, SlotKind::State, SlotKind::Algebraic]);
     let p = SparsityPattern::of_tape(&tape, &all);
     // Row 2 (y1 + y2 + y3 = 1) touches exactly the three states (columns 2, 3, 4).
     assert_eq!(p.row(2), &[2, 3, 4]);
@@ -347,6 +348,105 @@ proptest! {
             for (i, o) in out.iter().enumerate() {
                 let diff = (jac.get(i, j) - o.eps).abs();
                 prop_assert!(diff <= 1e-12 * o.eps.abs().max(1.0), "({i},{j}) {} vs {}", jac.get(i, j), o.eps);
+            }
+        }
+    }
+}
+
+/// One random operation over earlier pool entries: (kind, operand picks, constant).
+type RandomOp = (u8, usize, usize, f64);
+
+/// Builds residuals from a random operation sequence over four variables, covering every
+/// operator (so every derivative rule of the Jacobian sweep meets the generic num-dual path).
+fn random_expressions(ops: &[RandomOp]) -> (ExprArena, Vec<ExprId>, SlotLayout) {
+    let mut a = ExprArena::new();
+    let mut layout = SlotLayout::new();
+    let mut pool: Vec<ExprId> = Vec::new();
+    for j in 0..4 {
+        layout.push(Leaf::Var(VarId(j)), SlotKind::Algebraic).unwrap();
+        pool.push(a.var(VarId(j)));
+    }
+    let unary = [
+        UnaryOp::Neg,
+        UnaryOp::Exp,
+        UnaryOp::Ln,
+        UnaryOp::Log10,
+        UnaryOp::Sqrt,
+        UnaryOp::Abs,
+        UnaryOp::Sgn,
+        UnaryOp::Sin,
+        UnaryOp::Cos,
+        UnaryOp::Tan,
+        UnaryOp::Tanh,
+        UnaryOp::Asin,
+        UnaryOp::Acos,
+        UnaryOp::Atan,
+        UnaryOp::Sinh,
+        UnaryOp::Cosh,
+    ];
+    for &(kind, i, j, c) in ops {
+        let x = pool[i % pool.len()];
+        let y = pool[j % pool.len()];
+        let k = a.constant(c);
+        let e = match kind % 12 {
+            0 => a.unary(unary[(i + j) % unary.len()], x),
+            1 => a.add(x, y),
+            2 => a.sub(k, x),
+            3 => a.mul(x, y),
+            4 => a.div(x, y),
+            5 => a.div(k, x),
+            6 => a.pow(x, k),
+            7 => a.powi(x, (j % 5) as i32 - 2),
+            8 => a.pow(x, y),
+            9 => a.min(x, y),
+            10 => a.max(x, k),
+            _ => {
+                let cond = a.compare(CmpOp::Lt, x, y);
+                let t = a.mul(x, k);
+                a.select(cond, t, y)
+            }
+        };
+        pool.push(e);
+    }
+    let roots = pool[4..].to_vec();
+    (a, roots, layout)
+}
+
+proptest! {
+    #[test]
+    fn jacobian_sweep_agrees_with_generic_dual_evaluation(
+        ops in proptest::collection::vec((0u8..12, 0usize..64, 0usize..64, 0.2f64..1.8), 1..40),
+        point in proptest::collection::vec(0.1f64..0.9, 4),
+    ) {
+        let (a, roots, layout) = random_expressions(&ops);
+        let tape = Tape::compile(&a, &roots, &layout).unwrap();
+        let wrt = layout.slots_of_kind(&[SlotKind::Algebraic]);
+        let mut jac = SparseJacobian::<2>::new(&tape, &wrt).unwrap();
+        jac.evaluate(&tape, &point).unwrap();
+        let mut ws = tape.workspace::<num_dual::Dual64>();
+        let mut out = vec![num_dual::Dual64::from(0.0); roots.len()];
+        let mut plain = vec![0.0; roots.len()];
+        let mut fws = tape.workspace::<f64>();
+        tape.eval(&point, &mut fws, &mut plain).unwrap();
+        for (r, p) in jac.residual().iter().zip(&plain) {
+            prop_assert!(r.to_bits() == p.to_bits() || (r.is_nan() && p.is_nan()));
+        }
+        for j in 0..4 {
+            let x: Vec<num_dual::Dual64> = point
+                .iter()
+                .enumerate()
+                .map(|(k, &v)| num_dual::Dual64::new(v, if k == j { 1.0 } else { 0.0 }))
+                .collect();
+            tape.eval(&x, &mut ws, &mut out).unwrap();
+            for (i, o) in out.iter().enumerate() {
+                let (sweep, generic) = (jac.get(i, j), o.eps);
+                if !sweep.is_finite() || !generic.is_finite() || !o.re.is_finite() {
+                    continue;
+                }
+                prop_assert!(
+                    (sweep - generic).abs() <= 1e-9 * generic.abs().max(1.0),
+                    "row {i} col {j}: sweep {sweep} vs num-dual {generic}"
+                );
             }
         }
     }

@@ -1,6 +1,7 @@
 //! `gmpc check FILE...`: reads and parses each file and reports every diagnostic. Exit code 0
 //! when no file has errors (warnings allowed), 1 when some file has errors, 2 when a file
-//! cannot be read. (Semantic checks of the compiler will run behind this same command.)
+//! cannot be read. A file that parses cleanly and declares PROCESSes is then compiled (each
+//! PROCESS): resolution, flattening, units and structure diagnostics are reported too.
 
 use crate::render::{self, Format};
 use gmpc_lang::{Diagnostic, FileId, SourceMap};
@@ -51,6 +52,59 @@ pub fn load(map: &mut SourceMap, path: &Path) -> Result<Loaded, String> {
     }
 }
 
+/// Compiles every PROCESS of the file at `path` and returns the compiler's diagnostics (parse
+/// diagnostics excluded: they are already reported), with spans rewritten to `map`'s file ids.
+fn compile_processes(
+    map: &mut SourceMap,
+    path: &Path,
+    ast: &gmpc_lang::ast::File,
+) -> Vec<Diagnostic> {
+    let processes: Vec<&str> = ast
+        .items
+        .iter()
+        .filter_map(|i| match i {
+            gmpc_lang::ast::Item::Process(p) => Some(p.name.name.as_str()),
+            _ => None,
+        })
+        .collect();
+    if processes.is_empty() {
+        return Vec::new();
+    }
+    let Ok(lib) = super::compile::load_library(path) else {
+        return Vec::new();
+    };
+    let mut out: Vec<Diagnostic> = Vec::new();
+    for name in processes {
+        let found = match gmpc_compiler::compile(&lib, Some(name)) {
+            Ok(compiled) => compiled.warnings,
+            Err(diagnostics) => diagnostics,
+        };
+        for d in found {
+            if !lib.parse_diagnostics().contains(&d) && !out.contains(&d) {
+                out.push(d);
+            }
+        }
+    }
+    // The library numbers its files from 0; register them in `map` by name and renumber.
+    let ids: Vec<FileId> = lib
+        .sources()
+        .files()
+        .iter()
+        .map(|f| match map.files().iter().find(|m| m.name == f.name) {
+            Some(m) => m.id,
+            None => map.add(f.name.clone(), f.text.clone()),
+        })
+        .collect();
+    let remap = |span: &mut gmpc_lang::Span| span.file = ids[span.file.0 as usize];
+    for d in &mut out {
+        remap(&mut d.primary.span);
+        for l in &mut d.secondary {
+            remap(&mut l.span);
+        }
+    }
+    out
+}
+
 /// Runs `gmpc check`.
 pub fn run(args: &CheckArgs) -> ExitCode {
     let mut map = SourceMap::new();
@@ -58,7 +112,13 @@ pub fn run(args: &CheckArgs) -> ExitCode {
     let mut io_failed = false;
     for path in &args.files {
         match load(&mut map, path) {
-            Ok(loaded) => diagnostics.extend(loaded.parsed.diagnostics),
+            Ok(loaded) => {
+                let clean = !loaded.parsed.has_errors();
+                diagnostics.extend(loaded.parsed.diagnostics);
+                if clean {
+                    diagnostics.extend(compile_processes(&mut map, path, &loaded.parsed.ast));
+                }
+            }
             Err(message) => {
                 eprintln!("error: {message}");
                 io_failed = true;

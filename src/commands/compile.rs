@@ -1,6 +1,7 @@
-//! `gmpc compile --emit STAGE FILE`: runs the pipeline up to a stage and prints that stage's
-//! stable text dump. Stages are added here as the pipeline grows; today the front end's
-//! canonical syntax tree (`ast`).
+//! `gmpc compile --emit STAGE FILE [--process NAME]`: runs the pipeline up to a stage and prints
+//! that stage's stable text dump: the front end's canonical syntax tree (`ast`), the flat model
+//! (`flat`), the classified DAE (`dae`), the incidence of the residuals in the unknowns
+//! (`incidence`) and the block lower-triangular order (`blt`).
 
 use super::check::load;
 use crate::render::{self, Format};
@@ -13,6 +14,14 @@ use std::process::ExitCode;
 pub enum Emit {
     /// The syntax tree, printed as canonical `.gpm` source.
     Ast,
+    /// The flat model: scalar variables, parameters and equations with dotted names.
+    Flat,
+    /// The DAE: states, algebraic variables, inputs, parameters and residuals.
+    Dae,
+    /// The incidence of each residual in the unknowns (x', z), matched unknowns starred.
+    Incidence,
+    /// The block lower-triangular order of the unknowns.
+    Blt,
 }
 
 /// Arguments of `gmpc compile`.
@@ -23,6 +32,9 @@ pub struct CompileArgs {
     pub emit: Emit,
     /// The `.gpm` file.
     pub file: PathBuf,
+    /// The PROCESS to compile (default: the last one in the file).
+    #[arg(long)]
+    pub process: Option<String>,
     /// How to print diagnostics.
     #[arg(long, value_enum, default_value_t = Format::Human)]
     pub format: Format,
@@ -48,6 +60,89 @@ pub fn run(args: &CompileArgs) -> ExitCode {
     }
     match args.emit {
         Emit::Ast => print!("{}", gmpc_lang::print::print(&loaded.parsed.ast)),
+        stage => return emit_compiled(args, stage),
     }
     ExitCode::SUCCESS
+}
+
+/// Runs the compiler up to `stage` and prints its dump, or the diagnostics of the failing stage.
+fn emit_compiled(args: &CompileArgs, stage: Emit) -> ExitCode {
+    use gmpc_compiler::{dae, emit, flatten};
+    let lib = match load_library(&args.file) {
+        Ok(lib) => lib,
+        Err(message) => {
+            eprintln!("error: {message}");
+            return ExitCode::from(2);
+        }
+    };
+    let process = args.process.as_deref();
+    let result = flatten::flatten(&lib, process).and_then(|mut flat| {
+        let units = flatten::check_units(&mut flat);
+        if units.iter().any(gmpc_lang::Diagnostic::is_error) {
+            return Err(units);
+        }
+        if stage == Emit::Flat {
+            return Ok((emit::flat(&flat, lib.sources()), units));
+        }
+        let (system, _, mut warnings) = dae::lower(flat)?;
+        warnings.extend(units);
+        if stage == Emit::Dae {
+            return Ok((emit::dae(&system, lib.sources()), warnings));
+        }
+        let analysis = dae::analyze(&system)?;
+        let text = if stage == Emit::Incidence {
+            emit::incidence(&system, &analysis)
+        } else {
+            emit::blt(&system, &analysis)
+        };
+        Ok((text, warnings))
+    });
+    let (text, diagnostics) = match result {
+        Ok((text, warnings)) => (Some(text), warnings),
+        Err(errors) => (None, errors),
+    };
+    if let Err(e) = render::emit(lib.sources(), &diagnostics, args.format) {
+        eprintln!("error: cannot write diagnostics: {e}");
+        return ExitCode::from(2);
+    }
+    match text {
+        Some(text) => {
+            print!("{text}");
+            ExitCode::SUCCESS
+        }
+        None => ExitCode::from(1),
+    }
+}
+
+/// Reads `path` and, transitively, every file it `USE`s (relative to the importing file) into a
+/// compiler [`Library`](gmpc_compiler::Library). A USEd file that cannot be read is left out;
+/// the compiler then reports it (`E100`).
+pub fn load_library(path: &std::path::Path) -> Result<gmpc_compiler::Library, String> {
+    let read = |p: &std::path::Path| {
+        std::fs::read(p)
+            .map(|b| String::from_utf8_lossy(&b).into_owned())
+            .map_err(|e| format!("cannot read {}: {e}", p.display()))
+    };
+    let mut lib = gmpc_compiler::Library::new();
+    lib.add(path.display().to_string(), read(path)?);
+    let mut tried: Vec<String> = Vec::new();
+    loop {
+        let missing: Vec<(gmpc_lang::FileId, String)> = lib
+            .missing_uses()
+            .into_iter()
+            .filter(|(_, u)| !tried.contains(u))
+            .collect();
+        if missing.is_empty() {
+            return Ok(lib);
+        }
+        for (from, used) in missing {
+            tried.push(used.clone());
+            let importer = std::path::PathBuf::from(&lib.sources().get(from).name);
+            let dir = importer.parent().unwrap_or(std::path::Path::new("."));
+            let candidate = dir.join(&used);
+            if let Ok(text) = read(&candidate) {
+                lib.add(candidate.display().to_string(), text);
+            }
+        }
+    }
 }

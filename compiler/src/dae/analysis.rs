@@ -312,14 +312,20 @@ impl<'d> Columns<'d> {
                 let mut eqs = plan.constraint_equations();
                 eqs.sort_by_key(|e| std::cmp::Reverse(plan.differentiations[e.index()]));
                 let worst = eqs[0];
+                let constrained = structure.incidence().vars_of(worst).to_vec();
                 let mut d = Diagnostic::error(
                     code,
                     self.eq_span(worst),
                     format!(
-                        "the DAE has index {index}: this constraint must be differentiated {} \
-                         time(s) to determine {}",
+                        "the DAE has index {index}: this constraint on {} must be differentiated \
+                         {} time(s){}",
+                        self.names(&constrained),
                         plan.differentiations[worst.index()],
-                        self.names(variables)
+                        if variables.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" to determine {}", self.names(variables))
+                        }
                     ),
                 )
                 .with_label("constraint raising the index")

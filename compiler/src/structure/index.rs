@@ -293,7 +293,14 @@ fn check_family_nonsingular(dae: &DaeStructure) -> Result<(), IndexError> {
 ///
 /// The augmented system keeps the input's equations and variables at their indices and appends the
 /// new ones: equation `n_equations + k` is `d/dt` of `new_equations[k]`, variable `n_variables + k`
-/// is `d/dt` of `new_variables[k]` (both may refer to earlier new entries).
+/// is `d/dt` of `new_variables[k]` (both may refer to earlier new entries, never to later ones, so
+/// applying the plan in order always differentiates an equation that already exists).
+///
+/// To apply it, the expression side differentiates each listed equation symbolically, naming
+/// `d/dt` of a variable by its derivative column (new columns for `new_variables`); the dummy
+/// derivatives become algebraic unknowns, and the variables whose derivative is a dummy stop being
+/// states. Variables that are not columns (parameters, inputs) need their own time derivatives if
+/// they occur in a differentiated equation.
 #[derive(Debug, Clone)]
 pub struct IndexReduction {
     /// How often each input equation is differentiated (indexed by input `EqIdx`).

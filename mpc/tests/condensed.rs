@@ -55,6 +55,7 @@ fn check_against_naive(p: &MpcProblem) {
         let z: Vec<f64> = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
         let j = p.objective(&z);
         assert_close(qp.objective(&z), j, 1e-10, "objective");
+        assert_close(qp.cost(p, &z), j, 1e-12, "simulated cost");
         // Cumulative-input rows against simulation of δU.
         for s in 0..t {
             for c in 0..nu {

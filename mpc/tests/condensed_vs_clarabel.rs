@@ -66,3 +66,60 @@ fn agrees_with_clarabel_on_afti16_and_a_mass_spring_chain() {
         assert!(active, "bounds should be active");
     }
 }
+
+/// AFTI-16 at T = 50: cond(Hc) ≈ 1e15 (the unstable pole, 1.31^50), where condensed solvers
+/// return visibly wrong moves. Ours must either flag the solve or return a feasible point whose
+/// cost matches the sparse-form reference; the moves themselves are only weakly determined.
+#[test]
+fn long_unstable_horizon_is_feasible_and_cost_optimal_or_flagged() {
+    let mut p = afti16(50);
+    let mut ours = CondensedSolver::new(&p, Settings::default()).unwrap();
+    let mut solved = 0;
+    for k in 0..20 {
+        p.dr = if k < 10 {
+            vec![0.0, 10.0]
+        } else {
+            vec![0.0, 0.0]
+        };
+        let a = ours.solve(&p).clone();
+        let mut reference = ClarabelMpc::new(&p, ClarabelSettings::default());
+        let b = reference.solve(&p).clone();
+        if a.status == SolveStatus::Solved && b.status == SolveStatus::Solved {
+            solved += 1;
+            let y = condensed_common::simulate_outputs(&p, &a.du);
+            for (i, v) in y.iter().enumerate() {
+                let r = i % 2;
+                assert!(
+                    v >= &(p.y_min[r] - 1e-6) && v <= &(p.y_max[r] + 1e-6),
+                    "sample {k}: output {i} = {v} out of bounds"
+                );
+            }
+            // Costs by simulation (independent of either solver's bookkeeping).
+            let (ja, jb) = (p.objective(&a.du), p.objective(&b.du));
+            assert!(
+                (a.objective - ja).abs() <= 1e-9 * ja.abs().max(1.0),
+                "reported cost"
+            );
+            let mut u = p.u_prev.clone();
+            for t in 0..p.horizon {
+                for (c, uc) in u.iter_mut().enumerate() {
+                    *uc += a.du[t * 2 + c];
+                    assert!(uc.abs() <= 25.0 + 1e-6, "sample {k}: input bound");
+                }
+            }
+            // cond(Hc) ≈ 1e15 leaves the cost determined to about 1e-6 relative (measured
+            // 7e-7 at worst on this sequence).
+            let rel = (ja - jb) / jb.abs().max(1.0);
+            assert!(rel < 5e-6, "sample {k}: cost {ja} vs reference {jb}");
+        } else {
+            assert_ne!(
+                a.status,
+                SolveStatus::Infeasible,
+                "sample {k}: the QP is feasible"
+            );
+        }
+        let du0 = a.du[..2].to_vec();
+        condensed_common::next_sample(&mut p, &du0);
+    }
+    assert!(solved >= 15, "only {solved} of 20 solved");
+}

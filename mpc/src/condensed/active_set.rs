@@ -46,6 +46,14 @@ pub struct ActiveSetSettings {
     /// product; a numerical certificate, zero in exact arithmetic). When off, the residual is
     /// reported as NaN. Default true.
     pub compute_dual_residual: bool,
+    /// When no inactive constraint is violated but the working set itself is satisfied only to
+    /// worse than `primal_tolerance` (ill-conditioned H: the factor updates lose accuracy),
+    /// up to this many steps of iterative refinement on the equality-constrained subproblem are
+    /// taken before the final check. Default 3.
+    pub max_refinements: usize,
+    /// A final iterate whose largest normalised violation (working set included) still exceeds
+    /// this is reported as `NumericalError` instead of `Solved`. Default 1e-6.
+    pub accuracy_tolerance: f64,
 }
 
 impl Default for ActiveSetSettings {
@@ -56,6 +64,8 @@ impl Default for ActiveSetSettings {
             dependence_tolerance: 1e-12,
             refactor_period: 100,
             compute_dual_residual: true,
+            max_refinements: 3,
+            accuracy_tolerance: 1e-6,
         }
     }
 }
@@ -124,6 +134,11 @@ pub struct ActiveSet {
     rv: Vec<f64>,
     w: Vec<f64>,
     y: Vec<f64>,
+    /// Working-set right-hand sides (b, or the primal residual during refinement).
+    bvec: Vec<f64>,
+    /// Refinement corrections of x and λ.
+    corr: Vec<f64>,
+    corr_lam: Vec<f64>,
     factorised: bool,
     warm_solves: usize,
     iterations: usize,
@@ -154,6 +169,9 @@ impl ActiveSet {
             rv: vec![0.0; n],
             w: vec![0.0; n],
             y: vec![0.0; n],
+            bvec: vec![0.0; n],
+            corr: vec![0.0; n],
+            corr_lam: vec![0.0; n],
             factorised: false,
             warm_solves: 0,
             iterations: 0,
@@ -186,15 +204,6 @@ impl ActiveSet {
     /// (side +1 lower, −1 upper), n.. the general rows.
     pub fn working_set(&self) -> impl Iterator<Item = (usize, f64, f64)> + '_ {
         (0..self.q).map(|i| (self.active[i], self.side[i], self.lambda[i]))
-    }
-
-    /// `½ x'Hx + g'x` at a KKT point, in O(n + q): stationarity `Hx = −g + Σλᵢnᵢ` and
-    /// `nᵢ'x = bᵢ` on the working set give `½(g'x + Σλᵢbᵢ)`. Only meaningful after `Solved`.
-    pub fn optimal_value(&self, qp: &QpData<'_>) -> f64 {
-        let lb: f64 = (0..self.q)
-            .map(|i| self.lambda[i] * self.bound_of(qp, self.active[i], self.side[i]))
-            .sum();
-        0.5 * (dot(qp.g, &self.x) + lb)
     }
 
     /// Forgets the working set (and, with it, the warm start).
@@ -350,12 +359,24 @@ impl ActiveSet {
     /// The GI iteration from a dual feasible (x, λ).
     fn iterate(&mut self, qp: &QpData<'_>) -> QpStatus {
         let n = self.n;
+        let mut refinements = 0;
         loop {
             let (worst, violation) = self.most_violated(qp);
             self.primal_residual = violation.max(0.0);
             let Some((p, sigma)) = worst else {
+                if self.primal_residual > self.settings.primal_tolerance
+                    && refinements < self.settings.max_refinements
+                {
+                    refinements += 1;
+                    self.refine(qp);
+                    continue;
+                }
                 self.compute_dual_residual(qp);
-                return QpStatus::Solved;
+                return if self.primal_residual <= self.settings.accuracy_tolerance {
+                    QpStatus::Solved
+                } else {
+                    QpStatus::NumericalError
+                };
             };
             let mut u_plus = 0.0;
             loop {
@@ -543,77 +564,73 @@ impl ActiveSet {
         self.q = q - 1;
     }
 
-    /// The minimiser on the working set and its multipliers. With `v = R⁻ᵀb + J₁'g`:
-    /// `x = −H⁻¹g + J₁v`, `λ = R⁻¹v` (as `J₂J₂' = H⁻¹ − J₁J₁'`). H⁻¹g costs two triangular
-    /// solves with L (n² flops), J₁'g and J₁v 2nq; for a large working set the equivalent
-    /// `x = J₁R⁻ᵀb − J₂J₂'g` (2n²) is cheaper and used instead.
+    /// The minimiser on the working set and its multipliers (see [`eqp_solve`]).
     fn solve_working_set(&mut self, qp: &QpData<'_>) {
+        for i in 0..self.q {
+            let b = self.bound_of(qp, self.active[i], self.side[i]);
+            self.bvec[i] = b;
+        }
+        let factors = Factors {
+            n: self.n,
+            q: self.q,
+            l: &self.l,
+            j: &self.j,
+            r: &self.r,
+        };
+        let out = EqpOut {
+            x: &mut self.x,
+            lam: &mut self.lambda,
+            w: &mut self.w,
+            y: &mut self.y,
+        };
+        eqp_solve(&factors, qp.g, &self.bvec[..self.q], out);
+    }
+
+    /// One step of iterative refinement on the working set: with the residuals
+    /// `r_d = Hx + g − Nλ` and `r_p = b − N'x`, the correction solves the same
+    /// equality-constrained problem with (g, b) = (r_d, r_p).
+    fn refine(&mut self, qp: &QpData<'_>) {
         let n = self.n;
         let q = self.q;
-        let small = 2 * q <= n;
-        let w_len = if small { q } else { n };
-        for i in 0..w_len {
-            self.w[i] = dot(&self.j[i * n..(i + 1) * n], qp.g);
+        for i in 0..n {
+            self.step[i] = qp.g[i] + dot(&qp.h[i * n..(i + 1) * n], &self.x);
         }
-        // y₁ = R⁻ᵀb (forward substitution; column i of R holds R[0..i, i]).
         for i in 0..q {
-            let b = self.bound_of(qp, self.active[i], self.side[i]);
-            let s = b - dot(&self.r[i * n..i * n + i], &self.y[..i]);
-            self.y[i] = s / self.r[i * n + i];
+            let (c, s, lam) = (self.active[i], self.side[i], self.lambda[i]);
+            if c < n {
+                self.step[c] -= lam * s;
+            } else {
+                let row = c - n;
+                let len = qp.row_len[row];
+                for (w, a) in self.step[..len]
+                    .iter_mut()
+                    .zip(&qp.a[row * n..row * n + len])
+                {
+                    *w -= lam * s * a;
+                }
+            }
+            let residual = -self.slack(qp, c, s);
+            self.bvec[i] = residual;
         }
-        if small {
-            // x = −H⁻¹g: L u = g (column axpys), then L' x = u (column dots).
-            self.x.copy_from_slice(qp.g);
-            for k in 0..n {
-                let uk = self.x[k] / self.l[k * n + k];
-                self.x[k] = uk;
-                let col = &self.l[k * n + k + 1..(k + 1) * n];
-                for (xi, li) in self.x[k + 1..].iter_mut().zip(col) {
-                    *xi -= li * uk;
-                }
-            }
-            for k in (0..n).rev() {
-                let col = &self.l[k * n + k + 1..(k + 1) * n];
-                let s = self.x[k] - dot(col, &self.x[k + 1..]);
-                self.x[k] = s / self.l[k * n + k];
-            }
-            for xi in self.x.iter_mut() {
-                *xi = -*xi;
-            }
-            // v = y₁ + w₁ (kept in y), x += J₁v.
-            for i in 0..q {
-                self.y[i] += self.w[i];
-                let vi = self.y[i];
-                let col = &self.j[i * n..(i + 1) * n];
-                for (x, jv) in self.x.iter_mut().zip(col) {
-                    *x += vi * jv;
-                }
-            }
-        } else {
-            for i in q..n {
-                self.y[i] = -self.w[i];
-            }
-            self.x.fill(0.0);
-            for i in 0..n {
-                let yi = self.y[i];
-                if yi != 0.0 {
-                    let col = &self.j[i * n..(i + 1) * n];
-                    for (x, jv) in self.x.iter_mut().zip(col) {
-                        *x += yi * jv;
-                    }
-                }
-            }
-            for i in 0..q {
-                self.y[i] += self.w[i];
-            }
+        let factors = Factors {
+            n,
+            q,
+            l: &self.l,
+            j: &self.j,
+            r: &self.r,
+        };
+        let out = EqpOut {
+            x: &mut self.corr,
+            lam: &mut self.corr_lam,
+            w: &mut self.w,
+            y: &mut self.y,
+        };
+        eqp_solve(&factors, &self.step, &self.bvec[..q], out);
+        for (x, c) in self.x.iter_mut().zip(&self.corr) {
+            *x += c;
         }
-        // R λ = v (back substitution).
-        for i in (0..q).rev() {
-            let mut s = self.y[i];
-            for k in i + 1..q {
-                s -= self.r[k * n + i] * self.lambda[k];
-            }
-            self.lambda[i] = s / self.r[i * n + i];
+        for (l, c) in self.lambda[..q].iter_mut().zip(&self.corr_lam) {
+            *l += c;
         }
     }
 
@@ -708,6 +725,96 @@ impl ActiveSet {
             }
         }
         self.dual_residual = self.w.iter().fold(0.0, |m, v| m.max(v.abs()));
+    }
+}
+
+/// The factors of the current working set: L (H = LL'), J = L⁻ᵀQ, R (q×q used).
+struct Factors<'a> {
+    n: usize,
+    q: usize,
+    l: &'a [f64],
+    j: &'a [f64],
+    r: &'a [f64],
+}
+
+/// Outputs and scratch of [`eqp_solve`].
+struct EqpOut<'a> {
+    x: &'a mut [f64],
+    lam: &'a mut [f64],
+    w: &'a mut [f64],
+    y: &'a mut [f64],
+}
+
+/// `min ½x'Hx + g'x  s.t.  N'x = b` on the working set, and its multipliers. With
+/// `v = R⁻ᵀb + J₁'g`: `x = −H⁻¹g + J₁v`, `λ = R⁻¹v` (as `J₂J₂' = H⁻¹ − J₁J₁'`). H⁻¹g costs two
+/// triangular solves with L (n² flops), J₁'g and J₁v 2nq; for a large working set the
+/// equivalent `x = J₁R⁻ᵀb − J₂J₂'g` (2n²) is cheaper and used instead.
+fn eqp_solve(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
+    let (n, q) = (f.n, f.q);
+    let EqpOut { x, lam, w, y } = out;
+    let small = 2 * q <= n;
+    let w_len = if small { q } else { n };
+    for i in 0..w_len {
+        w[i] = dot(&f.j[i * n..(i + 1) * n], g);
+    }
+    // y₁ = R⁻ᵀb (forward substitution; column i of R holds R[0..i, i]).
+    for i in 0..q {
+        let s = b[i] - dot(&f.r[i * n..i * n + i], &y[..i]);
+        y[i] = s / f.r[i * n + i];
+    }
+    if small {
+        // x = −H⁻¹g: L u = g (column axpys), then L' x = u (column dots).
+        x.copy_from_slice(g);
+        for k in 0..n {
+            let uk = x[k] / f.l[k * n + k];
+            x[k] = uk;
+            let col = &f.l[k * n + k + 1..(k + 1) * n];
+            for (xi, li) in x[k + 1..].iter_mut().zip(col) {
+                *xi -= li * uk;
+            }
+        }
+        for k in (0..n).rev() {
+            let col = &f.l[k * n + k + 1..(k + 1) * n];
+            let s = x[k] - dot(col, &x[k + 1..]);
+            x[k] = s / f.l[k * n + k];
+        }
+        for xi in x.iter_mut() {
+            *xi = -*xi;
+        }
+        // v = y₁ + w₁ (kept in y), x += J₁v.
+        for i in 0..q {
+            y[i] += w[i];
+            let vi = y[i];
+            let col = &f.j[i * n..(i + 1) * n];
+            for (xk, jv) in x.iter_mut().zip(col) {
+                *xk += vi * jv;
+            }
+        }
+    } else {
+        for i in q..n {
+            y[i] = -w[i];
+        }
+        x.fill(0.0);
+        for i in 0..n {
+            let yi = y[i];
+            if yi != 0.0 {
+                let col = &f.j[i * n..(i + 1) * n];
+                for (xk, jv) in x.iter_mut().zip(col) {
+                    *xk += yi * jv;
+                }
+            }
+        }
+        for i in 0..q {
+            y[i] += w[i];
+        }
+    }
+    // R λ = v (back substitution).
+    for i in (0..q).rev() {
+        let mut s = y[i];
+        for k in i + 1..q {
+            s -= f.r[k * n + i] * lam[k];
+        }
+        lam[i] = s / f.r[i * n + i];
     }
 }
 

@@ -63,6 +63,9 @@ pub struct CondensedQp {
     x_next: Vec<f64>,
     /// Bd δU₋₁ + e, the constant drive of the free response.
     drive: Vec<f64>,
+    /// Input and output-error buffers of [`CondensedQp::cost`].
+    u_cur: Vec<f64>,
+    err_buf: Vec<f64>,
     /// The model data the matrices were built from (Ad, Bd, Cd, Wy, WΔu, flattened).
     cached_model: Vec<f64>,
     built: bool,
@@ -125,6 +128,8 @@ impl CondensedQp {
             x_cur: vec![0.0; nx],
             x_next: vec![0.0; nx],
             drive: vec![0.0; nx],
+            u_cur: vec![0.0; nu],
+            err_buf: vec![0.0; ny],
             cached_model: vec![0.0; dims.model_len()],
             built: false,
         }
@@ -175,6 +180,48 @@ impl CondensedQp {
             quad += z[j] * hz;
         }
         0.5 * quad + self.g.iter().zip(z).map(|(g, x)| g * x).sum::<f64>() + self.constant
+    }
+
+    /// The MPC cost J of the move sequence z by forward simulation of the model (as
+    /// [`MpcProblem::objective`], without allocating; O(T·nx·(nx + nu))). Unlike the quadratic
+    /// form, it does not cancel catastrophically when Hc is ill-conditioned (long horizons of
+    /// unstable models). `p` must be the problem of the last [`update`](Self::update).
+    pub fn cost(&mut self, p: &MpcProblem, z: &[f64]) -> f64 {
+        let Dims {
+            nx,
+            nu,
+            ny,
+            horizon: t,
+        } = self.dims;
+        let (ad, rest) = self.cached_model.split_at(nx * nx);
+        let (bd, rest) = rest.split_at(nx * nu);
+        let (cd, rest) = rest.split_at(ny * nx);
+        let (wy, wdu) = rest.split_at(ny * ny);
+        self.x_cur.copy_from_slice(&p.x0);
+        self.u_cur.copy_from_slice(&p.u_prev);
+        let mut j = 0.0;
+        for s in 0..t {
+            let step = &z[s * nu..(s + 1) * nu];
+            for (u, d) in self.u_cur.iter_mut().zip(step) {
+                *u += d;
+            }
+            for i in 0..nx {
+                self.x_next[i] = p.e[i]
+                    + dot(&ad[i * nx..(i + 1) * nx], &self.x_cur)
+                    + dot(&bd[i * nu..(i + 1) * nu], &self.u_cur);
+            }
+            std::mem::swap(&mut self.x_cur, &mut self.x_next);
+            for r in 0..ny {
+                self.err_buf[r] = dot(&cd[r * nx..(r + 1) * nx], &self.x_cur) - p.dr[r];
+            }
+            for (r, e) in self.err_buf.iter().enumerate() {
+                j += 0.5 * e * dot(&wy[r * ny..(r + 1) * ny], &self.err_buf);
+            }
+            for (a, d) in step.iter().enumerate() {
+                j += 0.5 * d * dot(&wdu[a * nu..(a + 1) * nu], step);
+            }
+        }
+        j
     }
 
     fn model_entries(p: &MpcProblem) -> impl Iterator<Item = f64> + '_ {

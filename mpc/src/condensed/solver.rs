@@ -115,12 +115,10 @@ impl MpcSolver for CondensedSolver {
             QpStatus::Infeasible => SolveStatus::Infeasible,
             QpStatus::NumericalError => SolveStatus::NumericalError,
         };
-        if status == SolveStatus::Solved {
-            self.solution.objective = self.qp_solver.optimal_value(&data) + qp.constant;
-        } else {
+        if status != SolveStatus::Solved {
             self.project_into_input_bounds(problem);
-            self.solution.objective = self.qp.objective(&self.solution.du);
         }
+        self.solution.objective = self.qp.cost(problem, &self.solution.du);
         self.solution.status = status;
         let info = &mut self.solution.info;
         info.iterations = self.qp_solver.iterations();

@@ -250,7 +250,7 @@ impl<'a> Flattener<'a> {
             }
             let member = Member::Param {
                 dims: dims.clone(),
-                values,
+                values: values.into(),
                 first,
             };
             self.declare(id, &name.name, member, name.span);
@@ -454,7 +454,7 @@ impl<'a> Flattener<'a> {
         let member = Member::Port {
             direction,
             port_type: pt.name.name.clone(),
-            members,
+            members: std::rc::Rc::new(members),
             span: name.span,
         };
         self.declare(id, &name.name, member, name.span);
@@ -489,7 +489,7 @@ impl<'a> Flattener<'a> {
                 &name.name,
                 Member::Unit {
                     dims: dims.clone(),
-                    instances: Vec::new(),
+                    instances: std::rc::Rc::from(Vec::new()),
                 },
                 name.span,
             ) {
@@ -503,7 +503,7 @@ impl<'a> Flattener<'a> {
             if let Some((Member::Unit { instances, .. }, _)) =
                 self.instances[id as usize].members.get_mut(&name.name)
             {
-                *instances = children;
+                *instances = children.into();
             }
         }
     }

@@ -5,6 +5,8 @@
 //! A path is resolved segment by segment: a unit (array element) opens its own member table, a
 //! port gives access to its members, and a variable or parameter must be the last segment.
 //! Indices are evaluated as structural integers in the context where the path is written.
+//! Large member data (unit arrays, parameter values, port members) is shared (`Rc`), so looking
+//! a member up costs O(1) whatever the array size.
 
 use super::Flattener;
 use super::codes;
@@ -14,6 +16,7 @@ use crate::resolve::{codes as rcodes, undefined};
 use gmpc_lang::Span;
 use gmpc_lang::ast::{Expr, Path, PathSegment, PortDirection};
 use indexmap::IndexMap;
+use std::rc::Rc;
 
 /// A block of consecutive ids with an array shape (empty `dims`: a scalar).
 #[derive(Clone, Debug)]
@@ -28,7 +31,7 @@ pub(crate) enum Member {
     /// A parameter: REAL ones have symbolic ids, all have values.
     Param {
         dims: Vec<usize>,
-        values: Vec<f64>,
+        values: Rc<[f64]>,
         first: Option<ParamId>,
     },
     /// A variable (array elements have consecutive ids).
@@ -37,13 +40,13 @@ pub(crate) enum Member {
     Port {
         direction: PortDirection,
         port_type: String,
-        members: IndexMap<String, Shaped<VarId>>,
+        members: Rc<IndexMap<String, Shaped<VarId>>>,
         span: Span,
     },
     /// A unit: the child instances, row-major.
     Unit {
         dims: Vec<usize>,
-        instances: Vec<u32>,
+        instances: Rc<[u32]>,
     },
 }
 

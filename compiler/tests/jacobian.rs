@@ -363,7 +363,9 @@ fn random_expressions(ops: &[RandomOp]) -> (ExprArena, Vec<ExprId>, SlotLayout) 
     let mut layout = SlotLayout::new();
     let mut pool: Vec<ExprId> = Vec::new();
     for j in 0..4 {
-        layout.push(Leaf::Var(VarId(j)), SlotKind::Algebraic).unwrap();
+        layout
+            .push(Leaf::Var(VarId(j)), SlotKind::Algebraic)
+            .unwrap();
         pool.push(a.var(VarId(j)));
     }
     let unary = [

@@ -21,7 +21,9 @@ fn evaluation_and_jacobians_do_not_allocate() {
     let mut a = ExprArena::new();
     let mut layout = SlotLayout::new();
     for i in 0..n {
-        layout.push(Leaf::Der(VarId(i)), SlotKind::Derivative).unwrap();
+        layout
+            .push(Leaf::Der(VarId(i)), SlotKind::Derivative)
+            .unwrap();
     }
     for i in 0..n {
         layout.push(Leaf::Var(VarId(i)), SlotKind::State).unwrap();
@@ -61,7 +63,8 @@ fn evaluation_and_jacobians_do_not_allocate() {
     let region = Region::new(GLOBAL);
     for _ in 0..3 {
         tape.eval(&values, &mut ws, &mut out).unwrap();
-        tape.eval(&dual_values, &mut dual_ws, &mut dual_out).unwrap();
+        tape.eval(&dual_values, &mut dual_ws, &mut dual_out)
+            .unwrap();
         jac.evaluate(&tape, &values).unwrap();
         assert!(jac.csr_values(&mut csr));
     }

@@ -3,8 +3,8 @@
 //! [`SparseJacobian`] is prepared once for a tape and a list of slots (pattern, colouring, the
 //! colour of every load, a tangent register file) and then refilled in place by
 //! [`SparseJacobian::evaluate`], which allocates nothing. The sweep carries K derivative
-//! directions per register as `[f64; K]` (see `tangent` for why not `DualSVec64<K>`). Each pass seeds the columns of up to K colours with unit directions, runs
-//! the tape once, and scatters each residual's derivative parts into the CSC values; because
+//! directions per register as `[f64; K]` (see `tangent` for why not `DualSVec64<K>`). Each pass
+//! seeds the columns of up to K colours with unit directions, runs the tape once, and scatters each residual's derivative parts into the CSC values; because
 //! columns of one colour share no row, every entry is read from exactly one direction with no
 //! subtraction, so the result is exact to rounding. The residual values come for free from the
 //! real parts of the first pass.

@@ -4,9 +4,10 @@
 //! Why: a dense forward-mode Jacobian costs one tape pass per unknown, O(n²) for the banded
 //! systems flowsheets produce. The incidence pattern is known from the tape, so columns that
 //! never share a row (structurally orthogonal columns) can be seeded in the same direction and
-//! recovered without cancellation (Curtis, Powell and Reid, *IMA J. Appl. Math.* 1974). With
-//! K derivative directions per register each pass carries K such colour groups, so a Jacobian costs
-//! `ceil(colours / K)` passes of about the cost of K+1 residual evaluations each.
+//! recovered without cancellation (Curtis, Powell and Reid, *IMA J. Appl. Math.* 1974). Each
+//! register of the sweep carries K derivative directions, so one pass handles K colour groups
+//! and a Jacobian costs `ceil(colours / K)` passes. One pass costs at most about K + 1 residual
+//! evaluations; measured on the 1-D benchmark a K = 4 pass costs about 1.7 (see BENCHMARKS.md).
 //!
 //! - [`sparsity`]: the incidence pattern ∂F/∂(chosen slots), as CSC with a CSR view.
 //! - [`coloring`]: greedy distance-2 column colouring and its validity check.

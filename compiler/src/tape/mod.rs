@@ -13,11 +13,14 @@
 //! when the workspace is created and never change, temporaries reuse dead registers.
 //!
 //! Evaluation is generic over `D: DualNum<Primitive = f64> + Copy`: `f64` for residuals, `Dual64`
-//! for one directional derivative (J·v), `DualSVec64<K>` for K seeded Jacobian columns at once
-//! (see [`crate::ad`]). Conditions are evaluated on real parts; booleans are stored as 0 or 1.
+//! for one directional derivative (J·v), or any other `DualNum` (e.g. `DualSVec64<K>`, hyper-duals
+//! for second derivatives). Sparse Jacobians use a specialised tangent sweep over the same
+//! instructions (see [`crate::ad`]). Conditions are evaluated on real parts; booleans are stored
+//! as 0 or 1.
 //!
 //! A tape covers any list of residuals: the whole DAE, one equation, or one block of the
-//! block-triangular order (compile one tape per block).
+//! block-triangular order. To build one tape per block from a large arena, reuse one
+//! [`TapeCompiler`], whose scratch makes each compilation cost O(size of the block's cone).
 
 mod layout;
 pub(crate) mod regalloc;

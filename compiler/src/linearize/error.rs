@@ -89,6 +89,12 @@ pub enum LinearizeError {
         /// Rows of the output tape (0 without one).
         n_rows: usize,
     },
+    /// A variable id the DAE does not have.
+    #[error("E302: variable {} does not exist in the DAE", .var.0)]
+    UnknownVariable {
+        /// The id.
+        var: crate::expr::VarId,
+    },
     /// An input listed twice.
     #[error("E303: input slot {} is listed twice", .slot.0)]
     DuplicateInput {
@@ -186,6 +192,9 @@ pub enum LinearizeError {
         /// Slots of the layout.
         layout: usize,
     },
+    /// A residual or output expression reads a leaf the layout has no slot for.
+    #[error("E310: {0}")]
+    Tape(#[from] crate::tape::TapeError),
     /// The point has the wrong length.
     #[error("E311: the point has {got} values, the layout has {expected} slots")]
     PointLength {
@@ -216,7 +225,9 @@ impl LinearizeError {
         use LinearizeError as E;
         match self {
             E::NotAnInput { .. } => codes::NOT_AN_INPUT,
-            E::UnknownSlot { .. } | E::UnknownOutputExpression { .. } => codes::UNKNOWN_SLOT,
+            E::UnknownSlot { .. }
+            | E::UnknownOutputExpression { .. }
+            | E::UnknownVariable { .. } => codes::UNKNOWN_SLOT,
             E::DuplicateInput { .. } => codes::DUPLICATE_INPUT,
             E::OutputWithoutState { .. } => codes::OUTPUT_WITHOUT_STATE,
             E::OutputNotAVariable { .. } => codes::OUTPUT_NOT_A_VARIABLE,
@@ -224,7 +235,7 @@ impl LinearizeError {
             E::NotSquare { .. } | E::StructurallySingular { .. } => codes::STRUCTURALLY_SINGULAR,
             E::SingularAtPoint { .. } => codes::SINGULAR_AT_POINT,
             E::NotConsistent { .. } => codes::NOT_CONSISTENT,
-            E::UnpairedSlot { .. } | E::LayoutMismatch { .. } => codes::BAD_LAYOUT,
+            E::UnpairedSlot { .. } | E::LayoutMismatch { .. } | E::Tape(_) => codes::BAD_LAYOUT,
             E::PointLength { .. } | E::NonFinitePoint { .. } | E::NonFiniteEvaluation { .. } => {
                 codes::BAD_POINT
             }

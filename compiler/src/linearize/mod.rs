@@ -22,11 +22,13 @@
 
 #![allow(non_snake_case)]
 
+mod dae;
 mod error;
 mod lu;
 mod model;
 pub mod reach;
 
+pub use dae::{DaeOutput, guess_point};
 pub use error::{LinearizeError, codes};
 pub use model::LinearModel;
 pub use reach::{DropReason, DroppedState, StateSelection, StateSubset};

@@ -2,7 +2,7 @@
 //! sparse, construction-free, matrix-free QP path of `mpc.md` §2.2.
 //!
 //! The dynamics stay equalities `r_k = s_{k+1} − Ã s_k − B̃ v_k − ẽ = 0` (stage form in
-//! [`stage`]); every other constraint is a box on one coordinate. The outer loop is the method
+//! `stage.rs`); every other constraint is a box on one coordinate. The outer loop is the method
 //! of multipliers on those equalities with a Nesterov extrapolation of the multipliers and
 //! adaptive restart; the inner loop minimises the augmented Lagrangian by exact coordinate
 //! minimisation in reverse cyclic order (stages N…1, states then inputs, each in reverse), with
@@ -31,7 +31,20 @@
 //! (the last stage repeated) and clipped into the new bounds; the residuals are recomputed from
 //! scratch at the start of every solve.
 //!
-//! `solve` allocates nothing: the workspace is built once by [`Cdal::new`].
+//! `solve` allocates nothing: the workspace is built once by [`Cdal::new`] (or
+//! [`Cdal::new_stage`] for a [`StageProblem`] given directly in stage form).
+//!
+//! **Performance, honestly** (BENCHMARKS.md, `mpc` section): this is the §2.2 specification and
+//! it converges to the published AFTI-16 values, but like the C prototype of §2.4 it needs
+//! thousands of sweeps per QP on AFTI-16 (median ≈ 3 300 warm, 6 600 cold at ε = 1e-6, T = 10),
+//! i.e. milliseconds where the condensed active set takes microseconds. Measured and not kept:
+//! ρ ∈ {0.1 … 100} (ρ = 1 best; ρ ≥ 10 stalls), adaptive inner sweeps (3 or 10: more sweeps
+//! in total), symmetric sweep order (diverges with one sweep per multiplier step), exact
+//! stage-block updates by a per-solve Cholesky of each block's curvature (3 174 vs 3 317
+//! median sweeps: the within-stage coupling is not the bottleneck; the multiplier iteration
+//! is), other preconditioners (row norms of [I, −Ā, −B̄], √(1+Q_jj), powers ½ and 2 of the
+//! column norms: none better than E_j = ‖Ā_{:,j}‖₂). Kept: the model-consistent warm-start tail and packed column storage (−30 % per
+//! sweep). Use the condensed active set where it applies; CDAL is the construction-free path.
 
 #![allow(non_snake_case)]
 
@@ -53,33 +66,33 @@ struct Outcome {
 }
 use std::time::Instant;
 
-/// CDAL settings; defaults in brackets.
+/// CDAL settings, each with its default.
 #[derive(Clone, Copy, Debug)]
 pub struct Settings {
-    /// Augmented-Lagrangian penalty ρ on the scaled dynamics residual [1.0].
+    /// Augmented-Lagrangian penalty ρ on the scaled dynamics residual (default 1.0).
     pub rho: f64,
-    /// Outer (multiplier) iteration budget [20 000].
+    /// Outer (multiplier) iteration budget (default 20 000).
     pub max_iter: usize,
-    /// Coordinate sweeps per outer iteration before the multiplier step [1].
+    /// Coordinate sweeps per outer iteration before the multiplier step (default 1).
     pub inner_sweeps: usize,
     /// Adaptive CD–AL coupling: after `inner_sweeps`, keep sweeping (up to this many in all)
-    /// while the largest coordinate change exceeds `max(eps_dual, coupling · pres)` [1 = off].
+    /// while the largest coordinate change exceeds `max(eps_dual, coupling · pres)` (default 1 = off).
     pub max_inner_sweeps: usize,
-    /// The κ of the adaptive coupling [0.1].
+    /// The κ of the adaptive coupling (default 0.1).
     pub coupling: f64,
-    /// Dynamics-residual tolerance, unscaled ∞-norm [1e-6].
+    /// Dynamics-residual tolerance, unscaled ∞-norm (default 1e-6).
     pub eps_primal: f64,
-    /// Iterate-change and KKT (projected gradient) tolerance, unscaled ∞-norm [1e-6].
+    /// Iterate-change and KKT (projected gradient) tolerance, unscaled ∞-norm (default 1e-6).
     pub eps_dual: f64,
-    /// Nesterov restart factor η [0.999].
+    /// Nesterov restart factor η (default 0.999).
     pub restart: f64,
-    /// Outer iterations between failed KKT certificate attempts [10].
+    /// Outer iterations between failed KKT certificate attempts (default 10).
     pub kkt_interval: usize,
-    /// Column-norm preconditioner E of §2.2 step 0 [true].
+    /// Column-norm preconditioner E of §2.2 step 0 (default true).
     pub precondition: bool,
-    /// Warm start from the shifted previous solution [true].
+    /// Warm start from the shifted previous solution (default true).
     pub warm_start: bool,
-    /// Run the Farkas infeasibility test every 10 iterations [true].
+    /// Run the Farkas infeasibility test every 10 iterations (default true).
     pub detect_infeasibility: bool,
 }
 

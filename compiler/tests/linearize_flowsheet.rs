@@ -83,7 +83,7 @@ fn flowsheet_kept_states_match_the_design_example() {
     assert_eq!(dae.states.len(), 5);
     let tc = var(&dae, "P.R101.Tc");
     let t = var(&dae, "P.R101.T");
-    let (mut lin, layout) = Linearizer::for_dae(
+    let (lin, layout) = Linearizer::for_dae(
         &dae,
         &[tc],
         &[DaeOutput::Var(t)],
@@ -115,6 +115,33 @@ fn flowsheet_kept_states_match_the_design_example() {
     );
     assert_eq!(reasons.len(), 3);
 
+    // Y = vapour purity keeps the drum states too.
+    let xa = var(&dae, "P.V201.Vap.xA");
+    let (lin, layout) = Linearizer::for_dae(
+        &dae,
+        &[tc],
+        &[DaeOutput::Var(xa)],
+        LinearizeOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        names(&dae, &lin, &layout),
+        ["P.R101.NA", "P.R101.T", "P.V201.ML", "P.V201.NA"]
+    );
+}
+
+#[test]
+fn flowsheet_linearisation_matches_finite_differences_of_residuals() {
+    let dae = plant();
+    let tc = var(&dae, "P.R101.Tc");
+    let t = var(&dae, "P.R101.T");
+    let (mut lin, layout) = Linearizer::for_dae(
+        &dae,
+        &[tc],
+        &[DaeOutput::Var(t)],
+        LinearizeOptions::default(),
+    )
+    .unwrap();
     // Linearise at the defaults (made consistent by Newton): the reactor loop is stable there.
     let point = guess_point(&dae, &layout, 0.0);
     let model = lin.at(&point).unwrap();
@@ -177,18 +204,4 @@ fn flowsheet_kept_states_match_the_design_example() {
             "xdot {got} vs {want}"
         );
     }
-
-    // Y = vapour purity keeps the drum states too.
-    let xa = var(&dae, "P.V201.Vap.xA");
-    let (lin, layout) = Linearizer::for_dae(
-        &dae,
-        &[tc],
-        &[DaeOutput::Var(xa)],
-        LinearizeOptions::default(),
-    )
-    .unwrap();
-    assert_eq!(
-        names(&dae, &lin, &layout),
-        ["P.R101.NA", "P.R101.T", "P.V201.ML", "P.V201.NA"]
-    );
 }

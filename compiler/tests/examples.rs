@@ -94,3 +94,68 @@ fn pendulum_reports_index_three_at_the_constraint() {
         .collect();
     assert_eq!(once, ["$x = u ;", "$y = v ;"], "{d:#?}");
 }
+
+/// Inline snapshots of the structural dumps of the CSTR (`gmpc compile --emit incidence|blt`).
+#[test]
+fn cstr_incidence_and_blt_dumps() {
+    let (_, c) = example("cstr.gpm");
+    let incidence = emit::incidence(&c.dae, &c.structure);
+    assert_eq!(
+        incidence,
+        "incidence 5 equations x 5 unknowns, 9 entries
+unknowns
+  u0 $R1.Ca
+  u1 $R1.T
+  u2 R1.k
+  u3 R1.r
+  u4 R1.Q
+rows
+  e0: *R1.k
+  e1: R1.k, *R1.r
+  e2: *R1.Q
+  e3: *$R1.Ca, R1.r
+  e4: *$R1.T, R1.r, R1.Q
+"
+    );
+    assert_eq!(
+        emit::blt(&c.dae, &c.structure),
+        "blt 5 blocks, largest 1
+  b0 [1]: e0 -> R1.k
+  b1 [1]: e1 -> R1.r
+  b2 [1]: e2 -> R1.Q
+  b3 [1]: e3 -> $R1.Ca
+  b4 [1]: e4 -> $R1.T
+"
+    );
+}
+
+/// An algebraic loop shows up as one BLT block holding all its equations.
+#[test]
+fn an_algebraic_loop_is_one_blt_block() {
+    let text = r#"
+TYPE
+  Num = 1.0 : -1E9 : 1E9
+END
+MODEL Loop
+  VARIABLE a, b, c, d AS Num
+  EQUATION
+    a = 1 ;
+    b + c = a ;
+    b - c * c = 0.5 ;
+    d = b * c ;
+END
+PROCESS P
+  UNIT l AS Loop
+END
+"#;
+    let lib = Library::single("loop.gpm", text);
+    let c = compile(&lib, None).unwrap_or_else(|d| panic!("{d:#?}"));
+    assert_eq!(
+        emit::blt(&c.dae, &c.structure),
+        "blt 3 blocks, largest 2
+  b0 [1]: e0 -> l.a
+  b1 [2]: e1 e2 -> l.b, l.c
+  b2 [1]: e3 -> l.d
+"
+    );
+}

@@ -60,8 +60,16 @@ fn diffreac_sparse(n: usize) -> f64 {
 fn diffreac(n: usize, kind: LinearSolverKind) -> f64 {
     let model = DiffReac { n };
     let y0 = model.initial();
-    let mut sim =
-        Simulator::new(&model, 0.0, &y0, &[], &InitSpec::fixed(n), None, std_tol(kind)).unwrap();
+    let mut sim = Simulator::new(
+        &model,
+        0.0,
+        &y0,
+        &[],
+        &InitSpec::fixed(n),
+        None,
+        std_tol(kind),
+    )
+    .unwrap();
     sim.advance_to(1.0).unwrap();
     sim.state()[0]
 }
@@ -92,7 +100,8 @@ fn tank_100_samples(method: Method) -> f64 {
     .unwrap();
     for j in 1..=100 {
         sim.advance_to(j as f64 * 0.1).unwrap();
-        sim.set_inputs(&[1.0 + 0.5 * (j as f64 * 0.3).sin()]).unwrap();
+        sim.set_inputs(&[1.0 + 0.5 * (j as f64 * 0.3).sin()])
+            .unwrap();
     }
     sim.state()[0]
 }

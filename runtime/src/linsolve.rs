@@ -16,6 +16,7 @@ pub(crate) enum BlockMatrix {
         values: Vec<f64>,
         /// Per pattern entry, the position in `values`.
         slot: Vec<usize>,
+        pivots: Vec<usize>,
     },
     Sparse {
         n: usize,
@@ -36,6 +37,7 @@ impl BlockMatrix {
                 n,
                 values: vec![0.0; n * n],
                 slot,
+                pivots: vec![0; n],
             };
         }
         let mut order: Vec<usize> = (0..entries.len()).collect();
@@ -84,16 +86,15 @@ impl BlockMatrix {
     }
 
     /// Solve `A x = rhs` in place. Returns false if A is singular or the result is not finite.
-    pub fn solve_in_place(&self, rhs: &mut [f64]) -> bool {
+    pub fn solve_in_place(&mut self, rhs: &mut [f64]) -> bool {
         match self {
-            BlockMatrix::Dense { n, values, .. } => {
-                let a = nalgebra::DMatrix::from_column_slice(*n, *n, values);
-                let lu = a.lu();
-                let mut b = nalgebra::DVector::from_column_slice(rhs);
-                if !lu.solve_mut(&mut b) {
+            BlockMatrix::Dense {
+                n, values, pivots, ..
+            } => {
+                if !dense_lu_in_place(*n, values, pivots) {
                     return false;
                 }
-                rhs.copy_from_slice(b.as_slice());
+                dense_lu_solve(*n, values, pivots, rhs);
             }
             BlockMatrix::Sparse {
                 n,
@@ -115,5 +116,115 @@ impl BlockMatrix {
             }
         }
         rhs.iter().all(|v| v.is_finite())
+    }
+}
+
+/// LU with partial pivoting of the column-major n×n `a`, in place (no allocation: the
+/// initialisation runs again after every input change). False if a pivot is zero.
+fn dense_lu_in_place(n: usize, a: &mut [f64], pivots: &mut [usize]) -> bool {
+    for k in 0..n {
+        let (mut p, mut best) = (k, a[k * n + k].abs());
+        for i in k + 1..n {
+            let v = a[k * n + i].abs();
+            if v > best {
+                p = i;
+                best = v;
+            }
+        }
+        pivots[k] = p;
+        if best == 0.0 || !best.is_finite() {
+            return false;
+        }
+        if p != k {
+            for j in 0..n {
+                a.swap(j * n + k, j * n + p);
+            }
+        }
+        let inv = 1.0 / a[k * n + k];
+        for i in k + 1..n {
+            a[k * n + i] *= inv;
+        }
+        for j in k + 1..n {
+            let akj = a[j * n + k];
+            if akj != 0.0 {
+                for i in k + 1..n {
+                    a[j * n + i] -= a[k * n + i] * akj;
+                }
+            }
+        }
+    }
+    true
+}
+
+/// Solve with the factors of [`dense_lu_in_place`].
+fn dense_lu_solve(n: usize, lu: &[f64], pivots: &[usize], b: &mut [f64]) {
+    // The row swaps were applied to whole rows (LAPACK style), so all of them go first.
+    for (k, &p) in pivots.iter().enumerate().take(n) {
+        b.swap(k, p);
+    }
+    for k in 0..n {
+        let bk = b[k];
+        for i in k + 1..n {
+            b[i] -= lu[k * n + i] * bk;
+        }
+    }
+    for k in (0..n).rev() {
+        b[k] /= lu[k * n + k];
+        let bk = b[k];
+        for i in 0..k {
+            b[i] -= lu[k * n + i] * bk;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::BlockMatrix;
+
+    /// A 4×4 matrix that needs row exchanges, through both the dense and the sparse path.
+    #[test]
+    fn both_paths_solve_a_system_that_needs_pivoting() {
+        let a = [
+            [0.0, 2.0, 0.0, 1.0],
+            [3.0, 0.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0, 4.0],
+            [1.0, 0.0, 5.0, 0.5],
+        ];
+        let mut entries = Vec::new();
+        let mut values = Vec::new();
+        for (i, row) in a.iter().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                if v != 0.0 {
+                    entries.push((i, j));
+                    values.push(v);
+                }
+            }
+        }
+        let x_true = [1.0, -2.0, 0.5, 3.0];
+        let b: Vec<f64> = a
+            .iter()
+            .map(|row| row.iter().zip(&x_true).map(|(r, x)| r * x).sum())
+            .collect();
+        for dense in [true, false] {
+            let mut m = if dense {
+                BlockMatrix::new(4, &entries)
+            } else {
+                // Force the sparse representation by embedding in a big identity block.
+                let n = 60;
+                let mut e = entries.clone();
+                e.extend((4..n).map(|i| (i, i)));
+                BlockMatrix::new(n, &e)
+            };
+            let vals = values.clone();
+            m.fill(|k| if k < vals.len() { vals[k] } else { 1.0 });
+            let mut x = b.clone();
+            if !dense {
+                x.resize(60, 0.0);
+            }
+            assert!(m.solve_in_place(&mut x));
+            for i in 0..4 {
+                assert!((x[i] - x_true[i]).abs() < 1e-12, "dense {dense}: {x:?}");
+            }
+        }
     }
 }

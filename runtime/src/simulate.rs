@@ -150,8 +150,10 @@ struct Drive<'r> {
     upper: &'r [f64],
     inputs: &'r [f64],
     recorder: &'r mut Recorder,
+    /// Scratch for the state, one entry per variable.
     y: &'r mut [f64],
-    dy: &'r mut [f64],
+    /// Number of differential states.
+    nx: usize,
 }
 
 /// The object-safe face of one diffsol configuration (matrix type × linear solver).
@@ -346,7 +348,6 @@ where
 {
     let eqn = problem.eqn();
     let n = d.y.len();
-    let nx = d.dy.len();
     let segment_end = |t: f64| match d.max_step {
         Some(h) => (t + h).min(d.t_end),
         None => d.t_end,
@@ -417,7 +418,6 @@ where
                 })?;
         }
     }
-    let _ = nx;
     d.recorder.trajectory.push_parts(d.t_end, &[d.y, d.inputs]);
     d.recorder.skip_through(d.t_end);
     Ok(())
@@ -448,9 +448,8 @@ where
     let mut dy = vec![0.0; n];
     M::read(st.y, &mut y);
     M::read(st.dy, &mut dy);
-    let nx = d.dy.len();
     let mut worst = (0usize, -1.0f64);
-    for i in 0..nx.max(1).min(n) {
+    for i in 0..d.nx.max(1).min(n) {
         let rate = dy[i].abs() / (d.atol + d.rtol * y[i].abs());
         if rate > worst.1 || rate.is_nan() {
             worst = (i, rate);
@@ -472,6 +471,7 @@ pub struct Simulator<'d> {
     reinit: Initialiser,
     options: SimulationOptions,
     inputs: Vec<f64>,
+    /// Scratch: state, and derivative `[f; 0]` at a re-initialisation.
     y: Vec<f64>,
     dy: Vec<f64>,
     recorder: Recorder,
@@ -554,7 +554,7 @@ impl<'d> Simulator<'d> {
             options,
             inputs: inputs.to_vec(),
             y,
-            dy: vec![0.0; nx],
+            dy: vec![0.0; n],
             recorder,
             failed: None,
             init_iterations: report.iterations,
@@ -606,7 +606,7 @@ impl<'d> Simulator<'d> {
             inputs: &self.inputs,
             recorder: &mut self.recorder,
             y: &mut self.y,
-            dy: &mut self.dy,
+            nx: self.structure.nx,
         };
         let r = self.engine.advance(d);
         if let Err(e) = &r {
@@ -636,13 +636,12 @@ impl<'d> Simulator<'d> {
         };
         self.init_iterations += report.iterations;
         self.init_residuals += report.residual_evaluations;
+        // y' = [f; 0] at the new consistent point.
         let nx = self.structure.nx;
-        let mut r = vec![0.0; self.structure.n];
-        self.dae.residual(t, &self.y, inputs, &mut r);
-        let mut dy = vec![0.0; self.structure.n];
-        dy[..nx].copy_from_slice(&r[..nx]);
+        self.dae.residual(t, &self.y, inputs, &mut self.dy);
+        self.dy[nx..].iter_mut().for_each(|v| *v = 0.0);
         self.inputs.copy_from_slice(inputs);
-        self.engine.reset(inputs, &self.y, &dy);
+        self.engine.reset(inputs, &self.y, &self.dy);
         self.recorder
             .trajectory
             .push_parts(t, &[&self.y, &self.inputs]);

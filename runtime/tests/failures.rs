@@ -110,3 +110,66 @@ fn finite_time_blow_up_is_reported_near_the_singularity() {
     assert!(time > 0.99 && time <= 1.0 + 1e-6, "{time}: {err}");
     assert!(err.to_string().contains("reactor.T"), "{err}");
 }
+
+/// A model object with a broken pattern or bounds is rejected with a message, not a panic.
+struct Broken {
+    pattern: Vec<(usize, usize)>,
+    bounds: (f64, f64),
+}
+
+impl SemiExplicitDae for Broken {
+    fn n_differential(&self) -> usize {
+        1
+    }
+    fn n_algebraic(&self) -> usize {
+        1
+    }
+    fn residual(&self, _t: f64, y: &[f64], _u: &[f64], r: &mut [f64]) {
+        r[0] = -y[0];
+        r[1] = y[1] - y[0];
+    }
+    fn jacobian_pattern(&self) -> Vec<(usize, usize)> {
+        self.pattern.clone()
+    }
+    fn jacobian_values(&self, _t: f64, _y: &[f64], _u: &[f64], v: &mut [f64]) {
+        v.iter_mut().for_each(|x| *x = 1.0);
+    }
+    fn bounds(&self, _i: usize) -> (f64, f64) {
+        self.bounds
+    }
+}
+
+#[test]
+fn inconsistent_model_objects_are_rejected() {
+    let cases = [
+        (
+            vec![(0, 0), (2, 1)],
+            (f64::NEG_INFINITY, f64::INFINITY),
+            "outside",
+        ),
+        (
+            vec![(0, 0), (0, 0)],
+            (f64::NEG_INFINITY, f64::INFINITY),
+            "twice",
+        ),
+        (vec![(0, 0)], (1.0, 0.0), "invalid bounds"),
+    ];
+    for (pattern, bounds, needle) in cases {
+        let model = Broken { pattern, bounds };
+        let err = Simulator::new(
+            &model,
+            0.0,
+            &[1.0, 1.0],
+            &[],
+            &InitSpec::fixed(1),
+            None,
+            Default::default(),
+        )
+        .err()
+        .expect("rejected");
+        assert!(
+            matches!(err, SimError::InvalidModel { .. }) && err.to_string().contains(needle),
+            "{err}"
+        );
+    }
+}

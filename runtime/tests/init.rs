@@ -94,7 +94,10 @@ fn whole_system_and_blt_blocks_agree() {
     .unwrap();
     assert_eq!(r2.blocks, 3);
     assert_eq!(whole[0], 2.0, "the state is held");
-    assert!((whole[1] - 3.0).abs() < 1e-12 && (whole[2] - 9.0).abs() < 1e-12);
+    assert!(
+        (whole[1] - 3.0).abs() < 1e-12 && (whole[2] - 9.0).abs() < 1e-12,
+        "{whole:?} {r1:?}"
+    );
     // z3 - 12 = exp(-z3): solve independently by fixed-point iteration.
     let mut z3: f64 = 12.0;
     for _ in 0..50 {
@@ -105,6 +108,8 @@ fn whole_system_and_blt_blocks_agree() {
     }
     assert!((whole[3] - z3).abs() < 1e-12);
     assert!(r1.residual_norm < 1e-10 && r2.residual_norm < 1e-10);
+    // Exact Jacobian, exact LU: quadratic convergence, a handful of iterations.
+    assert!(r1.iterations <= 7 && r2.iterations <= 9, "{r1:?} {r2:?}");
 }
 
 #[test]

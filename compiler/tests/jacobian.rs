@@ -453,3 +453,50 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn jacobians_with_fixed_modes_follow_the_chosen_branch() {
+    let m = stiff_with_loops(2);
+    let tape = Tape::compile(&m.arena, &m.residuals, &m.layout).unwrap();
+    let wrt = m
+        .layout
+        .slots_of_kind(&[SlotKind::State, SlotKind::Algebraic]);
+    let mut jac = SparseJacobian::<4>::new(&tape, &wrt).unwrap();
+    let mut ws = tape.workspace::<f64>();
+    let mut live = vec![false; tape.conditions().len()];
+    tape.current_modes(&m.point, &mut ws, &mut live).unwrap();
+    assert!(live.iter().all(|&on| on), "z0 = 0.7 > 0.5 in every copy");
+    // Flip every mode: the switched rows must now differentiate the ELSE branch.
+    let flipped: Vec<bool> = live.iter().map(|&on| !on).collect();
+    jac.evaluate_with_modes(&tape, &m.point, &flipped).unwrap();
+    let n = tape.n_outputs();
+    let (mut plus, mut minus) = (vec![0.0; n], vec![0.0; n]);
+    let mut x = m.point.clone();
+    for (j, s) in wrt.iter().enumerate() {
+        let s = s.index();
+        let h: f64 = 1e-6 * m.point[s].abs().max(1e-2);
+        x[s] = m.point[s] + h;
+        tape.eval_with_modes(&x, &flipped, &mut ws, &mut plus)
+            .unwrap();
+        x[s] = m.point[s] - h;
+        tape.eval_with_modes(&x, &flipped, &mut ws, &mut minus)
+            .unwrap();
+        x[s] = m.point[s];
+        for i in 0..n {
+            let fd = (plus[i] - minus[i]) / (2.0 * h);
+            let ad = jac.get(i, j);
+            assert!(
+                (ad - fd).abs() <= 1e-7 * fd.abs().max(ad.abs()).max(1e-3),
+                "({i}, {j}): AD {ad} vs FD {fd}"
+            );
+        }
+    }
+    // Row 5 (the switched row of copy 0) in the ELSE branch: z2 - LOG(1 + y2) = 0.
+    let z2_col = 5; // columns: y1 y2 y3 z0 z1 z2 of copy 0, then copy 1
+    assert_eq!(jac.get(5, z2_col), 1.0);
+    assert!((jac.get(5, 1) + 1.0 / (1.0 + m.point[3])).abs() < 1e-15);
+    assert!(matches!(
+        jac.evaluate_with_modes(&tape, &m.point, &flipped[..1]),
+        Err(gmpc_compiler::ad::JacobianError::Eval(_))
+    ));
+}

@@ -59,6 +59,7 @@ fn evaluation_and_jacobians_do_not_allocate() {
     let states = layout.slots_of_kind(&[SlotKind::State]);
     let mut jac = SparseJacobian::<4>::new(&tape, &states).unwrap();
     let mut csr = vec![0.0; jac.pattern().nnz()];
+    let mut modes = vec![false; tape.conditions().len()];
 
     let region = Region::new(GLOBAL);
     for _ in 0..3 {
@@ -67,6 +68,10 @@ fn evaluation_and_jacobians_do_not_allocate() {
             .unwrap();
         jac.evaluate(&tape, &values).unwrap();
         assert!(jac.csr_values(&mut csr));
+        tape.current_modes(&values, &mut ws, &mut modes).unwrap();
+        tape.eval_with_modes(&values, &modes, &mut ws, &mut out)
+            .unwrap();
+        jac.evaluate_with_modes(&tape, &values, &modes).unwrap();
     }
     let stats = region.change();
     assert_eq!(stats.allocations, 0, "{stats:?}");
@@ -76,4 +81,6 @@ fn evaluation_and_jacobians_do_not_allocate() {
     assert_eq!(jac.coloring().n_colors(), 3);
     assert_eq!(jac.n_passes(), 1);
     assert!(out.iter().all(|r| r.is_finite()) && dual_out.iter().all(|r| r.eps.is_finite()));
+    assert_eq!(modes.len(), n as usize);
+    assert!(modes.iter().all(|&m| m), "every state value exceeds 1 here");
 }

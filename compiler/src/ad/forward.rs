@@ -11,7 +11,7 @@
 
 use super::tangent::{self, Tangent};
 use super::{Coloring, SparsityPattern, color_columns};
-use crate::tape::{EvalError, SlotId, Tape};
+use crate::tape::{EvalError, Instr, SlotId, Tape};
 
 /// Why a Jacobian could not be prepared or evaluated.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -100,6 +100,33 @@ impl<const K: usize> SparseJacobian<K> {
 
     /// Recomputes the values (and the residual) at `values`. Allocation-free.
     pub fn evaluate(&mut self, tape: &Tape, values: &[f64]) -> Result<(), JacobianError> {
+        self.evaluate_inner(tape, values, None)
+    }
+
+    /// Like [`SparseJacobian::evaluate`] with the branches fixed by `modes` (see
+    /// [`Tape::eval_with_modes`]).
+    pub fn evaluate_with_modes(
+        &mut self,
+        tape: &Tape,
+        values: &[f64],
+        modes: &[bool],
+    ) -> Result<(), JacobianError> {
+        if modes.len() != tape.conditions().len() {
+            return Err(EvalError::Modes {
+                expected: tape.conditions().len(),
+                got: modes.len(),
+            }
+            .into());
+        }
+        self.evaluate_inner(tape, values, Some(modes))
+    }
+
+    fn evaluate_inner(
+        &mut self,
+        tape: &Tape,
+        values: &[f64],
+        modes: Option<&[bool]>,
+    ) -> Result<(), JacobianError> {
         if tape.id() != self.tape_id {
             return Err(EvalError::ForeignWorkspace.into());
         }
@@ -127,8 +154,23 @@ impl<const K: usize> SparseJacobian<K> {
                     r.eps[c - first] = 1.0;
                 }
             }
-            for (instr, dst) in &schedule.exec {
-                self.registers[*dst as usize] = tangent::step(instr, &self.registers);
+            match modes {
+                None => {
+                    for (instr, dst) in &schedule.exec {
+                        self.registers[*dst as usize] = tangent::step(instr, &self.registers);
+                    }
+                }
+                Some(modes) => {
+                    let mut k = 0;
+                    for (instr, dst) in &schedule.exec {
+                        self.registers[*dst as usize] = if let Instr::Compare(..) = instr {
+                            k += 1;
+                            Tangent::constant(f64::from(u8::from(modes[k - 1])))
+                        } else {
+                            tangent::step(instr, &self.registers)
+                        };
+                    }
+                }
             }
             if pass == 0 {
                 for (r, &o) in self.residual.iter_mut().zip(&schedule.outputs) {

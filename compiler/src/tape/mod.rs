@@ -31,7 +31,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use num_dual::DualNum;
 
-use crate::expr::{BinaryOp, CmpOp, ExprArena, ExprId, Leaf, Node, UnaryOp, apply_unary};
+use crate::expr::{BinaryOp, CmpOp, CondId, ExprArena, ExprId, Leaf, Node, UnaryOp, apply_unary};
 
 /// Why a tape could not be compiled.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -59,6 +59,14 @@ pub enum EvalError {
     #[error("output buffer has {got} entries, the tape has {expected} residuals")]
     Outputs {
         /// Number of residuals.
+        expected: usize,
+        /// Length given.
+        got: usize,
+    },
+    /// The mode vector has the wrong length.
+    #[error("mode vector has {got} entries, the tape has {expected} conditions")]
+    Modes {
+        /// Number of conditions.
         expected: usize,
         /// Length given.
         got: usize,
@@ -173,6 +181,8 @@ pub struct Tape {
     outputs: Vec<u32>,
     /// The executable form with reused registers.
     schedule: regalloc::Schedule,
+    /// The comparison of each mode, in execution order (see [`Tape::eval_with_modes`]).
+    conditions: Vec<CondId>,
 }
 
 /// The register file of one tape for one number type, reused across evaluations.
@@ -258,28 +268,15 @@ impl Tape {
         }
     }
 
-    /// Evaluates every residual: `out[i] = F_i(values)`. Allocation-free.
+    /// Evaluates every residual: `out[i] = F_i(values)`, every IF taking the branch its
+    /// condition selects at `values`. Allocation-free.
     pub fn eval<D: DualNum<Primitive = f64> + Copy>(
         &self,
         values: &[D],
         ws: &mut TapeWorkspace<D>,
         out: &mut [D],
     ) -> Result<(), EvalError> {
-        if values.len() != self.n_slots {
-            return Err(EvalError::Inputs {
-                expected: self.n_slots,
-                got: values.len(),
-            });
-        }
-        if out.len() != self.outputs.len() {
-            return Err(EvalError::Outputs {
-                expected: self.outputs.len(),
-                got: out.len(),
-            });
-        }
-        if ws.tape_id != self.id {
-            return Err(EvalError::ForeignWorkspace);
-        }
+        self.check(values.len(), out.len(), ws.tape_id, None)?;
         let regs = &mut ws.registers;
         for (r, &slot) in regs.iter_mut().zip(&self.loads) {
             *r = values[slot as usize];
@@ -291,6 +288,104 @@ impl Tape {
             *o = regs[r as usize];
         }
         Ok(())
+    }
+
+    /// The comparisons whose outcomes are the tape's *modes*, in mode order. For a comparison
+    /// `a op b` (see [`ExprArena::cond_node`]) the switching function is `a - b`
+    /// ([`ExprArena::switching_functions`]).
+    pub fn conditions(&self) -> &[CondId] {
+        &self.conditions
+    }
+
+    /// Like [`Tape::eval`], but comparison `k` (of [`Tape::conditions`]) takes the value
+    /// `modes[k]` instead of being evaluated: the branches stay fixed while an integrator steps
+    /// towards an event, and switch only when the runtime flips a mode at a located zero crossing.
+    pub fn eval_with_modes<D: DualNum<Primitive = f64> + Copy>(
+        &self,
+        values: &[D],
+        modes: &[bool],
+        ws: &mut TapeWorkspace<D>,
+        out: &mut [D],
+    ) -> Result<(), EvalError> {
+        self.check(values.len(), out.len(), ws.tape_id, Some(modes.len()))?;
+        let regs = &mut ws.registers;
+        for (r, &slot) in regs.iter_mut().zip(&self.loads) {
+            *r = values[slot as usize];
+        }
+        let mut k = 0;
+        for (instr, dst) in &self.schedule.exec {
+            regs[*dst as usize] = if let Instr::Compare(..) = instr {
+                k += 1;
+                truth(modes[k - 1])
+            } else {
+                step(instr, regs)
+            };
+        }
+        for (o, &r) in out.iter_mut().zip(&self.schedule.outputs) {
+            *o = regs[r as usize];
+        }
+        Ok(())
+    }
+
+    /// The modes at `values`: `modes[k]` is the outcome of comparison `k` evaluated there (the
+    /// initial modes, or the check after an event). Allocation-free.
+    pub fn current_modes(
+        &self,
+        values: &[f64],
+        ws: &mut TapeWorkspace<f64>,
+        modes: &mut [bool],
+    ) -> Result<(), EvalError> {
+        self.check(
+            values.len(),
+            self.outputs.len(),
+            ws.tape_id,
+            Some(modes.len()),
+        )?;
+        let regs = &mut ws.registers;
+        for (r, &slot) in regs.iter_mut().zip(&self.loads) {
+            *r = values[slot as usize];
+        }
+        let mut k = 0;
+        for (instr, dst) in &self.schedule.exec {
+            let v = step(instr, regs);
+            if let Instr::Compare(..) = instr {
+                modes[k] = v != 0.0;
+                k += 1;
+            }
+            regs[*dst as usize] = v;
+        }
+        Ok(())
+    }
+
+    fn check(
+        &self,
+        n_values: usize,
+        n_out: usize,
+        tape_id: u64,
+        n_modes: Option<usize>,
+    ) -> Result<(), EvalError> {
+        if n_values != self.n_slots {
+            return Err(EvalError::Inputs {
+                expected: self.n_slots,
+                got: n_values,
+            });
+        }
+        if n_out != self.outputs.len() {
+            return Err(EvalError::Outputs {
+                expected: self.outputs.len(),
+                got: n_out,
+            });
+        }
+        if tape_id != self.id {
+            return Err(EvalError::ForeignWorkspace);
+        }
+        match n_modes {
+            Some(got) if got != self.conditions.len() => Err(EvalError::Modes {
+                expected: self.conditions.len(),
+                got,
+            }),
+            _ => Ok(()),
+        }
     }
 }
 
@@ -378,6 +473,7 @@ impl<'a> TapeCompiler<'a> {
             _ => None,
         };
         let mut instrs = Vec::with_capacity(self.order.len());
+        let mut conditions = Vec::new();
         for &id in &self.order {
             let node = nodes[id as usize];
             let r = |x: u32| register[x as usize];
@@ -398,7 +494,10 @@ impl<'a> TapeCompiler<'a> {
                 },
                 Node::PowI(a, n) => Instr::PowI(r(a.0), n),
                 Node::Select(c, a, b) => Instr::Select(r(c.0), r(a.0), r(b.0)),
-                Node::Compare(op, a, b) => Instr::Compare(op, r(a.0), r(b.0)),
+                Node::Compare(op, a, b) => {
+                    conditions.push(CondId(id));
+                    Instr::Compare(op, r(a.0), r(b.0))
+                }
                 Node::And(c, d) => Instr::And(r(c.0), r(d.0)),
                 Node::Or(c, d) => Instr::Or(r(c.0), r(d.0)),
                 Node::Not(c) => Instr::Not(r(c.0)),
@@ -416,6 +515,7 @@ impl<'a> TapeCompiler<'a> {
             instrs,
             outputs,
             schedule,
+            conditions,
         })
     }
 }

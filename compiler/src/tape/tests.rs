@@ -204,3 +204,48 @@ fn a_reused_compiler_builds_independent_block_tapes() {
     let reference = a.eval_f64(chain, &mut |l| POINT[layout.slot(l).unwrap().index()]);
     assert_eq!(out[0], reference);
 }
+
+#[test]
+fn modes_fix_the_branches() {
+    let mut a = ExprArena::new();
+    // r = IF x0 < x1 THEN x0^2 ELSE 3 * x1, with a second, independent condition TIME > 1.
+    let x0 = a.var(VarId(0));
+    let x1 = a.var(VarId(1));
+    let t = a.time();
+    let one = a.constant(1.0);
+    let three = a.constant(3.0);
+    let c = a.compare(CmpOp::Lt, x0, x1);
+    let sq = a.powi(x0, 2);
+    let lin = a.mul(three, x1);
+    let r0 = a.select(c, sq, lin);
+    let late = a.compare(CmpOp::Gt, t, one);
+    let r1 = a.select(late, x0, x1);
+    let layout = layout(2);
+    let tape = Tape::compile(&a, &[r0, r1], &layout).unwrap();
+    assert_eq!(tape.conditions(), &[c, late]);
+    let mut ws = tape.workspace::<f64>();
+    let mut modes = [false; 2];
+    tape.current_modes(&POINT, &mut ws, &mut modes).unwrap();
+    assert_eq!(modes, [true, false]); // 0.5 < 2, TIME = 0.25
+    let mut out = [0.0; 2];
+    tape.eval_with_modes(&POINT, &modes, &mut ws, &mut out)
+        .unwrap();
+    assert_eq!(out, [0.25, 2.0]);
+    tape.eval_with_modes(&POINT, &[false, true], &mut ws, &mut out)
+        .unwrap();
+    assert_eq!(out, [6.0, 0.5]);
+    // Duals follow the fixed branch too.
+    let mut dws = tape.workspace::<Dual64>();
+    let seeded: Vec<Dual64> = POINT.iter().map(|&x| Dual64::new(x, 1.0)).collect();
+    let mut dout = [Dual64::from(0.0); 2];
+    tape.eval_with_modes(&seeded, &[false, true], &mut dws, &mut dout)
+        .unwrap();
+    assert_eq!((dout[0].eps, dout[1].eps), (3.0, 1.0));
+    assert_eq!(
+        tape.eval_with_modes(&POINT, &[true], &mut ws, &mut out),
+        Err(EvalError::Modes {
+            expected: 2,
+            got: 1
+        })
+    );
+}

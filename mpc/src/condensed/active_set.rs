@@ -25,6 +25,12 @@
 //! constraint; ties in the dual ratio test go to the largest step component (a lexicographic
 //! rule), and an iteration budget caps any remaining cycling with status `MaxIterations`.
 //!
+//! Accuracy: on an ill-conditioned H (AFTI-16 condensed over T = 50: cond ≈ 1e15) the updated
+//! factors satisfy the working set only approximately. When no inactive constraint is violated
+//! but the working set is, up to `max_refinements` steps of iterative refinement are taken on the
+//! equality-constrained subproblem; a point still violating by more than `accuracy_tolerance` is
+//! reported as `NumericalError`, never as `Solved`.
+//!
 //! Nothing is allocated after [`ActiveSet::new`].
 
 /// Settings of the dense active-set solver (defaults in [`Default`]).

@@ -311,7 +311,9 @@ impl<'d> Columns<'d> {
                 let index = plan.max_differentiations() + 1;
                 let mut eqs = plan.constraint_equations();
                 eqs.sort_by_key(|e| std::cmp::Reverse(plan.differentiations[e.index()]));
-                let worst = eqs[0];
+                let Some(&worst) = eqs.first() else {
+                    return Diagnostic::error(code, self.dae.span, "index above 1");
+                };
                 let constrained = structure.incidence().vars_of(worst).to_vec();
                 let mut d = Diagnostic::error(
                     code,

@@ -154,8 +154,8 @@ impl<'a> Flattener<'a> {
                 Member::Unit { dims, instances } => {
                     let offset = self.select(ctx, seg, &dims)?;
                     let chosen = match offset {
-                        Some(o) => instances[o],
-                        None if dims.is_empty() => instances[0],
+                        Some(o) => instances.get(o).copied(),
+                        None if dims.is_empty() => instances.first().copied(),
                         None => {
                             self.error(
                                 codes::BAD_INDEX,
@@ -164,6 +164,16 @@ impl<'a> Flattener<'a> {
                             );
                             return None;
                         }
+                    };
+                    // A unit is empty while it is being instantiated (e.g. a SET of one of its
+                    // parameters that refers to the unit itself).
+                    let Some(chosen) = chosen else {
+                        self.error(
+                            codes::NOT_CONSTANT,
+                            seg.span,
+                            format!("unit `{}` is not instantiated yet here", seg.name.name),
+                        );
+                        return None;
                     };
                     if last {
                         return Some(Target::Instance(chosen));

@@ -251,15 +251,20 @@ impl Linearizer {
 
     /// Newton on w = (x', z) with backtracking on max |F|; leaves `jac_w` evaluated and `lu`
     /// factorised at the final point.
+    ///
+    /// Chord iterations: the LU of a fresh Jacobian is reused for further steps (each costing
+    /// one f64 residual evaluation and one solve) while max |F| contracts tenfold or more per
+    /// step; otherwise the Jacobian is refreshed. The final point always gets a fresh Jacobian
+    /// and factorisation, since the model is built from them.
     fn make_consistent(&mut self) -> Result<(), LinearizeError> {
         let opts = self.options;
-        let mut small_step = false;
         self.newton_iterations = 0;
+        let mut converged = false;
         loop {
             self.jac_w
                 .evaluate(&self.residuals, &self.values)
                 .expect("validated shapes");
-            let (worst, norm) = max_abs(self.jac_w.residual());
+            let (mut worst, mut norm) = max_abs(self.jac_w.residual());
             if !norm.is_finite() || self.jac_w.values().iter().any(|v| !v.is_finite()) {
                 let equation = first_non_finite_row(&self.jac_w).unwrap_or(worst);
                 return Err(LinearizeError::NonFiniteEvaluation {
@@ -268,49 +273,76 @@ impl Linearizer {
                 });
             }
             self.factorize()?;
-            if norm <= opts.residual_tolerance || small_step {
+            if converged || norm <= opts.residual_tolerance {
                 return Ok(());
             }
-            if self.newton_iterations == opts.max_newton_iterations {
-                return Err(LinearizeError::NotConsistent {
-                    iterations: self.newton_iterations,
-                    residual: norm,
-                    equation: worst,
-                });
-            }
-            self.newton_iterations += 1;
             for (i, r) in self.jac_w.residual().iter().enumerate() {
                 self.step[(i, 0)] = -r;
             }
-            self.lu.solve_in_place(self.step.as_mut());
-            small_step = (0..self.unknowns.len()).all(|i| {
-                let w = self.values[self.unknowns[i].index()];
-                self.step[(i, 0)].abs() <= opts.step_tolerance * (w.abs() + 1.0)
-            });
-            // Backtracking: halve the step until max |F| decreases.
-            let mut lambda = 1.0;
+            let mut fresh = true;
             loop {
-                self.trial.copy_from_slice(&self.values);
-                for (i, w) in self.unknowns.iter().enumerate() {
-                    self.trial[w.index()] += lambda * self.step[(i, 0)];
-                }
-                self.residuals
-                    .eval(&self.trial, &mut self.residual_ws, &mut self.trial_residual)
-                    .expect("validated shapes");
-                let (_, trial_norm) = max_abs(&self.trial_residual);
-                if trial_norm < norm || small_step {
-                    break;
-                }
-                lambda *= 0.5;
-                if lambda < 1e-8 {
+                if self.newton_iterations == opts.max_newton_iterations {
                     return Err(LinearizeError::NotConsistent {
                         iterations: self.newton_iterations,
                         residual: norm,
                         equation: worst,
                     });
                 }
+                self.newton_iterations += 1;
+                self.lu.solve_in_place(self.step.as_mut());
+                let small_step = (0..self.unknowns.len()).all(|i| {
+                    let w = self.values[self.unknowns[i].index()];
+                    self.step[(i, 0)].abs() <= opts.step_tolerance * (w.abs() + 1.0)
+                });
+                let Some((trial_worst, trial_norm)) = self.line_search(norm, small_step) else {
+                    if fresh {
+                        return Err(LinearizeError::NotConsistent {
+                            iterations: self.newton_iterations,
+                            residual: norm,
+                            equation: worst,
+                        });
+                    }
+                    break; // A stale Jacobian gave no descent: refresh it.
+                };
+                std::mem::swap(&mut self.values, &mut self.trial);
+                if small_step || trial_norm <= opts.residual_tolerance {
+                    converged = true;
+                    break;
+                }
+                let slow = trial_norm > 0.1 * norm;
+                (worst, norm) = (trial_worst, trial_norm);
+                if slow {
+                    break;
+                }
+                for (i, r) in self.trial_residual.iter().enumerate() {
+                    self.step[(i, 0)] = -r;
+                }
+                fresh = false;
             }
-            std::mem::swap(&mut self.values, &mut self.trial);
+        }
+    }
+
+    /// Backtracking along `step` from `values` into `trial`: halves the step until max |F|
+    /// drops below `norm` (any step is accepted when `accept_any`). Returns the trial's worst
+    /// row and norm, or None when the step shrank below 1e-8 without descent.
+    fn line_search(&mut self, norm: f64, accept_any: bool) -> Option<(usize, f64)> {
+        let mut lambda = 1.0;
+        loop {
+            self.trial.copy_from_slice(&self.values);
+            for (i, w) in self.unknowns.iter().enumerate() {
+                self.trial[w.index()] += lambda * self.step[(i, 0)];
+            }
+            self.residuals
+                .eval(&self.trial, &mut self.residual_ws, &mut self.trial_residual)
+                .expect("validated shapes");
+            let (worst, trial_norm) = max_abs(&self.trial_residual);
+            if trial_norm < norm || accept_any {
+                return Some((worst, trial_norm));
+            }
+            lambda *= 0.5;
+            if lambda < 1e-8 {
+                return None;
+            }
         }
     }
 

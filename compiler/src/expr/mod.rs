@@ -37,7 +37,31 @@
 //! for the flattener to diagnose with a span), applies identities (`x+0`, `x*1`, `x*0`, `x-x`,
 //! `x^0`, `x^1`, `--x`) and turns `x^c` with an integer constant `c` into [`Node::PowI`]. Operand
 //! order is kept as written (no canonical reordering), so dumps read like the source. Builder
-//! methods never fail and never panic (the arena holds at most `u32::MAX` nodes).
+//! methods never fail; ids must come from the same arena (a foreign, out-of-range id is a
+//! programming error and panics on indexing), and the arena holds at most `u32::MAX` nodes.
+//!
+//! # Example
+//!
+//! ```
+//! use gmpc_compiler::expr::{ExprArena, VarId};
+//! // Residual of  $h = (qin - k SQRT(h)) / A  with k = 0.5, A = 2.
+//! let mut a = ExprArena::new();
+//! let (h, qin) = (VarId(0), VarId(1));
+//! let (dh, hv, qv) = (a.der(h), a.var(h), a.var(qin));
+//! let k = a.constant(0.5);
+//! let area = a.constant(2.0);
+//! let root = a.sqrt(hv);
+//! let out = a.mul(k, root);
+//! let net = a.sub(qv, out);
+//! let rhs = a.div(net, area);
+//! let residual = a.sub(dh, rhs);
+//! let value = a.eval_f64(residual, &mut |leaf| match leaf {
+//!     gmpc_compiler::expr::Leaf::Der(_) => 0.1,
+//!     gmpc_compiler::expr::Leaf::Var(v) if v == h => 4.0,
+//!     _ => 1.5,
+//! });
+//! assert!((value - (0.1 - (1.5 - 0.5 * 2.0) / 2.0)).abs() < 1e-15);
+//! ```
 
 mod diff;
 mod display;

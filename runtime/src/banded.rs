@@ -5,11 +5,19 @@
 //! sparse LU spent more than half the run in its solve (row permutations and triangular solves
 //! through index arrays); the band path removes most of that (BENCHMARKS.md).
 //!
-//! Matrices whose band would be too wide for their non-zeros fall back to faer's sparse LU.
+//! Matrices whose band would be too wide for their non-zeros fall back to faer's general sparse
+//! LU — driven through faer's own API rather than diffsol's `FaerSparseLU`, which panics when a
+//! factorisation fails; here a failed or singular factorisation becomes a linear-solver error,
+//! so the integrator reduces its step or reports a clean error.
 
 use diffsol::matrix::sparsity::MatrixSparsity;
-use diffsol::{Context, FaerSparseLU, FaerSparseMat, FaerVec, Matrix, MatrixCommon, Vector};
+use std::cell::RefCell;
+
+use diffsol::{Context, FaerSparseMat, FaerVec, Matrix, MatrixCommon, Vector};
 use diffsol_la::{LaError, LinearOp, LinearSolver};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::lu::{LuRef, NumericLu, SymbolicLu, factorize_symbolic_lu};
+use faer::{Conj, Par};
 
 /// Band storage of an n×n matrix with kl sub- and ku super-diagonals, with room for the
 /// fill-in of partial pivoting (another kl super-diagonals), column-major.
@@ -140,11 +148,94 @@ impl Band {
     }
 }
 
-/// Banded LU when the pattern is narrow enough, faer's sparse LU otherwise.
+/// faer's general sparse LU (symbolic analysis once per pattern, numeric refactorisation per
+/// Newton matrix), with failures reported instead of panicking.
+struct General {
+    a: FaerSparseMat<f64>,
+    /// `None` when the pattern is structurally singular.
+    symbolic: Option<SymbolicLu<usize>>,
+    numeric: NumericLu<usize, f64>,
+    factor_scratch: MemBuffer,
+    solve_scratch: RefCell<MemBuffer>,
+    factored: bool,
+}
+
+impl General {
+    fn new(a: FaerSparseMat<f64>) -> Self {
+        let symbolic = factorize_symbolic_lu(a.inner()[0].symbolic(), Default::default()).ok();
+        let (factor_scratch, solve_scratch) = match &symbolic {
+            Some(s) => (
+                MemBuffer::new(s.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default())),
+                MemBuffer::new(
+                    s.solve_in_place_scratch::<f64>(1, Par::Seq)
+                        .or(s.solve_transpose_in_place_scratch::<f64>(1, Par::Seq)),
+                ),
+            ),
+            None => (
+                MemBuffer::new(faer::dyn_stack::StackReq::EMPTY),
+                MemBuffer::new(faer::dyn_stack::StackReq::EMPTY),
+            ),
+        };
+        Self {
+            a,
+            symbolic,
+            numeric: NumericLu::new(),
+            factor_scratch,
+            solve_scratch: RefCell::new(solve_scratch),
+            factored: false,
+        }
+    }
+
+    fn factor(&mut self) {
+        self.factored = match &self.symbolic {
+            Some(s) => s
+                .factorize_numeric_lu(
+                    &mut self.numeric,
+                    self.a.inner()[0].as_ref(),
+                    Par::Seq,
+                    MemStack::new(&mut self.factor_scratch),
+                    Default::default(),
+                )
+                .is_ok(),
+            None => false,
+        };
+    }
+
+    fn solve(&self, x: &mut FaerVec<f64>, transpose: bool) -> Result<(), LaError> {
+        let Some(symbolic) = self.symbolic.as_ref().filter(|_| self.factored) else {
+            return Err(LaError::Other(
+                "sparse LU factorisation failed (singular Newton matrix)".into(),
+            ));
+        };
+        let lu = LuRef::new_unchecked(symbolic, &self.numeric);
+        let mut scratch = self.solve_scratch.borrow_mut();
+        let mut finite = true;
+        x.for_each_batch_host([], |b, [], _| {
+            let n = b.len();
+            let rhs = faer::MatMut::from_column_major_slice_mut(b, n, 1);
+            let stack = MemStack::new(&mut scratch);
+            if transpose {
+                lu.solve_transpose_in_place_with_conj(Conj::No, rhs, Par::Seq, stack);
+            } else {
+                lu.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, stack);
+            }
+            finite &= b.iter().all(|v| v.is_finite());
+        });
+        if finite {
+            Ok(())
+        } else {
+            Err(LaError::Other(
+                "sparse LU solve produced non-finite values (singular Newton matrix)".into(),
+            ))
+        }
+    }
+}
+
+/// Banded LU when the pattern is narrow enough, faer's general sparse LU otherwise.
 #[derive(Default)]
 pub(crate) struct BandedOrSparseLu {
     band: Option<Band>,
-    sparse: FaerSparseLU<f64>,
+    general: Option<General>,
 }
 
 /// Whether a band of `2 kl + ku + 1` rows is worth it for this many non-zeros.
@@ -189,7 +280,8 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
             }
         }
         self.band = None;
-        self.sparse.set_sparsity(op);
+        let a = FaerSparseMat::new_from_sparsity(n, n, sparsity, *op.context());
+        self.general = Some(General::new(a));
     }
 
     fn set_linearisation<C>(&mut self, op: &C)
@@ -202,7 +294,14 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
                 band.load();
                 band.factor();
             }
-            None => self.sparse.set_linearisation(op),
+            None => {
+                let g = self
+                    .general
+                    .as_mut()
+                    .expect("set_sparsity before set_linearisation");
+                op.matrix_inplace(&mut g.a);
+                g.factor();
+            }
         }
     }
 
@@ -212,7 +311,7 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
                 x.for_each_batch_host([], |b, [], _| band.solve(b));
                 finite_or_singular(band, x)
             }
-            None => self.sparse.solve_in_place(x),
+            None => self.general_solver()?.solve(x, false),
         }
     }
 
@@ -222,8 +321,16 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
                 x.for_each_batch_host([], |b, [], _| band.solve_transpose(b));
                 finite_or_singular(band, x)
             }
-            None => self.sparse.solve_transpose_in_place(x),
+            None => self.general_solver()?.solve(x, true),
         }
+    }
+}
+
+impl BandedOrSparseLu {
+    fn general_solver(&self) -> Result<&General, LaError> {
+        self.general
+            .as_ref()
+            .ok_or_else(|| LaError::Other("linear solver used before set_sparsity".into()))
     }
 }
 

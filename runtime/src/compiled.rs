@@ -225,7 +225,9 @@ impl<'a> CompiledDae<'a> {
 
     /// `(row, column)` of `∂F/∂y` (rows are model equations), in CSC order.
     fn model_pattern(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
-        self.pattern[self.nx..].iter().map(|&(r, c)| (r - self.nx, c))
+        self.pattern[self.nx..]
+            .iter()
+            .map(|&(r, c)| (r - self.nx, c))
     }
 
     fn y_name(&self, i: usize) -> String {
@@ -424,7 +426,9 @@ impl SemiExplicitDae for InitialSystem<'_, '_> {
             return self.model.model_equation_name(i - nx);
         }
         match &self.rows {
-            InitialRows::Fixed(x0) => format!("{} = {} (DEFAULT/PRESET)", self.model.y_name(i), x0[i]),
+            InitialRows::Fixed(x0) => {
+                format!("{} = {} (DEFAULT/PRESET)", self.model.y_name(i), x0[i])
+            }
             InitialRows::SteadyState => format!("{} = 0 (STEADY_STATE)", self.model.y_name(nx + i)),
             InitialRows::Equations { text, .. } => text[i].clone(),
         }

@@ -8,16 +8,23 @@
 //! records a [`Trajectory`] that survives a failure. diffsol's generics stay inside this crate.
 
 mod banded;
+mod compiled;
 mod dae;
 mod equations;
 mod error;
 mod init;
 mod linsolve;
+mod schedule;
 mod simulate;
 mod trajectory;
 
+pub use compiled::{CompiledDae, InitialSystem};
 pub use dae::SemiExplicitDae;
 pub use error::{InitError, InitFailure, SimError};
 pub use init::{BltBlock, InitOptions, InitReport, InitSpec, StateInit, initialise};
+pub use schedule::{
+    DEFAULT_END_TIME, DEFAULT_REPORTS_PER_END_TIME, RunError, RunEvent, RunOutcome, RunSettings,
+    planned_end, run,
+};
 pub use simulate::{LinearSolverKind, Method, SimulationOptions, Simulator, Statistics};
 pub use trajectory::{Trajectory, write_atomic};

@@ -173,3 +173,92 @@ fn inconsistent_model_objects_are_rejected() {
         );
     }
 }
+
+/// `x' = -1`, `0 = z² - x` (plus `pad` decoupled states, the first coupled to the last so the
+/// pattern is not banded when `wide`): at t = 1 the algebraic Jacobian `2z` vanishes — the
+/// Newton matrix turns singular (the DAE loses index 1). Must be an error, never a panic.
+struct LosesIndex {
+    pad: usize,
+    wide: bool,
+}
+
+impl SemiExplicitDae for LosesIndex {
+    fn n_differential(&self) -> usize {
+        1 + self.pad
+    }
+    fn n_algebraic(&self) -> usize {
+        1
+    }
+    fn residual(&self, _t: f64, y: &[f64], _u: &[f64], r: &mut [f64]) {
+        let z = 1 + self.pad;
+        r[0] = -1.0;
+        for i in 1..z {
+            r[i] = -y[i];
+        }
+        if self.wide {
+            r[1] += 1e-3 * y[z];
+        }
+        r[z] = y[z] * y[z] - y[0];
+    }
+    fn jacobian_pattern(&self) -> Vec<(usize, usize)> {
+        let z = 1 + self.pad;
+        let mut p: Vec<_> = (1..z).map(|i| (i, i)).collect();
+        if self.wide {
+            p.push((1, z));
+        }
+        p.push((z, 0));
+        p.push((z, z));
+        p
+    }
+    fn jacobian_values(&self, _t: f64, y: &[f64], _u: &[f64], v: &mut [f64]) {
+        let z = 1 + self.pad;
+        let mut k = 0;
+        for _ in 1..z {
+            v[k] = -1.0;
+            k += 1;
+        }
+        if self.wide {
+            v[k] = 1e-3;
+            k += 1;
+        }
+        v[k] = -1.0;
+        v[k + 1] = 2.0 * y[z];
+    }
+}
+
+#[test]
+fn singular_newton_matrix_is_an_error_on_every_linear_solver() {
+    use gmpc_runtime::LinearSolverKind;
+    for (kind, pad, wide) in [
+        (LinearSolverKind::Dense, 0, false),
+        (LinearSolverKind::Sparse, 0, false),
+        (LinearSolverKind::Sparse, 40, true),
+    ] {
+        let model = LosesIndex { pad, wide };
+        let mut y0 = vec![1.0; 2 + pad];
+        y0[1 + pad] = 0.9;
+        let mut sim = Simulator::new(
+            &model,
+            0.0,
+            &y0,
+            &[],
+            &InitSpec::fixed(1 + pad),
+            None,
+            SimulationOptions {
+                linear_solver: kind,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!((sim.state()[1 + pad] - 1.0).abs() < 1e-10);
+        let err = sim.advance_to(2.0).unwrap_err();
+        let time = match &err {
+            SimError::StepFailed { time, .. } | SimError::NonFiniteResidual { time, .. } => *time,
+            other => panic!("{kind:?}: unexpected {other}"),
+        };
+        assert!(
+            time > 0.9 && time <= 1.0 + 1e-6,
+            "{kind:?} pad {pad}: {time}: {err}"
+        );
+    }
+}

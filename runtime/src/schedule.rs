@@ -1,0 +1,726 @@
+//! Runs a compiled PROCESS: consistent initial values, then its SCHEDULE (or the default
+//! `CONTINUE FOR EndTime`), recording one results table.
+//!
+//! Why a runner of its own: the [`Simulator`] integrates between stop times and takes input
+//! changes; the schedule adds what needs the model's expressions — RESET values with `OLD()`,
+//! CONTINUE UNTIL conditions — and event location, which needs to look *past* the root. The
+//! runner therefore integrates a CONTINUE UNTIL one reporting interval at a time; when the
+//! condition turns true in `(t_a, t_b]`, the rows after `t_a` are dropped and the root is
+//! located by the Illinois variant of regula falsi on the condition's switching function
+//! `a - b` (bisection on the truth value for AND/OR/NOT), each trial a short probe integration
+//! from the last point known to be before the root. The run continues from the root with a
+//! fresh integrator; the reporting grid stays anchored at the start time (the first interval
+//! after an off-grid event is integrated separately so the grid rows fall on `t0 + k·h`).
+//!
+//! # SOLUTIONPARAMETERS and their defaults
+//! - `RelTol` 1e-6, `AbsTol` 1e-8;
+//! - `Solver` `"bdf"` (also `"trbdf2"`, `"esdirk34"`);
+//! - `EndTime` 100: the run's length without a SCHEDULE, and the bound of every CONTINUE UNTIL;
+//! - `ReportingInterval` `EndTime / 100`: results every this much time from the start, besides
+//!   every schedule event;
+//! - `MaxStep` unlimited; `OutputFile` is a default for the caller; `UnitCheck` is the compiler's.
+//!
+//! LINEARISE, ACTIVATE, DEACTIVATE and RESETs of controller targets belong to other tasks; a
+//! schedule that uses them is refused before the run starts, naming the task.
+
+use gmpc_compiler::expr::{CmpOp, CondId, ExprId, Node};
+use gmpc_compiler::flat::{FlatTask, Procedure, ResetTarget, SolutionValue};
+use gmpc_lang::Span;
+
+use crate::SimError;
+use crate::compiled::{CompiledDae, InitialSystem};
+use crate::dae::SemiExplicitDae;
+use crate::init::{InitSpec, initialise};
+use crate::simulate::{Method, SimulationOptions, Simulator, Statistics};
+use crate::trajectory::Trajectory;
+
+/// `EndTime` when SOLUTIONPARAMETERS does not give it.
+pub const DEFAULT_END_TIME: f64 = 100.0;
+/// Reporting points per `EndTime` when `ReportingInterval` is not given.
+pub const DEFAULT_REPORTS_PER_END_TIME: f64 = 100.0;
+/// Most trial integrations spent locating one CONTINUE UNTIL root.
+const MAX_ROOT_ITERATIONS: usize = 100;
+
+/// Settings of one run, from SOLUTIONPARAMETERS with the defaults of the module docs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSettings {
+    /// Integrator options (tolerances, method, maximum step; the reporting grid is the runner's).
+    pub simulation: SimulationOptions,
+    pub end_time: f64,
+    pub reporting_interval: f64,
+    /// `OutputFile`, if given.
+    pub output_file: Option<String>,
+}
+
+impl RunSettings {
+    /// Read SOLUTIONPARAMETERS.
+    pub fn from_procedure(procedure: &Procedure) -> Result<Self, RunError> {
+        let mut simulation = SimulationOptions::default();
+        let mut end_time = DEFAULT_END_TIME;
+        let mut interval = None;
+        let mut output_file = None;
+        for p in &procedure.solution_parameters {
+            let bad = |why: &str| RunError::Settings {
+                message: format!("SOLUTIONPARAMETERS {}: {why}", p.key),
+                span: p.span,
+            };
+            let positive = || match p.value {
+                SolutionValue::Number(v) if v > 0.0 && v.is_finite() => Ok(v),
+                _ => Err(bad("expected a positive number")),
+            };
+            match p.key {
+                "RelTol" => simulation.rtol = positive()?,
+                "AbsTol" => simulation.atol = positive()?,
+                "MaxStep" => simulation.max_step = Some(positive()?),
+                "EndTime" => end_time = positive()?,
+                "ReportingInterval" => interval = Some(positive()?),
+                "Solver" => {
+                    let SolutionValue::Text(name) = &p.value else {
+                        return Err(bad("expected a solver name in quotes"));
+                    };
+                    simulation.method = match name.to_ascii_lowercase().as_str() {
+                        "bdf" => Method::Bdf,
+                        "trbdf2" | "tr-bdf2" => Method::TrBdf2,
+                        "esdirk34" | "esdirk" => Method::Esdirk34,
+                        _ => {
+                            return Err(bad(&format!(
+                                "unknown solver \"{name}\" (expected \"bdf\", \"trbdf2\" or \"esdirk34\")"
+                            )));
+                        }
+                    };
+                }
+                "OutputFile" => match &p.value {
+                    SolutionValue::Text(f) => output_file = Some(f.clone()),
+                    SolutionValue::Number(_) => return Err(bad("expected a file name in quotes")),
+                },
+                _ => {}
+            }
+        }
+        simulation.reporting_interval = None;
+        Ok(Self {
+            simulation,
+            end_time,
+            reporting_interval: interval.unwrap_or(end_time / DEFAULT_REPORTS_PER_END_TIME),
+            output_file,
+        })
+    }
+}
+
+/// Why a run stopped early.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunError {
+    /// A SOLUTIONPARAMETERS value is invalid.
+    Settings { message: String, span: Span },
+    /// The schedule uses a task this runner does not execute yet.
+    Unsupported {
+        task: &'static str,
+        span: Span,
+        hint: &'static str,
+    },
+    /// The model cannot be evaluated (compilation of its tapes failed).
+    Model(SimError),
+    /// Initialisation, integration or a re-initialisation failed during `task`.
+    Simulation {
+        error: SimError,
+        /// The schedule task running when it failed (`None`: the initialisation).
+        task: Option<Span>,
+    },
+    /// A CONTINUE UNTIL whose condition never became true before `EndTime`.
+    UntilNeverTriggered {
+        condition: String,
+        end_time: f64,
+        span: Span,
+    },
+    /// A RESET changes a variable that is not ASSIGNed.
+    ResetNotInput { variable: String, span: Span },
+    /// A CONTINUE FOR with a negative or non-finite duration.
+    BadDuration { duration: f64, span: Span },
+}
+
+impl RunError {
+    /// The source statement the error is about, if any.
+    pub fn span(&self) -> Option<Span> {
+        match self {
+            RunError::Settings { span, .. }
+            | RunError::Unsupported { span, .. }
+            | RunError::UntilNeverTriggered { span, .. }
+            | RunError::ResetNotInput { span, .. }
+            | RunError::BadDuration { span, .. } => Some(*span),
+            RunError::Simulation { task, .. } => *task,
+            RunError::Model(_) => None,
+        }
+    }
+
+    /// A hint for the user, if there is one beyond the message.
+    pub fn hint(&self) -> Option<&'static str> {
+        match self {
+            RunError::Unsupported { hint, .. } => Some(hint),
+            RunError::UntilNeverTriggered { .. } => Some(
+                "raise EndTime in SOLUTIONPARAMETERS if the condition is reached later, or check the condition",
+            ),
+            RunError::ResetNotInput { .. } => Some("only ASSIGNed variables can be RESET"),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::Settings { message, .. } => write!(f, "{message}"),
+            RunError::Unsupported { task, .. } => {
+                write!(f, "{task} is not supported by `gmpc simulate` yet")
+            }
+            RunError::Model(e) => write!(f, "{e}"),
+            RunError::Simulation { error, .. } => write!(f, "{error}"),
+            RunError::UntilNeverTriggered {
+                condition,
+                end_time,
+                ..
+            } => write!(
+                f,
+                "CONTINUE UNTIL {condition}: the condition did not become true before EndTime = {end_time}"
+            ),
+            RunError::ResetNotInput { variable, .. } => {
+                write!(f, "RESET of {variable}, which is not ASSIGNed")
+            }
+            RunError::BadDuration { duration, .. } => {
+                write!(
+                    f,
+                    "CONTINUE FOR {duration}: the duration must be finite and not negative"
+                )
+            }
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+/// What the runner reports while it works.
+pub enum RunEvent<'m> {
+    /// Integration reached this time.
+    Progress(f64),
+    /// A MESSAGE task at this time.
+    Message(f64, &'m str),
+}
+
+/// The result of a run: every row recorded (also on failure) and the work done.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    /// Columns: every variable of `y` (x, $x, z), then the inputs.
+    pub trajectory: Trajectory,
+    pub statistics: Statistics,
+    /// The time reached.
+    pub time: f64,
+    /// Whether a STOP task ended the run.
+    pub stopped: bool,
+    pub error: Option<RunError>,
+}
+
+/// The planned end of the run for progress display (`EndTime` where a CONTINUE UNTIL is).
+pub fn planned_end(procedure: &Procedure, settings: &RunSettings) -> f64 {
+    fn walk(t: &FlatTask, now: f64, bound: f64) -> f64 {
+        match t {
+            FlatTask::Sequence(ts) => ts.iter().fold(now, |acc, t| walk(t, acc, bound)),
+            FlatTask::ContinueFor(d, _) => now + d.max(0.0),
+            FlatTask::ContinueUntil(..) => bound.max(now),
+            _ => now,
+        }
+    }
+    match &procedure.schedule {
+        None => settings.end_time,
+        Some(t) => walk(t, 0.0, settings.end_time),
+    }
+}
+
+/// Refuse the tasks this runner does not execute, before any work is done.
+fn check_supported(task: &FlatTask) -> Result<(), RunError> {
+    match task {
+        FlatTask::Sequence(ts) => ts.iter().try_for_each(check_supported),
+        FlatTask::Linearise(_, span) => Err(RunError::Unsupported {
+            task: "LINEARISE",
+            span: *span,
+            hint: "linearisation runs through the MPC tooling (issue 5); remove the task to simulate",
+        }),
+        FlatTask::Activate(_, span) => Err(RunError::Unsupported {
+            task: "ACTIVATE of a CONTROLLER",
+            span: *span,
+            hint: "closed-loop runs belong to the MPC task (issue 5); remove ACTIVATE/DEACTIVATE to simulate open loop",
+        }),
+        FlatTask::Deactivate(_, span) => Err(RunError::Unsupported {
+            task: "DEACTIVATE of a CONTROLLER",
+            span: *span,
+            hint: "closed-loop runs belong to the MPC task (issue 5); remove ACTIVATE/DEACTIVATE to simulate open loop",
+        }),
+        FlatTask::Reset(specs, span) => {
+            if specs
+                .iter()
+                .any(|s| matches!(s.target, ResetTarget::ControllerTarget { .. }))
+            {
+                Err(RunError::Unsupported {
+                    task: "RESET of a controller TARGET",
+                    span: *span,
+                    hint: "set points belong to the MPC task (issue 5); remove the RESET to simulate open loop",
+                })
+            } else {
+                Ok(())
+            }
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Run `procedure` on `model`: initialise, execute the schedule, return every row recorded.
+pub fn run(
+    model: &CompiledDae<'_>,
+    procedure: &Procedure,
+    settings: &RunSettings,
+    observer: &mut dyn FnMut(RunEvent<'_>),
+) -> RunOutcome {
+    let mut names: Vec<String> = (0..model.n_differential() + model.n_algebraic())
+        .map(|i| model.variable_name(i))
+        .collect();
+    names.extend((0..model.n_inputs()).map(|i| model.input_name(i)));
+    let mut outcome = RunOutcome {
+        trajectory: Trajectory::new(names),
+        statistics: Statistics::default(),
+        time: 0.0,
+        stopped: false,
+        error: None,
+    };
+    let default_task = FlatTask::ContinueFor(settings.end_time, model.system().span);
+    let task = procedure.schedule.as_ref().unwrap_or(&default_task);
+    if let Err(e) = check_supported(task) {
+        outcome.error = Some(e);
+        return outcome;
+    }
+    let mut runner = match Runner::start(model, settings, &mut outcome) {
+        Ok(r) => r,
+        Err(e) => {
+            outcome.error = Some(e);
+            return outcome;
+        }
+    };
+    let result = runner.task(task, &mut outcome, observer);
+    runner.finish(&mut outcome);
+    match result {
+        Ok(Flow::Stop) => outcome.stopped = true,
+        Ok(Flow::Continue) => {}
+        Err(e) => outcome.error = Some(e),
+    }
+    outcome
+}
+
+enum Flow {
+    Continue,
+    Stop,
+}
+
+struct Runner<'m, 'a> {
+    model: &'m CompiledDae<'a>,
+    settings: &'m RunSettings,
+    t0: f64,
+    sim: Simulator<'m>,
+    /// Rows of `sim`'s trajectory already copied to the outcome.
+    copied: usize,
+    /// Whether `sim`'s reporting grid is the run's (`t0 + k·h`).
+    aligned: bool,
+    inputs: Vec<f64>,
+}
+
+impl<'m, 'a> Runner<'m, 'a> {
+    fn start(
+        model: &'m CompiledDae<'a>,
+        settings: &'m RunSettings,
+        outcome: &mut RunOutcome,
+    ) -> Result<Self, RunError> {
+        let t0 = 0.0;
+        let system = InitialSystem::new(model).map_err(RunError::Model)?;
+        let blocks = system.blocks();
+        let mut y = model.default_guess();
+        let inputs = model.system().input_values.clone();
+        let fail = |error| RunError::Simulation { error, task: None };
+        let report = initialise(
+            &system,
+            t0,
+            &mut y,
+            &inputs,
+            &InitSpec::fixed(0),
+            blocks.as_deref(),
+            &settings.simulation.init,
+        )
+        .map_err(fail)?;
+        outcome.statistics.init_iterations += report.iterations;
+        outcome.statistics.init_residual_evaluations += report.residual_evaluations;
+        let sim = new_simulator(model, settings, t0, &y, &inputs, true).map_err(fail)?;
+        let mut runner = Self {
+            model,
+            settings,
+            t0,
+            sim,
+            copied: 0,
+            aligned: true,
+            inputs,
+        };
+        runner.collect(outcome, f64::INFINITY);
+        Ok(runner)
+    }
+
+    fn finish(&mut self, outcome: &mut RunOutcome) {
+        self.collect(outcome, f64::INFINITY);
+        add_statistics(&mut outcome.statistics, &self.sim.statistics());
+        outcome.time = self.sim.time();
+    }
+
+    /// Copy the rows of the current simulator up to time `until` into the outcome.
+    fn collect(&mut self, outcome: &mut RunOutcome, until: f64) {
+        let tr = self.sim.trajectory();
+        while self.copied < tr.len() && tr.times()[self.copied] <= until {
+            outcome
+                .trajectory
+                .push(tr.times()[self.copied], tr.row(self.copied));
+            self.copied += 1;
+        }
+    }
+
+    /// Continue from `(t, y)` with a fresh integrator (after an event or to re-anchor the grid).
+    /// The first row of the new simulator repeats a recorded point unless `record_first`.
+    fn restart(
+        &mut self,
+        outcome: &mut RunOutcome,
+        t: f64,
+        y: &[f64],
+        aligned: bool,
+        record_first: bool,
+    ) -> Result<(), SimError> {
+        let sim = new_simulator(self.model, self.settings, t, y, &self.inputs, aligned)?;
+        add_statistics(&mut outcome.statistics, &self.sim.statistics());
+        self.sim = sim;
+        self.copied = usize::from(!record_first);
+        self.aligned = aligned;
+        self.collect(outcome, f64::INFINITY);
+        Ok(())
+    }
+
+    /// The first point of the run's reporting grid after `t`.
+    fn next_grid_point(&self, t: f64) -> f64 {
+        let h = self.settings.reporting_interval;
+        let k = ((t - self.t0) / h).floor() + 1.0;
+        let mut g = self.t0 + k * h;
+        if g <= t + 1e-12 * t.abs().max(1.0) {
+            g += h;
+        }
+        g
+    }
+
+    /// Integrate to `target`, keeping the grid anchored at `t0`.
+    fn advance(
+        &mut self,
+        target: f64,
+        span: Span,
+        outcome: &mut RunOutcome,
+        observer: &mut dyn FnMut(RunEvent<'_>),
+    ) -> Result<(), RunError> {
+        let fail = |error| RunError::Simulation {
+            error,
+            task: Some(span),
+        };
+        if !self.aligned {
+            let g = self.next_grid_point(self.sim.time());
+            if g < target {
+                let r = self.sim.advance_to(g);
+                self.collect(outcome, f64::INFINITY);
+                r.map_err(fail)?;
+                let y = self.sim.state();
+                self.restart(outcome, g, &y, true, false).map_err(fail)?;
+            }
+        }
+        let r = self.sim.advance_to(target);
+        self.collect(outcome, f64::INFINITY);
+        observer(RunEvent::Progress(self.sim.time()));
+        r.map_err(fail)
+    }
+
+    fn task(
+        &mut self,
+        task: &FlatTask,
+        outcome: &mut RunOutcome,
+        observer: &mut dyn FnMut(RunEvent<'_>),
+    ) -> Result<Flow, RunError> {
+        match task {
+            FlatTask::Sequence(tasks) => {
+                for t in tasks {
+                    if let Flow::Stop = self.task(t, outcome, observer)? {
+                        return Ok(Flow::Stop);
+                    }
+                }
+            }
+            FlatTask::ContinueFor(d, span) => {
+                if !(d.is_finite() && *d >= 0.0) {
+                    return Err(RunError::BadDuration {
+                        duration: *d,
+                        span: *span,
+                    });
+                }
+                let target = self.sim.time() + d;
+                self.advance(target, *span, outcome, observer)?;
+            }
+            FlatTask::ContinueUntil(c, span) => self.until(*c, *span, outcome, observer)?,
+            FlatTask::Reset(specs, span) => {
+                let t = self.sim.time();
+                let y = self.sim.state();
+                let mut u = self.inputs.clone();
+                for s in specs {
+                    let ResetTarget::Var(v) = s.target else {
+                        unreachable!("controller targets are refused before the run")
+                    };
+                    let dae = self.model.system();
+                    let Some(i) = dae.inputs.iter().position(|&w| w == v) else {
+                        return Err(RunError::ResetNotInput {
+                            variable: dae.var(v).name.clone(),
+                            span: s.span,
+                        });
+                    };
+                    // OLD(v) is the leaf Var(v): every value is read on the state before the
+                    // RESET, i.e. the simultaneous assignment of gPROMS.
+                    u[i] = self.model.eval(s.value, t, &y, &self.inputs);
+                }
+                self.sim
+                    .set_inputs(&u)
+                    .map_err(|error| RunError::Simulation {
+                        error,
+                        task: Some(*span),
+                    })?;
+                self.inputs = u;
+                self.collect(outcome, f64::INFINITY);
+            }
+            FlatTask::Message(text, _) => observer(RunEvent::Message(self.sim.time(), text)),
+            FlatTask::Stop(_) => return Ok(Flow::Stop),
+            FlatTask::Linearise(_, span)
+            | FlatTask::Activate(_, span)
+            | FlatTask::Deactivate(_, span) => {
+                // Refused by `check_supported` before the run; kept total for safety.
+                return Err(RunError::Unsupported {
+                    task: "this task",
+                    span: *span,
+                    hint: "see the SCHEDULE tasks `gmpc simulate` supports in the documentation",
+                });
+            }
+        }
+        Ok(Flow::Continue)
+    }
+
+    /// CONTINUE UNTIL `cond`: step one reporting interval at a time, then locate the root.
+    fn until(
+        &mut self,
+        cond: CondId,
+        span: Span,
+        outcome: &mut RunOutcome,
+        observer: &mut dyn FnMut(RunEvent<'_>),
+    ) -> Result<(), RunError> {
+        let condition = Condition::new(self.model, cond);
+        let fail = |error| RunError::Simulation {
+            error,
+            task: Some(span),
+        };
+        let bound = self.settings.end_time;
+        let mut t_a = self.sim.time();
+        let mut y_a = self.sim.state();
+        if condition.holds(t_a, &y_a, &self.inputs) {
+            return Ok(());
+        }
+        let mut g_a = condition.switch(t_a, &y_a, &self.inputs);
+        loop {
+            if t_a >= bound {
+                return Err(RunError::UntilNeverTriggered {
+                    condition: condition.text.clone(),
+                    end_time: bound,
+                    span,
+                });
+            }
+            let grid_point = self.next_grid_point(t_a);
+            let mut t_b = grid_point.min(bound);
+            if let Some(h) = self.settings.simulation.max_step {
+                t_b = t_b.min(t_a + h);
+            }
+            let r = self.sim.advance_to(t_b);
+            if let Err(e) = r {
+                self.collect(outcome, f64::INFINITY);
+                return Err(fail(e));
+            }
+            let y_b = self.sim.state();
+            let g_b = condition.switch(t_b, &y_b, &self.inputs);
+            let crossed = condition.holds(t_b, &y_b, &self.inputs)
+                || (condition.is_equality() && g_a * g_b <= 0.0);
+            if !crossed {
+                self.collect(outcome, f64::INFINITY);
+                observer(RunEvent::Progress(t_b));
+                if !self.aligned && t_b == grid_point {
+                    self.restart(outcome, t_b, &y_b, true, false)
+                        .map_err(fail)?;
+                }
+                t_a = t_b;
+                y_a = y_b;
+                g_a = g_b;
+                continue;
+            }
+            self.collect(outcome, t_a);
+            let (t_r, y_r) = self
+                .locate(&condition, (t_a, y_a, g_a), (t_b, y_b, g_b), outcome)
+                .map_err(fail)?;
+            self.restart(outcome, t_r, &y_r, false, true)
+                .map_err(fail)?;
+            observer(RunEvent::Progress(t_r));
+            return Ok(());
+        }
+    }
+
+    /// The root of `condition` in `(lo, hi]` (false at `lo`, true at `hi`): regula falsi with
+    /// the Illinois modification on the switching function, bisection without one. Returns the
+    /// first point found on the true side within the time tolerance, and its state.
+    fn locate(
+        &self,
+        condition: &Condition,
+        lo: (f64, Vec<f64>, f64),
+        hi: (f64, Vec<f64>, f64),
+        outcome: &mut RunOutcome,
+    ) -> Result<(f64, Vec<f64>), SimError> {
+        let (mut t_lo, mut y_lo, mut g_lo) = lo;
+        let (mut t_hi, mut y_hi, mut g_hi) = hi;
+        let tol = 1e-12 * t_hi.abs().max(1.0);
+        let mut side = 0i8;
+        for _ in 0..MAX_ROOT_ITERATIONS {
+            let width = t_hi - t_lo;
+            if width <= tol {
+                break;
+            }
+            let secant = condition.has_switch() && (g_hi - g_lo).abs() > 0.0;
+            let mut t_m = if secant {
+                (t_lo * g_hi - t_hi * g_lo) / (g_hi - g_lo)
+            } else {
+                0.5 * (t_lo + t_hi)
+            };
+            // Safeguard: stay strictly inside the bracket.
+            let margin = (1e-3 * width).max(0.5 * tol);
+            if !t_m.is_finite() || t_m <= t_lo + margin || t_m >= t_hi - margin {
+                t_m = if t_m.is_finite() && t_m <= t_lo + margin {
+                    t_lo + margin
+                } else if t_m.is_finite() && t_m >= t_hi - margin {
+                    t_hi - margin
+                } else {
+                    0.5 * (t_lo + t_hi)
+                };
+            }
+            let mut probe =
+                new_simulator(self.model, self.settings, t_lo, &y_lo, &self.inputs, false)?;
+            let r = probe.advance_to(t_m);
+            add_statistics(&mut outcome.statistics, &probe.statistics());
+            r?;
+            let y_m = probe.state();
+            let g_m = condition.switch(t_m, &y_m, &self.inputs);
+            let on_true_side = condition.holds(t_m, &y_m, &self.inputs)
+                || (condition.is_equality() && g_m * g_lo <= 0.0);
+            if on_true_side {
+                (t_hi, y_hi, g_hi) = (t_m, y_m, g_m);
+                if side == 1 {
+                    g_lo *= 0.5;
+                }
+                side = 1;
+            } else {
+                (t_lo, y_lo, g_lo) = (t_m, y_m, g_m);
+                if side == -1 {
+                    g_hi *= 0.5;
+                }
+                side = -1;
+            }
+        }
+        Ok((t_hi, y_hi))
+    }
+}
+
+/// A CONTINUE UNTIL condition: its truth value and, for a comparison, the switching function.
+struct Condition<'m, 'a> {
+    model: &'m CompiledDae<'a>,
+    cond: CondId,
+    /// `(a, b, op)` of a top-level comparison `a op b`.
+    compare: Option<(ExprId, ExprId, CmpOp)>,
+    text: String,
+}
+
+impl<'m, 'a> Condition<'m, 'a> {
+    fn new(model: &'m CompiledDae<'a>, cond: CondId) -> Self {
+        let dae = model.system();
+        let compare = match dae.arena.cond_node(cond) {
+            Node::Compare(op, a, b) => Some((a, b, op)),
+            _ => None,
+        };
+        let text = dae
+            .arena
+            .display(ExprId(cond.0), |leaf, f| {
+                use gmpc_compiler::expr::Leaf;
+                match leaf {
+                    Leaf::Var(v) => write!(f, "{}", dae.var(v).name),
+                    Leaf::Der(v) => write!(f, "${}", dae.var(v).name),
+                    Leaf::Param(p) => write!(f, "{}", dae.params[p.0 as usize].name),
+                    Leaf::Time => write!(f, "TIME"),
+                }
+            })
+            .to_string();
+        Self {
+            model,
+            cond,
+            compare,
+            text,
+        }
+    }
+
+    fn holds(&self, t: f64, y: &[f64], u: &[f64]) -> bool {
+        self.model.eval(ExprId(self.cond.0), t, y, u) != 0.0
+    }
+
+    fn has_switch(&self) -> bool {
+        self.compare.is_some()
+    }
+
+    /// `=` holds only at an isolated instant: it triggers on a sign change of `a - b`.
+    fn is_equality(&self) -> bool {
+        matches!(self.compare, Some((_, _, CmpOp::Eq)))
+    }
+
+    /// `a - b` for a comparison (0 otherwise).
+    fn switch(&self, t: f64, y: &[f64], u: &[f64]) -> f64 {
+        match self.compare {
+            Some((a, b, _)) => self.model.eval(a, t, y, u) - self.model.eval(b, t, y, u),
+            None => 0.0,
+        }
+    }
+}
+
+fn new_simulator<'m>(
+    model: &'m CompiledDae<'_>,
+    settings: &RunSettings,
+    t: f64,
+    y: &[f64],
+    inputs: &[f64],
+    aligned: bool,
+) -> Result<Simulator<'m>, SimError> {
+    let nx = model.n_differential();
+    let options = SimulationOptions {
+        reporting_interval: aligned.then_some(settings.reporting_interval),
+        ..settings.simulation.clone()
+    };
+    Simulator::new(model, t, y, inputs, &InitSpec::fixed(nx), None, options)
+}
+
+fn add_statistics(total: &mut Statistics, s: &Statistics) {
+    total.steps += s.steps;
+    total.error_test_failures += s.error_test_failures;
+    total.newton_iterations += s.newton_iterations;
+    total.newton_failures += s.newton_failures;
+    total.lu_factorisations += s.lu_factorisations;
+    total.jacobian_evaluations += s.jacobian_evaluations;
+    total.residual_evaluations += s.residual_evaluations;
+    total.restarts += s.restarts;
+    total.init_iterations += s.init_iterations;
+    total.init_residual_evaluations += s.init_residual_evaluations;
+}

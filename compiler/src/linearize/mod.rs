@@ -11,7 +11,7 @@
 //!
 //! [`Linearizer::new`] does everything structural once: slot roles, the structural index-1 check
 //! (with the `u̇` diagnosis), the matching, the minimal state subset ([`reach`]), the sparsity
-//! patterns and colourings of `F_w`, `F_(x,u)` and `H`, and the symbolic LU ([`lu`]).
+//! patterns and colourings of `F_w`, `F_(x,u)` and `H`, and the symbolic LU (`lu.rs`).
 //! [`Linearizer::at`] then re-evaluates the Jacobians, refactorises numerically and writes the
 //! owned [`LinearModel`] with no allocation — what successive-linearisation MPC calls every sample.
 //!
@@ -19,6 +19,10 @@
 //! [`SlotLayout`] (kinds Derivative/State/Algebraic/Input/Parameter/Time, each state `Var(v)`
 //! paired with a derivative slot `Der(v)`), the input slots chosen as U, the outputs (slots, or
 //! rows of a second tape compiled against the same layout), and the options.
+//! [`Linearizer::for_dae`] does exactly this from a [`DaeSystem`](crate::dae::DaeSystem) with
+//! inputs and outputs named by [`VarId`](crate::expr::VarId), and [`guess_point`] builds a Newton
+//! start from its defaults; the runtime supplies the real point (x, u, p, t at the current time,
+//! with its x' and z as the start).
 
 #![allow(non_snake_case)]
 

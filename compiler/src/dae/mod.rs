@@ -39,6 +39,8 @@ pub mod codes {
     pub const HIGH_INDEX: Code = Code("E204");
     /// An ASSIGNed variable appears under `$`.
     pub const ASSIGNED_DERIVATIVE: Code = Code("E205");
+    /// The INITIAL equations are not as many as the differential states.
+    pub const INITIAL_COUNT: Code = Code("E206");
     /// A MODEL holds more equations than variables (warning: local balance).
     pub const MODEL_OVERDETERMINED: Code = Code("E210");
 
@@ -55,6 +57,7 @@ pub mod codes {
         (STRUCTURALLY_SINGULAR, "structurally singular system"),
         (HIGH_INDEX, "index above 1 (with the constraint equations)"),
         (ASSIGNED_DERIVATIVE, "an ASSIGNed variable appears under $"),
+        (INITIAL_COUNT, "INITIAL equations not as many as the states"),
         (
             MODEL_OVERDETERMINED,
             "model with more equations than variables (warning)",
@@ -152,6 +155,42 @@ impl DaeSystem {
     }
 }
 
+/// `E206` when explicit INITIAL equations are not exactly one per differential state (the
+/// index-1 count of language item 10), naming the states that need an initial condition.
+fn initial_count(flat: &FlatModel, kinds: &[VarKind]) -> Option<Diagnostic> {
+    let Initial::Equations(eqs) = &flat.initial else {
+        return None;
+    };
+    let states: Vec<&str> = (0..kinds.len())
+        .filter(|&v| kinds[v] == VarKind::State)
+        .map(|v| flat.vars[v].name.as_str())
+        .collect();
+    if eqs.len() == states.len() {
+        return None;
+    }
+    let span = eqs.first().map_or(flat.span, |e| e.span);
+    let shown: Vec<&str> = states.iter().copied().take(12).collect();
+    let more = if states.len() > shown.len() {
+        ", …"
+    } else {
+        ""
+    };
+    Some(
+        Diagnostic::error(
+            codes::INITIAL_COUNT,
+            span,
+            format!(
+                "INITIAL has {} equations but the DAE has {} states ({}{more})",
+                eqs.len(),
+                states.len(),
+                shown.join(", ")
+            ),
+        )
+        .with_label("initial conditions")
+        .with_hint("give one initial condition per state, or use INITIAL STEADY_STATE"),
+    )
+}
+
 /// Classifies the variables of `flat` and checks local balance. Returns the DAE, the procedure
 /// (controllers, schedule, solution parameters) and warnings.
 ///
@@ -199,10 +238,17 @@ pub fn lower(flat: FlatModel) -> Result<(DaeSystem, Procedure, Vec<Diagnostic>),
             _ => kinds[v] = VarKind::State,
         }
     }
+    if let Some(d) = initial_count(&flat, &kinds) {
+        errors.push(d);
+    }
     if !errors.is_empty() {
         return Err(errors);
     }
     let warnings = balance::model_balance(&flat);
+    let mut flat = flat;
+    for s in &flat.assigned {
+        flat.vars[s.var.0 as usize].default = s.value;
+    }
     let ids = |k: VarKind| -> Vec<VarId> {
         (0..n)
             .filter(|&v| kinds[v] == k)

@@ -1155,3 +1155,41 @@ fn error_codes_are_unique_and_in_the_linearisation_range() {
         assert!(!text.is_empty());
     }
 }
+
+#[test]
+fn a_derivative_can_be_an_output() {
+    // y = $T: its row of [C D] is the T' row of [A B], and y0 is the affine term of T.
+    let m = cstr();
+    let dt = m.dae.layout.slot(Leaf::Der(VarId(1))).unwrap();
+    let outputs = [Output::Slot(dt)];
+    let mut lin = m
+        .dae
+        .linearizer(&[m.caf, m.tf, m.tc], &outputs, LinearizeOptions::default())
+        .unwrap();
+    let point = m.dae.point(&[
+        (m.ca, 5.0),
+        (m.t, 330.0),
+        (m.caf, 10.0),
+        (m.tf, 300.0),
+        (m.tc, 300.0),
+    ]);
+    let model = lin.at(&point).unwrap();
+    for j in 0..2 {
+        assert_eq!(model.c[(0, j)], model.a[(1, j)]);
+    }
+    for j in 0..3 {
+        assert_eq!(model.d[(0, j)], model.b[(1, j)]);
+    }
+    assert_eq!(model.y0[0], model.xdot[1]);
+}
+
+#[test]
+fn an_empty_system_gives_an_empty_model() {
+    let d = Dae::default();
+    let mut lin = d.linearizer(&[], &[], LinearizeOptions::default()).unwrap();
+    let model = lin.at(&[]).unwrap();
+    assert_eq!(
+        (model.n_states(), model.n_inputs(), model.n_outputs()),
+        (0, 0, 0)
+    );
+}

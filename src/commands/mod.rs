@@ -4,6 +4,7 @@
 pub mod check;
 pub mod compile;
 pub mod qp;
+pub mod simulate;
 
 use clap::Subcommand;
 use std::process::ExitCode;
@@ -17,6 +18,8 @@ pub enum Command {
     Compile(compile::CompileArgs),
     /// Solve one saved MPC QP (problem file) and print the result as JSON.
     Qp(qp::QpArgs),
+    /// Initialise a PROCESS, run its SCHEDULE and write the results (CSV or JSON).
+    Simulate(simulate::SimulateArgs),
 }
 
 /// Runs one subcommand and maps its outcome to the process exit code.
@@ -25,5 +28,6 @@ pub fn run(command: Command) -> ExitCode {
         Command::Check(args) => check::run(&args),
         Command::Compile(args) => compile::run(&args),
         Command::Qp(args) => qp::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
     }
 }

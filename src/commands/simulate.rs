@@ -1,0 +1,225 @@
+//! `gmpc simulate FILE.gpm [--process NAME] [--out results.csv] [--format csv|json] [--vars a,b]`:
+//! compiles a PROCESS, initialises it, runs its SCHEDULE and writes the results.
+//!
+//! The table has a `time` column first, then one column per variable by full dotted name
+//! (states, algebraic variables, then the ASSIGNed inputs; derivatives `$x` only when `--vars`
+//! asks for them), at the reporting grid and at every schedule event. The file is written
+//! atomically; after a failure the rows up to the failure are written all the same and the error
+//! (rendered like every diagnostic, with the schedule statement it happened in) says when.
+//! Exit codes: 0 success, 1 diagnostics or a failed run (also an unwritable output), 2 usage
+//! or unreadable input. A progress bar is drawn only when stderr is a terminal; a one-line
+//! summary (steps, Jacobian evaluations, wall time) always goes to stderr.
+
+use crate::render::{self, Format};
+use gmpc_lang::{Code, Diagnostic};
+use gmpc_runtime::{CompiledDae, RunEvent, RunSettings, Trajectory};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// A run that failed (initialisation, integration, schedule).
+const RUN_FAILED: Code = Code("E401");
+/// A schedule task `gmpc simulate` does not execute yet.
+const UNSUPPORTED_TASK: Code = Code("E402");
+
+/// Resolution of the progress bar.
+const PROGRESS_STEPS: f64 = 1000.0;
+
+/// The results file format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ResultFormat {
+    /// Comma-separated values, `time` first.
+    Csv,
+    /// `{"names": [...], "time": [...], "values": {name: [...]}}`.
+    Json,
+}
+
+/// Arguments of `gmpc simulate`.
+#[derive(clap::Args)]
+pub struct SimulateArgs {
+    /// The `.gpm` file.
+    pub file: PathBuf,
+    /// The PROCESS to run (default: the last one in the file).
+    #[arg(long)]
+    pub process: Option<String>,
+    /// Where to write the results (default: `OutputFile` of SOLUTIONPARAMETERS, else
+    /// `results.csv` / `results.json`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Results format.
+    #[arg(long, value_enum, default_value_t = ResultFormat::Csv)]
+    pub format: ResultFormat,
+    /// Only these variables (full dotted names, comma-separated), in this order.
+    #[arg(long, value_delimiter = ',')]
+    pub vars: Option<Vec<String>>,
+}
+
+/// Runs `gmpc simulate`.
+pub fn run(args: &SimulateArgs) -> ExitCode {
+    let lib = match super::compile::load_library(&args.file) {
+        Ok(lib) => lib,
+        Err(message) => {
+            eprintln!("error: {message}");
+            return ExitCode::from(2);
+        }
+    };
+    let emit = |diagnostics: &[Diagnostic]| {
+        if let Err(e) = render::emit(lib.sources(), diagnostics, Format::Human) {
+            eprintln!("error: cannot write diagnostics: {e}");
+        }
+    };
+    let compiled = match gmpc_compiler::compile(&lib, args.process.as_deref()) {
+        Ok(c) => c,
+        Err(diagnostics) => {
+            emit(&diagnostics);
+            return ExitCode::from(1);
+        }
+    };
+    emit(&compiled.warnings);
+    let settings = match RunSettings::from_procedure(&compiled.procedure) {
+        Ok(s) => s,
+        Err(e) => {
+            emit(&[run_diagnostic(&e, compiled.dae.span)]);
+            return ExitCode::from(1);
+        }
+    };
+    let model = match CompiledDae::new(&compiled.dae) {
+        Ok(m) => m,
+        Err(e) => {
+            emit(&[Diagnostic::error(RUN_FAILED, compiled.dae.span, e.to_string())]);
+            return ExitCode::from(1);
+        }
+    };
+    let out = args.out.clone().unwrap_or_else(|| {
+        settings.output_file.as_ref().map_or_else(
+            || match args.format {
+                ResultFormat::Csv => PathBuf::from("results.csv"),
+                ResultFormat::Json => PathBuf::from("results.json"),
+            },
+            PathBuf::from,
+        )
+    });
+    let started = Instant::now();
+    let planned = gmpc_runtime::planned_end(&compiled.procedure, &settings);
+    let bar = progress_bar(planned);
+    let outcome = gmpc_runtime::run(&model, &compiled.procedure, &settings, &mut |event| {
+        match event {
+            RunEvent::Progress(t) => {
+                if let Some(b) = &bar {
+                    b.set_position((PROGRESS_STEPS * t / planned).clamp(0.0, PROGRESS_STEPS) as u64);
+                }
+            }
+            RunEvent::Message(t, text) => {
+                let line = format!("t = {t}: {text}");
+                match &bar {
+                    Some(b) => b.println(line),
+                    None => eprintln!("{line}"),
+                }
+            }
+        }
+    });
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let wall = started.elapsed();
+    let mut failed = false;
+    let table = match select(&outcome.trajectory, args.vars.as_deref()) {
+        Ok(t) => Some(t),
+        Err(message) => {
+            eprintln!("error: {message}");
+            failed = true;
+            None
+        }
+    };
+    if let Some(table) = &table {
+        let written = match args.format {
+            ResultFormat::Csv => table.write_csv(&out),
+            ResultFormat::Json => table.write_json(&out),
+        };
+        if let Err(e) = written {
+            eprintln!("error: {e}");
+            failed = true;
+        }
+    }
+    if let Some(e) = &outcome.error {
+        emit(&[run_diagnostic(e, compiled.dae.span)]);
+        if table.is_some() {
+            eprintln!(
+                "note: the {} rows up to t = {} are in {}",
+                outcome.trajectory.len(),
+                outcome.time,
+                out.display()
+            );
+        }
+        failed = true;
+    }
+    let s = outcome.statistics;
+    eprintln!(
+        "{}: t = {} reached{}, {} steps, {} Jacobian evaluations, {} LU factorisations, {} rows, {:.3} s",
+        compiled.dae.name,
+        outcome.time,
+        if outcome.stopped { " (STOP)" } else { "" },
+        s.steps,
+        s.jacobian_evaluations,
+        s.lu_factorisations,
+        outcome.trajectory.len(),
+        wall.as_secs_f64()
+    );
+    if failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+/// The columns to write: every variable and input except the derivatives, or `vars`.
+fn select(trajectory: &Trajectory, vars: Option<&[String]>) -> Result<Trajectory, String> {
+    let names: Vec<&str> = match vars {
+        Some(v) => v.iter().map(|s| s.trim()).filter(|s| !s.is_empty()).collect(),
+        None => trajectory
+            .names()
+            .iter()
+            .map(String::as_str)
+            .filter(|n| !n.starts_with('$'))
+            .collect(),
+    };
+    trajectory.select(&names).map_err(|e| {
+        format!(
+            "{e}; the variables are: {}",
+            trajectory
+                .names()
+                .iter()
+                .filter(|n| !n.starts_with('$'))
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    })
+}
+
+fn run_diagnostic(e: &gmpc_runtime::RunError, fallback: gmpc_lang::Span) -> Diagnostic {
+    let code = match e {
+        gmpc_runtime::RunError::Unsupported { .. } => UNSUPPORTED_TASK,
+        _ => RUN_FAILED,
+    };
+    let d = Diagnostic::error(code, e.span().unwrap_or(fallback), e.to_string());
+    match e.hint() {
+        Some(h) => d.with_hint(h),
+        None => d,
+    }
+}
+
+/// A bar over simulated time, on a terminal only.
+fn progress_bar(end: f64) -> Option<indicatif::ProgressBar> {
+    if !std::io::stderr().is_terminal() || !(end.is_finite() && end > 0.0) {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(PROGRESS_STEPS as u64);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(&format!(
+        "simulating to t = {end} [{{bar:40}}] {{percent}}% {{elapsed_precise}}"
+    )) {
+        bar.set_style(style);
+    }
+    Some(bar)
+}

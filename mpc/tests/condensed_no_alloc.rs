@@ -1,8 +1,9 @@
 //! `CondensedSolver::solve` allocates nothing once the workspace exists: a closed loop (warm
 //! starts, working-set changes) and a model change every sample (rebuild of Hc and the rows,
 //! refactorisation, re-adding the working set) run under a counting global allocator. The
-//! problems are prepared before the region opens. One test in this file, so no other test
-//! thread allocates while the count is taken.
+//! problems are prepared before the region opens. The file is its own `harness = false` test
+//! binary running on the main thread: libtest's runner thread allocates now and then, which a
+//! process-wide counter would see.
 
 mod condensed_common;
 
@@ -16,7 +17,14 @@ use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 #[global_allocator]
 static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
-#[test]
+fn main() {
+    // faer's llt in `MpcProblem::validate` would otherwise start rayon's global pool, whose
+    // idle workers allocate from time to time and pollute the process-wide count.
+    faer::set_global_parallelism(faer::Par::Seq);
+    solve_does_not_allocate();
+    println!("condensed_no_alloc: solve allocated nothing");
+}
+
 fn solve_does_not_allocate() {
     // A closed-loop sequence of AFTI-16 problems and a sequence with a new model per sample.
     let mut p = afti16(10);

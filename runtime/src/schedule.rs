@@ -240,17 +240,17 @@ fn check_supported(task: &FlatTask) -> Result<(), RunError> {
         FlatTask::Linearise(_, span) => Err(RunError::Unsupported {
             task: "LINEARISE",
             span: *span,
-            hint: "linearisation runs through the MPC tooling (issue 5); remove the task to simulate",
+            hint: "LINEARISE is issue 5 (`gmpc linearize`); remove the task to simulate",
         }),
         FlatTask::Activate(_, span) => Err(RunError::Unsupported {
             task: "ACTIVATE of a CONTROLLER",
             span: *span,
-            hint: "closed-loop runs belong to the MPC task (issue 5); remove ACTIVATE/DEACTIVATE to simulate open loop",
+            hint: "closed-loop CONTROLLER runs are issue 9; remove ACTIVATE/DEACTIVATE to simulate open loop",
         }),
         FlatTask::Deactivate(_, span) => Err(RunError::Unsupported {
             task: "DEACTIVATE of a CONTROLLER",
             span: *span,
-            hint: "closed-loop runs belong to the MPC task (issue 5); remove ACTIVATE/DEACTIVATE to simulate open loop",
+            hint: "closed-loop CONTROLLER runs are issue 9; remove ACTIVATE/DEACTIVATE to simulate open loop",
         }),
         FlatTask::Reset(specs, span) => {
             if specs
@@ -260,7 +260,7 @@ fn check_supported(task: &FlatTask) -> Result<(), RunError> {
                 Err(RunError::Unsupported {
                     task: "RESET of a controller TARGET",
                     span: *span,
-                    hint: "set points belong to the MPC task (issue 5); remove the RESET to simulate open loop",
+                    hint: "controller set points are issue 9; remove the RESET to simulate open loop",
                 })
             } else {
                 Ok(())

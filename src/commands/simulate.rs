@@ -87,7 +87,11 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
     let model = match CompiledDae::new(&compiled.dae) {
         Ok(m) => m,
         Err(e) => {
-            emit(&[Diagnostic::error(RUN_FAILED, compiled.dae.span, e.to_string())]);
+            emit(&[Diagnostic::error(
+                RUN_FAILED,
+                compiled.dae.span,
+                e.to_string(),
+            )]);
             return ExitCode::from(1);
         }
     };
@@ -103,8 +107,11 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
     let started = Instant::now();
     let planned = gmpc_runtime::planned_end(&compiled.procedure, &settings);
     let bar = progress_bar(planned);
-    let outcome = gmpc_runtime::run(&model, &compiled.procedure, &settings, &mut |event| {
-        match event {
+    let outcome = gmpc_runtime::run(
+        &model,
+        &compiled.procedure,
+        &settings,
+        &mut |event| match event {
             RunEvent::Progress(t) => {
                 if let Some(b) = &bar {
                     b.set_position((PROGRESS_STEPS * t / planned).clamp(0.0, PROGRESS_STEPS) as u64);
@@ -117,14 +124,16 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
                     None => eprintln!("{line}"),
                 }
             }
-        }
-    });
+        },
+    );
     if let Some(b) = bar {
         b.finish_and_clear();
     }
     let wall = started.elapsed();
     let mut failed = false;
+    // A run refused or failed before its first row leaves any earlier results file alone.
     let table = match select(&outcome.trajectory, args.vars.as_deref()) {
+        Ok(_) if outcome.trajectory.is_empty() => None,
         Ok(t) => Some(t),
         Err(message) => {
             eprintln!("error: {message}");
@@ -176,7 +185,11 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
 /// The columns to write: every variable and input except the derivatives, or `vars`.
 fn select(trajectory: &Trajectory, vars: Option<&[String]>) -> Result<Trajectory, String> {
     let names: Vec<&str> = match vars {
-        Some(v) => v.iter().map(|s| s.trim()).filter(|s| !s.is_empty()).collect(),
+        Some(v) => v
+            .iter()
+            .map(|s| s.trim())
+            .filter(|s| !s.is_empty())
+            .collect(),
         None => trajectory
             .names()
             .iter()

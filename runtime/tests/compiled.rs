@@ -1,0 +1,388 @@
+//! End to end from `.gpm` source: the compiler's DAE through [`CompiledDae`] and the schedule
+//! runner, against published and analytic references.
+#![allow(clippy::excessive_precision)] // reference values are quoted digit for digit
+
+use gmpc_compiler::{CompiledProcess, Library, compile};
+use gmpc_runtime::{
+    CompiledDae, RunError, RunEvent, RunOutcome, RunSettings, SemiExplicitDae, SimError, run,
+};
+
+fn case(name: &str) -> String {
+    let path = format!("{}/../tests/cases/{name}", env!("CARGO_MANIFEST_DIR"));
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+fn compiled(name: &str, text: &str) -> CompiledProcess {
+    let mut lib = Library::new();
+    lib.add(name.to_string(), text.to_string());
+    compile(&lib, None).unwrap_or_else(|d| panic!("{name} does not compile: {d:?}"))
+}
+
+fn simulate(process: &CompiledProcess) -> (RunOutcome, Vec<(f64, String)>) {
+    let model = CompiledDae::new(&process.dae).expect("adapter");
+    let settings = RunSettings::from_procedure(&process.procedure).expect("settings");
+    let mut messages = Vec::new();
+    let outcome = run(&model, &process.procedure, &settings, &mut |e| {
+        if let RunEvent::Message(t, m) = e {
+            messages.push((t, m.to_string()));
+        }
+    });
+    (outcome, messages)
+}
+
+fn column(o: &RunOutcome, name: &str) -> Vec<f64> {
+    o.trajectory
+        .column(name)
+        .unwrap_or_else(|| panic!("no column {name}: {:?}", o.trajectory.names()))
+}
+
+/// Radau IIA / CVODES reference values of runtime/tests/robertson.rs (y1, y2, y3).
+const ROBERTSON: [(f64, [f64; 3]); 12] = [
+    (
+        0.4,
+        [
+            9.8517211386099079e-01,
+            3.3863953789749103e-05,
+            1.4794022185220213e-02,
+        ],
+    ),
+    (
+        4.0,
+        [
+            9.0551867858425550e-01,
+            2.2404756875601934e-05,
+            9.4458916658870740e-02,
+        ],
+    ),
+    (
+        4e1,
+        [
+            7.1582706871940682e-01,
+            9.1855347645577101e-06,
+            2.8416374574583109e-01,
+        ],
+    ),
+    (
+        4e2,
+        [
+            4.5051866847110628e-01,
+            3.2229014416746382e-06,
+            5.4947810862745494e-01,
+        ],
+    ),
+    (
+        4e3,
+        [
+            1.8320225777671167e-01,
+            8.9423712527760165e-07,
+            8.1679684798616570e-01,
+        ],
+    ),
+    (
+        4e4,
+        [
+            3.8983377085483266e-02,
+            1.6217683159096931e-07,
+            9.6101646073768887e-01,
+        ],
+    ),
+    (
+        4e5,
+        [
+            4.9382745209800355e-03,
+            1.9849940879544507e-08,
+            9.9506170562908614e-01,
+        ],
+    ),
+    (
+        4e6,
+        [
+            5.1680960149267231e-04,
+            2.0682944912253747e-09,
+            9.9948318833022010e-01,
+        ],
+    ),
+    (
+        4e7,
+        [
+            5.2030718441213037e-05,
+            2.0813357318928224e-10,
+            9.9994796907343153e-01,
+        ],
+    ),
+    (
+        4e8,
+        [
+            5.2077021035728762e-06,
+            2.0830915594152330e-11,
+            9.9999479227707178e-01,
+        ],
+    ),
+    (
+        4e9,
+        [
+            5.2082766114323774e-07,
+            2.0833117166031318e-12,
+            9.9999947917026366e-01,
+        ],
+    ),
+    (
+        4e10,
+        [
+            5.2083451767986912e-08,
+            2.0833381779252515e-13,
+            9.9999994791634883e-01,
+        ],
+    ),
+];
+
+#[test]
+fn robertson_from_gpm_matches_reference_to_1e_6() {
+    let p = compiled("robertson.gpm", &case("robertson.gpm"));
+    let (o, _) = simulate(&p);
+    assert!(o.error.is_none(), "{:?}", o.error);
+    let tr = &o.trajectory;
+    let cols = ["R.y1", "R.y2", "R.y3"].map(|n| tr.column_index(n).expect(n));
+    let mut worst: f64 = 0.0;
+    for (t, reference) in ROBERTSON {
+        let k = tr
+            .times()
+            .iter()
+            .position(|&s| (s - t).abs() <= 1e-12 * t)
+            .unwrap_or_else(|| panic!("no row at t = {t}: {:?}", tr.times()));
+        for (c, r) in cols.iter().zip(reference) {
+            worst = worst.max((tr.row(k)[*c] - r).abs() / r.abs());
+        }
+    }
+    assert!(worst < 1e-6, "max relative error {worst:e}");
+    // The initial row: y3 from the algebraic equation, y' from the implicit residual.
+    assert_eq!(tr.row(0)[cols[2]], 0.0);
+    let dy1 = column(&o, "$R.y1")[0];
+    assert!((dy1 + 0.04).abs() < 1e-14, "$y1(0) = {dy1}");
+    // Work pinned (measured 2026-12-15: 15 479 steps, 318 Jacobians, 10 701 LUs): the
+    // derivative unknowns w = x' are in the error test, so this costs ~4.5x the steps of the
+    // hand-written semi-explicit form (runtime/tests/robertson.rs).
+    let s = o.statistics;
+    assert!((12_000..19_000).contains(&s.steps), "{s:?}");
+    assert!(s.jacobian_evaluations < 400, "{s:?}");
+}
+
+/// h(t) of `A h' = Fin - k h` from `h0` over `dt`.
+fn tank(h0: f64, fin: f64, dt: f64) -> f64 {
+    let (a, k) = (2.0, 0.5);
+    fin / k + (h0 - fin / k) * (-k * dt / a).exp()
+}
+
+#[test]
+fn tank_reset_until_and_stop_follow_the_analytic_solution() {
+    let p = compiled("tank_reset.gpm", &case("tank_reset.gpm"));
+    let (o, messages) = simulate(&p);
+    assert!(o.error.is_none(), "{:?}", o.error);
+    assert!(o.stopped, "STOP ends the run");
+    assert_eq!(messages, vec![(5.0, "inflow stepped".to_string())]);
+    let (t, h, fin) = (o.trajectory.times(), column(&o, "T.h"), column(&o, "T.Fin"));
+    let h5 = tank(1.0, 1.0, 5.0);
+    // Root of h = 2.5 after the step: 3 + (h5 - 3) exp(-(t - 5) / 4) = 2.5.
+    let t_root = 5.0 + 4.0 * ((3.0 - h5) / 0.5).ln();
+    for k in 0..t.len() {
+        let before = t[k] < 5.0 || (t[k] == 5.0 && fin[k] == 1.0);
+        let exact = if before {
+            tank(1.0, 1.0, t[k])
+        } else {
+            tank(h5, 1.5, t[k] - 5.0)
+        };
+        assert!(
+            (h[k] - exact).abs() < 1e-7,
+            "t = {}: h = {} vs {exact}",
+            t[k],
+            h[k]
+        );
+        assert_eq!(fin[k], if before { 1.0 } else { 1.5 }, "t = {}", t[k]);
+    }
+    // Two rows at the RESET (before and after), the event row at the root, and the run ends
+    // 2 after it (STOP skips the last CONTINUE FOR 100).
+    assert_eq!(t.iter().filter(|&&s| s == 5.0).count(), 2);
+    let event = t
+        .iter()
+        .position(|&s| (s - t_root).abs() < 1e-8)
+        .unwrap_or_else(|| panic!("no row at the root {t_root}: {t:?}"));
+    assert!((h[event] - 2.5).abs() < 1e-9, "h at the root {}", h[event]);
+    assert!((o.time - (t_root + 2.0)).abs() < 1e-8, "end {}", o.time);
+    // The reporting grid stays anchored at 0 after the off-grid event.
+    assert!(t.contains(&9.0) && t.contains(&10.5), "{t:?}");
+}
+
+#[test]
+fn cstr_open_loop_starts_at_steady_state_and_responds_to_the_disturbance() {
+    let p = compiled("cstr_open_loop.gpm", &case("cstr_open_loop.gpm"));
+    let (o, _) = simulate(&p);
+    assert!(o.error.is_none(), "{:?}", o.error);
+    let (t, temp, tf) = (
+        o.trajectory.times(),
+        column(&o, "R1.T"),
+        column(&o, "R1.Tf"),
+    );
+    let dt = column(&o, "$R1.T");
+    assert!(dt[0].abs() < 1e-8, "STEADY_STATE: $T(0) = {}", dt[0]);
+    // The Tc = 300 K operating point (T = 350 K, Ca = 0.5) is the open-loop *unstable* steady
+    // state of this CSTR (why it needs a controller): it holds while the rounding perturbation
+    // grows, then the reactor falls to the stable low-temperature state.
+    for k in 0..t.len() {
+        if t[k] <= 3.0 {
+            assert!(
+                (temp[k] - 350.0055286902).abs() < 1e-6,
+                "t = {}: {}",
+                t[k],
+                temp[k]
+            );
+        }
+    }
+    let at20 = t.iter().position(|&s| s == 20.0).expect("row at the RESET");
+    assert!(temp[at20] < 330.0, "settled low: {}", temp[at20]);
+    let last = t.len() - 1;
+    assert!(
+        (t[last] - 40.0).abs() < 1e-9,
+        "CONTINUE UNTIL TIME > 40 ends at {}",
+        t[last]
+    );
+    assert_eq!(tf[last], 355.0);
+    assert!(
+        temp[last] > temp[at20] + 1.0,
+        "a hotter feed heats the reactor"
+    );
+}
+
+#[test]
+fn jacobian_matches_central_differences_on_the_cstr() {
+    let p = compiled("cstr_open_loop.gpm", &case("cstr_open_loop.gpm"));
+    let model = CompiledDae::new(&p.dae).unwrap();
+    let n = model.n_differential() + model.n_algebraic();
+    let y: Vec<f64> = (0..n)
+        .map(|i| [0.4, 340.0, 0.1, -3.0, 2.0, 1.0, 0.2][i % 7])
+        .collect();
+    let u = p.dae.input_values.clone();
+    let pattern = model.jacobian_pattern();
+    let mut values = vec![0.0; pattern.len()];
+    model.jacobian_values(0.0, &y, &u, &mut values);
+    let (mut plus, mut minus) = (vec![0.0; n], vec![0.0; n]);
+    let mut dense = vec![vec![0.0; n]; n];
+    for j in 0..n {
+        let h = 1e-6 * y[j].abs().max(1.0);
+        let mut yp = y.clone();
+        yp[j] += h;
+        model.residual(0.0, &yp, &u, &mut plus);
+        yp[j] -= 2.0 * h;
+        model.residual(0.0, &yp, &u, &mut minus);
+        for i in 0..n {
+            dense[i][j] = (plus[i] - minus[i]) / (2.0 * h);
+        }
+    }
+    for (&(i, j), &v) in pattern.iter().zip(&values) {
+        let fd = dense[i][j];
+        assert!(
+            (v - fd).abs() <= 1e-6 * fd.abs().max(1.0),
+            "({i}, {j}) {} wrt {}: {v} vs {fd}",
+            model.equation_name(i),
+            model.variable_name(j)
+        );
+        dense[i][j] = 0.0;
+    }
+    for (i, row) in dense.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            assert!(v.abs() < 1e-6, "({i}, {j}) = {v} is outside the pattern");
+        }
+    }
+}
+
+#[test]
+fn failed_initialisation_names_the_block_and_keeps_no_rows() {
+    let p = compiled("init_fail.gpm", &case("init_fail.gpm"));
+    let (o, _) = simulate(&p);
+    let Some(RunError::Simulation {
+        error: SimError::Init(e),
+        task: None,
+    }) = &o.error
+    else {
+        panic!("expected an initialisation error, got {:?}", o.error)
+    };
+    assert_eq!(e.variables, vec!["M.z".to_string()], "{e}");
+    assert!(e.residual_norm >= 1.0, "{e}");
+    assert!(
+        e.to_string().contains("z * M.z") || e.to_string().contains("M.z"),
+        "{e}"
+    );
+    assert!(o.trajectory.is_empty());
+}
+
+#[test]
+fn nan_residual_stops_with_the_rows_up_to_the_failure() {
+    let p = compiled("nan_residual.gpm", &case("nan_residual.gpm"));
+    let (o, _) = simulate(&p);
+    let Some(RunError::Simulation { error, task }) = &o.error else {
+        panic!("expected a simulation error, got {:?}", o.error)
+    };
+    assert!(task.is_some(), "the failing task is named");
+    let SimError::NonFiniteResidual { time, equation, .. } = error else {
+        panic!("expected a non-finite residual, got {error:?}")
+    };
+    assert!((time - 1.0).abs() < 1e-6, "fails where x crosses 0: {time}");
+    assert!(equation.contains("SQRT(M.x)"), "{equation}");
+    assert_eq!(
+        o.trajectory.times(),
+        &[0.0, 0.25, 0.5, 0.75, 1.0][..o.trajectory.len()]
+    );
+    assert!(o.trajectory.len() >= 4, "rows up to the failure kept");
+}
+
+#[test]
+fn until_that_never_triggers_is_bounded_by_end_time() {
+    let p = compiled("until_never.gpm", &case("until_never.gpm"));
+    let (o, _) = simulate(&p);
+    let Some(RunError::UntilNeverTriggered {
+        condition,
+        end_time,
+        ..
+    }) = &o.error
+    else {
+        panic!("expected UntilNeverTriggered, got {:?}", o.error)
+    };
+    assert_eq!(*end_time, 20.0);
+    assert!(condition.contains("T.h"), "{condition}");
+    assert_eq!(o.trajectory.len(), 21, "rows 0, 1, …, 20 kept");
+    let h = column(&o, "T.h");
+    assert!((h[20] - tank(1.0, 1.0, 20.0)).abs() < 1e-6);
+}
+
+#[test]
+fn controller_tasks_are_refused_before_the_run() {
+    let text = std::fs::read_to_string(format!(
+        "{}/../examples/cstr.gpm",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let p = compiled("cstr.gpm", &text);
+    let (o, _) = simulate(&p);
+    let Some(RunError::Unsupported { task, .. }) = &o.error else {
+        panic!("expected Unsupported, got {:?}", o.error)
+    };
+    assert_eq!(*task, "LINEARISE");
+    assert!(o.trajectory.is_empty(), "nothing ran");
+}
+
+#[test]
+fn solution_parameters_are_validated() {
+    let text = case("tank_reset.gpm").replace("RelTol := 1E-9", "Solver := \"euler\"");
+    let p = compiled("bad_solver.gpm", &text);
+    let err = RunSettings::from_procedure(&p.procedure).unwrap_err();
+    assert!(
+        err.to_string().contains("unknown solver \"euler\""),
+        "{err}"
+    );
+    let p = compiled("tank_reset.gpm", &case("tank_reset.gpm"));
+    let s = RunSettings::from_procedure(&p.procedure).unwrap();
+    assert_eq!(
+        (s.simulation.rtol, s.simulation.atol, s.reporting_interval),
+        (1e-9, 1e-12, 0.5)
+    );
+    assert_eq!(s.end_time, gmpc_runtime::DEFAULT_END_TIME);
+}

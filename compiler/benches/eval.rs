@@ -160,6 +160,12 @@ fn jacobian_dxdot_dx_k4(bencher: Bencher, n: u32) {
     });
 }
 
+/// Building the model with the hash-consing builder (what flattening pays per node).
+#[divan::bench(args = SIZES)]
+fn build_arena(bencher: Bencher, n: u32) {
+    bencher.bench_local(|| diffusion_reaction(n));
+}
+
 /// One-off preparation: compiling the tape from the arena.
 #[divan::bench(args = SIZES)]
 fn compile_tape(bencher: Bencher, n: u32) {

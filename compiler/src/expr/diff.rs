@@ -7,12 +7,10 @@
 //! `Select` of the branch derivatives under the same condition (derivative of the active branch);
 //! `SGN` has derivative zero; `MIN`/`MAX` pick the derivative of the chosen operand.
 
-use std::collections::HashMap;
-
 /// The callback giving each leaf's derivative to [`ExprArena::differentiate`].
 pub type LeafDerivative<'a, E> = dyn FnMut(&mut ExprArena, Leaf) -> Result<Option<ExprId>, E> + 'a;
 
-use super::{BinaryOp, CmpOp, ExprArena, ExprId, Leaf, Node, UnaryOp, VarId};
+use super::{BinaryOp, CmpOp, ExprArena, ExprId, FxHashMap, Leaf, Node, UnaryOp, VarId};
 
 /// Why a time derivative could not be formed.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -37,7 +35,8 @@ impl ExprArena {
             }
         });
         let zero = self.constant(0.0);
-        let mut d: HashMap<u32, ExprId> = HashMap::with_capacity(order.len());
+        let mut d: FxHashMap<u32, ExprId> = FxHashMap::default();
+        d.reserve(order.len());
         for (id, node) in order {
             let de = match node {
                 Node::Const(_) => zero,

@@ -65,11 +65,11 @@
 
 mod diff;
 mod display;
+mod fxhash;
 
 pub use diff::{LeafDerivative, TimeDerivativeError};
 pub use display::ExprDisplay;
-
-use std::collections::HashMap;
+pub(crate) use fxhash::{FxHashMap, FxHashSet};
 
 /// A real-valued expression node in an [`ExprArena`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -335,7 +335,7 @@ pub fn apply_binary(op: BinaryOp, a: f64, b: f64) -> f64 {
 #[derive(Clone, Debug, Default)]
 pub struct ExprArena {
     nodes: Vec<Node>,
-    interned: HashMap<Node, u32>,
+    interned: FxHashMap<Node, u32>,
 }
 
 impl ExprArena {
@@ -687,7 +687,7 @@ impl ExprArena {
         mut visit: impl FnMut(u32, Node),
     ) {
         let mut reachable: Vec<u32> = Vec::new();
-        let mut seen = std::collections::HashSet::new();
+        let mut seen = FxHashSet::default();
         let mut stack: Vec<u32> = roots.into_iter().collect();
         while let Some(id) = stack.pop() {
             if seen.insert(id) {
@@ -725,7 +725,7 @@ impl ExprArena {
     /// reference evaluator (a straightforward walk, allocating); the fast path is the
     /// [`Tape`](crate::tape::Tape).
     pub fn eval_f64(&self, e: ExprId, leaf_value: &mut dyn FnMut(Leaf) -> f64) -> f64 {
-        let mut values: HashMap<u32, f64> = HashMap::new();
+        let mut values: FxHashMap<u32, f64> = FxHashMap::default();
         self.for_each_reachable([e.0], |id, node| {
             let v = |x: u32| values[&x];
             let value = match node {

@@ -6,9 +6,7 @@
 //! of the value vector holds leaf `leaf(i)`, whose role is `kind(i)`. Jacobians are taken with
 //! respect to any list of slots, for example `slots_of_kind(&[SlotKind::Algebraic])`.
 
-use std::collections::HashMap;
-
-use crate::expr::Leaf;
+use crate::expr::{FxHashMap, Leaf};
 
 /// A position in the flat value vector read by a [`Tape`](super::Tape).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -53,7 +51,7 @@ pub struct DuplicateLeaf {
 pub struct SlotLayout {
     leaves: Vec<Leaf>,
     kinds: Vec<SlotKind>,
-    index: HashMap<Leaf, SlotId>,
+    index: FxHashMap<Leaf, SlotId>,
 }
 
 impl SlotLayout {

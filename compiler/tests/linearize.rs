@@ -1193,3 +1193,26 @@ fn an_empty_system_gives_an_empty_model() {
         (0, 0, 0)
     );
 }
+
+#[test]
+fn a_linearizer_can_move_to_another_thread() {
+    fn assert_send<T: Send>(_: &T) {}
+    let m = cstr();
+    let lin = cstr_linearizer(&m);
+    assert_send(&lin);
+    let point = m.dae.point(&[
+        (m.ca, 5.0),
+        (m.t, 330.0),
+        (m.caf, 10.0),
+        (m.tf, 300.0),
+        (m.tc, 300.0),
+    ]);
+    let a = std::thread::spawn(move || {
+        let mut lin = lin;
+        lin.at(&point).unwrap().a[(0, 0)]
+    })
+    .join()
+    .unwrap();
+    let k = K0 * (-E_R / 330.0f64).exp();
+    assert!((a - (-1.0 - k)).abs() < 1e-12 * (1.0 + k));
+}

@@ -140,7 +140,17 @@ fn relinearisation_does_not_allocate() {
     lin.at(&guess).unwrap();
     let consistent = lin.consistent_point().to_vec();
     let states: Vec<usize> = lin.states().map(|(x, _)| x.index()).collect();
-    let shifted: Vec<Vec<f64>> = (1..4)
+    let inputs_idx: Vec<usize> = inputs.iter().map(|u| u.index()).collect();
+    // Shifted states, then pseudo-random states (±10 %) and inputs (±5 K on the coolants), so
+    // that the pivot sequence of the LU can change between calls.
+    let mut seed = 0x2545_F491_4F6C_DD1Du64;
+    let mut uniform = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut shifted: Vec<Vec<f64>> = (1..4)
         .map(|k| {
             let mut p = consistent.clone();
             for &x in &states {
@@ -149,8 +159,18 @@ fn relinearisation_does_not_allocate() {
             p
         })
         .collect();
+    for _ in 0..20 {
+        let mut p = consistent.clone();
+        for &x in &states {
+            p[x] *= 0.9 + 0.2 * uniform();
+        }
+        for &u in &inputs_idx[1..] {
+            p[u] += 10.0 * uniform() - 5.0;
+        }
+        shifted.push(p);
+    }
     let mut newton = 0;
-    let mut a00 = Vec::with_capacity(8);
+    let mut a00 = Vec::with_capacity(32);
 
     let region = Region::new(GLOBAL);
     for p in shifted.iter().chain([&consistent, &guess]) {

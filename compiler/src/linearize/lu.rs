@@ -11,7 +11,7 @@
 //!
 //! Allocation: faer grows the factor buffers only when a factorisation produces more fill than
 //! any before it (the fill depends on the pivot sequence). `new` factorises the pattern a few times
-//! with pseudo-random values of both signs to size the buffers for the usual pivot sequences;
+//! with pseudo-random values of both signs and spread magnitudes to size the buffers for the usual pivot sequences;
 //! after that, refactorisations of the same pattern do not allocate in practice (the counting
 //! allocator test checks it), but an unusual pivot sequence may still grow a buffer once.
 
@@ -99,15 +99,21 @@ impl PreparedLu {
         let nnz = self.row_idx.len();
         let mut values = vec![0.0; nnz];
         let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        for _ in 0..4 {
+        for round in 0..8 {
             for v in &mut values {
-                // xorshift64*: values in (-1, -0.5] ∪ [0.5, 1), never near zero.
+                // xorshift64*: |v| in [0.5, 1) for the first rounds, then spread over 1e-3..1e3
+                // so that other pivot sequences (and their fill) are seen too; never near zero.
                 state ^= state >> 12;
                 state ^= state << 25;
                 state ^= state >> 27;
                 let r =
                     (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64;
-                *v = if r < 0.5 { -0.5 - r } else { r };
+                let magnitude = if round < 4 {
+                    0.5 + (2.0 * r).fract() * 0.5
+                } else {
+                    10f64.powf(6.0 * (2.0 * r).fract() - 3.0)
+                };
+                *v = if r < 0.5 { -magnitude } else { magnitude };
             }
             // A failure here only means these random values were singular; sizing is best effort.
             let _ = self.factorize(&values, 0.0);

@@ -141,19 +141,23 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
             None
         }
     };
+    let mut written = false;
     if let Some(table) = &table {
-        let written = match args.format {
+        let result = match args.format {
             ResultFormat::Csv => table.write_csv(&out),
             ResultFormat::Json => table.write_json(&out),
         };
-        if let Err(e) = written {
-            eprintln!("error: {e}");
-            failed = true;
+        match result {
+            Ok(()) => written = true,
+            Err(e) => {
+                eprintln!("error: {e}");
+                failed = true;
+            }
         }
     }
     if let Some(e) = &outcome.error {
         emit(&[run_diagnostic(e, compiled.dae.span)]);
-        if table.is_some() {
+        if written {
             eprintln!(
                 "note: the {} rows up to t = {} are in {}",
                 outcome.trajectory.len(),

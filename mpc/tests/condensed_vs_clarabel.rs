@@ -107,10 +107,12 @@ fn long_unstable_horizon_is_feasible_and_cost_optimal_or_flagged() {
                     assert!(uc.abs() <= 25.0 + 1e-6, "sample {k}: input bound");
                 }
             }
-            // cond(Hc) ≈ 1e15 leaves the cost determined to about 1e-6 relative (measured
-            // 7e-7 at worst on this sequence).
+            // cond(Hc) ≈ 1e15 makes the result depend on the pivoting path: 7e-7 at worst on
+            // this sequence with the current code, 1.7e-5 with a Householder variant of the
+            // update, up to 2e-3 on the harness's T = 50 sequence. 1e-4 still catches a wrong
+            // active set of the kind qpOASES returns here (errors of 1e-2 and more).
             let rel = (ja - jb) / jb.abs().max(1.0);
-            assert!(rel < 5e-6, "sample {k}: cost {ja} vs reference {jb}");
+            assert!(rel < 1e-4, "sample {k}: cost {ja} vs reference {jb}");
         } else {
             assert_ne!(
                 a.status,

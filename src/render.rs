@@ -22,8 +22,15 @@ pub enum Format {
 /// marker is visible (at the end of the file, the last character).
 fn display_range(span: Span, text: &str) -> Range<usize> {
     let len = text.len();
-    let start = (span.start as usize).min(len);
-    let end = (span.end as usize).min(len);
+    let mut start = (span.start as usize).min(len);
+    let mut end = (span.end as usize).min(len);
+    // Spans of an undecodable file point into its lossy text; keep them on characters.
+    while !text.is_char_boundary(start) {
+        start -= 1;
+    }
+    while !text.is_char_boundary(end) {
+        end += 1;
+    }
     if start < end {
         return start..end;
     }

@@ -78,6 +78,11 @@ impl Diagnostic {
         Diagnostic::new(code, Severity::Error, span, message)
     }
 
+    /// A note at `span`.
+    pub fn note(code: Code, span: Span, message: impl Into<String>) -> Diagnostic {
+        Diagnostic::new(code, Severity::Note, span, message)
+    }
+
     /// A warning at `span`.
     pub fn warning(code: Code, span: Span, message: impl Into<String>) -> Diagnostic {
         Diagnostic::new(code, Severity::Warning, span, message)
@@ -152,6 +157,8 @@ pub mod codes {
     pub const FILE_TOO_LARGE: Code = Code("E014");
     /// A keyword that belongs to a later version of the language.
     pub const DEFERRED_KEYWORD: Code = Code("E015");
+    /// More diagnostics than a file reports (a note after the first 200).
+    pub const TOO_MANY_ERRORS: Code = Code("E016");
 
     /// Every parse code with a one-line description, for documentation and tidy tests.
     pub const ALL: &[(Code, &str)] = &[
@@ -184,6 +191,10 @@ pub mod codes {
         (
             DEFERRED_KEYWORD,
             "keyword reserved for a later language version",
+        ),
+        (
+            TOO_MANY_ERRORS,
+            "more than 200 diagnostics in one file; the rest are not shown (note)",
         ),
     ];
 }

@@ -134,8 +134,9 @@ fn every_parse_code_is_exercised_by_the_invalid_corpus() {
         ));
     }
     for (code, _) in gmpc_lang::diagnostic::codes::ALL {
-        // E014 (a file over 4 GiB) cannot live in a corpus; robustness.rs covers the rest.
-        if code.as_str() == "E014" {
+        // E014 (a file over 4 GiB) cannot live in a corpus; E016 (more than 200 diagnostics)
+        // is tested in robustness.rs.
+        if matches!(code.as_str(), "E014" | "E016") {
             continue;
         }
         assert!(

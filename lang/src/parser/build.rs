@@ -12,7 +12,7 @@ use crate::span::Span;
 use pest::iterators::Pair;
 
 /// The grammar's whitespace characters.
-const WHITESPACE: [char; 5] = [' ', '\t', '\r', '\n', '\u{feff}'];
+const WHITESPACE: [char; 4] = [' ', '\t', '\r', '\n'];
 
 /// Deepest nesting of `FOR`/`IF`/`WITHIN`/`SEQUENCE` blocks accepted.
 pub(crate) const MAX_BLOCK_DEPTH: u32 = 64;

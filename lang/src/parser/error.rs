@@ -138,7 +138,11 @@ pub(crate) fn convert(
     if let Some(attempts) = err.parse_attempts() {
         for token in attempts.expected_tokens() {
             let t = token.to_string();
-            let t = t.as_str();
+            // Single characters are written as ranges `c..c` in the grammar.
+            let t = match t.split_once("..") {
+                Some((a, b)) if a == b && a.chars().count() == 1 => a,
+                _ => t.as_str(),
+            };
             if let Some(i) = LISTED_PUNCTUATION.iter().position(|&p| p == t) {
                 add(QUOTED_PUNCTUATION[i]);
             } else if let Some(&k) = keywords::KEYWORDS
@@ -263,7 +267,7 @@ fn join_expected(expected: &[&str]) -> String {
 /// End offset of the last token before `pos` (searching from `base`).
 fn previous_token_end(text: &str, base: usize, pos: usize) -> Option<usize> {
     Tokens::new(text, base)
-        .take_while(|t| t.start < pos)
+        .take_while(|t| t.end <= pos)
         .last()
         .map(|t| t.end)
 }

@@ -21,6 +21,9 @@ pub(crate) const MAX_PREFIX_RUN: u32 = 64;
 /// Most infix operators in one statement (each one nests the expression tree one level).
 pub(crate) const MAX_OPERATORS_PER_STATEMENT: u32 = 1000;
 
+/// At most this many invalid-character runs are reported (all are blanked).
+const MAX_INVALID_CHARACTER_REPORTS: u32 = 100;
+
 /// The text after the pre-scan.
 pub(crate) struct Scanned<'t> {
     text: Cow<'t, str>,
@@ -48,11 +51,19 @@ pub(crate) fn prescan<'t>(file: FileId, text: &'t str, diags: &mut Vec<Diagnosti
     let mut blanks: Vec<(usize, usize)> = Vec::new();
     let mut limits = Limits::default();
     let mut too_deep = false;
-    let mut i = if text.starts_with('\u{feff}') { 3 } else { 0 };
+    let mut invalid_runs = 0u32;
+    // A byte-order mark is blanked (the grammar's whitespace is ASCII only).
+    let mut i = if text.starts_with('\u{feff}') {
+        blanks.push((0, 3));
+        3
+    } else {
+        0
+    };
     while i < bytes.len() {
         let b = bytes[i];
         match b {
-            b' ' | b'\t' | b'\r' | b'\n' => i += 1,
+            // The grammar's whitespace: space and \t..=\r (tab, newline, vertical tab, form feed, CR).
+            b' ' | b'\t'..=b'\r' => i += 1,
             b'#' => i = memchr_or_end(bytes, i, b'\n'),
             b'{' => match bytes[i..].iter().position(|&c| c == b'}') {
                 Some(len) => i += len + 1,
@@ -126,6 +137,8 @@ pub(crate) fn prescan<'t>(file: FileId, text: &'t str, diags: &mut Vec<Diagnosti
                     b')' => limits.close_paren(),
                     b';' => limits.end_statement(),
                     b'+' | b'-' => limits.sign(),
+                    // `:=` is not an operator.
+                    b'=' if i > 0 && bytes[i - 1] == b':' => limits.other_token(),
                     b'*' | b'/' | b'^' | b'<' | b'>' | b'=' => limits.infix_operator(),
                     _ => limits.other_token(),
                 }
@@ -134,6 +147,7 @@ pub(crate) fn prescan<'t>(file: FileId, text: &'t str, diags: &mut Vec<Diagnosti
             _ => {
                 // A run of characters that cannot start a token.
                 let start = i;
+                i += 1; // always make progress
                 while i < bytes.len() {
                     let c = bytes[i];
                     if c.is_ascii_whitespace()
@@ -149,7 +163,9 @@ pub(crate) fn prescan<'t>(file: FileId, text: &'t str, diags: &mut Vec<Diagnosti
                     i += 1;
                 }
                 let shown: String = text[start..i].chars().take(8).collect();
-                diags.push(
+                invalid_runs += 1;
+                if invalid_runs <= MAX_INVALID_CHARACTER_REPORTS {
+                    diags.push(
                     Diagnostic::error(
                         codes::INVALID_CHARACTER,
                         Span::new(file, start, i),
@@ -158,6 +174,7 @@ pub(crate) fn prescan<'t>(file: FileId, text: &'t str, diags: &mut Vec<Diagnosti
                     .with_label("cannot start a token")
                     .with_hint("names are ASCII letters, digits and '_'; non-ASCII text belongs in strings or comments"),
                 );
+                }
                 blanks.push((start, i));
             }
         }
@@ -310,7 +327,7 @@ impl<'t> Tokens<'t> {
                     self.newline_seen = true;
                     self.pos += 1;
                 }
-                b' ' | b'\t' | b'\r' => self.pos += 1,
+                b' ' | b'\t' | b'\r' | 0x0b | 0x0c => self.pos += 1,
                 b'#' => self.pos = memchr_or_end(bytes, self.pos, b'\n'),
                 b'{' => {
                     let end = memchr_or_end(bytes, self.pos, b'}');

@@ -24,6 +24,9 @@ use pest::Parser as _;
 #[grammar = "parser/grammar.pest"]
 pub(crate) struct GpmParser;
 
+/// At most this many diagnostics are reported per file (then one `E016` note).
+const MAX_DIAGNOSTICS: usize = 200;
+
 /// Parses one file. See [`crate::parse`].
 pub(crate) fn parse(file: FileId, text: &str) -> Parsed {
     let whole = Span::new(file, 0, text.len());
@@ -76,6 +79,19 @@ pub(crate) fn parse(file: FileId, text: &str) -> Parsed {
     }
     diagnostics.sort_by_key(|d| (d.primary.span.start, d.primary.span.end));
     diagnostics.dedup_by(|a, b| a.primary.span == b.primary.span && a.code == b.code);
+    if diagnostics.len() > MAX_DIAGNOSTICS {
+        let more = diagnostics.len() - MAX_DIAGNOSTICS;
+        diagnostics.truncate(MAX_DIAGNOSTICS);
+        let at = diagnostics[MAX_DIAGNOSTICS - 1].primary.span;
+        diagnostics.push(
+            Diagnostic::note(
+                codes::TOO_MANY_ERRORS,
+                at,
+                format!("{more} more diagnostics not shown"),
+            )
+            .with_hint("fix the first errors; later ones are often consequences"),
+        );
+    }
     Parsed {
         ast: ast::File { items, span: whole },
         diagnostics,

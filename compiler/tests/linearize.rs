@@ -1216,3 +1216,145 @@ fn a_linearizer_can_move_to_another_thread() {
     let k = K0 * (-E_R / 330.0f64).exp();
     assert!((a - (-1.0 - k)).abs() < 1e-12 * (1.0 + k));
 }
+
+// ---------------------------------------------------------------------------------------------
+// Random tank networks: the minimal model keeps the transfer function, and each dropped state's
+// reason holds numerically in the full model (exact zeros in A^k B or C A^k).
+
+/// Tank `i` drains `q_i = c_i √h_i`; edge (i, j, f) sends the flow `f q_i` from tank i to j
+/// through an algebraic variable; feed k enters tank `feeds[k]`.
+struct Network {
+    dae: Dae,
+    levels: Vec<ExprId>,
+    feeds: Vec<ExprId>,
+}
+
+fn network(n: usize, edges: &[(usize, usize, f64)], feeds: &[usize]) -> Network {
+    let mut d = Dae::default();
+    let mut levels = Vec::new();
+    let mut dlevels = Vec::new();
+    let mut outflows = Vec::new();
+    for i in 0..n {
+        let (h, dh) = d.state();
+        let q = d.algebraic();
+        let c = d.c(0.4 + 0.1 * i as f64);
+        let root = d.a.sqrt(h);
+        let rhs = d.a.mul(c, root);
+        d.equation(q, rhs);
+        levels.push(h);
+        dlevels.push(dh);
+        outflows.push(q);
+    }
+    let mut inflows: Vec<Vec<ExprId>> = vec![Vec::new(); n];
+    for &(i, j, f) in edges {
+        let e = d.algebraic();
+        let fc = d.c(f);
+        let rhs = d.a.mul(fc, outflows[i]);
+        d.equation(e, rhs);
+        inflows[j].push(e);
+    }
+    let mut feed_vars = Vec::new();
+    for &k in feeds {
+        let u = d.input();
+        inflows[k].push(u);
+        feed_vars.push(u);
+    }
+    for i in 0..n {
+        let area = d.c(1.0 + 0.25 * i as f64);
+        let lhs = d.a.mul(area, dlevels[i]);
+        let total = d.a.sum(inflows[i].clone());
+        let rhs = d.a.sub(total, outflows[i]);
+        d.equation(lhs, rhs);
+    }
+    Network {
+        dae: d,
+        levels,
+        feeds: feed_vars,
+    }
+}
+
+fn network_case() -> impl proptest::strategy::Strategy<
+    Value = (
+        usize,
+        Vec<(usize, usize, f64)>,
+        Vec<usize>,
+        Vec<bool>,
+        Vec<bool>,
+    ),
+> {
+    use proptest::prelude::*;
+    (2usize..8).prop_flat_map(|n| {
+        (
+            Just(n),
+            proptest::collection::vec((0..n, 0..n, 0.1f64..0.45), 0..2 * n),
+            proptest::collection::vec(0..n, 1..4),
+            proptest::collection::vec(any::<bool>(), 3),
+            proptest::collection::vec(any::<bool>(), n),
+        )
+    })
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+    #[test]
+    fn minimal_models_of_random_networks_keep_the_transfer_function(
+        (n, edges, feeds, use_feed, observe) in network_case()
+    ) {
+        use proptest::prelude::*;
+        let edges: Vec<_> = edges.into_iter().filter(|&(i, j, _)| i != j).collect();
+        let net = network(n, &edges, &feeds);
+        let inputs: Vec<ExprId> = net
+            .feeds
+            .iter()
+            .zip(use_feed.iter().cycle())
+            .filter(|(_, use_it)| **use_it)
+            .map(|(u, _)| *u)
+            .collect();
+        let outputs: Vec<Output> = net
+            .levels
+            .iter()
+            .zip(&observe)
+            .filter(|(_, o)| **o)
+            .map(|(h, _)| Output::Slot(net.dae.slot(*h)))
+            .collect();
+        prop_assume!(!outputs.is_empty());
+        let mut point = vec![0.0; net.dae.layout.len()];
+        for (i, h) in net.levels.iter().enumerate() {
+            point[net.dae.slot(*h).index()] = 0.5 + 0.2 * i as f64;
+        }
+        for (k, u) in net.feeds.iter().enumerate() {
+            point[net.dae.slot(*u).index()] = 0.3 + 0.1 * k as f64;
+        }
+        let mut full = net.dae.linearizer(&inputs, &outputs, options(StateSelection::All)).unwrap();
+        let mut minimal =
+            net.dae.linearizer(&inputs, &outputs, options(StateSelection::Minimal)).unwrap();
+        let fm = full.at(&point).unwrap().clone();
+        let mm = minimal.at(&point).unwrap().clone();
+        prop_assert_eq!(
+            minimal.state_subset().kept.len() + minimal.state_subset().dropped.len(),
+            n
+        );
+        for (pf, pm) in markov(&fm, n + 1).iter().zip(markov(&mm, n + 1)) {
+            let err = (pf - &pm).amax();
+            prop_assert!(err <= 1e-12 * pf.amax().max(1e-300), "Markov error {err:e}");
+        }
+        // Numerical meaning of each reason in the full model (structural zeros stay exact).
+        let (a, b, c) = (dense(&fm.a), dense(&fm.b), dense(&fm.c));
+        let position = |s: SlotId| full.state_subset().kept.iter().position(|&k| k == s).unwrap();
+        for dropped in &minimal.state_subset().dropped {
+            let i = position(dropped.state);
+            let (mut akb, mut cak) = (b.clone(), c.clone());
+            for _ in 0..=n {
+                let moved = akb.row(i).iter().any(|v| *v != 0.0);
+                let seen = cak.column(i).iter().any(|v| *v != 0.0);
+                match dropped.reason {
+                    DropReason::NotMovedByInputs => prop_assert!(!moved),
+                    DropReason::NotSeenByOutputs => prop_assert!(!seen),
+                    DropReason::NeitherMovedNorSeen => prop_assert!(!moved && !seen),
+                }
+                akb = &a * &akb;
+                cak = &cak * &a;
+            }
+        }
+    }
+}

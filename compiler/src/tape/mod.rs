@@ -202,6 +202,7 @@ impl Tape {
     ) -> Result<Tape, TapeError> {
         TapeCompiler::new(arena, layout).compile(roots)
     }
+
     /// A process-unique id (workspaces and Jacobians check they are used with their tape).
     pub fn id(&self) -> u64 {
         self.id

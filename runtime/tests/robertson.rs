@@ -206,9 +206,10 @@ fn bdf_standard_tolerance_statistics() {
     });
     let err = max_relative_error(&values);
     assert!(err < 1e-2, "max relative error {err:e}");
-    assert!((500..1200).contains(&stats.steps), "{stats:?}");
-    assert!(stats.lu_factorisations < 250, "{stats:?}");
-    assert!(stats.jacobian_evaluations < 120, "{stats:?}");
+    // Measured: 713 steps, 25 Jacobians, ~106 LU factorisations.
+    assert!((620..820).contains(&stats.steps), "{stats:?}");
+    assert!(stats.lu_factorisations < 130, "{stats:?}");
+    assert!(stats.jacobian_evaluations < 30, "{stats:?}");
 }
 
 #[test]

@@ -47,7 +47,9 @@ fn bdf_matches_the_published_value_at_t_2000() {
         y[0],
         y[1]
     );
-    assert!((4000..9000).contains(&stats.steps), "{stats:?}");
+    // Measured: 4904 steps, 99 Jacobians.
+    assert!((4300..5600).contains(&stats.steps), "{stats:?}");
+    assert!(stats.jacobian_evaluations < 120, "{stats:?}");
 }
 
 #[test]
@@ -59,7 +61,9 @@ fn bdf_standard_tolerance_and_statistics() {
     });
     let ex = (y[0] - X_REF).abs() / X_REF;
     assert!(ex < 1e-3, "x {} ({ex:e}); {stats:?}", y[0]);
-    assert!((800..2500).contains(&stats.steps), "{stats:?}");
+    // Measured: 1156 steps, 26 Jacobians.
+    assert!((1000..1350).contains(&stats.steps), "{stats:?}");
+    assert!(stats.jacobian_evaluations < 32, "{stats:?}");
     assert!(stats.lu_factorisations < 800, "{stats:?}");
 }
 

@@ -229,11 +229,26 @@ impl MpcProblem {
     /// The cost J of `mpc.md` §1 for the move sequence `du` (stage-major, T·nu), including its
     /// constant terms, by simulating the model forward (O(T·nx·(nx+nu))).
     pub fn objective(&self, du: &[f64]) -> f64 {
+        let mut work = vec![0.0; self.objective_workspace_len()];
+        self.objective_in(du, &mut work)
+    }
+
+    /// Length of the scratch [`MpcProblem::objective_in`] needs: 2·nx + nu + ny.
+    pub fn objective_workspace_len(&self) -> usize {
+        2 * self.nx() + self.nu() + self.ny()
+    }
+
+    /// [`MpcProblem::objective`] without allocating, in caller-provided scratch of at least
+    /// [`MpcProblem::objective_workspace_len`] entries (for solvers whose `solve` must not
+    /// allocate).
+    pub fn objective_in(&self, du: &[f64], work: &mut [f64]) -> f64 {
         let (nx, nu, ny) = (self.nx(), self.nu(), self.ny());
-        let mut x = self.x0.clone();
-        let mut u = self.u_prev.clone();
-        let mut next = vec![0.0; nx];
-        let mut err = vec![0.0; ny];
+        let (x, rest) = work.split_at_mut(nx);
+        let (next, rest) = rest.split_at_mut(nx);
+        let (u, rest) = rest.split_at_mut(nu);
+        let err = &mut rest[..ny];
+        x.copy_from_slice(&self.x0);
+        u.copy_from_slice(&self.u_prev);
         let mut j = 0.0;
         for t in 0..self.horizon {
             let step = &du[t * nu..(t + 1) * nu];
@@ -250,11 +265,11 @@ impl MpcProblem {
                 }
                 *n = s;
             }
-            std::mem::swap(&mut x, &mut next);
+            x.copy_from_slice(next);
             for (i, e) in err.iter_mut().enumerate() {
                 *e = (0..nx).map(|k| self.Cd[(i, k)] * x[k]).sum::<f64>() - self.dr[i];
             }
-            j += 0.5 * quad(&self.Wy, &err) + 0.5 * quad(&self.Wdu, step);
+            j += 0.5 * quad(&self.Wy, err) + 0.5 * quad(&self.Wdu, step);
         }
         j
     }

@@ -138,6 +138,8 @@ pub struct Cdal {
     has_warm: bool,
     /// Scratch for `Gᵀy` (N·ns + N·nv).
     scratch: Vec<f64>,
+    /// Scratch for the objective of the returned moves.
+    obj_work: Vec<f64>,
     solution: Solution,
 }
 
@@ -171,6 +173,8 @@ impl Cdal {
             warm_lam: vec![0.0; n * ns],
             has_warm: false,
             scratch: vec![0.0; n * (ns + nv)],
+            // ≥ 2·nx + nu + ny (MPC objective; ny ≤ ns) and ≥ 2·ns (stage objective).
+            obj_work: vec![0.0; 3 * ns + nv],
             solution: Solution::zeros(n, nv),
             data,
         }
@@ -394,7 +398,7 @@ impl Cdal {
             }
         }
         self.solution.status = status;
-        self.solution.objective = problem.objective(&self.solution.du);
+        self.solution.objective = problem.objective_in(&self.solution.du, &mut self.obj_work);
     }
 
     /// Keeps the unscaled iterate and multipliers for the next warm start.
@@ -436,7 +440,7 @@ impl Cdal {
             self.solution.du.iter_mut().for_each(|v| *v = 0.0);
         }
         self.solution.status = out.status;
-        self.solution.objective = problem.objective(&self.solution.du);
+        self.solution.objective = problem.objective_in(&self.solution.du, &mut self.obj_work);
         self.record(&out, start);
         &self.solution
     }

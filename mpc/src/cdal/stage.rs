@@ -112,7 +112,13 @@ impl OutputMap {
         match self {
             Self::Extended => true,
             Self::Generic => false,
-            Self::Selection(sel) => *self == Self::detect(p) && sel.len() == p.ny(),
+            // Allocation-free re-check of `detect` against the stored selection.
+            Self::Selection(sel) => {
+                sel.len() == p.ny()
+                    && sel.iter().enumerate().all(|(k, &c)| {
+                        (0..p.nx()).all(|i| p.Cd[(k, i)] == f64::from(u8::from(i == c)))
+                    })
+            }
         }
     }
 }
@@ -342,9 +348,15 @@ pub struct StageProblem {
 impl StageProblem {
     /// The cost of the input sequence `v` (stage-major), simulating the dynamics from s0.
     pub fn objective(&self, v: &[f64]) -> f64 {
+        self.objective_in(v, &mut vec![0.0; 2 * self.A.nrows()])
+    }
+
+    /// [`StageProblem::objective`] in caller-provided scratch of ≥ 2·ns entries.
+    pub fn objective_in(&self, v: &[f64], work: &mut [f64]) -> f64 {
         let (ns, nv) = (self.A.nrows(), self.B.ncols());
-        let mut s = self.s0.clone();
-        let mut next = vec![0.0; ns];
+        let (s, next) = work.split_at_mut(ns);
+        let next = &mut next[..ns];
+        s.copy_from_slice(&self.s0);
         let mut j = 0.0;
         for k in 0..self.horizon {
             let vk = &v[k * nv..(k + 1) * nv];
@@ -353,7 +365,7 @@ impl StageProblem {
                     + (0..ns).map(|c| self.A[(i, c)] * s[c]).sum::<f64>()
                     + (0..nv).map(|c| self.B[(i, c)] * vk[c]).sum::<f64>();
             }
-            std::mem::swap(&mut s, &mut next);
+            s.copy_from_slice(next);
             for a in 0..ns {
                 j += self.q[a] * s[a];
                 for b in 0..ns {

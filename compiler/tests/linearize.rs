@@ -1273,15 +1273,17 @@ fn network(n: usize, edges: &[(usize, usize, f64)], feeds: &[usize]) -> Network 
     }
 }
 
-fn network_case() -> impl proptest::strategy::Strategy<
-    Value = (
-        usize,
-        Vec<(usize, usize, f64)>,
-        Vec<usize>,
-        Vec<bool>,
-        Vec<bool>,
-    ),
-> {
+/// (tank count, edges (from, to, fraction), tank of each feed, which feeds are inputs, which
+/// levels are outputs).
+type NetworkCase = (
+    usize,
+    Vec<(usize, usize, f64)>,
+    Vec<usize>,
+    Vec<bool>,
+    Vec<bool>,
+);
+
+fn network_case() -> impl proptest::strategy::Strategy<Value = NetworkCase> {
     use proptest::prelude::*;
     (2usize..8).prop_flat_map(|n| {
         (

@@ -41,16 +41,18 @@ pub fn parse(file: FileId, text: &str) -> Parsed {
 }
 
 /// Decodes file bytes as UTF-8, or returns an `E012` diagnostic at the first invalid byte.
-pub fn decode(file: FileId, bytes: &[u8]) -> Result<&str, Diagnostic> {
+pub fn decode(file: FileId, bytes: &[u8]) -> Result<&str, Box<Diagnostic>> {
     std::str::from_utf8(bytes).map_err(|e| {
         let at = e.valid_up_to();
         let len = e.error_len().unwrap_or(1);
-        Diagnostic::error(
-            diagnostic::codes::INVALID_UTF8,
-            Span::new(file, at, at + len),
-            "file is not valid UTF-8",
+        Box::new(
+            Diagnostic::error(
+                diagnostic::codes::INVALID_UTF8,
+                Span::new(file, at, at + len),
+                "file is not valid UTF-8",
+            )
+            .with_label(format!("invalid byte sequence at byte {at}"))
+            .with_hint("save the file as UTF-8"),
         )
-        .with_label(format!("invalid byte sequence at byte {at}"))
-        .with_hint("save the file as UTF-8")
     })
 }

@@ -45,7 +45,7 @@ pub fn load(map: &mut SourceMap, path: &Path) -> Result<Loaded, String> {
                     items: Vec::new(),
                     span: gmpc_lang::Span::new(id, 0, 0),
                 },
-                diagnostics: vec![diagnostic],
+                diagnostics: vec![*diagnostic],
             };
             Ok(Loaded { parsed })
         }

@@ -108,59 +108,9 @@ pub(crate) fn convert(
         };
     let positives: Vec<Rule> = match &err.variant {
         ErrorVariant::ParsingError { positives, .. } => positives.clone(),
-        ErrorVariant::CustomError { message } => {
-            let code = if message.contains("limit") {
-                codes::NESTING_TOO_DEEP
-            } else {
-                codes::SYNTAX
-            };
-            let d = Diagnostic::error(
-                code,
-                Span::new(file, pos, pos + 1),
-                "input nested too deeply to parse",
-            )
-            .with_label(message.clone())
-            .with_hint("split deeply nested blocks or expressions");
-            return (d, pos);
-        }
+        ErrorVariant::CustomError { message } => return (limit_error(file, pos, message), pos),
     };
-    let mut expected: Vec<&'static str> = Vec::new();
-    let mut add = |s: &'static str| {
-        if !expected.contains(&s) {
-            expected.push(s);
-        }
-    };
-    for &r in &positives {
-        if let Some(s) = describe(r) {
-            add(s);
-        }
-    }
-    if let Some(attempts) = err.parse_attempts() {
-        for token in attempts.expected_tokens() {
-            let t = token.to_string();
-            // Single characters are written as ranges `c..c` in the grammar.
-            let t = match t.split_once("..") {
-                Some((a, b)) if a == b && a.chars().count() == 1 => a,
-                _ => t.as_str(),
-            };
-            if let Some(i) = LISTED_PUNCTUATION.iter().position(|&p| p == t) {
-                add(QUOTED_PUNCTUATION[i]);
-            } else if let Some(&k) = keywords::KEYWORDS
-                .iter()
-                .find(|k| k.eq_ignore_ascii_case(t))
-            {
-                add(k);
-            }
-        }
-    }
-    if expected.contains(&"an expression") {
-        // Keywords and '(' that start an expression are covered by "an expression".
-        const EXPRESSION_START: &[&str] = &[
-            "'('", "MIN", "MAX", "EXP", "LOG", "LOG10", "SQRT", "ABS", "SGN", "SIN", "COS", "TAN",
-            "TANH", "OLD", "SIGMA", "PRODUCT", "TIME", "TRUE", "FALSE", "NOT",
-        ];
-        expected.retain(|e| !EXPRESSION_START.contains(e));
-    }
+    let expected = expected_list(&positives, err);
     let found_token = Tokens::new(text, pos).next();
     let found = match found_token {
         None => "end of file".to_owned(),
@@ -212,14 +162,16 @@ pub(crate) fn convert(
         }
     }
     let list = join_expected(&expected);
-    if found_token.is_none() && expected.iter().any(|e| *e == "END") {
+    if found_token.is_none() && expected.contains(&"END") {
         let d = Diagnostic::error(codes::MISSING_END, at, "unexpected end of file: a block is not closed")
             .with_label(format!("expected {list}"))
             .with_hint("every MODEL, PROCESS, TYPE, PORT_TYPE, CONTROLLER, FOR, IF, WITHIN, SEQUENCE, RESET and LINEARISE ends with END");
         return (d, pos);
     }
-    if expected.contains(&"';'") {
-        if let Some(prev_end) = previous_token_end(text, base, pos) {
+    if expected.contains(&"';'")
+        && let Some(prev_end) = previous_token_end(text, base, pos)
+    {
+        {
             let newline_between = text[prev_end..pos].contains('\n');
             let found_keyword = word.is_some_and(keywords::is_reserved);
             if newline_between || found_keyword || found_token.is_none() {
@@ -239,6 +191,64 @@ pub(crate) fn convert(
     let d = Diagnostic::error(codes::SYNTAX, at, format!("expected {list}, found {found}"))
         .with_label(format!("unexpected {found}"));
     (d, pos)
+}
+
+/// pest's own limits (native stack, call count) end a parse with a custom error.
+fn limit_error(file: FileId, pos: usize, message: &str) -> Diagnostic {
+    let code = if message.contains("limit") {
+        codes::NESTING_TOO_DEEP
+    } else {
+        codes::SYNTAX
+    };
+    Diagnostic::error(
+        code,
+        Span::new(file, pos, pos + 1),
+        "input nested too deeply to parse",
+    )
+    .with_label(message)
+    .with_hint("split deeply nested blocks or expressions")
+}
+
+/// What was expected at an error, in the language's words, without duplicates.
+fn expected_list(positives: &[Rule], err: &pest::error::Error<Rule>) -> Vec<&'static str> {
+    let mut expected: Vec<&'static str> = Vec::new();
+    let mut add = |s: &'static str| {
+        if !expected.contains(&s) {
+            expected.push(s);
+        }
+    };
+    for &r in positives {
+        if let Some(s) = describe(r) {
+            add(s);
+        }
+    }
+    if let Some(attempts) = err.parse_attempts() {
+        for token in attempts.expected_tokens() {
+            let t = token.to_string();
+            // Single characters are written as ranges `c..c` in the grammar.
+            let t = match t.split_once("..") {
+                Some((a, b)) if a == b && a.chars().count() == 1 => a,
+                _ => t.as_str(),
+            };
+            if let Some(i) = LISTED_PUNCTUATION.iter().position(|&p| p == t) {
+                add(QUOTED_PUNCTUATION[i]);
+            } else if let Some(&k) = keywords::KEYWORDS
+                .iter()
+                .find(|k| k.eq_ignore_ascii_case(t))
+            {
+                add(k);
+            }
+        }
+    }
+    if expected.contains(&"an expression") {
+        // Keywords and '(' that start an expression are covered by "an expression".
+        const EXPRESSION_START: &[&str] = &[
+            "'('", "MIN", "MAX", "EXP", "LOG", "LOG10", "SQRT", "ABS", "SGN", "SIN", "COS", "TAN",
+            "TANH", "OLD", "SIGMA", "PRODUCT", "TIME", "TRUE", "FALSE", "NOT",
+        ];
+        expected.retain(|e| !EXPRESSION_START.contains(e));
+    }
+    expected
 }
 
 fn join_expected(expected: &[&str]) -> String {

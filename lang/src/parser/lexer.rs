@@ -82,39 +82,7 @@ pub(crate) fn prescan<'t>(file: FileId, text: &'t str, diags: &mut Vec<Diagnosti
                 }
             },
             b'"' => {
-                let start = i;
-                i += 1;
-                loop {
-                    match bytes.get(i) {
-                        Some(b'"') if bytes.get(i + 1) == Some(&b'"') => i += 2,
-                        Some(b'"') => {
-                            i += 1;
-                            break;
-                        }
-                        Some(b'\n') | None => {
-                            diags.push(
-                                Diagnostic::error(
-                                    codes::UNTERMINATED_STRING,
-                                    Span::new(file, start, i),
-                                    "unterminated string",
-                                )
-                                .with_label("this string is not closed on its line")
-                                .with_hint(
-                                    "add the closing '\"' (write \"\" for a quote inside a string)",
-                                ),
-                            );
-                            // Keep an empty string `""` in place when there is room.
-                            if i - start >= 2 {
-                                blanks.push((start + 2, i));
-                                blanks.push((usize::MAX, start + 1)); // marker: make a quote
-                            } else {
-                                blanks.push((start, i));
-                            }
-                            break;
-                        }
-                        Some(_) => i += 1,
-                    }
-                }
+                i = scan_string(file, bytes, i, diags, &mut blanks);
                 limits.other_token();
             }
             _ if is_ident_byte(b) => {
@@ -145,35 +113,11 @@ pub(crate) fn prescan<'t>(file: FileId, text: &'t str, diags: &mut Vec<Diagnosti
                 i += 1;
             }
             _ => {
-                // A run of characters that cannot start a token.
                 let start = i;
-                i += 1; // always make progress
-                while i < bytes.len() {
-                    let c = bytes[i];
-                    if c.is_ascii_whitespace()
-                        || is_ident_byte(c)
-                        || is_punct(c)
-                        || b"#{\"".contains(&c)
-                    {
-                        break;
-                    }
-                    i += 1;
-                }
-                while !text.is_char_boundary(i) {
-                    i += 1;
-                }
-                let shown: String = text[start..i].chars().take(8).collect();
+                i = invalid_run_end(text, i);
                 invalid_runs += 1;
                 if invalid_runs <= MAX_INVALID_CHARACTER_REPORTS {
-                    diags.push(
-                    Diagnostic::error(
-                        codes::INVALID_CHARACTER,
-                        Span::new(file, start, i),
-                        format!("invalid character {shown:?}"),
-                    )
-                    .with_label("cannot start a token")
-                    .with_hint("names are ASCII letters, digits and '_'; non-ASCII text belongs in strings or comments"),
-                );
+                    diags.push(invalid_character(file, text, start, i));
                 }
                 blanks.push((start, i));
             }
@@ -189,22 +133,96 @@ pub(crate) fn prescan<'t>(file: FileId, text: &'t str, diags: &mut Vec<Diagnosti
             break;
         }
     }
-    let text = if blanks.is_empty() {
-        Cow::Borrowed(text)
-    } else {
-        let mut repaired = text.as_bytes().to_vec();
-        for &(s, e) in &blanks {
-            if s == usize::MAX {
-                repaired[e] = b'"';
-            } else {
-                repaired[s..e].fill(b' ');
+    Scanned {
+        text: repair(text, &blanks),
+        too_deep,
+    }
+}
+
+/// Scans the string literal starting at `start` (a `"`); returns the offset after it. An
+/// unterminated string is reported and repaired to `""` (or blanked when there is no room).
+fn scan_string(
+    file: FileId,
+    bytes: &[u8],
+    start: usize,
+    diags: &mut Vec<Diagnostic>,
+    blanks: &mut Vec<(usize, usize)>,
+) -> usize {
+    let mut i = start + 1;
+    loop {
+        match bytes.get(i) {
+            Some(b'"') if bytes.get(i + 1) == Some(&b'"') => i += 2,
+            Some(b'"') => return i + 1,
+            Some(b'\n') | None => {
+                diags.push(
+                    Diagnostic::error(
+                        codes::UNTERMINATED_STRING,
+                        Span::new(file, start, i),
+                        "unterminated string",
+                    )
+                    .with_label("this string is not closed on its line")
+                    .with_hint("add the closing '\"' (write \"\" for a quote inside a string)"),
+                );
+                // Keep an empty string `""` in place when there is room.
+                if i - start >= 2 {
+                    blanks.push((start + 2, i));
+                    blanks.push((usize::MAX, start + 1)); // marker: make a quote
+                } else {
+                    blanks.push((start, i));
+                }
+                return i;
             }
+            Some(_) => i += 1,
         }
-        Cow::Owned(
-            String::from_utf8(repaired).expect("invariant: blanking whole characters keeps UTF-8"),
-        )
-    };
-    Scanned { text, too_deep }
+    }
+}
+
+/// The end of a run of characters that cannot start a token, beginning at `start`.
+fn invalid_run_end(text: &str, start: usize) -> usize {
+    let bytes = text.as_bytes();
+    let mut i = start + 1; // always make progress
+    while i < bytes.len() {
+        let c = bytes[i];
+        if c.is_ascii_whitespace() || is_ident_byte(c) || is_punct(c) || b"#{\"".contains(&c) {
+            break;
+        }
+        i += 1;
+    }
+    while !text.is_char_boundary(i) {
+        i += 1;
+    }
+    i
+}
+
+fn invalid_character(file: FileId, text: &str, start: usize, end: usize) -> Diagnostic {
+    let shown: String = text[start..end].chars().take(8).collect();
+    Diagnostic::error(
+        codes::INVALID_CHARACTER,
+        Span::new(file, start, end),
+        format!("invalid character {shown:?}"),
+    )
+    .with_label("cannot start a token")
+    .with_hint(
+        "names are ASCII letters, digits and '_'; non-ASCII text belongs in strings or comments",
+    )
+}
+
+/// Applies the blanking (`(start, end)` → spaces; `(usize::MAX, at)` → a quote at `at`).
+fn repair<'t>(text: &'t str, blanks: &[(usize, usize)]) -> Cow<'t, str> {
+    if blanks.is_empty() {
+        return Cow::Borrowed(text);
+    }
+    let mut repaired = text.as_bytes().to_vec();
+    for &(s, e) in blanks {
+        if s == usize::MAX {
+            repaired[e] = b'"';
+        } else {
+            repaired[s..e].fill(b' ');
+        }
+    }
+    Cow::Owned(
+        String::from_utf8(repaired).expect("invariant: blanking whole characters keeps UTF-8"),
+    )
 }
 
 fn memchr_or_end(bytes: &[u8], from: usize, needle: u8) -> usize {

@@ -13,7 +13,7 @@ pub fn parse_bytes(bytes: &[u8]) -> Parsed {
                 items: Vec::new(),
                 span: gmpc_lang::Span::new(FileId(0), 0, 0),
             },
-            diagnostics: vec![d],
+            diagnostics: vec![*d],
         },
     }
 }

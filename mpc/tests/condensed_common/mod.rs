@@ -8,7 +8,7 @@
 #![allow(non_snake_case, dead_code, clippy::needless_range_loop)]
 
 use faer::Mat;
-use gmpc_mpc::MpcProblem;
+use gmpc_mpc::{MpcProblem, test_problems};
 
 pub const INF: f64 = f64::INFINITY;
 
@@ -86,49 +86,17 @@ pub fn diag(d: &[f64]) -> Mat<f64> {
     Mat::from_fn(d.len(), d.len(), |i, j| if i == j { d[i] } else { 0.0 })
 }
 
-/// AFTI-16 of `mpc.md` §5.1, ZOH at Ts = 0.05, with the §2.3 settings: Wy = 10·I, WΔu = 0.1·I,
-/// |u| ≤ 25, |α| ≤ 0.5, |θ| ≤ 100, no Δu bound, δr = (0, 10), x0 = 0, u₋₁ = 0.
+/// AFTI-16 of `mpc.md` §5.1 with the §2.3 settings (Wy = 10·I, WΔu = 0.1·I, |u| ≤ 25,
+/// |α| ≤ 0.5, |θ| ≤ 100, no Δu bound, δr = (0, 10), x0 = 0, u₋₁ = 0: the crate's
+/// `test_problems::afti16`), but discretised here by our own ZOH at Ts = 0.05, so that the
+/// published check values also check the crate's discretisation independently.
 pub fn afti16(horizon: usize) -> MpcProblem {
-    let a = [
-        [-0.0151, -60.5651, 0.0, -32.174],
-        [-0.0001, -1.3411, 0.9929, 0.0],
-        [0.00018, 43.2541, -0.86939, 0.0],
-        [0.0, 0.0, 1.0, 0.0],
-    ];
-    let b = [
-        [-2.516, -13.136],
-        [-0.1689, -0.2514],
-        [-17.251, -1.5766],
-        [0.0, 0.0],
-    ];
-    let (Ad, Bd) = zoh(
-        &Mat::from_fn(4, 4, |i, j| a[i][j]),
-        &Mat::from_fn(4, 2, |i, j| b[i][j]),
-        0.05,
-    );
+    let (a, b, _) = test_problems::afti16_continuous();
+    let (Ad, Bd) = zoh(&a, &b, 0.05);
     MpcProblem {
         Ad,
         Bd,
-        Cd: Mat::from_fn(2, 4, |i, j| {
-            if (i, j) == (0, 1) || (i, j) == (1, 3) {
-                1.0
-            } else {
-                0.0
-            }
-        }),
-        e: vec![0.0; 4],
-        horizon,
-        Wy: diag(&[10.0, 10.0]),
-        Wdu: diag(&[0.1, 0.1]),
-        x0: vec![0.0; 4],
-        u_prev: vec![0.0; 2],
-        dr: vec![0.0, 10.0],
-        du_min: vec![-INF; 2],
-        du_max: vec![INF; 2],
-        u_min: vec![-25.0; 2],
-        u_max: vec![25.0; 2],
-        y_min: vec![-0.5, -100.0],
-        y_max: vec![0.5, 100.0],
+        ..test_problems::afti16(horizon)
     }
 }
 

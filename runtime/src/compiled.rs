@@ -306,12 +306,15 @@ enum InitialRows {
     Fixed(Vec<f64>),
     /// `INITIAL STEADY_STATE`: every `x' = 0`.
     SteadyState,
-    /// INITIAL equations: a tape of their residuals, its Jacobian and scratch.
-    Equations {
-        tape: Tape,
-        work: RefCell<(TapeWorkspace<f64>, SparseJacobian<LANES>, Vec<f64>)>,
-        text: Vec<String>,
-    },
+    /// INITIAL equations.
+    Equations(Box<InitialEquations>),
+}
+
+/// The INITIAL equations: a tape of their residuals, its Jacobian and scratch.
+struct InitialEquations {
+    tape: Tape,
+    work: RefCell<(TapeWorkspace<f64>, SparseJacobian<LANES>, Vec<f64>)>,
+    text: Vec<String>,
 }
 
 /// The square initial system `[G; F] = 0` in `y = [x; w; z]`, purely algebraic; see the module
@@ -361,11 +364,11 @@ impl<'c, 'a> InitialSystem<'c, 'a> {
                     .collect();
                 let ws = tape.workspace::<f64>();
                 (
-                    InitialRows::Equations {
+                    InitialRows::Equations(Box::new(InitialEquations {
                         tape,
                         work: RefCell::new((ws, jacobian, slots)),
                         text,
-                    },
+                    })),
                     pattern,
                 )
             }
@@ -430,7 +433,7 @@ impl SemiExplicitDae for InitialSystem<'_, '_> {
                 format!("{} = {} (DEFAULT/PRESET)", self.model.y_name(i), x0[i])
             }
             InitialRows::SteadyState => format!("{} = 0 (STEADY_STATE)", self.model.y_name(nx + i)),
-            InitialRows::Equations { text, .. } => text[i].clone(),
+            InitialRows::Equations(eqs) => eqs.text[i].clone(),
         }
     }
     fn input_name(&self, i: usize) -> String {
@@ -445,11 +448,11 @@ impl SemiExplicitDae for InitialSystem<'_, '_> {
                 }
             }
             InitialRows::SteadyState => out[..nx].copy_from_slice(&y[nx..2 * nx]),
-            InitialRows::Equations { tape, work, .. } => {
-                let mut work = work.borrow_mut();
+            InitialRows::Equations(eqs) => {
+                let mut work = eqs.work.borrow_mut();
                 let (ws, _, slots) = &mut *work;
                 self.model.load(slots, t, y, u);
-                if tape.eval(slots, ws, &mut out[..nx]).is_err() {
+                if eqs.tape.eval(slots, ws, &mut out[..nx]).is_err() {
                     out[..nx].iter_mut().for_each(|v| *v = f64::NAN);
                 }
             }
@@ -465,11 +468,11 @@ impl SemiExplicitDae for InitialSystem<'_, '_> {
             InitialRows::Fixed(_) | InitialRows::SteadyState => {
                 values[..k].iter_mut().for_each(|v| *v = 1.0);
             }
-            InitialRows::Equations { tape, work, .. } => {
-                let mut work = work.borrow_mut();
+            InitialRows::Equations(eqs) => {
+                let mut work = eqs.work.borrow_mut();
                 let (_, jacobian, slots) = &mut *work;
                 self.model.load(slots, t, y, u);
-                if jacobian.evaluate(tape, slots).is_ok() {
+                if jacobian.evaluate(&eqs.tape, slots).is_ok() {
                     values[..k].copy_from_slice(jacobian.values());
                 } else {
                     values[..k].iter_mut().for_each(|v| *v = f64::NAN);

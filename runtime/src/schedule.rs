@@ -121,7 +121,7 @@ pub enum RunError {
     Model(SimError),
     /// Initialisation, integration or a re-initialisation failed during `task`.
     Simulation {
-        error: SimError,
+        error: Box<SimError>,
         /// The schedule task running when it failed (`None`: the initialisation).
         task: Option<Span>,
     },
@@ -339,7 +339,10 @@ impl<'m, 'a> Runner<'m, 'a> {
         let blocks = system.blocks();
         let mut y = model.default_guess();
         let inputs = model.system().input_values.clone();
-        let fail = |error| RunError::Simulation { error, task: None };
+        let fail = |error| RunError::Simulation {
+            error: Box::new(error),
+            task: None,
+        };
         let report = initialise(
             &system,
             t0,
@@ -422,7 +425,7 @@ impl<'m, 'a> Runner<'m, 'a> {
         observer: &mut dyn FnMut(RunEvent<'_>),
     ) -> Result<(), RunError> {
         let fail = |error| RunError::Simulation {
-            error,
+            error: Box::new(error),
             task: Some(span),
         };
         if !self.aligned {
@@ -488,7 +491,7 @@ impl<'m, 'a> Runner<'m, 'a> {
                 self.sim
                     .set_inputs(&u)
                     .map_err(|error| RunError::Simulation {
-                        error,
+                        error: Box::new(error),
                         task: Some(*span),
                     })?;
                 self.inputs = u;
@@ -520,7 +523,7 @@ impl<'m, 'a> Runner<'m, 'a> {
     ) -> Result<(), RunError> {
         let condition = Condition::new(self.model, cond);
         let fail = |error| RunError::Simulation {
-            error,
+            error: Box::new(error),
             task: Some(span),
         };
         let bound = self.settings.end_time;

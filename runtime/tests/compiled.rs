@@ -298,12 +298,11 @@ fn jacobian_matches_central_differences_on_the_cstr() {
 fn failed_initialisation_names_the_block_and_keeps_no_rows() {
     let p = compiled("init_fail.gpm", &case("init_fail.gpm"));
     let (o, _) = simulate(&p);
-    let Some(RunError::Simulation {
-        error: SimError::Init(e),
-        task: None,
-    }) = &o.error
-    else {
+    let Some(RunError::Simulation { error, task: None }) = &o.error else {
         panic!("expected an initialisation error, got {:?}", o.error)
+    };
+    let SimError::Init(e) = &**error else {
+        panic!("expected an initialisation error, got {error:?}")
     };
     assert_eq!(e.variables, vec!["M.z".to_string()], "{e}");
     assert!(e.residual_norm >= 1.0, "{e}");
@@ -322,7 +321,7 @@ fn nan_residual_stops_with_the_rows_up_to_the_failure() {
         panic!("expected a simulation error, got {:?}", o.error)
     };
     assert!(task.is_some(), "the failing task is named");
-    let SimError::NonFiniteResidual { time, equation, .. } = error else {
+    let SimError::NonFiniteResidual { time, equation, .. } = &**error else {
         panic!("expected a non-finite residual, got {error:?}")
     };
     assert!((time - 1.0).abs() < 1e-6, "fails where x crosses 0: {time}");

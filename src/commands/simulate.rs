@@ -14,7 +14,7 @@ use crate::render::{self, Format};
 use gmpc_lang::{Code, Diagnostic};
 use gmpc_runtime::{CompiledDae, RunEvent, RunSettings, Trajectory};
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -130,43 +130,10 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         b.finish_and_clear();
     }
     let wall = started.elapsed();
-    let mut failed = false;
-    // A run refused or failed before its first row leaves any earlier results file alone.
-    let table = match select(&outcome.trajectory, args.vars.as_deref()) {
-        Ok(_) if outcome.trajectory.is_empty() => None,
-        Ok(t) => Some(t),
-        Err(message) => {
-            eprintln!("error: {message}");
-            failed = true;
-            None
-        }
-    };
-    let mut written = false;
-    if let Some(table) = &table {
-        let result = match args.format {
-            ResultFormat::Csv => table.write_csv(&out),
-            ResultFormat::Json => table.write_json(&out),
-        };
-        match result {
-            Ok(()) => written = true,
-            Err(e) => {
-                eprintln!("error: {e}");
-                failed = true;
-            }
-        }
-    }
     if let Some(e) = &outcome.error {
         emit(&[run_diagnostic(e, compiled.dae.span)]);
-        if written {
-            eprintln!(
-                "note: the {} rows up to t = {} are in {}",
-                outcome.trajectory.len(),
-                outcome.time,
-                out.display()
-            );
-        }
-        failed = true;
     }
+    let failed = write_results(args, &outcome, &out) || outcome.error.is_some();
     let s = outcome.statistics;
     eprintln!(
         "{}: t = {} reached{}, {} steps, {} Jacobian evaluations, {} LU factorisations, {} rows, {:.3} s",
@@ -183,6 +150,42 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+/// Write the rows (also those before a failure) unless there are none; true on an error.
+fn write_results(args: &SimulateArgs, outcome: &gmpc_runtime::RunOutcome, out: &Path) -> bool {
+    // A run refused or failed before its first row leaves any earlier results file alone.
+    if outcome.trajectory.is_empty() {
+        return false;
+    }
+    let table = match select(&outcome.trajectory, args.vars.as_deref()) {
+        Ok(t) => t,
+        Err(message) => {
+            eprintln!("error: {message}");
+            return true;
+        }
+    };
+    let result = match args.format {
+        ResultFormat::Csv => table.write_csv(out),
+        ResultFormat::Json => table.write_json(out),
+    };
+    match result {
+        Err(e) => {
+            eprintln!("error: {e}");
+            true
+        }
+        Ok(()) => {
+            if outcome.error.is_some() {
+                eprintln!(
+                    "note: the {} rows up to t = {} are in {}",
+                    outcome.trajectory.len(),
+                    outcome.time,
+                    out.display()
+                );
+            }
+            false
+        }
     }
 }
 
@@ -229,7 +232,7 @@ fn run_diagnostic(e: &gmpc_runtime::RunError, fallback: gmpc_lang::Span) -> Diag
 
 /// A bar over simulated time, on a terminal only.
 fn progress_bar(end: f64) -> Option<indicatif::ProgressBar> {
-    if !std::io::stderr().is_terminal() || !(end.is_finite() && end > 0.0) {
+    if !(std::io::stderr().is_terminal() && end.is_finite() && end > 0.0) {
         return None;
     }
     let bar = indicatif::ProgressBar::new(PROGRESS_STEPS as u64);

@@ -27,7 +27,7 @@ struct Model {
 }
 
 fn diffusion_reaction(n: u32) -> Model {
-    let mut a = ExprArena::new();
+    let mut a = ExprArena::with_capacity(14 * n as usize);
     let mut layout = SlotLayout::new();
     for i in 0..n {
         layout

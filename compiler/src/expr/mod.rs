@@ -331,17 +331,35 @@ pub fn apply_binary(op: BinaryOp, a: f64, b: f64) -> f64 {
     }
 }
 
+fn hash_node(node: &Node) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = fxhash::FxHasher::default();
+    node.hash(&mut h);
+    h.finish()
+}
+
 /// The append-only, hash-consed store of expression nodes.
 #[derive(Clone, Debug, Default)]
 pub struct ExprArena {
     nodes: Vec<Node>,
-    interned: FxHashMap<Node, u32>,
+    /// Ids of interned nodes, hashed by node content: 4 bytes an entry instead of a copy of the
+    /// node, so the table stays cache-friendly at millions of nodes.
+    interned: hashbrown::HashTable<u32>,
 }
 
 impl ExprArena {
     /// An empty arena.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// An empty arena with room for `nodes` nodes (avoids rehashing while a large model is
+    /// flattened).
+    pub fn with_capacity(nodes: usize) -> Self {
+        ExprArena {
+            nodes: Vec::with_capacity(nodes),
+            interned: hashbrown::HashTable::with_capacity(nodes),
+        }
     }
 
     /// Number of nodes stored (real and boolean).
@@ -386,12 +404,14 @@ impl ExprArena {
     }
 
     fn intern(&mut self, node: Node) -> u32 {
-        if let Some(&id) = self.interned.get(&node) {
+        let hash = hash_node(&node);
+        let ExprArena { nodes, interned } = self;
+        if let Some(&id) = interned.find(hash, |&id| nodes[id as usize] == node) {
             return id;
         }
-        let id = u32::try_from(self.nodes.len()).expect("expression arena exceeds u32::MAX nodes");
-        self.nodes.push(node);
-        self.interned.insert(node, id);
+        let id = u32::try_from(nodes.len()).expect("expression arena exceeds u32::MAX nodes");
+        nodes.push(node);
+        interned.insert_unique(hash, id, |&other| hash_node(&nodes[other as usize]));
         id
     }
 

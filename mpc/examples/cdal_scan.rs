@@ -1,5 +1,6 @@
 //! Development probe: CDAL sweeps per QP over the AFTI-16 closed loop (r = (0,10) for 50 steps,
-//! then 0) for a grid of settings: `cdal_scan T eps rho inner [warm]`.
+//! then 0) for a grid of settings: `cdal_scan T eps rho inner [warm|cold] [ADAPT]` (ADAPT =
+//! `Settings::rho_adapt_interval`).
 use gmpc_mpc::MpcSolver;
 use gmpc_mpc::cdal::{Cdal, Settings};
 use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
@@ -20,6 +21,7 @@ fn main() {
         eps_primal: eps,
         eps_dual: eps,
         warm_start: warm,
+        rho_adapt_interval: a.get(6).map_or(0, |s| s.parse().unwrap()),
         detect_infeasibility: a.get(7).is_none(),
         ..Settings::default()
     };

@@ -429,3 +429,24 @@ fn stage_problem_entry_point_matches_the_mpc_path() {
     // Same cost up to the constant ½·Σ‖δr‖²_Wy = ½·10·100·10.
     assert!((sol.objective + 5000.0 - r.objective).abs() <= 1e-6 * r.objective);
 }
+
+#[test]
+fn penalty_adaptation_keeps_the_solution() {
+    for p in [afti16(10), random_system(6, 2, 3, 10, 1.1, 11)] {
+        let mut solver = Cdal::new(
+            &p,
+            Settings {
+                rho_adapt_interval: 200,
+                ..tight()
+            },
+        );
+        let sol = solver.solve(&p).clone();
+        assert_eq!(sol.status, SolveStatus::Solved);
+        let r = clarabel(&p);
+        assert!(
+            rel_err(&sol.du, &r.du) <= 1e-6,
+            "{:.2e}",
+            rel_err(&sol.du, &r.du)
+        );
+    }
+}

@@ -43,7 +43,9 @@
 //! stage-block updates by a per-solve Cholesky of each block's curvature (3 174 vs 3 317
 //! median sweeps: the within-stage coupling is not the bottleneck; the multiplier iteration
 //! is), other preconditioners (row norms of [I, −Ā, −B̄], √(1+Q_jj), powers ½ and 2 of the
-//! column norms: none better than E_j = ‖Ā_{:,j}‖₂). Kept: the model-consistent warm-start tail and packed column storage (−30 % per
+//! column norms: none better than E_j = ‖Ā_{:,j}‖₂). Optional, off by default: penalty
+//! adaptation by residual balancing (`rho_adapt_interval`: −47 % sweeps at T = 10, worse at
+//! T = 20). Kept: the model-consistent warm-start tail and packed column storage (−30 % per
 //! sweep). Use the condensed active set where it applies; CDAL is the construction-free path.
 
 #![allow(non_snake_case)]
@@ -94,6 +96,12 @@ pub struct Settings {
     pub warm_start: bool,
     /// Run the Farkas infeasibility test every 10 iterations (default true).
     pub detect_infeasibility: bool,
+    /// Penalty adaptation: every this many outer iterations, double ρ when the dynamics
+    /// residual exceeds 10× the KKT residual, halve it in the opposite case (ρ kept in
+    /// [1e-3, 1e3], the Nesterov sequence restarted); 0 = fixed ρ (default 0). Measured on the
+    /// AFTI-16 closed loop: 200 halves the sweeps at T = 10 but costs 24 % (median) and 2× (p95)
+    /// at T = 20, hence off by default.
+    pub rho_adapt_interval: usize,
 }
 
 impl Default for Settings {
@@ -111,6 +119,7 @@ impl Default for Settings {
             precondition: true,
             warm_start: true,
             detect_infeasibility: true,
+            rho_adapt_interval: 0,
         }
     }
 }
@@ -264,7 +273,7 @@ impl Cdal {
     /// The outer loop of §2.2 step 4 on the loaded, initialised workspace.
     fn iterate(&mut self) -> Outcome {
         let set = self.settings;
-        let rho = set.rho;
+        let mut rho = set.rho;
         let (mut t, mut c_prev) = (1.0f64, f64::INFINITY);
         let (mut best_c, mut sweeps) = (f64::INFINITY, 0usize);
         let mut next_kkt = 0usize;
@@ -321,6 +330,22 @@ impl Cdal {
                     break;
                 }
                 next_kkt = ell + set.kkt_interval;
+            }
+            if set.rho_adapt_interval > 0 && ell % set.rho_adapt_interval == 0 {
+                // Residual balancing: the primal against the KKT (dual) residual.
+                let k = sweep::kkt_residual(&self.data, &self.s, &self.v, &self.lam);
+                let factor = if pres > 10.0 * k && rho < 1e3 {
+                    2.0
+                } else if k > 10.0 * pres && rho > 1e-3 {
+                    0.5
+                } else {
+                    1.0
+                };
+                if factor != 1.0 {
+                    rho *= factor;
+                    t = 1.0;
+                    c_prev = f64::INFINITY;
+                }
             }
             if set.detect_infeasibility
                 && ell % 10 == 0

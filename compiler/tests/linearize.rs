@@ -270,6 +270,8 @@ fn cstr_at_the_low_conversion_steady_state_matches_analytic_and_published_jacobi
     let m = cstr();
     let mut lin = cstr_linearizer(&m);
     assert_eq!(lin.state_subset().kept.len(), 2);
+    // Only the conversion 1 − C_A/C_Af reads an input (C_Af) without integration.
+    assert_eq!(lin.feedthrough(), &[(0, 2)]);
     let model = check_cstr_at(&mut lin, &m, 8.56909, 311.2742, 292.0);
     // Published to five digits (and 1.99047 is itself 6e-5 off 11.92 · 0.16699 = 1.99052).
     let published: [[f64; 2]; 2] = [[-1.16699, -0.08807], [1.99047, -0.25018]];
@@ -605,6 +607,7 @@ struct Flowsheet {
     disturbance: ExprId,
     isolated_feed: ExprId,
     split: ExprId,
+    to_t3: ExprId,
 }
 
 /// feed → T1 → T2 → splitter (split ratio is an input) → T3 and T4; T5, fed by a disturbance,
@@ -658,6 +661,7 @@ fn flowsheet() -> Flowsheet {
         disturbance,
         isolated_feed,
         split,
+        to_t3,
     }
 }
 
@@ -752,6 +756,32 @@ fn flowsheet_kept_states_follow_input_and_output_reachability() {
             (5, NeitherMovedNorSeen)
         ])
     );
+
+    // The flow to T3 is the split ratio times q2: a feedthrough from the split, not the feed.
+    let y_flow = [
+        Output::Slot(fs.dae.slot(fs.q[2])),
+        Output::Slot(fs.dae.slot(fs.h[2])),
+    ];
+    let lin = fs
+        .dae
+        .linearizer(
+            &[fs.feed, fs.split],
+            &y_flow,
+            options(StateSelection::Minimal),
+        )
+        .unwrap();
+    assert!(lin.feedthrough().is_empty(), "{:?}", lin.feedthrough());
+    let flow_to_t3 = fs.dae.slot(fs.to_t3);
+    let y_flow = [Output::Slot(flow_to_t3)];
+    let lin = fs
+        .dae
+        .linearizer(
+            &[fs.feed, fs.split],
+            &y_flow,
+            options(StateSelection::Minimal),
+        )
+        .unwrap();
+    assert_eq!(lin.feedthrough(), &[(1, 0)]);
 
     // Observable keeps the seen-but-unmoved T5 for its free response; All keeps everything.
     let lin = fs

@@ -118,6 +118,8 @@ pub struct Linearizer {
     inputs: Vec<SlotId>,
     outputs: Vec<Output>,
     subset: StateSubset,
+    /// (input, output) pairs joined by a path without integration (where D may be non-zero).
+    feedthrough: Vec<(usize, usize)>,
     /// Position in `unknowns` of the derivative of each kept state.
     kept_derivative_pos: Vec<usize>,
     /// Columns v = kept states then inputs.
@@ -167,7 +169,7 @@ impl Linearizer {
                 unknowns: roles.unknowns.len(),
             });
         }
-        let subset = reachable_subset(
+        let (subset, feedthrough) = reachable_subset(
             residuals,
             output_tape,
             layout,
@@ -223,6 +225,7 @@ impl Linearizer {
             inputs: inputs.to_vec(),
             outputs: outputs.to_vec(),
             subset,
+            feedthrough,
             kept_derivative_pos,
             v_slots,
             jac_w,
@@ -479,6 +482,12 @@ impl Linearizer {
         &self.subset
     }
 
+    /// The structural feedthrough: (input index, output index) pairs joined by an algebraic path
+    /// (no integration), i.e. where D can be non-zero. Sorted by input, then output.
+    pub fn feedthrough(&self) -> &[(usize, usize)] {
+        &self.feedthrough
+    }
+
     /// Every state slot of the DAE, in slot order, and its derivative slot.
     pub fn states(&self) -> impl ExactSizeIterator<Item = (SlotId, SlotId)> + '_ {
         self.states
@@ -558,7 +567,7 @@ fn reachable_subset(
     inputs: &[SlotId],
     outputs: &[Output],
     selection: StateSelection,
-) -> Result<StateSubset, LinearizeError> {
+) -> Result<(StateSubset, Vec<(usize, usize)>), LinearizeError> {
     let Roles {
         states,
         derivatives,
@@ -586,17 +595,22 @@ fn reachable_subset(
             layout, &full, &graph, &matching, unknowns,
         ));
     }
-    let digraph = SlotDigraph::new(
-        layout.len(),
+    let matched_rows = || {
         (0..full.n_rows()).filter_map(|e| {
             let m = matching.var_of(EqIdx::from_usize(e))?;
             Some((
                 unknowns[m.index()],
                 full.row(e).iter().map(|&s| SlotId(s)).collect(),
             ))
-        }),
+        })
+    };
+    let digraph = SlotDigraph::new(
+        layout.len(),
+        matched_rows(),
         derivatives.iter().copied().zip(states.iter().copied()),
     );
+    // Without integration edges: the paths that act within one instant (feedthrough, D).
+    let algebraic_paths = SlotDigraph::new(layout.len(), matched_rows(), std::iter::empty());
     let output_pattern = output_tape.map(|t| SparsityPattern::of_tape(t, &all_slots));
     let seeds_of = |o: &Output| -> Vec<SlotId> {
         match *o {
@@ -615,7 +629,16 @@ fn reachable_subset(
     }
     let moved = digraph.forward(inputs.iter().copied());
     let seen = digraph.backward(outputs.iter().flat_map(seeds_of));
-    Ok(select_states(states, &moved, &seen, selection))
+    let mut feedthrough = Vec::new();
+    for (j, &u) in inputs.iter().enumerate() {
+        let instant = algebraic_paths.forward([u]);
+        for (k, o) in outputs.iter().enumerate() {
+            if seeds_of(o).iter().any(|s| instant[s.index()]) {
+                feedthrough.push((j, k));
+            }
+        }
+    }
+    Ok((select_states(states, &moved, &seen, selection), feedthrough))
 }
 
 /// The states in slot order with their derivative slots; errors for unpaired slots and for

@@ -201,3 +201,20 @@ fn open_loop_cstr_simulates() {
         Some("time,R1.Ca,R1.T,R1.k,R1.r,R1.Q,R1.F,R1.Caf,R1.Tf,R1.Tc")
     );
 }
+
+#[test]
+fn readme_main_job_simulates_the_tank_example() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("tank.csv");
+    let result = gmpc()
+        .arg("simulate")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/tank.gpm"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(result.status.success(), "{}", stderr(&result));
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(text.lines().next(), Some("time,T.h,T.Fout,T.Fin"));
+    assert!(stderr(&result).contains("(STOP)"));
+}

@@ -161,8 +161,10 @@ trait Engine {
     fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError>;
     /// Replace inputs and state (consistent `y`, `y'`) and restart the history.
     fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]);
+    /// Current time (the last known one if a failed solver construction consumed the state).
     fn time(&self) -> f64;
-    fn read_state(&self, y: &mut [f64]);
+    /// Copy the state out; false if there is none (after such a failure).
+    fn read_state(&self, y: &mut [f64]) -> bool;
     fn statistics(&self) -> Statistics;
 }
 
@@ -201,6 +203,7 @@ macro_rules! diffsol_engine {
             method: Method,
             restart: bool,
             stats: Statistics,
+            t_last: f64,
         }
 
         impl<'d> $name<'d> {
@@ -246,16 +249,19 @@ macro_rules! diffsol_engine {
                     method: options.method,
                     restart: false,
                     stats: Statistics::default(),
+                    t_last: t0,
                 })
             }
         }
 
         impl Engine for $name<'_> {
             fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError> {
-                let state = self
-                    .state
-                    .take()
-                    .expect("engine state present between advances");
+                self.t_last = self.time();
+                let Some(state) = self.state.take() else {
+                    return Err(SimError::InvalidArgument {
+                        message: "the integrator state was lost in an earlier failure".into(),
+                    });
+                };
                 let problem = &self.problem;
                 let restart = std::mem::take(&mut self.restart);
                 let (result, stats, state) = match state {
@@ -291,7 +297,9 @@ macro_rules! diffsol_engine {
 
             fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
                 self.problem.eqn_mut().inputs.copy_from_slice(inputs);
-                let st = self.state.as_mut().expect("engine state present");
+                let Some(st) = self.state.as_mut() else {
+                    return;
+                };
                 let (mut s, order) = match st {
                     SolverState::Bdf(s) => (s.as_mut(), 1),
                     SolverState::Rk(s) => (s.as_mut(), 3),
@@ -307,17 +315,20 @@ macro_rules! diffsol_engine {
             }
 
             fn time(&self) -> f64 {
-                match self.state.as_ref().expect("engine state present") {
-                    SolverState::Bdf(s) => s.as_ref().t,
-                    SolverState::Rk(s) => s.as_ref().t,
+                match self.state.as_ref() {
+                    Some(SolverState::Bdf(s)) => s.as_ref().t,
+                    Some(SolverState::Rk(s)) => s.as_ref().t,
+                    None => self.t_last,
                 }
             }
 
-            fn read_state(&self, y: &mut [f64]) {
-                match self.state.as_ref().expect("engine state present") {
-                    SolverState::Bdf(s) => <$mat as Storage>::read(s.as_ref().y, y),
-                    SolverState::Rk(s) => <$mat as Storage>::read(s.as_ref().y, y),
+            fn read_state(&self, y: &mut [f64]) -> bool {
+                match self.state.as_ref() {
+                    Some(SolverState::Bdf(s)) => <$mat as Storage>::read(s.as_ref().y, y),
+                    Some(SolverState::Rk(s)) => <$mat as Storage>::read(s.as_ref().y, y),
+                    None => return false,
                 }
+                true
             }
 
             fn statistics(&self) -> Statistics {
@@ -570,7 +581,9 @@ impl<'d> Simulator<'d> {
     /// Current state `y = [x; z]`.
     pub fn state(&self) -> Vec<f64> {
         let mut y = vec![0.0; self.structure.n];
-        self.engine.read_state(&mut y);
+        if !self.engine.read_state(&mut y) {
+            y.copy_from_slice(&self.y);
+        }
         y
     }
 
@@ -625,7 +638,11 @@ impl<'d> Simulator<'d> {
         }
         check_inputs(self.dae, inputs, self.structure.nu)?;
         let t = self.engine.time();
-        self.engine.read_state(&mut self.y);
+        if !self.engine.read_state(&mut self.y) {
+            return Err(SimError::InvalidArgument {
+                message: "the integrator state was lost in an earlier failure".into(),
+            });
+        }
         let report = match self.reinit.solve(self.dae, t, &mut self.y, inputs) {
             Ok(r) => r,
             Err(e) => {

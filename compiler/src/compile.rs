@@ -3,7 +3,9 @@
 //!
 //! Pipeline: parse diagnostics of the library → [`flatten`](crate::flatten::flatten) (`E1xx`) →
 //! [`check_units`](crate::flatten::check_units) (`E130`, `E131`) →
-//! [`dae::lower`] (classification, `E205`, `E210` warnings) → [`dae::analyze`] (`E201`–`E204`).
+//! [`dae::lower`] (classification, `E205`, `E206`, `E210` warnings) →
+//! [`dae::analyze_or_reduce`] (`E201`–`E204`; a high-index DAE is reduced to index 1 when
+//! possible, with an `E207` warning).
 //! A stage runs only when the earlier ones produced no error, so diagnostics are never cascades.
 
 use crate::dae::{self, Analysis, DaeSystem};
@@ -45,13 +47,16 @@ pub fn compile(
     warnings.extend(unit_diags);
     let (dae, procedure, balance) = dae::lower(flat)?;
     warnings.extend(balance);
-    match dae::analyze(&dae) {
-        Ok(structure) => Ok(CompiledProcess {
-            dae,
-            structure,
-            procedure,
-            warnings,
-        }),
+    match dae::analyze_or_reduce(dae) {
+        Ok((dae, structure, notes)) => {
+            warnings.extend(notes);
+            Ok(CompiledProcess {
+                dae,
+                structure,
+                procedure,
+                warnings,
+            })
+        }
         Err(mut errors) => {
             errors.extend(warnings);
             Err(errors)

@@ -2,6 +2,7 @@
 //! (CSTR: 9 variables, 5 equations, 4 DOF; flowsheet: 32 variables, 27 equations, 5 DOF).
 
 use gmpc_compiler::dae::VarKind;
+use gmpc_compiler::expr::Leaf;
 use gmpc_compiler::{CompiledProcess, Library, compile, emit};
 
 fn example(name: &str) -> (Library, CompiledProcess) {
@@ -64,35 +65,58 @@ fn flowsheet_counts() {
     assert_eq!(c.dae.algebraics.len(), 32 - 5 - 5);
 }
 
-/// The high-index pendulum is reported with its index, the constraint and the differentiation
-/// counts of every equation involved.
+/// The high-index pendulum (index 3) is reduced to index 1: the length constraint is
+/// differentiated twice, the velocity equations once, two dummy derivatives become algebraic,
+/// two states remain, and the reduced system passes the index-1 check.
 #[test]
-fn pendulum_reports_index_three_at_the_constraint() {
+fn pendulum_is_reduced_to_index_one() {
     let path = format!(
-        "{}/tests/corpus/invalid/e204_high_index_pendulum.gpm",
+        "{}/tests/corpus/invalid/e207_index_reduced_pendulum.gpm",
         env!("CARGO_MANIFEST_DIR")
     );
     let text = std::fs::read_to_string(&path).expect("corpus file");
     let lib = Library::single("pendulum.gpm", text.clone());
-    let errors = compile(&lib, None).expect_err("index 3 is not accepted");
-    assert_eq!(errors.len(), 1, "{errors:#?}");
-    let d = &errors[0];
-    assert_eq!(d.code.as_str(), "E204");
-    assert!(d.message.contains("index 3"), "{}", d.message);
-    assert!(
-        d.message.contains("differentiated 2 time(s)"),
-        "{}",
-        d.message
-    );
-    assert_eq!(&text[d.primary.span.range()], "x^2 + y^2 = L^2 ;");
-    // The velocity equations are differentiated once; they are named as secondary labels.
-    let once: Vec<&str> = d
-        .secondary
-        .iter()
-        .filter(|l| l.message.contains("1 time"))
-        .map(|l| &text[l.span.range()])
-        .collect();
-    assert_eq!(once, ["$x = u ;", "$y = v ;"], "{d:#?}");
+    let c = compile(&lib, None).unwrap_or_else(|d| panic!("{d:#?}"));
+    assert_eq!(c.warnings.len(), 1, "{:#?}", c.warnings);
+    let w = &c.warnings[0];
+    assert_eq!(w.code.as_str(), "E207");
+    assert!(w.message.contains("index-3"), "{}", w.message);
+    assert_eq!(&text[w.primary.span.range()], "x^2 + y^2 = L^2 ;");
+    // 5 original equations + 2 derivatives of the constraint + 2 of the velocity equations,
+    // + 1 link for the second-order state that the dummy selection leaves.
+    let dump = emit::dae(&c.dae, lib.sources());
+    assert_eq!(c.dae.equations.len(), 10, "{dump}");
+    assert_eq!(c.dae.states.len(), 2, "{dump}");
+    assert_eq!(c.dae.n_unknowns(), c.dae.equations.len());
+    assert!(c.structure.report.is_nonsingular());
+    // Every reduced residual is an exact consequence of the pendulum: at a consistent point
+    // (angle a, angular velocity w) with the exact derivatives, all residuals vanish.
+    let (a, w, l, g) = (0.3f64, 0.7f64, 1.0f64, 9.81f64);
+    let (x, y) = (l * a.sin(), -l * a.cos());
+    let (u, v) = (l * a.cos() * w, l * a.sin() * w);
+    let lambda = (g * a.cos() + l * w * w) / l;
+    let (ddx, ddy) = (-lambda * x, -lambda * y - g);
+    let value = |name: &str| -> f64 {
+        match name {
+            "p.x" => x,
+            "p.y" => y,
+            "p.u" | "der(p.x)" => u,
+            "p.v" | "der(p.y)" => v,
+            "p.lambda" => lambda,
+            "der(p.u)" | "der(der(p.x))" => ddx,
+            "der(p.v)" | "der(der(p.y))" => ddy,
+            other => panic!("unexpected variable {other}"),
+        }
+    };
+    for eq in &c.dae.equations {
+        let r = c.dae.arena.eval_f64(eq.residual, &mut |leaf| match leaf {
+            Leaf::Var(id) => value(&c.dae.var(id).name),
+            Leaf::Der(id) => value(&format!("der({})", c.dae.var(id).name)),
+            Leaf::Param(p) => c.dae.params[p.0 as usize].value,
+            Leaf::Time => 0.0,
+        });
+        assert!(r.abs() < 1e-12, "residual {r} at {:?}\n{dump}", eq.span);
+    }
 }
 
 /// Inline snapshots of the structural dumps of the CSTR (`gmpc compile --emit incidence|blt`).

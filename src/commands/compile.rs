@@ -89,7 +89,8 @@ fn emit_compiled(args: &CompileArgs, stage: Emit) -> ExitCode {
         if stage == Emit::Dae {
             return Ok((emit::dae(&system, lib.sources()), warnings));
         }
-        let analysis = dae::analyze(&system)?;
+        let (system, analysis, notes) = dae::analyze_or_reduce(system)?;
+        warnings.extend(notes);
         let text = if stage == Emit::Incidence {
             emit::incidence(&system, &analysis)
         } else {

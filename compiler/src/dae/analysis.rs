@@ -55,13 +55,9 @@ impl Analysis {
     }
 }
 
-/// Builds the incidence graphs and checks that `dae` is square, structurally nonsingular and of
-/// index at most 1.
-///
-/// # Errors
-/// `E201`/`E202` (over-/under-determined subsets), `E203` (structurally singular), `E204`
-/// (high index, with the constraint equations and how often each must be differentiated).
-pub fn analyze(dae: &DaeSystem) -> Result<Analysis, Vec<Diagnostic>> {
+/// The column numbering, the structure (unknowns, then states, with `x → x'`) and the
+/// incidence restricted to the unknowns.
+fn build(dae: &DaeSystem) -> (Columns<'_>, DaeStructure, Incidence) {
     let columns = Columns::new(dae);
     let n_unknowns = columns.unknowns.len();
     let n_eqs = dae.equations.len();
@@ -85,6 +81,70 @@ pub fn analyze(dae: &DaeSystem) -> Result<Analysis, Vec<Diagnostic>> {
         .collect();
     let structure =
         DaeStructure::new(full, &pairs).expect("invariant: each state has one derivative column");
+    (columns, structure, restricted)
+}
+
+/// Like [`analyze`], but a high-index system is reduced to index 1 (Pantelides' differentiations
+/// and dummy derivatives applied to the expressions, see [`super::reduce`]). Returns the
+/// (possibly reduced) DAE, its analysis, and an `E207` warning describing a reduction.
+///
+/// # Errors
+/// As [`analyze`]; `E204` stays when the reduction is impossible (e.g. it would need the
+/// derivative of an input).
+pub fn analyze_or_reduce(
+    dae: DaeSystem,
+) -> Result<(DaeSystem, Analysis, Vec<Diagnostic>), Vec<Diagnostic>> {
+    let errors = match analyze(&dae) {
+        Ok(a) => return Ok((dae, a, Vec::new())),
+        Err(errors) => errors,
+    };
+    if errors.len() != 1 || errors[0].code != codes::HIGH_INDEX {
+        return Err(errors);
+    }
+    let (columns, structure, _) = build(&dae);
+    let Ok(plan) = reduce_index(&structure) else {
+        return Err(errors);
+    };
+    let reduced = match super::reduce::apply(&dae, &columns, &plan) {
+        Ok(r) => r,
+        Err(super::reduce::ReduceError::InputDerivative(u)) => {
+            let mut errors = errors;
+            errors[0].hint = Some(format!(
+                "it cannot be reduced automatically: the differentiated constraints need the \
+                 derivative of the input `{}`",
+                dae.var(u).name
+            ));
+            return Err(errors);
+        }
+        Err(super::reduce::ReduceError::MissingDerivative) => return Err(errors),
+    };
+    let Ok(analysis) = analyze(&reduced.dae) else {
+        return Err(errors);
+    };
+    let index = plan.max_differentiations() + 1;
+    let note = Diagnostic::warning(
+        codes::INDEX_REDUCED,
+        errors[0].primary.span,
+        format!(
+            "index-{index} DAE reduced to index 1: {} equation(s) differentiated; dummy \
+             derivatives {}; states {}",
+            plan.new_equations.len(),
+            reduced.dummies.join(", "),
+            reduced.states.join(", ")
+        ),
+    )
+    .with_label("constraint differentiated");
+    Ok((reduced.dae, analysis, vec![note]))
+}
+
+/// Builds the incidence graphs and checks that `dae` is square, structurally nonsingular and of
+/// index at most 1.
+///
+/// # Errors
+/// `E201`/`E202` (over-/under-determined subsets), `E203` (structurally singular), `E204`
+/// (high index, with the constraint equations and how often each must be differentiated).
+pub fn analyze(dae: &DaeSystem) -> Result<Analysis, Vec<Diagnostic>> {
+    let (columns, structure, restricted) = build(dae);
     match check_index_one(&structure) {
         Ok(()) => {
             let report = structural_analyze(&restricted);
@@ -120,7 +180,7 @@ pub fn analyze(dae: &DaeSystem) -> Result<Analysis, Vec<Diagnostic>> {
 }
 
 /// Column numbering: unknowns (`x'` then `z`), then states `x`.
-struct Columns<'d> {
+pub(crate) struct Columns<'d> {
     dae: &'d DaeSystem,
     unknowns: Vec<Unknown>,
     der_col: Vec<u32>,
@@ -154,6 +214,11 @@ impl<'d> Columns<'d> {
         }
     }
 
+    /// Number of columns (unknowns and states).
+    pub(crate) fn n_columns(&self) -> usize {
+        self.unknowns.len() + self.dae.states.len()
+    }
+
     fn column(&self, leaf: Leaf) -> Option<VarIdx> {
         let c = match leaf {
             Leaf::Var(v) => self.var_col[v.0 as usize],
@@ -164,7 +229,7 @@ impl<'d> Columns<'d> {
     }
 
     /// The variable and whether the column is a derivative.
-    fn var_of(&self, column: VarIdx) -> (VarId, bool) {
+    pub(crate) fn var_of(&self, column: VarIdx) -> (VarId, bool) {
         match self.unknowns.get(column.index()) {
             Some(Unknown::Derivative(v)) => (*v, true),
             Some(Unknown::Algebraic(v)) => (*v, false),

@@ -18,8 +18,9 @@
 
 pub mod analysis;
 mod balance;
+mod reduce;
 
-pub use analysis::{Analysis, Unknown, analyze};
+pub use analysis::{Analysis, Unknown, analyze, analyze_or_reduce};
 
 use crate::expr::{ExprArena, Leaf, VarId};
 use crate::flat::{FlatEq, FlatInstance, FlatModel, FlatParam, FlatVar, Initial, Procedure};
@@ -41,6 +42,8 @@ pub mod codes {
     pub const ASSIGNED_DERIVATIVE: Code = Code("E205");
     /// The INITIAL equations are not as many as the differential states.
     pub const INITIAL_COUNT: Code = Code("E206");
+    /// A high-index DAE was reduced to index 1 (warning: states and dummy derivatives listed).
+    pub const INDEX_REDUCED: Code = Code("E207");
     /// A MODEL holds more equations than variables (warning: local balance).
     pub const MODEL_OVERDETERMINED: Code = Code("E210");
 
@@ -58,6 +61,10 @@ pub mod codes {
         (HIGH_INDEX, "index above 1 (with the constraint equations)"),
         (ASSIGNED_DERIVATIVE, "an ASSIGNed variable appears under $"),
         (INITIAL_COUNT, "INITIAL equations not as many as the states"),
+        (
+            INDEX_REDUCED,
+            "high index reduced by dummy derivatives (warning)",
+        ),
         (
             MODEL_OVERDETERMINED,
             "model with more equations than variables (warning)",

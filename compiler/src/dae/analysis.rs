@@ -397,9 +397,8 @@ impl<'d> Columns<'d> {
                 )
                 .with_label("constraint raising the index")
                 .with_hint(
-                    "index reduction is not applied automatically yet: write the constraint at \
-                     the differentiated level (e.g. velocities), or make one of its variables a \
-                     state",
+                    "write the constraint at the differentiated level (e.g. velocities), or make \
+                     one of its variables a state",
                 );
                 for &e in &eqs[1..] {
                     if d.secondary.len() >= MAX_LABELS {

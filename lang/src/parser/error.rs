@@ -49,9 +49,8 @@ fn describe(rule: Rule) -> Option<&'static str> {
         ident | ident_list => "a name",
         string | string_body => "a string",
         expr | cond | number | bool_lit | time | builtin_call | builtin_name | reduce
-        | reduce_name | derivative | path | segment | op_neg | op_plus | op_not => "an expression",
-        op_add | op_sub | op_mul | op_div | op_pow | op_eq | op_ne | op_le | op_ge | op_lt
-        | op_gt | op_and | op_or => "an operator",
+        | reduce_name | derivative | path | segment | prefix => "an expression",
+        infix | op_eq => "an operator",
         param_kind => "REAL, INTEGER or LOGICAL",
         port_direction => "INLET or OUTLET",
         controller_role => "MANIPULATED, CONTROLLED or DISTURBANCE",

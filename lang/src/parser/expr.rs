@@ -1,51 +1,48 @@
-//! Expressions: operator precedence with pest's Pratt parser over the flat `expr`/`cond`
-//! sequences of the grammar, and the primaries (numbers, paths, calls, …).
+//! Expressions: operator precedence by precedence climbing over the flat `expr`/`cond`
+//! sequences of the grammar (prefix operators, primaries, infix operators), and the primaries
+//! (numbers, paths, calls, …). Recursion depth is bounded by the pre-scan's limits.
 
 use super::Rule;
 use super::build::Builder;
 use crate::ast::{BinaryOp, Builtin, Expr, ExprKind, Path, PathSegment, Reduction, UnaryOp};
 use crate::diagnostic::{Diagnostic, codes};
 use pest::iterators::Pair;
-use pest::pratt_parser::{Assoc, Op, PrattParser};
-use std::sync::OnceLock;
+use std::iter::Peekable;
 
-/// The precedence table, loosest first (see the `ast::expr` module docs).
-fn pratt() -> &'static PrattParser<Rule> {
-    static PRATT: OnceLock<PrattParser<Rule>> = OnceLock::new();
-    PRATT.get_or_init(|| {
-        PrattParser::new()
-            .op(Op::infix(Rule::op_or, Assoc::Left))
-            .op(Op::infix(Rule::op_and, Assoc::Left))
-            .op(Op::prefix(Rule::op_not))
-            .op(Op::infix(Rule::op_eq, Assoc::Left)
-                | Op::infix(Rule::op_ne, Assoc::Left)
-                | Op::infix(Rule::op_lt, Assoc::Left)
-                | Op::infix(Rule::op_le, Assoc::Left)
-                | Op::infix(Rule::op_gt, Assoc::Left)
-                | Op::infix(Rule::op_ge, Assoc::Left))
-            .op(Op::infix(Rule::op_add, Assoc::Left) | Op::infix(Rule::op_sub, Assoc::Left))
-            .op(Op::infix(Rule::op_mul, Assoc::Left) | Op::infix(Rule::op_div, Assoc::Left))
-            .op(Op::prefix(Rule::op_neg) | Op::prefix(Rule::op_plus))
-            .op(Op::infix(Rule::op_pow, Assoc::Right))
-    })
+// Binding powers, loosest first (see the `ast::expr` module docs).
+const NOT_POWER: u8 = 3;
+const NEG_POWER: u8 = 7;
+
+/// The binding power of an infix operator.
+fn power(op: BinaryOp) -> u8 {
+    match op {
+        BinaryOp::Or => 1,
+        BinaryOp::And => 2,
+        BinaryOp::Eq | BinaryOp::Ne | BinaryOp::Lt | BinaryOp::Le | BinaryOp::Gt | BinaryOp::Ge => {
+            4
+        }
+        BinaryOp::Add | BinaryOp::Sub => 5,
+        BinaryOp::Mul | BinaryOp::Div => 6,
+        BinaryOp::Pow => 8,
+    }
 }
 
-fn binary_op(rule: Rule) -> BinaryOp {
-    match rule {
-        Rule::op_add => BinaryOp::Add,
-        Rule::op_sub => BinaryOp::Sub,
-        Rule::op_mul => BinaryOp::Mul,
-        Rule::op_div => BinaryOp::Div,
-        Rule::op_pow => BinaryOp::Pow,
-        Rule::op_eq => BinaryOp::Eq,
-        Rule::op_ne => BinaryOp::Ne,
-        Rule::op_lt => BinaryOp::Lt,
-        Rule::op_le => BinaryOp::Le,
-        Rule::op_gt => BinaryOp::Gt,
-        Rule::op_ge => BinaryOp::Ge,
-        Rule::op_and => BinaryOp::And,
-        Rule::op_or => BinaryOp::Or,
-        other => panic!("invariant: {other:?} is not an infix operator of the grammar"),
+fn binary_op(text: &str) -> BinaryOp {
+    match text {
+        "+" => BinaryOp::Add,
+        "-" => BinaryOp::Sub,
+        "*" => BinaryOp::Mul,
+        "/" => BinaryOp::Div,
+        "^" => BinaryOp::Pow,
+        "=" => BinaryOp::Eq,
+        "<>" => BinaryOp::Ne,
+        "<" => BinaryOp::Lt,
+        "<=" => BinaryOp::Le,
+        ">" => BinaryOp::Gt,
+        ">=" => BinaryOp::Ge,
+        t if t.eq_ignore_ascii_case("AND") => BinaryOp::And,
+        t if t.eq_ignore_ascii_case("OR") => BinaryOp::Or,
+        other => panic!("invariant: `{other}` is not an infix operator of the grammar"),
     }
 }
 
@@ -57,59 +54,75 @@ pub(crate) fn is_comparison(op: BinaryOp) -> bool {
     )
 }
 
+type Operands<'i> = Peekable<pest::iterators::Pairs<'i, Rule>>;
+
 impl Builder<'_> {
     /// Builds an `expr` or `cond` pair.
     pub(crate) fn expr(&mut self, pair: Pair<'_, Rule>) -> Expr {
         debug_assert!(matches!(pair.as_rule(), Rule::expr | Rule::cond));
-        // The closures below all need the builder; a RefCell-free way is to collect the
-        // diagnostics they raise and push them afterwards.
-        let file = self.file;
-        let base = self.base;
-        let this = std::cell::RefCell::new(self);
-        pratt()
-            .map_primary(|p| this.borrow_mut().primary(p))
-            .map_prefix(|op, operand| {
-                let op_span = this.borrow().span(&op);
-                let op = match op.as_rule() {
-                    Rule::op_neg => UnaryOp::Neg,
-                    Rule::op_plus => UnaryOp::Plus,
-                    Rule::op_not => UnaryOp::Not,
-                    other => panic!("invariant: {other:?} is not a prefix operator"),
-                };
-                Expr {
-                    span: op_span.to(operand.span),
-                    kind: ExprKind::Unary {
-                        op,
-                        operand: Box::new(operand),
-                    },
+        let mut operands = pair.into_inner().peekable();
+        self.climb(&mut operands, 0)
+    }
+
+    /// Parses operands and operators binding at least as tightly as `min_power`.
+    fn climb(&mut self, operands: &mut Operands<'_>, min_power: u8) -> Expr {
+        let mut lhs = self.unary(operands);
+        while let Some(op_pair) = operands.peek() {
+            let op = binary_op(op_pair.as_str());
+            let own = power(op);
+            if own < min_power {
+                break;
+            }
+            let op_span = self.span(op_pair);
+            operands.next();
+            // `^` is right-associative; everything else is left-associative.
+            let rhs = self.climb(operands, if op == BinaryOp::Pow { own } else { own + 1 });
+            if is_comparison(op) {
+                let chained = [&lhs, &rhs].into_iter().any(|side| {
+                    matches!(side.kind, ExprKind::Binary { op: inner, .. } if is_comparison(inner))
+                });
+                if chained {
+                    self.diags.push(
+                        Diagnostic::error(codes::SYNTAX, op_span, "comparisons do not chain")
+                            .with_label("second comparison here")
+                            .with_hint("combine the comparisons with AND"),
+                    );
                 }
-            })
-            .map_infix(|lhs, op, rhs| {
-                let op_start = op.as_span().start();
-                let op = binary_op(op.as_rule());
-                if is_comparison(op) {
-                    let chained = [&lhs, &rhs].into_iter().any(|side| {
-                        matches!(side.kind, ExprKind::Binary { op: inner, .. } if is_comparison(inner))
-                    });
-                    if chained {
-                        let at = crate::span::Span::new(file, base + op_start, base + op_start + op.symbol().len());
-                        this.borrow_mut().diags.push(
-                            Diagnostic::error(codes::SYNTAX, at, "comparisons do not chain")
-                                .with_label("second comparison here")
-                                .with_hint("combine the comparisons with AND"),
-                        );
-                    }
-                }
-                Expr {
-                    span: lhs.span.to(rhs.span),
-                    kind: ExprKind::Binary {
-                        op,
-                        lhs: Box::new(lhs),
-                        rhs: Box::new(rhs),
-                    },
-                }
-            })
-            .parse(pair.into_inner())
+            }
+            lhs = Expr {
+                span: lhs.span.to(rhs.span),
+                kind: ExprKind::Binary {
+                    op,
+                    lhs: Box::new(lhs),
+                    rhs: Box::new(rhs),
+                },
+            };
+        }
+        lhs
+    }
+
+    /// A primary, or a prefix operator applied to what binds tighter than it.
+    fn unary(&mut self, operands: &mut Operands<'_>) -> Expr {
+        let first = operands
+            .next()
+            .expect("invariant: an expression starts with an operand or a prefix operator");
+        if first.as_rule() != Rule::prefix {
+            return self.primary(first);
+        }
+        let op_span = self.span(&first);
+        let (op, own) = match first.as_str() {
+            "-" => (UnaryOp::Neg, NEG_POWER),
+            "+" => (UnaryOp::Plus, NEG_POWER),
+            _ => (UnaryOp::Not, NOT_POWER),
+        };
+        let operand = self.climb(operands, own + 1);
+        Expr {
+            span: op_span.to(operand.span),
+            kind: ExprKind::Unary {
+                op,
+                operand: Box::new(operand),
+            },
+        }
     }
 
     fn primary(&mut self, pair: Pair<'_, Rule>) -> Expr {

@@ -450,3 +450,102 @@ fn penalty_adaptation_keeps_the_solution() {
         );
     }
 }
+
+/// §2.3 check 5: successive linearisation of the nonlinear CSTR (`mpc.md` §5.2, normalised
+/// Seborg parameters): a new model (A, B and the affine term e) at every sample, ZOH
+/// discretised; CDAL's sparse construction-free path and the condensed active set give the same
+/// first move at every sample while the reference ramps C_A from 8.57 towards 2 through the
+/// open-loop-unstable region. The plant is the nonlinear model (RK4, 20 substeps).
+#[test]
+fn cstr_successive_linearisation_sparse_and_condensed_paths_agree() {
+    use gmpc_mpc::discretize::{Discretization, discretize};
+    let (k0, er, dh, ua) = (34_930_800.0f64, 5963.6f64, -11.92f64, 0.3f64);
+    let (caf, tf) = (10.0, 300.0);
+    let rhs = |x: [f64; 2], tc: f64| -> [f64; 2] {
+        let r = k0 * (-er / x[1]).exp() * x[0];
+        [(caf - x[0]) - r, (tf - x[1]) - dh * r - ua * (x[1] - tc)]
+    };
+    let ts = 0.5;
+    let mut x = [8.56909, 311.2742];
+    let mut tc = 292.0;
+    let mut worst = 0.0f64;
+    let mut unconverged = Vec::new();
+    for k in 0..30 {
+        let kr = k0 * (-er / x[1]).exp();
+        let a = [
+            [-1.0 - kr, -kr * x[0] * er / (x[1] * x[1])],
+            [-dh * kr, -1.0 - dh * kr * x[0] * er / (x[1] * x[1]) - ua],
+        ];
+        let f = rhs(x, tc);
+        let d = discretize(
+            faer::Mat::from_fn(2, 2, |i, j| a[i][j]).as_ref(),
+            faer::Mat::from_fn(2, 1, |i, _| if i == 1 { ua } else { 0.0 }).as_ref(),
+            faer::Mat::<f64>::identity(2, 2).as_ref(),
+            None,
+            &f,
+            ts,
+            Discretization::ZeroOrderHold,
+        )
+        .unwrap();
+        let reference = (8.57 - 0.3 * k as f64).max(2.0);
+        let p = MpcProblem {
+            Ad: d.Ad,
+            Bd: d.Bd,
+            Cd: d.Cd,
+            e: d.e,
+            horizon: 12,
+            Wy: gmpc_mpc::test_problems::diag(&[1.0, 0.0]),
+            Wdu: gmpc_mpc::test_problems::diag(&[0.01]),
+            x0: vec![0.0; 2],
+            u_prev: vec![0.0],
+            dr: vec![reference - x[0], 0.0],
+            du_min: vec![-5.0],
+            du_max: vec![5.0],
+            u_min: vec![273.0 - tc],
+            u_max: vec![322.0 - tc],
+            y_min: vec![-x[0], 300.0 - x[1]],
+            y_max: vec![10.0 - x[0], 390.0 - x[1]],
+        };
+        p.validate().unwrap();
+        let a_sol = active_set(&p);
+        // ρ picked per plant by a short scan, as §2.2 says: 0.01 and 0.1 converge on every
+        // sample, 1 and 10 stall on samples 19–23 (dynamics residual ~2e-4 after 1e5
+        // iterations, first moves up to 4 K off, reported as MaxIterations).
+        let c_sol = Cdal::new(
+            &p,
+            Settings {
+                rho: 0.1,
+                ..tight()
+            },
+        )
+        .solve(&p)
+        .clone();
+        assert_eq!(a_sol.status, SolveStatus::Solved, "sample {k}");
+        let e = rel_err(&c_sol.du[..1], &a_sol.du[..1]);
+        if c_sol.status == SolveStatus::Solved {
+            worst = worst.max(e);
+        } else {
+            // Non-convergence must be reported, never a wrong "solved".
+            assert_eq!(c_sol.status, SolveStatus::MaxIterations, "sample {k}");
+            unconverged.push((k, e));
+        }
+        tc += a_sol.du[0];
+        let h = ts / 20.0;
+        for _ in 0..20 {
+            let k1 = rhs(x, tc);
+            let k2 = rhs([x[0] + 0.5 * h * k1[0], x[1] + 0.5 * h * k1[1]], tc);
+            let k3 = rhs([x[0] + 0.5 * h * k2[0], x[1] + 0.5 * h * k2[1]], tc);
+            let k4 = rhs([x[0] + h * k3[0], x[1] + h * k3[1]], tc);
+            for i in 0..2 {
+                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+        }
+    }
+    assert!(
+        worst <= 1e-6,
+        "max relative first-move difference {worst:.2e}"
+    );
+    assert!(unconverged.is_empty(), "{unconverged:?}");
+    // The loop tracks the ramp: C_A well below its start after 30 samples.
+    assert!(x[0] < 6.0, "C_A = {}", x[0]);
+}

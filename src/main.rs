@@ -2,6 +2,7 @@
 //! subcommand lives in `commands/` and calls the library crates' typed stage functions.
 
 mod commands;
+mod control;
 mod render;
 
 use clap::Parser;

@@ -12,6 +12,7 @@ mod compiled;
 mod dae;
 mod equations;
 mod error;
+mod hook;
 mod init;
 mod linsolve;
 mod schedule;
@@ -20,11 +21,12 @@ mod trajectory;
 
 pub use compiled::{CompiledDae, InitialSystem};
 pub use dae::SemiExplicitDae;
+pub use hook::SampleHook;
 pub use error::{InitError, InitFailure, SimError};
 pub use init::{BltBlock, InitOptions, InitReport, InitSpec, StateInit, initialise};
 pub use schedule::{
     DEFAULT_END_TIME, DEFAULT_REPORTS_PER_END_TIME, RunError, RunEvent, RunOutcome, RunSettings,
-    planned_end, run,
+    planned_end, run, run_with_hook,
 };
 pub use simulate::{LinearSolverKind, Method, SimulationOptions, Simulator, Statistics};
 pub use trajectory::{Trajectory, write_atomic};

@@ -29,6 +29,7 @@ use gmpc_lang::Span;
 
 use crate::SimError;
 use crate::compiled::{CompiledDae, InitialSystem};
+use crate::hook::SampleHook;
 use crate::dae::SemiExplicitDae;
 use crate::init::{InitSpec, initialise};
 use crate::simulate::{Method, SimulationOptions, Simulator, Statistics};
@@ -135,6 +136,8 @@ pub enum RunError {
     ResetNotInput { variable: String, span: Span },
     /// A CONTINUE FOR with a negative or non-finite duration.
     BadDuration { duration: f64, span: Span },
+    /// A CONTROLLER could not act (activation, a sample, a TARGET reset).
+    Controller { message: String, span: Span },
 }
 
 impl RunError {
@@ -145,7 +148,8 @@ impl RunError {
             | RunError::Unsupported { span, .. }
             | RunError::UntilNeverTriggered { span, .. }
             | RunError::ResetNotInput { span, .. }
-            | RunError::BadDuration { span, .. } => Some(*span),
+            | RunError::BadDuration { span, .. }
+            | RunError::Controller { span, .. } => Some(*span),
             RunError::Simulation { task, .. } => *task,
             RunError::Model(_) => None,
         }
@@ -184,6 +188,7 @@ impl std::fmt::Display for RunError {
             RunError::ResetNotInput { variable, .. } => {
                 write!(f, "RESET of {variable}, which is not ASSIGNed")
             }
+            RunError::Controller { message, .. } => write!(f, "{message}"),
             RunError::BadDuration { duration, .. } => {
                 write!(
                     f,
@@ -234,9 +239,11 @@ pub fn planned_end(procedure: &Procedure, settings: &RunSettings) -> f64 {
 }
 
 /// Refuse the tasks this runner does not execute, before any work is done.
-fn check_supported(task: &FlatTask) -> Result<(), RunError> {
+fn check_supported(task: &FlatTask, controllers: bool) -> Result<(), RunError> {
     match task {
-        FlatTask::Sequence(ts) => ts.iter().try_for_each(check_supported),
+        FlatTask::Sequence(ts) => ts.iter().try_for_each(|t| check_supported(t, controllers)),
+        FlatTask::Activate(..) | FlatTask::Deactivate(..) if controllers => Ok(()),
+        FlatTask::Reset(..) if controllers => Ok(()),
         FlatTask::Linearise(_, span) => Err(RunError::Unsupported {
             task: "LINEARISE",
             span: *span,
@@ -277,6 +284,18 @@ pub fn run(
     settings: &RunSettings,
     observer: &mut dyn FnMut(RunEvent<'_>),
 ) -> RunOutcome {
+    run_with_hook(model, procedure, settings, observer, None)
+}
+
+/// [`run`] with a controller bank: ACTIVATE/DEACTIVATE and RESETs of controller TARGETs go to
+/// `hook`, and every CONTINUE FOR stops at the hook's sample instants to apply its moves.
+pub fn run_with_hook<'m>(
+    model: &'m CompiledDae<'_>,
+    procedure: &Procedure,
+    settings: &'m RunSettings,
+    observer: &mut dyn FnMut(RunEvent<'_>),
+    hook: Option<&'m mut dyn SampleHook>,
+) -> RunOutcome {
     let mut names: Vec<String> = (0..model.n_differential() + model.n_algebraic())
         .map(|i| model.variable_name(i))
         .collect();
@@ -290,11 +309,11 @@ pub fn run(
     };
     let default_task = FlatTask::ContinueFor(settings.end_time, model.system().span);
     let task = procedure.schedule.as_ref().unwrap_or(&default_task);
-    if let Err(e) = check_supported(task) {
+    if let Err(e) = check_supported(task, hook.is_some()) {
         outcome.error = Some(e);
         return outcome;
     }
-    let mut runner = match Runner::start(model, settings, &mut outcome) {
+    let mut runner = match Runner::start(model, settings, hook, &mut outcome) {
         Ok(r) => r,
         Err(e) => {
             outcome.error = Some(e);
@@ -326,12 +345,14 @@ struct Runner<'m, 'a> {
     /// Whether `sim`'s reporting grid is the run's (`t0 + k·h`).
     aligned: bool,
     inputs: Vec<f64>,
+    hook: Option<&'m mut dyn SampleHook>,
 }
 
 impl<'m, 'a> Runner<'m, 'a> {
     fn start(
         model: &'m CompiledDae<'a>,
         settings: &'m RunSettings,
+        hook: Option<&'m mut dyn SampleHook>,
         outcome: &mut RunOutcome,
     ) -> Result<Self, RunError> {
         let t0 = 0.0;
@@ -364,6 +385,7 @@ impl<'m, 'a> Runner<'m, 'a> {
             copied: 0,
             aligned: true,
             inputs,
+            hook,
         };
         runner.collect(outcome, f64::INFINITY);
         Ok(runner)
@@ -438,10 +460,50 @@ impl<'m, 'a> Runner<'m, 'a> {
                 self.restart(outcome, g, &y, true, false).map_err(fail)?;
             }
         }
+        self.run_samples(target, span, outcome)?;
         let r = self.sim.advance_to(target);
         self.collect(outcome, f64::INFINITY);
         observer(RunEvent::Progress(self.sim.time()));
         r.map_err(fail)
+    }
+
+    /// Take every controller sample due before `target` (a sample exactly at `target` is left to
+    /// the next task, so that a RESET at that time comes first): integrate to the instant, let
+    /// the hook move the inputs, restart the integrator at the discontinuity.
+    fn run_samples(
+        &mut self,
+        target: f64,
+        span: Span,
+        outcome: &mut RunOutcome,
+    ) -> Result<(), RunError> {
+        let fail = |error| RunError::Simulation {
+            error: Box::new(error),
+            task: Some(span),
+        };
+        let tol = 1e-9 * target.abs().max(1.0);
+        while let Some(ts) = self.hook.as_ref().and_then(|h| h.next_sample()) {
+            if ts >= target - tol {
+                break;
+            }
+            if ts > self.sim.time() {
+                let r = self.sim.advance_to(ts);
+                self.collect(outcome, f64::INFINITY);
+                r.map_err(fail)?;
+            }
+            let y = self.sim.state();
+            let mut u = self.inputs.clone();
+            let t = self.sim.time();
+            if let Some(h) = self.hook.as_mut() {
+                h.sample(t, &y, &mut u)
+                    .map_err(|message| RunError::Controller { message, span })?;
+            }
+            if u != self.inputs {
+                self.sim.set_inputs(&u).map_err(fail)?;
+                self.inputs = u;
+                self.collect(outcome, f64::INFINITY);
+            }
+        }
+        Ok(())
     }
 
     fn task(
@@ -474,8 +536,25 @@ impl<'m, 'a> Runner<'m, 'a> {
                 let y = self.sim.state();
                 let mut u = self.inputs.clone();
                 for s in specs {
-                    let ResetTarget::Var(v) = s.target else {
-                        unreachable!("controller targets are refused before the run")
+                    let v = match s.target {
+                        ResetTarget::Var(v) => v,
+                        ResetTarget::ControllerTarget {
+                            controller,
+                            variable,
+                        } => {
+                            let value = self.model.eval(s.value, t, &y, &self.inputs);
+                            let message = match self.hook.as_mut() {
+                                Some(h) => h.set_target(controller, variable, value).err(),
+                                None => Some("controller targets need a controller run".into()),
+                            };
+                            if let Some(message) = message {
+                                return Err(RunError::Controller {
+                                    message,
+                                    span: s.span,
+                                });
+                            }
+                            continue;
+                        }
                     };
                     let dae = self.model.system();
                     let Some(i) = dae.inputs.iter().position(|&w| w == v) else {
@@ -499,6 +578,22 @@ impl<'m, 'a> Runner<'m, 'a> {
             }
             FlatTask::Message(text, _) => observer(RunEvent::Message(self.sim.time(), text)),
             FlatTask::Stop(_) => return Ok(Flow::Stop),
+            FlatTask::Activate(index, span) if self.hook.is_some() => {
+                let t = self.sim.time();
+                if let Some(h) = self.hook.as_mut() {
+                    h.activate(*index, t)
+                        .map_err(|message| RunError::Controller {
+                            message,
+                            span: *span,
+                        })?;
+                }
+            }
+            FlatTask::Deactivate(index, _) if self.hook.is_some() => {
+                let t = self.sim.time();
+                if let Some(h) = self.hook.as_mut() {
+                    h.deactivate(*index, t);
+                }
+            }
             FlatTask::Linearise(_, span)
             | FlatTask::Activate(_, span)
             | FlatTask::Deactivate(_, span) => {
@@ -526,6 +621,13 @@ impl<'m, 'a> Runner<'m, 'a> {
             error: Box::new(error),
             task: Some(span),
         };
+        if self.hook.as_ref().is_some_and(|h| h.next_sample().is_some()) {
+            return Err(RunError::Unsupported {
+                task: "CONTINUE UNTIL with an active CONTROLLER",
+                span,
+                hint: "use CONTINUE FOR while a controller is active",
+            });
+        }
         let bound = self.settings.end_time;
         let mut t_a = self.sim.time();
         let mut y_a = self.sim.state();

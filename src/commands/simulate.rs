@@ -53,6 +53,17 @@ pub struct SimulateArgs {
     /// Only these variables (full dotted names, comma-separated), in this order.
     #[arg(long, value_delimiter = ',')]
     pub vars: Option<Vec<String>>,
+    /// Closed loop: write control metrics (IAE, ISE, overshoot, settling time per set-point
+    /// window; solver statistics) to this JSON file.
+    #[arg(long)]
+    pub metrics: Option<PathBuf>,
+    /// Closed loop: write the MPC problem of sample K (0-based, per controller) to
+    /// `qp_<controller>_<K>.json` (readable by `gmpc qp`).
+    #[arg(long, value_name = "K")]
+    pub dump_qp: Option<usize>,
+    /// Closed loop: print the per-sample time split (linearise, discretise, solve, integrate).
+    #[arg(short, long)]
+    pub verbose: bool,
 }
 
 /// Runs `gmpc simulate`.
@@ -104,10 +115,20 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
             PathBuf::from,
         )
     });
+    let mut bank = match crate::control::driver::prepare(&compiled, args) {
+        Ok(b) => b,
+        Err(diagnostics) => {
+            emit(&diagnostics);
+            return ExitCode::from(1);
+        }
+    };
     let started = Instant::now();
     let planned = gmpc_runtime::planned_end(&compiled.procedure, &settings);
     let bar = progress_bar(planned);
-    let outcome = gmpc_runtime::run(
+    let hook = bank
+        .as_mut()
+        .map(|b| b as &mut dyn gmpc_runtime::SampleHook);
+    let mut outcome = gmpc_runtime::run_with_hook(
         &model,
         &compiled.procedure,
         &settings,
@@ -125,6 +146,7 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
                 }
             }
         },
+        hook,
     );
     if let Some(b) = bar {
         b.finish_and_clear();
@@ -133,7 +155,11 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
     if let Some(e) = &outcome.error {
         emit(&[run_diagnostic(e, compiled.dae.span)]);
     }
-    let failed = write_results(args, &outcome, &out) || outcome.error.is_some();
+    let mut failed = false;
+    if let Some(bank) = &bank {
+        failed |= crate::control::driver::finish(bank, &mut outcome, args);
+    }
+    let failed = write_results(args, &outcome, &out) || outcome.error.is_some() || failed;
     let s = outcome.statistics;
     eprintln!(
         "{}: t = {} reached{}, {} steps, {} Jacobian evaluations, {} LU factorisations, {} rows, {:.3} s",

@@ -1,0 +1,517 @@
+//! The closed loop: one [`ControllerBank`] holds every CONTROLLER of a PROCESS and implements the
+//! runtime's [`SampleHook`], so the schedule runner calls it at sample instants.
+//!
+//! Per sample of an active controller (`mpc.md` §1): read the plant point (full state
+//! measurement), re-evaluate the prepared linearisation at (x_k, u_{k−1}) (SL-MPC) or reuse the
+//! frozen one (linear MPC, X̂₀ = [x_k − x_c; u_{k−1} − u_c]), discretise in place (Euler) into the
+//! solver's [`MpcProblem`], solve warm-started, and return `u_k = u_{k−1} + ΔU₀`; the runner
+//! holds it over the sample (zero-order hold) and restarts the integrator at the discontinuity.
+
+#![allow(non_snake_case)]
+
+use super::config::{ControllerConfig, Discretization, Linearisation, SolverKind};
+use faer::Mat;
+use gmpc_compiler::dae::DaeSystem;
+use gmpc_compiler::expr::Leaf;
+use gmpc_compiler::linearize::{
+    DaeOutput, LinearizeOptions, Linearizer, StateSelection, guess_point,
+};
+use gmpc_compiler::tape::SlotKind;
+use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
+use gmpc_runtime::SampleHook;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// One sample's record.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampleRecord {
+    pub time: f64,
+    /// Targets of the controlled variables (config order).
+    pub targets: Vec<f64>,
+    /// Measured controlled variables at the sample.
+    pub outputs: Vec<f64>,
+    /// The inputs applied from this sample on (manipulated variables, config order).
+    pub moves: Vec<f64>,
+    pub status: SolveStatus,
+    pub iterations: usize,
+    pub solve_time: f64,
+    /// Seconds spent linearising, discretising (building the problem), solving.
+    pub t_linearise: f64,
+    pub t_discretise: f64,
+    pub t_solve: f64,
+    /// Seconds since the previous sample ended (the integration of one sample, mostly).
+    pub t_integrate: f64,
+}
+
+/// The frozen linearisation of linear MPC.
+struct Frozen {
+    x: Vec<f64>,
+    u: Vec<f64>,
+    d: Vec<f64>,
+    y: Vec<f64>,
+    A: Mat<f64>,
+    B: Mat<f64>,
+    C: Mat<f64>,
+    xdot: Vec<f64>,
+}
+
+/// One controller's live state.
+pub struct Controller {
+    pub config: ControllerConfig,
+    linearizer: Linearizer,
+    /// The linearizer's point (slot layout); parameters filled once.
+    point: Vec<f64>,
+    /// For each slot of x', x, z: its index in the runtime's `y` (else usize::MAX).
+    y_of_slot: Vec<usize>,
+    /// For each input slot: its index in the DAE's inputs.
+    input_of_slot: Vec<(usize, usize)>,
+    /// Index in `y` of each kept state.
+    kept_y: Vec<usize>,
+    /// Index in `y` of each controlled variable.
+    cv_y: Vec<usize>,
+    time_slot: Option<usize>,
+    problem: Option<MpcProblem>,
+    solver: Option<Box<dyn MpcSolver>>,
+    frozen: Option<Frozen>,
+    active: bool,
+    activated_at: f64,
+    k: usize,
+    samples_since_linearisation: usize,
+    last_end: Option<Instant>,
+    pub records: Vec<SampleRecord>,
+    /// Activation and deactivation times.
+    pub switches: Vec<(f64, bool)>,
+    /// Write the problem of this (global) sample number to this file.
+    dump: Option<(usize, PathBuf)>,
+}
+
+/// Every controller of a PROCESS.
+pub struct ControllerBank {
+    pub controllers: Vec<Controller>,
+    /// Index into `controllers` of each FlatController (None: not configured).
+    by_flat: Vec<Option<usize>>,
+}
+
+impl Controller {
+    /// Prepares the linearisation of `config` on `dae` (structure once).
+    pub fn new(dae: &DaeSystem, config: ControllerConfig) -> Result<Self, String> {
+        let mut inputs: Vec<_> = config.manipulated.iter().map(|m| m.var).collect();
+        inputs.extend(config.disturbances.iter().map(|d| d.0));
+        let outputs: Vec<_> = config.controlled.iter().map(|c| DaeOutput::Var(c.var)).collect();
+        let options = LinearizeOptions {
+            states: StateSelection::Observable,
+            ..LinearizeOptions::default()
+        };
+        let (linearizer, layout) = Linearizer::for_dae(dae, &inputs, &outputs, options)
+            .map_err(|e| format!("CONTROLLER {}: cannot linearise: {e}", config.name))?;
+        let point = guess_point(dae, &layout, 0.0);
+        let nx = dae.states.len();
+        let mut y_of_slot = vec![usize::MAX; layout.len()];
+        for (i, &x) in dae.states.iter().enumerate() {
+            if let Some(s) = layout.slot(Leaf::Var(x)) {
+                y_of_slot[s.index()] = i;
+            }
+            if let Some(s) = layout.slot(Leaf::Der(x)) {
+                y_of_slot[s.index()] = nx + i;
+            }
+        }
+        for (i, &z) in dae.algebraics.iter().enumerate() {
+            if let Some(s) = layout.slot(Leaf::Var(z)) {
+                y_of_slot[s.index()] = 2 * nx + i;
+            }
+        }
+        let mut input_of_slot = Vec::new();
+        let mut time_slot = None;
+        for s in 0..layout.len() {
+            let slot = gmpc_compiler::tape::SlotId(s as u32);
+            match (layout.kind(slot), layout.leaf(slot)) {
+                (SlotKind::Input, Leaf::Var(v)) => {
+                    if let Some(i) = dae.inputs.iter().position(|&u| u == v) {
+                        input_of_slot.push((s, i));
+                    }
+                }
+                (SlotKind::Time, _) => time_slot = Some(s),
+                _ => {}
+            }
+        }
+        let kept_y = linearizer
+            .state_subset()
+            .kept
+            .iter()
+            .map(|s| y_of_slot[s.index()])
+            .collect();
+        let cv_y = config
+            .controlled
+            .iter()
+            .map(|c| {
+                layout
+                    .slot(Leaf::Var(c.var))
+                    .map_or(usize::MAX, |s| y_of_slot[s.index()])
+            })
+            .collect();
+        Ok(Self {
+            config,
+            linearizer,
+            point,
+            y_of_slot,
+            input_of_slot,
+            kept_y,
+            cv_y,
+            time_slot,
+            problem: None,
+            solver: None,
+            frozen: None,
+            active: false,
+            activated_at: 0.0,
+            k: 0,
+            samples_since_linearisation: 0,
+            last_end: None,
+            records: Vec::new(),
+            switches: Vec::new(),
+            dump: None,
+        })
+    }
+
+    /// The next sample time of an active controller.
+    pub fn next_sample(&self) -> Option<f64> {
+        self.active
+            .then(|| self.activated_at + self.k as f64 * self.config.sample)
+    }
+
+    fn fill_point(&mut self, t: f64, y: &[f64], inputs: &[f64]) {
+        for (s, &i) in self.y_of_slot.iter().enumerate() {
+            if i != usize::MAX {
+                self.point[s] = y[i];
+            }
+        }
+        for &(s, i) in &self.input_of_slot {
+            self.point[s] = inputs[i];
+        }
+        if let Some(s) = self.time_slot {
+            self.point[s] = t;
+        }
+    }
+
+    /// One sample at time `t`: writes the new manipulated values into `inputs`.
+    pub fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
+        let t_integrate = self.last_end.map_or(0.0, |e| e.elapsed().as_secs_f64());
+        let start = Instant::now();
+        let cfg = &self.config;
+        let relinearise = match cfg.linearisation {
+            Linearisation::EverySample => true,
+            Linearisation::AtStart => self.frozen.is_none(),
+            Linearisation::Every(n) => {
+                self.frozen.is_none() || self.samples_since_linearisation >= n
+            }
+        };
+        let nmv = cfg.manipulated.len();
+        if relinearise {
+            self.fill_point(t, y, inputs);
+            let name = self.config.name.clone();
+            let m = self
+                .linearizer
+                .at(&self.point)
+                .map_err(|e| format!("CONTROLLER {name} at t = {t}: linearisation failed: {e}"))?;
+            for i in 0..m.d.nrows() {
+                for j in 0..nmv {
+                    if m.d[(i, j)] != 0.0 {
+                        return Err(format!(
+                            "CONTROLLER {name}: {} depends directly (algebraically) on {}; the MPC formulation has no feed-through",
+                            self.config.controlled[i].name, self.config.manipulated[j].name
+                        ));
+                    }
+                }
+            }
+            let mut fr = self.frozen.take().unwrap_or_else(|| Frozen {
+                x: vec![0.0; m.n_states()],
+                u: vec![0.0; nmv],
+                d: vec![0.0; self.config.disturbances.len()],
+                y: vec![0.0; m.n_outputs()],
+                A: Mat::zeros(m.n_states(), m.n_states()),
+                B: Mat::zeros(m.n_states(), m.n_inputs()),
+                C: Mat::zeros(m.n_outputs(), m.n_states()),
+                xdot: vec![0.0; m.n_states()],
+            });
+            fr.x.copy_from_slice(&m.x);
+            fr.u.copy_from_slice(&m.u[..nmv]);
+            fr.d.copy_from_slice(&m.u[nmv..]);
+            fr.y.copy_from_slice(&m.y0);
+            fr.A.copy_from(&m.a);
+            fr.B.copy_from(&m.b);
+            fr.C.copy_from(&m.c);
+            fr.xdot.copy_from_slice(&m.xdot);
+            self.frozen = Some(fr);
+            self.samples_since_linearisation = 0;
+        }
+        self.samples_since_linearisation += 1;
+        let t_lin = start.elapsed().as_secs_f64();
+        let cfg = &self.config;
+        let fr = self.frozen.as_ref().expect("linearised above");
+        let (nx, ny) = (fr.A.nrows(), fr.C.nrows());
+        let ts = cfg.sample;
+        let problem = self.problem.get_or_insert_with(|| MpcProblem {
+            Ad: Mat::zeros(nx, nx),
+            Bd: Mat::zeros(nx, nmv),
+            Cd: Mat::zeros(ny, nx),
+            e: vec![0.0; nx],
+            horizon: cfg.horizon,
+            Wy: Mat::from_fn(ny, ny, |i, j| if i == j { cfg.controlled[i].weight } else { 0.0 }),
+            Wdu: Mat::from_fn(nmv, nmv, |i, j| {
+                if i == j { cfg.manipulated[i].move_weight } else { 0.0 }
+            }),
+            x0: vec![0.0; nx],
+            u_prev: vec![0.0; nmv],
+            dr: vec![0.0; ny],
+            du_min: cfg.manipulated.iter().map(|m| -m.rate).collect(),
+            du_max: cfg.manipulated.iter().map(|m| m.rate).collect(),
+            u_min: vec![0.0; nmv],
+            u_max: vec![0.0; nmv],
+            y_min: vec![0.0; ny],
+            y_max: vec![0.0; ny],
+        });
+        // Affine term: x' at the linearisation point plus, for a frozen model, the effect of the
+        // measured disturbances' change since then (δd is zero when linearised this sample).
+        match cfg.discretisation {
+            Discretization::Euler => {
+                for i in 0..nx {
+                    for j in 0..nx {
+                        problem.Ad[(i, j)] = f64::from(u8::from(i == j)) + ts * fr.A[(i, j)];
+                    }
+                    for j in 0..nmv {
+                        problem.Bd[(i, j)] = ts * fr.B[(i, j)];
+                    }
+                    let mut fi = fr.xdot[i];
+                    for (k, &(_, di)) in cfg.disturbances.iter().enumerate() {
+                        fi += fr.B[(i, nmv + k)] * (inputs[di] - fr.d[k]);
+                    }
+                    problem.e[i] = ts * fi;
+                }
+            }
+            Discretization::ZeroOrderHold => {
+                let fvec: Vec<f64> = (0..nx)
+                    .map(|i| {
+                        let mut fi = fr.xdot[i];
+                        for (k, &(_, di)) in cfg.disturbances.iter().enumerate() {
+                            fi += fr.B[(i, nmv + k)] * (inputs[di] - fr.d[k]);
+                        }
+                        fi
+                    })
+                    .collect();
+                let bmv = fr.B.subcols(0, nmv);
+                let dm = gmpc_mpc::discretize::discretize(
+                    fr.A.as_ref(),
+                    bmv,
+                    fr.C.as_ref(),
+                    None,
+                    &fvec,
+                    ts,
+                    Discretization::ZeroOrderHold,
+                )
+                .map_err(|e| format!("CONTROLLER {}: {e}", cfg.name))?;
+                problem.Ad.copy_from(&dm.Ad);
+                problem.Bd.copy_from(&dm.Bd);
+                problem.e.copy_from_slice(&dm.e);
+            }
+        }
+        problem.Cd.copy_from(&fr.C);
+        for (i, &yi) in self.kept_y.iter().enumerate() {
+            problem.x0[i] = y[yi] - fr.x[i];
+        }
+        for (j, m) in cfg.manipulated.iter().enumerate() {
+            problem.u_prev[j] = inputs[m.input] - fr.u[j];
+            problem.u_min[j] = m.lower - fr.u[j];
+            problem.u_max[j] = m.upper - fr.u[j];
+        }
+        for (i, c) in cfg.controlled.iter().enumerate() {
+            problem.dr[i] = c.target - fr.y[i];
+            problem.y_min[i] = c.lower - fr.y[i];
+            problem.y_max[i] = c.upper - fr.y[i];
+        }
+        if let Err(e) = problem.validate() {
+            return Err(format!("CONTROLLER {} at t = {t}: {e}", cfg.name));
+        }
+        let t_disc = start.elapsed().as_secs_f64() - t_lin;
+        if self.solver.is_none() {
+            self.solver = Some(make_solver(cfg, problem)?);
+        }
+        if let Some((k, dir)) = &self.dump
+            && *k == self.records.len()
+        {
+            let path = dir.join(format!("qp_{}_{k}.json", cfg.name));
+            let text = gmpc_mpc::file::problem_to_json(problem).to_string();
+            std::fs::write(&path, text)
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        }
+        let solver = self.solver.as_mut().expect("built above");
+        let sol = solver.solve(problem);
+        let t_solve = start.elapsed().as_secs_f64() - t_lin - t_disc;
+        let mut moves = Vec::with_capacity(nmv);
+        for (j, m) in cfg.manipulated.iter().enumerate() {
+            let u = inputs[m.input] + sol.du[j];
+            inputs[m.input] = u;
+            moves.push(u);
+        }
+        let record = SampleRecord {
+            time: t,
+            targets: cfg.controlled.iter().map(|c| c.target).collect(),
+            outputs: self
+                .cv_y
+                .iter()
+                .map(|&i| if i == usize::MAX { f64::NAN } else { y[i] })
+                .collect(),
+            moves,
+            status: sol.status,
+            iterations: sol.info.iterations,
+            solve_time: sol.info.solve_time_s,
+            t_linearise: t_lin,
+            t_discretise: t_disc,
+            t_solve,
+            t_integrate,
+        };
+        self.records.push(record);
+        self.k += 1;
+        self.last_end = Some(Instant::now());
+        Ok(())
+    }
+}
+
+fn make_solver(cfg: &ControllerConfig, p: &MpcProblem) -> Result<Box<dyn MpcSolver>, String> {
+    Ok(match cfg.solver {
+        SolverKind::Cdal => {
+            let mut s = gmpc_mpc::cdal::Settings::default();
+            if let Some(tol) = cfg.tolerance {
+                s.eps_primal = tol;
+                s.eps_dual = tol;
+            }
+            if let Some(n) = cfg.max_iterations {
+                s.max_iter = n;
+            }
+            s.warm_start = cfg.warm_start;
+            Box::new(gmpc_mpc::cdal::Cdal::new(p, s))
+        }
+        SolverKind::ActiveSet => {
+            let mut s = gmpc_mpc::condensed::Settings::default();
+            s.cold_start = !cfg.warm_start;
+            if let Some(n) = cfg.max_iterations {
+                s.active_set.max_iterations = n;
+            }
+            Box::new(
+                gmpc_mpc::condensed::CondensedSolver::new(p, s)
+                    .map_err(|e| format!("CONTROLLER {}: {e}", cfg.name))?,
+            )
+        }
+        SolverKind::Clarabel => {
+            let mut s = gmpc_mpc::clarabel::ClarabelSettings::default();
+            if let Some(tol) = cfg.tolerance {
+                s.tolerance = tol;
+            }
+            if let Some(n) = cfg.max_iterations {
+                s.max_iter = n as u32;
+            }
+            Box::new(gmpc_mpc::clarabel::ClarabelMpc::new(p, s))
+        }
+    })
+}
+
+impl ControllerBank {
+    /// Builds every configured controller; `n_flat` is the number of FlatControllers and
+    /// `flat_index` maps each config to its FlatController index.
+    pub fn new(
+        dae: &DaeSystem,
+        configs: Vec<(usize, ControllerConfig)>,
+        n_flat: usize,
+    ) -> Result<Self, String> {
+        let mut by_flat = vec![None; n_flat];
+        let mut controllers = Vec::new();
+        for (flat, cfg) in configs {
+            by_flat[flat] = Some(controllers.len());
+            controllers.push(Controller::new(dae, cfg)?);
+        }
+        Ok(Self {
+            controllers,
+            by_flat,
+        })
+    }
+
+    /// Write every controller's problem of its sample `k` (0-based) to
+    /// `dir/qp_<controller>_<k>.json`.
+    pub fn dump_qp(&mut self, k: usize, dir: PathBuf) {
+        for c in &mut self.controllers {
+            c.dump = Some((k, dir.clone()));
+        }
+    }
+
+    fn get(&mut self, index: u32) -> Result<&mut Controller, String> {
+        match self.by_flat.get(index as usize).copied().flatten() {
+            Some(i) => Ok(&mut self.controllers[i]),
+            None => Err(format!("controller #{index} is not configured")),
+        }
+    }
+}
+
+impl SampleHook for ControllerBank {
+    fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
+        let c = self.get(index)?;
+        if !c.active {
+            c.active = true;
+            c.activated_at = t;
+            c.k = 0;
+            c.last_end = None;
+            c.switches.push((t, true));
+            if c.config.linearisation != Linearisation::EverySample {
+                c.frozen = None;
+            }
+            if let Some(s) = c.solver.as_mut() {
+                s.reset_warm_start();
+            }
+        }
+        Ok(())
+    }
+
+    fn deactivate(&mut self, index: u32, t: f64) {
+        if let Ok(c) = self.get(index)
+            && c.active
+        {
+            c.active = false;
+            c.switches.push((t, false));
+        }
+    }
+
+    fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
+        let c = self.get(controller)?;
+        match c
+            .config
+            .controlled
+            .iter_mut()
+            .find(|cv| cv.flat_index == variable)
+        {
+            Some(cv) => {
+                cv.target = value;
+                Ok(())
+            }
+            None => Err(format!(
+                "CONTROLLER {}: no TARGET at variable #{variable}",
+                c.config.name
+            )),
+        }
+    }
+
+    fn next_sample(&self) -> Option<f64> {
+        self.controllers
+            .iter()
+            .filter_map(Controller::next_sample)
+            .min_by(f64::total_cmp)
+    }
+
+    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
+        let tol = 1e-9 * t.abs().max(1.0);
+        for c in &mut self.controllers {
+            if let Some(ts) = c.next_sample()
+                && ts <= t + tol
+            {
+                c.sample(t, y, inputs)?;
+            }
+        }
+        Ok(())
+    }
+}

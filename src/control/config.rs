@@ -1,0 +1,354 @@
+//! CONTROLLER section → a validated controller configuration (`language.md` item 14,
+//! `mpc.md` §1), with coded diagnostics (E41x) for what cannot run.
+//!
+//! Why a separate step: every check that does not need the plant's numbers (roles, horizons,
+//! options, bound order) happens before the simulation starts, so a bad controller is reported
+//! once with its source span instead of failing at the first sample.
+
+use gmpc_compiler::dae::{DaeSystem, VarKind};
+use gmpc_compiler::expr::VarId;
+use gmpc_compiler::flat::{ControllerRole, FlatController, SolutionValue};
+use gmpc_lang::{Code, Diagnostic, Span};
+
+/// A controller that cannot run as written.
+pub const BAD_CONTROLLER: Code = Code("E410");
+/// An unknown or badly typed OPTIONS entry.
+pub const BAD_OPTION: Code = Code("E411");
+/// A controller feature this build does not implement.
+pub const NOT_SUPPORTED: Code = Code("E412");
+/// A feature accepted but not honoured as written (e.g. SOFT bounds are hard).
+pub const DEGRADED: Code = Code("W413");
+
+/// The OPTIONS keys a CONTROLLER accepts.
+pub const OPTION_KEYS: &[&str] = &[
+    "Linearisation",
+    "LinearisationPeriod",
+    "Discretisation",
+    "Solver",
+    "Tolerance",
+    "MaxIterations",
+    "WarmStart",
+];
+
+/// When the prediction model is re-linearised.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Linearisation {
+    /// At every sample at (x_k, u_{k−1}): successive-linearisation MPC (the default).
+    EverySample,
+    /// Once at activation: linear MPC with state deviations from that point.
+    AtStart,
+    /// Every n samples (n ≥ 1), linear MPC between re-linearisations.
+    Every(usize),
+}
+
+/// Discretisation of the continuous linear model.
+pub use gmpc_mpc::discretize::Discretization;
+
+/// The QP solver.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolverKind {
+    /// CDAL (sparse, construction-free).
+    Cdal,
+    /// Condensed dense dual active set, warm started.
+    ActiveSet,
+    /// Clarabel interior point (reference).
+    Clarabel,
+}
+
+/// A MANIPULATED variable.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Manipulated {
+    pub var: VarId,
+    pub name: String,
+    /// Index into the DAE's inputs.
+    pub input: usize,
+    pub lower: f64,
+    pub upper: f64,
+    /// |Δu| per sample.
+    pub rate: f64,
+    pub move_weight: f64,
+}
+
+/// A CONTROLLED variable.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Controlled {
+    pub var: VarId,
+    pub name: String,
+    /// Index of this entry in the FlatController's `variables` (for RESET of its TARGET).
+    pub flat_index: u32,
+    pub target_name: Option<String>,
+    pub target: f64,
+    pub weight: f64,
+    pub lower: f64,
+    pub upper: f64,
+}
+
+/// One controller, ready to run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerConfig {
+    pub name: String,
+    pub sample: f64,
+    pub horizon: usize,
+    pub manipulated: Vec<Manipulated>,
+    pub controlled: Vec<Controlled>,
+    /// Measured disturbances (indices into the DAE's inputs), in U of the linearisation.
+    pub disturbances: Vec<(VarId, usize)>,
+    pub linearisation: Linearisation,
+    pub discretisation: Discretization,
+    pub solver: SolverKind,
+    pub tolerance: Option<f64>,
+    pub max_iterations: Option<usize>,
+    pub warm_start: bool,
+    pub span: Span,
+}
+
+/// Builds every controller of `controllers`; errors and warnings are returned together.
+pub fn configure(
+    dae: &DaeSystem,
+    controllers: &[FlatController],
+) -> (Vec<ControllerConfig>, Vec<Diagnostic>) {
+    let mut out = Vec::new();
+    let mut diags = Vec::new();
+    for c in controllers {
+        if let Some(cfg) = configure_one(dae, c, &mut diags) {
+            out.push(cfg);
+        }
+    }
+    (out, diags)
+}
+
+fn configure_one(
+    dae: &DaeSystem,
+    c: &FlatController,
+    diags: &mut Vec<Diagnostic>,
+) -> Option<ControllerConfig> {
+    let errors_before = diags.iter().filter(|d| d.is_error()).count();
+    let err = |diags: &mut Vec<Diagnostic>, span: Span, msg: String| {
+        diags.push(Diagnostic::error(BAD_CONTROLLER, span, msg));
+    };
+    let sample = match c.sample {
+        Some(ts) if ts.is_finite() && ts > 0.0 => ts,
+        Some(ts) => {
+            err(diags, c.span, format!("CONTROLLER {}: SAMPLE must be a positive number, got {ts}", c.name));
+            1.0
+        }
+        None => {
+            err(diags, c.span, format!("CONTROLLER {}: SAMPLE is required", c.name));
+            1.0
+        }
+    };
+    let horizon = match c.prediction {
+        Some(n) if n >= 1 => n as usize,
+        _ => {
+            err(diags, c.span, format!("CONTROLLER {}: PREDICTION (≥ 1) is required", c.name));
+            1
+        }
+    };
+    if let Some(nc) = c.control {
+        if nc as usize > horizon {
+            err(diags, c.span, format!("CONTROLLER {}: CONTROL {nc} exceeds PREDICTION {horizon}", c.name));
+        } else if (nc as usize) < horizon {
+            diags.push(
+                Diagnostic::error(
+                    NOT_SUPPORTED,
+                    c.span,
+                    format!(
+                        "CONTROLLER {}: a CONTROL horizon shorter than PREDICTION (move blocking) is not implemented",
+                        c.name
+                    ),
+                )
+                .with_hint("remove CONTROL or set it equal to PREDICTION"),
+            );
+        }
+    }
+    let name_of = |v: VarId| dae.var(v).name.clone();
+    let input_of = |v: VarId| dae.inputs.iter().position(|&u| u == v);
+    let mut manipulated = Vec::new();
+    let mut controlled = Vec::new();
+    let mut disturbances = Vec::new();
+    for (k, cv) in c.variables.iter().enumerate() {
+        let lower = cv.lower.unwrap_or(f64::NEG_INFINITY);
+        let upper = cv.upper.unwrap_or(f64::INFINITY);
+        if lower > upper {
+            err(diags, cv.span, format!("{}: LOWER {lower} is above UPPER {upper}", name_of(cv.var)));
+        }
+        match cv.role {
+            ControllerRole::Manipulated => {
+                let Some(input) = input_of(cv.var) else {
+                    diags.push(
+                        Diagnostic::error(
+                            BAD_CONTROLLER,
+                            cv.span,
+                            format!("MANIPULATED {} is not ASSIGNed", name_of(cv.var)),
+                        )
+                        .with_hint("only ASSIGNed variables can be moved by a controller"),
+                    );
+                    continue;
+                };
+                let rate = cv.rate.unwrap_or(f64::INFINITY);
+                if rate.is_nan() || rate <= 0.0 {
+                    err(diags, cv.span, format!("{}: RATE must be positive", name_of(cv.var)));
+                }
+                let move_weight = cv.move_weight.unwrap_or(1.0);
+                if !(move_weight.is_finite() && move_weight > 0.0) {
+                    err(diags, cv.span, format!("{}: MOVE_WEIGHT must be positive", name_of(cv.var)));
+                }
+                manipulated.push(Manipulated {
+                    var: cv.var,
+                    name: name_of(cv.var),
+                    input,
+                    lower,
+                    upper,
+                    rate,
+                    move_weight,
+                });
+            }
+            ControllerRole::Controlled => {
+                if dae.kinds[cv.var.0 as usize] == VarKind::Input {
+                    err(
+                        diags,
+                        cv.span,
+                        format!("CONTROLLED {} is ASSIGNed, not an output of the model's dynamics", name_of(cv.var)),
+                    );
+                    continue;
+                }
+                let weight = cv.weight.unwrap_or(1.0);
+                if !(weight.is_finite() && weight >= 0.0) {
+                    err(diags, cv.span, format!("{}: WEIGHT must be non-negative", name_of(cv.var)));
+                }
+                if cv.soft.is_some() && (lower.is_finite() || upper.is_finite()) {
+                    diags.push(Diagnostic::warning(
+                        DEGRADED,
+                        cv.span,
+                        format!(
+                            "{}: SOFT output bounds are not implemented by the QP solvers; the bounds are hard (an infeasible sample is recorded as such)",
+                            name_of(cv.var)
+                        ),
+                    ));
+                }
+                controlled.push(Controlled {
+                    var: cv.var,
+                    name: name_of(cv.var),
+                    flat_index: k as u32,
+                    target_name: cv.target.as_ref().map(|t| t.name.clone()),
+                    target: cv.target.as_ref().map_or(f64::NAN, |t| t.value),
+                    weight,
+                    lower,
+                    upper,
+                });
+            }
+            ControllerRole::Disturbance => match input_of(cv.var) {
+                Some(i) => disturbances.push((cv.var, i)),
+                None => err(diags, cv.span, format!("DISTURBANCE {} is not ASSIGNed", name_of(cv.var))),
+            },
+        }
+    }
+    if manipulated.is_empty() {
+        err(diags, c.span, format!("CONTROLLER {} has no MANIPULATED variable", c.name));
+    }
+    if controlled.is_empty() {
+        err(diags, c.span, format!("CONTROLLER {} has no CONTROLLED variable", c.name));
+    }
+    let mut cfg = ControllerConfig {
+        name: c.name.clone(),
+        sample,
+        horizon,
+        manipulated,
+        controlled,
+        disturbances,
+        linearisation: Linearisation::EverySample,
+        discretisation: Discretization::Euler,
+        solver: SolverKind::Cdal,
+        tolerance: None,
+        max_iterations: None,
+        warm_start: true,
+        span: c.span,
+    };
+    options(&mut cfg, c, diags);
+    for cv in &mut cfg.controlled {
+        if cv.target.is_nan() {
+            // No TARGET: regulate at the value at activation is not defined here; say so.
+            diags.push(Diagnostic::error(
+                BAD_CONTROLLER,
+                c.span,
+                format!("CONTROLLED {} needs a TARGET", cv.name),
+            ));
+        }
+    }
+    let errors_after = diags.iter().filter(|d| d.is_error()).count();
+    (errors_after == errors_before).then_some(cfg)
+}
+
+fn options(cfg: &mut ControllerConfig, c: &FlatController, diags: &mut Vec<Diagnostic>) {
+    let mut period = None;
+    let mut every = false;
+    for (key, value, span) in &c.options {
+        let bad = |diags: &mut Vec<Diagnostic>, msg: String| {
+            diags.push(Diagnostic::error(BAD_OPTION, *span, msg));
+        };
+        let text = match value {
+            SolutionValue::Text(t) => Some(t.to_ascii_lowercase()),
+            SolutionValue::Number(_) => None,
+        };
+        let number = match value {
+            SolutionValue::Number(v) => Some(*v),
+            SolutionValue::Text(_) => None,
+        };
+        match key.as_str() {
+            "Linearisation" | "Linearization" => match text.as_deref() {
+                Some("every_sample") => cfg.linearisation = Linearisation::EverySample,
+                Some("at_start") => cfg.linearisation = Linearisation::AtStart,
+                Some("every") => every = true,
+                Some("named") => diags.push(Diagnostic::error(
+                    NOT_SUPPORTED,
+                    *span,
+                    "Linearisation := \"named\" (models from LINEARISE results) is not implemented",
+                )),
+                _ => bad(diags, "Linearisation: expected \"every_sample\", \"at_start\" or \"every\"".into()),
+            },
+            "LinearisationPeriod" => match number {
+                Some(n) if n >= 1.0 && n.fract() == 0.0 => period = Some(n as usize),
+                _ => bad(diags, "LinearisationPeriod: expected a positive integer".into()),
+            },
+            "Discretisation" | "Discretization" => match text.as_deref() {
+                Some("euler") => cfg.discretisation = Discretization::Euler,
+                Some("zoh") => cfg.discretisation = Discretization::ZeroOrderHold,
+                _ => bad(diags, "Discretisation: expected \"euler\" or \"zoh\"".into()),
+            },
+            "Solver" => match text.as_deref() {
+                Some("cdal") => cfg.solver = SolverKind::Cdal,
+                Some("active_set" | "condensed") => cfg.solver = SolverKind::ActiveSet,
+                Some("clarabel") => cfg.solver = SolverKind::Clarabel,
+                _ => bad(diags, "Solver: expected \"cdal\", \"active_set\" or \"clarabel\"".into()),
+            },
+            "Tolerance" => match number {
+                Some(v) if v > 0.0 && v.is_finite() => cfg.tolerance = Some(v),
+                _ => bad(diags, "Tolerance: expected a positive number".into()),
+            },
+            "MaxIterations" => match number {
+                Some(n) if n >= 1.0 && n.fract() == 0.0 => cfg.max_iterations = Some(n as usize),
+                _ => bad(diags, "MaxIterations: expected a positive integer".into()),
+            },
+            "WarmStart" => match (number, text.as_deref()) {
+                (Some(v), _) => cfg.warm_start = v != 0.0,
+                (_, Some("true" | "on" | "yes")) => cfg.warm_start = true,
+                (_, Some("false" | "off" | "no")) => cfg.warm_start = false,
+                _ => bad(diags, "WarmStart: expected 1/0 or \"true\"/\"false\"".into()),
+            },
+            other => diags.push(
+                Diagnostic::error(BAD_OPTION, *span, format!("unknown controller option `{other}`"))
+                    .with_hint(format!("the options are: {}", OPTION_KEYS.join(", "))),
+            ),
+        }
+    }
+    if every {
+        match period {
+            Some(n) => cfg.linearisation = Linearisation::Every(n),
+            None => diags.push(Diagnostic::error(
+                BAD_OPTION,
+                c.span,
+                "Linearisation := \"every\" needs LinearisationPeriod := n",
+            )),
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! The glue `gmpc simulate` calls for a PROCESS with CONTROLLERs: configure and prepare the
+//! bank before the run, then add the controller columns, print the metrics table (and `-v`
+//! split), write `--metrics` and warn about solves that hit their iteration limit.
+
+use super::bank::ControllerBank;
+use super::config;
+use super::report;
+use crate::commands::simulate::SimulateArgs;
+use gmpc_compiler::CompiledProcess;
+use gmpc_lang::Diagnostic;
+use gmpc_mpc::SolveStatus;
+use gmpc_runtime::RunOutcome;
+use std::path::PathBuf;
+
+/// The bank for `compiled`'s controllers (`None` without any), or the diagnostics that stop
+/// the run. Warnings are printed by the caller's renderer with the errors.
+pub fn prepare(
+    compiled: &CompiledProcess,
+    args: &SimulateArgs,
+) -> Result<Option<ControllerBank>, Vec<Diagnostic>> {
+    let flat = &compiled.procedure.controllers;
+    if flat.is_empty() {
+        return Ok(None);
+    }
+    let (configs, diags) = config::configure(&compiled.dae, flat);
+    if diags.iter().any(Diagnostic::is_error) || configs.len() != flat.len() {
+        return Err(diags);
+    }
+    if !diags.is_empty() {
+        for d in &diags {
+            eprintln!("warning[{}]: {}", d.code.0, d.message);
+        }
+    }
+    let indexed = configs.into_iter().enumerate().collect();
+    let mut bank = ControllerBank::new(&compiled.dae, indexed, flat.len()).map_err(|m| {
+        vec![Diagnostic::error(config::BAD_CONTROLLER, compiled.dae.span, m)]
+    })?;
+    if let Some(k) = args.dump_qp {
+        bank.dump_qp(k, PathBuf::from("."));
+    }
+    Ok(Some(bank))
+}
+
+/// After the run: controller columns, metrics table, `--metrics` file, `-v` split, and the
+/// iteration-limit warning. True when writing the metrics failed.
+pub fn finish(bank: &ControllerBank, outcome: &mut RunOutcome, args: &SimulateArgs) -> bool {
+    let ctrls = &bank.controllers;
+    outcome.trajectory = report::with_controller_columns(&outcome.trajectory, ctrls);
+    if args.verbose {
+        eprint!("{}", report::time_split(ctrls));
+    }
+    eprint!("{}", report::metrics_table(ctrls));
+    for c in ctrls {
+        let limit = c
+            .records
+            .iter()
+            .filter(|r| r.status == SolveStatus::MaxIterations)
+            .count();
+        if limit > 0 {
+            eprintln!(
+                "warning: CONTROLLER {}: {limit} of {} QPs hit the iteration limit (the best iterate was applied)",
+                c.config.name,
+                c.records.len()
+            );
+        }
+        let bad = c
+            .records
+            .iter()
+            .filter(|r| matches!(r.status, SolveStatus::Infeasible | SolveStatus::NumericalError))
+            .count();
+        if bad > 0 {
+            eprintln!(
+                "warning: CONTROLLER {}: {bad} of {} QPs were infeasible or failed numerically (status column)",
+                c.config.name,
+                c.records.len()
+            );
+        }
+    }
+    if let Some(path) = &args.metrics {
+        let text = serde_json::to_string_pretty(&report::metrics_json(ctrls))
+            .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+        if let Err(e) = gmpc_runtime::write_atomic(path, text.as_bytes()) {
+            eprintln!("error: {e}");
+            return true;
+        }
+    }
+    false
+}

@@ -1,0 +1,259 @@
+//! What a closed-loop run reports besides the plant trajectory: the per-controller CSV columns
+//! (held between samples, like the moves), the control metrics per set-point window, solver
+//! statistics and the per-sample time split.
+//!
+//! Metrics are computed on the sampled measurements (rectangle rule over each sample
+//! interval), which is what the controller saw: per controlled variable and window of constant
+//! target, IAE = Σ|y−r|·Ts, ISE = Σ(y−r)²·Ts, the largest excursion past the target in the
+//! direction of the step (absolute units; 0 if none), and the settling time: from the window's
+//! start to the first sample after which |y − r| stays within 2 % of the step (or of |r| when
+//! the window has no step, with a floor of 1e-6), `null` if it never settles.
+
+use super::bank::{Controller, SampleRecord};
+use gmpc_mpc::SolveStatus;
+use gmpc_runtime::Trajectory;
+use serde_json::{Value, json};
+
+/// Adds `<ctrl>.<cv>.target`, `<ctrl>.status`, `<ctrl>.iterations`, `<ctrl>.solve_time` for
+/// every controller; each row carries the values of the last sample at or before its time
+/// (NaN before the first sample; status `-1` there). Status codes: 0 solved, 1 max iterations,
+/// 2 infeasible, 3 numerical error, 4 relaxed.
+pub fn with_controller_columns(tr: &Trajectory, controllers: &[Controller]) -> Trajectory {
+    let mut names = tr.names().to_vec();
+    for c in controllers {
+        let n = &c.config.name;
+        for cv in &c.config.controlled {
+            names.push(format!("{n}.{}.target", cv.name));
+        }
+        names.push(format!("{n}.status"));
+        names.push(format!("{n}.iterations"));
+        names.push(format!("{n}.solve_time"));
+    }
+    let mut out = Trajectory::new(names);
+    let mut cursor = vec![0usize; controllers.len()];
+    let mut row = Vec::new();
+    for k in 0..tr.len() {
+        let t = tr.times()[k];
+        row.clear();
+        row.extend_from_slice(tr.row(k));
+        for (ci, c) in controllers.iter().enumerate() {
+            let recs = &c.records;
+            while cursor[ci] < recs.len() && recs[cursor[ci]].time <= t {
+                cursor[ci] += 1;
+            }
+            match cursor[ci].checked_sub(1).map(|i| &recs[i]) {
+                Some(r) => {
+                    row.extend_from_slice(&r.targets);
+                    row.push(status_code(r.status));
+                    row.push(r.iterations as f64);
+                    row.push(r.solve_time);
+                }
+                None => {
+                    row.extend(std::iter::repeat_n(f64::NAN, c.config.controlled.len()));
+                    row.extend([-1.0, f64::NAN, f64::NAN]);
+                }
+            }
+        }
+        out.push(t, &row);
+    }
+    out
+}
+
+/// The CSV status code of a solve.
+pub fn status_code(s: SolveStatus) -> f64 {
+    match s {
+        SolveStatus::Solved => 0.0,
+        SolveStatus::MaxIterations => 1.0,
+        SolveStatus::Infeasible => 2.0,
+        SolveStatus::NumericalError => 3.0,
+        SolveStatus::Relaxed => 4.0,
+    }
+}
+
+/// Metrics of one controlled variable over one window of constant target.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WindowMetrics {
+    pub start: f64,
+    pub end: f64,
+    pub target: f64,
+    pub iae: f64,
+    pub ise: f64,
+    pub overshoot: f64,
+    pub settling_time: Option<f64>,
+}
+
+/// The windows of constant target of controlled variable `cv` of `c`.
+pub fn windows(c: &Controller, cv: usize) -> Vec<WindowMetrics> {
+    let recs = &c.records;
+    let ts = c.config.sample;
+    let mut out = Vec::new();
+    let mut i = 0;
+    let mut prev_target: Option<f64> = None;
+    while i < recs.len() {
+        let r = recs[i].targets[cv];
+        let mut j = i;
+        while j < recs.len() && recs[j].targets[cv] == r {
+            j += 1;
+        }
+        out.push(window(&recs[i..j], cv, ts, prev_target));
+        prev_target = Some(r);
+        i = j;
+    }
+    out
+}
+
+fn window(recs: &[SampleRecord], cv: usize, ts: f64, prev: Option<f64>) -> WindowMetrics {
+    let r = recs[0].targets[cv];
+    let step = prev.map_or(0.0, |p| r - p);
+    let mut iae = 0.0;
+    let mut ise = 0.0;
+    let mut overshoot: f64 = 0.0;
+    let band = if step != 0.0 {
+        0.02 * step.abs()
+    } else {
+        (0.02 * r.abs()).max(1e-6)
+    };
+    let mut settled_from = None;
+    for (k, rec) in recs.iter().enumerate() {
+        let err = rec.outputs[cv] - r;
+        iae += err.abs() * ts;
+        ise += err * err * ts;
+        if step != 0.0 {
+            overshoot = overshoot.max(err * step.signum());
+        }
+        if err.abs() <= band {
+            settled_from.get_or_insert(k);
+        } else {
+            settled_from = None;
+        }
+    }
+    let start = recs[0].time;
+    WindowMetrics {
+        start,
+        end: recs[recs.len() - 1].time + ts,
+        target: r,
+        iae,
+        ise,
+        overshoot,
+        settling_time: settled_from.map(|k| recs[k].time - start),
+    }
+}
+
+/// Solver statistics of one controller.
+pub fn solver_stats(c: &Controller) -> Value {
+    let n = c.records.len().max(1) as f64;
+    let count = |s: SolveStatus| c.records.iter().filter(|r| r.status == s).count();
+    let mean = |f: fn(&SampleRecord) -> f64| c.records.iter().map(f).sum::<f64>() / n;
+    let max_solve = c.records.iter().map(|r| r.solve_time).fold(0.0, f64::max);
+    json!({
+        "samples": c.records.len(),
+        "solved": count(SolveStatus::Solved),
+        "max_iterations": count(SolveStatus::MaxIterations),
+        "infeasible": count(SolveStatus::Infeasible),
+        "numerical_error": count(SolveStatus::NumericalError),
+        "mean_iterations": mean(|r| r.iterations as f64),
+        "mean_solve_time_s": mean(|r| r.solve_time),
+        "max_solve_time_s": max_solve,
+        "mean_split_s": {
+            "linearise": mean(|r| r.t_linearise),
+            "discretise": mean(|r| r.t_discretise),
+            "solve": mean(|r| r.t_solve),
+            "integrate": mean(|r| r.t_integrate),
+        },
+    })
+}
+
+/// The metrics file: per controller, per controlled variable, per window; and solver stats.
+pub fn metrics_json(controllers: &[Controller]) -> Value {
+    let ctrls: Vec<Value> = controllers
+        .iter()
+        .map(|c| {
+            let cvs: Vec<Value> = c
+                .config
+                .controlled
+                .iter()
+                .enumerate()
+                .map(|(i, cv)| {
+                    let w: Vec<Value> = windows(c, i)
+                        .iter()
+                        .map(|w| {
+                            json!({"start": w.start, "end": w.end, "target": w.target,
+                                   "iae": w.iae, "ise": w.ise, "max_overshoot": w.overshoot,
+                                   "settling_time": w.settling_time})
+                        })
+                        .collect();
+                    json!({"name": cv.name, "windows": w})
+                })
+                .collect();
+            json!({"name": c.config.name, "controlled": cvs, "solver": solver_stats(c)})
+        })
+        .collect();
+    json!({ "controllers": ctrls })
+}
+
+/// The metrics table printed at the end of a run.
+pub fn metrics_table(controllers: &[Controller]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    for c in controllers {
+        let _ = writeln!(
+            s,
+            "controller {} ({} samples):",
+            c.config.name,
+            c.records.len()
+        );
+        let _ = writeln!(
+            s,
+            "  {:<24} {:>10} {:>10} {:>12} {:>12} {:>10} {:>10}",
+            "variable", "from", "target", "IAE", "ISE", "overshoot", "settling"
+        );
+        for (i, cv) in c.config.controlled.iter().enumerate() {
+            for w in windows(c, i) {
+                let settle = w
+                    .settling_time
+                    .map_or_else(|| "-".to_string(), |v| format!("{v:.4}"));
+                let _ = writeln!(
+                    s,
+                    "  {:<24} {:>10.4} {:>10.4} {:>12.5e} {:>12.5e} {:>10.4} {:>10}",
+                    cv.name, w.start, w.target, w.iae, w.ise, w.overshoot, settle
+                );
+            }
+        }
+        let st = solver_stats(c);
+        let _ = writeln!(
+            s,
+            "  solver: {} solved, {} at the iteration limit, {} infeasible, {} numerical errors; mean {:.1} iterations, mean {:.3e} s per solve",
+            st["solved"], st["max_iterations"], st["infeasible"], st["numerical_error"],
+            st["mean_iterations"].as_f64().unwrap_or(0.0),
+            st["mean_solve_time_s"].as_f64().unwrap_or(0.0)
+        );
+    }
+    s
+}
+
+/// The `-v` per-sample time split.
+pub fn time_split(controllers: &[Controller]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    for c in controllers {
+        let _ = writeln!(s, "controller {} per-sample time split (µs):", c.config.name);
+        let _ = writeln!(
+            s,
+            "  {:>6} {:>10} {:>11} {:>11} {:>11} {:>11}",
+            "k", "t", "linearise", "discretise", "solve", "integrate"
+        );
+        for (k, r) in c.records.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "  {:>6} {:>10.4} {:>11.2} {:>11.2} {:>11.2} {:>11.2}",
+                k,
+                r.time,
+                1e6 * r.t_linearise,
+                1e6 * r.t_discretise,
+                1e6 * r.t_solve,
+                1e6 * r.t_integrate
+            );
+        }
+    }
+    s
+}

@@ -3,11 +3,27 @@
 //! Why here and not in the CLI: resolution needs one place that owns every syntax tree and knows
 //! which file a `USE "lib.gpm"` refers to. The library does no IO (the architecture keeps IO in
 //! the `gmpc` binary): the caller adds file texts, asks [`Library::missing_uses`] which imported
-//! files it still has to load, and adds those too. The standard library folder will be embedded
-//! here later (`include_str!`), as more files added the same way.
+//! files it still has to load, and adds those too. The standard library (`stdlib/`) is embedded
+//! here ([`STDLIB`], `include_str!`): adding a file that `USE`s `"stdlib/…"` adds those texts too.
 
 use gmpc_lang::ast::{self, Item};
 use gmpc_lang::{Code, Diagnostic, FileId, SourceMap, Span};
+
+/// The standard model library (`stdlib/*.gpm`), embedded in the binary: a `USE "stdlib/…"`
+/// resolves to these texts wherever the importing file is, without reading the disk.
+pub const STDLIB: &[(&str, &str)] = &[
+    ("stdlib/types.gpm", include_str!("../../stdlib/types.gpm")),
+    ("stdlib/thermo.gpm", include_str!("../../stdlib/thermo.gpm")),
+    ("stdlib/units.gpm", include_str!("../../stdlib/units.gpm")),
+    ("stdlib/control.gpm", include_str!("../../stdlib/control.gpm")),
+    ("stdlib/cstr.gpm", include_str!("../../stdlib/cstr.gpm")),
+];
+
+/// The embedded stdlib file a `USE` path names (`stdlib/x.gpm`, also as `./stdlib/x.gpm`).
+pub fn stdlib_file(path: &str) -> Option<&'static (&'static str, &'static str)> {
+    let wanted = path.trim_start_matches("./");
+    STDLIB.iter().find(|(name, _)| *name == wanted)
+}
 
 /// A `USE` names a file that was not added to the library.
 pub const UNKNOWN_USE: Code = Code("E100");
@@ -39,7 +55,21 @@ impl Library {
         let id = self.sources.add(name, text);
         let parsed = gmpc_lang::parse(id, &self.sources.get(id).text);
         self.parse_diagnostics.extend(parsed.diagnostics);
+        let embedded: Vec<&'static (&'static str, &'static str)> = parsed
+            .ast
+            .items
+            .iter()
+            .filter_map(|item| match item {
+                Item::Use(u) => stdlib_file(&u.path.value),
+                _ => None,
+            })
+            .collect();
         self.files.push(parsed.ast);
+        for (name, text) in embedded {
+            if self.find_file(name).is_none() {
+                self.add(*name, *text);
+            }
+        }
         id
     }
 

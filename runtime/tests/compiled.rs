@@ -385,3 +385,57 @@ fn solution_parameters_are_validated() {
     );
     assert_eq!(s.end_time, gmpc_runtime::DEFAULT_END_TIME);
 }
+
+#[path = "common/mod.rs"]
+mod common;
+
+/// The derivatives-as-unknowns bridge against the hand-written semi-explicit Robertson, one
+/// advance to 4e10 at rtol 1e-6 / atol 1e-10: same answer, and the extra work pinned.
+#[test]
+fn bridge_matches_the_hand_written_form_and_its_cost_is_pinned() {
+    use gmpc_runtime::{InitSpec, SimulationOptions, Simulator};
+    let options = || SimulationOptions {
+        rtol: 1e-6,
+        atol: 1e-10,
+        ..Default::default()
+    };
+    let p = compiled("robertson.gpm", &case("robertson.gpm"));
+    let model = CompiledDae::new(&p.dae).unwrap();
+    let y0 = [1.0, 0.0, -0.04, 0.04, 0.0];
+    let mut bridged =
+        Simulator::new(&model, 0.0, &y0, &[], &InitSpec::fixed(2), None, options()).unwrap();
+    bridged.advance_to(4e10).unwrap();
+    let hand_model = common::Robertson;
+    let mut hand = Simulator::new(
+        &hand_model,
+        0.0,
+        &[1.0, 0.0, 0.0],
+        &[],
+        &InitSpec::fixed(2),
+        None,
+        options(),
+    )
+    .unwrap();
+    hand.advance_to(4e10).unwrap();
+    let (b, h) = (bridged.state(), hand.state());
+    let reference = ROBERTSON[11].1;
+    for (v, r) in [
+        (b[0], reference[0]),
+        (h[0], reference[0]),
+        (b[4], reference[2]),
+    ] {
+        assert!((v - r).abs() < 1e-2 * r, "{v} vs {r}");
+    }
+    let (sb, sh) = (bridged.statistics(), hand.statistics());
+    eprintln!("bridged {sb:?}\nhand-written {sh:?}");
+    // Measured 2026-12-15: 820 steps / 20 Jacobians bridged, 678 / 19 hand-written (the x'
+    // unknowns enter the error test). At rtol 1e-10 / atol 1e-15 the gap grows to ~4.5x steps.
+    assert!(
+        2 * sb.steps <= 3 * sh.steps,
+        "bridged {sb:?} vs hand-written {sh:?}"
+    );
+    assert!(
+        sb.jacobian_evaluations <= 2 * sh.jacobian_evaluations,
+        "{sb:?} vs {sh:?}"
+    );
+}

@@ -189,6 +189,12 @@ pub(crate) fn convert(
     }
     let d = Diagnostic::error(codes::SYNTAX, at, format!("expected {list}, found {found}"))
         .with_label(format!("unexpected {found}"));
+    // Declarations have no terminator, so an incomplete one is noticed only at the next `AS`.
+    let d = if word.is_some_and(|w| w.eq_ignore_ascii_case("AS")) && expected == ["a name"] {
+        d.with_hint("the declaration before this one may be incomplete (a value after DEFAULT, LOWER or UPPER, or a type after AS)")
+    } else {
+        d
+    };
     (d, pos)
 }
 

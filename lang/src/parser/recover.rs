@@ -26,6 +26,8 @@ pub(crate) fn parse_recovering(
     whole_file_error: pest::error::Error<Rule>,
     diags: &mut Vec<Diagnostic>,
 ) -> Vec<Item> {
+    // Detailed attempts give the literal tokens (`'='`, `END`, …) of "expected …" lists. The switch
+    // is process-wide and slows every parse by about 60 %, so it is on only while recovering.
     pest::set_error_detail(true);
     let before = diags.iter().filter(|d| d.is_error()).count();
     let mut driver = Driver {
@@ -39,6 +41,7 @@ pub(crate) fn parse_recovering(
         let (d, _) = error::convert(file, text, 0, &whole_file_error, Context::Item);
         driver.diags.push(d);
     }
+    pest::set_error_detail(false);
     items
 }
 

@@ -29,8 +29,8 @@ use gmpc_lang::Span;
 
 use crate::SimError;
 use crate::compiled::{CompiledDae, InitialSystem};
-use crate::hook::SampleHook;
 use crate::dae::SemiExplicitDae;
+use crate::hook::SampleHook;
 use crate::init::{InitSpec, initialise};
 use crate::simulate::{Method, SimulationOptions, Simulator, Statistics};
 use crate::trajectory::Trajectory;
@@ -621,7 +621,11 @@ impl<'m, 'a> Runner<'m, 'a> {
             error: Box::new(error),
             task: Some(span),
         };
-        if self.hook.as_ref().is_some_and(|h| h.next_sample().is_some()) {
+        if self
+            .hook
+            .as_ref()
+            .is_some_and(|h| h.next_sample().is_some())
+        {
             return Err(RunError::Unsupported {
                 task: "CONTINUE UNTIL with an active CONTROLLER",
                 span,

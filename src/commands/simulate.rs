@@ -106,15 +106,7 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    let out = args.out.clone().unwrap_or_else(|| {
-        settings.output_file.as_ref().map_or_else(
-            || match args.format {
-                ResultFormat::Csv => PathBuf::from("results.csv"),
-                ResultFormat::Json => PathBuf::from("results.json"),
-            },
-            PathBuf::from,
-        )
-    });
+    let out = output_path(args, &settings);
     let mut bank = match crate::control::driver::prepare(&compiled, args) {
         Ok(b) => b,
         Err(diagnostics) => {
@@ -160,10 +152,33 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         failed |= crate::control::driver::finish(bank, &mut outcome, args);
     }
     let failed = write_results(args, &outcome, &out) || outcome.error.is_some() || failed;
+    eprintln!("{}", summary(&compiled.dae.name, &outcome, wall));
+    if failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+/// `--out`, else `OutputFile` of SOLUTIONPARAMETERS, else `results.csv` / `results.json`.
+fn output_path(args: &SimulateArgs, settings: &RunSettings) -> PathBuf {
+    args.out.clone().unwrap_or_else(|| {
+        settings.output_file.as_ref().map_or_else(
+            || match args.format {
+                ResultFormat::Csv => PathBuf::from("results.csv"),
+                ResultFormat::Json => PathBuf::from("results.json"),
+            },
+            PathBuf::from,
+        )
+    })
+}
+
+/// The one-line summary: time reached, steps, Jacobian evaluations, LU factorisations, rows,
+/// wall time.
+fn summary(name: &str, outcome: &gmpc_runtime::RunOutcome, wall: std::time::Duration) -> String {
     let s = outcome.statistics;
-    eprintln!(
-        "{}: t = {} reached{}, {} steps, {} Jacobian evaluations, {} LU factorisations, {} rows, {:.3} s",
-        compiled.dae.name,
+    format!(
+        "{name}: t = {} reached{}, {} steps, {} Jacobian evaluations, {} LU factorisations, {} rows, {:.3} s",
         outcome.time,
         if outcome.stopped { " (STOP)" } else { "" },
         s.steps,
@@ -171,12 +186,7 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         s.lu_factorisations,
         outcome.trajectory.len(),
         wall.as_secs_f64()
-    );
-    if failed {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
-    }
+    )
 }
 
 /// Write the rows (also those before a failure) unless there are none; true on an error.

@@ -98,6 +98,26 @@ pub struct FlatSpec {
     pub span: Span,
 }
 
+/// What a SET, ASSIGN or PRESET value is given to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ValueTarget {
+    /// A variable (ASSIGN, PRESET).
+    Var(VarId),
+    /// A REAL parameter (SET, DEFAULT).
+    Param(crate::expr::ParamId),
+}
+
+/// A compile-time value that involves parameters, kept symbolically for the unit check.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ValueCheck {
+    /// What the value is given to.
+    pub target: ValueTarget,
+    /// The value as an expression (parameters symbolic).
+    pub value: ExprId,
+    /// The statement.
+    pub span: Span,
+}
+
 /// The INITIAL section.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub enum Initial {
@@ -289,6 +309,8 @@ pub struct FlatModel {
     pub initial: Initial,
     /// Solution parameters, controllers and schedule.
     pub procedure: Procedure,
+    /// SET/DEFAULT/ASSIGN/PRESET values that involve parameters, for the unit check.
+    pub value_checks: Vec<ValueCheck>,
 }
 
 impl FlatModel {

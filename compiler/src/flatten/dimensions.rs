@@ -7,12 +7,12 @@
 //! has the dimension of `x` per second (only dimensions are compared, not scales, so `1/min`
 //! rates fit `$x`). An equation one side of which is a bare number (`M = 1`) gives a value in the
 //! other side's unit, so it always fits. Values of SET, ASSIGN, PRESET and RESET are numbers in the target's declared
-//! unit, so a bare literal always fits; a RESET value that involves variables or parameters must
-//! have the target's dimension. `SOLUTIONPARAMETERS UnitCheck := "warn"` turns errors into
-//! warnings, `"off"` skips the check.
+//! unit, so a bare literal always fits; a value that involves variables or parameters (a RESET,
+//! a SET or DEFAULT of a REAL parameter, an ASSIGN or PRESET) must have the target's dimension.
+//! `SOLUTIONPARAMETERS UnitCheck := "warn"` turns errors into warnings, `"off"` skips the check.
 
 use crate::expr::{BinaryOp, ExprArena, ExprId, Leaf, Node, UnaryOp};
-use crate::flat::{FlatModel, FlatTask, Initial, ResetTarget, SolutionValue};
+use crate::flat::{FlatModel, FlatTask, Initial, ResetTarget, SolutionValue, ValueTarget};
 use crate::units::{DimNode, Dimension, DimensionError, DimensionalExpr, Function, Unit};
 use gmpc_lang::{Code, Diagnostic, Severity, Span};
 use std::collections::HashMap;
@@ -198,6 +198,20 @@ pub fn check_units(flat: &mut FlatModel) -> Vec<Diagnostic> {
     if let Some(task) = &flat.procedure.schedule {
         check_resets(&reset_view, task, &var_dims, &mut diags);
     }
+    for c in &flat.value_checks {
+        let target = match c.target {
+            ValueTarget::Var(v) => var_dims[v.0 as usize],
+            ValueTarget::Param(p) => param_dims[p.0 as usize],
+        };
+        check_value(
+            &reset_view,
+            c.value,
+            target,
+            c.span,
+            "in this value",
+            &mut diags,
+        );
+    }
     if mode.as_deref() == Some("warn") {
         for d in &mut diags {
             d.severity = Severity::Warning;
@@ -274,33 +288,43 @@ fn check_resets(
                     continue;
                 };
                 let target = var_dims[v.0 as usize];
-                if view.arena.as_constant(s.value).is_some() {
-                    continue;
-                }
-                match crate::units::analysis::infer(view, s.value) {
-                    Ok(inferred) => {
-                        if let Some(d) = inferred.dimension()
-                            && d != target
-                        {
-                            diags.push(
-                                Diagnostic::error(
-                                    UNIT_MISMATCH,
-                                    s.span,
-                                    format!(
-                                        "unit mismatch: the target is {target}, the value is {d}"
-                                    ),
-                                )
-                                .with_label("in this RESET"),
-                            );
-                        }
-                    }
-                    Err(e) => diags.push(
-                        Diagnostic::error(UNIT_MISMATCH, s.span, format!("unit mismatch: {e}"))
-                            .with_label("in this RESET"),
-                    ),
-                }
+                check_value(view, s.value, target, s.span, "in this RESET", diags);
             }
         }
         _ => {}
+    }
+}
+
+/// A value given in the target's unit: it must have the target's dimension unless it is a bare
+/// number.
+fn check_value(
+    view: &View<'_>,
+    value: ExprId,
+    target: Dimension,
+    span: Span,
+    label: &str,
+    diags: &mut Vec<Diagnostic>,
+) {
+    if view.arena.as_constant(value).is_some() {
+        return;
+    }
+    match crate::units::analysis::infer(view, value) {
+        Ok(inferred) => {
+            if let Some(d) = inferred.dimension()
+                && d != target
+            {
+                diags.push(
+                    Diagnostic::error(
+                        UNIT_MISMATCH,
+                        span,
+                        format!("unit mismatch: the target is {target}, the value is {d}"),
+                    )
+                    .with_label(label),
+                );
+            }
+        }
+        Err(e) => diags.push(
+            Diagnostic::error(UNIT_MISMATCH, span, format!("unit mismatch: {e}")).with_label(label),
+        ),
     }
 }

@@ -6,7 +6,7 @@ use super::codes;
 use super::lower::{Ctx, Mode};
 use super::scope::{InstanceData, Member, Override, Shaped, element_name};
 use crate::expr::{ParamId, VarId};
-use crate::flat::{FlatInstance, FlatParam, FlatVar};
+use crate::flat::{FlatInstance, FlatParam, FlatVar, ValueTarget};
 use crate::resolve::{codes as rcodes, undefined};
 use gmpc_lang::Span;
 use gmpc_lang::ast::{
@@ -234,11 +234,14 @@ impl<'a> Flattener<'a> {
             let mut values = Vec::with_capacity(n);
             for k in 0..n {
                 let elem = element_name(&full, &dims, k);
-                let (value, value_span) = self
-                    .param_value(id, &elem, &full, decl.kind, default, name.span)
-                    .unwrap_or((0.0, name.span));
+                let found = self.param_value(id, &elem, &full, decl.kind, default, name.span);
+                let (value, value_span) = found.map_or((0.0, name.span), |f| (f.0, f.1));
                 values.push(value);
                 if decl.kind == ParamKind::Real {
+                    if let Some((_, span, expr, scope)) = found {
+                        let target = ValueTarget::Param(ParamId(self.params.len() as u32));
+                        self.record_value_check(target, scope, expr, span);
+                    }
                     self.params.push(FlatParam {
                         name: elem,
                         value,
@@ -267,7 +270,7 @@ impl<'a> Flattener<'a> {
         kind: ParamKind,
         default: Option<&'a Expr>,
         span: Span,
-    ) -> Option<(f64, Span)> {
+    ) -> Option<(f64, Span, &'a Expr, u32)> {
         let found = [elem, whole].into_iter().find_map(|key| {
             self.overrides.get_mut(key).map(|o| {
                 o.used = true;
@@ -319,7 +322,7 @@ impl<'a> Flattener<'a> {
             }
             v
         };
-        Some((value, value_span))
+        Some((value, value_span, expr, scope))
     }
 
     fn declare_vars(&mut self, id: u32, decl: &'a VarDecl) {

@@ -204,6 +204,7 @@ pub(crate) struct Flattener<'a> {
     procedure: Procedure,
     assigned: Vec<crate::flat::FlatSpec>,
     presets: Vec<crate::flat::FlatSpec>,
+    value_checks: Vec<crate::flat::ValueCheck>,
 }
 
 impl<'a> Flattener<'a> {
@@ -224,6 +225,7 @@ impl<'a> Flattener<'a> {
             procedure: Procedure::default(),
             assigned: Vec::new(),
             presets: Vec::new(),
+            value_checks: Vec::new(),
         }
     }
 
@@ -254,6 +256,34 @@ impl<'a> Flattener<'a> {
         self.diags.push(d);
     }
 
+    /// Records `value` (an expression of scope `scope`) for the unit check when it involves
+    /// parameters (a bare number is a value in the target's unit and always fits).
+    fn record_value_check(
+        &mut self,
+        target: crate::flat::ValueTarget,
+        scope: u32,
+        value: &gmpc_lang::ast::Expr,
+        span: gmpc_lang::Span,
+    ) {
+        if matches!(value.kind, gmpc_lang::ast::ExprKind::Number(_)) {
+            return;
+        }
+        let ctx = lower::Ctx {
+            scope,
+            loops: &[],
+            mode: lower::Mode::Equation,
+        };
+        if let Some(e) = self.lower_scalar(&ctx, value)
+            && self.arena.as_constant(e).is_none()
+        {
+            self.value_checks.push(crate::flat::ValueCheck {
+                target,
+                value: e,
+                span,
+            });
+        }
+    }
+
     fn finish(mut self, proc_ast: &Process) -> Result<FlatModel, Vec<Diagnostic>> {
         self.report_unused_sets();
         if self.diags.iter().any(Diagnostic::is_error) {
@@ -273,6 +303,7 @@ impl<'a> Flattener<'a> {
             presets: self.presets,
             initial: self.initial,
             procedure: self.procedure,
+            value_checks: self.value_checks,
         })
     }
 

@@ -152,6 +152,10 @@ impl<'a> Flattener<'a> {
                 let (Some(ids), Some(v)) = (ids, v) else {
                     return;
                 };
+                for &var in &ids {
+                    let target = crate::flat::ValueTarget::Var(var);
+                    self.record_value_check(target, ctx.scope, value, spec.span);
+                }
                 for var in ids {
                     let entry = FlatSpec {
                         var,

@@ -439,3 +439,20 @@ fn bridge_matches_the_hand_written_form_and_its_cost_is_pinned() {
         "{sb:?} vs {sh:?}"
     );
 }
+
+/// An INITIAL equation in a derivative (`$h = 0`) fixes the state through the model equations:
+/// the initial system is solved in all of `[x; x'; z]`.
+#[test]
+fn initial_equation_in_a_derivative_gives_the_steady_level() {
+    let text = case("tank_reset.gpm").replace("INITIAL T.h = 1.0 ;", "INITIAL $T.h = 0 ;");
+    let p = compiled("tank_derivative_initial.gpm", &text);
+    let (o, _) = simulate(&p);
+    assert!(o.error.is_none(), "{:?}", o.error);
+    let (h, dh) = (column(&o, "T.h"), column(&o, "$T.h"));
+    assert!((h[0] - 2.0).abs() < 1e-12, "h(0) = Fin / k: {}", h[0]);
+    assert!(dh[0].abs() < 1e-12);
+    assert!(
+        (h[1] - 2.0).abs() < 1e-9,
+        "stays at steady state until the RESET"
+    );
+}

@@ -3,6 +3,7 @@
 
 pub mod check;
 pub mod compile;
+pub mod linearize;
 pub mod qp;
 pub mod simulate;
 
@@ -18,6 +19,8 @@ pub enum Command {
     Compile(compile::CompileArgs),
     /// Solve one saved MPC QP (problem file) and print the result as JSON.
     Qp(qp::QpArgs),
+    /// Linearise a PROCESS at its initial point or at a time of its run (state-space JSON).
+    Linearize(linearize::LinearizeArgs),
     /// Initialise a PROCESS, run its SCHEDULE and write the results (CSV or JSON).
     Simulate(simulate::SimulateArgs),
 }
@@ -28,6 +31,7 @@ pub fn run(command: Command) -> ExitCode {
         Command::Check(args) => check::run(&args),
         Command::Compile(args) => compile::run(&args),
         Command::Qp(args) => qp::run(&args),
+        Command::Linearize(args) => linearize::run(&args),
         Command::Simulate(args) => simulate::run(&args),
     }
 }

@@ -445,8 +445,12 @@ proptest! {
                 if !sweep.is_finite() || !generic.is_finite() || !o.re.is_finite() {
                     continue;
                 }
+                // Rounding in the chain rule scales with the value as well as with the derivative:
+                // `x^x` with an `x` whose exact derivative cancels to zero (`v3 / (c·v3)`) leaves
+                // eps·|f|-sized noise that either path may or may not cancel exactly.
+                let scale = generic.abs().max(o.re.abs()).max(1.0);
                 prop_assert!(
-                    (sweep - generic).abs() <= 1e-9 * generic.abs().max(1.0),
+                    (sweep - generic).abs() <= 1e-9 * scale,
                     "row {i} col {j}: sweep {sweep} vs num-dual {generic}"
                 );
             }

@@ -1,0 +1,437 @@
+//! The generated C controller against the Rust CDAL: it compiles warning-free as strict C99,
+//! gives the same moves (to 1e-9, same iteration counts) on 200 closed-loop states of AFTI-16,
+//! a mass–spring chain and a random stable system with an affine term, a dense output matrix
+//! and a non-zero linearisation point; a closed loop driven by the C controller over a pipe
+//! follows the Rust loop; generation is deterministic. gcc is required on this machine and in
+//! CI; without it the C tests print a clear skip message.
+
+use gmpc_mpc::cdal::{Cdal, Settings};
+use gmpc_mpc::codegen::{CodegenError, ControllerSpec, generate};
+use gmpc_mpc::test_problems::{afti16, mass_spring_chain, random_system};
+use gmpc_mpc::{MpcProblem, MpcSolver};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+const STEPS: usize = 200;
+
+fn gcc_available() -> bool {
+    let ok = Command::new("gcc")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        eprintln!("SKIPPED: gcc not found; the generated C code was not compiled or run");
+    }
+    ok
+}
+
+/// Writes the generated files and the test main into `dir` and builds them strictly.
+fn build(spec: &ControllerSpec, dir: &Path) -> PathBuf {
+    let code = generate(spec).expect("generation succeeds");
+    std::fs::write(dir.join(&code.header_name), &code.header).unwrap();
+    std::fs::write(dir.join(&code.source_name), &code.source).unwrap();
+    std::fs::write(dir.join("main.c"), &code.test_main).unwrap();
+    let exe = dir.join("controller");
+    let out = Command::new("gcc")
+        .args([
+            "-std=c99",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-O2",
+        ])
+        .arg(dir.join(&code.source_name))
+        .arg(dir.join("main.c"))
+        .arg("-o")
+        .arg(&exe)
+        .arg("-lm")
+        .output()
+        .expect("gcc runs");
+    assert!(
+        out.status.success(),
+        "gcc failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    exe
+}
+
+/// One step's record: absolute state, previous input and reference.
+#[derive(Clone)]
+struct Record {
+    x: Vec<f64>,
+    u_prev: Vec<f64>,
+    r: Vec<f64>,
+}
+
+/// The C output line: status, iterations, u, moves.
+struct Reply {
+    status: i32,
+    iterations: usize,
+    u: Vec<f64>,
+    moves: Vec<f64>,
+}
+
+fn parse_reply(line: &str, nu: usize) -> Reply {
+    let mut it = line.split_whitespace();
+    let status = it.next().unwrap().parse().unwrap();
+    let iterations = it.next().unwrap().parse().unwrap();
+    let vals: Vec<f64> = it.map(|s| s.parse().unwrap()).collect();
+    Reply {
+        status,
+        iterations,
+        u: vals[..nu].to_vec(),
+        moves: vals[nu..].to_vec(),
+    }
+}
+
+fn record_line(rec: &Record) -> String {
+    let all: Vec<String> = rec
+        .x
+        .iter()
+        .chain(&rec.u_prev)
+        .chain(&rec.r)
+        .map(|v| format!("{v:e}"))
+        .collect();
+    all.join(" ") + "\n"
+}
+
+fn lin_or_zero(v: &[f64], n: usize) -> Vec<f64> {
+    if v.is_empty() {
+        vec![0.0; n]
+    } else {
+        v.to_vec()
+    }
+}
+
+/// The reference for step t: a set-point change halfway.
+fn reference(spec: &ControllerSpec, t: usize) -> Vec<f64> {
+    let ny = spec.problem.ny();
+    let yl = lin_or_zero(&spec.y_lin, ny);
+    (0..ny)
+        .map(|k| {
+            let base = spec.problem.dr[k];
+            yl[k] + if t < STEPS / 2 { base } else { -0.5 * base }
+        })
+        .collect()
+}
+
+/// The Rust controller on absolute values, exactly as the C entry point defines them.
+struct RustController {
+    cdal: Cdal,
+    problem: MpcProblem,
+    x_lin: Vec<f64>,
+    u_lin: Vec<f64>,
+    y_lin: Vec<f64>,
+}
+
+impl RustController {
+    fn new(spec: &ControllerSpec) -> Self {
+        let p = &spec.problem;
+        Self {
+            cdal: Cdal::new(p, spec.settings),
+            problem: p.clone(),
+            x_lin: lin_or_zero(&spec.x_lin, p.nx()),
+            u_lin: lin_or_zero(&spec.u_lin, p.nu()),
+            y_lin: lin_or_zero(&spec.y_lin, p.ny()),
+        }
+    }
+
+    /// (status as the C code numbers it, iterations, absolute u, moves).
+    fn step(&mut self, rec: &Record) -> Reply {
+        let p = &mut self.problem;
+        for i in 0..p.nx() {
+            p.x0[i] = rec.x[i] - self.x_lin[i];
+        }
+        for j in 0..p.nu() {
+            p.u_prev[j] = rec.u_prev[j] - self.u_lin[j];
+        }
+        for k in 0..p.ny() {
+            p.dr[k] = rec.r[k] - self.y_lin[k];
+        }
+        let sol = self.cdal.solve(p);
+        let status = match sol.status {
+            gmpc_mpc::SolveStatus::Solved => 0,
+            gmpc_mpc::SolveStatus::MaxIterations => 1,
+            gmpc_mpc::SolveStatus::Infeasible => 2,
+            _ => 3,
+        };
+        let u = (0..p.nu())
+            .map(|j| self.u_lin[j] + (p.u_prev[j] + sol.du[j]))
+            .collect();
+        Reply {
+            status,
+            iterations: sol.info.iterations,
+            u,
+            moves: sol.du.clone(),
+        }
+    }
+}
+
+/// The plant (the model itself) in absolute values: x⁺ = x_lin + Ad (x − x_lin) + Bd (u − u_lin) + e.
+fn plant(spec: &ControllerSpec, x: &[f64], u: &[f64]) -> Vec<f64> {
+    let p = &spec.problem;
+    let xl = lin_or_zero(&spec.x_lin, p.nx());
+    let ul = lin_or_zero(&spec.u_lin, p.nu());
+    (0..p.nx())
+        .map(|i| {
+            let mut s = p.e[i];
+            for k in 0..p.nx() {
+                s += p.Ad[(i, k)] * (x[k] - xl[k]);
+            }
+            for k in 0..p.nu() {
+                s += p.Bd[(i, k)] * (u[k] - ul[k]);
+            }
+            xl[i] + s
+        })
+        .collect()
+}
+
+fn initial(spec: &ControllerSpec) -> (Vec<f64>, Vec<f64>) {
+    let p = &spec.problem;
+    let xl = lin_or_zero(&spec.x_lin, p.nx());
+    let ul = lin_or_zero(&spec.u_lin, p.nu());
+    let x = (0..p.nx()).map(|i| xl[i] + p.x0[i]).collect();
+    let u = (0..p.nu()).map(|j| ul[j] + p.u_prev[j]).collect();
+    (x, u)
+}
+
+/// The Rust closed loop: its records and replies.
+fn rust_loop(spec: &ControllerSpec) -> (Vec<Record>, Vec<Reply>) {
+    let mut ctl = RustController::new(spec);
+    let (mut x, mut u) = initial(spec);
+    let (mut recs, mut replies) = (Vec::new(), Vec::new());
+    for t in 0..STEPS {
+        let rec = Record {
+            x: x.clone(),
+            u_prev: u.clone(),
+            r: reference(spec, t),
+        };
+        let reply = ctl.step(&rec);
+        x = plant(spec, &x, &reply.u);
+        u.clone_from(&reply.u);
+        recs.push(rec);
+        replies.push(reply);
+    }
+    (recs, replies)
+}
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
+}
+
+fn assert_same(what: &str, a: &Reply, b: &Reply, t: usize) {
+    assert_eq!(a.status, b.status, "{what}: status at step {t}");
+    assert_eq!(a.iterations, b.iterations, "{what}: iterations at step {t}");
+    for (x, y) in a.u.iter().zip(&b.u).chain(a.moves.iter().zip(&b.moves)) {
+        assert!(close(*x, *y, 1e-9), "{what}: step {t}: {x} vs {y}");
+    }
+    assert_eq!(a.moves.len(), b.moves.len());
+}
+
+/// C moves on the Rust loop's 200 states (one batch through the test main).
+fn check_moves(spec: &ControllerSpec) {
+    if !gcc_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let exe = build(spec, dir.path());
+    let (recs, rust) = rust_loop(spec);
+    let input: String = recs.iter().map(record_line).collect();
+    let mut child = Command::new(&exe)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), STEPS);
+    let nu = spec.problem.nu();
+    let mut solved = 0;
+    for (t, (line, r)) in lines.iter().zip(&rust).enumerate() {
+        let c = parse_reply(line, nu);
+        assert_same(&spec.name, &c, r, t);
+        solved += usize::from(c.status == 0);
+    }
+    // The comparison is only meaningful if the controller actually works.
+    assert!(
+        solved >= STEPS * 9 / 10,
+        "{}: only {solved} solved",
+        spec.name
+    );
+}
+
+fn afti_spec() -> ControllerSpec {
+    let mut spec = ControllerSpec::new("afti16", afti16(10), Settings::default());
+    spec.state_names = ["u_fwd", "alpha", "q", "theta"].map(String::from).to_vec();
+    spec.input_names = ["elevator", "flaperon"].map(String::from).to_vec();
+    spec.output_names = ["alpha", "theta"].map(String::from).to_vec();
+    spec.sample_time = Some(0.05);
+    spec.source = "AFTI-16 (Bemporad), ZOH at 0.05 s".into();
+    spec
+}
+
+/// A random stable system with e ≠ 0, dense Cd (the extended stage state) and a non-zero
+/// linearisation point.
+fn random_spec() -> ControllerSpec {
+    let p = random_system(4, 2, 2, 8, 0.95, 7);
+    let mut spec = ControllerSpec::new("rnd", p, Settings::default());
+    spec.x_lin = vec![350.0, 0.5, -2.0, 1e-3];
+    spec.u_lin = vec![300.0, 0.1];
+    spec.y_lin = vec![10.0, -4.0];
+    spec
+}
+
+#[test]
+fn afti16_c_moves_equal_rust_moves() {
+    check_moves(&afti_spec());
+}
+
+#[test]
+fn mass_spring_chain_c_moves_equal_rust_moves() {
+    let mut spec = ControllerSpec::new("chain", mass_spring_chain(3, 10, 3), Settings::default());
+    spec.problem.dr = vec![0.2, -0.1, 0.0];
+    check_moves(&spec);
+}
+
+#[test]
+fn dense_output_affine_model_with_linearisation_point_matches() {
+    check_moves(&random_spec());
+}
+
+/// The C controller in the loop over a pipe: one record out, one reply back, the plant
+/// stepped with the C input; the trajectory follows the Rust loop.
+#[test]
+fn closed_loop_with_c_controller_matches_rust_loop() {
+    if !gcc_available() {
+        return;
+    }
+    let spec = afti_spec();
+    let dir = tempfile::tempdir().unwrap();
+    let exe = build(&spec, dir.path());
+    let (recs, rust) = rust_loop(&spec);
+    let mut child = Command::new(&exe)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let (mut x, mut u) = initial(&spec);
+    for t in 0..STEPS {
+        let rec = Record {
+            x: x.clone(),
+            u_prev: u.clone(),
+            r: reference(&spec, t),
+        };
+        for (a, b) in rec.x.iter().zip(&recs[t].x) {
+            assert!(
+                close(*a, *b, 1e-9),
+                "state at step {t}: C loop {a}, Rust loop {b}"
+            );
+        }
+        stdin.write_all(record_line(&rec).as_bytes()).unwrap();
+        stdin.flush().unwrap();
+        let mut line = String::new();
+        stdout.read_line(&mut line).unwrap();
+        let reply = parse_reply(&line, spec.problem.nu());
+        assert_same("C loop", &reply, &rust[t], t);
+        x = plant(&spec, &x, &reply.u);
+        u = reply.u;
+    }
+    drop(stdin);
+    assert!(child.wait().unwrap().success());
+    // The loop tracks the set-point change of θ (output 1) from 10 to −5.
+    let theta = x[3];
+    assert!((theta + 5.0).abs() < 0.5, "θ = {theta}");
+}
+
+#[test]
+fn reset_drops_the_warm_start() {
+    if !gcc_available() {
+        return;
+    }
+    let spec = afti_spec();
+    let dir = tempfile::tempdir().unwrap();
+    let exe = build(&spec, dir.path());
+    let (recs, _) = rust_loop(&spec);
+    // Cold Rust solves of records 5 and 6 (a fresh workspace each).
+    let cold: Vec<Reply> = [5, 6]
+        .iter()
+        .map(|&t| RustController::new(&spec).step(&recs[t]))
+        .collect();
+    let input = format!(
+        "{}reset\n{}reset {}",
+        record_line(&recs[4]),
+        record_line(&recs[5]),
+        record_line(&recs[6])
+    );
+    let mut child = Command::new(&exe)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let text = String::from_utf8(child.wait_with_output().unwrap().stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3);
+    assert_same("reset 1", &parse_reply(lines[1], 2), &cold[0], 5);
+    assert_same("reset 2", &parse_reply(lines[2], 2), &cold[1], 6);
+}
+
+#[test]
+fn generation_is_deterministic_and_documents_the_controller() {
+    let spec = random_spec();
+    let a = generate(&spec).unwrap();
+    let b = generate(&spec.clone()).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.header_name, "rnd_mpc.h");
+    assert!(
+        a.header
+            .contains("int rnd_mpc_step(const double x[RND_MPC_NX]")
+    );
+    assert!(
+        a.header.contains("lin 3.5e2"),
+        "linearisation point documented"
+    );
+    assert!(a.header.contains("#define RND_MPC_NH 8"));
+    for forbidden in ["malloc", "free(", "calloc", "exp(", "pow("] {
+        assert!(!a.source.contains(forbidden), "{forbidden} in the source");
+    }
+}
+
+#[test]
+fn bad_specs_are_rejected_with_a_reason() {
+    let mut spec = afti_spec();
+    spec.name = "9lives".into();
+    assert_eq!(generate(&spec), Err(CodegenError::Name("9lives".into())));
+    let mut spec = afti_spec();
+    spec.x_lin = vec![0.0; 3];
+    let err = generate(&spec).unwrap_err().to_string();
+    assert!(err.contains("x_lin") && err.contains('4'), "{err}");
+    let mut spec = afti_spec();
+    spec.settings.max_iter = 0;
+    assert!(
+        generate(&spec)
+            .unwrap_err()
+            .to_string()
+            .contains("max_iter")
+    );
+    let mut spec = afti_spec();
+    spec.problem.Wdu[(0, 0)] = -1.0;
+    assert!(matches!(generate(&spec), Err(CodegenError::Problem(_))));
+}

@@ -14,6 +14,7 @@
 
 pub mod cdal;
 pub mod clarabel;
+pub mod codegen;
 pub mod condensed;
 pub mod discretize;
 pub mod file;

@@ -48,3 +48,15 @@ fn parse_100k_lines(bencher: divan::Bencher) {
         parsed
     });
 }
+
+/// The pest grammar alone over the same input (no pre-scan, no tree): the floor that the
+/// tree builder adds to.
+#[divan::bench(sample_count = 10)]
+fn grammar_only_100k_lines(bencher: divan::Bencher) {
+    let text = generated_model(100_000);
+    bencher.bench(|| {
+        let pairs = gmpc_lang::bench_grammar_only(divan::black_box(&text));
+        assert_eq!(pairs, Some(1));
+        pairs
+    });
+}

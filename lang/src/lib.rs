@@ -56,3 +56,11 @@ pub fn decode(file: FileId, bytes: &[u8]) -> Result<&str, Box<Diagnostic>> {
         )
     })
 }
+
+/// For the parse benchmark only (not part of the API): runs the pest grammar over `text`
+/// without the pre-scan or the tree builder and returns the number of top-level pairs, so that
+/// the grammar's share of [`parse`] can be measured on its own.
+#[doc(hidden)]
+pub fn bench_grammar_only(text: &str) -> Option<usize> {
+    parser::grammar_only(text)
+}

@@ -66,6 +66,8 @@ pub struct CompiledDae<'a> {
     /// Pattern of `∂[w; F]/∂y`: the identity rows first, then the F entries in CSC order.
     pattern: Vec<(usize, usize)>,
     equation_text: Vec<String>,
+    /// IF conditions of the residuals that depend on variables or time.
+    switched_conditions: usize,
     work: RefCell<Work>,
 }
 
@@ -112,6 +114,7 @@ impl<'a> CompiledDae<'a> {
             .map(|e| equation_text(dae, e.residual))
             .collect();
         let residual_ws = tape.workspace::<f64>();
+        let switched_conditions = switched_conditions(dae, &roots);
         Ok(Self {
             dae,
             nx,
@@ -122,6 +125,7 @@ impl<'a> CompiledDae<'a> {
             time_slot,
             pattern,
             equation_text,
+            switched_conditions,
             work: RefCell::new(Work {
                 slots,
                 residual_ws,
@@ -143,6 +147,13 @@ impl<'a> CompiledDae<'a> {
     /// Number of model equations `F` (`nx + nz`).
     pub fn n_equations(&self) -> usize {
         self.nx + self.nz
+    }
+
+    /// Number of IF conditions in the equations that depend on variables or time. The runtime
+    /// does not locate their switches yet (no mode locking): the integrator meets the
+    /// discontinuity inside a step, and a jump of an algebraic variable there can stall it.
+    pub fn n_switched_conditions(&self) -> usize {
+        self.switched_conditions
     }
 
     /// `y` from the variables' DEFAULT/PRESET values, derivatives 0.
@@ -490,6 +501,28 @@ impl SemiExplicitDae for InitialSystem<'_, '_> {
 fn csc_entries<const K: usize>(j: &SparseJacobian<K>) -> impl Iterator<Item = (usize, usize)> + '_ {
     let p = j.pattern();
     (0..p.n_cols()).flat_map(move |c| p.column(c).iter().map(move |&r| (r as usize, c)))
+}
+
+/// Distinct conditions of IF expressions reachable from `roots` that read a variable or time.
+fn switched_conditions(dae: &DaeSystem, roots: &[ExprId]) -> usize {
+    let mut conditions = Vec::new();
+    dae.arena
+        .for_each_reachable(roots.iter().map(|r| r.0), |_, node| {
+            if let gmpc_compiler::expr::Node::Select(c, _, _) = node
+                && !conditions.contains(&c)
+            {
+                conditions.push(c);
+            }
+        });
+    conditions
+        .into_iter()
+        .filter(|c| {
+            dae.arena
+                .leaves(&[ExprId(c.0)])
+                .iter()
+                .any(|l| !matches!(l, Leaf::Param(_)))
+        })
+        .count()
 }
 
 /// Write every parameter value into its slot (parameters are constants of a run).

@@ -456,3 +456,15 @@ fn initial_equation_in_a_derivative_gives_the_steady_level() {
         "stays at steady state until the RESET"
     );
 }
+
+#[test]
+fn switched_if_conditions_are_counted() {
+    let p = compiled("cstr_open_loop.gpm", &case("cstr_open_loop.gpm"));
+    assert_eq!(CompiledDae::new(&p.dae).unwrap().n_switched_conditions(), 0);
+    let text = case("tank_reset.gpm").replace(
+        "    Fout = k * h ;",
+        "    IF h > 1.5 THEN\n      Fout = 0.8 * k * h ;\n    ELSE\n      Fout = k * h ;\n    END",
+    );
+    let p = compiled("tank_if.gpm", &text);
+    assert_eq!(CompiledDae::new(&p.dae).unwrap().n_switched_conditions(), 1);
+}

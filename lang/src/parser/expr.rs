@@ -4,7 +4,7 @@
 
 use super::Rule;
 use super::build::Builder;
-use crate::ast::{BinaryOp, Builtin, Expr, ExprKind, Path, PathSegment, Reduction, UnaryOp};
+use crate::ast::{BinaryOp, Builtin, Expr, ExprKind, Ident, Path, PathSegment, Reduction, UnaryOp};
 use crate::diagnostic::{Diagnostic, codes};
 use pest::iterators::Pair;
 use std::iter::Peekable;
@@ -202,23 +202,33 @@ impl Builder<'_> {
         }
     }
 
-    /// Builds a `path` pair.
+    /// Builds a `path` pair: `segment` names, each optionally followed by its `indices`.
     pub(crate) fn path(&mut self, pair: Pair<'_, Rule>) -> Path {
         let span = self.span(&pair);
-        let segments = pair
-            .into_inner()
-            .map(|segment| {
-                let span = self.span(&segment);
-                let mut inner = segment.into_inner();
-                let name = self.ident(inner.next().expect("invariant: a segment has a name"));
-                let indices = inner.map(|e| self.expr(e)).collect();
-                PathSegment {
-                    name,
-                    indices,
+        let parts = pair.into_inner();
+        let mut segments: Vec<PathSegment> = Vec::with_capacity(parts.len());
+        for part in parts {
+            if part.as_rule() == Rule::segment {
+                let span = self.span(&part);
+                segments.push(PathSegment {
+                    name: Ident {
+                        name: part.as_str().to_owned(),
+                        span,
+                    },
+                    indices: Vec::new(),
                     span,
-                }
-            })
-            .collect();
+                });
+            } else {
+                debug_assert_eq!(part.as_rule(), Rule::indices);
+                let indices_span = self.span(&part);
+                let indices = part.into_inner().map(|e| self.expr(e)).collect();
+                let segment = segments
+                    .last_mut()
+                    .expect("invariant: indices follow a segment name");
+                segment.span = segment.span.to(indices_span);
+                segment.indices = indices;
+            }
+        }
         Path { segments, span }
     }
 }

@@ -100,7 +100,9 @@ pub(crate) fn parse(file: FileId, text: &str) -> Parsed {
 
 /// Runs only the `file` rule (see [`crate::bench_grammar_only`]); `None` when it fails.
 pub(crate) fn grammar_only(text: &str) -> Option<usize> {
-    GpmParser::parse(Rule::file, text).ok().map(|pairs| pairs.count())
+    GpmParser::parse(Rule::file, text)
+        .ok()
+        .map(|pairs| pairs.count())
 }
 
 /// Drops syntax errors that follow an invalid character on the same line: they are echoes of

@@ -335,7 +335,16 @@ fn hash_node(node: &Node) -> u64 {
     use std::hash::{Hash, Hasher};
     let mut h = fxhash::FxHasher::default();
     node.hash(&mut h);
-    h.finish()
+    // FxHash's last step is a multiply, so its high bits (which hashbrown uses to pick a
+    // bucket's control byte) barely depend on the low bits of sequential operand ids; nodes
+    // that differ only there collided, and interning grew superlinearly. The murmur3
+    // finaliser mixes every input bit into every output bit.
+    let mut x = h.finish();
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    x ^= x >> 33;
+    x = x.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+    x ^ (x >> 33)
 }
 
 /// The append-only, hash-consed store of expression nodes.

@@ -12,7 +12,7 @@ use crate::span::Span;
 use pest::iterators::Pair;
 
 /// The grammar's whitespace characters.
-const WHITESPACE: [char; 4] = [' ', '\t', '\r', '\n'];
+const WHITESPACE: [u8; 4] = [b' ', b'\t', b'\r', b'\n'];
 
 /// Deepest nesting of `FOR`/`IF`/`WITHIN`/`SEQUENCE` blocks accepted.
 pub(crate) const MAX_BLOCK_DEPTH: u32 = 64;
@@ -46,11 +46,15 @@ impl<'d> Builder<'d> {
     /// with a repetition.
     pub(crate) fn span(&self, pair: &Pair<'_, Rule>) -> Span {
         let s = pair.as_span();
-        let trailing = s.as_str().len() - s.as_str().trim_end_matches(WHITESPACE).len();
+        let bytes = s.as_str().as_bytes();
+        let mut len = bytes.len();
+        while len > 0 && WHITESPACE.contains(&bytes[len - 1]) {
+            len -= 1;
+        }
         Span::new(
             self.file,
             self.base + s.start(),
-            self.base + s.end() - trailing,
+            self.base + s.start() + len,
         )
     }
 

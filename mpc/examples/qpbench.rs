@@ -94,6 +94,7 @@ fn build(d: &Value) -> Sequence {
                     u_max: zmax[nx..].to_vec(),
                     y_min: zmin[..nx].to_vec(),
                     y_max: zmax[..nx].to_vec(),
+                    soft: None,
                 }
             })
             .collect::<Vec<_>>();

@@ -7,6 +7,9 @@
 //! `δX_{t+1} = Ad δX_t + Bd δU_t + e` and `δU_t = δU_{t−1} + ΔU_t`. Inequalities: one row per
 //! finite bound on ΔU_t, δU_t and `Cd δX_{t+1}` (infinite bounds produce no row).
 //! Cost: `½‖Cd δX_{t+1} − δr‖²_{Wy} + ½‖ΔU_t‖²_{WΔu}` (P upper triangle only, as clarabel wants).
+//! Soft output bounds: one slack `s ≥ 0` per softened output per stage after all stage
+//! variables, in both of that output's rows (`Cd δX − s ≤ y_max`, `−Cd δX − s ≤ −y_min`), with
+//! cost `l1·s + ½·quadratic·s²`; a solution with a slack above `RELAXED_TOLERANCE` is `Relaxed`.
 //!
 //! **Polish.** An interior-point solution at gap tolerance ε is accurate only to about √ε in
 //! directions of small curvature (on a double integrator with a long active output bound,
@@ -16,6 +19,7 @@
 //! polished point replaces clarabel's if it is feasible (rows within 1e-9) and its active
 //! multipliers have the right sign (≥ −1e-9), as the benchmark harness's reference does.
 
+use crate::problem::soft::RELAXED_TOLERANCE;
 use crate::{MpcProblem, MpcSolver, Solution, SolveStatus};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -181,7 +185,16 @@ fn polish(qp: &SparseQp, x: &[f64], z: &[f64], s: &[f64]) -> Option<Vec<f64>> {
 fn assemble(p: &MpcProblem) -> SparseQp {
     let (nx, nu, ny, t_h) = (p.nx(), p.nu(), p.ny(), p.horizon);
     let stage = 2 * nu + nx;
-    let n = t_h * stage;
+    let soft: Vec<usize> = p.soft.iter().flat_map(|s| s.soft_outputs()).collect();
+    let ns = soft.len();
+    let n_states = t_h * stage;
+    let n = n_states + t_h * ns;
+    // Slack of output k at stage t (k soft), after all stage variables.
+    let slack_at = |t: usize, k: usize| {
+        soft.iter()
+            .position(|&i| i == k)
+            .map(|j| n_states + t * ns + j)
+    };
     let du_at = |t: usize| t * stage;
     let x_at = |t: usize| t * stage + nu; // δX_{t+1}
     let u_at = |t: usize| t * stage + nu + nx;
@@ -222,6 +235,15 @@ fn assemble(p: &MpcProblem) -> SparseQp {
                 }
             }
             q[x_at(t) + j] = -ctw_r[j];
+        }
+        if let Some(w) = &p.soft {
+            for &k in &soft {
+                let c = slack_at(t, k).expect("a soft output");
+                pi.push(c);
+                pj.push(c);
+                pv.push(w.quadratic[k]);
+                q[c] = w.l1[k];
+            }
         }
     }
 
@@ -286,10 +308,18 @@ fn assemble(p: &MpcProblem) -> SparseQp {
                     for i in 0..nx {
                         a.push(row, x_at(t) + i, sign * p.Cd[(k, i)]);
                     }
+                    if let Some(c) = slack_at(t, k) {
+                        a.push(row, c, -1.0);
+                    }
                     a.b.push(bound);
                     row += 1;
                 }
             }
+        }
+        for &k in &soft {
+            a.push(row, slack_at(t, k).expect("a soft output"), -1.0);
+            a.b.push(0.0);
+            row += 1;
         }
     }
     SparseQp {
@@ -358,6 +388,15 @@ impl MpcSolver for ClarabelMpc {
                     v
                 };
             }
+        }
+        let n_states = problem.horizon * stage;
+        sol.info.output_violation = if sol.status == SolveStatus::Solved {
+            x[n_states..].iter().fold(0.0, |m: f64, &v| m.max(v))
+        } else {
+            0.0
+        };
+        if sol.status == SolveStatus::Solved && sol.info.output_violation > RELAXED_TOLERANCE {
+            sol.status = SolveStatus::Relaxed;
         }
         sol.objective = problem.objective(&sol.du);
         sol.info.iterations = s.iterations as usize;

@@ -5,12 +5,16 @@
 //! `horizon`, `Wy`, `Wdu` (nested arrays), `x0` (δX₀), `u_prev` (δU₋₁), `dr`, and the bounds
 //! `du_min`, `du_max`, `u_min`, `u_max`, `y_min`, `y_max`. Required: `Ad`, `Bd`, `Cd`, `horizon`,
 //! `Wy`, `Wdu`; `e`, `x0`, `u_prev`, `dr` default to zero; a missing or `null` bound vector, or a
-//! `null` entry, is unbounded. Unknown keys are errors (a typo must not silently drop a bound).
+//! `null` entry, is unbounded. `soft` (optional; absent or `null` = hard output bounds) softens
+//! the output bounds: `{"l1": [..ny], "quadratic": [..ny]}`, per output the exact ℓ1 and the
+//! small quadratic weight on its slack (both 0 = that output stays hard; a softened output needs
+//! `quadratic > 0`; see [`crate::problem::soft`]). Unknown keys are errors (a typo must not silently drop a bound).
 //! Every error names the field; the assembled problem is then checked by
 //! [`MpcProblem::validate`].
 
 #![allow(non_snake_case)]
 
+use crate::problem::SoftOutputs;
 use crate::{MpcError, MpcProblem};
 use faer::Mat;
 use serde_json::{Map, Value, json};
@@ -35,10 +39,54 @@ pub enum FileError {
     Problem(#[from] MpcError),
 }
 
-const KEYS: [&str; 16] = [
+const KEYS: [&str; 17] = [
     "Ad", "Bd", "Cd", "e", "horizon", "Wy", "Wdu", "x0", "u_prev", "dr", "du_min", "du_max",
-    "u_min", "u_max", "y_min", "y_max",
+    "u_min", "u_max", "y_min", "y_max", "soft",
 ];
+
+/// The `soft` key: absent or `null` = hard; else an object with exactly `l1` and `quadratic`.
+fn soft(obj: &Map<String, Value>, ny: usize) -> Result<Option<SoftOutputs>, FileError> {
+    let s = match obj.get("soft") {
+        None | Some(Value::Null) => return Ok(None),
+        Some(Value::Object(s)) => s,
+        Some(v) => {
+            return Err(field_err(
+                "soft",
+                format!(
+                    "expected an object {{\"l1\": [..], \"quadratic\": [..]}} or null, found {v}"
+                ),
+            ));
+        }
+    };
+    if let Some(k) = s
+        .keys()
+        .find(|k| !["l1", "quadratic"].contains(&k.as_str()))
+    {
+        return Err(field_err(format!("soft.{k}"), "is not a known key"));
+    }
+    let weights = |key: &str| -> Result<Vec<f64>, FileError> {
+        let name = format!("soft.{key}");
+        let a = s
+            .get(key)
+            .ok_or_else(|| field_err(&name, "is required"))?
+            .as_array()
+            .ok_or_else(|| field_err(&name, "expected an array of numbers"))?;
+        if a.len() != ny {
+            return Err(field_err(
+                &name,
+                format!("has {} entries, expected ny = {ny}", a.len()),
+            ));
+        }
+        a.iter()
+            .enumerate()
+            .map(|(i, v)| number(v, &format!("{name}[{i}]")))
+            .collect()
+    };
+    Ok(Some(SoftOutputs {
+        l1: weights("l1")?,
+        quadratic: weights("quadratic")?,
+    }))
+}
 
 fn field_err(field: impl Into<String>, reason: impl Into<String>) -> FileError {
     FileError::Field {
@@ -148,6 +196,7 @@ pub fn parse_problem(text: &str) -> Result<MpcProblem, FileError> {
         u_max: bound(obj, "u_max", nu, f64::INFINITY)?,
         y_min: bound(obj, "y_min", ny, f64::NEG_INFINITY)?,
         y_max: bound(obj, "y_max", ny, f64::INFINITY)?,
+        soft: soft(obj, ny)?,
         Ad,
         Bd,
         Cd,
@@ -171,11 +220,16 @@ pub fn problem_to_json(p: &MpcProblem) -> Value {
             .collect::<Vec<_>>()
             .into()
     };
+    let soft = match &p.soft {
+        Some(s) => json!({"l1": s.l1, "quadratic": s.quadratic}),
+        None => Value::Null,
+    };
     json!({
         "Ad": mat(&p.Ad), "Bd": mat(&p.Bd), "Cd": mat(&p.Cd), "e": p.e, "horizon": p.horizon,
         "Wy": mat(&p.Wy), "Wdu": mat(&p.Wdu), "x0": p.x0, "u_prev": p.u_prev, "dr": p.dr,
         "du_min": bnd(&p.du_min), "du_max": bnd(&p.du_max), "u_min": bnd(&p.u_min),
         "u_max": bnd(&p.u_max), "y_min": bnd(&p.y_min), "y_max": bnd(&p.y_max),
+        "soft": soft,
     })
 }
 
@@ -215,6 +269,27 @@ mod tests {
         let mut j = problem_to_json(&afti16(5));
         j.as_object_mut().unwrap().remove("Bd");
         assert!(err(&j.to_string()).contains("`Bd`"));
+    }
+
+    #[test]
+    fn soft_key_round_trips_and_is_checked() {
+        let mut p = afti16(5);
+        p.soft = Some(SoftOutputs::uniform(2, 1e3, 1e-2));
+        let q = parse_problem(&problem_to_json(&p).to_string()).unwrap();
+        assert_eq!(q.soft, p.soft);
+        assert!(
+            parse_problem(&with("soft", Value::Null))
+                .unwrap()
+                .soft
+                .is_none()
+        );
+        let bad = json!({"l1": [1.0, 1.0], "quadratic": [0.0, 1.0]});
+        assert!(err(&with("soft", bad)).contains("`soft.quadratic`"));
+        let neg = json!({"l1": [-1.0, 1.0], "quadratic": [1.0, 1.0]});
+        assert!(err(&with("soft", neg)).contains("`soft.l1`"));
+        assert!(err(&with("soft", json!({"l1": [1.0]}))).contains("`soft.l1`"));
+        assert!(err(&with("soft", json!({"l2": []}))).contains("`soft.l2`"));
+        assert!(err(&with("soft", json!(3))).contains("`soft`"));
     }
 
     #[test]

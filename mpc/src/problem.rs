@@ -13,6 +13,9 @@
 use faer::Mat;
 use thiserror::Error;
 
+pub mod soft;
+pub use soft::SoftOutputs;
+
 /// One sample's MPC problem (deviation variables; see the module doc).
 #[derive(Clone, Debug)]
 pub struct MpcProblem {
@@ -48,6 +51,8 @@ pub struct MpcProblem {
     pub y_min: Vec<f64>,
     /// See `y_min`.
     pub y_max: Vec<f64>,
+    /// Soft output bounds (slacks with an exact ℓ1 penalty, [`soft`]); `None` = hard bounds.
+    pub soft: Option<SoftOutputs>,
 }
 
 /// A problem whose data cannot be solved as given; the message names the field.
@@ -153,6 +158,9 @@ impl MpcProblem {
         }
         check_weight("Wy", &self.Wy, false)?;
         check_weight("Wdu", &self.Wdu, true)?;
+        if let Some(soft) = &self.soft {
+            soft.validate(ny)?;
+        }
         Ok(())
     }
 }

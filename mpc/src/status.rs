@@ -32,6 +32,9 @@ pub struct SolveInfo {
     pub primal_residual: f64,
     /// Final dual residual, where the solver reports one.
     pub dual_residual: f64,
+    /// Soft output bounds only: the largest slack of the solution, i.e. the largest violation
+    /// of a hard output bound by the predicted outputs (0 when the bounds are hard).
+    pub output_violation: f64,
 }
 
 /// A solver's answer for one problem: the move sequence, its cost, the status and statistics.

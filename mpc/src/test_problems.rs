@@ -99,6 +99,7 @@ pub fn afti16(horizon: usize) -> MpcProblem {
         u_max: vec![25.0; 2],
         y_min: vec![-0.5, -100.0],
         y_max: vec![0.5, 100.0],
+        soft: None,
     }
 }
 
@@ -138,6 +139,7 @@ pub fn double_integrator(horizon: usize) -> MpcProblem {
         u_max: vec![1.0],
         y_min: vec![-INF],
         y_max: vec![1.02],
+        soft: None,
     }
 }
 
@@ -205,6 +207,7 @@ pub fn mass_spring_chain(masses: usize, horizon: usize, seed: u64) -> MpcProblem
         u_max: vec![0.5; nu],
         y_min: vec![-1.0; m],
         y_max: vec![1.0; m],
+        soft: None,
     }
 }
 
@@ -260,6 +263,7 @@ pub fn random_system(
         u_max: u,
         y_min: vec![-INF; ny],
         y_max: y,
+        soft: None,
     }
 }
 

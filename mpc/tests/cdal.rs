@@ -505,6 +505,7 @@ fn cstr_successive_linearisation_sparse_and_condensed_paths_agree() {
             u_max: vec![322.0 - tc],
             y_min: vec![-x[0], 300.0 - x[1]],
             y_max: vec![10.0 - x[0], 390.0 - x[1]],
+            soft: None,
         };
         p.validate().unwrap();
         let a_sol = active_set(&p);

@@ -31,6 +31,10 @@
 //! (the last stage repeated) and clipped into the new bounds; the residuals are recomputed from
 //! scratch at the start of every solve.
 //!
+//! **Soft output bounds** are not implemented on this path: a problem with `soft` set is
+//! answered with `NumericalError` and zero moves (never silently solved as hard); use the
+//! condensed or clarabel path for it.
+//!
 //! `solve` allocates nothing: the workspace is built once by [`Cdal::new`] (or
 //! [`Cdal::new_stage`] for a [`StageProblem`] given directly in stage form).
 //!
@@ -487,6 +491,7 @@ impl MpcSolver for Cdal {
         if problem.horizon != self.data.horizon
             || problem.nu() != self.data.nv
             || !self.data.map.fits(problem)
+            || problem.soft.is_some()
         {
             // A workspace is built for one structure; say so rather than index out of bounds.
             self.solution.du.iter_mut().for_each(|v| *v = 0.0);

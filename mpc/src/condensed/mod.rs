@@ -9,8 +9,10 @@
 
 pub mod active_set;
 pub mod condense;
+pub mod soft;
 pub mod solver;
 
 pub use active_set::{ActiveSet, ActiveSetSettings, QpData, QpStatus};
 pub use condense::CondensedQp;
+pub use soft::SoftCondensedQp;
 pub use solver::{CondensedSolver, Settings};

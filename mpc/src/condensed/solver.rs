@@ -6,11 +6,17 @@
 //! problem whose dimensions differ from the workspace's, is `NumericalError`. Whenever the status
 //! is not `Solved`, the returned moves are the last iterate projected into the input bounds
 //! (ΔU box, then the cumulative-input box stage by stage), so they can be applied.
+//!
+//! Soft output bounds (`problem.soft`): the QP solved is the slack-extended
+//! [`SoftCondensedQp`]; a KKT point with a slack above [`RELAXED_TOLERANCE`] is `Relaxed`, and
+//! `info.output_violation` is the largest slack.
 
 use std::time::Instant;
 
 use super::active_set::{ActiveSet, ActiveSetSettings, QpData, QpStatus};
 use super::condense::CondensedQp;
+use super::soft::SoftCondensedQp;
+use crate::problem::soft::RELAXED_TOLERANCE;
 use crate::{MpcError, MpcProblem, MpcSolver, Solution, SolveStatus};
 
 /// Settings of the condensed solver (defaults in [`Default`]).
@@ -28,6 +34,8 @@ pub struct CondensedSolver {
     settings: Settings,
     qp: CondensedQp,
     qp_solver: ActiveSet,
+    /// The slack-extended QP when the problem has soft output bounds.
+    soft: Option<SoftCondensedQp>,
     solution: Solution,
     nu: usize,
 }
@@ -37,10 +45,16 @@ impl CondensedSolver {
     pub fn new(problem: &MpcProblem, settings: Settings) -> Result<Self, MpcError> {
         problem.validate()?;
         let qp = CondensedQp::new(problem);
-        let qp_solver = ActiveSet::new(qp.n, qp.m, settings.active_set);
+        let soft = problem
+            .soft
+            .as_ref()
+            .map(|_| SoftCondensedQp::new(&qp, problem));
+        let (n, m) = soft.as_ref().map_or((qp.n, qp.m), |s| (s.n, s.m));
+        let qp_solver = ActiveSet::new(n, m, settings.active_set);
         Ok(Self {
             settings,
             qp_solver,
+            soft,
             qp,
             solution: Solution::zeros(problem.horizon, problem.nu()),
             nu: problem.nu(),
@@ -86,7 +100,11 @@ impl CondensedSolver {
 impl MpcSolver for CondensedSolver {
     fn solve(&mut self, problem: &MpcProblem) -> &Solution {
         let start = Instant::now();
-        if !self.qp.fits(problem) {
+        let soft_fits = match &self.soft {
+            Some(s) => s.fits(problem),
+            None => problem.soft.is_none(),
+        };
+        if !self.qp.fits(problem) || !soft_fits {
             self.solution.du.fill(0.0);
             self.solution.objective = f64::NAN;
             self.solution.status = SolveStatus::NumericalError;
@@ -95,7 +113,7 @@ impl MpcSolver for CondensedSolver {
         }
         let matrices_changed = self.qp.update(problem);
         let qp = &self.qp;
-        let data = QpData {
+        let hard_data = QpData {
             h: &qp.h,
             g: &qp.g,
             lb: &qp.lb,
@@ -105,17 +123,28 @@ impl MpcSolver for CondensedSolver {
             uba: &qp.uba,
             row_len: &qp.row_len,
         };
+        let data = match &mut self.soft {
+            Some(soft) => {
+                soft.update(qp, problem, matrices_changed);
+                soft.data()
+            }
+            None => hard_data,
+        };
         let status = self
             .qp_solver
             .solve(&data, matrices_changed, !self.settings.cold_start);
-        self.solution.du.copy_from_slice(self.qp_solver.x());
+        let x = self.qp_solver.x();
+        let n_moves = self.solution.du.len();
+        self.solution.du.copy_from_slice(&x[..n_moves]);
+        let violation = self.soft.as_ref().map_or(0.0, |s| s.max_slack(x));
         let status = match status {
+            QpStatus::Solved if violation > RELAXED_TOLERANCE => SolveStatus::Relaxed,
             QpStatus::Solved => SolveStatus::Solved,
             QpStatus::MaxIterations => SolveStatus::MaxIterations,
             QpStatus::Infeasible => SolveStatus::Infeasible,
             QpStatus::NumericalError => SolveStatus::NumericalError,
         };
-        if status != SolveStatus::Solved {
+        if !matches!(status, SolveStatus::Solved | SolveStatus::Relaxed) {
             self.project_into_input_bounds(problem);
         }
         self.solution.objective = self.qp.cost(problem, &self.solution.du);
@@ -125,6 +154,7 @@ impl MpcSolver for CondensedSolver {
         info.inner_iterations = 0;
         info.primal_residual = self.qp_solver.primal_residual();
         info.dual_residual = self.qp_solver.dual_residual();
+        info.output_violation = violation;
         info.solve_time_s = start.elapsed().as_secs_f64();
         &self.solution
     }

@@ -156,6 +156,7 @@ pub fn mass_spring(masses: usize, horizon: usize, seed: u64) -> MpcProblem {
         u_max: vec![0.5; nu],
         y_min: vec![-1.0; m],
         y_max: vec![1.0; m],
+        soft: None,
     }
 }
 
@@ -191,6 +192,7 @@ pub fn random_problem(nx: usize, nu: usize, ny: usize, horizon: usize, seed: u64
         u_max: (0..nu).map(|_| rng.range(0.5, 2.0)).collect(),
         y_min: (0..ny).map(|_| -rng.range(1.0, 4.0)).collect(),
         y_max: (0..ny).map(|_| rng.range(1.0, 4.0)).collect(),
+        soft: None,
     }
 }
 

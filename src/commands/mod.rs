@@ -2,6 +2,7 @@
 //! failed solves), 2 usage or IO errors.
 
 pub mod check;
+pub mod codegen;
 pub mod compile;
 pub mod linearize;
 pub mod qp;
@@ -17,6 +18,8 @@ pub enum Command {
     Check(check::CheckArgs),
     /// Run the pipeline up to a stage and print its output (`--emit ast`).
     Compile(compile::CompileArgs),
+    /// Generate embedded C99 for the CDAL controller of a fixed MPC problem file.
+    Codegen(codegen::CodegenArgs),
     /// Solve one saved MPC QP (problem file) and print the result as JSON.
     Qp(qp::QpArgs),
     /// Linearise a PROCESS at its initial point or at a time of its run (state-space JSON).
@@ -30,6 +33,7 @@ pub fn run(command: Command) -> ExitCode {
     match command {
         Command::Check(args) => check::run(&args),
         Command::Compile(args) => compile::run(&args),
+        Command::Codegen(args) => codegen::run(&args),
         Command::Qp(args) => qp::run(&args),
         Command::Linearize(args) => linearize::run(&args),
         Command::Simulate(args) => simulate::run(&args),

@@ -164,26 +164,6 @@ fn unwritable_output_exits_1() {
 }
 
 #[test]
-fn controller_example_is_refused_naming_the_task() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("cstr.csv");
-    let result = gmpc()
-        .arg("simulate")
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/cstr.gpm"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert_eq!(result.status.code(), Some(1));
-    let err = stderr(&result);
-    assert!(
-        err.contains("E402") && err.contains("LINEARISE is not supported"),
-        "{err}"
-    );
-    assert!(!out.exists(), "nothing ran, nothing written");
-}
-
-#[test]
 fn open_loop_cstr_simulates() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cstr.csv");

@@ -97,7 +97,11 @@ impl Controller {
     pub fn new(dae: &DaeSystem, config: ControllerConfig) -> Result<Self, String> {
         let mut inputs: Vec<_> = config.manipulated.iter().map(|m| m.var).collect();
         inputs.extend(config.disturbances.iter().map(|d| d.0));
-        let outputs: Vec<_> = config.controlled.iter().map(|c| DaeOutput::Var(c.var)).collect();
+        let outputs: Vec<_> = config
+            .controlled
+            .iter()
+            .map(|c| DaeOutput::Var(c.var))
+            .collect();
         let options = LinearizeOptions {
             states: StateSelection::Observable,
             ..LinearizeOptions::default()
@@ -175,7 +179,7 @@ impl Controller {
     /// The next sample time of an active controller.
     pub fn next_sample(&self) -> Option<f64> {
         self.active
-            .then(|| self.activated_at + self.k as f64 * self.config.sample)
+            .then_some(self.activated_at + self.k as f64 * self.config.sample)
     }
 
     fn fill_point(&mut self, t: f64, y: &[f64], inputs: &[f64]) {
@@ -192,10 +196,8 @@ impl Controller {
         }
     }
 
-    /// One sample at time `t`: writes the new manipulated values into `inputs`.
-    pub fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
-        let t_integrate = self.last_end.map_or(0.0, |e| e.elapsed().as_secs_f64());
-        let start = Instant::now();
+    /// Re-evaluates the linearisation when the policy says so (else keeps the frozen one).
+    fn relinearise_if_due(&mut self, t: f64, y: &[f64], inputs: &[f64]) -> Result<(), String> {
         let cfg = &self.config;
         let relinearise = match cfg.linearisation {
             Linearisation::EverySample => true,
@@ -244,7 +246,12 @@ impl Controller {
             self.samples_since_linearisation = 0;
         }
         self.samples_since_linearisation += 1;
-        let t_lin = start.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// Writes this sample's problem (Euler in place, or ZOH) into `self.problem`.
+    fn load_problem(&mut self, t: f64, y: &[f64], inputs: &[f64]) -> Result<(), String> {
+        let nmv = self.config.manipulated.len();
         let cfg = &self.config;
         let fr = self.frozen.as_ref().expect("linearised above");
         let (nx, ny) = (fr.A.nrows(), fr.C.nrows());
@@ -255,9 +262,19 @@ impl Controller {
             Cd: Mat::zeros(ny, nx),
             e: vec![0.0; nx],
             horizon: cfg.horizon,
-            Wy: Mat::from_fn(ny, ny, |i, j| if i == j { cfg.controlled[i].weight } else { 0.0 }),
+            Wy: Mat::from_fn(ny, ny, |i, j| {
+                if i == j {
+                    cfg.controlled[i].weight
+                } else {
+                    0.0
+                }
+            }),
             Wdu: Mat::from_fn(nmv, nmv, |i, j| {
-                if i == j { cfg.manipulated[i].move_weight } else { 0.0 }
+                if i == j {
+                    cfg.manipulated[i].move_weight
+                } else {
+                    0.0
+                }
             }),
             x0: vec![0.0; nx],
             u_prev: vec![0.0; nmv],
@@ -268,6 +285,7 @@ impl Controller {
             u_max: vec![0.0; nmv],
             y_min: vec![0.0; ny],
             y_max: vec![0.0; ny],
+            soft: None,
         });
         // Affine term: x' at the linearisation point plus, for a frozen model, the effect of the
         // measured disturbances' change since then (δd is zero when linearised this sample).
@@ -330,6 +348,19 @@ impl Controller {
         if let Err(e) = problem.validate() {
             return Err(format!("CONTROLLER {} at t = {t}: {e}", cfg.name));
         }
+        Ok(())
+    }
+
+    /// One sample at time `t`: writes the new manipulated values into `inputs`.
+    pub fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
+        let t_integrate = self.last_end.map_or(0.0, |e| e.elapsed().as_secs_f64());
+        let start = Instant::now();
+        self.relinearise_if_due(t, y, inputs)?;
+        let t_lin = start.elapsed().as_secs_f64();
+        self.load_problem(t, y, inputs)?;
+        let cfg = &self.config;
+        let nmv = cfg.manipulated.len();
+        let problem = self.problem.as_mut().expect("loaded above");
         let t_disc = start.elapsed().as_secs_f64() - t_lin;
         if self.solver.is_none() {
             self.solver = Some(make_solver(cfg, problem)?);
@@ -390,8 +421,10 @@ fn make_solver(cfg: &ControllerConfig, p: &MpcProblem) -> Result<Box<dyn MpcSolv
             Box::new(gmpc_mpc::cdal::Cdal::new(p, s))
         }
         SolverKind::ActiveSet => {
-            let mut s = gmpc_mpc::condensed::Settings::default();
-            s.cold_start = !cfg.warm_start;
+            let mut s = gmpc_mpc::condensed::Settings {
+                cold_start: !cfg.warm_start,
+                ..Default::default()
+            };
             if let Some(n) = cfg.max_iterations {
                 s.active_set.max_iterations = n;
             }

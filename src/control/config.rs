@@ -7,7 +7,7 @@
 
 use gmpc_compiler::dae::{DaeSystem, VarKind};
 use gmpc_compiler::expr::VarId;
-use gmpc_compiler::flat::{ControllerRole, FlatController, SolutionValue};
+use gmpc_compiler::flat::{ControlVariable, ControllerRole, FlatController, SolutionValue};
 use gmpc_lang::{Code, Diagnostic, Span};
 
 /// A controller that cannot run as written.
@@ -126,128 +126,21 @@ fn configure_one(
     let err = |diags: &mut Vec<Diagnostic>, span: Span, msg: String| {
         diags.push(Diagnostic::error(BAD_CONTROLLER, span, msg));
     };
-    let sample = match c.sample {
-        Some(ts) if ts.is_finite() && ts > 0.0 => ts,
-        Some(ts) => {
-            err(diags, c.span, format!("CONTROLLER {}: SAMPLE must be a positive number, got {ts}", c.name));
-            1.0
-        }
-        None => {
-            err(diags, c.span, format!("CONTROLLER {}: SAMPLE is required", c.name));
-            1.0
-        }
-    };
-    let horizon = match c.prediction {
-        Some(n) if n >= 1 => n as usize,
-        _ => {
-            err(diags, c.span, format!("CONTROLLER {}: PREDICTION (≥ 1) is required", c.name));
-            1
-        }
-    };
-    if let Some(nc) = c.control {
-        if nc as usize > horizon {
-            err(diags, c.span, format!("CONTROLLER {}: CONTROL {nc} exceeds PREDICTION {horizon}", c.name));
-        } else if (nc as usize) < horizon {
-            diags.push(
-                Diagnostic::error(
-                    NOT_SUPPORTED,
-                    c.span,
-                    format!(
-                        "CONTROLLER {}: a CONTROL horizon shorter than PREDICTION (move blocking) is not implemented",
-                        c.name
-                    ),
-                )
-                .with_hint("remove CONTROL or set it equal to PREDICTION"),
-            );
-        }
-    }
-    let name_of = |v: VarId| dae.var(v).name.clone();
-    let input_of = |v: VarId| dae.inputs.iter().position(|&u| u == v);
-    let mut manipulated = Vec::new();
-    let mut controlled = Vec::new();
-    let mut disturbances = Vec::new();
-    for (k, cv) in c.variables.iter().enumerate() {
-        let lower = cv.lower.unwrap_or(f64::NEG_INFINITY);
-        let upper = cv.upper.unwrap_or(f64::INFINITY);
-        if lower > upper {
-            err(diags, cv.span, format!("{}: LOWER {lower} is above UPPER {upper}", name_of(cv.var)));
-        }
-        match cv.role {
-            ControllerRole::Manipulated => {
-                let Some(input) = input_of(cv.var) else {
-                    diags.push(
-                        Diagnostic::error(
-                            BAD_CONTROLLER,
-                            cv.span,
-                            format!("MANIPULATED {} is not ASSIGNed", name_of(cv.var)),
-                        )
-                        .with_hint("only ASSIGNed variables can be moved by a controller"),
-                    );
-                    continue;
-                };
-                let rate = cv.rate.unwrap_or(f64::INFINITY);
-                if rate.is_nan() || rate <= 0.0 {
-                    err(diags, cv.span, format!("{}: RATE must be positive", name_of(cv.var)));
-                }
-                let move_weight = cv.move_weight.unwrap_or(1.0);
-                if !(move_weight.is_finite() && move_weight > 0.0) {
-                    err(diags, cv.span, format!("{}: MOVE_WEIGHT must be positive", name_of(cv.var)));
-                }
-                manipulated.push(Manipulated {
-                    var: cv.var,
-                    name: name_of(cv.var),
-                    input,
-                    lower,
-                    upper,
-                    rate,
-                    move_weight,
-                });
-            }
-            ControllerRole::Controlled => {
-                if dae.kinds[cv.var.0 as usize] == VarKind::Input {
-                    err(
-                        diags,
-                        cv.span,
-                        format!("CONTROLLED {} is ASSIGNed, not an output of the model's dynamics", name_of(cv.var)),
-                    );
-                    continue;
-                }
-                let weight = cv.weight.unwrap_or(1.0);
-                if !(weight.is_finite() && weight >= 0.0) {
-                    err(diags, cv.span, format!("{}: WEIGHT must be non-negative", name_of(cv.var)));
-                }
-                if cv.soft.is_some() && (lower.is_finite() || upper.is_finite()) {
-                    diags.push(Diagnostic::warning(
-                        DEGRADED,
-                        cv.span,
-                        format!(
-                            "{}: SOFT output bounds are not implemented by the QP solvers; the bounds are hard (an infeasible sample is recorded as such)",
-                            name_of(cv.var)
-                        ),
-                    ));
-                }
-                controlled.push(Controlled {
-                    var: cv.var,
-                    name: name_of(cv.var),
-                    flat_index: k as u32,
-                    target_name: cv.target.as_ref().map(|t| t.name.clone()),
-                    target: cv.target.as_ref().map_or(f64::NAN, |t| t.value),
-                    weight,
-                    lower,
-                    upper,
-                });
-            }
-            ControllerRole::Disturbance => match input_of(cv.var) {
-                Some(i) => disturbances.push((cv.var, i)),
-                None => err(diags, cv.span, format!("DISTURBANCE {} is not ASSIGNed", name_of(cv.var))),
-            },
-        }
-    }
+    let (sample, horizon) = timing(c, diags);
+    let (manipulated, controlled, disturbances) = variables(dae, c, diags);
     if manipulated.is_empty() {
-        err(diags, c.span, format!("CONTROLLER {} has no MANIPULATED variable", c.name));
+        err(
+            diags,
+            c.span,
+            format!("CONTROLLER {} has no MANIPULATED variable", c.name),
+        );
     }
     if controlled.is_empty() {
-        err(diags, c.span, format!("CONTROLLER {} has no CONTROLLED variable", c.name));
+        err(
+            diags,
+            c.span,
+            format!("CONTROLLER {} has no CONTROLLED variable", c.name),
+        );
     }
     let mut cfg = ControllerConfig {
         name: c.name.clone(),
@@ -304,22 +197,34 @@ fn options(cfg: &mut ControllerConfig, c: &FlatController, diags: &mut Vec<Diagn
                     *span,
                     "Linearisation := \"named\" (models from LINEARISE results) is not implemented",
                 )),
-                _ => bad(diags, "Linearisation: expected \"every_sample\", \"at_start\" or \"every\"".into()),
+                _ => bad(
+                    diags,
+                    "Linearisation: expected \"every_sample\", \"at_start\" or \"every\"".into(),
+                ),
             },
             "LinearisationPeriod" => match number {
                 Some(n) if n >= 1.0 && n.fract() == 0.0 => period = Some(n as usize),
-                _ => bad(diags, "LinearisationPeriod: expected a positive integer".into()),
+                _ => bad(
+                    diags,
+                    "LinearisationPeriod: expected a positive integer".into(),
+                ),
             },
             "Discretisation" | "Discretization" => match text.as_deref() {
                 Some("euler") => cfg.discretisation = Discretization::Euler,
                 Some("zoh") => cfg.discretisation = Discretization::ZeroOrderHold,
-                _ => bad(diags, "Discretisation: expected \"euler\" or \"zoh\"".into()),
+                _ => bad(
+                    diags,
+                    "Discretisation: expected \"euler\" or \"zoh\"".into(),
+                ),
             },
             "Solver" => match text.as_deref() {
                 Some("cdal") => cfg.solver = SolverKind::Cdal,
                 Some("active_set" | "condensed") => cfg.solver = SolverKind::ActiveSet,
                 Some("clarabel") => cfg.solver = SolverKind::Clarabel,
-                _ => bad(diags, "Solver: expected \"cdal\", \"active_set\" or \"clarabel\"".into()),
+                _ => bad(
+                    diags,
+                    "Solver: expected \"cdal\", \"active_set\" or \"clarabel\"".into(),
+                ),
             },
             "Tolerance" => match number {
                 Some(v) if v > 0.0 && v.is_finite() => cfg.tolerance = Some(v),
@@ -333,11 +238,18 @@ fn options(cfg: &mut ControllerConfig, c: &FlatController, diags: &mut Vec<Diagn
                 (Some(v), _) => cfg.warm_start = v != 0.0,
                 (_, Some("true" | "on" | "yes")) => cfg.warm_start = true,
                 (_, Some("false" | "off" | "no")) => cfg.warm_start = false,
-                _ => bad(diags, "WarmStart: expected 1/0 or \"true\"/\"false\"".into()),
+                _ => bad(
+                    diags,
+                    "WarmStart: expected 1/0 or \"true\"/\"false\"".into(),
+                ),
             },
             other => diags.push(
-                Diagnostic::error(BAD_OPTION, *span, format!("unknown controller option `{other}`"))
-                    .with_hint(format!("the options are: {}", OPTION_KEYS.join(", "))),
+                Diagnostic::error(
+                    BAD_OPTION,
+                    *span,
+                    format!("unknown controller option `{other}`"),
+                )
+                .with_hint(format!("the options are: {}", OPTION_KEYS.join(", "))),
             ),
         }
     }
@@ -351,4 +263,202 @@ fn options(cfg: &mut ControllerConfig, c: &FlatController, diags: &mut Vec<Diagn
             )),
         }
     }
+}
+
+/// The MANIPULATED, CONTROLLED and DISTURBANCE entries, checked.
+type Variables = (Vec<Manipulated>, Vec<Controlled>, Vec<(VarId, usize)>);
+
+fn variables(dae: &DaeSystem, c: &FlatController, diags: &mut Vec<Diagnostic>) -> Variables {
+    let err = |diags: &mut Vec<Diagnostic>, span: Span, msg: String| {
+        diags.push(Diagnostic::error(BAD_CONTROLLER, span, msg));
+    };
+    let name_of = |v: VarId| dae.var(v).name.clone();
+    let input_of = |v: VarId| dae.inputs.iter().position(|&u| u == v);
+    let mut manipulated = Vec::new();
+    let mut controlled_vars = Vec::new();
+    let mut disturbances = Vec::new();
+    for (k, cv) in c.variables.iter().enumerate() {
+        let lower = cv.lower.unwrap_or(f64::NEG_INFINITY);
+        let upper = cv.upper.unwrap_or(f64::INFINITY);
+        if lower > upper {
+            err(
+                diags,
+                cv.span,
+                format!("{}: LOWER {lower} is above UPPER {upper}", name_of(cv.var)),
+            );
+        }
+        match cv.role {
+            ControllerRole::Manipulated => {
+                let Some(input) = input_of(cv.var) else {
+                    diags.push(
+                        Diagnostic::error(
+                            BAD_CONTROLLER,
+                            cv.span,
+                            format!("MANIPULATED {} is not ASSIGNed", name_of(cv.var)),
+                        )
+                        .with_hint("only ASSIGNed variables can be moved by a controller"),
+                    );
+                    continue;
+                };
+                let rate = cv.rate.unwrap_or(f64::INFINITY);
+                if rate.is_nan() || rate <= 0.0 {
+                    err(
+                        diags,
+                        cv.span,
+                        format!("{}: RATE must be positive", name_of(cv.var)),
+                    );
+                }
+                let move_weight = cv.move_weight.unwrap_or(1.0);
+                if !(move_weight.is_finite() && move_weight > 0.0) {
+                    err(
+                        diags,
+                        cv.span,
+                        format!("{}: MOVE_WEIGHT must be positive", name_of(cv.var)),
+                    );
+                }
+                manipulated.push(Manipulated {
+                    var: cv.var,
+                    name: name_of(cv.var),
+                    input,
+                    lower,
+                    upper,
+                    rate,
+                    move_weight,
+                });
+            }
+            ControllerRole::Controlled => {
+                if let Some(c) = controlled(dae, cv, k, diags) {
+                    controlled_vars.push(c);
+                }
+            }
+            ControllerRole::Disturbance => match input_of(cv.var) {
+                Some(i) => disturbances.push((cv.var, i)),
+                None => err(
+                    diags,
+                    cv.span,
+                    format!("DISTURBANCE {} is not ASSIGNed", name_of(cv.var)),
+                ),
+            },
+        }
+    }
+    (manipulated, controlled_vars, disturbances)
+}
+
+/// A CONTROLLED entry (`k`: its index among the controller's variables).
+fn controlled(
+    dae: &DaeSystem,
+    cv: &ControlVariable,
+    k: usize,
+    diags: &mut Vec<Diagnostic>,
+) -> Option<Controlled> {
+    let err = |diags: &mut Vec<Diagnostic>, span: Span, msg: String| {
+        diags.push(Diagnostic::error(BAD_CONTROLLER, span, msg));
+    };
+    let name_of = |v: VarId| dae.var(v).name.clone();
+    let lower = cv.lower.unwrap_or(f64::NEG_INFINITY);
+    let upper = cv.upper.unwrap_or(f64::INFINITY);
+    if dae.kinds[cv.var.0 as usize] == VarKind::Input {
+        err(
+            diags,
+            cv.span,
+            format!(
+                "CONTROLLED {} is ASSIGNed, not an output of the model's dynamics",
+                name_of(cv.var)
+            ),
+        );
+        return None;
+    }
+    let weight = cv.weight.unwrap_or(1.0);
+    if !(weight.is_finite() && weight >= 0.0) {
+        err(
+            diags,
+            cv.span,
+            format!("{}: WEIGHT must be non-negative", name_of(cv.var)),
+        );
+    }
+    if cv.soft.is_some() && (lower.is_finite() || upper.is_finite()) {
+        diags.push(Diagnostic::warning(
+                DEGRADED,
+                cv.span,
+                format!(
+                    "{}: SOFT output bounds are not implemented by the QP solvers; the bounds are hard (an infeasible sample is recorded as such)",
+                    name_of(cv.var)
+                ),
+            ));
+    }
+    Some(Controlled {
+        var: cv.var,
+        name: name_of(cv.var),
+        flat_index: k as u32,
+        target_name: cv.target.as_ref().map(|t| t.name.clone()),
+        target: cv.target.as_ref().map_or(f64::NAN, |t| t.value),
+        weight,
+        lower,
+        upper,
+    })
+}
+
+/// SAMPLE, PREDICTION and CONTROL, checked (placeholders where they are wrong).
+fn timing(c: &FlatController, diags: &mut Vec<Diagnostic>) -> (f64, usize) {
+    let err = |diags: &mut Vec<Diagnostic>, span: Span, msg: String| {
+        diags.push(Diagnostic::error(BAD_CONTROLLER, span, msg));
+    };
+    let sample = match c.sample {
+        Some(ts) if ts.is_finite() && ts > 0.0 => ts,
+        Some(ts) => {
+            err(
+                diags,
+                c.span,
+                format!(
+                    "CONTROLLER {}: SAMPLE must be a positive number, got {ts}",
+                    c.name
+                ),
+            );
+            1.0
+        }
+        None => {
+            err(
+                diags,
+                c.span,
+                format!("CONTROLLER {}: SAMPLE is required", c.name),
+            );
+            1.0
+        }
+    };
+    let horizon = match c.prediction {
+        Some(n) if n >= 1 => n as usize,
+        _ => {
+            err(
+                diags,
+                c.span,
+                format!("CONTROLLER {}: PREDICTION (≥ 1) is required", c.name),
+            );
+            1
+        }
+    };
+    if let Some(nc) = c.control {
+        if nc as usize > horizon {
+            err(
+                diags,
+                c.span,
+                format!(
+                    "CONTROLLER {}: CONTROL {nc} exceeds PREDICTION {horizon}",
+                    c.name
+                ),
+            );
+        } else if (nc as usize) < horizon {
+            diags.push(
+                Diagnostic::warning(
+                    DEGRADED,
+                    c.span,
+                    format!(
+                        "CONTROLLER {}: a CONTROL horizon shorter than PREDICTION (move blocking) is not implemented; the control horizon is PREDICTION = {horizon}",
+                        c.name
+                    ),
+                )
+                .with_hint("remove CONTROL or set it equal to PREDICTION"),
+            );
+        }
+    }
+    (sample, horizon)
 }

@@ -33,7 +33,11 @@ pub fn prepare(
     }
     let indexed = configs.into_iter().enumerate().collect();
     let mut bank = ControllerBank::new(&compiled.dae, indexed, flat.len()).map_err(|m| {
-        vec![Diagnostic::error(config::BAD_CONTROLLER, compiled.dae.span, m)]
+        vec![Diagnostic::error(
+            config::BAD_CONTROLLER,
+            compiled.dae.span,
+            m,
+        )]
     })?;
     if let Some(k) = args.dump_qp {
         bank.dump_qp(k, PathBuf::from("."));
@@ -66,7 +70,12 @@ pub fn finish(bank: &ControllerBank, outcome: &mut RunOutcome, args: &SimulateAr
         let bad = c
             .records
             .iter()
-            .filter(|r| matches!(r.status, SolveStatus::Infeasible | SolveStatus::NumericalError))
+            .filter(|r| {
+                matches!(
+                    r.status,
+                    SolveStatus::Infeasible | SolveStatus::NumericalError
+                )
+            })
             .count();
         if bad > 0 {
             eprintln!(

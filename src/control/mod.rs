@@ -7,5 +7,5 @@
 
 pub mod bank;
 pub mod config;
-pub mod report;
 pub mod driver;
+pub mod report;

@@ -223,7 +223,10 @@ pub fn metrics_table(controllers: &[Controller]) -> String {
         let _ = writeln!(
             s,
             "  solver: {} solved, {} at the iteration limit, {} infeasible, {} numerical errors; mean {:.1} iterations, mean {:.3e} s per solve",
-            st["solved"], st["max_iterations"], st["infeasible"], st["numerical_error"],
+            st["solved"],
+            st["max_iterations"],
+            st["infeasible"],
+            st["numerical_error"],
             st["mean_iterations"].as_f64().unwrap_or(0.0),
             st["mean_solve_time_s"].as_f64().unwrap_or(0.0)
         );
@@ -236,7 +239,11 @@ pub fn time_split(controllers: &[Controller]) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     for c in controllers {
-        let _ = writeln!(s, "controller {} per-sample time split (µs):", c.config.name);
+        let _ = writeln!(
+            s,
+            "controller {} per-sample time split (µs):",
+            c.config.name
+        );
         let _ = writeln!(
             s,
             "  {:>6} {:>10} {:>11} {:>11} {:>11} {:>11}",

@@ -364,7 +364,8 @@ fn controller_tasks_are_refused_before_the_run() {
     let Some(RunError::Unsupported { task, .. }) = &o.error else {
         panic!("expected Unsupported, got {:?}", o.error)
     };
-    assert_eq!(*task, "LINEARISE");
+    // LINEARISE runs in the runtime; the first task refused without a controller hook is ACTIVATE.
+    assert_eq!(*task, "ACTIVATE of a CONTROLLER");
     assert!(o.trajectory.is_empty(), "nothing ran");
 }
 

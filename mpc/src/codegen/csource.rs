@@ -62,12 +62,12 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
     );
     h.push_str(
         " *\n * Interface: ABSOLUTE values in and out. The step subtracts the linearisation point\n\
-         * (x - x_lin, u_prev - u_lin, r - y_lin), solves the deviation-variable MPC QP\n\
-         *   min 1/2 sum_t |y_{t+1} - r|^2_Wy + |du_t|^2_Wdu  s.t. the linear model and the bounds\n\
-         * by CDAL (coordinate descent in an accelerated augmented Lagrangian) and returns the\n\
-         * absolute input to apply, u = u_lin + ((u_prev - u_lin) + du_0), always inside the\n\
-         * input and move bounds. The model is fixed (linearised once); it is exact only near\n\
-         * the linearisation point.\n *\n",
+         \x20* (x - x_lin, u_prev - u_lin, r - y_lin), solves the deviation-variable MPC QP\n\
+         \x20*   min 1/2 sum_t |y_{t+1} - r|^2_Wy + |du_t|^2_Wdu  s.t. the linear model and the bounds\n\
+         \x20* by CDAL (coordinate descent in an accelerated augmented Lagrangian) and returns the\n\
+         \x20* absolute input to apply, u = u_lin + ((u_prev - u_lin) + du_0), always inside the\n\
+         \x20* input and move bounds. The model is fixed (linearised once); it is exact only near\n\
+         \x20* the linearisation point.\n *\n",
     );
     h.push_str(" * States (x, linearisation point x_lin):\n");
     for i in 0..nx {
@@ -105,9 +105,9 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
     let _ = writeln!(
         h,
         " *\n * Solver: CDAL, {} stage coordinates and {} inputs per stage, rho = {}, at most {}\n\
-         * outer iterations of {} sweep(s), eps_primal = {}, eps_dual = {}, restart = {},\n\
-         * warm start {}, infeasibility test {}, penalty adaptation every {} iterations (0 = off).\n\
-         * Scaling: the CDAL column-norm preconditioner E (stage coordinate scale factors):",
+         \x20* outer iterations of {} sweep(s), eps_primal = {}, eps_dual = {}, restart = {},\n\
+         \x20* warm start {}, infeasibility test {}, penalty adaptation every {} iterations (0 = off).\n\
+         \x20* Scaling: the CDAL column-norm preconditioner E (stage coordinate scale factors):",
         d.ns,
         d.nv,
         double(s.rho),
@@ -126,7 +126,7 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
     }
     h.push_str(
         " * Memory: static const data and a fixed static workspace; no malloc, no recursion, libm\n\
-         * only for sqrt and fabs. Not reentrant: one controller instance per program.\n */\n",
+         \x20* only for sqrt and fabs. Not reentrant: one controller instance per program.\n */\n",
     );
     let _ = write!(
         h,
@@ -140,7 +140,7 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
          #define {N}_MPC_NUMERICAL_ERROR {} /* breakdown: best iterate applied (clipped) */\n\
          #define {N}_MPC_BAD_INPUT ({}) /* non-finite input: u = u_prev, nothing else changed */\n\n\
          /* One controller step: x = measured/estimated state, u_prev = input applied in the last\n\
-          * sample, r = output setpoints (all absolute); writes the input to apply into u. */\n\
+          \x20* sample, r = output setpoints (all absolute); writes the input to apply into u. */\n\
          int {n}_mpc_step(const double x[{N}_MPC_NX], const double u_prev[{N}_MPC_NU],\n\
          \x20                const double r[{N}_MPC_NY], double u[{N}_MPC_NU]);\n\n\
          /* Drops the warm start (the next step starts cold). */\n\

@@ -15,7 +15,10 @@ pub const STDLIB: &[(&str, &str)] = &[
     ("stdlib/types.gpm", include_str!("../../stdlib/types.gpm")),
     ("stdlib/thermo.gpm", include_str!("../../stdlib/thermo.gpm")),
     ("stdlib/units.gpm", include_str!("../../stdlib/units.gpm")),
-    ("stdlib/control.gpm", include_str!("../../stdlib/control.gpm")),
+    (
+        "stdlib/control.gpm",
+        include_str!("../../stdlib/control.gpm"),
+    ),
     ("stdlib/cstr.gpm", include_str!("../../stdlib/cstr.gpm")),
 ];
 

@@ -396,3 +396,61 @@ fn at_time_past_a_continue_until_is_e420() {
         "{err}"
     );
 }
+
+#[test]
+fn a_linearise_task_writes_its_file_during_simulate() {
+    // The case's schedule: CONTINUE FOR 3, LINEARISE TcToT (FILE "tc_t.json", relative to the
+    // working directory), CONTINUE FOR 5, RESET, CONTINUE FOR 5.
+    let dir = tempfile::tempdir().unwrap();
+    let case = root("tests/cases/linearize/flowsheet_open_loop.gpm");
+    let out = gmpc()
+        .current_dir(dir.path())
+        .arg("simulate")
+        .arg(&case)
+        .args(["--out", "results.csv"])
+        .output()
+        .unwrap();
+    let err = stderr(&out);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains(
+            "t = 3: LINEARISE TcToT: 2 states (3 dropped), 1 inputs, 1 outputs written to tc_t.json"
+        ),
+        "{err}"
+    );
+    let task: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("tc_t.json")).unwrap())
+            .unwrap();
+    assert_eq!(task["time"], 3.0);
+    assert_eq!(strings(&task["states"]), ["P.R101.NA", "P.R101.T"]);
+    assert_eq!(strings(&task["inputs"]), ["P.R101.Tc"]);
+    assert_eq!(strings(&task["outputs"]), ["P.R101.T"]);
+    // The same point reached by `gmpc linearize --at-time 3` gives the same model.
+    let cli = linearize_json(
+        "tests/cases/linearize/flowsheet_open_loop.gpm",
+        &[
+            "--inputs",
+            "P.R101.Tc",
+            "--outputs",
+            "P.R101.T",
+            "--at-time",
+            "3",
+        ],
+    );
+    for key in ["A", "B", "C", "D"] {
+        let (a, b) = (matrix(&task[key]), matrix(&cli[key]));
+        for (ra, rb) in a.iter().zip(&b) {
+            for (x, y) in ra.iter().zip(rb) {
+                assert!(
+                    (x - y).abs() <= 1e-9 * y.abs().max(1e-9),
+                    "{key}: {a:?} vs {b:?}"
+                );
+            }
+        }
+    }
+    let xdot = vector(&task["xdot"]);
+    assert!(
+        xdot.iter().any(|v| v.abs() > 1e-3),
+        "a transient point: {xdot:?}"
+    );
+}

@@ -14,6 +14,7 @@ mod equations;
 mod error;
 mod hook;
 mod init;
+pub mod linearise;
 mod linsolve;
 mod schedule;
 mod simulate;

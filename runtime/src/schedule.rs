@@ -20,7 +20,8 @@
 //!   every schedule event;
 //! - `MaxStep` unlimited; `OutputFile` is a default for the caller; `UnitCheck` is the compiler's.
 //!
-//! LINEARISE, ACTIVATE, DEACTIVATE and RESETs of controller targets belong to other tasks; a
+//! LINEARISE linearises at the current point and writes its FILE ([`crate::linearise`]).
+//! ACTIVATE, DEACTIVATE and RESETs of controller targets need a [`SampleHook`]; without one, a
 //! schedule that uses them is refused before the run starts, naming the task.
 
 use gmpc_compiler::expr::{CmpOp, CondId, ExprId, Node};
@@ -138,6 +139,12 @@ pub enum RunError {
     BadDuration { duration: f64, span: Span },
     /// A CONTROLLER could not act (activation, a sample, a TARGET reset).
     Controller { message: String, span: Span },
+    /// A LINEARISE task failed (its `E3xx` code leads the message).
+    Linearise {
+        name: String,
+        failure: crate::linearise::LineariseFailure,
+        span: Span,
+    },
 }
 
 impl RunError {
@@ -149,7 +156,8 @@ impl RunError {
             | RunError::UntilNeverTriggered { span, .. }
             | RunError::ResetNotInput { span, .. }
             | RunError::BadDuration { span, .. }
-            | RunError::Controller { span, .. } => Some(*span),
+            | RunError::Controller { span, .. }
+            | RunError::Linearise { span, .. } => Some(*span),
             RunError::Simulation { task, .. } => *task,
             RunError::Model(_) => None,
         }
@@ -189,6 +197,17 @@ impl std::fmt::Display for RunError {
                 write!(f, "RESET of {variable}, which is not ASSIGNed")
             }
             RunError::Controller { message, .. } => write!(f, "{message}"),
+            RunError::Linearise { name, failure, .. } => {
+                write!(
+                    f,
+                    "LINEARISE {name}: {}: {}",
+                    failure.code.0, failure.message
+                )?;
+                match &failure.hint {
+                    Some(h) => write!(f, " ({h})"),
+                    None => Ok(()),
+                }
+            }
             RunError::BadDuration { duration, .. } => {
                 write!(
                     f,
@@ -244,11 +263,6 @@ fn check_supported(task: &FlatTask, controllers: bool) -> Result<(), RunError> {
         FlatTask::Sequence(ts) => ts.iter().try_for_each(|t| check_supported(t, controllers)),
         FlatTask::Activate(..) | FlatTask::Deactivate(..) if controllers => Ok(()),
         FlatTask::Reset(..) if controllers => Ok(()),
-        FlatTask::Linearise(_, span) => Err(RunError::Unsupported {
-            task: "LINEARISE",
-            span: *span,
-            hint: "LINEARISE is issue 5 (`gmpc linearize`); remove the task to simulate",
-        }),
         FlatTask::Activate(_, span) => Err(RunError::Unsupported {
             task: "ACTIVATE of a CONTROLLER",
             span: *span,
@@ -594,9 +608,17 @@ impl<'m, 'a> Runner<'m, 'a> {
                     h.deactivate(*index, t);
                 }
             }
-            FlatTask::Linearise(_, span)
-            | FlatTask::Activate(_, span)
-            | FlatTask::Deactivate(_, span) => {
+            FlatTask::Linearise(task, span) => {
+                let (t, y) = (self.sim.time(), self.sim.state());
+                let report = crate::linearise::run_task(self.model, task, t, &y, &self.inputs)
+                    .map_err(|failure| RunError::Linearise {
+                        name: task.name.clone(),
+                        failure,
+                        span: *span,
+                    })?;
+                observer(RunEvent::Message(t, &report));
+            }
+            FlatTask::Activate(_, span) | FlatTask::Deactivate(_, span) => {
                 // Refused by `check_supported` before the run; kept total for safety.
                 return Err(RunError::Unsupported {
                     task: "this task",

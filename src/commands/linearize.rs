@@ -5,8 +5,9 @@
 //! Why here and not in a library crate: the numbers come from the compiler's prepared
 //! [`Linearizer`] and the point from the runtime (its initialisation, incl. STEADY_STATE, or a
 //! run of the schedule up to `--at-time`); this module only joins the two, names everything by
-//! its full dotted name, and writes the JSON (atomically) or a readable summary. The same
-//! [`linear_model`] serves the `LINEARISE` schedule task of `gmpc simulate`.
+//! its full dotted name, and writes the JSON (atomically) or a readable summary. The model and
+//! its JSON come from `gmpc_runtime::linearise`, which also runs the `LINEARISE` schedule task
+//! of `gmpc simulate`, so both write the same document.
 //!
 //! The point at `--at-time t` is reached open loop: the schedule runs with its RESETs of
 //! ASSIGNed variables (also those exactly at `t`) and its CONTINUE FOR durations cut at `t`;
@@ -21,16 +22,12 @@
 
 use crate::render::{self, Format};
 use gmpc_compiler::dae::DaeSystem;
-use gmpc_compiler::expr::{Leaf, VarId};
+use gmpc_compiler::expr::VarId;
 use gmpc_compiler::flat::{FlatTask, Procedure, ResetTarget};
-use gmpc_compiler::linearize::{
-    DaeOutput, LinearModel, LinearizeError, LinearizeOptions, Linearizer, StateSelection, codes,
-    guess_point,
-};
-use gmpc_compiler::tape::{SlotId, SlotLayout};
+use gmpc_compiler::linearize::codes;
 use gmpc_lang::{Code, Diagnostic};
+use gmpc_runtime::linearise::{NamedLinearModel, linear_model, write_json};
 use gmpc_runtime::{CompiledDae, InitSpec, InitialSystem, RunSettings, initialise};
-use serde_json::{Value, json};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -38,7 +35,7 @@ use std::process::ExitCode;
 /// `--at-time` cannot be reached open loop (CONTINUE UNTIL or STOP before it, negative time).
 pub const AT_TIME_UNREACHABLE: Code = Code("E420");
 /// The run to the point failed, or the JSON could not be written.
-pub const LINEARIZE_FAILED: Code = Code("E421");
+pub const LINEARIZE_FAILED: Code = gmpc_runtime::linearise::WRITE_FAILED;
 
 /// Arguments of `gmpc linearize`.
 #[derive(clap::Args)]
@@ -63,21 +60,6 @@ pub struct LinearizeArgs {
     /// Write the JSON here (atomically) instead of printing a summary.
     #[arg(long)]
     pub out: Option<PathBuf>,
-}
-
-/// A linear model with every row and column named.
-#[derive(Debug, Clone)]
-pub struct NamedLinearModel {
-    pub process: String,
-    pub time: f64,
-    pub states: Vec<String>,
-    pub inputs: Vec<String>,
-    pub outputs: Vec<String>,
-    /// Dropped states with their reasons.
-    pub dropped: Vec<(String, String)>,
-    pub model: LinearModel,
-    /// Eigenvalues of A as (re, im), sorted by real part, then imaginary part.
-    pub eigenvalues: Vec<(f64, f64)>,
 }
 
 /// Runs `gmpc linearize`.
@@ -109,7 +91,13 @@ pub fn run(args: &LinearizeArgs) -> ExitCode {
         let model = CompiledDae::new(dae)
             .map_err(|e| Diagnostic::error(LINEARIZE_FAILED, dae.span, e.to_string()))?;
         let (t, y, u) = operating_point(&model, &compiled.procedure, args.at_time)?;
-        linear_model(&model, &inputs, &outputs, args.all_states, t, &y, &u)
+        linear_model(&model, &inputs, &outputs, args.all_states, t, &y, &u).map_err(|f| {
+            let d = Diagnostic::error(f.code, dae.span, f.message);
+            match f.hint {
+                Some(h) => d.with_hint(h),
+                None => d,
+            }
+        })
     })();
     let named = match result {
         Ok(m) => m,
@@ -138,13 +126,6 @@ pub fn run(args: &LinearizeArgs) -> ExitCode {
         None => print!("{}", summary(&named)),
     }
     ExitCode::SUCCESS
-}
-
-/// Writes the JSON of `model` to `path` atomically.
-pub fn write_json(model: &NamedLinearModel, path: &std::path::Path) -> Result<(), String> {
-    let mut text = serde_json::to_string_pretty(&to_json(model)).map_err(|e| e.to_string())?;
-    text.push('\n');
-    gmpc_runtime::write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())
 }
 
 /// Full dotted names → variable ids; unknown names are `E302` with a did-you-mean hint.
@@ -344,225 +325,6 @@ fn open_loop_prefix(
         _ => {}
     }
     Ok(false)
-}
-
-/// Linearises `model` at the runtime point `(t, y, u)` for the given inputs and outputs.
-pub fn linear_model(
-    model: &CompiledDae<'_>,
-    inputs: &[VarId],
-    outputs: &[VarId],
-    all_states: bool,
-    t: f64,
-    y: &[f64],
-    u: &[f64],
-) -> Result<NamedLinearModel, Diagnostic> {
-    let dae = model.system();
-    let dae_outputs: Vec<DaeOutput> = outputs.iter().map(|&v| DaeOutput::Var(v)).collect();
-    let options = LinearizeOptions {
-        states: if all_states {
-            StateSelection::All
-        } else {
-            StateSelection::Minimal
-        },
-        ..LinearizeOptions::default()
-    };
-    let names = Names { model, outputs };
-    let (mut linearizer, layout) = Linearizer::for_dae(dae, inputs, &dae_outputs, options)
-        .map_err(|e| names.diagnostic(&e, None))?;
-    let point = runtime_point(dae, &layout, t, y, u);
-    let linear = linearizer
-        .at(&point)
-        .map_err(|e| names.diagnostic(&e, Some(&layout)))?
-        .clone();
-    let slot_name = |s: SlotId| slot_name(dae, &layout, s);
-    let subset = linearizer.state_subset();
-    Ok(NamedLinearModel {
-        process: dae.name.clone(),
-        time: t,
-        states: subset.kept.iter().map(|&s| slot_name(s)).collect(),
-        inputs: inputs.iter().map(|&v| dae.var(v).name.clone()).collect(),
-        outputs: outputs.iter().map(|&v| dae.var(v).name.clone()).collect(),
-        dropped: subset
-            .dropped
-            .iter()
-            .map(|d| (slot_name(d.state), d.reason.to_string()))
-            .collect(),
-        eigenvalues: eigenvalues(&linear),
-        model: linear,
-    })
-}
-
-/// The linearizer's point from the runtime's: `y = [x; x'; z]`, inputs `u`, time `t`.
-fn runtime_point(dae: &DaeSystem, layout: &SlotLayout, t: f64, y: &[f64], u: &[f64]) -> Vec<f64> {
-    let mut point = guess_point(dae, layout, t);
-    let nx = dae.states.len();
-    let mut set = |leaf: Leaf, value: f64| {
-        if let Some(s) = layout.slot(leaf) {
-            point[s.index()] = value;
-        }
-    };
-    for (i, &x) in dae.states.iter().enumerate() {
-        set(Leaf::Var(x), y[i]);
-        set(Leaf::Der(x), y[nx + i]);
-    }
-    for (j, &z) in dae.algebraics.iter().enumerate() {
-        set(Leaf::Var(z), y[2 * nx + j]);
-    }
-    for (k, &v) in dae.inputs.iter().enumerate() {
-        set(Leaf::Var(v), u[k]);
-    }
-    point
-}
-
-fn slot_name(dae: &DaeSystem, layout: &SlotLayout, s: SlotId) -> String {
-    match layout.leaf(s) {
-        Leaf::Var(v) => dae.var(v).name.clone(),
-        Leaf::Der(v) => format!("${}", dae.var(v).name),
-        Leaf::Param(p) => dae.params[p.0 as usize].name.clone(),
-        Leaf::Time => "TIME".into(),
-    }
-}
-
-/// What a [`LinearizeError`] needs to be said in model terms.
-struct Names<'a, 'm> {
-    model: &'a CompiledDae<'m>,
-    outputs: &'a [VarId],
-}
-
-impl Names<'_, '_> {
-    fn diagnostic(&self, e: &LinearizeError, layout: Option<&SlotLayout>) -> Diagnostic {
-        let dae = self.model.system();
-        let own_layout;
-        let layout = match layout {
-            Some(l) => l,
-            None => {
-                own_layout = dae.slot_layout();
-                &own_layout
-            }
-        };
-        let slot = |s: SlotId| slot_name(dae, layout, s);
-        let equation = |e: usize| self.model.model_equation_name(e);
-        let output = |k: usize| {
-            self.outputs
-                .get(k)
-                .map_or_else(|| format!("#{k}"), |&v| dae.var(v).name.clone())
-        };
-        let message = match e {
-            LinearizeError::NotAnInput { slot: s, .. } => format!(
-                "`{}` is not ASSIGNed; only ASSIGNed variables can be linearisation inputs",
-                slot(*s)
-            ),
-            LinearizeError::DuplicateInput { slot: s } => {
-                format!("input `{}` is listed twice", slot(*s))
-            }
-            LinearizeError::OutputWithoutState { output: k } => format!(
-                "output `{}` depends on no state, so it cannot be an output of a state-space model",
-                output(*k)
-            ),
-            LinearizeError::OutputNotAVariable { output: k, .. } => {
-                format!("output `{}` is not a variable", output(*k))
-            }
-            LinearizeError::InputDerivativeNeeded {
-                input,
-                equation: row,
-            } => format!(
-                "the realisation needs the time derivative of input `{}`{}",
-                slot(*input),
-                row.map_or(String::new(), |r| format!(
-                    " ({} relates it to states only)",
-                    equation(r)
-                ))
-            ),
-            LinearizeError::SingularAtPoint {
-                unknown,
-                equation: row,
-                relative_pivot,
-            } => format!(
-                "[F_x' F_z] (g_z) is singular at the point: `{}` cannot be solved for{} (relative pivot {relative_pivot:e})",
-                slot(*unknown),
-                row.map_or(String::new(), |r| format!(" from {}", equation(r)))
-            ),
-            LinearizeError::NotConsistent {
-                iterations,
-                residual,
-                equation: row,
-            } => format!(
-                "no consistent x', z at the point after {iterations} Newton iterations: residual {residual:e} in {}",
-                equation(*row)
-            ),
-            other => {
-                let text = other.to_string();
-                text.split_once(": ")
-                    .map_or(text.clone(), |(_, rest)| rest.to_string())
-            }
-        };
-        let d = Diagnostic::error(e.code(), dae.span, message);
-        match e {
-            LinearizeError::NotAnInput { .. } => d.with_hint(format!(
-                "the ASSIGNed variables are: {}",
-                dae.inputs
-                    .iter()
-                    .map(|&u| dae.var(u).name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )),
-            LinearizeError::OutputWithoutState { .. } => {
-                d.with_hint("choose outputs that some state influences")
-            }
-            _ => d,
-        }
-    }
-}
-
-/// Eigenvalues of A (real Schur form via nalgebra), sorted by real part then imaginary part.
-fn eigenvalues(m: &LinearModel) -> Vec<(f64, f64)> {
-    let n = m.n_states();
-    if n == 0 {
-        return Vec::new();
-    }
-    let a = nalgebra::DMatrix::from_fn(n, n, |i, j| m.a[(i, j)]);
-    let mut eig: Vec<(f64, f64)> = a
-        .complex_eigenvalues()
-        .iter()
-        .map(|c| (c.re, c.im))
-        .collect();
-    eig.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.total_cmp(&q.1)));
-    eig
-}
-
-fn rows(m: faer::MatRef<'_, f64>) -> Value {
-    Value::Array(
-        (0..m.nrows())
-            .map(|i| {
-                (0..m.ncols())
-                    .map(|j| m[(i, j)])
-                    .collect::<Vec<f64>>()
-                    .into()
-            })
-            .collect(),
-    )
-}
-
-/// The JSON document of `gmpc linearize --out` and of the LINEARISE task.
-pub fn to_json(n: &NamedLinearModel) -> Value {
-    let m = &n.model;
-    json!({
-        "process": n.process,
-        "time": n.time,
-        "states": n.states,
-        "inputs": n.inputs,
-        "outputs": n.outputs,
-        "A": rows(m.a.as_ref()),
-        "B": rows(m.b.as_ref()),
-        "C": rows(m.c.as_ref()),
-        "D": rows(m.d.as_ref()),
-        "xdot": m.xdot,
-        "x": m.x,
-        "u": m.u,
-        "y": m.y0,
-        "dropped_states": n.dropped.iter().map(|(name, reason)| json!({"name": name, "reason": reason})).collect::<Vec<_>>(),
-        "eigenvalues": n.eigenvalues.iter().map(|&(re, im)| json!([re, im])).collect::<Vec<_>>(),
-    })
 }
 
 /// A matrix with row and column names.

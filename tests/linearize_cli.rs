@@ -454,3 +454,32 @@ fn a_linearise_task_writes_its_file_during_simulate() {
         "a transient point: {xdot:?}"
     );
 }
+
+#[test]
+fn a_failing_linearise_task_stops_the_run_with_its_code() {
+    // An output that depends on no state (an ASSIGNed feed temperature): E304 at t = 3.
+    let text = std::fs::read_to_string(root("tests/cases/linearize/flowsheet_open_loop.gpm"))
+        .unwrap()
+        .replace("OUTPUTS P.R101.T ;  FILE", "OUTPUTS P.Feed.Out.T ;  FILE");
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("bad_linearise.gpm");
+    std::fs::write(&case, text).unwrap();
+    let out = gmpc()
+        .current_dir(dir.path())
+        .arg("simulate")
+        .arg(&case)
+        .args(["--out", "results.csv"])
+        .output()
+        .unwrap();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("LINEARISE TcToT: E304") && err.contains("`P.Feed.Out.T`"),
+        "{err}"
+    );
+    assert!(!dir.path().join("tc_t.json").exists());
+    assert!(
+        err.contains("t = 3 reached"),
+        "the run stops at the task: {err}"
+    );
+}

@@ -435,3 +435,61 @@ fn bad_specs_are_rejected_with_a_reason() {
     spec.problem.Wdu[(0, 0)] = -1.0;
     assert!(matches!(generate(&spec), Err(CodegenError::Problem(_))));
 }
+
+/// The optional code paths: penalty adaptation and adaptive inner sweeps.
+#[test]
+fn penalty_adaptation_and_adaptive_sweeps_match() {
+    let mut spec = afti_spec();
+    spec.name = "afti_adapt".into();
+    spec.settings.rho_adapt_interval = 200;
+    spec.settings.max_inner_sweeps = 3;
+    check_moves(&spec);
+}
+
+/// An infeasible start (α = 5 against |α| ≤ 0.5 one sample later): both report it, after the
+/// same iterations, with zero moves; the next feasible sample is solved cold by both.
+#[test]
+fn infeasible_qp_is_reported_identically() {
+    if !gcc_available() {
+        return;
+    }
+    let spec = afti_spec();
+    let dir = tempfile::tempdir().unwrap();
+    let exe = build(&spec, dir.path());
+    let recs = [
+        Record {
+            x: vec![0.0, 5.0, 0.0, 0.0],
+            u_prev: vec![0.0; 2],
+            r: vec![0.0, 10.0],
+        },
+        Record {
+            x: vec![0.0, 0.1, 0.0, 0.0],
+            u_prev: vec![0.0; 2],
+            r: vec![0.0, 10.0],
+        },
+    ];
+    let mut rust = RustController::new(&spec);
+    let expected: Vec<Reply> = recs.iter().map(|r| rust.step(r)).collect();
+    assert_eq!(
+        expected[0].status, 2,
+        "the Rust CDAL detects the infeasibility"
+    );
+    assert!(expected[0].moves.iter().all(|&m| m == 0.0));
+    let mut child = Command::new(&exe)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let input: String = recs.iter().map(record_line).collect();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let text = String::from_utf8(child.wait_with_output().unwrap().stdout).unwrap();
+    for (t, (line, e)) in text.lines().zip(&expected).enumerate() {
+        assert_same("infeasible", &parse_reply(line, 2), e, t);
+    }
+    assert_eq!(text.lines().count(), 2);
+}

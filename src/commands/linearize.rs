@@ -314,9 +314,13 @@ fn open_loop_prefix(
             return Err(Diagnostic::error(
                 AT_TIME_UNREACHABLE,
                 *span,
-                format!(
-                    "--at-time {t}: the schedule reaches this task at t = {now}, and where it ends is only known by running it"
-                ),
+                if matches!(task, FlatTask::Stop(_)) {
+                    format!("--at-time {t}: the schedule STOPs at t = {now}, before it")
+                } else {
+                    format!(
+                        "--at-time {t}: the schedule reaches this CONTINUE UNTIL at t = {now}, and where it ends is only known by running it"
+                    )
+                },
             )
             .with_label("before --at-time")
             .with_hint("use an --at-time up to this task, or a LINEARISE task in the SCHEDULE"));

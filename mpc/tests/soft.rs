@@ -1,6 +1,6 @@
-//! Soft output bounds (exact ℓ1 slacks) on the condensed active set and the clarabel reference:
-//! the infeasible AFTI-16 L1-QP of `mpc.md` §5.1 is `Infeasible` hard and `Relaxed` soft with
-//! both solvers agreeing on the moves, and softening leaves feasible problems unchanged.
+//! Soft output bounds (exact ℓ1 slacks) on the condensed active set, CDAL and the clarabel
+//! reference: the infeasible AFTI-16 L1-QP of `mpc.md` §5.1 is `Infeasible` hard and `Relaxed`
+//! soft with the solvers agreeing on the moves, and softening leaves feasible problems unchanged.
 
 // Index loops mirror the model recursion.
 #![allow(clippy::needless_range_loop)]
@@ -203,10 +203,72 @@ fn condensed_workspace_rejects_a_different_softening() {
     assert_eq!(s.solve(&soft).status, SolveStatus::Solved);
 }
 
+/// CDAL at tight tolerances (its default 1e-6 is a closed-loop setting, not a referee's).
+fn cdal(p: &MpcProblem) -> Solution {
+    let settings = CdalSettings {
+        eps_primal: 1e-10,
+        eps_dual: 1e-10,
+        max_iter: 200_000,
+        ..CdalSettings::default()
+    };
+    Cdal::new(p, settings).solve(p).clone()
+}
+
 #[test]
-fn cdal_refuses_soft_bounds_rather_than_solving_them_hard() {
-    let mut p = afti16(5);
+fn cdal_relaxes_the_infeasible_problem_like_the_other_solvers() {
+    let mut p = l1_qp(10);
+    assert_eq!(cdal(&p).status, SolveStatus::Infeasible);
     p.soft = Some(SoftOutputs::uniform(2, 1e3, 1e-2));
-    let mut s = Cdal::new(&p, CdalSettings::default());
-    assert_eq!(s.solve(&p).status, SolveStatus::NumericalError);
+    let c = cdal(&p);
+    let a = condensed(&p);
+    assert_eq!(c.status, SolveStatus::Relaxed, "{:?}", c.info);
+    let d = rel_diff(&a.du, &c.du);
+    assert!(
+        d < 1e-6,
+        "CDAL vs condensed moves differ by {d:e} (relative)"
+    );
+    let v = (c.info.output_violation - a.info.output_violation).abs();
+    assert!(
+        v < 1e-6 * (1.0 + a.info.output_violation),
+        "violation differs by {v}"
+    );
+}
+
+#[test]
+fn cdal_exact_penalty_leaves_a_feasible_problem_unchanged() {
+    let hard = afti16(10);
+    let mut soft = hard.clone();
+    soft.soft = Some(SoftOutputs::uniform(2, 1e5, 1e-2));
+    let (h, s) = (condensed(&hard), cdal(&soft));
+    assert_eq!(s.status, SolveStatus::Solved, "{:?}", s.info);
+    let d = rel_diff(&h.du, &s.du);
+    assert!(
+        d < 1e-6,
+        "CDAL soft vs hard moves differ by {d:e} (relative)"
+    );
+    // At the default (closed-loop) tolerance the ℓ1 kink keeps an active output exactly on its
+    // bound, so a feasible problem is not reported as relaxed.
+    let s = Cdal::new(&soft, CdalSettings::default())
+        .solve(&soft)
+        .clone();
+    assert_eq!(s.status, SolveStatus::Solved, "{:?}", s.info);
+}
+
+#[test]
+fn cdal_soft_bounds_on_extended_outputs() {
+    // A non-selecting Cd (outputs extend the stage state) with the α bound infeasible.
+    let mut p = l1_qp(10);
+    for j in 0..4 {
+        p.Cd[(0, j)] = [0.1, 1.0, 0.0, 0.05][j];
+    }
+    p.soft = Some(SoftOutputs::uniform(2, 1e3, 1e-2));
+    let (a, c) = (condensed(&p), cdal(&p));
+    assert_eq!(a.status, SolveStatus::Relaxed);
+    assert_eq!(c.status, SolveStatus::Relaxed, "{:?}", c.info);
+    let d = rel_diff(&a.du, &c.du);
+    assert!(
+        d < 1e-6,
+        "CDAL vs condensed moves differ by {d:e} (relative)"
+    );
+    assert!(rel_diff(&a.du, &clarabel(&p).du) < 1e-6);
 }

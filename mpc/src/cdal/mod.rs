@@ -31,9 +31,12 @@
 //! (the last stage repeated) and clipped into the new bounds; the residuals are recomputed from
 //! scratch at the start of every solve.
 //!
-//! **Soft output bounds** are not implemented on this path: a problem with `soft` set is
-//! answered with `NumericalError` and zero moves (never silently solved as hard); use the
-//! condensed or clarabel path for it.
+//! **Soft output bounds** (`problem.soft`): the slack of a softened output is eliminated
+//! (`stage.rs`, `StageData::soft_l1`), so its output coordinate keeps a closed-form update, now
+//! piecewise quadratic with an ℓ1 kink at each bound; the KKT test uses the penalty's
+//! subdifferential and the Farkas test treats a soft box as no bound. A solved iterate whose
+//! outputs leave their box by more than `RELAXED_TOLERANCE` is `Relaxed`
+//! (`info.output_violation` = the largest distance).
 //!
 //! `solve` allocates nothing: the workspace is built once by [`Cdal::new`] (or
 //! [`Cdal::new_stage`] for a [`StageProblem`] given directly in stage form).
@@ -57,6 +60,7 @@
 pub(crate) mod stage;
 mod sweep;
 
+use crate::problem::soft::RELAXED_TOLERANCE;
 use crate::{MpcProblem, MpcSolver, Solution, SolveStatus};
 use stage::StageData;
 pub use stage::StageProblem;
@@ -223,7 +227,7 @@ impl Cdal {
                 } else {
                     0.0
                 };
-                self.s[k * ns + j] = x.clamp(d.s_lo[j], d.s_hi[j]);
+                self.s[k * ns + j] = d.admissible(j, x);
             }
         }
         self.s[..ns].copy_from_slice(&d.s0);
@@ -266,7 +270,7 @@ impl Cdal {
                 }
             }
             for (i, t) in tail.iter_mut().enumerate() {
-                *t = t.clamp(d.s_lo[i], d.s_hi[i]);
+                *t = d.admissible(i, *t);
             }
         }
         self.lam_hat.copy_from_slice(&self.lam);
@@ -491,7 +495,6 @@ impl MpcSolver for Cdal {
         if problem.horizon != self.data.horizon
             || problem.nu() != self.data.nv
             || !self.data.map.fits(problem)
-            || problem.soft.is_some()
         {
             // A workspace is built for one structure; say so rather than index out of bounds.
             self.solution.du.iter_mut().for_each(|v| *v = 0.0);
@@ -504,6 +507,11 @@ impl MpcSolver for Cdal {
         let out = self.iterate();
         self.finish(problem, out.status, out.use_best);
         self.record(&out, start);
+        let violation = self.data.soft_violation(&self.s);
+        self.solution.info.output_violation = violation;
+        if out.status == SolveStatus::Solved && violation > RELAXED_TOLERANCE {
+            self.solution.status = SolveStatus::Relaxed;
+        }
         &self.solution
     }
 

@@ -144,6 +144,13 @@ pub(crate) struct StageData {
     pub s_hi: Vec<f64>,
     pub v_lo: Vec<f64>,
     pub v_hi: Vec<f64>,
+    /// Soft output bounds on state coordinate j: the scaled ℓ1 and quadratic weights of the
+    /// distance to the box [s_lo, s_hi] (both 0 = a hard box). The slack of `mpc.md` §2.2 is
+    /// eliminated: `min_{σ ≥ dist} l1·σ + ½q·σ²` is attained at σ = dist, so the coordinate
+    /// stays one coordinate with a closed-form (piecewise quadratic) update.
+    pub soft_l1: Vec<f64>,
+    /// See `soft_l1`.
+    pub soft_q: Vec<f64>,
     /// The preconditioner E (ns); s̃ = E s.
     pub scale: Vec<f64>,
     /// Squared column norms a_j of Ã and b_j of B̃.
@@ -172,6 +179,8 @@ impl StageData {
             s_hi: vec![0.0; ns],
             v_lo: vec![0.0; nu],
             v_hi: vec![0.0; nu],
+            soft_l1: vec![0.0; ns],
+            soft_q: vec![0.0; ns],
             scale: vec![1.0; ns],
             a_sq: vec![0.0; ns],
             b_sq: vec![0.0; ns.max(nu)],
@@ -214,6 +223,8 @@ impl StageData {
             self.s_lo[i] = f64::NEG_INFINITY;
             self.s_hi[i] = f64::INFINITY;
             self.q[i] = 0.0;
+            self.soft_l1[i] = 0.0;
+            self.soft_q[i] = 0.0;
         }
         for j in 0..nu {
             self.s_lo[nx + j] = p.u_min[j];
@@ -250,6 +261,10 @@ impl StageData {
             let sk = out(k, &self.map);
             self.s_lo[sk] = self.s_lo[sk].max(p.y_min[k]);
             self.s_hi[sk] = self.s_hi[sk].min(p.y_max[k]);
+            if let Some(soft) = p.soft.as_ref().filter(|s| s.is_soft(k)) {
+                self.soft_l1[sk] = soft.l1[k];
+                self.soft_q[sk] = soft.quadratic[k];
+            }
             let mut wr = 0.0;
             for l in 0..ny {
                 let sl = out(l, &self.map);
@@ -294,6 +309,9 @@ impl StageData {
             self.q[i] /= ei;
             self.s_lo[i] *= ei;
             self.s_hi[i] *= ei;
+            // dist(s̃) = E·dist(s): l1·dist = (l1/E)·dist(s̃), ½q·dist² = ½(q/E²)·dist(s̃)².
+            self.soft_l1[i] /= ei;
+            self.soft_q[i] /= ei * ei;
         }
         for m in [&mut self.A, &mut self.B, &mut self.Q, &mut self.R] {
             m.refresh_pattern();
@@ -304,6 +322,95 @@ impl StageData {
         for j in 0..nu {
             self.b_sq[j] = self.B.col(j).map(|(_, v)| v * v).sum();
         }
+    }
+}
+
+impl StageData {
+    /// Whether state coordinate j has a soft box.
+    #[inline]
+    pub fn is_soft(&self, j: usize) -> bool {
+        self.soft_q[j] > 0.0
+    }
+
+    /// A value for state coordinate j inside its admissible set: clipped into a hard box, kept
+    /// as it is for a soft one.
+    #[inline]
+    pub fn admissible(&self, j: usize, x: f64) -> f64 {
+        if self.is_soft(j) {
+            x
+        } else {
+            x.clamp(self.s_lo[j], self.s_hi[j])
+        }
+    }
+
+    /// The exact minimiser over coordinate j of `½ curv (x − x_u)² + φ_j(x)`, φ_j the box's
+    /// indicator (hard) or `l1·dist + ½q·dist²` (soft): on each side of the box the quadratic
+    /// pieces have closed-form minimisers; at most one of them lies on its side (convexity),
+    /// else the box's clip is optimal.
+    #[inline]
+    pub fn state_minimiser(&self, j: usize, x_u: f64, curv: f64) -> f64 {
+        let (lo, hi) = (self.s_lo[j], self.s_hi[j]);
+        if !self.is_soft(j) {
+            return x_u.clamp(lo, hi);
+        }
+        let (l1, q) = (self.soft_l1[j], self.soft_q[j]);
+        if hi.is_finite() {
+            let above = (curv * x_u - l1 + q * hi) / (curv + q);
+            if above > hi {
+                return above;
+            }
+        }
+        if lo.is_finite() {
+            let below = (curv * x_u + l1 + q * lo) / (curv + q);
+            if below < lo {
+                return below;
+            }
+        }
+        x_u.clamp(lo, hi)
+    }
+
+    /// The subdifferential `[left, right]` of the soft penalty of coordinate j at x (zero for a
+    /// hard coordinate, whose box the KKT test handles by projection).
+    #[inline]
+    pub fn soft_subgradient(&self, j: usize, x: f64) -> (f64, f64) {
+        let (lo, hi, l1, q) = (self.s_lo[j], self.s_hi[j], self.soft_l1[j], self.soft_q[j]);
+        let side = |above: bool| {
+            if above {
+                l1 + q * (x - hi)
+            } else {
+                -l1 - q * (lo - x)
+            }
+        };
+        let right = if x >= hi {
+            side(true)
+        } else if x < lo {
+            side(false)
+        } else {
+            0.0
+        };
+        let left = if x > hi {
+            side(true)
+        } else if x <= lo {
+            side(false)
+        } else {
+            0.0
+        };
+        (left, right)
+    }
+
+    /// The largest unscaled distance of a soft coordinate of s_1 … s_N to its box (the largest
+    /// output-bound violation of the iterate).
+    pub fn soft_violation(&self, s: &[f64]) -> f64 {
+        let ns = self.ns;
+        let mut worst = 0.0f64;
+        for k in 1..=self.horizon {
+            for j in (0..ns).filter(|&j| self.is_soft(j)) {
+                let x = s[k * ns + j];
+                let d = (x - self.s_hi[j]).max(self.s_lo[j] - x).max(0.0);
+                worst = worst.max(d / self.scale[j]);
+            }
+        }
+        worst
     }
 }
 
@@ -402,6 +509,8 @@ impl StageData {
             s_hi: vec![0.0; ns],
             v_lo: vec![0.0; nv],
             v_hi: vec![0.0; nv],
+            soft_l1: vec![0.0; ns],
+            soft_q: vec![0.0; ns],
             scale: vec![1.0; ns],
             a_sq: vec![0.0; ns],
             b_sq: vec![0.0; ns.max(nv)],

@@ -84,7 +84,7 @@ fn state_update(
         curv += rho * d.a_sq[j];
     }
     let old = s[k * ns + j];
-    let new = (old - g / curv).clamp(d.s_lo[j], d.s_hi[j]);
+    let new = d.state_minimiser(j, old - g / curv, curv);
     let delta = new - old;
     if delta != 0.0 {
         s[k * ns + j] = new;
@@ -185,7 +185,14 @@ pub(super) fn kkt_residual(d: &StageData, s: &[f64], v: &[f64], lam: &[f64]) -> 
                     g -= a * lam[k * ns + i];
                 }
             }
-            let p = projected(g, s[k * ns + j], d.s_lo[j], d.s_hi[j]) * d.scale[j];
+            let x = s[k * ns + j];
+            let p = if d.is_soft(j) {
+                // Distance of 0 from g + ∂φ(x).
+                let (left, right) = d.soft_subgradient(j, x);
+                (g + left).max(0.0) + (g + right).min(0.0).abs()
+            } else {
+                projected(g, x, d.s_lo[j], d.s_hi[j])
+            } * d.scale[j];
             worst = worst.max(p);
         }
         for j in 0..nv {
@@ -255,7 +262,13 @@ pub(super) fn infeasible(
     };
     for k in 1..=n {
         for j in 0..ns {
-            if !add(gty[(k - 1) * ns + j], d.s_lo[j], d.s_hi[j]) {
+            // A soft box does not restrict the coordinate.
+            let (lo, hi) = if d.is_soft(j) {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            } else {
+                (d.s_lo[j], d.s_hi[j])
+            };
+            if !add(gty[(k - 1) * ns + j], lo, hi) {
                 return false;
             }
         }

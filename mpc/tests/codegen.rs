@@ -432,6 +432,9 @@ fn bad_specs_are_rejected_with_a_reason() {
             .contains("max_iter")
     );
     let mut spec = afti_spec();
+    spec.problem.soft = Some(gmpc_mpc::problem::SoftOutputs::uniform(2, 1e3, 1e-2));
+    assert!(generate(&spec).unwrap_err().to_string().contains("soft"));
+    let mut spec = afti_spec();
     spec.problem.Wdu[(0, 0)] = -1.0;
     assert!(matches!(generate(&spec), Err(CodegenError::Problem(_))));
 }

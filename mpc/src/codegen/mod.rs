@@ -160,6 +160,16 @@ fn validate(spec: &ControllerSpec) -> Result<(), CodegenError> {
             "the generated controller needs at least one state, input and output (nx = {nx}, nu = {nu}, ny = {ny})"
         )));
     }
+    if p.soft
+        .as_ref()
+        .is_some_and(|s| (0..ny).any(|i| s.is_soft(i)))
+    {
+        return Err(CodegenError::Invalid(
+            "soft output bounds are not supported by the generated C yet (the CDAL slack \
+             coordinate is not transcribed); generate with hard output bounds"
+                .into(),
+        ));
+    }
     check_len("state_names", spec.state_names.len(), nx)?;
     check_len("input_names", spec.input_names.len(), nu)?;
     check_len("output_names", spec.output_names.len(), ny)?;

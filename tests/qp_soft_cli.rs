@@ -1,6 +1,6 @@
 //! `gmpc qp` on soft output bounds: the infeasible AFTI-16 L1-QP (`mpc.md` §5.1) is
 //! `infeasible` with hard bounds and `relaxed` (exit 0, a positive `output_violation`) with a
-//! `soft` key, the same moves from both solvers that support it; `cdal` refuses it clearly.
+//! `soft` key, with the same moves from every solver (CDAL at its default tolerance 1e-6).
 
 use assert_cmd::Command;
 use gmpc_mpc::file::problem_to_json;
@@ -33,7 +33,7 @@ fn infeasible_hard_qp_is_relaxed_with_a_soft_key() {
     let soft = dir.path().join("soft.json");
     std::fs::write(&soft, j.to_string()).unwrap();
     let mut moves = Vec::new();
-    for solver in ["active-set", "clarabel"] {
+    for solver in ["active-set", "clarabel", "cdal"] {
         let (ok, v, err) = run(&soft, solver);
         assert!(ok, "{solver}: {err}");
         assert_eq!(v["status"], "relaxed", "{solver}: {v}");
@@ -51,11 +51,9 @@ fn infeasible_hard_qp_is_relaxed_with_a_soft_key() {
         moves.push(du);
     }
     let scale = moves[1].iter().fold(1.0f64, |m, x| m.max(x.abs()));
-    for (a, b) in moves[0].iter().zip(&moves[1]) {
-        assert!((a - b).abs() < 1e-6 * scale, "{a} vs {b}");
+    for (k, tol) in [(0, 1e-6), (2, 1e-3)] {
+        for (a, b) in moves[k].iter().zip(&moves[1]) {
+            assert!((a - b).abs() < tol * scale, "solver {k}: {a} vs {b}");
+        }
     }
-
-    let (ok, _, err) = run(&soft, "cdal");
-    assert!(!ok);
-    assert!(err.contains("not supported by `--solver cdal`"), "{err}");
 }

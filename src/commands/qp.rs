@@ -2,8 +2,8 @@
 //! problem file of `gmpc_mpc::file`) outside the loop and print the result as JSON:
 //! `status`, `du` (horizon × nu), `objective`, `iterations`, `solve_time_s` (the solve alone,
 //! excluding reading and set-up), `output_violation` (soft output bounds: the largest violation
-//! of a hard output bound, 0 when solved within the bounds; status `relaxed` when positive). The
-//! soft path runs on `active-set` and `clarabel`; `cdal` refuses a softened file. Exit code 0 when solved (or relaxed), 1 for an invalid problem
+//! of a hard output bound, 0 when solved within the bounds; status `relaxed` when positive; every
+//! solver supports it). Exit code 0 when solved (or relaxed), 1 for an invalid problem
 //! or an unsuccessful solve (the JSON is printed all the same), 2 when the file cannot be read.
 
 use clap::{Args, ValueEnum};
@@ -53,14 +53,6 @@ pub fn run(args: &QpArgs) -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    if problem.soft.is_some() && matches!(args.solver, QpSolver::Cdal) {
-        eprintln!(
-            "error: {}: soft output bounds (`soft`) are not supported by `--solver cdal`; \
-             use `active-set` or `clarabel`",
-            args.file.display()
-        );
-        return ExitCode::from(1);
-    }
     let mut solver: Box<dyn MpcSolver> = match args.solver {
         QpSolver::Cdal => Box::new(Cdal::new(&problem, cdal::Settings::default())),
         QpSolver::ActiveSet => match CondensedSolver::new(&problem, condensed::Settings::default())

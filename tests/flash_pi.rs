@@ -266,10 +266,7 @@ fn pi_scenario_conserves_mass_and_energy_and_behaves_as_spec_section_7() {
     // At times the level controller's output is clamped at 0 kg/s and V2 is nearly shut.
     let lc = run.col("F.LiquidControl.u");
     let stem2 = run.col("F.V2.stem");
-    assert!(
-        lc.iter().any(|&u| u == 0.0),
-        "LiquidControl never clamped at 0"
-    );
+    assert!(lc.contains(&0.0), "LiquidControl never clamped at 0");
     assert!(stem2.iter().cloned().fold(1.0, f64::min) < 0.01);
     // Both phases exist throughout, and the drum temperature stays near 278.0 K.
     assert!(level.iter().all(|&l| l > 0.0 && l < 1.0));

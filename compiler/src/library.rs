@@ -152,3 +152,42 @@ impl Library {
             })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stdlib_use_adds_the_embedded_file_and_its_own_uses_once() {
+        let lib = Library::single("anywhere/flow.gpm", "USE \"stdlib/units.gpm\" ;\n");
+        let names: Vec<&str> = lib
+            .sources()
+            .files()
+            .iter()
+            .map(|f| f.name.as_str())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "anywhere/flow.gpm",
+                "stdlib/units.gpm",
+                "stdlib/types.gpm",
+                "stdlib/thermo.gpm"
+            ]
+        );
+        assert!(lib.missing_uses().is_empty());
+        assert!(lib.parse_diagnostics().is_empty());
+        assert!(lib.use_diagnostics().is_empty());
+    }
+
+    #[test]
+    fn every_embedded_stdlib_file_parses_and_resolves_its_uses() {
+        for (name, _) in STDLIB {
+            let lib = Library::single("main.gpm", format!("USE \"{name}\" ;\n"));
+            assert!(lib.parse_diagnostics().is_empty(), "{name}");
+            assert!(lib.use_diagnostics().is_empty(), "{name}");
+        }
+        assert!(stdlib_file("./stdlib/control.gpm").is_some());
+        assert!(stdlib_file("stdlib/nothing.gpm").is_none());
+    }
+}

@@ -17,6 +17,20 @@ use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
 
 fn main() {
     divan::main();
+    // The per-sample split of one SL-MPC run (means over samples 1.., the first one builds the
+    // solver and pays one-off library initialisation).
+    let compiled = compile(&source("Solver := \"active_set\""), "CSTR_SLMPC");
+    let bank = run_bank(&compiled);
+    let recs = &bank.controllers[0].records[1..];
+    let n = recs.len() as f64;
+    let mean = |f: fn(&bank::SampleRecord) -> f64| 1e6 * recs.iter().map(f).sum::<f64>() / n;
+    eprintln!(
+        "CSTR SL-MPC per-sample split (µs): linearise {:.2}, discretise {:.2}, solve {:.2}, integrate {:.2}",
+        mean(|r| r.t_linearise),
+        mean(|r| r.t_discretise),
+        mean(|r| r.t_solve),
+        mean(|r| r.t_integrate)
+    );
 }
 
 fn source(solver: &str) -> String {
@@ -26,10 +40,18 @@ fn source(solver: &str) -> String {
         .replace("Solver := \"active_set\"", solver)
 }
 
-/// One closed-loop run; returns the number of samples taken.
-fn closed_loop(text: &str, process: &str) -> usize {
+fn compile(text: &str, process: &str) -> gmpc_compiler::CompiledProcess {
     let lib = gmpc_compiler::Library::single("cstr_mpc.gpm", text);
-    let compiled = gmpc_compiler::compile(&lib, Some(process)).expect("example compiles");
+    gmpc_compiler::compile(&lib, Some(process)).expect("example compiles")
+}
+
+/// One closed-loop run of a compiled process (controller and integrator set up inside, the
+/// compilation outside); returns the number of samples taken.
+fn closed_loop(compiled: &gmpc_compiler::CompiledProcess) -> usize {
+    run_bank(compiled).controllers[0].records.len()
+}
+
+fn run_bank(compiled: &gmpc_compiler::CompiledProcess) -> ControllerBank {
     let settings = RunSettings::from_procedure(&compiled.procedure).unwrap();
     let model = CompiledDae::new(&compiled.dae).unwrap();
     let (configs, diags) = config::configure(&compiled.dae, &compiled.procedure.controllers);
@@ -48,17 +70,17 @@ fn closed_loop(text: &str, process: &str) -> usize {
         Some(&mut bank as &mut dyn SampleHook),
     );
     assert!(outcome.error.is_none());
-    bank.controllers[0].records.len()
+    bank
 }
 
 #[divan::bench(args = ["CSTR_SLMPC", "CSTR_LMPC"], sample_count = 10)]
 fn cstr_active_set(bencher: divan::Bencher, process: &str) {
-    let text = source("Solver := \"active_set\"");
-    bencher.bench(|| closed_loop(&text, process));
+    let compiled = compile(&source("Solver := \"active_set\""), process);
+    bencher.bench(|| closed_loop(&compiled));
 }
 
-#[divan::bench(args = ["CSTR_SLMPC"], sample_count = 5)]
+#[divan::bench(args = ["CSTR_SLMPC"], sample_count = 3)]
 fn cstr_cdal(bencher: divan::Bencher, process: &str) {
-    let text = source("Solver := \"cdal\"");
-    bencher.bench(|| closed_loop(&text, process));
+    let compiled = compile(&source("Solver := \"cdal\""), process);
+    bencher.bench(|| closed_loop(&compiled));
 }

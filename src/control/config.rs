@@ -47,9 +47,9 @@ pub use gmpc_mpc::discretize::Discretization;
 /// The QP solver.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SolverKind {
-    /// CDAL (sparse, construction-free).
+    /// CDAL (sparse, construction-free; slow on stiff SL-MPC models, so not the default).
     Cdal,
-    /// Condensed dense dual active set, warm started.
+    /// Condensed dense dual active set, warm started (the default).
     ActiveSet,
     /// Clarabel interior point (reference).
     Clarabel,
@@ -151,7 +151,9 @@ fn configure_one(
         disturbances,
         linearisation: Linearisation::EverySample,
         discretisation: Discretization::Euler,
-        solver: SolverKind::Cdal,
+        // The condensed active set is the default: CDAL is 300× slower on the CSTR loop
+        // (BENCHMARKS.md, closed loop), as mpc.md §2.4 prescribes for that case.
+        solver: SolverKind::ActiveSet,
         tolerance: None,
         max_iterations: None,
         warm_start: true,

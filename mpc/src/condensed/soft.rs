@@ -37,10 +37,9 @@ pub struct SoftCondensedQp {
 }
 
 impl SoftCondensedQp {
-    /// A workspace for `p`'s dimensions and softening pattern (`p.soft` must be `Some`).
-    pub fn new(qp: &CondensedQp, p: &MpcProblem) -> Self {
-        let soft_data = p.soft.as_ref().expect("a softened problem");
-        let soft: Vec<usize> = soft_data.soft_outputs().collect();
+    /// A workspace for `p`'s dimensions and the softening pattern of `soft` (ny entries).
+    pub fn new(qp: &CondensedQp, p: &MpcProblem, soft: &SoftOutputs) -> Self {
+        let soft: Vec<usize> = soft.soft_outputs().collect();
         let ny = p.ny();
         let mut slot = vec![usize::MAX; ny];
         for (k, &i) in soft.iter().enumerate() {
@@ -74,9 +73,15 @@ impl SoftCondensedQp {
     }
 
     /// Rebuilds the vectors (always) and the matrices (when `matrices_changed`) from the hard
-    /// `qp`, which [`CondensedQp::update`] has just refreshed for `p`.
-    pub fn update(&mut self, qp: &CondensedQp, p: &MpcProblem, matrices_changed: bool) {
-        let soft: &SoftOutputs = p.soft.as_ref().expect("a softened problem");
+    /// `qp`, which [`CondensedQp::update`] has just refreshed for `p`, with the weights `soft`
+    /// (of the pattern [`SoftCondensedQp::fits`] checked).
+    pub fn update(
+        &mut self,
+        qp: &CondensedQp,
+        p: &MpcProblem,
+        soft: &SoftOutputs,
+        matrices_changed: bool,
+    ) {
         let (nz, n, ns) = (self.n_moves, self.n, self.soft.len());
         let (ny, horizon) = (p.ny(), p.horizon);
         let n_in = qp.m - horizon * ny; // cumulative-input rows

@@ -48,7 +48,7 @@ impl CondensedSolver {
         let soft = problem
             .soft
             .as_ref()
-            .map(|_| SoftCondensedQp::new(&qp, problem));
+            .map(|w| SoftCondensedQp::new(&qp, problem, w));
         let (n, m) = soft.as_ref().map_or((qp.n, qp.m), |s| (s.n, s.m));
         let qp_solver = ActiveSet::new(n, m, settings.active_set);
         Ok(Self {
@@ -123,12 +123,13 @@ impl MpcSolver for CondensedSolver {
             uba: &qp.uba,
             row_len: &qp.row_len,
         };
-        let data = match &mut self.soft {
-            Some(soft) => {
-                soft.update(qp, problem, matrices_changed);
+        let data = match (&mut self.soft, &problem.soft) {
+            (Some(soft), Some(weights)) => {
+                soft.update(qp, problem, weights, matrices_changed);
                 soft.data()
             }
-            None => hard_data,
+            // `fits` above: a soft workspace always gets a softened problem.
+            _ => hard_data,
         };
         let status = self
             .qp_solver

@@ -84,8 +84,11 @@ pub struct WindowMetrics {
 
 /// The windows of constant target of controlled variable `cv` of `c`.
 pub fn windows(c: &Controller, cv: usize) -> Vec<WindowMetrics> {
-    let recs = &c.records;
-    let ts = c.config.sample;
+    windows_of(&c.records, cv, c.config.sample)
+}
+
+/// [`windows`] on bare records with sample time `ts`.
+pub fn windows_of(recs: &[SampleRecord], cv: usize, ts: f64) -> Vec<WindowMetrics> {
     let mut out = Vec::new();
     let mut i = 0;
     let mut prev_target: Option<f64> = None;
@@ -263,4 +266,57 @@ pub fn time_split(controllers: &[Controller]) -> String {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(time: f64, target: f64, y: f64) -> SampleRecord {
+        SampleRecord {
+            time,
+            targets: vec![target],
+            outputs: vec![y],
+            moves: vec![0.0],
+            status: SolveStatus::Solved,
+            iterations: 1,
+            solve_time: 0.0,
+            t_linearise: 0.0,
+            t_discretise: 0.0,
+            t_solve: 0.0,
+            t_integrate: 0.0,
+        }
+    }
+
+    #[test]
+    fn window_metrics_by_hand() {
+        let ts = 0.5;
+        let ys = [0.0, 0.0, 0.5, 1.2, 1.01, 1.0];
+        let recs: Vec<_> = ys
+            .iter()
+            .enumerate()
+            .map(|(k, &y)| rec(k as f64 * ts, if k < 2 { 0.0 } else { 1.0 }, y))
+            .collect();
+        let w = windows_of(&recs, 0, ts);
+        assert_eq!(w.len(), 2);
+        assert_eq!(
+            (w[0].iae, w[0].overshoot, w[0].settling_time),
+            (0.0, 0.0, Some(0.0))
+        );
+        let step = &w[1];
+        assert_eq!((step.start, step.end, step.target), (1.0, 3.0, 1.0));
+        assert!((step.iae - (0.5 + 0.2 + 0.01) * ts).abs() < 1e-12);
+        assert!((step.ise - (0.25 + 0.04 + 0.0001) * ts).abs() < 1e-12);
+        assert!((step.overshoot - 0.2).abs() < 1e-12);
+        // Within 2 % of the unit step from the sample at t = 2 on.
+        assert_eq!(step.settling_time, Some(1.0));
+    }
+
+    #[test]
+    fn a_window_that_never_settles_has_no_settling_time() {
+        let recs = [rec(0.0, 0.0, 0.0), rec(1.0, 1.0, 0.0), rec(2.0, 1.0, 0.5)];
+        let w = windows_of(&recs, 0, 1.0);
+        assert_eq!(w[1].settling_time, None);
+        assert_eq!(w[1].overshoot, 0.0);
+    }
 }

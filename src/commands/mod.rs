@@ -5,6 +5,7 @@ pub mod check;
 pub mod codegen;
 pub mod compile;
 pub mod linearize;
+pub mod plot;
 pub mod qp;
 pub mod simulate;
 
@@ -26,6 +27,8 @@ pub enum Command {
     Linearize(linearize::LinearizeArgs),
     /// Initialise a PROCESS, run its SCHEDULE and write the results (CSV or JSON).
     Simulate(simulate::SimulateArgs),
+    /// Overlay trajectories of results CSV files, one panel per variable (SVG or PNG).
+    Plot(plot::PlotArgs),
 }
 
 /// Runs one subcommand and maps its outcome to the process exit code.
@@ -37,5 +40,6 @@ pub fn run(command: Command) -> ExitCode {
         Command::Qp(args) => qp::run(&args),
         Command::Linearize(args) => linearize::run(&args),
         Command::Simulate(args) => simulate::run(&args),
+        Command::Plot(args) => plot::run(&args),
     }
 }

@@ -1,0 +1,215 @@
+//! `gmpc plot results.csv [more.csv …] --vars a,b [--units bar,-] --out fig.svg|fig.png`:
+//! overlays the trajectories of several results files, one panel per variable, one line and
+//! legend entry per file, `time [s]` on the x axis and `name [unit]` on the y axis.
+//!
+//! Why plotters without its default features: the defaults need the fontconfig and freetype C
+//! libraries. The SVG and bitmap backends with `ab_glyph` are pure Rust, and the font is a
+//! vendored DejaVuSans (`assets/`, licence alongside) registered at start-up.
+
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Arguments of `gmpc plot`.
+#[derive(clap::Args)]
+pub struct PlotArgs {
+    /// Results files (CSV from `gmpc simulate`, `time` first)
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Variables to plot (full dotted names, comma-separated), one panel each
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub vars: Vec<String>,
+    /// Units for the y-axis labels, in the order of --vars (comma-separated; `-` for none)
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub units: Vec<String>,
+    /// Output figure: `.svg` or `.png`
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// One results file: its legend label, the time column and the requested columns.
+struct Series {
+    label: String,
+    time: Vec<f64>,
+    columns: Vec<Vec<f64>>,
+}
+
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+
+/// Runs `gmpc plot`: 0 on success, 1 for bad data (missing column, unparsable value), 2 for IO.
+pub fn run(args: &PlotArgs) -> ExitCode {
+    if !args.units.is_empty() && args.units.len() != args.vars.len() {
+        eprintln!(
+            "error: --units has {} entries, --vars has {}",
+            args.units.len(),
+            args.vars.len()
+        );
+        return ExitCode::from(2);
+    }
+    let mut series = Vec::with_capacity(args.files.len());
+    for file in &args.files {
+        match read(file, &args.vars) {
+            Ok(s) => series.push(s),
+            Err((code, msg)) => {
+                eprintln!("error: {msg}");
+                return ExitCode::from(code);
+            }
+        }
+    }
+    let result = match args.out.extension().and_then(|e| e.to_str()) {
+        Some("svg") => draw(
+            SVGBackend::new(&args.out, size(args.vars.len())).into_drawing_area(),
+            args,
+            &series,
+        ),
+        Some("png") => draw(
+            BitMapBackend::new(&args.out, size(args.vars.len())).into_drawing_area(),
+            args,
+            &series,
+        ),
+        _ => Err("--out must end in .svg or .png".to_owned()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(msg) => {
+            eprintln!("error: {}: {msg}", args.out.display());
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn size(panels: usize) -> (u32, u32) {
+    (900, 60 + 280 * panels.max(1) as u32)
+}
+
+fn read(file: &Path, vars: &[String]) -> Result<Series, (u8, String)> {
+    let text = std::fs::read_to_string(file)
+        .map_err(|e| (2, format!("cannot read {}: {e}", file.display())))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .ok_or((1, format!("{}: empty file", file.display())))?
+        .split(',')
+        .collect();
+    if header.first() != Some(&"time") {
+        return Err((
+            1,
+            format!("{}: the first column is not `time`", file.display()),
+        ));
+    }
+    let mut index = Vec::with_capacity(vars.len());
+    for v in vars {
+        let k = header
+            .iter()
+            .position(|h| h == v)
+            .ok_or((1, format!("{}: no column `{v}`", file.display())))?;
+        index.push(k);
+    }
+    let mut time = Vec::new();
+    let mut columns = vec![Vec::new(); vars.len()];
+    for (row, line) in lines.enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        let value = |k: usize| -> Result<f64, (u8, String)> {
+            cells.get(k).and_then(|c| c.parse().ok()).ok_or((
+                1,
+                format!(
+                    "{}: row {}: bad value in column {}",
+                    file.display(),
+                    row + 2,
+                    k + 1
+                ),
+            ))
+        };
+        time.push(value(0)?);
+        for (c, &k) in columns.iter_mut().zip(&index) {
+            c.push(value(k)?);
+        }
+    }
+    let label = file.file_stem().map_or_else(
+        || file.display().to_string(),
+        |s| s.to_string_lossy().into_owned(),
+    );
+    Ok(Series {
+        label,
+        time,
+        columns,
+    })
+}
+
+/// (min, max) of the finite values, widened when flat so the axis has a span.
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = if hi > lo {
+        0.05 * (hi - lo)
+    } else {
+        0.5 * lo.abs().max(1e-12)
+    };
+    (lo - pad, hi + pad)
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    args: &PlotArgs,
+    series: &[Series],
+) -> Result<(), String> {
+    register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "cannot load the font")?;
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let panels = root.split_evenly((args.vars.len(), 1));
+    let (t0, t1) = range(series.iter().flat_map(|s| s.time.iter().copied()));
+    for (p, (panel, var)) in panels.iter().zip(&args.vars).enumerate() {
+        let (y0, y1) = range(series.iter().flat_map(|s| s.columns[p].iter().copied()));
+        let unit = args.units.get(p).map_or("-", String::as_str);
+        let ylabel = if unit == "-" || unit.is_empty() {
+            var.clone()
+        } else {
+            format!("{var} [{unit}]")
+        };
+        let mut chart = ChartBuilder::on(panel)
+            .caption(var, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(80)
+            .build_cartesian_2d(t0..t1, y0..y1)
+            .map_err(err)?;
+        // Enough decimals to tell the ticks apart (a pressure held to 1e-6 bar needs 7).
+        let digits = ((-(y1 - y0).log10()).ceil() as i64 + 2).clamp(0, 12) as usize;
+        let ticks = move |v: &f64| format!("{v:.digits$}");
+        chart
+            .configure_mesh()
+            .y_label_formatter(&ticks)
+            .x_desc("time [s]")
+            .y_desc(ylabel)
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(err)?;
+        for (k, s) in series.iter().enumerate() {
+            let color = Palette99::pick(k).to_rgba();
+            chart
+                .draw_series(LineSeries::new(
+                    s.time.iter().copied().zip(s.columns[p].iter().copied()),
+                    color.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label(s.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(err)?;
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}

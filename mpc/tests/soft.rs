@@ -108,6 +108,7 @@ fn infeasible_hard_problem_is_relaxed_when_soft() {
 #[test]
 fn exact_penalty_leaves_feasible_problems_unchanged() {
     let mut cases = vec![afti16(10), double_integrator(20)];
+    // (double_integrator: its long active output bound, see clarabel.rs's polish note.)
     // A feasible AFTI-16 start with the α bound active along the horizon.
     let mut active = afti16(10);
     active.x0 = vec![0.0, 0.4, 0.0, 0.0];
@@ -115,6 +116,9 @@ fn exact_penalty_leaves_feasible_problems_unchanged() {
     for hard in cases {
         let h = condensed(&hard);
         assert_eq!(h.status, SolveStatus::Solved);
+        // An output bound is active in the hard solution (else exactness is not tested).
+        let v = max_output_violation(&hard, &h.du);
+        assert!(v.abs() < 1e-6, "no active output bound: {v}");
         let mut soft = hard.clone();
         soft.soft = Some(SoftOutputs::uniform(hard.ny(), 1e5, 1e-2));
         for s in [condensed(&soft), clarabel(&soft)] {

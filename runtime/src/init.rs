@@ -9,8 +9,9 @@
 //! fixed; otherwise the whole system is one block.
 //!
 //! Newton step: `J_B Δ = −r_B`, then a backtracking line search on `½‖r_B‖²` (Armijo) along the
-//! step projected onto the bounds. A failure names the block, its unknowns, its worst
-//! equations and the residual norm reached ([`InitError`]).
+//! step, each component limited to 99 % of its distance to a bound (fraction to the boundary);
+//! a trial point with a non-finite residual or Jacobian is backtracked from. A failure names
+//! the block, its unknowns, its worst equations and the residual norm reached ([`InitError`]).
 
 use crate::dae::{SemiExplicitDae, Structure};
 use crate::error::{InitError, InitFailure};
@@ -90,6 +91,11 @@ struct Block {
     entries: Vec<usize>,
     matrix: BlockMatrix,
 }
+
+/// Fraction-to-the-boundary rule of the Newton step: a component of the unknowns never moves
+/// more than this fraction of its distance to a bound, so the iterates stay strictly inside the
+/// bounds (where, e.g., `SQRT` of a variable bounded below by 0 has a finite derivative).
+const FRACTION_TO_BOUNDARY: f64 = 0.99;
 
 /// Reusable initialisation workspace for one DAE, spec and block order (used again after every
 /// input change, so it allocates only when built).
@@ -280,6 +286,10 @@ impl Initialiser {
         dae.residual(t, y, u, &mut self.residual);
         report.residual_evaluations += 1;
         let mut norm = self.block_norm(b);
+        // The Jacobian is evaluated at the start point and then at every accepted trial point
+        // (where it is also checked for finiteness, so a trial whose derivatives are not finite
+        // is backtracked from like one whose residual is not finite).
+        let mut jacobian_current = false;
         for iteration in 0..=self.options.max_iterations {
             if norm.is_nan() || norm.is_infinite() {
                 return Err(self.fail(dae, b, InitFailure::NonFinite, iteration, t));
@@ -291,7 +301,9 @@ impl Initialiser {
             if iteration == self.options.max_iterations {
                 break;
             }
-            dae.jacobian_values(t, y, u, &mut self.jac_values);
+            if !jacobian_current {
+                dae.jacobian_values(t, y, u, &mut self.jac_values);
+            }
             let block = &mut self.blocks[b];
             let jac = &self.jac_values;
             if block.entries.iter().any(|&k| !jac[k].is_finite()) {
@@ -308,34 +320,66 @@ impl Initialiser {
             for (s, &c) in self.saved[..m].iter_mut().zip(&block.unknowns) {
                 *s = y[c];
             }
-            // Backtracking on ½‖r‖² along the bound-projected step.
+            // Backtracking on ½‖r‖² along the step, each component kept strictly inside its
+            // bounds by the fraction-to-the-boundary rule: it never moves more than
+            // FRACTION_TO_BOUNDARY of its distance to a bound (a component starting on a bound
+            // may move away from it but not past it). A trial point where the residual or the
+            // block Jacobian is not finite is treated as a failed trial: the step is halved.
             let phi0 = self.half_squared(b);
             let mut alpha = 1.0;
             let mut accepted = false;
+            let mut finite_trial = false;
             while alpha >= 1e-10 {
                 let block = &self.blocks[b];
                 for (l, &c) in block.unknowns.iter().enumerate() {
-                    y[c] = (self.saved[l] + alpha * self.step[l])
-                        .clamp(self.structure.lower[c], self.structure.upper[c]);
+                    let x0 = self.saved[l];
+                    let lo = x0 - FRACTION_TO_BOUNDARY * (x0 - self.structure.lower[c]);
+                    let hi = x0 + FRACTION_TO_BOUNDARY * (self.structure.upper[c] - x0);
+                    y[c] = (x0 + alpha * self.step[l]).clamp(lo, hi);
                 }
                 dae.residual(t, y, u, &mut self.residual);
                 report.residual_evaluations += 1;
                 let phi = self.half_squared(b);
-                if phi.is_finite() && phi <= (1.0 - 2e-4 * alpha) * phi0 {
-                    accepted = true;
-                    break;
+                if phi.is_finite() {
+                    if phi <= (1.0 - 2e-4 * alpha) * phi0 {
+                        if self.block_norm(b) <= tol {
+                            // Converged: no further Newton step, no Jacobian needed.
+                            finite_trial = true;
+                            accepted = true;
+                            break;
+                        }
+                        dae.jacobian_values(t, y, u, &mut self.jac_values);
+                        let jac = &self.jac_values;
+                        if self.blocks[b].entries.iter().all(|&k| jac[k].is_finite()) {
+                            finite_trial = true;
+                            accepted = true;
+                            break;
+                        }
+                    } else {
+                        finite_trial = true;
+                    }
                 }
                 alpha *= 0.5;
             }
             if !accepted {
+                // Name the offending equations of the last (non-finite) trial when no trial
+                // point was finite; otherwise report the residual at the last iterate.
+                let non_finite = if finite_trial {
+                    None
+                } else {
+                    Some(self.fail(dae, b, InitFailure::NonFinite, iteration + 1, t))
+                };
                 let block = &self.blocks[b];
                 for (l, &c) in block.unknowns.iter().enumerate() {
                     y[c] = self.saved[l];
                 }
                 dae.residual(t, y, u, &mut self.residual);
                 report.residual_evaluations += 1;
-                return Err(self.fail(dae, b, InitFailure::LineSearch, iteration + 1, t));
+                return Err(non_finite.unwrap_or_else(|| {
+                    self.fail(dae, b, InitFailure::LineSearch, iteration + 1, t)
+                }));
             }
+            jacobian_current = true;
             norm = self.block_norm(b);
         }
         Err(self.fail(

@@ -39,7 +39,13 @@ fn svg_and_png_overlay_files_with_legend_and_units() {
         String::from_utf8_lossy(&out.stderr)
     );
     let text = std::fs::read_to_string(&svg).unwrap();
-    for needle in ["\npid\n", "\nmpc\n", "\ntime [s]\n", "\na.y [bar]\n", "\na.x\n"] {
+    for needle in [
+        "\npid\n",
+        "\nmpc\n",
+        "\ntime [s]\n",
+        "\na.y [bar]\n",
+        "\na.x\n",
+    ] {
         assert!(text.contains(needle), "SVG lacks {needle}");
     }
     let png = dir.path().join("fig.png");

@@ -22,8 +22,8 @@ mod trajectory;
 
 pub use compiled::{CompiledDae, InitialSystem};
 pub use dae::SemiExplicitDae;
-pub use hook::SampleHook;
 pub use error::{InitError, InitFailure, SimError};
+pub use hook::SampleHook;
 pub use init::{BltBlock, InitOptions, InitReport, InitSpec, StateInit, initialise};
 pub use schedule::{
     DEFAULT_END_TIME, DEFAULT_REPORTS_PER_END_TIME, RunError, RunEvent, RunOutcome, RunSettings,

@@ -331,3 +331,22 @@ fn infeasible_output_bounds_give_a_status_per_sample_and_the_run_goes_on() {
     assert!((t.col("time").last().unwrap() - 2.0).abs() < 1e-9);
     assert!(err.contains("infeasible"), "{err}");
 }
+
+#[test]
+fn soft_output_bounds_relax_instead_of_failing() {
+    // The infeasible T ≤ 349 K of the test above, softened: every QP has a solution; the first
+    // ones relax the bound (status 4), none is infeasible.
+    for solver in ["\"active_set\"", "\"clarabel\""] {
+        let src = cstr_short()
+            .replace("WEIGHT 1.0 ;", "WEIGHT 1.0  UPPER 349.0  SOFT 1E4 ;")
+            .replace("Solver := \"active_set\"", &format!("Solver := {solver}"));
+        let (ok, err, t, _d) = run(&src, None, &[]);
+        assert!(ok, "{err}");
+        let status = t.col("TempCtl.status");
+        assert!(status.contains(&4.0), "{solver}: {status:?}");
+        assert!(
+            !status.contains(&2.0) && !status.contains(&3.0),
+            "{solver}: {status:?}"
+        );
+    }
+}

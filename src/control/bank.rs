@@ -22,6 +22,10 @@ use gmpc_runtime::SampleHook;
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// Quadratic slack weight of a SOFT output, relative to its ℓ1 penalty (small: it only keeps
+/// the QP strictly convex).
+const SOFT_QUADRATIC: f64 = 1e-3;
+
 /// One sample's record.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SampleRecord {
@@ -256,37 +260,7 @@ impl Controller {
         let fr = self.frozen.as_ref().expect("linearised above");
         let (nx, ny) = (fr.A.nrows(), fr.C.nrows());
         let ts = cfg.sample;
-        let problem = self.problem.get_or_insert_with(|| MpcProblem {
-            Ad: Mat::zeros(nx, nx),
-            Bd: Mat::zeros(nx, nmv),
-            Cd: Mat::zeros(ny, nx),
-            e: vec![0.0; nx],
-            horizon: cfg.horizon,
-            Wy: Mat::from_fn(ny, ny, |i, j| {
-                if i == j {
-                    cfg.controlled[i].weight
-                } else {
-                    0.0
-                }
-            }),
-            Wdu: Mat::from_fn(nmv, nmv, |i, j| {
-                if i == j {
-                    cfg.manipulated[i].move_weight
-                } else {
-                    0.0
-                }
-            }),
-            x0: vec![0.0; nx],
-            u_prev: vec![0.0; nmv],
-            dr: vec![0.0; ny],
-            du_min: cfg.manipulated.iter().map(|m| -m.rate).collect(),
-            du_max: cfg.manipulated.iter().map(|m| m.rate).collect(),
-            u_min: vec![0.0; nmv],
-            u_max: vec![0.0; nmv],
-            y_min: vec![0.0; ny],
-            y_max: vec![0.0; ny],
-            soft: None,
-        });
+        let problem = self.problem.get_or_insert_with(|| new_problem(cfg, nx, ny));
         // Affine term: x' at the linearisation point plus, for a frozen model, the effect of the
         // measured disturbances' change since then (δd is zero when linearised this sample).
         match cfg.discretisation {
@@ -546,5 +520,49 @@ impl SampleHook for ControllerBank {
             }
         }
         Ok(())
+    }
+}
+
+/// The problem buffers of `cfg` for a model with `nx` kept states and `ny` outputs.
+fn new_problem(cfg: &ControllerConfig, nx: usize, ny: usize) -> MpcProblem {
+    let nmv = cfg.manipulated.len();
+    MpcProblem {
+        Ad: Mat::zeros(nx, nx),
+        Bd: Mat::zeros(nx, nmv),
+        Cd: Mat::zeros(ny, nx),
+        e: vec![0.0; nx],
+        horizon: cfg.horizon,
+        Wy: Mat::from_fn(ny, ny, |i, j| {
+            if i == j {
+                cfg.controlled[i].weight
+            } else {
+                0.0
+            }
+        }),
+        Wdu: Mat::from_fn(nmv, nmv, |i, j| {
+            if i == j {
+                cfg.manipulated[i].move_weight
+            } else {
+                0.0
+            }
+        }),
+        x0: vec![0.0; nx],
+        u_prev: vec![0.0; nmv],
+        dr: vec![0.0; ny],
+        du_min: cfg.manipulated.iter().map(|m| -m.rate).collect(),
+        du_max: cfg.manipulated.iter().map(|m| m.rate).collect(),
+        u_min: vec![0.0; nmv],
+        u_max: vec![0.0; nmv],
+        y_min: vec![0.0; ny],
+        y_max: vec![0.0; ny],
+        soft: cfg.controlled.iter().any(|c| c.soft.is_some()).then(|| {
+            let l1: Vec<f64> = cfg
+                .controlled
+                .iter()
+                .map(|c| c.soft.unwrap_or(0.0))
+                .collect();
+            let quadratic = l1.iter().map(|w| SOFT_QUADRATIC * w).collect();
+            gmpc_mpc::problem::soft::SoftOutputs { l1, quadratic }
+        }),
     }
 }

@@ -81,6 +81,8 @@ pub struct Controlled {
     pub weight: f64,
     pub lower: f64,
     pub upper: f64,
+    /// `SOFT penalty`: the exact ℓ1 weight of the bound slack (quadratic weight 1e-3 of it).
+    pub soft: Option<f64>,
 }
 
 /// One controller, ready to run.
@@ -378,15 +380,14 @@ fn controlled(
             format!("{}: WEIGHT must be non-negative", name_of(cv.var)),
         );
     }
-    if cv.soft.is_some() && (lower.is_finite() || upper.is_finite()) {
-        diags.push(Diagnostic::warning(
-                DEGRADED,
-                cv.span,
-                format!(
-                    "{}: SOFT output bounds are not implemented by the QP solvers; the bounds are hard (an infeasible sample is recorded as such)",
-                    name_of(cv.var)
-                ),
-            ));
+    if let Some(p) = cv.soft
+        && !(p.is_finite() && p > 0.0)
+    {
+        err(
+            diags,
+            cv.span,
+            format!("{}: SOFT must be a positive penalty", name_of(cv.var)),
+        );
     }
     Some(Controlled {
         var: cv.var,
@@ -397,6 +398,7 @@ fn controlled(
         weight,
         lower,
         upper,
+        soft: cv.soft,
     })
 }
 

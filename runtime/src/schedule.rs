@@ -25,7 +25,7 @@
 //! schedule that uses them is refused before the run starts, naming the task.
 
 use gmpc_compiler::expr::{CmpOp, CondId, ExprId, Node};
-use gmpc_compiler::flat::{FlatTask, Procedure, ResetTarget, SolutionValue};
+use gmpc_compiler::flat::{FlatTask, FlatVar, Procedure, ResetTarget, SolutionValue};
 use gmpc_lang::Span;
 
 use crate::SimError;
@@ -135,6 +135,15 @@ pub enum RunError {
     },
     /// A RESET changes a variable that is not ASSIGNed.
     ResetNotInput { variable: String, span: Span },
+    /// A RESET gives an input a value outside its LOWER/UPPER bounds (or NaN).
+    ResetOutOfBounds {
+        variable: String,
+        value: f64,
+        lower: f64,
+        upper: f64,
+        time: f64,
+        span: Span,
+    },
     /// A CONTINUE FOR with a negative or non-finite duration.
     BadDuration { duration: f64, span: Span },
     /// A CONTROLLER could not act (activation, a sample, a TARGET reset).
@@ -155,6 +164,7 @@ impl RunError {
             | RunError::Unsupported { span, .. }
             | RunError::UntilNeverTriggered { span, .. }
             | RunError::ResetNotInput { span, .. }
+            | RunError::ResetOutOfBounds { span, .. }
             | RunError::BadDuration { span, .. }
             | RunError::Controller { span, .. }
             | RunError::Linearise { span, .. } => Some(*span),
@@ -171,6 +181,9 @@ impl RunError {
                 "raise EndTime in SOLUTIONPARAMETERS if the condition is reached later, or check the condition",
             ),
             RunError::ResetNotInput { .. } => Some("only ASSIGNed variables can be RESET"),
+            RunError::ResetOutOfBounds { .. } => Some(
+                "RESET a value within the bounds, or widen the variable's LOWER/UPPER bounds if the value is physical",
+            ),
             _ => None,
         }
     }
@@ -196,6 +209,17 @@ impl std::fmt::Display for RunError {
             RunError::ResetNotInput { variable, .. } => {
                 write!(f, "RESET of {variable}, which is not ASSIGNed")
             }
+            RunError::ResetOutOfBounds {
+                variable,
+                value,
+                lower,
+                upper,
+                time,
+                ..
+            } => write!(
+                f,
+                "RESET sets {variable} = {value} at t = {time}, outside its bounds [{lower}, {upper}]"
+            ),
             RunError::Controller { message, .. } => write!(f, "{message}"),
             RunError::Linearise { name, failure, .. } => {
                 write!(
@@ -239,6 +263,24 @@ pub struct RunOutcome {
     /// Whether a STOP task ended the run.
     pub stopped: bool,
     pub error: Option<RunError>,
+}
+
+/// [`RunError::ResetOutOfBounds`] when the RESET value `v` of `var` at time `t` lies outside
+/// `[lower, upper]` beyond rounding (a relative 1e-12, so that `OLD(x) + 0.1` steps landing on
+/// a bound pass); NaN is always outside.
+fn within_bounds(var: &FlatVar, v: f64, t: f64, span: Span) -> Result<(), RunError> {
+    let slack = |b: f64| 1e-12 * b.abs().max(1.0);
+    if v.is_nan() || v < var.lower - slack(var.lower) || v > var.upper + slack(var.upper) {
+        return Err(RunError::ResetOutOfBounds {
+            variable: var.name.clone(),
+            value: v,
+            lower: var.lower,
+            upper: var.upper,
+            time: t,
+            span,
+        });
+    }
+    Ok(())
 }
 
 /// The planned end of the run for progress display (`EndTime` where a CONTINUE UNTIL is).
@@ -580,6 +622,7 @@ impl<'m, 'a> Runner<'m, 'a> {
                     // OLD(v) is the leaf Var(v): every value is read on the state before the
                     // RESET, i.e. the simultaneous assignment of gPROMS.
                     u[i] = self.model.eval(s.value, t, &y, &self.inputs);
+                    within_bounds(dae.var(v), u[i], t, s.span)?;
                 }
                 self.sim
                     .set_inputs(&u)

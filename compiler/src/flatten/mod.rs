@@ -81,6 +81,8 @@ pub mod codes {
     pub const BAD_VALUE: Code = Code("E124");
     /// An unknown controller name (ACTIVATE, DEACTIVATE, RESET of a target).
     pub const UNKNOWN_CONTROLLER: Code = Code("E125");
+    /// An ASSIGNed value outside the LOWER/UPPER bounds of its variable's type.
+    pub const ASSIGN_OUT_OF_BOUNDS: Code = Code("E126");
 
     /// Every E1xx code with a one-line description, for documentation and tidy tests.
     pub const ALL: &[(Code, &str)] = &[
@@ -122,6 +124,10 @@ pub mod codes {
         (UNUSED_SET, "SET target does not exist"),
         (BAD_VALUE, "value of the wrong kind"),
         (UNKNOWN_CONTROLLER, "unknown controller"),
+        (
+            ASSIGN_OUT_OF_BOUNDS,
+            "ASSIGNed value outside the variable's bounds",
+        ),
         (
             super::dimensions::BAD_UNIT,
             "unit string that does not parse",

@@ -156,6 +156,9 @@ impl<'a> Flattener<'a> {
                     let target = crate::flat::ValueTarget::Var(var);
                     self.record_value_check(target, ctx.scope, value, spec.span);
                 }
+                if assign {
+                    self.check_assign_bounds(&ids, v, spec.span);
+                }
                 for var in ids {
                     let entry = FlatSpec {
                         var,
@@ -181,6 +184,43 @@ impl<'a> Flattener<'a> {
                 }
             }
         }
+    }
+
+    /// `E126` when the ASSIGNed value `v` lies outside the bounds of one of `ids` (one
+    /// diagnostic per statement, naming the first such variable). NaN is never within bounds.
+    fn check_assign_bounds(&mut self, ids: &[VarId], v: f64, span: Span) {
+        let outside: Vec<VarId> = ids
+            .iter()
+            .copied()
+            .filter(|id| {
+                let var = &self.vars[id.0 as usize];
+                !(var.lower <= v && v <= var.upper)
+            })
+            .collect();
+        let Some(&first) = outside.first() else {
+            return;
+        };
+        let var = &self.vars[first.0 as usize];
+        let more = match outside.len() {
+            1 => String::new(),
+            n => format!(" (and {} more elements)", n - 1),
+        };
+        let d = Diagnostic::error(
+            codes::ASSIGN_OUT_OF_BOUNDS,
+            span,
+            format!(
+                "ASSIGNed value {v} of `{}` is outside its bounds [{}, {}]{more}",
+                var.name, var.lower, var.upper
+            ),
+        )
+        .with_label("value outside the bounds")
+        .with_secondary(var.span, format!("declared here AS {}", var.type_name))
+        .with_hint(format!(
+            "ASSIGN a value in [{}, {}], or widen the LOWER/UPPER bounds (of TYPE {} or the \
+             declaration) if the value is physical",
+            var.lower, var.upper, var.type_name
+        ));
+        self.push(d);
     }
 
     fn spec_value(&mut self, value: &'a gmpc_lang::ast::Expr) -> Option<SolutionValue> {

@@ -115,6 +115,36 @@ fn emit_compiled(args: &CompileArgs, stage: Emit) -> ExitCode {
     }
 }
 
+/// The shared front of every command that runs a model: loads `file` with its `USE`d files,
+/// compiles `process`, and renders the diagnostics (warnings included). `Err` is the exit code
+/// to return: 2 when the file cannot be read, 1 when the model has errors.
+pub fn compile_file(
+    file: &std::path::Path,
+    process: Option<&str>,
+) -> Result<(gmpc_compiler::Library, gmpc_compiler::CompiledProcess), ExitCode> {
+    let lib = load_library(file).map_err(|message| {
+        eprintln!("error: {message}");
+        ExitCode::from(2)
+    })?;
+    match gmpc_compiler::compile(&lib, process) {
+        Ok(compiled) => {
+            emit_human(&lib, &compiled.warnings);
+            Ok((lib, compiled))
+        }
+        Err(diagnostics) => {
+            emit_human(&lib, &diagnostics);
+            Err(ExitCode::from(1))
+        }
+    }
+}
+
+/// Renders `diagnostics` of `lib`'s sources for a person, on stderr.
+pub fn emit_human(lib: &gmpc_compiler::Library, diagnostics: &[gmpc_lang::Diagnostic]) {
+    if let Err(e) = render::emit(lib.sources(), diagnostics, Format::Human) {
+        eprintln!("error: cannot write diagnostics: {e}");
+    }
+}
+
 /// Reads `path` and, transitively, every file it `USE`s (relative to the importing file) into a
 /// compiler [`Library`](gmpc_compiler::Library). A USEd file that cannot be read is left out;
 /// the compiler then reports it (`E100`).

@@ -20,7 +20,6 @@
 // Diagnostics travel by value: each error path runs at most once per invocation.
 #![allow(clippy::result_large_err)]
 
-use crate::render::{self, Format};
 use gmpc_compiler::dae::DaeSystem;
 use gmpc_compiler::expr::VarId;
 use gmpc_compiler::flat::{FlatTask, Procedure, ResetTarget};
@@ -64,26 +63,11 @@ pub struct LinearizeArgs {
 
 /// Runs `gmpc linearize`.
 pub fn run(args: &LinearizeArgs) -> ExitCode {
-    let lib = match super::compile::load_library(&args.file) {
-        Ok(lib) => lib,
-        Err(message) => {
-            eprintln!("error: {message}");
-            return ExitCode::from(2);
-        }
+    let (lib, compiled) = match super::compile::compile_file(&args.file, args.process.as_deref()) {
+        Ok(x) => x,
+        Err(code) => return code,
     };
-    let emit = |diagnostics: &[Diagnostic]| {
-        if let Err(e) = render::emit(lib.sources(), diagnostics, Format::Human) {
-            eprintln!("error: cannot write diagnostics: {e}");
-        }
-    };
-    let compiled = match gmpc_compiler::compile(&lib, args.process.as_deref()) {
-        Ok(c) => c,
-        Err(diagnostics) => {
-            emit(&diagnostics);
-            return ExitCode::from(1);
-        }
-    };
-    emit(&compiled.warnings);
+    let emit = |diagnostics: &[Diagnostic]| super::compile::emit_human(&lib, diagnostics);
     let dae = &compiled.dae;
     let result = (|| {
         let inputs = resolve_inputs(dae, &args.inputs)?;

@@ -10,7 +10,6 @@
 //! or unreadable input. A progress bar is drawn only when stderr is a terminal; a one-line
 //! summary (steps, Jacobian evaluations, wall time) always goes to stderr.
 
-use crate::render::{self, Format};
 use gmpc_lang::{Code, Diagnostic};
 use gmpc_runtime::{CompiledDae, RunEvent, RunSettings, Trajectory};
 use std::io::IsTerminal;
@@ -68,26 +67,11 @@ pub struct SimulateArgs {
 
 /// Runs `gmpc simulate`.
 pub fn run(args: &SimulateArgs) -> ExitCode {
-    let lib = match super::compile::load_library(&args.file) {
-        Ok(lib) => lib,
-        Err(message) => {
-            eprintln!("error: {message}");
-            return ExitCode::from(2);
-        }
+    let (lib, compiled) = match super::compile::compile_file(&args.file, args.process.as_deref()) {
+        Ok(x) => x,
+        Err(code) => return code,
     };
-    let emit = |diagnostics: &[Diagnostic]| {
-        if let Err(e) = render::emit(lib.sources(), diagnostics, Format::Human) {
-            eprintln!("error: cannot write diagnostics: {e}");
-        }
-    };
-    let compiled = match gmpc_compiler::compile(&lib, args.process.as_deref()) {
-        Ok(c) => c,
-        Err(diagnostics) => {
-            emit(&diagnostics);
-            return ExitCode::from(1);
-        }
-    };
-    emit(&compiled.warnings);
+    let emit = |diagnostics: &[Diagnostic]| super::compile::emit_human(&lib, diagnostics);
     let settings = match RunSettings::from_procedure(&compiled.procedure) {
         Ok(s) => s,
         Err(e) => {

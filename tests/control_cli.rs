@@ -350,3 +350,33 @@ fn soft_output_bounds_relax_instead_of_failing() {
         );
     }
 }
+
+#[test]
+fn a_genuine_feed_through_is_refused() {
+    // Q = UA (Tc − T): ∂Q/∂Tc = UA on an algebraic path, a real D the formulation cannot use.
+    let src = cstr_short().replacen("CONTROLLED   R1.T ", "CONTROLLED   R1.Q ", 1);
+    expect_error(
+        &src,
+        "E401",
+        "R1.Q depends directly (algebraically) on R1.Tc; the MPC formulation has no feed-through",
+    );
+}
+
+#[test]
+fn a_round_off_d_entry_without_a_structural_path_is_not_a_feed_through() {
+    // The flash drum's P is a function of the holdups and U (states); at t = 6.72 the sparse
+    // solve for the sensitivities left ∂P/∂(V2.stem) = 2.6e-16 (C·B ≈ 2.1), which used to stop
+    // the run with E401. First 8 s of the SL-MPC schedule.
+    let src = example("flash.gpm");
+    let at = src.find("PROCESS FlashSLMPC").unwrap();
+    let schedule = "CONTINUE FOR 100\n      RESET DrumMPC.Lsp := 0.5 ; END\n      CONTINUE FOR 100\n      RESET DrumMPC.Lsp := 0.4 ; END\n      CONTINUE FOR 100";
+    let from = at + src[at..].find(schedule).unwrap();
+    let src = format!(
+        "{}CONTINUE FOR 8{}",
+        &src[..from],
+        &src[from + schedule.len()..]
+    );
+    let (ok, err, t, _d) = run(&src, Some("FlashSLMPC"), &[]);
+    assert!(ok && !err.contains("E401"), "{err}");
+    assert!((t.col("time").last().unwrap() - 8.0).abs() < 1e-9);
+}

@@ -14,7 +14,7 @@ use faer::Mat;
 use gmpc_compiler::dae::DaeSystem;
 use gmpc_compiler::expr::Leaf;
 use gmpc_compiler::linearize::{
-    DaeOutput, LinearizeOptions, Linearizer, StateSelection, guess_point,
+    DaeOutput, LinearModel, LinearizeOptions, Linearizer, StateSelection, guess_point,
 };
 use gmpc_compiler::tape::SlotKind;
 use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
@@ -94,6 +94,36 @@ pub struct ControllerBank {
     pub controllers: Vec<Controller>,
     /// Index into `controllers` of each FlatController (None: not configured).
     by_flat: Vec<Option<usize>>,
+}
+
+/// Relative tolerance below which a D entry on a structural feed-through path counts as zero.
+const FEEDTHROUGH_RTOL: f64 = 1e-9;
+
+/// The first (controlled, manipulated) pair with a genuine feed-through, if any.
+///
+/// An entry of D off the linearizer's structural `feedthrough` pairs (input, output) is zero by
+/// structure: any value there is round-off from the sparse solve for the sensitivities (seen as
+/// 2.6e-16 on the flash drum's ∂P/∂stem against a C·B of 2.1). On a structural path, D counts
+/// only when it is not negligible against what the move does through the states within one
+/// sample, Σ_q |C_iq| |B_qj| Ts.
+fn feedthrough(
+    m: &LinearModel,
+    structural: &[(usize, usize)],
+    nmv: usize,
+    ts: f64,
+) -> Option<(usize, usize)> {
+    structural
+        .iter()
+        .filter(|&&(j, i)| j < nmv && i < m.d.nrows())
+        .map(|&(j, i)| (i, j))
+        .find(|&(i, j)| {
+            let through_states: f64 = (0..m.c.ncols())
+                .map(|q| (m.c[(i, q)] * m.b[(q, j)]).abs())
+                .sum::<f64>()
+                * ts;
+            let d = m.d[(i, j)].abs();
+            d != 0.0 && d > FEEDTHROUGH_RTOL * through_states
+        })
 }
 
 impl Controller {
@@ -214,19 +244,17 @@ impl Controller {
         if relinearise {
             self.fill_point(t, y, inputs);
             let name = self.config.name.clone();
-            let m = self
-                .linearizer
+            self.linearizer
                 .at(&self.point)
                 .map_err(|e| format!("CONTROLLER {name} at t = {t}: linearisation failed: {e}"))?;
-            for i in 0..m.d.nrows() {
-                for j in 0..nmv {
-                    if m.d[(i, j)] != 0.0 {
-                        return Err(format!(
-                            "CONTROLLER {name}: {} depends directly (algebraically) on {}; the MPC formulation has no feed-through",
-                            self.config.controlled[i].name, self.config.manipulated[j].name
-                        ));
-                    }
-                }
+            let m = self.linearizer.model();
+            if let Some((i, j)) =
+                feedthrough(m, self.linearizer.feedthrough(), nmv, self.config.sample)
+            {
+                return Err(format!(
+                    "CONTROLLER {name}: {} depends directly (algebraically) on {}; the MPC formulation has no feed-through",
+                    self.config.controlled[i].name, self.config.manipulated[j].name
+                ));
             }
             let mut fr = self.frozen.take().unwrap_or_else(|| Frozen {
                 x: vec![0.0; m.n_states()],

@@ -2,6 +2,7 @@
 //! runner, against published and analytic references.
 #![allow(clippy::excessive_precision)] // reference values are quoted digit for digit
 
+use common::ROBERTSON_REFERENCE;
 use gmpc_compiler::{CompiledProcess, Library, compile};
 use gmpc_runtime::{
     CompiledDae, RunError, RunEvent, RunOutcome, RunSettings, SemiExplicitDae, SimError, run,
@@ -36,106 +37,6 @@ fn column(o: &RunOutcome, name: &str) -> Vec<f64> {
         .unwrap_or_else(|| panic!("no column {name}: {:?}", o.trajectory.names()))
 }
 
-/// Radau IIA / CVODES reference values of runtime/tests/robertson.rs (y1, y2, y3).
-const ROBERTSON: [(f64, [f64; 3]); 12] = [
-    (
-        0.4,
-        [
-            9.8517211386099079e-01,
-            3.3863953789749103e-05,
-            1.4794022185220213e-02,
-        ],
-    ),
-    (
-        4.0,
-        [
-            9.0551867858425550e-01,
-            2.2404756875601934e-05,
-            9.4458916658870740e-02,
-        ],
-    ),
-    (
-        4e1,
-        [
-            7.1582706871940682e-01,
-            9.1855347645577101e-06,
-            2.8416374574583109e-01,
-        ],
-    ),
-    (
-        4e2,
-        [
-            4.5051866847110628e-01,
-            3.2229014416746382e-06,
-            5.4947810862745494e-01,
-        ],
-    ),
-    (
-        4e3,
-        [
-            1.8320225777671167e-01,
-            8.9423712527760165e-07,
-            8.1679684798616570e-01,
-        ],
-    ),
-    (
-        4e4,
-        [
-            3.8983377085483266e-02,
-            1.6217683159096931e-07,
-            9.6101646073768887e-01,
-        ],
-    ),
-    (
-        4e5,
-        [
-            4.9382745209800355e-03,
-            1.9849940879544507e-08,
-            9.9506170562908614e-01,
-        ],
-    ),
-    (
-        4e6,
-        [
-            5.1680960149267231e-04,
-            2.0682944912253747e-09,
-            9.9948318833022010e-01,
-        ],
-    ),
-    (
-        4e7,
-        [
-            5.2030718441213037e-05,
-            2.0813357318928224e-10,
-            9.9994796907343153e-01,
-        ],
-    ),
-    (
-        4e8,
-        [
-            5.2077021035728762e-06,
-            2.0830915594152330e-11,
-            9.9999479227707178e-01,
-        ],
-    ),
-    (
-        4e9,
-        [
-            5.2082766114323774e-07,
-            2.0833117166031318e-12,
-            9.9999947917026366e-01,
-        ],
-    ),
-    (
-        4e10,
-        [
-            5.2083451767986912e-08,
-            2.0833381779252515e-13,
-            9.9999994791634883e-01,
-        ],
-    ),
-];
-
 #[test]
 fn robertson_from_gpm_matches_reference_to_1e_6() {
     let p = compiled("robertson.gpm", &case("robertson.gpm"));
@@ -144,7 +45,8 @@ fn robertson_from_gpm_matches_reference_to_1e_6() {
     let tr = &o.trajectory;
     let cols = ["R.y1", "R.y2", "R.y3"].map(|n| tr.column_index(n).expect(n));
     let mut worst: f64 = 0.0;
-    for (t, reference) in ROBERTSON {
+    // t = 0.4 … 4e10 (the last reference, 1e11, is beyond this schedule).
+    for &(t, reference) in &ROBERTSON_REFERENCE[..12] {
         let k = tr
             .times()
             .iter()
@@ -419,7 +321,7 @@ fn bridge_matches_the_hand_written_form_and_its_cost_is_pinned() {
     .unwrap();
     hand.advance_to(4e10).unwrap();
     let (b, h) = (bridged.state(), hand.state());
-    let reference = ROBERTSON[11].1;
+    let reference = ROBERTSON_REFERENCE[11].1;
     for (v, r) in [
         (b[0], reference[0]),
         (h[0], reference[0]),

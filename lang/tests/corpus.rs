@@ -3,10 +3,10 @@
 //! exactly where the inline `# error: CODE [text]` annotations (on the line above) say, and
 //! nowhere else (`corpus/invalid/`).
 
+mod annotations;
 mod common;
 
 use common::{assert_round_trip, crate_dir, gpm_files, parse_bytes};
-use gmpc_lang::LineIndex;
 
 #[test]
 fn valid_corpus_parses_without_diagnostics_and_round_trips() {
@@ -43,45 +43,6 @@ fn examples_parse_without_diagnostics_and_round_trip() {
     }
 }
 
-/// One expected diagnostic: `# error: E002 text` (or `# warning: …`) on the line above the
-/// line the diagnostic points at.
-#[derive(Debug)]
-struct Expected {
-    line: u32,
-    severity: &'static str,
-    code: String,
-    text: String,
-}
-
-fn expectations(text: &str) -> Vec<Expected> {
-    let lines: Vec<&str> = text.split('\n').collect();
-    let mut out = Vec::new();
-    for (i, line) in lines.iter().enumerate() {
-        let trimmed = line.trim_start();
-        for severity in ["error", "warning"] {
-            if let Some(rest) = trimmed.strip_prefix(&format!("# {severity}:")) {
-                let rest = rest.trim();
-                let (code, text) = rest.split_once(' ').unwrap_or((rest, ""));
-                // The target is the next line that is not itself an annotation.
-                let mut target = i + 1;
-                while lines.get(target).is_some_and(|l| {
-                    let t = l.trim_start();
-                    t.starts_with("# error:") || t.starts_with("# warning:")
-                }) {
-                    target += 1;
-                }
-                out.push(Expected {
-                    line: u32::try_from(target + 1).expect("small file"),
-                    severity,
-                    code: code.to_owned(),
-                    text: text.trim().to_owned(),
-                });
-            }
-        }
-    }
-    out
-}
-
 #[test]
 fn invalid_corpus_reports_exactly_the_annotated_diagnostics() {
     let files = gpm_files(&crate_dir().join("tests/corpus/invalid"));
@@ -90,35 +51,8 @@ fn invalid_corpus_reports_exactly_the_annotated_diagnostics() {
     for path in files {
         let bytes = std::fs::read(&path).expect("read corpus file");
         let lossy = String::from_utf8_lossy(&bytes);
-        let index = LineIndex::new(&lossy);
-        let parsed = parse_bytes(&bytes);
-        let mut expected = expectations(&lossy);
-        assert!(!expected.is_empty(), "{}: no annotations", path.display());
-        let mut unexpected = Vec::new();
-        for d in &parsed.diagnostics {
-            let (line, _) = index.line_col(&lossy, d.primary.span.start);
-            let severity = if d.is_error() { "error" } else { "warning" };
-            let full = format!("{} {}", d.message, d.hint.as_deref().unwrap_or(""));
-            let found = expected.iter().position(|e| {
-                e.line == line
-                    && e.code == d.code.as_str()
-                    && e.severity == severity
-                    && full.contains(&e.text)
-            });
-            match found {
-                Some(i) => {
-                    expected.remove(i);
-                }
-                None => unexpected.push(format!("line {line}: {} {}", d.code, full)),
-            }
-        }
-        if !expected.is_empty() || !unexpected.is_empty() {
-            failures.push(format!(
-                "{}:\n  missing: {:?}\n  unexpected: {:?}",
-                path.display(),
-                expected,
-                unexpected
-            ));
+        if let Err(e) = annotations::check(&lossy, &parse_bytes(&bytes).diagnostics) {
+            failures.push(format!("{}:\n  {e}", path.display()));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

@@ -8,6 +8,7 @@ pub mod linearize;
 pub mod plot;
 pub mod qp;
 pub mod simulate;
+pub mod study;
 
 use clap::Subcommand;
 use std::process::ExitCode;
@@ -29,6 +30,8 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Overlay trajectories of results CSV files, one panel per variable (SVG or PNG).
     Plot(plot::PlotArgs),
+    /// Compare control schemes (PROCESSes) on one scenario: metrics table and overlaid figures.
+    Study(study::StudyArgs),
 }
 
 /// Runs one subcommand and maps its outcome to the process exit code.
@@ -41,5 +44,6 @@ pub fn run(command: Command) -> ExitCode {
         Command::Linearize(args) => linearize::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Plot(args) => plot::run(&args),
+        Command::Study(args) => study::run(&args),
     }
 }

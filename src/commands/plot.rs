@@ -39,51 +39,74 @@ static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 /// Runs `gmpc plot`: 0 on success, 1 for bad data (missing column, unparsable value), 2 for IO.
 pub fn run(args: &PlotArgs) -> ExitCode {
-    if !args.units.is_empty() && args.units.len() != args.vars.len() {
-        eprintln!(
-            "error: --units has {} entries, --vars has {}",
-            args.units.len(),
-            args.vars.len()
-        );
-        return ExitCode::from(2);
-    }
-    let mut series = Vec::with_capacity(args.files.len());
-    for file in &args.files {
-        match read(file, &args.vars) {
-            Ok(s) => series.push(s),
-            Err((code, msg)) => {
-                eprintln!("error: {msg}");
-                return ExitCode::from(code);
-            }
+    let files: Vec<(String, PathBuf)> = args
+        .files
+        .iter()
+        .map(|f| (file_label(f), f.clone()))
+        .collect();
+    match overlay(&files, &args.vars, &args.units, &args.out) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err((code, msg)) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(code)
         }
     }
-    let result = match args.out.extension().and_then(|e| e.to_str()) {
+}
+
+/// The legend label of a file: its stem.
+fn file_label(file: &Path) -> String {
+    file.file_stem().map_or_else(
+        || file.display().to_string(),
+        |s| s.to_string_lossy().into_owned(),
+    )
+}
+
+/// Draws `vars` (one panel each, y labels with `units` when given) of the (legend label,
+/// results CSV) `files` into `out` (`.svg` or `.png`). `Err` carries the exit code (1 bad
+/// data, 2 usage or IO) and the message.
+pub fn overlay(
+    files: &[(String, PathBuf)],
+    vars: &[String],
+    units: &[String],
+    out: &Path,
+) -> Result<(), (u8, String)> {
+    if !units.is_empty() && units.len() != vars.len() {
+        return Err((
+            2,
+            format!(
+                "--units has {} entries, --vars has {}",
+                units.len(),
+                vars.len()
+            ),
+        ));
+    }
+    let mut series = Vec::with_capacity(files.len());
+    for (label, file) in files {
+        series.push(read(label, file, vars)?);
+    }
+    let result = match out.extension().and_then(|e| e.to_str()) {
         Some("svg") => draw(
-            SVGBackend::new(&args.out, size(args.vars.len())).into_drawing_area(),
-            args,
+            SVGBackend::new(out, size(vars.len())).into_drawing_area(),
+            vars,
+            units,
             &series,
         ),
         Some("png") => draw(
-            BitMapBackend::new(&args.out, size(args.vars.len())).into_drawing_area(),
-            args,
+            BitMapBackend::new(out, size(vars.len())).into_drawing_area(),
+            vars,
+            units,
             &series,
         ),
         _ => Err("--out must end in .svg or .png".to_owned()),
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(msg) => {
-            eprintln!("error: {}: {msg}", args.out.display());
-            ExitCode::from(2)
-        }
-    }
+    result.map_err(|msg| (2, format!("{}: {msg}", out.display())))
 }
 
 fn size(panels: usize) -> (u32, u32) {
     (900, 60 + 280 * panels.max(1) as u32)
 }
 
-fn read(file: &Path, vars: &[String]) -> Result<Series, (u8, String)> {
+fn read(label: &str, file: &Path, vars: &[String]) -> Result<Series, (u8, String)> {
     let text = std::fs::read_to_string(file)
         .map_err(|e| (2, format!("cannot read {}: {e}", file.display())))?;
     let mut lines = text.lines();
@@ -126,12 +149,8 @@ fn read(file: &Path, vars: &[String]) -> Result<Series, (u8, String)> {
             c.push(value(k)?);
         }
     }
-    let label = file.file_stem().map_or_else(
-        || file.display().to_string(),
-        |s| s.to_string_lossy().into_owned(),
-    );
     Ok(Series {
-        label,
+        label: label.to_owned(),
         time,
         columns,
     })
@@ -157,17 +176,18 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
-    args: &PlotArgs,
+    vars: &[String],
+    units: &[String],
     series: &[Series],
 ) -> Result<(), String> {
     register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "cannot load the font")?;
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
-    let panels = root.split_evenly((args.vars.len(), 1));
+    let panels = root.split_evenly((vars.len(), 1));
     let (t0, t1) = range(series.iter().flat_map(|s| s.time.iter().copied()));
-    for (p, (panel, var)) in panels.iter().zip(&args.vars).enumerate() {
+    for (p, (panel, var)) in panels.iter().zip(vars).enumerate() {
         let (y0, y1) = range(series.iter().flat_map(|s| s.columns[p].iter().copied()));
-        let unit = args.units.get(p).map_or("-", String::as_str);
+        let unit = units.get(p).map_or("-", String::as_str);
         let ylabel = if unit == "-" || unit.is_empty() {
             var.clone()
         } else {

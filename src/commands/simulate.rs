@@ -71,14 +71,49 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         Ok(x) => x,
         Err(code) => return code,
     };
-    let emit = |diagnostics: &[Diagnostic]| super::compile::emit_human(&lib, diagnostics);
     let settings = match RunSettings::from_procedure(&compiled.procedure) {
         Ok(s) => s,
         Err(e) => {
-            emit(&[run_diagnostic(&e, compiled.dae.span)]);
+            super::compile::emit_human(&lib, &[run_diagnostic(&e, compiled.dae.span)]);
             return ExitCode::from(1);
         }
     };
+    let out = output_path(args, &settings);
+    let run = match execute(&lib, &compiled, &settings, args) {
+        Ok(run) => run,
+        Err(code) => return code,
+    };
+    let failed = write_results(args, &run.outcome, &out) || run.failed;
+    eprintln!("{}", summary(&compiled.dae.name, &run.outcome, run.wall));
+    if failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+/// One run of a compiled PROCESS as `gmpc simulate` does it (also `gmpc study`'s runs).
+pub struct Run {
+    /// The rows (with the controller columns of a closed loop), up to the failure if any.
+    pub outcome: gmpc_runtime::RunOutcome,
+    /// Wall time of the integration and the controllers.
+    pub wall: std::time::Duration,
+    /// The run failed (its error is already rendered) or the `--metrics` file was not written.
+    pub failed: bool,
+}
+
+/// Runs `compiled` with `settings`: controllers prepared from `args` (`--dump-qp`), progress
+/// bar, the run, the rendered error of a failed run, and the closed-loop report (controller
+/// columns, metrics table, `--metrics`, `-v`). `Err` is the exit code when the run cannot
+/// start (the model cannot be compiled for the runtime, a CONTROLLER is invalid); its
+/// diagnostics are rendered.
+pub fn execute(
+    lib: &gmpc_compiler::Library,
+    compiled: &gmpc_compiler::CompiledProcess,
+    settings: &RunSettings,
+    args: &SimulateArgs,
+) -> Result<Run, ExitCode> {
+    let emit = |diagnostics: &[Diagnostic]| super::compile::emit_human(lib, diagnostics);
     let model = match CompiledDae::new(&compiled.dae) {
         Ok(m) => m,
         Err(e) => {
@@ -87,10 +122,9 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
                 compiled.dae.span,
                 e.to_string(),
             )]);
-            return ExitCode::from(1);
+            return Err(ExitCode::from(1));
         }
     };
-    let out = output_path(args, &settings);
     if model.n_switched_conditions() > 0 {
         eprintln!(
             "note: {} IF condition(s) on variables switch without event location (not supported \
@@ -98,15 +132,15 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
             model.n_switched_conditions()
         );
     }
-    let mut bank = match crate::control::driver::prepare(&compiled, args) {
+    let mut bank = match crate::control::driver::prepare(compiled, args) {
         Ok(b) => b,
         Err(diagnostics) => {
             emit(&diagnostics);
-            return ExitCode::from(1);
+            return Err(ExitCode::from(1));
         }
     };
     let started = Instant::now();
-    let planned = gmpc_runtime::planned_end(&compiled.procedure, &settings);
+    let planned = gmpc_runtime::planned_end(&compiled.procedure, settings);
     let bar = progress_bar(planned);
     let hook = bank
         .as_mut()
@@ -114,7 +148,7 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
     let mut outcome = gmpc_runtime::run_with_hook(
         &model,
         &compiled.procedure,
-        &settings,
+        settings,
         &mut |event| match event {
             RunEvent::Progress(t) => {
                 if let Some(b) = &bar {
@@ -138,17 +172,15 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
     if let Some(e) = &outcome.error {
         emit(&[run_diagnostic(e, compiled.dae.span)]);
     }
-    let mut failed = false;
+    let mut failed = outcome.error.is_some();
     if let Some(bank) = &bank {
         failed |= crate::control::driver::finish(bank, &mut outcome, args);
     }
-    let failed = write_results(args, &outcome, &out) || outcome.error.is_some() || failed;
-    eprintln!("{}", summary(&compiled.dae.name, &outcome, wall));
-    if failed {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
-    }
+    Ok(Run {
+        outcome,
+        wall,
+        failed,
+    })
 }
 
 /// `--out`, else `OutputFile` of SOLUTIONPARAMETERS, else `results.csv` / `results.json`.
@@ -166,7 +198,11 @@ fn output_path(args: &SimulateArgs, settings: &RunSettings) -> PathBuf {
 
 /// The one-line summary: time reached, steps, Jacobian evaluations, LU factorisations, rows,
 /// wall time.
-fn summary(name: &str, outcome: &gmpc_runtime::RunOutcome, wall: std::time::Duration) -> String {
+pub fn summary(
+    name: &str,
+    outcome: &gmpc_runtime::RunOutcome,
+    wall: std::time::Duration,
+) -> String {
     let s = outcome.statistics;
     format!(
         "{name}: t = {} reached{}, {} steps, {} Jacobian evaluations, {} LU factorisations, {} rows, {:.3} s",
@@ -217,7 +253,7 @@ fn write_results(args: &SimulateArgs, outcome: &gmpc_runtime::RunOutcome, out: &
 }
 
 /// The columns to write: every variable and input except the derivatives, or `vars`.
-fn select(trajectory: &Trajectory, vars: Option<&[String]>) -> Result<Trajectory, String> {
+pub fn select(trajectory: &Trajectory, vars: Option<&[String]>) -> Result<Trajectory, String> {
     let names: Vec<&str> = match vars {
         Some(v) => v
             .iter()
@@ -245,7 +281,7 @@ fn select(trajectory: &Trajectory, vars: Option<&[String]>) -> Result<Trajectory
     })
 }
 
-fn run_diagnostic(e: &gmpc_runtime::RunError, fallback: gmpc_lang::Span) -> Diagnostic {
+pub fn run_diagnostic(e: &gmpc_runtime::RunError, fallback: gmpc_lang::Span) -> Diagnostic {
     let code = match e {
         gmpc_runtime::RunError::Unsupported { .. } => UNSUPPORTED_TASK,
         _ => RUN_FAILED,

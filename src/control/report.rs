@@ -89,24 +89,48 @@ pub fn windows(c: &Controller, cv: usize) -> Vec<WindowMetrics> {
 
 /// [`windows`] on bare records with sample time `ts`.
 pub fn windows_of(recs: &[SampleRecord], cv: usize, ts: f64) -> Vec<WindowMetrics> {
+    let samples: Vec<Measurement> = recs
+        .iter()
+        .map(|r| Measurement {
+            time: r.time,
+            target: r.targets[cv],
+            output: r.outputs[cv],
+        })
+        .collect();
+    windows_after(&samples, ts, None)
+}
+
+/// One sampled controlled variable against its target (from a controller's records or, for a
+/// scheme without CONTROLLER, from its trajectory and set point).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurement {
+    pub time: f64,
+    pub target: f64,
+    pub output: f64,
+}
+
+/// The windows of constant target of `samples` (sample time `ts`). `before` is the target in
+/// force before the first sample, when known: the first window is then a step from it too
+/// (overshoot, 2 % band of the step) instead of a window without a step.
+pub fn windows_after(samples: &[Measurement], ts: f64, before: Option<f64>) -> Vec<WindowMetrics> {
     let mut out = Vec::new();
     let mut i = 0;
-    let mut prev_target: Option<f64> = None;
-    while i < recs.len() {
-        let r = recs[i].targets[cv];
+    let mut prev_target: Option<f64> = before;
+    while i < samples.len() {
+        let r = samples[i].target;
         let mut j = i;
-        while j < recs.len() && recs[j].targets[cv] == r {
+        while j < samples.len() && samples[j].target == r {
             j += 1;
         }
-        out.push(window(&recs[i..j], cv, ts, prev_target));
+        out.push(window(&samples[i..j], ts, prev_target));
         prev_target = Some(r);
         i = j;
     }
     out
 }
 
-fn window(recs: &[SampleRecord], cv: usize, ts: f64, prev: Option<f64>) -> WindowMetrics {
-    let r = recs[0].targets[cv];
+fn window(samples: &[Measurement], ts: f64, prev: Option<f64>) -> WindowMetrics {
+    let r = samples[0].target;
     let step = prev.map_or(0.0, |p| r - p);
     let mut iae = 0.0;
     let mut ise = 0.0;
@@ -117,8 +141,8 @@ fn window(recs: &[SampleRecord], cv: usize, ts: f64, prev: Option<f64>) -> Windo
         (0.02 * r.abs()).max(1e-6)
     };
     let mut settled_from = None;
-    for (k, rec) in recs.iter().enumerate() {
-        let err = rec.outputs[cv] - r;
+    for (k, m) in samples.iter().enumerate() {
+        let err = m.output - r;
         iae += err.abs() * ts;
         ise += err * err * ts;
         if step != 0.0 {
@@ -130,15 +154,15 @@ fn window(recs: &[SampleRecord], cv: usize, ts: f64, prev: Option<f64>) -> Windo
             settled_from = None;
         }
     }
-    let start = recs[0].time;
+    let start = samples[0].time;
     WindowMetrics {
         start,
-        end: recs[recs.len() - 1].time + ts,
+        end: samples[samples.len() - 1].time + ts,
         target: r,
         iae,
         ise,
         overshoot,
-        settling_time: settled_from.map(|k| recs[k].time - start),
+        settling_time: settled_from.map(|k| samples[k].time - start),
     }
 }
 
@@ -310,6 +334,26 @@ mod tests {
         assert!((step.overshoot - 0.2).abs() < 1e-12);
         // Within 2 % of the unit step from the sample at t = 2 on.
         assert_eq!(step.settling_time, Some(1.0));
+    }
+
+    #[test]
+    fn the_first_window_is_a_step_from_the_target_before() {
+        let m = |time: f64, output: f64| Measurement {
+            time,
+            target: 1.0,
+            output,
+        };
+        let samples = [m(0.0, 0.0), m(1.0, 1.5), m(2.0, 1.0)];
+        let without = windows_after(&samples, 1.0, None);
+        assert_eq!(
+            (without[0].overshoot, without[0].settling_time),
+            (0.0, Some(2.0))
+        );
+        let after = windows_after(&samples, 1.0, Some(0.0));
+        assert_eq!(after.len(), 1);
+        assert!((after[0].overshoot - 0.5).abs() < 1e-15);
+        assert!((after[0].iae - 1.5).abs() < 1e-15 && (after[0].ise - 1.25).abs() < 1e-15);
+        assert_eq!(after[0].settling_time, Some(2.0));
     }
 
     #[test]

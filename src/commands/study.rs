@@ -256,6 +256,7 @@ fn study(args: &StudyArgs) -> Result<ExitCode, String> {
                 .flatten()
                 .find_map(|c| c.process.dae.vars.iter().find(|v| &v.name == var))
                 .and_then(|v| v.unit.clone())
+                .filter(|u| u != "1")
                 .unwrap_or_else(|| "-".into())
         })
         .collect();
@@ -703,6 +704,11 @@ fn total(windows: &[report::WindowMetrics]) -> (f64, f64, f64, Option<f64>) {
     )
 }
 
+/// A time of the grid without the round-off of `k·Δt` (to the microsecond).
+fn grid_time(t: f64) -> f64 {
+    (t * 1e6).round() / 1e6
+}
+
 fn settle(s: Option<f64>) -> String {
     s.map_or_else(|| "never".into(), |v| format!("{v:.2}"))
 }
@@ -755,8 +761,8 @@ fn table(args: &StudyArgs, dt: f64, cvs: &[String], schemes: &[Scheme]) -> Strin
                     s,
                     "| {} | {}–{} | {} | {:.6e} | {:.6e} | {:.6e} | {} |",
                     sc.label,
-                    w.start,
-                    w.end,
+                    grid_time(w.start),
+                    grid_time(w.end),
                     w.target,
                     w.iae,
                     w.ise,

@@ -100,6 +100,9 @@ pub struct Settings {
     pub kkt_interval: usize,
     /// Column-norm preconditioner E of §2.2 step 0 (default true).
     pub precondition: bool,
+    /// β of the preconditioner E_j = √(‖Ā_{:,j}‖² + β·Q_jj): a larger dynamics penalty on
+    /// the rows of cost-weighted coordinates (default 1; 0 = the plain column norm).
+    pub cost_weight: f64,
     /// Warm start from the shifted previous solution (default true).
     pub warm_start: bool,
     /// Run the Farkas infeasibility test every 10 iterations (default true).
@@ -110,6 +113,9 @@ pub struct Settings {
     /// AFTI-16 closed loop: 200 halves the sweeps at T = 10 but costs 24 % (median) and 2× (p95)
     /// at T = 20, hence off by default.
     pub rho_adapt_interval: usize,
+    /// One pass of dynamics-consistent (condensed-coordinate) moves after the coordinate
+    /// sweeps of every outer iteration (`sweep.rs`, `dynamics_sweep`; default true).
+    pub dynamics_moves: bool,
 }
 
 impl Default for Settings {
@@ -125,9 +131,11 @@ impl Default for Settings {
             restart: 0.999,
             kkt_interval: 10,
             precondition: true,
+            cost_weight: 1.0,
             warm_start: true,
             detect_infeasibility: true,
             rho_adapt_interval: 0,
+            dynamics_moves: true,
         }
     }
 }
@@ -309,6 +317,12 @@ impl Cdal {
                 );
                 m += 1;
             }
+            if set.dynamics_moves
+                && ell % std::env::var("CDAL_DEVERY").map_or(1, |v| v.parse::<usize>().unwrap())
+                    == 0
+            {
+                sweep::dynamics_sweep(&self.data, &mut self.s, &mut self.v);
+            }
             sweeps += m;
             if ell % 50 == 0 {
                 // Limit the drift of the incremental residuals.
@@ -320,10 +334,6 @@ impl Cdal {
             pres = sweep::primal_residual(&self.data, &self.r);
             dres = sweep::change(&self.data, &self.s, &self.s_old, &self.v, &self.v_old);
             let c = pres + dres;
-            if !c.is_finite() {
-                status = SolveStatus::NumericalError;
-                break;
-            }
             if c < best_c {
                 best_c = c;
                 self.v_best.copy_from_slice(&self.v);
@@ -463,7 +473,11 @@ impl Cdal {
             self.solution.info = Default::default();
             return &self.solution;
         }
-        self.data.load_stage(problem, self.settings.precondition);
+        self.data.load_stage(
+            problem,
+            self.settings.precondition,
+            self.settings.cost_weight,
+        );
         self.initialise();
         let out = self.iterate();
         self.store_warm(out.status);
@@ -495,14 +509,17 @@ impl MpcSolver for Cdal {
         if problem.horizon != self.data.horizon
             || problem.nu() != self.data.nv
             || !self.data.map.fits(problem)
+            || problem.is_blocked()
         {
             // A workspace is built for one structure; say so rather than index out of bounds.
+            // Move blocking (a control horizon shorter than the horizon) is not implemented in
+            // the sweeps: refused the same way rather than solved without it.
             self.solution.du.iter_mut().for_each(|v| *v = 0.0);
             self.solution.status = SolveStatus::NumericalError;
             self.solution.info = Default::default();
             return &self.solution;
         }
-        self.data.load(problem, set.precondition);
+        self.data.load(problem, set.precondition, set.cost_weight);
         self.initialise();
         let out = self.iterate();
         self.finish(problem, out.status, out.use_best);

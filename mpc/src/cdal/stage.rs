@@ -156,6 +156,16 @@ pub(crate) struct StageData {
     /// Squared column norms a_j of Ã and b_j of B̃.
     pub a_sq: Vec<f64>,
     pub b_sq: Vec<f64>,
+    /// Impulse responses Ã^m b̃_j (m = 0…N−1): `impulse[(m·nv + j)·ns + i]` (the state
+    /// directions of the dynamics-consistent moves, `sweep.rs`).
+    pub impulse: Vec<f64>,
+    /// `impulse_curv[(len − 1)·nv + j] = R_jj + Σ_{m<len} φ_mᵀ Q̃ φ_m` with φ_m = Ã^m b̃_j: the
+    /// curvature of J along the move of v_{k,j} with len = N − k (soft penalties excluded).
+    pub impulse_curv: Vec<f64>,
+    /// State coordinates with a nonzero Q̃ column or a soft box (the slope of a move).
+    pub weighted_coords: Vec<usize>,
+    /// State coordinates with a finite bound (the step limits of a move).
+    pub bounded_coords: Vec<usize>,
 }
 
 impl StageData {
@@ -184,13 +194,18 @@ impl StageData {
             scale: vec![1.0; ns],
             a_sq: vec![0.0; ns],
             b_sq: vec![0.0; ns.max(nu)],
+            impulse: vec![0.0; p.horizon * nu * ns],
+            impulse_curv: vec![0.0; p.horizon * nu],
+            weighted_coords: Vec::with_capacity(ns),
+            bounded_coords: Vec::with_capacity(ns),
         }
     }
 
     /// Fills the data from `p` (same dimensions and output structure) and scales it; `precondition`
-    /// = false keeps E = I (for the invariance check of §2.3).
+    /// = false keeps E = I (for the invariance check of §2.3), `cost_weight` is the β of
+    /// [`StageData::precondition_and_pack`].
     #[allow(clippy::too_many_lines)] // one linear pass of data assembly, block by block
-    pub fn load(&mut self, p: &MpcProblem, precondition: bool) {
+    pub fn load(&mut self, p: &MpcProblem, precondition: bool, cost_weight: f64) {
         let (nx, nu, ny) = (p.nx(), p.nu(), p.ny());
         let ns = self.ns;
         let ext = self.map == OutputMap::Extended;
@@ -273,18 +288,28 @@ impl StageData {
             }
             self.q[sk] = -wr;
         }
-        self.precondition_and_pack(precondition);
+        self.precondition_and_pack(precondition, cost_weight);
     }
 
-    /// Scales the unscaled data in the buffers by the preconditioner E_j = ‖Ā_{:,j}‖₂ (1 for a
-    /// zero column, or everywhere when `precondition` is false) and refreshes the patterns.
-    fn precondition_and_pack(&mut self, precondition: bool) {
+    /// Scales the unscaled data in the buffers by the preconditioner
+    /// E_j = √(‖Ā_{:,j}‖₂² + β·Q_jj) (1 for a zero value, or everywhere when `precondition` is
+    /// false) and refreshes the patterns.
+    ///
+    /// Exact coordinate minimisation is invariant under a diagonal change of variables, so E
+    /// acts only through the penalty: the AL term ρ‖E r‖² is a per-row penalty ρ·E_i² on the
+    /// dynamics row of coordinate i. The column norm balances ρ against the row's coupling;
+    /// the β·Q_jj part raises the penalty on the rows of weighted (output) coordinates, whose
+    /// multipliers are the slow dual mode at a uniform penalty (AFTI-16: the pitch and
+    /// attack-angle rows, ≈ 2 000 outer iterations from a set-point step with the inner problem
+    /// solved to 1e-10; `Settings::cost_weight`).
+    fn precondition_and_pack(&mut self, precondition: bool, cost_weight: f64) {
         let (ns, nu) = (self.ns, self.nv);
         for j in 0..ns {
             let n2: f64 = (0..ns)
                 .map(|i| self.A.get(i, j).powi(2))
                 .sum::<f64>()
                 .sqrt();
+            let n2 = (n2 * n2 + cost_weight * self.Q.get(j, j)).sqrt();
             self.scale[j] = if precondition && n2 > 1e-12 { n2 } else { 1.0 };
         }
         for j in 0..ns {
@@ -322,6 +347,62 @@ impl StageData {
         for j in 0..nu {
             self.b_sq[j] = self.B.col(j).map(|(_, v)| v * v).sum();
         }
+        self.impulse_responses();
+    }
+
+    /// Fills `impulse`, `impulse_curv`, `weighted_coords` and `bounded_coords` from the scaled
+    /// data.
+    fn impulse_responses(&mut self) {
+        let (ns, nv, n) = (self.ns, self.nv, self.horizon);
+        for j in 0..nv {
+            let first = &mut self.impulse[j * ns..(j + 1) * ns];
+            first.iter_mut().for_each(|x| *x = 0.0);
+            for (i, b) in self.B.col(j) {
+                first[i] = b;
+            }
+            for m in 1..n {
+                let (head, tail) = self.impulse.split_at_mut((m * nv + j) * ns);
+                let prev = &head[((m - 1) * nv + j) * ns..((m - 1) * nv + j + 1) * ns];
+                let cur = &mut tail[..ns];
+                cur.iter_mut().for_each(|x| *x = 0.0);
+                for (c, &p) in prev.iter().enumerate() {
+                    if p != 0.0 {
+                        for (i, a) in self.A.col(c) {
+                            cur[i] += a * p;
+                        }
+                    }
+                }
+            }
+            let mut curv = self.R.get(j, j);
+            for m in 0..n {
+                let phi = &self.impulse[(m * nv + j) * ns..(m * nv + j + 1) * ns];
+                for (c, &p) in phi.iter().enumerate() {
+                    if p != 0.0 {
+                        for (i, qv) in self.Q.col(c) {
+                            curv += phi[i] * qv * p;
+                        }
+                    }
+                }
+                self.impulse_curv[m * nv + j] = curv;
+            }
+        }
+        self.weighted_coords.clear();
+        self.bounded_coords.clear();
+        for i in 0..ns {
+            if self.Q.ptr[i + 1] > self.Q.ptr[i] || self.is_soft(i) {
+                self.weighted_coords.push(i);
+            }
+            if self.s_lo[i].is_finite() || self.s_hi[i].is_finite() {
+                self.bounded_coords.push(i);
+            }
+        }
+    }
+
+    /// The impulse response Ã^m b̃_j (ns).
+    #[inline]
+    pub fn impulse_of(&self, m: usize, j: usize) -> &[f64] {
+        let at = (m * self.nv + j) * self.ns;
+        &self.impulse[at..at + self.ns]
     }
 }
 
@@ -514,6 +595,10 @@ impl StageData {
             scale: vec![1.0; ns],
             a_sq: vec![0.0; ns],
             b_sq: vec![0.0; ns.max(nv)],
+            impulse: vec![0.0; p.horizon * nv * ns],
+            impulse_curv: vec![0.0; p.horizon * nv],
+            weighted_coords: Vec::with_capacity(ns),
+            bounded_coords: Vec::with_capacity(ns),
         }
     }
 
@@ -537,7 +622,7 @@ impl StageData {
     }
 
     /// Fills the data from a stage problem and scales it.
-    pub fn load_stage(&mut self, p: &StageProblem, precondition: bool) {
+    pub fn load_stage(&mut self, p: &StageProblem, precondition: bool, cost_weight: f64) {
         let (ns, nv) = (self.ns, self.nv);
         for j in 0..ns {
             for i in 0..ns {
@@ -560,6 +645,6 @@ impl StageData {
         self.s_hi.copy_from_slice(&p.s_max);
         self.v_lo.copy_from_slice(&p.v_min);
         self.v_hi.copy_from_slice(&p.v_max);
-        self.precondition_and_pack(precondition);
+        self.precondition_and_pack(precondition, cost_weight);
     }
 }

@@ -295,3 +295,103 @@ pub(super) fn infeasible(
     }
     value > 1e-6 * ynorm
 }
+
+/// One pass of dynamics-consistent moves, stages 0…N−1, inputs in order: for input
+/// coordinate v_{k,j}, the exact minimisation of the augmented Lagrangian along
+/// `d = (δv_{k,j} = 1, δs_{k+1+m} = Ã^m b̃_j for m = 0…N−k−1)`, which leaves every dynamics
+/// residual unchanged (G d = 0), so along it only J varies: the condensed-coordinate step,
+/// with the impulse responses of `StageData::impulse` instead of a condensed matrix. The step
+/// is clipped so that every hard box holds and every soft coordinate stays on its current
+/// piece of the penalty. Returns the largest |step|.
+pub(super) fn dynamics_sweep(d: &StageData, s: &mut [f64], v: &mut [f64]) -> f64 {
+    let mut change = 0.0f64;
+    for k in 0..d.horizon {
+        for j in 0..d.nv {
+            change = change.max(dynamics_move(d, k, j, s, v));
+        }
+    }
+    change
+}
+
+/// The move of [`dynamics_sweep`] on v_{k,j}; returns |step|. First the slope and curvature
+/// of J along the direction (weighted and soft coordinates only), then the unconstrained step,
+/// shrunk coordinate by coordinate into every box (each admissible interval contains 0, so the
+/// successive clamps give the clamp into their intersection).
+#[inline]
+fn dynamics_move(d: &StageData, k: usize, j: usize, s: &mut [f64], v: &mut [f64]) -> f64 {
+    let (ns, nv, n) = (d.ns, d.nv, d.horizon);
+    let len = n - k;
+    let base = k * nv;
+    let mut g = 0.0;
+    for (i, rv) in d.R.col(j) {
+        g += rv * v[base + i];
+    }
+    let mut curv = d.impulse_curv[(len - 1) * nv + j];
+    for m in 0..len {
+        let phi = d.impulse_of(m, j);
+        let sm = &s[(k + 1 + m) * ns..(k + 2 + m) * ns];
+        for &i in &d.weighted_coords {
+            let di = phi[i];
+            if di == 0.0 {
+                continue;
+            }
+            let mut gi = d.q[i];
+            for (l, qv) in d.Q.col(i) {
+                gi += qv * sm[l];
+            }
+            if d.is_soft(i) {
+                // Outside its box a soft coordinate's penalty adds to the slope and curvature.
+                let xi = sm[i];
+                if xi > d.s_hi[i] {
+                    gi += d.soft_l1[i] + d.soft_q[i] * (xi - d.s_hi[i]);
+                    curv += d.soft_q[i] * di * di;
+                } else if xi < d.s_lo[i] {
+                    gi -= d.soft_l1[i] + d.soft_q[i] * (d.s_lo[i] - xi);
+                    curv += d.soft_q[i] * di * di;
+                }
+            }
+            g += gi * di;
+        }
+    }
+    let x = v[base + j];
+    let mut t = (-g / curv).clamp(d.v_lo[j] - x, d.v_hi[j] - x);
+    for m in 0..len {
+        if t == 0.0 {
+            break;
+        }
+        let phi = d.impulse_of(m, j);
+        let sm = &s[(k + 1 + m) * ns..(k + 2 + m) * ns];
+        for &i in &d.bounded_coords {
+            let di = phi[i];
+            let (xi, lo, hi) = (sm[i], d.s_lo[i], d.s_hi[i]);
+            let y = xi + t * di;
+            if xi > hi {
+                // Only a soft coordinate is outside its box: it stays on its piece, back to
+                // the boundary at most.
+                if y < hi {
+                    t = (hi - xi) / di;
+                }
+            } else if xi < lo {
+                if y > lo {
+                    t = (lo - xi) / di;
+                }
+            } else if y > hi {
+                t = (hi - xi) / di;
+            } else if y < lo {
+                t = (lo - xi) / di;
+            }
+        }
+    }
+    if t == 0.0 || !t.is_finite() {
+        return 0.0;
+    }
+    v[base + j] = x + t;
+    for m in 0..len {
+        let phi = d.impulse_of(m, j);
+        let sm = &mut s[(k + 1 + m) * ns..(k + 2 + m) * ns];
+        for (si, &p) in sm.iter_mut().zip(phi) {
+            *si += t * p;
+        }
+    }
+    t.abs()
+}

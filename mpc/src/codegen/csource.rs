@@ -106,8 +106,10 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
         h,
         " *\n * Solver: CDAL, {} stage coordinates and {} inputs per stage, rho = {}, at most {}\n\
          \x20* outer iterations of {} sweep(s), eps_primal = {}, eps_dual = {}, restart = {},\n\
-         \x20* warm start {}, infeasibility test {}, penalty adaptation every {} iterations (0 = off).\n\
-         \x20* Scaling: the CDAL column-norm preconditioner E (stage coordinate scale factors):",
+         \x20* warm start {}, infeasibility test {}, penalty adaptation every {} iterations (0 = off),\n\
+         \x20* dynamics-consistent moves {}.\n\
+         \x20* Scaling: the CDAL preconditioner E = sqrt(column norm^2 + {} * Q_jj) (stage coordinate\n\
+         \x20* scale factors):",
         d.ns,
         d.nv,
         double(s.rho),
@@ -118,7 +120,9 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
         double(s.restart),
         if s.warm_start { "on" } else { "off" },
         if s.detect_infeasibility { "on" } else { "off" },
-        s.rho_adapt_interval
+        s.rho_adapt_interval,
+        if s.dynamics_moves { "on" } else { "off" },
+        double(s.cost_weight)
     );
     let scales: Vec<String> = d.scale.iter().map(|&x| double(x)).collect();
     for chunk in scales.chunks(4) {
@@ -212,6 +216,21 @@ fn data_section(spec: &ControllerSpec, d: &StageData) -> String {
     doubles(&mut o, "V_LO", &d.v_lo);
     doubles(&mut o, "V_HI", &d.v_hi);
     doubles(&mut o, "SCALE", &d.scale);
+    if s.dynamics_moves {
+        o.push_str(
+            "\n/* Dynamics-consistent moves: impulse responses A^m B e_j, curvatures of J along them. */\n",
+        );
+        let _ = writeln!(
+            o,
+            "enum {{ N_WEIGHTED = {}, N_BOUNDED = {} }};",
+            d.weighted_coords.len(),
+            d.bounded_coords.len()
+        );
+        doubles(&mut o, "IMPULSE", &d.impulse);
+        doubles(&mut o, "IMPULSE_CURV", &d.impulse_curv);
+        ints(&mut o, "WEIGHTED_IDX", &d.weighted_coords);
+        ints(&mut o, "BOUNDED_IDX", &d.bounded_coords);
+    }
     o.push_str("\n/* Per-sample data: output positions in the stage state, Wy, bounds, linearisation point. */\n");
     let out_idx: Vec<usize> = match &d.map {
         OutputMap::Selection(sel) => sel.clone(),
@@ -356,6 +375,86 @@ static int infeasible(void)
 }
 ";
 
+/// The dynamics-consistent moves (cdal/sweep.rs `dynamics_sweep`; hard boxes only, as the
+/// generator refuses soft outputs).
+const DYNAMICS_FN: &str = r"
+/* Exact minimisation along v_{k,j} += t, s_{k+1+m} += t A^m B e_j (no residual changes). */
+static void dynamics_move(int k, int j)
+{
+    int len = NH - k, base = k * NV, m, p, w;
+    double g = 0.0, curv, x, t;
+    for (p = R_PTR[j]; p < R_PTR[j + 1]; ++p) {
+        g += R_VAL[p] * v[base + R_IDX[p]];
+    }
+    curv = IMPULSE_CURV[(len - 1) * NV + j];
+    for (m = 0; m < len; ++m) {
+        const double *phi = &IMPULSE[(m * NV + j) * NS];
+        const double *sm = &s[(k + 1 + m) * NS];
+        for (w = 0; w < N_WEIGHTED; ++w) {
+            int i = WEIGHTED_IDX[w];
+            double di = phi[i], gi;
+            if (di == 0.0) {
+                continue;
+            }
+            gi = q[i];
+            for (p = Q_PTR[i]; p < Q_PTR[i + 1]; ++p) {
+                gi += Q_VAL[p] * sm[Q_IDX[p]];
+            }
+            g += gi * di;
+        }
+    }
+    x = v[base + j];
+    t = clampd(-g / curv, V_LO[j] - x, V_HI[j] - x);
+    for (m = 0; m < len; ++m) {
+        const double *phi = &IMPULSE[(m * NV + j) * NS];
+        const double *sm = &s[(k + 1 + m) * NS];
+        if (t == 0.0) {
+            break;
+        }
+        for (w = 0; w < N_BOUNDED; ++w) {
+            int i = BOUNDED_IDX[w];
+            double di = phi[i], xi = sm[i], lo = S_LO[i], hi = S_HI[i];
+            double y = xi + t * di;
+            if (xi > hi) {
+                if (y < hi) {
+                    t = (hi - xi) / di;
+                }
+            } else if (xi < lo) {
+                if (y > lo) {
+                    t = (lo - xi) / di;
+                }
+            } else if (y > hi) {
+                t = (hi - xi) / di;
+            } else if (y < lo) {
+                t = (lo - xi) / di;
+            }
+        }
+    }
+    if (t == 0.0 || !is_finite(t)) {
+        return;
+    }
+    v[base + j] = x + t;
+    for (m = 0; m < len; ++m) {
+        const double *phi = &IMPULSE[(m * NV + j) * NS];
+        double *sm = &s[(k + 1 + m) * NS];
+        int i;
+        for (i = 0; i < NS; ++i) {
+            sm[i] += t * phi[i];
+        }
+    }
+}
+
+static void dynamics_sweep(void)
+{
+    int k, j;
+    for (k = 0; k < NH; ++k) {
+        for (j = 0; j < NV; ++j) {
+            dynamics_move(k, j);
+        }
+    }
+}
+";
+
 /// The algorithm, after the data section (tokens `@name@` and `@EXT@` replaced).
 const ALGORITHM: &str = r"
 /* Workspace (scaled stage form; see cdal/mod.rs). */
@@ -468,6 +567,7 @@ static double input_update(double rho, int k, int j)
     return fabs(delta);
 }
 
+@DYN_FN@
 /* One reverse-cyclic sweep: stages NH..1, states then inputs, each in reverse. */
 static double sweep(double rho)
 {
@@ -643,7 +743,7 @@ static int iterate(int *use_best)
         for (i = 0; i < NH * NV; ++i) {
             v_old[i] = v[i];
         }
-@INNER@        if (ell % 50 == 0) {
+@INNER@@DYN_CALL@        if (ell % 50 == 0) {
             residuals();
         }
         for (i = 0; i < NH * NS; ++i) {
@@ -818,6 +918,15 @@ pub(super) fn source(spec: &ControllerSpec, d: &StageData) -> String {
             },
         )
         .replace("@INNER@", inner_loop(spec))
+        .replace(
+            "@DYN_CALL@",
+            if s.dynamics_moves {
+                "        dynamics_sweep();\n"
+            } else {
+                ""
+            },
+        )
+        .replace("@DYN_FN@", if s.dynamics_moves { DYNAMICS_FN } else { "" })
         .replace(
             "@RHO_ADAPT@",
             if s.rho_adapt_interval > 0 {

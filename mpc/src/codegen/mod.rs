@@ -170,6 +170,13 @@ fn validate(spec: &ControllerSpec) -> Result<(), CodegenError> {
                 .into(),
         ));
     }
+    if p.is_blocked() {
+        return Err(CodegenError::Invalid(
+            "move blocking (a control horizon shorter than the horizon) is not supported by the \
+             generated CDAL C; generate with CONTROL = PREDICTION"
+                .into(),
+        ));
+    }
     check_len("state_names", spec.state_names.len(), nx)?;
     check_len("input_names", spec.input_names.len(), nu)?;
     check_len("output_names", spec.output_names.len(), ny)?;
@@ -230,7 +237,11 @@ fn validate(spec: &ControllerSpec) -> Result<(), CodegenError> {
 /// The scaled stage data of `spec`'s problem, as [`crate::cdal::Cdal`] builds them.
 fn stage_data(spec: &ControllerSpec) -> Result<StageData, CodegenError> {
     let mut d = StageData::new(&spec.problem);
-    d.load(&spec.problem, spec.settings.precondition);
+    d.load(
+        &spec.problem,
+        spec.settings.precondition,
+        spec.settings.cost_weight,
+    );
     for j in 0..d.ns {
         if d.s_lo[j] > d.s_hi[j] {
             return Err(CodegenError::Invalid(format!(

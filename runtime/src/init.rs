@@ -12,6 +12,33 @@
 //! step, each component limited to 99 % of its distance to a bound (fraction to the boundary);
 //! a trial point with a non-finite residual or Jacobian is backtracked from. A failure names
 //! the block, its unknowns, its worst equations and the residual norm reached ([`InitError`]).
+//!
+//! # Convergence (scale-aware)
+//!
+//! An absolute residual tolerance is wrong for badly scaled rows: `v = Z R T / P` with `v` of
+//! order 1e-4 m³/mol has residuals of order 1e-14 when `v` is off by 1e-10 relative, while an
+//! energy balance in J has residuals of 1e-6 at full accuracy. So a block is converged when
+//! both hold, with `w_j = rtol·|y_j| + atol` ([`InitOptions`]):
+//!
+//! * **residual**: every row is within what steps of `w` would change it,
+//!   `|r_i| ≤ Σ_j |∂r_i/∂y_j|·w_j` — the sum runs over the whole Jacobian row (the block's
+//!   unknowns and the variables of earlier blocks), so the row's scale is the size of its terms;
+//! * **step**: the Newton step is below the tolerance, `max_j |Δ_j| / w_j ≤ 1`. It is either the
+//!   step computed at the point (then taken: the error after it is second order) or, to save
+//!   the last factorisation, estimated from the contraction of the last two full steps:
+//!   `ρ/(1−ρ)·‖Δ_k‖_w ≤ 1` with `ρ = ‖Δ_k‖_w / ‖Δ_{k−1}‖_w < 1`.
+//!
+//! At the round-off floor the step of an ill-conditioned block may stay above `w` while no
+//! trial point reduces the residual any more; a point whose residual test holds is then
+//! accepted (the step test cannot be met in floating point). A point failing the residual test
+//! is never accepted.
+//!
+//! # Workspace
+//!
+//! Everything a solve needs — residual and Jacobian values, the step, the block matrices (dense
+//! LU for small blocks, faer's sparse LU with its symbolic analysis and numeric storage for
+//! large ones, [`crate::linsolve`]) — is allocated when the [`Initialiser`] is built; the
+//! Newton iterations do not allocate.
 
 use crate::dae::{SemiExplicitDae, Structure};
 use crate::error::{InitError, InitFailure};
@@ -55,18 +82,25 @@ pub struct BltBlock {
     pub unknowns: Vec<usize>,
 }
 
-/// Newton settings.
+/// Newton settings. Each unknown `y_j` has the tolerance `w_j = rtol·|y_j| + atol`; a block is
+/// converged when its Newton step is below `w` and every residual row is within what steps of
+/// `w` would change it (module docs, "Convergence").
 #[derive(Debug, Clone, PartialEq)]
 pub struct InitOptions {
-    /// Convergence when the max-norm of the block residual is at most this.
-    pub residual_tolerance: f64,
+    /// Relative tolerance of the unknowns (default 1e-10).
+    pub rtol: f64,
+    /// Absolute tolerance of the unknowns (default 1e-15): it only matters for unknowns whose
+    /// value is (near) zero, so it is far below the smallest physical magnitudes (a mole
+    /// fraction of 1e-5 known to 1e-10 relative is 1e-15 absolute).
+    pub atol: f64,
     pub max_iterations: usize,
 }
 
 impl Default for InitOptions {
     fn default() -> Self {
         Self {
-            residual_tolerance: 1e-10,
+            rtol: 1e-10,
+            atol: 1e-15,
             max_iterations: 50,
         }
     }
@@ -89,6 +123,11 @@ struct Block {
     unknowns: Vec<usize>,
     /// Pattern indices `k` that fall in this block, with their local (row, column).
     entries: Vec<usize>,
+    /// Every pattern index `k` of the block's rows (all columns, also those of earlier
+    /// blocks), grouped by local row: `row_terms[row_start[l]..row_start[l + 1]]` (the row
+    /// scales of the residual test).
+    row_start: Vec<usize>,
+    row_terms: Vec<usize>,
     matrix: BlockMatrix,
 }
 
@@ -106,6 +145,8 @@ pub(crate) struct Initialiser {
     jac_values: Vec<f64>,
     step: Vec<f64>,
     saved: Vec<f64>,
+    /// Whether the last line search met a trial point with a finite residual.
+    finite_trial: bool,
     options: InitOptions,
 }
 
@@ -165,6 +206,23 @@ impl Initialiser {
                 }
             }
             let matrix = BlockMatrix::new(unknowns.len(), &local);
+            let mut row_count = vec![0usize; equations.len() + 1];
+            for &(i, _) in &structure.pattern {
+                if local_row[i] != usize::MAX {
+                    row_count[local_row[i] + 1] += 1;
+                }
+            }
+            for l in 0..equations.len() {
+                row_count[l + 1] += row_count[l];
+            }
+            let row_start = row_count.clone();
+            let mut row_terms = vec![0usize; row_start[equations.len()]];
+            for (k, &(i, _)) in structure.pattern.iter().enumerate() {
+                if local_row[i] != usize::MAX {
+                    row_terms[row_count[local_row[i]]] = k;
+                    row_count[local_row[i]] += 1;
+                }
+            }
             for &r in &equations {
                 local_row[r] = usize::MAX;
             }
@@ -175,6 +233,8 @@ impl Initialiser {
                 equations,
                 unknowns,
                 entries,
+                row_start,
+                row_terms,
                 matrix,
             });
         }
@@ -186,6 +246,7 @@ impl Initialiser {
             jac_values: vec![0.0; structure.pattern.len()],
             step: vec![0.0; max_block],
             saved: vec![0.0; max_block],
+            finite_trial: false,
             options: options.clone(),
         })
     }
@@ -278,37 +339,38 @@ impl Initialiser {
         u: &[f64],
         report: &mut InitReport,
     ) -> Result<(), InitError> {
-        let tol = self.options.residual_tolerance;
         let m = self.blocks[b].unknowns.len();
         if m == 0 {
             return Ok(());
         }
         dae.residual(t, y, u, &mut self.residual);
         report.residual_evaluations += 1;
-        let mut norm = self.block_norm(b);
         // The Jacobian is evaluated at the start point and then at every accepted trial point
         // (where it is also checked for finiteness, so a trial whose derivatives are not finite
         // is backtracked from like one whose residual is not finite).
         let mut jacobian_current = false;
-        for iteration in 0..=self.options.max_iterations {
+        // Weighted norms of the last two full (undamped, unclamped) Newton steps, newest first.
+        let mut full_steps: [Option<f64>; 2] = [None, None];
+        for iteration in 0..self.options.max_iterations {
+            let norm = self.block_norm(b);
             if norm.is_nan() || norm.is_infinite() {
                 return Err(self.fail(dae, b, InitFailure::NonFinite, iteration, t));
-            }
-            if norm <= tol {
-                report.iterations += iteration;
-                return Ok(());
-            }
-            if iteration == self.options.max_iterations {
-                break;
             }
             if !jacobian_current {
                 dae.jacobian_values(t, y, u, &mut self.jac_values);
             }
-            let block = &mut self.blocks[b];
+            let block = &self.blocks[b];
             let jac = &self.jac_values;
             if block.entries.iter().any(|&k| !jac[k].is_finite()) {
                 return Err(self.fail(dae, b, InitFailure::NonFinite, iteration, t));
             }
+            let residual_ok = self.residual_within_tolerance(b, y);
+            if residual_ok && contracted_below_tolerance(full_steps) {
+                // The contraction of the last two full steps bounds the remaining error.
+                report.iterations += iteration;
+                return Ok(());
+            }
+            let block = &mut self.blocks[b];
             block.matrix.fill(|l| jac[block.entries[l]]);
             let step = &mut self.step[..m];
             for (s, &r) in step.iter_mut().zip(&block.equations) {
@@ -317,70 +379,60 @@ impl Initialiser {
             if !block.matrix.solve_in_place(step) {
                 return Err(self.fail(dae, b, InitFailure::SingularJacobian, iteration, t));
             }
+            let (rtol, atol) = (self.options.rtol, self.options.atol);
+            let step_norm = block
+                .unknowns
+                .iter()
+                .zip(step.iter())
+                .map(|(&c, s)| s.abs() / (rtol * y[c].abs() + atol))
+                .fold(0.0, f64::max);
             for (s, &c) in self.saved[..m].iter_mut().zip(&block.unknowns) {
                 *s = y[c];
             }
-            // Backtracking on ½‖r‖² along the step, each component kept strictly inside its
-            // bounds by the fraction-to-the-boundary rule: it never moves more than
-            // FRACTION_TO_BOUNDARY of its distance to a bound (a component starting on a bound
-            // may move away from it but not past it). A trial point where the residual or the
-            // block Jacobian is not finite is treated as a failed trial: the step is halved.
-            let phi0 = self.half_squared(b);
-            let mut alpha = 1.0;
-            let mut accepted = false;
-            let mut finite_trial = false;
-            while alpha >= 1e-10 {
-                let block = &self.blocks[b];
-                for (l, &c) in block.unknowns.iter().enumerate() {
-                    let x0 = self.saved[l];
-                    let lo = x0 - FRACTION_TO_BOUNDARY * (x0 - self.structure.lower[c]);
-                    let hi = x0 + FRACTION_TO_BOUNDARY * (self.structure.upper[c] - x0);
-                    y[c] = (x0 + alpha * self.step[l]).clamp(lo, hi);
-                }
-                dae.residual(t, y, u, &mut self.residual);
-                report.residual_evaluations += 1;
-                let phi = self.half_squared(b);
-                if phi.is_finite() {
-                    if phi <= (1.0 - 2e-4 * alpha) * phi0 {
-                        if self.block_norm(b) <= tol {
-                            // Converged: no further Newton step, no Jacobian needed.
-                            finite_trial = true;
-                            accepted = true;
-                            break;
-                        }
-                        dae.jacobian_values(t, y, u, &mut self.jac_values);
-                        let jac = &self.jac_values;
-                        if self.blocks[b].entries.iter().all(|&k| jac[k].is_finite()) {
-                            finite_trial = true;
-                            accepted = true;
-                            break;
-                        }
-                    } else {
-                        finite_trial = true;
-                    }
-                }
-                alpha *= 0.5;
+            if residual_ok && step_norm <= 1.0 {
+                // Converged: take this last (tiny) step, whose error is second order.
+                self.move_along_step(b, 1.0, y);
+                report.iterations += iteration + 1;
+                return Ok(());
             }
-            if !accepted {
+            let outcome = self.line_search(dae, b, t, y, u, report);
+            let Some(full) = outcome else {
                 // Name the offending equations of the last (non-finite) trial when no trial
                 // point was finite; otherwise report the residual at the last iterate.
-                let non_finite = if finite_trial {
-                    None
-                } else {
-                    Some(self.fail(dae, b, InitFailure::NonFinite, iteration + 1, t))
-                };
+                let non_finite = (!self.finite_trial)
+                    .then(|| self.fail(dae, b, InitFailure::NonFinite, iteration + 1, t));
                 let block = &self.blocks[b];
                 for (l, &c) in block.unknowns.iter().enumerate() {
                     y[c] = self.saved[l];
                 }
                 dae.residual(t, y, u, &mut self.residual);
                 report.residual_evaluations += 1;
+                if residual_ok && non_finite.is_none() {
+                    // The round-off floor: no trial reduces a residual that already passes
+                    // its test (module docs).
+                    report.iterations += iteration + 1;
+                    return Ok(());
+                }
                 return Err(non_finite.unwrap_or_else(|| {
                     self.fail(dae, b, InitFailure::LineSearch, iteration + 1, t)
                 }));
-            }
+            };
             jacobian_current = true;
-            norm = self.block_norm(b);
+            full_steps = if full {
+                [Some(step_norm), full_steps[0]]
+            } else {
+                [None, None]
+            };
+        }
+        // The last iterate converged if its residual test holds and the contraction of the
+        // last two full steps bounds its error; otherwise the iteration limit is the failure.
+        let norm = self.block_norm(b);
+        if norm.is_finite()
+            && self.residual_within_tolerance(b, y)
+            && contracted_below_tolerance(full_steps)
+        {
+            report.iterations += self.options.max_iterations;
+            return Ok(());
         }
         Err(self.fail(
             dae,
@@ -391,12 +443,97 @@ impl Initialiser {
         ))
     }
 
+    /// Backtracking on ½‖r‖² along the step from `saved`, each component kept strictly inside
+    /// its bounds by the fraction-to-the-boundary rule: it never moves more than
+    /// FRACTION_TO_BOUNDARY of its distance to a bound (a component starting on a bound may
+    /// move away from it but not past it). A trial point where the residual or the block
+    /// Jacobian is not finite is treated as a failed trial: the step is halved. On acceptance
+    /// the residual and the Jacobian are those of the new point and the result says whether
+    /// the full, unclamped Newton step was taken; `None` when no trial was accepted (then
+    /// `finite_trial` tells whether any trial point was finite).
+    fn line_search(
+        &mut self,
+        dae: &dyn SemiExplicitDae,
+        b: usize,
+        t: f64,
+        y: &mut [f64],
+        u: &[f64],
+        report: &mut InitReport,
+    ) -> Option<bool> {
+        let phi0 = self.half_squared(b);
+        let mut alpha = 1.0;
+        self.finite_trial = false;
+        while alpha >= 1e-10 {
+            let unclamped = self.move_along_step(b, alpha, y);
+            dae.residual(t, y, u, &mut self.residual);
+            report.residual_evaluations += 1;
+            let phi = self.half_squared(b);
+            if phi.is_finite() {
+                self.finite_trial = true;
+                if phi <= (1.0 - 2e-4 * alpha) * phi0 {
+                    dae.jacobian_values(t, y, u, &mut self.jac_values);
+                    let jac = &self.jac_values;
+                    if self.blocks[b].entries.iter().all(|&k| jac[k].is_finite()) {
+                        return Some(alpha == 1.0 && unclamped);
+                    }
+                }
+            }
+            alpha *= 0.5;
+        }
+        None
+    }
+
+    /// Set the block's unknowns to `saved + alpha·step`, each component limited by the
+    /// fraction-to-the-boundary rule. True when no component was limited.
+    fn move_along_step(&self, b: usize, alpha: f64, y: &mut [f64]) -> bool {
+        let mut unclamped = true;
+        for (l, &c) in self.blocks[b].unknowns.iter().enumerate() {
+            let x0 = self.saved[l];
+            let lo = x0 - FRACTION_TO_BOUNDARY * (x0 - self.structure.lower[c]);
+            let hi = x0 + FRACTION_TO_BOUNDARY * (self.structure.upper[c] - x0);
+            let trial = x0 + alpha * self.step[l];
+            y[c] = trial.clamp(lo, hi);
+            unclamped &= y[c] == trial;
+        }
+        unclamped
+    }
+
+    /// The residual test of the module docs at the current point (residual and Jacobian
+    /// values current): `|r_i| ≤ Σ_j |∂r_i/∂y_j|·(rtol·|y_j| + atol)` for every row of block `b`.
+    fn residual_within_tolerance(&self, b: usize, y: &[f64]) -> bool {
+        let block = &self.blocks[b];
+        let (rtol, atol) = (self.options.rtol, self.options.atol);
+        block.equations.iter().enumerate().all(|(l, &r)| {
+            let terms = &block.row_terms[block.row_start[l]..block.row_start[l + 1]];
+            let scale: f64 = terms
+                .iter()
+                .map(|&k| {
+                    let c = self.structure.pattern[k].1;
+                    self.jac_values[k].abs() * (rtol * y[c].abs() + atol)
+                })
+                .sum();
+            self.residual[r].abs() <= scale
+        })
+    }
+
     fn half_squared(&self, b: usize) -> f64 {
         0.5 * self.blocks[b]
             .equations
             .iter()
             .map(|&r| self.residual[r] * self.residual[r])
             .sum::<f64>()
+    }
+}
+
+/// The error estimate of the module docs from the weighted norms of the last two full Newton
+/// steps (newest first): contraction `ρ < 1` and `ρ/(1−ρ)·‖Δ_k‖_w ≤ 1`.
+fn contracted_below_tolerance(full_steps: [Option<f64>; 2]) -> bool {
+    match full_steps {
+        [Some(last), Some(before)] if last < before => {
+            let rho = last / before;
+            rho / (1.0 - rho) * last <= 1.0
+        }
+        _ => false,
     }
 }
 

@@ -12,6 +12,7 @@
 
 use diffsol::matrix::sparsity::MatrixSparsity;
 use std::cell::RefCell;
+use std::rc::Rc;
 
 use diffsol::{Context, FaerSparseMat, FaerVec, Matrix, MatrixCommon, Vector};
 use diffsol_la::{LaError, LinearOp, LinearSolver};
@@ -232,10 +233,36 @@ impl General {
 }
 
 /// Banded LU when the pattern is narrow enough, faer's general sparse LU otherwise.
-#[derive(Default)]
+///
+/// Clones share one factorisation (`Rc`): the simulator hands a clone to every diffsol solver
+/// it creates (one per advance, i.e. per MPC sample), so the symbolic analysis is done once per
+/// pattern rather than once per solver, and a Newton matrix equal to the one already factored
+/// (the same carried Jacobian and step size after a restart) is not factored again.
+#[derive(Default, Clone)]
 pub(crate) struct BandedOrSparseLu {
+    shared: Rc<RefCell<Factorisation>>,
+}
+
+#[derive(Default)]
+struct Factorisation {
     band: Option<Band>,
     general: Option<General>,
+    /// The pattern the current analysis is for.
+    indices: Vec<(usize, usize)>,
+    /// The matrix values of the current factorisation (empty: none yet).
+    factored: Vec<f64>,
+    /// Factorisations skipped because the matrix had not changed.
+    reused: usize,
+}
+
+impl Factorisation {
+    fn matrix_mut(&mut self) -> Option<&mut FaerSparseMat<f64>> {
+        match (self.band.as_mut(), self.general.as_mut()) {
+            (Some(b), _) => Some(&mut b.a),
+            (None, Some(g)) => Some(&mut g.a),
+            (None, None) => None,
+        }
+    }
 }
 
 /// Whether a band of `2 kl + ku + 1` rows is worth it for this many non-zeros.
@@ -251,22 +278,33 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
         let n = op.nrows();
         let sparsity = op.sparsity();
         let single_batch = op.context().nbatch() == 1;
+        let mut f = self.shared.borrow_mut();
+        let indices = sparsity
+            .as_ref()
+            .map(<_ as MatrixSparsity<FaerSparseMat<f64>>>::indices)
+            .unwrap_or_default();
+        let same = f.matrix_mut().is_some_and(|a| a.nrows() == n) && f.indices == indices;
+        if same && !indices.is_empty() {
+            return;
+        }
+        f.factored.clear();
+        f.band = None;
+        f.general = None;
         if let Some(sp) = sparsity.as_ref().filter(|_| single_batch) {
-            let idx = <_ as MatrixSparsity<FaerSparseMat<f64>>>::indices(sp);
-            let kl = idx
+            let kl = indices
                 .iter()
                 .map(|&(i, j)| i.saturating_sub(j))
                 .max()
                 .unwrap_or(0);
-            let ku = idx
+            let ku = indices
                 .iter()
                 .map(|&(i, j)| j.saturating_sub(i))
                 .max()
                 .unwrap_or(0);
-            if n > 0 && band_pays(n, kl, ku, idx.len()) {
+            if n > 0 && band_pays(n, kl, ku, indices.len()) {
                 let ld = 2 * kl + ku + 1;
-                let a = FaerSparseMat::new_from_sparsity(n, n, sparsity.clone(), *op.context());
-                self.band = Some(Band {
+                let a = FaerSparseMat::new_from_sparsity(n, n, Some(sp.clone()), *op.context());
+                f.band = Some(Band {
                     n,
                     kl,
                     ku,
@@ -276,62 +314,84 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
                     singular: false,
                     a,
                 });
+                f.indices = indices;
                 return;
             }
         }
-        self.band = None;
         let a = FaerSparseMat::new_from_sparsity(n, n, sparsity, *op.context());
-        self.general = Some(General::new(a));
+        f.general = Some(General::new(a));
+        f.indices = indices;
     }
 
     fn set_linearisation<C>(&mut self, op: &C)
     where
         C: LinearOp<T = f64, V = FaerVec<f64>, M = FaerSparseMat<f64>, C = diffsol::FaerContext>,
     {
-        match self.band.as_mut() {
-            Some(band) => {
-                op.matrix_inplace(&mut band.a);
+        let mut guard = self.shared.borrow_mut();
+        let Factorisation {
+            band,
+            general,
+            factored,
+            reused,
+            ..
+        } = &mut *guard;
+        let a = match (band.as_mut(), general.as_mut()) {
+            (Some(b), _) => &mut b.a,
+            (None, Some(g)) => &mut g.a,
+            (None, None) => panic!("set_sparsity before set_linearisation"),
+        };
+        op.matrix_inplace(a);
+        let values = a.inner()[0].val();
+        if !factored.is_empty() && factored.as_slice() == values {
+            *reused += 1;
+            return;
+        }
+        factored.clear();
+        factored.extend_from_slice(values);
+        match (band.as_mut(), general.as_mut()) {
+            (Some(band), _) => {
                 band.load();
                 band.factor();
             }
-            None => {
-                let g = self
-                    .general
-                    .as_mut()
-                    .expect("set_sparsity before set_linearisation");
-                op.matrix_inplace(&mut g.a);
-                g.factor();
-            }
+            (None, Some(g)) => g.factor(),
+            (None, None) => {}
         }
     }
 
     fn solve_in_place(&self, x: &mut FaerVec<f64>) -> Result<(), LaError> {
-        match self.band.as_ref() {
+        let f = self.shared.borrow();
+        match f.band.as_ref() {
             Some(band) => {
                 x.for_each_batch_host([], |b, [], _| band.solve(b));
                 finite_or_singular(band, x)
             }
-            None => self.general_solver()?.solve(x, false),
+            None => general_solver(&f)?.solve(x, false),
         }
     }
 
     fn solve_transpose_in_place(&self, x: &mut FaerVec<f64>) -> Result<(), LaError> {
-        match self.band.as_ref() {
+        let f = self.shared.borrow();
+        match f.band.as_ref() {
             Some(band) => {
                 x.for_each_batch_host([], |b, [], _| band.solve_transpose(b));
                 finite_or_singular(band, x)
             }
-            None => self.general_solver()?.solve(x, true),
+            None => general_solver(&f)?.solve(x, true),
         }
     }
 }
 
 impl BandedOrSparseLu {
-    fn general_solver(&self) -> Result<&General, LaError> {
-        self.general
-            .as_ref()
-            .ok_or_else(|| LaError::Other("linear solver used before set_sparsity".into()))
+    /// Factorisations skipped so far because the Newton matrix had not changed.
+    pub fn reused_factorisations(&self) -> usize {
+        self.shared.borrow().reused
     }
+}
+
+fn general_solver(f: &Factorisation) -> Result<&General, LaError> {
+    f.general
+        .as_ref()
+        .ok_or_else(|| LaError::Other("linear solver used before set_sparsity".into()))
 }
 
 /// A singular band factorisation leaves non-finite values: report it as a linear-solver error

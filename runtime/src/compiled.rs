@@ -309,6 +309,10 @@ impl SemiExplicitDae for CompiledDae<'_> {
     fn bounds(&self, i: usize) -> (f64, f64) {
         self.y_bounds(i)
     }
+    /// The derivative unknowns `w = x'` stay out of the error test (issue 4).
+    fn in_error_test(&self, i: usize) -> bool {
+        !(self.nx..2 * self.nx).contains(&i)
+    }
 }
 
 /// What fixes the `nx` extra degrees of freedom at the initial time.

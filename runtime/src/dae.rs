@@ -54,6 +54,14 @@ pub trait SemiExplicitDae {
     fn jacobian_pattern(&self) -> Vec<(usize, usize)>;
     /// Values of `∂[f; g]/∂y` at `(t, y, u)`, in the order of [`Self::jacobian_pattern`].
     fn jacobian_values(&self, t: f64, y: &[f64], u: &[f64], values: &mut [f64]);
+    /// Whether variable `i` of `y` takes part in the integrator's local error test (and its
+    /// Newton convergence test). Default: every variable. An implementor leaves out variables
+    /// that are fixed by the others once those have converged, such as derivatives introduced as
+    /// algebraic unknowns (`w = x'` of [`crate::compiled::CompiledDae`]): controlling them
+    /// would control the error of `x'`, one order stricter than that of `x`, and costs steps.
+    fn in_error_test(&self, _i: usize) -> bool {
+        true
+    }
     /// Bounds `(lower, upper)` of variable `i` of `y` (may be infinite).
     fn bounds(&self, _i: usize) -> (f64, f64) {
         (f64::NEG_INFINITY, f64::INFINITY)

@@ -140,6 +140,11 @@ pub(crate) struct DaeEquations<'d, M: Storage> {
     slots: RefCell<Vec<usize>>,
     /// Host copy of the state for Jacobian evaluations.
     host: RefCell<Vec<f64>>,
+    /// Hand the last evaluated Jacobian to the next Newton-matrix setup instead of evaluating
+    /// a new one (set when a solver is re-created, e.g. at an MPC sample: the new solver starts
+    /// with the matrix the previous one was using, as a solver kept alive would). Cleared by
+    /// that setup, so a Newton failure afterwards evaluates a fresh Jacobian.
+    pub carry_jacobian: Cell<bool>,
     pub counters: Counters,
 }
 
@@ -164,9 +169,20 @@ impl<'d, M: Storage> DaeEquations<'d, M> {
             jac_values: RefCell::new(vec![0.0; structure.pattern.len()]),
             slots: RefCell::new(Vec::new()),
             host: RefCell::new(vec![0.0; n]),
+            carry_jacobian: Cell::new(false),
             pattern: structure.pattern.clone(),
             counters: Counters::default(),
         }
+    }
+
+    /// Copy the last evaluated Jacobian values (pattern order) into `out`; their evaluation
+    /// count, or `None` before the first evaluation.
+    pub fn last_jacobian(&self, out: &mut [f64]) -> Option<usize> {
+        let count = self.counters.jacobians.get();
+        (count > 0).then(|| {
+            out.copy_from_slice(&self.jac_values.borrow());
+            count
+        })
     }
 
     fn eval_jacobian(&self, x: &V<M>, t: f64) {
@@ -245,7 +261,9 @@ impl<M: Storage> NonLinearOpJacobian for RhsOp<'_, '_, M> {
     }
     fn jacobian_inplace(&self, x: &Self::V, t: f64, y: &mut Self::M) {
         let eq = self.0;
-        eq.eval_jacobian(x, t);
+        if !(eq.carry_jacobian.replace(false) && eq.counters.jacobians.get() > 0) {
+            eq.eval_jacobian(x, t);
+        }
         M::fill_jacobian(
             y,
             &eq.pattern,

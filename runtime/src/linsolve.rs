@@ -25,6 +25,8 @@ pub(crate) enum BlockMatrix {
         values: Vec<f64>,
         slot: Vec<usize>,
         symbolic: Option<SymbolicLu<usize>>,
+        /// The factors of the last [`BlockMatrix::factor`].
+        lu: Option<Box<Lu<usize, f64>>>,
     },
 }
 
@@ -65,6 +67,7 @@ impl BlockMatrix {
             row_idx,
             slot,
             symbolic,
+            lu: None,
         }
     }
 
@@ -87,14 +90,23 @@ impl BlockMatrix {
 
     /// Solve `A x = rhs` in place. Returns false if A is singular or the result is not finite.
     pub fn solve_in_place(&mut self, rhs: &mut [f64]) -> bool {
+        self.factor() && self.solve_factored(rhs)
+    }
+
+    /// Factor the values last filled in. False if the matrix is singular; then
+    /// [`Self::solve_factored`] fails until a successful factorisation.
+    pub fn factor(&mut self) -> bool {
         match self {
             BlockMatrix::Dense {
                 n, values, pivots, ..
             } => {
-                if !dense_lu_in_place(*n, values, pivots) {
-                    return false;
+                pivots.resize(*n, 0);
+                if dense_lu_in_place(*n, values, pivots) {
+                    true
+                } else {
+                    pivots.clear();
+                    false
                 }
-                dense_lu_solve(*n, values, pivots, rhs);
             }
             BlockMatrix::Sparse {
                 n,
@@ -102,14 +114,34 @@ impl BlockMatrix {
                 row_idx,
                 values,
                 symbolic,
+                lu,
                 ..
             } => {
-                let Some(symbolic) = symbolic else {
+                *lu = symbolic.as_ref().and_then(|symbolic| {
+                    let sym = SymbolicSparseColMatRef::new_checked(*n, *n, col_ptr, None, row_idx);
+                    Lu::try_new_with_symbolic(symbolic.clone(), SparseColMatRef::new(sym, values))
+                        .ok()
+                        .map(Box::new)
+                });
+                lu.is_some()
+            }
+        }
+    }
+
+    /// Solve `A x = rhs` in place with the factors of the last [`Self::factor`] (reused for
+    /// any number of right-hand sides). False without factors or if the result is not finite.
+    pub fn solve_factored(&self, rhs: &mut [f64]) -> bool {
+        match self {
+            BlockMatrix::Dense {
+                n, values, pivots, ..
+            } => {
+                if pivots.len() != *n {
                     return false;
-                };
-                let sym = SymbolicSparseColMatRef::new_checked(*n, *n, col_ptr, None, row_idx);
-                let a = SparseColMatRef::new(sym, values);
-                let Ok(lu) = Lu::try_new_with_symbolic(symbolic.clone(), a) else {
+                }
+                dense_lu_solve(*n, values, pivots, rhs);
+            }
+            BlockMatrix::Sparse { n, lu, .. } => {
+                let Some(lu) = lu else {
                     return false;
                 };
                 lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, *n, 1));

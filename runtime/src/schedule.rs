@@ -57,7 +57,18 @@ pub struct RunSettings {
 impl RunSettings {
     /// Read SOLUTIONPARAMETERS.
     pub fn from_procedure(procedure: &Procedure) -> Result<Self, RunError> {
-        let mut simulation = SimulationOptions::default();
+        // Runs with controllers integrate with ESDIRK3(4) unless `Solver` says otherwise: at
+        // every sample the inputs jump and the integrator restarts; BDF restarts at order 1 and
+        // needs ~24 steps per 0.02 s sample of the flash SL-MPC, ESDIRK (a one-step method that
+        // keeps its step size) ~1 (BENCHMARKS.md, "Flash flowsheet: the 300 s MPC runs").
+        let mut simulation = SimulationOptions {
+            method: if procedure.controllers.is_empty() {
+                Method::Bdf
+            } else {
+                Method::Esdirk34
+            },
+            ..SimulationOptions::default()
+        };
         let mut end_time = DEFAULT_END_TIME;
         let mut interval = None;
         let mut output_file = None;

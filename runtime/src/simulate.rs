@@ -5,10 +5,18 @@
 //! It follows the stop / change / continue pattern of dependencies.md §3.4 (pattern A): the
 //! diffsol problem and solver state live here, a solver is created per [`Simulator::advance_to`]
 //! and turned back into its state at the stop time, which it reaches exactly. An input change
-//! ([`Simulator::set_inputs`]) re-solves the algebraic equations with the states held (our own
-//! bounded Newton, [`crate::init`]), writes `y` and `y'` into the state and forces diffsol to
-//! restart its history at order 1 — without that, BDF would integrate across the discontinuity
-//! with stale differences (§9.3).
+//! ([`Simulator::set_inputs`]) re-solves the algebraic equations with the states held (a chord
+//! iteration on the integrator's last Jacobian, `simulate/reinit.rs`, else our own bounded
+//! Newton, [`crate::init`]), writes `y` and `y'` into the state and forces diffsol to restart
+//! its history (BDF at order 1) — without that, BDF would integrate across the discontinuity
+//! with stale differences (§9.3). ESDIRK keeps its last step size across the restart.
+//!
+//! Per-solver costs are carried across the re-creation of the diffsol solver at every advance:
+//! the sparse LU's analysis and factors are shared ([`BandedOrSparseLu`]), and the new solver's
+//! first Newton matrix uses the Jacobian the previous solver had (`carry_jacobian`), so an MPC
+//! sample does not pay a Jacobian evaluation and an LU factorisation just for the restart.
+//! Variables for which [`SemiExplicitDae::in_error_test`] is false get an absolute tolerance
+//! of 1e100, which removes them from diffsol's error and convergence norms.
 //!
 //! diffsol has no maximum step option; [`SimulationOptions::max_step`] is enforced by stop times
 //! every `max_step`, which clamp the step without restarting the history.
@@ -18,8 +26,9 @@
 //! at n = 1000; BENCHMARKS.md records where the crossover lies on this machine).
 
 use diffsol::{
-    BdfState, FaerSparseMat, MatrixCommon, NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverMethod,
-    OdeSolverProblem, OdeSolverState, OdeSolverStopReason, RkState, Tableau, Vector,
+    Bdf, BdfState, FaerSparseMat, MatrixCommon, NalgebraLU, NalgebraMat, OdeBuilder,
+    OdeSolverMethod, OdeSolverProblem, OdeSolverState, OdeSolverStopReason, RkState, Sdirk,
+    Tableau, Vector,
 };
 
 use crate::SimError;
@@ -28,6 +37,9 @@ use crate::dae::{SemiExplicitDae, Structure};
 use crate::equations::{DaeEquations, Storage};
 use crate::init::{BltBlock, InitOptions, InitSpec, Initialiser};
 use crate::trajectory::Trajectory;
+
+mod reinit;
+use reinit::AlgebraicChord;
 
 /// Integration method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -166,6 +178,8 @@ trait Engine {
     /// Copy the state out; false if there is none (after such a failure).
     fn read_state(&self, y: &mut [f64]) -> bool;
     fn statistics(&self) -> Statistics;
+    /// The integrator's last Jacobian values into `out`, and their evaluation count.
+    fn carried_jacobian(&self, out: &mut [f64]) -> Option<usize>;
 }
 
 enum SolverState<V: Vector + diffsol::DefaultDenseMatrix> {
@@ -182,6 +196,53 @@ fn diffsol_error(e: diffsol::error::DiffsolError) -> SimError {
 /// Write a host slice into a diffsol vector.
 fn write_vec<V: Vector<T = f64>>(v: &mut V, src: &[f64]) {
     v.for_each_batch_host([], |v, [], _| v.copy_from_slice(src));
+}
+
+/// Absolute tolerance of the variables left out of the error test
+/// ([`SemiExplicitDae::in_error_test`]): their weighted errors vanish in diffsol's norms.
+const EXCLUDED_ATOL: f64 = 1e100;
+
+/// The chord re-initialisation after an input change converges to this fraction of the
+/// integrator's tolerances ([`reinit`]).
+const REINIT_TOLERANCE_FACTOR: f64 = 1e-3;
+
+/// The per-variable absolute tolerances.
+fn absolute_tolerances(dae: &dyn SemiExplicitDae, n: usize, atol: f64) -> Vec<f64> {
+    (0..n)
+        .map(|i| {
+            if dae.in_error_test(i) {
+                atol
+            } else {
+                EXCLUDED_ATOL
+            }
+        })
+        .collect()
+}
+
+/// The linear solver handed to each diffsol solver the engine creates: a fresh one, or one
+/// sharing the previous solvers' factorisation ([`BandedOrSparseLu`]).
+trait ShareLinearSolver {
+    fn share(&self) -> Self;
+    /// Newton-matrix setups that found the matrix already factored.
+    fn reused_factorisations(&self) -> usize;
+}
+
+impl ShareLinearSolver for NalgebraLU<f64> {
+    fn share(&self) -> Self {
+        Self::default()
+    }
+    fn reused_factorisations(&self) -> usize {
+        0
+    }
+}
+
+impl ShareLinearSolver for BandedOrSparseLu {
+    fn share(&self) -> Self {
+        self.clone()
+    }
+    fn reused_factorisations(&self) -> usize {
+        BandedOrSparseLu::reused_factorisations(self)
+    }
 }
 
 fn add_statistics(stats: &mut Statistics, s: &diffsol::ode_solver::OdeSolverStatistics) {
@@ -204,6 +265,7 @@ macro_rules! diffsol_engine {
             restart: bool,
             stats: Statistics,
             t_last: f64,
+            linear_solver: $ls,
         }
 
         impl<'d> $name<'d> {
@@ -212,10 +274,11 @@ macro_rules! diffsol_engine {
                 t0: f64,
                 options: &SimulationOptions,
             ) -> Result<Self, SimError> {
+                let atol = absolute_tolerances(eqn.dae, eqn.y0.len(), options.atol);
                 let mut problem = OdeBuilder::<$mat>::new()
                     .t0(t0)
                     .rtol(options.rtol)
-                    .atol([options.atol])
+                    .atol(atol)
                     .p(eqn.inputs.clone())
                     .build_from_eqn(eqn)
                     .map_err(diffsol_error)?;
@@ -250,6 +313,7 @@ macro_rules! diffsol_engine {
                     restart: false,
                     stats: Statistics::default(),
                     t_last: t0,
+                    linear_solver: <$ls>::default(),
                 })
             }
         }
@@ -264,9 +328,13 @@ macro_rules! diffsol_engine {
                 };
                 let problem = &self.problem;
                 let restart = std::mem::take(&mut self.restart);
+                // The new solver starts from the Jacobian the previous one was using.
+                problem.eqn().carry_jacobian.set(true);
+                let ls = self.linear_solver.share();
                 let (result, stats, state) = match state {
                     SolverState::Bdf(st) => {
-                        let mut s = problem.bdf_solver::<$ls>(st).map_err(diffsol_error)?;
+                        let mut s: Bdf<'_, _, $ls> =
+                            Bdf::new(problem, st, ls).map_err(diffsol_error)?;
                         if restart {
                             let _ = s.state_mut();
                         }
@@ -279,9 +347,8 @@ macro_rules! diffsol_engine {
                             Method::Esdirk34 => Tableau::esdirk34(),
                             _ => Tableau::tr_bdf2(),
                         };
-                        let mut s = problem
-                            .sdirk_solver::<$ls, _>(st, tableau)
-                            .map_err(diffsol_error)?;
+                        let mut s: Sdirk<'_, _, $ls, _> =
+                            Sdirk::new(problem, st, tableau, ls).map_err(diffsol_error)?;
                         if restart {
                             let _ = s.state_mut();
                         }
@@ -300,16 +367,26 @@ macro_rules! diffsol_engine {
                 let Some(st) = self.state.as_mut() else {
                     return;
                 };
-                let (mut s, order) = match st {
-                    SolverState::Bdf(s) => (s.as_mut(), 1),
-                    SolverState::Rk(s) => (s.as_mut(), 3),
-                };
-                write_vec(s.y, y);
-                write_vec(s.dy, dy);
-                // A fresh first-step estimate for the restart (dependencies.md §3.4: halves the
-                // rejected steps compared with keeping the last step size).
-                let p = &self.problem;
-                s.set_step_size(1.0, &p.atol, p.rtol, &p.eqn, order);
+                match st {
+                    SolverState::Bdf(s) => {
+                        let mut s = s.as_mut();
+                        write_vec(s.y, y);
+                        write_vec(s.dy, dy);
+                        // BDF restarts at order 1: a fresh first-step estimate (dependencies.md
+                        // §3.4: halves the rejected steps compared with keeping the last step
+                        // size, which was taken at a higher order).
+                        let p = &self.problem;
+                        s.set_step_size(1.0, &p.atol, p.rtol, &p.eqn, 1);
+                    }
+                    SolverState::Rk(s) => {
+                        // A one-step method has no history to lose: the last accepted step size
+                        // stays (the state is continuous across an input change), which also
+                        // keeps the carried Newton matrix valid, so it is not factored again.
+                        let s = s.as_mut();
+                        write_vec(s.y, y);
+                        write_vec(s.dy, dy);
+                    }
+                }
                 self.restart = true;
                 self.stats.restarts += 1;
             }
@@ -331,11 +408,17 @@ macro_rules! diffsol_engine {
                 true
             }
 
+            fn carried_jacobian(&self, out: &mut [f64]) -> Option<usize> {
+                self.problem.eqn().last_jacobian(out)
+            }
+
             fn statistics(&self) -> Statistics {
                 let c = &self.problem.eqn().counters;
                 Statistics {
                     jacobian_evaluations: c.jacobians.get(),
                     residual_evaluations: c.residuals.get(),
+                    lu_factorisations: self.stats.lu_factorisations
+                        - self.linear_solver.reused_factorisations(),
                     ..self.stats
                 }
             }
@@ -480,6 +563,8 @@ pub struct Simulator<'d> {
     structure: Structure,
     engine: Box<dyn Engine + 'd>,
     reinit: Initialiser,
+    /// The cheap first attempt at re-initialisation after an input change.
+    chord: AlgebraicChord,
     options: SimulationOptions,
     inputs: Vec<f64>,
     /// Scratch: state, and derivative `[f; 0]` at a re-initialisation.
@@ -559,6 +644,7 @@ impl<'d> Simulator<'d> {
         recorder.skip_through(t0);
         Ok(Self {
             dae,
+            chord: AlgebraicChord::new(&structure),
             structure,
             engine,
             reinit,
@@ -586,6 +672,7 @@ impl<'d> Simulator<'d> {
         }
         y
     }
+
 
     /// Current inputs.
     pub fn inputs(&self) -> &[f64] {
@@ -629,8 +716,9 @@ impl<'d> Simulator<'d> {
     }
 
     /// Change the inputs discontinuously at the current time: the differential states stay,
-    /// the algebraic variables are re-solved for the new inputs (bounded Newton), and the
-    /// integrator restarts at order 1. The new consistent point is recorded (a second row at
+    /// the algebraic variables are re-solved for the new inputs (a chord iteration on the
+    /// integrator's last Jacobian, the bounded Newton of [`crate::init`] if that fails), and
+    /// the integrator restarts (BDF at order 1). The new consistent point is recorded (a second row at
     /// the same time).
     pub fn set_inputs(&mut self, inputs: &[f64]) -> Result<(), SimError> {
         if let Some(e) = &self.failed {
@@ -643,16 +731,32 @@ impl<'d> Simulator<'d> {
                 message: "the integrator state was lost in an earlier failure".into(),
             });
         }
-        let report = match self.reinit.solve(self.dae, t, &mut self.y, inputs) {
-            Ok(r) => r,
-            Err(e) => {
-                let e = SimError::Init(e);
-                self.failed = Some(e.clone());
-                return Err(e);
-            }
+        let engine = &self.engine;
+        let chord = self.chord.solve(
+            self.dae,
+            &self.structure,
+            t,
+            &mut self.y,
+            inputs,
+            (
+                REINIT_TOLERANCE_FACTOR * self.options.rtol,
+                REINIT_TOLERANCE_FACTOR * self.options.atol,
+            ),
+            |out| engine.carried_jacobian(out),
+        );
+        let (iterations, residuals) = match chord {
+            Some(r) => (r.iterations, r.residual_evaluations),
+            None => match self.reinit.solve(self.dae, t, &mut self.y, inputs) {
+                Ok(r) => (r.iterations, r.residual_evaluations),
+                Err(e) => {
+                    let e = SimError::Init(e);
+                    self.failed = Some(e.clone());
+                    return Err(e);
+                }
+            },
         };
-        self.init_iterations += report.iterations;
-        self.init_residuals += report.residual_evaluations;
+        self.init_iterations += iterations;
+        self.init_residuals += residuals;
         // y' = [f; 0] at the new consistent point.
         let nx = self.structure.nx;
         self.dae.residual(t, &self.y, inputs, &mut self.dy);

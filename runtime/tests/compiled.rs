@@ -61,12 +61,13 @@ fn robertson_from_gpm_matches_reference_to_1e_6() {
     assert_eq!(tr.row(0)[cols[2]], 0.0);
     let dy1 = column(&o, "$R.y1")[0];
     assert!((dy1 + 0.04).abs() < 1e-14, "$y1(0) = {dy1}");
-    // Work pinned (measured 2026-12-15: 15 479 steps, 318 Jacobians, 10 701 LUs): the
-    // derivative unknowns w = x' are in the error test, so this costs ~4.5x the steps of the
-    // hand-written semi-explicit form (runtime/tests/robertson.rs).
+    // Work pinned (measured 2026-12-15: 3 191 steps, 58 Jacobians, 255 LUs). With the
+    // derivative unknowns w = x' in the error test this took 15 479 steps, 318 Jacobians and
+    // 10 701 LUs (~4.5x the hand-written semi-explicit form, runtime/tests/robertson.rs);
+    // CompiledDae now leaves them out (SemiExplicitDae::in_error_test, issue 4).
     let s = o.statistics;
-    assert!((12_000..19_000).contains(&s.steps), "{s:?}");
-    assert!(s.jacobian_evaluations < 400, "{s:?}");
+    assert!((2_500..4_500).contains(&s.steps), "{s:?}");
+    assert!(s.jacobian_evaluations < 100, "{s:?}");
 }
 
 /// h(t) of `A h' = Fin - k h` from `h0` over `dt`.
@@ -104,12 +105,14 @@ fn tank_reset_until_and_stop_follow_the_analytic_solution() {
     // Two rows at the RESET (before and after), the event row at the root, and the run ends
     // 2 after it (STOP skips the last CONTINUE FOR 100).
     assert_eq!(t.iter().filter(|&&s| s == 5.0).count(), 2);
+    // The root's time is as accurate as h at RelTol 1e-9: an error of rtol·h = 2.5e-9 in h
+    // moves it by 2.5e-9 / h'(t_root) = 2.5e-9 / 0.125 = 2e-8 (measured: 2.1e-8).
     let event = t
         .iter()
-        .position(|&s| (s - t_root).abs() < 1e-8)
+        .position(|&s| (s - t_root).abs() < 5e-8)
         .unwrap_or_else(|| panic!("no row at the root {t_root}: {t:?}"));
     assert!((h[event] - 2.5).abs() < 1e-9, "h at the root {}", h[event]);
-    assert!((o.time - (t_root + 2.0)).abs() < 1e-8, "end {}", o.time);
+    assert!((o.time - (t_root + 2.0)).abs() < 5e-8, "end {}", o.time);
     // The reporting grid stays anchored at 0 after the off-grid event.
     assert!(t.contains(&9.0) && t.contains(&10.5), "{t:?}");
 }
@@ -140,7 +143,11 @@ fn cstr_open_loop_starts_at_steady_state_and_responds_to_the_disturbance() {
         }
     }
     let at20 = t.iter().position(|&s| s == 20.0).expect("row at the RESET");
-    assert!(temp[at20] < 330.0, "settled low: {}", temp[at20]);
+    // When it leaves the unstable state is set by round-off and integration error, not by the
+    // model (with the derivative unknowns in the error test it had fallen below 330 K by
+    // t = 20; without, it still holds there): either is right, a state in between is not.
+    let holds = (temp[at20] - 350.0055286902).abs() < 1e-3;
+    assert!(temp[at20] < 330.0 || holds, "at t = 20: {}", temp[at20]);
     let last = t.len() - 1;
     assert!(
         (t[last] - 40.0).abs() < 1e-9,
@@ -148,10 +155,14 @@ fn cstr_open_loop_starts_at_steady_state_and_responds_to_the_disturbance() {
         t[last]
     );
     assert_eq!(tf[last], 355.0);
+    // Either way the disturbance ends on the stable low-temperature state of Tf = 355 K,
+    // about 5 K hotter than that of Tf = 350 K (≈ 325 K) and settled.
     assert!(
-        temp[last] > temp[at20] + 1.0,
-        "a hotter feed heats the reactor"
+        (temp[last] - 329.887).abs() < 0.01,
+        "the low steady state of the hotter feed: {}",
+        temp[last]
     );
+    assert!(dt[last].abs() < 1e-3, "settled: $T = {}", dt[last]);
 }
 
 #[test]

@@ -100,6 +100,26 @@ fn close(a: f64, b: f64, rel: f64, what: &str) {
     );
 }
 
+/// Every file of the study, and the three legends in every figure.
+fn assert_files_and_legends(out: &Path) {
+    // The default schemes: the last PROCESS, then those with a CONTROLLER, in file order.
+    for file in [
+        "FlashPIScenario.csv",
+        "FlashLMPC.csv",
+        "FlashSLMPC.csv",
+        "study.md",
+        "study.json",
+    ] {
+        assert!(out.join(file).is_file(), "{file} missing");
+    }
+    for figure in ["level", "pressure", "liquid_flow", "vapour_flow"] {
+        let svg = std::fs::read_to_string(out.join(format!("{figure}.svg"))).unwrap();
+        for legend in ["\nPI\n", "\nLMPC\n", "\nSLMPC\n", "\ntime [s]\n"] {
+            assert!(svg.contains(legend), "{figure}.svg lacks {legend:?}");
+        }
+    }
+}
+
 #[test]
 fn the_flash_study_cut_at_the_first_step() {
     let dir = tempfile::tempdir().unwrap();
@@ -121,22 +141,7 @@ fn the_flash_study_cut_at_the_first_step() {
         started.elapsed().as_secs_f64()
     );
 
-    // The default schemes: the last PROCESS, then those with a CONTROLLER, in file order.
-    for file in [
-        "FlashPIScenario.csv",
-        "FlashLMPC.csv",
-        "FlashSLMPC.csv",
-        "study.md",
-        "study.json",
-    ] {
-        assert!(out.join(file).is_file(), "{file} missing");
-    }
-    for figure in ["level", "pressure", "liquid_flow", "vapour_flow"] {
-        let svg = std::fs::read_to_string(out.join(format!("{figure}.svg"))).unwrap();
-        for legend in ["\nPI\n", "\nLMPC\n", "\nSLMPC\n", "\ntime [s]\n"] {
-            assert!(svg.contains(legend), "{figure}.svg lacks {legend:?}");
-        }
-    }
+    assert_files_and_legends(&out);
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert!(String::from_utf8_lossy(&run.stdout).contains(&md));
 

@@ -236,6 +236,13 @@ fn study(args: &StudyArgs) -> Result<ExitCode, String> {
         })
         .collect();
     let mut compiled = compile_all(&args.file, &mut schemes);
+    if compiled.iter().all(Option::is_none) {
+        eprintln!(
+            "error: none of the PROCESSes compiles ({})",
+            plan.processes.join(", ")
+        );
+        return Ok(ExitCode::from(1));
+    }
     let cvs = controlled_variables(compiled.iter().flatten(), &plan.setpoints);
     if cvs.is_empty() {
         return Err(

@@ -16,17 +16,29 @@
 //! the constant identity block `∂w/∂w`. Workspaces live in the adapter behind `RefCell`s (the
 //! trait takes `&self`), so no call allocates.
 //!
+//! # Mode locking
+//!
+//! Each comparison inside an IF (of the tape's [`Tape::conditions`], so every comparison of an
+//! `AND`/`OR`/`NOT` compound is a mode of its own) is a *mode*. Unlocked (the default), every
+//! evaluation takes the branch its condition selects at the point evaluated — a residual that
+//! jumps inside an integrator step. The schedule runner instead [locks](CompiledDae::lock_modes)
+//! the modes: the residual and its Jacobian are evaluated with the branches fixed (the locked
+//! branch extrapolated past its switch), so the integrator sees a smooth system, and the runner
+//! watches the live comparisons ([`CompiledDae::evaluate_modes`], from one tape of the
+//! comparisons' operands, allocation-free) to locate the crossing and flip the modes there
+//! ([`crate::events`]).
+//!
 //! [`InitialSystem`] is the square system solved at the start: `[G; F] = 0` in all of `y`,
 //! where `G` are the INITIAL equations, `x' = 0` (STEADY_STATE) or `x = DEFAULT` (no INITIAL
 //! section). It is a purely algebraic [`SemiExplicitDae`] (no differential states), solved by
 //! [`crate::initialise`] block by block in the BLT order the compiler's structure module gives
 //! for its incidence.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 
 use gmpc_compiler::ad::SparseJacobian;
 use gmpc_compiler::dae::DaeSystem;
-use gmpc_compiler::expr::{ExprId, Leaf};
+use gmpc_compiler::expr::{CmpOp, ExprId, Leaf, Node};
 use gmpc_compiler::flat::Initial;
 use gmpc_compiler::structure::{self, Incidence, VarIdx};
 use gmpc_compiler::tape::{SlotId, SlotKind, SlotLayout, Tape, TapeWorkspace};
@@ -69,6 +81,24 @@ pub struct CompiledDae<'a> {
     /// IF conditions of the residuals that depend on variables or time.
     switched_conditions: usize,
     work: RefCell<Work>,
+    modes: ModeTable,
+}
+
+/// The comparisons of the residual tape (its modes) and their locked values; see the module
+/// docs.
+struct ModeTable {
+    /// `op` of each mode's comparison `a op b`.
+    ops: Vec<CmpOp>,
+    /// Whether mode `k` reads a variable, an input or time (else it never changes).
+    switched: Vec<bool>,
+    /// Comparison text with dotted names, for messages.
+    text: Vec<String>,
+    /// Outputs `2k`, `2k + 1`: the operands `a`, `b` of mode `k`.
+    operands: Tape,
+    /// Scratch of `operands`: its workspace and outputs.
+    work: RefCell<(TapeWorkspace<f64>, Vec<f64>)>,
+    locked: Cell<bool>,
+    values: RefCell<Vec<bool>>,
 }
 
 impl<'a> CompiledDae<'a> {
@@ -115,6 +145,7 @@ impl<'a> CompiledDae<'a> {
             .collect();
         let residual_ws = tape.workspace::<f64>();
         let switched_conditions = switched_conditions(dae, &roots);
+        let modes = ModeTable::new(dae, &tape, &layout)?;
         Ok(Self {
             dae,
             nx,
@@ -131,6 +162,7 @@ impl<'a> CompiledDae<'a> {
                 residual_ws,
                 jacobian,
             }),
+            modes,
         })
     }
 
@@ -149,11 +181,82 @@ impl<'a> CompiledDae<'a> {
         self.nx + self.nz
     }
 
-    /// Number of IF conditions in the equations that depend on variables or time. The runtime
-    /// does not locate their switches yet (no mode locking): the integrator meets the
-    /// discontinuity inside a step, and a jump of an algebraic variable there can stall it.
+    /// Number of IF conditions in the equations that depend on variables or time (an
+    /// `AND`/`OR` compound counts once; its comparisons are separate [modes](Self::n_modes)).
+    /// The schedule runner locates their switches with locked modes (module docs).
     pub fn n_switched_conditions(&self) -> usize {
         self.switched_conditions
+    }
+
+    /// Number of modes: the comparisons inside the equations' IF conditions.
+    pub fn n_modes(&self) -> usize {
+        self.modes.ops.len()
+    }
+
+    /// Whether mode `k` can change during a run (it reads a variable, an input or time).
+    pub fn mode_is_switched(&self, k: usize) -> bool {
+        self.modes.switched[k]
+    }
+
+    /// The comparison of mode `k` as text with dotted names (`T.h > T.h_w`).
+    pub fn mode_text(&self, k: usize) -> &str {
+        &self.modes.text[k]
+    }
+
+    /// Evaluate every residual and Jacobian with the IF branches fixed by `modes` (one entry per
+    /// [mode](Self::n_modes)) until [`Self::unlock_modes`]. A wrong length is refused.
+    pub fn lock_modes(&self, modes: &[bool]) -> Result<(), SimError> {
+        if modes.len() != self.n_modes() {
+            return Err(SimError::InvalidArgument {
+                message: format!(
+                    "{} modes given, the model has {}",
+                    modes.len(),
+                    self.n_modes()
+                ),
+            });
+        }
+        self.modes.values.borrow_mut().copy_from_slice(modes);
+        self.modes.locked.set(true);
+        Ok(())
+    }
+
+    /// Back to the default: every IF takes the branch its condition selects where evaluated.
+    pub fn unlock_modes(&self) {
+        self.modes.locked.set(false);
+    }
+
+    /// The locked modes (`None` while unlocked).
+    pub fn locked_modes(&self) -> Option<Vec<bool>> {
+        self.modes
+            .locked
+            .get()
+            .then(|| self.modes.values.borrow().clone())
+    }
+
+    /// The live outcome `truth[k]` of every mode's comparison `a op b` at `(t, y, u)` and its
+    /// switching function `switch[k] = a - b` (whose sign change is the crossing), whatever the
+    /// locked modes. Allocation-free.
+    pub fn evaluate_modes(
+        &self,
+        t: f64,
+        y: &[f64],
+        u: &[f64],
+        truth: &mut [bool],
+        switch: &mut [f64],
+    ) {
+        let m = &self.modes;
+        let mut work = self.work.borrow_mut();
+        let mut scratch = m.work.borrow_mut();
+        let (ws, ab) = &mut *scratch;
+        self.load(&mut work.slots, t, y, u);
+        if m.operands.eval(&work.slots, ws, ab).is_err() {
+            ab.iter_mut().for_each(|v| *v = f64::NAN);
+        }
+        for (k, op) in m.ops.iter().enumerate() {
+            let (a, b) = (ab[2 * k], ab[2 * k + 1]);
+            truth[k] = op.apply(a, b);
+            switch[k] = a - b;
+        }
     }
 
     /// `y` from the variables' DEFAULT/PRESET values, derivatives 0.
@@ -213,7 +316,13 @@ impl<'a> CompiledDae<'a> {
             slots, residual_ws, ..
         } = &mut *work;
         self.load(slots, t, y, u);
-        if self.tape.eval(slots, residual_ws, out).is_err() {
+        let evaluated = if self.modes.locked.get() {
+            let modes = self.modes.values.borrow();
+            self.tape.eval_with_modes(slots, &modes, residual_ws, out)
+        } else {
+            self.tape.eval(slots, residual_ws, out)
+        };
+        if evaluated.is_err() {
             // Sizes are fixed at construction; a refusal can only mean a caller bug. Poison the
             // result so that the solver reports a non-finite residual instead of going on.
             out.iter_mut().for_each(|v| *v = f64::NAN);
@@ -227,7 +336,13 @@ impl<'a> CompiledDae<'a> {
             slots, jacobian, ..
         } = &mut *work;
         self.load(slots, t, y, u);
-        if jacobian.evaluate(&self.tape, slots).is_err() {
+        let evaluated = if self.modes.locked.get() {
+            let modes = self.modes.values.borrow();
+            jacobian.evaluate_with_modes(&self.tape, slots, &modes)
+        } else {
+            jacobian.evaluate(&self.tape, slots)
+        };
+        if evaluated.is_err() {
             out.iter_mut().for_each(|v| *v = f64::NAN);
             return;
         }
@@ -529,6 +644,43 @@ fn switched_conditions(dae: &DaeSystem, roots: &[ExprId]) -> usize {
         .count()
 }
 
+impl ModeTable {
+    /// The modes of `tape` (compiled from `dae`'s residuals on `layout`).
+    fn new(dae: &DaeSystem, tape: &Tape, layout: &SlotLayout) -> Result<Self, SimError> {
+        let n = tape.conditions().len();
+        let mut ops = Vec::with_capacity(n);
+        let mut roots = Vec::with_capacity(2 * n);
+        let mut switched = Vec::with_capacity(n);
+        let mut text = Vec::with_capacity(n);
+        for &c in tape.conditions() {
+            let Node::Compare(op, a, b) = dae.arena.cond_node(c) else {
+                return Err(invalid(format!("mode {c:?} is not a comparison")));
+            };
+            ops.push(op);
+            roots.extend([a, b]);
+            switched.push(
+                dae.arena
+                    .leaves(&[a, b])
+                    .iter()
+                    .any(|l| !matches!(l, Leaf::Param(_))),
+            );
+            text.push(expression_text(dae, ExprId(c.0)));
+        }
+        let operands = Tape::compile(&dae.arena, &roots, layout)
+            .map_err(|e| invalid(format!("cannot compile the IF conditions: {e}")))?;
+        let ws = operands.workspace::<f64>();
+        Ok(Self {
+            ops,
+            switched,
+            text,
+            operands,
+            work: RefCell::new((ws, vec![0.0; 2 * n])),
+            locked: Cell::new(false),
+            values: RefCell::new(vec![false; n]),
+        })
+    }
+}
+
 /// Write every parameter value into its slot (parameters are constants of a run).
 fn fill_parameters(dae: &DaeSystem, layout: &SlotLayout, slots: &mut [f64]) {
     for s in layout.slots_of_kind(&[SlotKind::Parameter]) {
@@ -538,17 +690,21 @@ fn fill_parameters(dae: &DaeSystem, layout: &SlotLayout, slots: &mut [f64]) {
     }
 }
 
-/// `lhs - rhs = 0` printed with dotted names, shortened for messages.
-fn equation_text(dae: &DaeSystem, residual: ExprId) -> String {
-    let text = dae
-        .arena
-        .display(residual, |leaf, f| match leaf {
+/// An expression printed with dotted names.
+fn expression_text(dae: &DaeSystem, e: ExprId) -> String {
+    dae.arena
+        .display(e, |leaf, f| match leaf {
             Leaf::Var(v) => write!(f, "{}", dae.var(v).name),
             Leaf::Der(v) => write!(f, "${}", dae.var(v).name),
             Leaf::Param(p) => write!(f, "{}", dae.params[p.0 as usize].name),
             Leaf::Time => write!(f, "TIME"),
         })
-        .to_string();
+        .to_string()
+}
+
+/// `lhs - rhs = 0` printed with dotted names, shortened for messages.
+fn equation_text(dae: &DaeSystem, residual: ExprId) -> String {
+    let text = expression_text(dae, residual);
     let mut short: String = text.chars().take(MAX_EQUATION_TEXT).collect();
     if short.len() < text.len() {
         short.push('…');

@@ -12,6 +12,7 @@ mod compiled;
 mod dae;
 mod equations;
 mod error;
+mod events;
 mod hook;
 mod init;
 pub mod linearise;

@@ -3,14 +3,37 @@
 //!
 //! Why a runner of its own: the [`Simulator`] integrates between stop times and takes input
 //! changes; the schedule adds what needs the model's expressions — RESET values with `OLD()`,
-//! CONTINUE UNTIL conditions — and event location, which needs to look *past* the root. The
-//! runner therefore integrates a CONTINUE UNTIL one reporting interval at a time; when the
-//! condition turns true in `(t_a, t_b]`, the rows after `t_a` are dropped and the root is
-//! located by the Illinois variant of regula falsi on the condition's switching function
-//! `a - b` (bisection on the truth value for AND/OR/NOT), each trial a short probe integration
-//! from the last point known to be before the root. The run continues from the root with a
-//! fresh integrator; the reporting grid stays anchored at the start time (the first interval
-//! after an off-grid event is integrated separately so the grid rows fall on `t0 + k·h`).
+//! CONTINUE UNTIL conditions, the IF equations' switches — and event location, which needs to
+//! look *past* the root. While a CONTINUE UNTIL runs or the model has IF conditions on
+//! variables, the runner integrates one monitoring interval at a time (the reporting interval,
+//! or `MaxStep` when smaller; never across a controller sample) and checks the condition and
+//! the live IF comparisons at its end. When one turns in `(t_a, t_b]`, the rows after `t_a` are
+//! dropped and the crossing is located ([`crate::events::locate`]: Illinois regula falsi on
+//! the switching function `a - b`, bisection on the truth value for an AND/OR/NOT condition),
+//! each trial a short probe integration from the last point known to be before the root with
+//! the inputs held. The run continues from the root with a fresh integrator; the reporting grid
+//! stays anchored at the start time (after an off-grid event the monitoring intervals end on
+//! the grid, or, without monitoring, the first interval is integrated separately so the grid
+//! rows fall on `t0 + k·h`).
+//!
+//! # IF equations
+//! The IF branches are locked during integration ([`CompiledDae::lock_modes`]; the modes start
+//! from the branches the initialisation selected): residual and Jacobian stay smooth, the
+//! locked branch is extrapolated past its switch. At a located crossing the runner records the
+//! point before the switch, flips the modes and re-initialises the algebraic variables with the
+//! differential states held (as after a RESET), iterating while the new branches flip further
+//! comparisons; the point after the switch is a second row at the same time, and integration
+//! continues with a fresh history. A RESET or a controller move that changes a comparison
+//! switches its branch at once the same way. A condition that switches back immediately
+//! ([`crate::events::CHATTER_SWITCHES`] switches within a millionth of the reporting interval,
+//! or no consistent branch at one instant) stops the run with [`RunError::Chattering`].
+//! A crossing and re-crossing within one monitoring interval is not seen: set `MaxStep` below
+//! the shortest time a branch is held.
+//!
+//! # Controllers
+//! With an active controller the monitoring intervals end at every sample instant, where the
+//! hook's moves are applied: a bracket therefore never contains a sample, and the probes of a
+//! CONTINUE UNTIL see the zero-order-hold input of the interval that holds the root.
 //!
 //! # SOLUTIONPARAMETERS and their defaults
 //! - `RelTol` 1e-6, `AbsTol` 1e-8;
@@ -25,23 +48,25 @@
 //! schedule that uses them is refused before the run starts, naming the task.
 
 use gmpc_compiler::expr::{CmpOp, CondId, ExprId, Node};
-use gmpc_compiler::flat::{FlatTask, FlatVar, Procedure, ResetTarget, SolutionValue};
+use gmpc_compiler::flat::{FlatTask, FlatVar, Procedure, ResetSpec, ResetTarget, SolutionValue};
 use gmpc_lang::Span;
 
 use crate::SimError;
 use crate::compiled::{CompiledDae, InitialSystem};
 use crate::dae::SemiExplicitDae;
+use crate::events::{ModeWatch, add_statistics};
 use crate::hook::SampleHook;
 use crate::init::{InitSpec, initialise};
 use crate::simulate::{Method, SimulationOptions, Simulator, Statistics};
+
+#[path = "stepping.rs"]
+mod stepping;
 use crate::trajectory::Trajectory;
 
 /// `EndTime` when SOLUTIONPARAMETERS does not give it.
 pub const DEFAULT_END_TIME: f64 = 100.0;
 /// Reporting points per `EndTime` when `ReportingInterval` is not given.
 pub const DEFAULT_REPORTS_PER_END_TIME: f64 = 100.0;
-/// Most trial integrations spent locating one CONTINUE UNTIL root.
-const MAX_ROOT_ITERATIONS: usize = 100;
 
 /// Settings of one run, from SOLUTIONPARAMETERS with the defaults of the module docs.
 #[derive(Debug, Clone, PartialEq)]
@@ -165,6 +190,16 @@ pub enum RunError {
         failure: crate::linearise::LineariseFailure,
         span: Span,
     },
+    /// IF conditions that switch straight back after their switch: `switches` switches within
+    /// `window` up to `time`, or (`switches` re-initialisations, `window` 0) no consistent
+    /// branch at the instant `time`. `span` is the task that was running.
+    Chattering {
+        condition: String,
+        time: f64,
+        switches: usize,
+        window: f64,
+        span: Span,
+    },
 }
 
 impl RunError {
@@ -178,7 +213,8 @@ impl RunError {
             | RunError::ResetOutOfBounds { span, .. }
             | RunError::BadDuration { span, .. }
             | RunError::Controller { span, .. }
-            | RunError::Linearise { span, .. } => Some(*span),
+            | RunError::Linearise { span, .. }
+            | RunError::Chattering { span, .. } => Some(*span),
             RunError::Simulation { task, .. } => *task,
             RunError::Model(_) => None,
         }
@@ -194,6 +230,9 @@ impl RunError {
             RunError::ResetNotInput { .. } => Some("only ASSIGNed variables can be RESET"),
             RunError::ResetOutOfBounds { .. } => Some(
                 "RESET a value within the bounds, or widen the variable's LOWER/UPPER bounds if the value is physical",
+            ),
+            RunError::Chattering { .. } => Some(
+                "the branch taken after the switch drives its condition straight back (e.g. a relay without hysteresis); add hysteresis (a state or input that remembers the branch), a continuous transition between the branches, or reformulate the IF",
             ),
             _ => None,
         }
@@ -243,6 +282,25 @@ impl std::fmt::Display for RunError {
                     None => Ok(()),
                 }
             }
+            RunError::Chattering {
+                condition,
+                time,
+                switches,
+                window,
+                ..
+            } => {
+                if *window > 0.0 {
+                    write!(
+                        f,
+                        "IF {condition} chatters: {switches} switches within {window:e} up to t = {time}"
+                    )
+                } else {
+                    write!(
+                        f,
+                        "IF {condition} has no consistent branch at t = {time}: the branches switch back and forth at that instant ({switches} re-initialisations)"
+                    )
+                }
+            }
             RunError::BadDuration { duration, .. } => {
                 write!(
                     f,
@@ -273,6 +331,8 @@ pub struct RunOutcome {
     pub time: f64,
     /// Whether a STOP task ended the run.
     pub stopped: bool,
+    /// Located switches of IF equations (each an event row pair in the trajectory).
+    pub switches: usize,
     pub error: Option<RunError>,
 }
 
@@ -372,6 +432,7 @@ pub fn run_with_hook<'m>(
         statistics: Statistics::default(),
         time: 0.0,
         stopped: false,
+        switches: 0,
         error: None,
     };
     let default_task = FlatTask::ContinueFor(settings.end_time, model.system().span);
@@ -383,12 +444,14 @@ pub fn run_with_hook<'m>(
     let mut runner = match Runner::start(model, settings, hook, &mut outcome) {
         Ok(r) => r,
         Err(e) => {
+            model.unlock_modes();
             outcome.error = Some(e);
             return outcome;
         }
     };
     let result = runner.task(task, &mut outcome, observer);
     runner.finish(&mut outcome);
+    model.unlock_modes();
     match result {
         Ok(Flow::Stop) => outcome.stopped = true,
         Ok(Flow::Continue) => {}
@@ -413,6 +476,8 @@ struct Runner<'m, 'a> {
     aligned: bool,
     inputs: Vec<f64>,
     hook: Option<&'m mut dyn SampleHook>,
+    /// The locked IF modes (`None`: no IF condition can change).
+    watch: Option<ModeWatch>,
 }
 
 impl<'m, 'a> Runner<'m, 'a> {
@@ -443,6 +508,8 @@ impl<'m, 'a> Runner<'m, 'a> {
         .map_err(fail)?;
         outcome.statistics.init_iterations += report.iterations;
         outcome.statistics.init_residual_evaluations += report.residual_evaluations;
+        // The branches the initialisation selected are locked from here on.
+        let watch = ModeWatch::lock_at(model, t0, &y, &inputs).map_err(fail)?;
         let sim = new_simulator(model, settings, t0, &y, &inputs, true).map_err(fail)?;
         let mut runner = Self {
             model,
@@ -453,6 +520,7 @@ impl<'m, 'a> Runner<'m, 'a> {
             aligned: true,
             inputs,
             hook,
+            watch,
         };
         runner.collect(outcome, f64::INFINITY);
         Ok(runner)
@@ -462,6 +530,7 @@ impl<'m, 'a> Runner<'m, 'a> {
         self.collect(outcome, f64::INFINITY);
         add_statistics(&mut outcome.statistics, &self.sim.statistics());
         outcome.time = self.sim.time();
+        outcome.switches = self.watch.as_ref().map_or(0, |w| w.events);
     }
 
     /// Copy the rows of the current simulator up to time `until` into the outcome.
@@ -486,12 +555,23 @@ impl<'m, 'a> Runner<'m, 'a> {
         record_first: bool,
     ) -> Result<(), SimError> {
         let sim = new_simulator(self.model, self.settings, t, y, &self.inputs, aligned)?;
+        self.install(outcome, sim, aligned, record_first);
+        Ok(())
+    }
+
+    /// Continue with `sim` (started at the current time; `aligned` as for [`Self::restart`]).
+    fn install(
+        &mut self,
+        outcome: &mut RunOutcome,
+        sim: Simulator<'m>,
+        aligned: bool,
+        record_first: bool,
+    ) {
         add_statistics(&mut outcome.statistics, &self.sim.statistics());
         self.sim = sim;
         self.copied = usize::from(!record_first);
         self.aligned = aligned;
         self.collect(outcome, f64::INFINITY);
-        Ok(())
     }
 
     /// The first point of the run's reporting grid after `t`.
@@ -505,7 +585,8 @@ impl<'m, 'a> Runner<'m, 'a> {
         g
     }
 
-    /// Integrate to `target`, keeping the grid anchored at `t0`.
+    /// Integrate to `target`, keeping the grid anchored at `t0`, taking the controller samples
+    /// due before it and switching IF branches on the way ([`Self::integrate`]).
     fn advance(
         &mut self,
         target: f64,
@@ -513,62 +594,29 @@ impl<'m, 'a> Runner<'m, 'a> {
         outcome: &mut RunOutcome,
         observer: &mut dyn FnMut(RunEvent<'_>),
     ) -> Result<(), RunError> {
-        let fail = |error| RunError::Simulation {
-            error: Box::new(error),
-            task: Some(span),
-        };
-        if !self.aligned {
-            let g = self.next_grid_point(self.sim.time());
-            if g < target {
-                let r = self.sim.advance_to(g);
-                self.collect(outcome, f64::INFINITY);
-                r.map_err(fail)?;
-                let y = self.sim.state();
-                self.restart(outcome, g, &y, true, false).map_err(fail)?;
-            }
-        }
-        self.run_samples(target, span, outcome)?;
-        let r = self.sim.advance_to(target);
-        self.collect(outcome, f64::INFINITY);
-        observer(RunEvent::Progress(self.sim.time()));
-        r.map_err(fail)
+        self.integrate(target, None, span, outcome, observer)
+            .map(|_| ())
     }
 
-    /// Take every controller sample due before `target` (a sample exactly at `target` is left to
-    /// the next task, so that a RESET at that time comes first): integrate to the instant, let
-    /// the hook move the inputs, restart the integrator at the discontinuity.
-    fn run_samples(
-        &mut self,
-        target: f64,
-        span: Span,
-        outcome: &mut RunOutcome,
-    ) -> Result<(), RunError> {
+    /// The controller sample due now: let the hook move the inputs (zero-order hold until its
+    /// next sample) and restart the integrator at the discontinuity.
+    fn take_sample(&mut self, span: Span, outcome: &mut RunOutcome) -> Result<(), RunError> {
         let fail = |error| RunError::Simulation {
             error: Box::new(error),
             task: Some(span),
         };
-        let tol = 1e-9 * target.abs().max(1.0);
-        while let Some(ts) = self.hook.as_ref().and_then(|h| h.next_sample()) {
-            if ts >= target - tol {
-                break;
-            }
-            if ts > self.sim.time() {
-                let r = self.sim.advance_to(ts);
-                self.collect(outcome, f64::INFINITY);
-                r.map_err(fail)?;
-            }
-            let y = self.sim.state();
-            let mut u = self.inputs.clone();
-            let t = self.sim.time();
-            if let Some(h) = self.hook.as_mut() {
-                h.sample(t, &y, &mut u)
-                    .map_err(|message| RunError::Controller { message, span })?;
-            }
-            if u != self.inputs {
-                self.sim.set_inputs(&u).map_err(fail)?;
-                self.inputs = u;
-                self.collect(outcome, f64::INFINITY);
-            }
+        let y = self.sim.state();
+        let mut u = self.inputs.clone();
+        let t = self.sim.time();
+        if let Some(h) = self.hook.as_mut() {
+            h.sample(t, &y, &mut u)
+                .map_err(|message| RunError::Controller { message, span })?;
+        }
+        if u != self.inputs {
+            self.sim.set_inputs(&u).map_err(fail)?;
+            self.inputs = u;
+            self.switch_after_input_change(span, outcome)?;
+            self.collect(outcome, f64::INFINITY);
         }
         Ok(())
     }
@@ -598,52 +646,7 @@ impl<'m, 'a> Runner<'m, 'a> {
                 self.advance(target, *span, outcome, observer)?;
             }
             FlatTask::ContinueUntil(c, span) => self.until(*c, *span, outcome, observer)?,
-            FlatTask::Reset(specs, span) => {
-                let t = self.sim.time();
-                let y = self.sim.state();
-                let mut u = self.inputs.clone();
-                for s in specs {
-                    let v = match s.target {
-                        ResetTarget::Var(v) => v,
-                        ResetTarget::ControllerTarget {
-                            controller,
-                            variable,
-                        } => {
-                            let value = self.model.eval(s.value, t, &y, &self.inputs);
-                            let message = match self.hook.as_mut() {
-                                Some(h) => h.set_target(controller, variable, value).err(),
-                                None => Some("controller targets need a controller run".into()),
-                            };
-                            if let Some(message) = message {
-                                return Err(RunError::Controller {
-                                    message,
-                                    span: s.span,
-                                });
-                            }
-                            continue;
-                        }
-                    };
-                    let dae = self.model.system();
-                    let Some(i) = dae.inputs.iter().position(|&w| w == v) else {
-                        return Err(RunError::ResetNotInput {
-                            variable: dae.var(v).name.clone(),
-                            span: s.span,
-                        });
-                    };
-                    // OLD(v) is the leaf Var(v): every value is read on the state before the
-                    // RESET, i.e. the simultaneous assignment of gPROMS.
-                    u[i] = self.model.eval(s.value, t, &y, &self.inputs);
-                    within_bounds(dae.var(v), u[i], t, s.span)?;
-                }
-                self.sim
-                    .set_inputs(&u)
-                    .map_err(|error| RunError::Simulation {
-                        error: Box::new(error),
-                        task: Some(*span),
-                    })?;
-                self.inputs = u;
-                self.collect(outcome, f64::INFINITY);
-            }
+            FlatTask::Reset(specs, span) => self.reset(specs, *span, outcome)?,
             FlatTask::Message(text, _) => observer(RunEvent::Message(self.sim.time(), text)),
             FlatTask::Stop(_) => return Ok(Flow::Stop),
             FlatTask::Activate(index, span) if self.hook.is_some() => {
@@ -684,7 +687,63 @@ impl<'m, 'a> Runner<'m, 'a> {
         Ok(Flow::Continue)
     }
 
-    /// CONTINUE UNTIL `cond`: step one reporting interval at a time, then locate the root.
+    /// RESET: the new input values, all read on the state before it (`OLD`), then a consistent
+    /// re-initialisation (switching the IF branches the new inputs flip).
+    fn reset(
+        &mut self,
+        specs: &[ResetSpec],
+        span: Span,
+        outcome: &mut RunOutcome,
+    ) -> Result<(), RunError> {
+        let t = self.sim.time();
+        let y = self.sim.state();
+        let mut u = self.inputs.clone();
+        for s in specs {
+            let v = match s.target {
+                ResetTarget::Var(v) => v,
+                ResetTarget::ControllerTarget {
+                    controller,
+                    variable,
+                } => {
+                    let value = self.model.eval(s.value, t, &y, &self.inputs);
+                    let message = match self.hook.as_mut() {
+                        Some(h) => h.set_target(controller, variable, value).err(),
+                        None => Some("controller targets need a controller run".into()),
+                    };
+                    if let Some(message) = message {
+                        return Err(RunError::Controller {
+                            message,
+                            span: s.span,
+                        });
+                    }
+                    continue;
+                }
+            };
+            let dae = self.model.system();
+            let Some(i) = dae.inputs.iter().position(|&w| w == v) else {
+                return Err(RunError::ResetNotInput {
+                    variable: dae.var(v).name.clone(),
+                    span: s.span,
+                });
+            };
+            // OLD(v) is the leaf Var(v): every value is read on the state before the
+            // RESET, i.e. the simultaneous assignment of gPROMS.
+            u[i] = self.model.eval(s.value, t, &y, &self.inputs);
+            within_bounds(dae.var(v), u[i], t, s.span)?;
+        }
+        self.sim
+            .set_inputs(&u)
+            .map_err(|error| RunError::Simulation {
+                error: Box::new(error),
+                task: Some(span),
+            })?;
+        self.inputs = u;
+        self.switch_after_input_change(span, outcome)?;
+        self.collect(outcome, f64::INFINITY);
+        Ok(())
+    }
+
+    /// CONTINUE UNTIL `cond`: integrate towards `EndTime`, stopping exactly at its root.
     fn until(
         &mut self,
         cond: CondId,
@@ -693,133 +752,15 @@ impl<'m, 'a> Runner<'m, 'a> {
         observer: &mut dyn FnMut(RunEvent<'_>),
     ) -> Result<(), RunError> {
         let condition = Condition::new(self.model, cond);
-        let fail = |error| RunError::Simulation {
-            error: Box::new(error),
-            task: Some(span),
-        };
-        if self
-            .hook
-            .as_ref()
-            .is_some_and(|h| h.next_sample().is_some())
-        {
-            return Err(RunError::Unsupported {
-                task: "CONTINUE UNTIL with an active CONTROLLER",
-                span,
-                hint: "use CONTINUE FOR while a controller is active",
-            });
-        }
         let bound = self.settings.end_time;
-        let mut t_a = self.sim.time();
-        let mut y_a = self.sim.state();
-        if condition.holds(t_a, &y_a, &self.inputs) {
+        if self.integrate(bound, Some(&condition), span, outcome, observer)? {
             return Ok(());
         }
-        let mut g_a = condition.switch(t_a, &y_a, &self.inputs);
-        loop {
-            if t_a >= bound {
-                return Err(RunError::UntilNeverTriggered {
-                    condition: condition.text.clone(),
-                    end_time: bound,
-                    span,
-                });
-            }
-            let grid_point = self.next_grid_point(t_a);
-            let mut t_b = grid_point.min(bound);
-            if let Some(h) = self.settings.simulation.max_step {
-                t_b = t_b.min(t_a + h);
-            }
-            let r = self.sim.advance_to(t_b);
-            if let Err(e) = r {
-                self.collect(outcome, f64::INFINITY);
-                return Err(fail(e));
-            }
-            let y_b = self.sim.state();
-            let g_b = condition.switch(t_b, &y_b, &self.inputs);
-            let crossed = condition.holds(t_b, &y_b, &self.inputs)
-                || (condition.is_equality() && g_a * g_b <= 0.0);
-            if !crossed {
-                self.collect(outcome, f64::INFINITY);
-                observer(RunEvent::Progress(t_b));
-                if !self.aligned && t_b == grid_point {
-                    self.restart(outcome, t_b, &y_b, true, false)
-                        .map_err(fail)?;
-                }
-                t_a = t_b;
-                y_a = y_b;
-                g_a = g_b;
-                continue;
-            }
-            self.collect(outcome, t_a);
-            let (t_r, y_r) = self
-                .locate(&condition, (t_a, y_a, g_a), (t_b, y_b, g_b), outcome)
-                .map_err(fail)?;
-            self.restart(outcome, t_r, &y_r, false, true)
-                .map_err(fail)?;
-            observer(RunEvent::Progress(t_r));
-            return Ok(());
-        }
-    }
-
-    /// The root of `condition` in `(lo, hi]` (false at `lo`, true at `hi`): regula falsi with
-    /// the Illinois modification on the switching function, bisection without one. Returns the
-    /// first point found on the true side within the time tolerance, and its state.
-    fn locate(
-        &self,
-        condition: &Condition,
-        lo: (f64, Vec<f64>, f64),
-        hi: (f64, Vec<f64>, f64),
-        outcome: &mut RunOutcome,
-    ) -> Result<(f64, Vec<f64>), SimError> {
-        let (mut t_lo, mut y_lo, mut g_lo) = lo;
-        let (mut t_hi, mut y_hi, mut g_hi) = hi;
-        let tol = 1e-12 * t_hi.abs().max(1.0);
-        let mut side = 0i8;
-        for _ in 0..MAX_ROOT_ITERATIONS {
-            let width = t_hi - t_lo;
-            if width <= tol {
-                break;
-            }
-            let secant = condition.has_switch() && (g_hi - g_lo).abs() > 0.0;
-            let mut t_m = if secant {
-                (t_lo * g_hi - t_hi * g_lo) / (g_hi - g_lo)
-            } else {
-                0.5 * (t_lo + t_hi)
-            };
-            // Safeguard: stay strictly inside the bracket.
-            let margin = (1e-3 * width).max(0.5 * tol);
-            if !t_m.is_finite() || t_m <= t_lo + margin || t_m >= t_hi - margin {
-                t_m = if t_m.is_finite() && t_m <= t_lo + margin {
-                    t_lo + margin
-                } else if t_m.is_finite() && t_m >= t_hi - margin {
-                    t_hi - margin
-                } else {
-                    0.5 * (t_lo + t_hi)
-                };
-            }
-            let mut probe =
-                new_simulator(self.model, self.settings, t_lo, &y_lo, &self.inputs, false)?;
-            let r = probe.advance_to(t_m);
-            add_statistics(&mut outcome.statistics, &probe.statistics());
-            r?;
-            let y_m = probe.state();
-            let g_m = condition.switch(t_m, &y_m, &self.inputs);
-            let on_true_side = condition.holds(t_m, &y_m, &self.inputs)
-                || (condition.is_equality() && g_m * g_lo <= 0.0);
-            if on_true_side {
-                (t_hi, y_hi, g_hi) = (t_m, y_m, g_m);
-                if side == 1 {
-                    g_lo *= 0.5;
-                }
-                side = 1;
-            } else {
-                (t_lo, y_lo, g_lo) = (t_m, y_m, g_m);
-                if side == -1 {
-                    g_hi *= 0.5;
-                }
-                side = -1;
-            }
-        }
-        Ok((t_hi, y_hi))
+        Err(RunError::UntilNeverTriggered {
+            condition: condition.text.clone(),
+            end_time: bound,
+            span,
+        })
     }
 }
 
@@ -895,17 +836,4 @@ fn new_simulator<'m>(
         ..settings.simulation.clone()
     };
     Simulator::new(model, t, y, inputs, &InitSpec::fixed(nx), None, options)
-}
-
-fn add_statistics(total: &mut Statistics, s: &Statistics) {
-    total.steps += s.steps;
-    total.error_test_failures += s.error_test_failures;
-    total.newton_iterations += s.newton_iterations;
-    total.newton_failures += s.newton_failures;
-    total.lu_factorisations += s.lu_factorisations;
-    total.jacobian_evaluations += s.jacobian_evaluations;
-    total.residual_evaluations += s.residual_evaluations;
-    total.restarts += s.restarts;
-    total.init_iterations += s.init_iterations;
-    total.init_residual_evaluations += s.init_residual_evaluations;
 }

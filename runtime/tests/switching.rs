@@ -1,0 +1,381 @@
+//! IF equations switching at their zero crossings (mode locking, event location,
+//! re-initialisation) and CONTINUE UNTIL with a controller's zero-order-hold moves, against
+//! analytic solutions.
+
+use gmpc_compiler::{CompiledProcess, Library, compile};
+use gmpc_runtime::{
+    CompiledDae, RunError, RunOutcome, RunSettings, SampleHook, run, run_with_hook,
+};
+
+fn case(name: &str) -> String {
+    let path = format!("{}/../tests/cases/{name}", env!("CARGO_MANIFEST_DIR"));
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+fn compiled(name: &str, text: &str) -> CompiledProcess {
+    let mut lib = Library::new();
+    lib.add(name.to_string(), text.to_string());
+    compile(&lib, None).unwrap_or_else(|d| panic!("{name} does not compile: {d:?}"))
+}
+
+fn simulate(process: &CompiledProcess) -> RunOutcome {
+    let model = CompiledDae::new(&process.dae).expect("adapter");
+    let settings = RunSettings::from_procedure(&process.procedure).expect("settings");
+    run(&model, &process.procedure, &settings, &mut |_| {})
+}
+
+fn column(o: &RunOutcome, name: &str) -> Vec<f64> {
+    o.trajectory
+        .column(name)
+        .unwrap_or_else(|| panic!("no column {name}: {:?}", o.trajectory.names()))
+}
+
+/// Rows whose time repeats: the (before, after) pairs of events.
+fn repeated_times(o: &RunOutcome) -> Vec<f64> {
+    let t = o.trajectory.times();
+    t.windows(2)
+        .filter(|w| w[0] == w[1])
+        .map(|w| w[0])
+        .collect()
+}
+
+/// The weir tank of `tests/cases/tank_weir.gpm`.
+mod weir {
+    pub const A: f64 = 2.0;
+    pub const K: f64 = 0.5;
+    pub const HW: f64 = 1.0;
+    pub const H0: f64 = 0.45;
+    pub const FIN: f64 = 0.3;
+    pub const T_C: f64 = (HW - H0) * A / FIN;
+
+    pub fn h(t: f64) -> f64 {
+        if t <= T_C {
+            H0 + FIN * t / A
+        } else {
+            HW + FIN / K * (1.0 - (-K * (t - T_C) / A).exp())
+        }
+    }
+}
+
+#[test]
+fn weir_overflow_starts_at_the_analytic_crossing_and_follows_the_solution() {
+    let p = compiled("tank_weir.gpm", &case("tank_weir.gpm"));
+    let o = simulate(&p);
+    assert!(o.error.is_none(), "{:?}", o.error);
+    let (t, h, fout) = (
+        o.trajectory.times().to_vec(),
+        column(&o, "T.h"),
+        column(&o, "T.Fout"),
+    );
+    // Two events: the crest at t_c (located), the RESET at 8 (an input switching the IF).
+    let events = repeated_times(&o);
+    assert_eq!(events.len(), 2, "event rows at {events:?}");
+    assert!(
+        (events[0] - weir::T_C).abs() < 1e-9,
+        "crossing at {} (analytic {})",
+        events[0],
+        weir::T_C
+    );
+    assert_eq!(events[1], 8.0);
+    assert_eq!(o.switches, 2);
+    let k = t.iter().position(|&s| s == events[0]).unwrap();
+    assert!(
+        (h[k] - weir::HW).abs() < 1e-9,
+        "h at the crossing: {}",
+        h[k]
+    );
+    assert_eq!(fout[k], 0.0, "before the switch: below the crest");
+    assert!(
+        fout[k + 1].abs() < 1e-9,
+        "after: k (h - hw) = 0 at the crest"
+    );
+    let mut worst: f64 = 0.0;
+    let reset = t.iter().position(|&s| s == 8.0).unwrap();
+    for (i, (&ti, &hi)) in t.iter().zip(&h).enumerate() {
+        if i <= reset {
+            worst = worst.max((hi - weir::h(ti)).abs());
+            let expected = if ti > weir::T_C || (ti == weir::T_C && i > k) {
+                weir::K * (weir::h(ti) - weir::HW)
+            } else {
+                0.0
+            };
+            assert!(
+                (fout[i] - expected).abs() < 1e-6,
+                "Fout({ti}) = {}",
+                fout[i]
+            );
+        }
+    }
+    assert!(worst < 1e-6, "max |h - analytic| = {worst:e}");
+    // The grid stays anchored after the off-grid event.
+    for g in [4.0, 4.5, 7.5] {
+        assert!(t.contains(&g), "grid row {g} missing: {t:?}");
+    }
+    // After the RESET Fin = 0: the weir is off (Fin > 0 is false), h is held.
+    let h8 = weir::h(8.0);
+    let last = h.len() - 1;
+    assert_eq!(t[last], 10.0);
+    assert!(
+        (h[last] - h8).abs() < 1e-6,
+        "h(10) = {}, h(8) = {h8}",
+        h[last]
+    );
+    assert_eq!(fout[last], 0.0);
+}
+
+#[test]
+fn without_the_switch_the_locked_branch_would_be_extrapolated() {
+    // A crest above the run's reach: the mode never flips, and no event row appears.
+    let text =
+        case("tank_weir.gpm").replace("DEFAULT 1.0 UNIT = \"m\"", "DEFAULT 50.0 UNIT = \"m\"");
+    let o = simulate(&compiled("tank_high_weir.gpm", &text));
+    assert!(o.error.is_none(), "{:?}", o.error);
+    assert_eq!(repeated_times(&o), vec![8.0], "only the RESET row pair");
+    assert_eq!(o.switches, 1, "Fin > 0 turns false at the RESET");
+    let h = column(&o, "T.h");
+    let t = o.trajectory.times();
+    let k = t.iter().position(|&s| s == 8.0).unwrap();
+    assert!((h[k] - (weir::H0 + weir::FIN * 8.0 / weir::A)).abs() < 1e-7);
+}
+
+const RELAY: &str = r#"
+# A relay oscillator x'' = -a sgn(x): the force jumps at every zero crossing of x.
+TYPE
+  Position = 0.0 : -1E6 : 1E6 UNIT = "m"
+  Velocity = 0.0 : -1E6 : 1E6 UNIT = "m/s"
+  Acceleration = 0.0 : -1E6 : 1E6 UNIT = "m/s2"
+END
+MODEL Relay
+  PARAMETER
+    a AS REAL DEFAULT 2.0 UNIT = "m/s2"
+  VARIABLE
+    x AS Position
+    v AS Velocity
+    F AS Acceleration
+  EQUATION
+    $x = v ;
+    $v = F ;
+    IF NOT (x <= 0) THEN
+      F = -a ;
+    ELSE
+      F = a ;
+    END
+END
+PROCESS Oscillate
+  UNIT R AS Relay
+  INITIAL
+    R.x = 1.3 ;
+    R.v = 0 ;
+  SOLUTIONPARAMETERS
+    RelTol := 1E-10 ;  AbsTol := 1E-12 ;  ReportingInterval := 0.25 ;  EndTime := 10 ;
+END
+"#;
+
+/// x(t) of the relay oscillator from x = A, v = 0 (a quarter period `q = sqrt(2 A / a)`).
+fn relay_x(t: f64, amplitude: f64, a: f64) -> f64 {
+    let q = (2.0 * amplitude / a).sqrt();
+    // Phase within the period 4q: the parabola around each extremum.
+    let s = t.rem_euclid(4.0 * q);
+    if s <= q {
+        amplitude - 0.5 * a * s * s
+    } else if s <= 3.0 * q {
+        let d = s - 2.0 * q;
+        -amplitude + 0.5 * a * d * d
+    } else {
+        let d = s - 4.0 * q;
+        amplitude - 0.5 * a * d * d
+    }
+}
+
+#[test]
+fn relay_switches_at_every_zero_crossing_with_the_analytic_period() {
+    let o = simulate(&compiled("relay.gpm", RELAY));
+    assert!(o.error.is_none(), "{:?}", o.error);
+    let (amplitude, a) = (1.3f64, 2.0f64);
+    let q = (2.0 * amplitude / a).sqrt();
+    let events = repeated_times(&o);
+    let expected: Vec<f64> = (0..)
+        .map(|i| (2 * i + 1) as f64 * q)
+        .take_while(|&t| t < 10.0)
+        .collect();
+    assert_eq!(events.len(), expected.len(), "events {events:?}");
+    for (e, x) in events.iter().zip(&expected) {
+        assert!((e - x).abs() < 1e-7, "switch at {e}, analytic {x}");
+    }
+    assert_eq!(o.switches, expected.len());
+    let (t, x, f) = (
+        o.trajectory.times().to_vec(),
+        column(&o, "R.x"),
+        column(&o, "R.F"),
+    );
+    let mut worst: f64 = 0.0;
+    for (&ti, &xi) in t.iter().zip(&x) {
+        worst = worst.max((xi - relay_x(ti, amplitude, a)).abs());
+    }
+    assert!(worst < 1e-6, "max |x - analytic| = {worst:e}");
+    // The force jumps between the two rows of each event.
+    let k = t.iter().position(|&s| s == events[0]).unwrap();
+    assert_eq!((f[k], f[k + 1]), (-2.0, 2.0));
+}
+
+const CHATTER: &str = r#"
+TYPE
+  Position = 0.0 : -1E6 : 1E6 UNIT = "m"
+  Velocity = 0.0 : -1E6 : 1E6 UNIT = "m/s"
+END
+MODEL Chatter
+  PARAMETER
+    r AS REAL DEFAULT 1.0 UNIT = "m/s"
+  VARIABLE
+    x AS Position
+    F AS Velocity
+  EQUATION
+    $x = F ;
+    IF x > 0 THEN
+      F = -r ;
+    ELSE
+      F = r ;
+    END
+END
+PROCESS Run
+  UNIT C AS Chatter
+  INITIAL C.x = 1 ;
+  SOLUTIONPARAMETERS
+    ReportingInterval := 0.5 ;  EndTime := 5 ;
+END
+"#;
+
+#[test]
+fn a_relay_without_hysteresis_on_an_integrator_is_a_clear_chattering_error() {
+    let o = simulate(&compiled("chatter.gpm", CHATTER));
+    let Some(
+        e @ RunError::Chattering {
+            time, condition, ..
+        },
+    ) = &o.error
+    else {
+        panic!("expected Chattering, got {:?}", o.error)
+    };
+    assert!((time - 1.0).abs() < 1e-6, "at t = {time}");
+    assert!(condition.contains("C.x > 0"), "{condition}");
+    let message = e.to_string();
+    assert!(message.contains("chatters"), "{message}");
+    assert!(e.hint().unwrap().contains("hysteresis"));
+    assert!(e.span().is_some());
+    // The rows up to the chattering are kept.
+    assert!(o.trajectory.times().contains(&0.5));
+}
+
+/// A proportional level controller with zero-order hold, sampling every `period` from t = 0:
+/// `Fin = bias + gain (set_point - h)`, `h` the first state.
+struct LevelController {
+    period: f64,
+    gain: f64,
+    bias: f64,
+    set_point: f64,
+    next: f64,
+    samples: Vec<f64>,
+}
+
+impl SampleHook for LevelController {
+    fn activate(&mut self, _index: u32, _t: f64) -> Result<(), String> {
+        Ok(())
+    }
+    fn deactivate(&mut self, _index: u32, _t: f64) {}
+    fn set_target(&mut self, _: u32, _: u32, _: f64) -> Result<(), String> {
+        Ok(())
+    }
+    fn next_sample(&self) -> Option<f64> {
+        Some(self.next)
+    }
+    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
+        self.samples.push(t);
+        inputs[0] = self.bias + self.gain * (self.set_point - y[0]);
+        self.next = self.period * (self.samples.len() as f64);
+        Ok(())
+    }
+}
+
+/// The tank of `tests/cases/tank_reset.gpm` under the level controller, with a CONTINUE UNTIL.
+fn controlled_tank(level: f64) -> String {
+    case("tank_reset.gpm").replace(
+        "    SEQUENCE\n      CONTINUE FOR 5\n      RESET T.Fin := OLD(T.Fin) + 0.5 ; END\n      MESSAGE \"inflow stepped\"\n      CONTINUE UNTIL T.h > 2.5\n",
+        &format!("    SEQUENCE\n      CONTINUE UNTIL T.h > {level}\n"),
+    )
+}
+
+#[test]
+fn continue_until_with_an_active_controller_stops_at_the_root_between_two_samples() {
+    let (a, k, period, gain, bias, set_point, level) = (2.0, 0.5, 0.3, 1.5, 1.0, 2.0, 1.9);
+    let text = controlled_tank(level);
+    assert!(text.contains("CONTINUE UNTIL T.h > 1.9"), "{text}");
+    let p = compiled("tank_controlled.gpm", &text);
+    let model = CompiledDae::new(&p.dae).unwrap();
+    let settings = RunSettings::from_procedure(&p.procedure).unwrap();
+    let mut hook = LevelController {
+        period,
+        gain,
+        bias,
+        set_point,
+        next: 0.0,
+        samples: Vec::new(),
+    };
+    let o = run_with_hook(
+        &model,
+        &p.procedure,
+        &settings,
+        &mut |_| {},
+        Some(&mut hook),
+    );
+    assert!(o.error.is_none(), "{:?}", o.error);
+    // Reference: the tank's exact solution between samples, input held.
+    let (mut t_j, mut h_j) = (0.0f64, 1.0f64);
+    let root = loop {
+        let fin = bias + gain * (set_point - h_j);
+        let h_ss = fin / k;
+        let h_next = h_ss + (h_j - h_ss) * (-k * period / a).exp();
+        if h_next > level {
+            break t_j + (a / k) * ((h_j - h_ss) / (level - h_ss)).ln();
+        }
+        (t_j, h_j) = (t_j + period, h_next);
+        assert!(t_j < 100.0, "the reference never reaches the level");
+    };
+    let phase = (root / period).fract();
+    assert!(
+        (0.05..0.95).contains(&phase),
+        "the root {root} should fall between samples"
+    );
+    // The run: UNTIL stopped at the root, then CONTINUE FOR 2 (STOP ends the run).
+    let times = o.trajectory.times();
+    let stop = times
+        .iter()
+        .copied()
+        .find(|&t| (t - root).abs() < 1e-3)
+        .unwrap_or_else(|| panic!("no row near the root {root}: {times:?}"));
+    assert!(
+        (stop - root).abs() < 1e-6,
+        "stopped at {stop}, analytic root {root}"
+    );
+    assert!((o.time - (root + 2.0)).abs() < 1e-9, "ended at {}", o.time);
+    // The samples: every `period` from 0, none skipped or repeated across the stop.
+    for (i, &ts) in hook.samples.iter().enumerate() {
+        assert!(
+            (ts - period * i as f64).abs() < 1e-9,
+            "sample {i} at {ts}: {:?}",
+            hook.samples
+        );
+    }
+    assert_eq!(
+        hook.samples.len(),
+        ((root + 2.0) / period).ceil() as usize,
+        "{:?}",
+        hook.samples
+    );
+    let h = column(&o, "T.h");
+    let k_stop = times.iter().position(|&t| t == stop).unwrap();
+    assert!(
+        (h[k_stop] - level).abs() < 1e-7,
+        "h at the stop: {}",
+        h[k_stop]
+    );
+}

@@ -1,6 +1,7 @@
 //! `CondensedSolver::solve` allocates nothing once the workspace exists: a closed loop (warm
 //! starts, working-set changes) and a model change every sample (rebuild of Hc and the rows,
-//! refactorisation, re-adding the working set) run under a counting global allocator. The
+//! refactorisation, re-adding the working set), and the same for AFTI-16 at T = 50 in the
+//! pre-stabilised basis (LQR gain rebuilt per sample), run under a counting global allocator. The
 //! problems are prepared before the region opens. The file is its own `harness = false` test
 //! binary running on the main thread: libtest's runner thread allocates now and then, which a
 //! process-wide counter would see.
@@ -44,6 +45,25 @@ fn solve_does_not_allocate() {
         .map(|s| random_problem(4, 2, 2, 8, 40 + s))
         .collect();
 
+    // AFTI-16 at T = 50 (pre-stabilised basis), a closed loop with a model that changes every
+    // sample (gain, matrices and factors rebuilt each time).
+    let mut p50 = afti16(50);
+    let mut long_problems: Vec<MpcProblem> = Vec::new();
+    let mut reference = CondensedSolver::new(&p50, Settings::default()).unwrap();
+    for k in 0..12 {
+        p50.dr = if k < 6 {
+            vec![0.0, 10.0]
+        } else {
+            vec![0.0, 0.0]
+        };
+        let mut q = p50.clone();
+        q.Ad[(0, 0)] *= 1.0 + 1e-3 * (k % 3) as f64;
+        long_problems.push(q.clone());
+        let du0 = reference.solve(&q).du[..2].to_vec();
+        next_sample(&mut p50, &du0);
+    }
+    let mut long_solver = CondensedSolver::new(&long_problems[0], Settings::default()).unwrap();
+
     let mut solver = CondensedSolver::new(&loop_problems[0], Settings::default()).unwrap();
     let mut varying_solver = CondensedSolver::new(&varying[0], Settings::default()).unwrap();
     let mut iterations = 0;
@@ -55,6 +75,10 @@ fn solve_does_not_allocate() {
     }
     for q in &varying {
         assert_eq!(varying_solver.solve(q).status, SolveStatus::Solved);
+    }
+    for q in &long_problems {
+        assert_eq!(long_solver.solve(q).status, SolveStatus::Solved);
+        assert!(long_solver.stabilised());
     }
     let stats = region.change();
     assert!(iterations > 20, "the sequence must change working sets");

@@ -10,22 +10,62 @@
 //! Soft output bounds (`problem.soft`): the QP solved is the slack-extended
 //! [`SoftCondensedQp`]; a KKT point with a slack above [`RELAXED_TOLERANCE`] is `Relaxed`, and
 //! `info.output_violation` is the largest slack.
+//!
+//! Conditioning: whenever the matrices change, the cheap bound
+//! `cond(Hc) ≤ trace(Hc) · trace(WΔu⁻¹)` (as `Hc ⪰ I ⊗ WΔu`) is evaluated; above
+//! [`Settings::stabilise_above`] the QP is solved in the pre-stabilised basis
+//! ([`StabilisedQp`], `ΔU = K X̂ + v` with the LQR gain K), which is the same QP with a
+//! horizon-independent condition number. Each basis has its own active-set workspace (and warm
+//! start). Soft-bounded problems always use the open-loop basis.
 
 use std::time::Instant;
 
 use super::active_set::{ActiveSet, ActiveSetSettings, QpData, QpStatus};
 use super::condense::CondensedQp;
+use super::prestabilised::{StabilisedQp, cholesky_in_place};
 use super::soft::SoftCondensedQp;
 use crate::problem::soft::RELAXED_TOLERANCE;
 use crate::{MpcError, MpcProblem, MpcSolver, Solution, SolveStatus};
 
 /// Settings of the condensed solver (defaults in [`Default`]).
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Settings {
     /// The QP solver's settings (see [`ActiveSetSettings`] for their defaults).
     pub active_set: ActiveSetSettings,
     /// Do not warm start from the previous working set (default false: warm start on).
     pub cold_start: bool,
+    /// Solve in the pre-stabilised basis when the bound `trace(Hc) · trace(WΔu⁻¹)` on
+    /// cond(Hc) exceeds this; `f64::INFINITY` = never, 0 = always (hard-bounded problems only).
+    /// Default [`STABILISE_ABOVE`].
+    pub stabilise_above: f64,
+}
+
+/// Default [`Settings::stabilise_above`]: below where the open-loop active set loses accuracy
+/// (moves off by 1e-7 to 1e-2 from bounds of 1e11–1e16 up, `tests/condensed_unstable.rs`) and
+/// above the bound of ordinary problems (AFTI-16: 2.4e4 at T = 10, 9.9e6 at T = 20; 2.5e9 at
+/// T = 30 and 1.3e14 at T = 50 are stabilised).
+pub const STABILISE_ABOVE: f64 = 1e8;
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            active_set: ActiveSetSettings::default(),
+            cold_start: false,
+            stabilise_above: STABILISE_ABOVE,
+        }
+    }
+}
+
+/// The pre-stabilised QP and its own active-set workspace.
+#[derive(Clone, Debug)]
+struct Stabiliser {
+    qp: StabilisedQp,
+    solver: ActiveSet,
+    /// Whether the last solve used this basis.
+    in_use: bool,
+    /// Scratch for the conditioning bound (nu×nu, nu).
+    w_chol: Vec<f64>,
+    w_col: Vec<f64>,
 }
 
 /// Condensing plus dense dual active set, with a workspace for one problem size.
@@ -36,8 +76,12 @@ pub struct CondensedSolver {
     qp_solver: ActiveSet,
     /// The slack-extended QP when the problem has soft output bounds.
     soft: Option<SoftCondensedQp>,
+    /// The pre-stabilised basis (hard-bounded problems only).
+    stabiliser: Option<Stabiliser>,
     solution: Solution,
     nu: usize,
+    /// The conditioning bound of the last matrix build.
+    condition_bound: f64,
 }
 
 impl CondensedSolver {
@@ -51,14 +95,42 @@ impl CondensedSolver {
             .map(|w| SoftCondensedQp::new(&qp, problem, w));
         let (n, m) = soft.as_ref().map_or((qp.n, qp.m), |s| (s.n, s.m));
         let qp_solver = ActiveSet::new(n, m, settings.active_set);
+        let stabiliser = problem.soft.is_none().then(|| {
+            let sqp = StabilisedQp::new(problem);
+            let nu = problem.nu();
+            Stabiliser {
+                solver: ActiveSet::new(sqp.n, sqp.m, settings.active_set),
+                qp: sqp,
+                in_use: false,
+                w_chol: vec![0.0; nu * nu],
+                w_col: vec![0.0; nu],
+            }
+        });
         Ok(Self {
             settings,
             qp_solver,
             soft,
             qp,
+            stabiliser,
             solution: Solution::zeros(problem.horizon, problem.nu()),
             nu: problem.nu(),
+            condition_bound: f64::NAN,
         })
+    }
+
+    /// Whether the last solve used the pre-stabilised basis.
+    pub fn stabilised(&self) -> bool {
+        self.stabiliser.as_ref().is_some_and(|s| s.in_use)
+    }
+
+    /// The pre-stabilised QP of the last solve that used it (None for soft-bounded problems).
+    pub fn stabilised_qp(&self) -> Option<&StabilisedQp> {
+        self.stabiliser.as_ref().map(|s| &s.qp)
+    }
+
+    /// The bound `trace(Hc) · trace(WΔu⁻¹)` on cond(Hc) at the last matrix build.
+    pub fn condition_bound(&self) -> f64 {
+        self.condition_bound
     }
 
     /// The condensed QP of the last solve (for inspection and tests).
@@ -66,14 +138,52 @@ impl CondensedSolver {
         &self.qp
     }
 
-    /// The QP solver's state after the last solve (working set, residuals).
+    /// The QP solver's state after the last solve (working set, residuals), of the basis the
+    /// last solve used.
     pub fn active_set(&self) -> &ActiveSet {
-        &self.qp_solver
+        match &self.stabiliser {
+            Some(s) if s.in_use => &s.solver,
+            _ => &self.qp_solver,
+        }
     }
 
     /// The settings in use.
     pub fn settings(&self) -> &Settings {
         &self.settings
+    }
+
+    /// The solve in the pre-stabilised basis: rebuild its matrices when the model changed or
+    /// when entering the basis (its factors are stale then), solve, map v back to the moves.
+    fn solve_stabilised(
+        &mut self,
+        problem: &MpcProblem,
+        matrices_changed: bool,
+        warm: bool,
+    ) -> QpStatus {
+        let st = self
+            .stabiliser
+            .as_mut()
+            .expect("only called with a stabiliser");
+        let rebuild = matrices_changed || !st.in_use;
+        st.in_use = true;
+        if !st.qp.update(problem, rebuild) {
+            self.solution.du.fill(0.0);
+            return QpStatus::NumericalError;
+        }
+        let sqp = &st.qp;
+        let data = QpData {
+            h: &sqp.h,
+            g: &sqp.g,
+            lb: &sqp.lb,
+            ub: &sqp.ub,
+            a: &sqp.a,
+            lba: &sqp.lba,
+            uba: &sqp.uba,
+            row_len: &sqp.row_len,
+        };
+        let status = st.solver.solve(&data, rebuild, warm);
+        st.qp.moves(st.solver.x(), &mut self.solution.du);
+        status
     }
 
     /// Clips the moves into the ΔU box and, stage by stage, into the cumulative-input box
@@ -112,32 +222,49 @@ impl MpcSolver for CondensedSolver {
             return &self.solution;
         }
         let matrices_changed = self.qp.update(problem);
-        let qp = &self.qp;
-        let hard_data = QpData {
-            h: &qp.h,
-            g: &qp.g,
-            lb: &qp.lb,
-            ub: &qp.ub,
-            a: &qp.a,
-            lba: &qp.lba,
-            uba: &qp.uba,
-            row_len: &qp.row_len,
+        if matrices_changed {
+            self.condition_bound = match &mut self.stabiliser {
+                Some(st) => conditioning_bound(&self.qp, problem, st),
+                None => f64::NAN,
+            };
+        }
+        let want_stabilised = self.stabiliser.is_some()
+            && self.condition_bound > self.settings.stabilise_above;
+        let warm = !self.settings.cold_start;
+        let (status, violation) = if want_stabilised {
+            (self.solve_stabilised(problem, matrices_changed, warm), 0.0)
+        } else {
+            let entering = match &mut self.stabiliser {
+                Some(st) => std::mem::replace(&mut st.in_use, false),
+                None => false,
+            };
+            let refactor = matrices_changed || entering;
+            let qp = &self.qp;
+            let hard_data = QpData {
+                h: &qp.h,
+                g: &qp.g,
+                lb: &qp.lb,
+                ub: &qp.ub,
+                a: &qp.a,
+                lba: &qp.lba,
+                uba: &qp.uba,
+                row_len: &qp.row_len,
+            };
+            let data = match (&mut self.soft, &problem.soft) {
+                (Some(soft), Some(weights)) => {
+                    soft.update(qp, problem, weights, matrices_changed);
+                    soft.data()
+                }
+                // `fits` above: a soft workspace always gets a softened problem.
+                _ => hard_data,
+            };
+            let status = self.qp_solver.solve(&data, refactor, warm);
+            let x = self.qp_solver.x();
+            let n_moves = self.solution.du.len();
+            self.solution.du.copy_from_slice(&x[..n_moves]);
+            let violation = self.soft.as_ref().map_or(0.0, |s| s.max_slack(x));
+            (status, violation)
         };
-        let data = match (&mut self.soft, &problem.soft) {
-            (Some(soft), Some(weights)) => {
-                soft.update(qp, problem, weights, matrices_changed);
-                soft.data()
-            }
-            // `fits` above: a soft workspace always gets a softened problem.
-            _ => hard_data,
-        };
-        let status = self
-            .qp_solver
-            .solve(&data, matrices_changed, !self.settings.cold_start);
-        let x = self.qp_solver.x();
-        let n_moves = self.solution.du.len();
-        self.solution.du.copy_from_slice(&x[..n_moves]);
-        let violation = self.soft.as_ref().map_or(0.0, |s| s.max_slack(x));
         let status = match status {
             QpStatus::Solved if violation > RELAXED_TOLERANCE => SolveStatus::Relaxed,
             QpStatus::Solved => SolveStatus::Solved,
@@ -150,11 +277,15 @@ impl MpcSolver for CondensedSolver {
         }
         self.solution.objective = self.qp.cost(problem, &self.solution.du);
         self.solution.status = status;
+        let used = match &self.stabiliser {
+            Some(st) if st.in_use => &st.solver,
+            _ => &self.qp_solver,
+        };
         let info = &mut self.solution.info;
-        info.iterations = self.qp_solver.iterations();
+        info.iterations = used.iterations();
         info.inner_iterations = 0;
-        info.primal_residual = self.qp_solver.primal_residual();
-        info.dual_residual = self.qp_solver.dual_residual();
+        info.primal_residual = used.primal_residual();
+        info.dual_residual = used.dual_residual();
         info.output_violation = violation;
         info.solve_time_s = start.elapsed().as_secs_f64();
         &self.solution
@@ -162,5 +293,38 @@ impl MpcSolver for CondensedSolver {
 
     fn reset_warm_start(&mut self) {
         self.qp_solver.reset();
+        if let Some(st) = &mut self.stabiliser {
+            st.solver.reset();
+        }
     }
+}
+
+/// `trace(Hc) · trace(WΔu⁻¹)`, an upper bound on cond(Hc): `Hc ⪰ I_T ⊗ WΔu` gives
+/// `λ_min(Hc) ≥ λ_min(WΔu) ≥ 1 / trace(WΔu⁻¹)`, and `λ_max(Hc) ≤ trace(Hc)`. Infinite when WΔu
+/// is not numerically positive definite.
+fn conditioning_bound(qp: &CondensedQp, p: &MpcProblem, st: &mut Stabiliser) -> f64 {
+    let n = qp.n;
+    let trace_h: f64 = (0..n).map(|k| qp.h[k * n + k]).sum();
+    let nu = p.nu();
+    for a in 0..nu {
+        for b in 0..nu {
+            st.w_chol[a * nu + b] = p.Wdu[(a, b)];
+        }
+    }
+    if !cholesky_in_place(&mut st.w_chol, nu) {
+        return f64::INFINITY;
+    }
+    // trace(W⁻¹) = Σ_c ‖L⁻¹ e_c‖² (forward substitution per column).
+    let mut trace_inv = 0.0;
+    for c in 0..nu {
+        for i in 0..nu {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for k in 0..i {
+                s -= st.w_chol[i * nu + k] * st.w_col[k];
+            }
+            st.w_col[i] = s / st.w_chol[i * nu + i];
+        }
+        trace_inv += st.w_col.iter().map(|v| v * v).sum::<f64>();
+    }
+    trace_h * trace_inv
 }

@@ -1,0 +1,321 @@
+//! The condensed active set on unstable models over long horizons, where open-loop condensing
+//! puts ρ^{2T} into the Hessian: AFTI-16 at T = 50, random unstable systems (ρ = 1.3) at T = 50
+//! and the exothermic CSTR linearised at its unstable steady states over T = 100. Each fails
+//! in the open-loop basis (status NumericalError, or "Solved" with moves visibly off) and must
+//! be solved in the pre-stabilised basis, agreeing with clarabel (an interior point on the
+//! sparse form, which never forms A^k, plus its active-set polish) to 1e-6. The pre-stabilised
+//! basis must also give the same QP as the open-loop one on well-conditioned problems.
+//!
+//! (Off-steady linearisations in the ignition region itself, e.g. Ca = 0.3, T = 380 K, are not
+//! here: their drift outruns the ±5 K rate limit, the predicted runaway of 1e11 and more is
+//! unavoidable, and clarabel and both bases report them infeasible.)
+
+mod condensed_common;
+
+use condensed_common::{INF, Rng, afti16, diag, next_sample, random_problem};
+use faer::Mat;
+use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
+use gmpc_mpc::condensed::{CondensedSolver, Settings};
+use gmpc_mpc::{MpcProblem, MpcSolver, Solution, SolveStatus};
+
+fn open_loop_only() -> Settings {
+    Settings {
+        stabilise_above: INF,
+        ..Default::default()
+    }
+}
+
+fn always_stabilised() -> Settings {
+    Settings {
+        stabilise_above: 0.0,
+        ..Default::default()
+    }
+}
+
+fn clarabel(p: &MpcProblem) -> Solution {
+    ClarabelMpc::new(p, ClarabelSettings::default())
+        .solve(p)
+        .clone()
+}
+
+/// max |a − b| / max(1, ‖b‖∞).
+fn rel_error(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    a.iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale
+}
+
+/// The parameters of `examples/cstr_mpc.gpm`: V, k0, E/R, ΔH, ρCp, UA, F, Caf, Tf.
+const CSTR: (f64, f64, f64, f64, f64, f64, f64, f64, f64) =
+    (0.1, 7.2e10, 8750.0, -5.0e4, 239.0, 50.0, 0.1, 1.0, 350.0);
+
+/// The steady state (Ca, Tc) of the CSTR at reactor temperature T (mass balance for Ca, then
+/// the energy balance for the coolant temperature).
+fn cstr_steady_state(t: f64) -> (f64, f64) {
+    let (v, k0, eor, dh, rcp, ua, f, caf, tf) = CSTR;
+    let k = k0 * (-eor / t).exp();
+    let ca = f / v * caf / (f / v + k);
+    let tc = t - (f / v * (tf - t) - dh / rcp * k * ca) / (ua / (rcp * v));
+    (ca, tc)
+}
+
+/// The exothermic CSTR of `examples/cstr_mpc.gpm` (states Ca, T; input Tc; output T),
+/// linearised analytically at (Ca, T, Tc) (e = Ts·f, zero at a steady state), Euler at
+/// Ts = 0.05 min, tracking `t_sp` with the example's weights and bounds plus T ≤ `t_max`.
+fn cstr_linearised(ca: f64, t: f64, tc: f64, t_sp: f64, t_max: f64, horizon: usize) -> MpcProblem {
+    let (v, k0, eor, dh, rcp, ua, f, caf, tf) = CSTR;
+    let ts = 0.05;
+    let k = k0 * (-eor / t).exp();
+    let dk = k * eor / (t * t);
+    let a = [
+        [-f / v - k, -dk * ca],
+        [-dh / rcp * k, -f / v - dh / rcp * dk * ca - ua / (rcp * v)],
+    ];
+    let b = [0.0, ua / (rcp * v)];
+    let fx = [
+        f / v * (caf - ca) - k * ca,
+        f / v * (tf - t) - dh / rcp * k * ca + ua / (rcp * v) * (tc - t),
+    ];
+    // Every field is set below; the base only supplies the ones this test does not use.
+    let mut p = random_problem(2, 1, 1, horizon, 0);
+    p.Ad = Mat::from_fn(2, 2, |i, j| f64::from(u8::from(i == j)) + ts * a[i][j]);
+    p.Bd = Mat::from_fn(2, 1, |i, _| ts * b[i]);
+    p.Cd = Mat::from_fn(1, 2, |_, j| if j == 1 { 1.0 } else { 0.0 });
+    p.e = vec![ts * fx[0], ts * fx[1]];
+    p.Wy = diag(&[1.0]);
+    p.Wdu = diag(&[0.01]);
+    p.x0 = vec![0.0; 2];
+    p.u_prev = vec![0.0];
+    p.dr = vec![t_sp - t];
+    p.du_min = vec![-5.0];
+    p.du_max = vec![5.0];
+    p.u_min = vec![250.0 - tc];
+    p.u_max = vec![350.0 - tc];
+    p.y_min = vec![-INF];
+    p.y_max = vec![t_max - t];
+    p
+}
+
+/// A random system scaled to spectral radius `radius` (power iteration on the random matrix).
+fn unstable_random(radius: f64, horizon: usize, seed: u64) -> MpcProblem {
+    let mut p = random_problem(4, 2, 2, horizon, seed);
+    let mut x = vec![1.0; 4];
+    let mut rho = 1.0;
+    let mut rng = Rng::new(seed);
+    for v in &mut x {
+        *v += rng.range(-0.1, 0.1);
+    }
+    for _ in 0..500 {
+        let y: Vec<f64> = (0..4)
+            .map(|i| (0..4).map(|j| p.Ad[(i, j)] * x[j]).sum())
+            .collect();
+        rho = y.iter().map(|v| v * v).sum::<f64>().sqrt()
+            / x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let norm = y.iter().map(|v| v * v).sum::<f64>().sqrt();
+        x = y.iter().map(|v| v / norm).collect();
+    }
+    let s = radius / rho;
+    p.Ad = Mat::from_fn(4, 4, |i, j| p.Ad[(i, j)] * s);
+    p
+}
+
+/// Solves `p` with the default settings; asserts Solved in the pre-stabilised basis, the
+/// clarabel moves to 1e-6 (relative), a feasible prediction (inputs and outputs by simulation)
+/// and a cost no worse than the reference's. The cost is compared one-sidedly: with growth
+/// 1e6–1e7 over the horizon, clarabel's point (strictly interior by ~5e-8 on an active output
+/// bound) costs up to 3e-4 more than the vertex, while the moves agree to 1e-8. Returns our
+/// moves.
+fn solved_like_clarabel(solver: &mut CondensedSolver, p: &MpcProblem, what: &str) -> Vec<f64> {
+    let ours = solver.solve(p).clone();
+    assert_eq!(ours.status, SolveStatus::Solved, "{what}");
+    assert!(
+        solver.stabilised(),
+        "{what}: bound {:e}",
+        solver.condition_bound()
+    );
+    let reference = clarabel(p);
+    assert_eq!(
+        reference.status,
+        SolveStatus::Solved,
+        "{what}: the reference"
+    );
+    let err = rel_error(&ours.du, &reference.du);
+    assert!(err <= 1e-6, "{what}: relative move error {err:e}");
+    assert_feasible(p, &ours.du, what);
+    let (ja, jb) = (p.objective(&ours.du), p.objective(&reference.du));
+    assert!(
+        ja <= jb + 1e-9 * jb.abs().max(1.0),
+        "{what}: cost {ja} above the reference's {jb}"
+    );
+    assert!(
+        (ours.objective - ja).abs() <= 1e-8 * ja.abs().max(1.0),
+        "{what}: reported cost {} vs {ja}",
+        ours.objective
+    );
+    ours.du
+}
+
+/// Inputs (cumulative and moves) and the simulated outputs within their bounds (to 1e-6).
+fn assert_feasible(p: &MpcProblem, du: &[f64], what: &str) {
+    let (nu, ny) = (p.nu(), p.ny());
+    let mut u = p.u_prev.clone();
+    for t in 0..p.horizon {
+        for c in 0..nu {
+            let d = du[t * nu + c];
+            u[c] += d;
+            assert!(
+                d >= p.du_min[c] - 1e-9 && d <= p.du_max[c] + 1e-9,
+                "{what}: move {t}"
+            );
+            assert!(
+                u[c] >= p.u_min[c] - 1e-9 && u[c] <= p.u_max[c] + 1e-9,
+                "{what}: input {t}"
+            );
+        }
+    }
+    let y = condensed_common::simulate_outputs(p, du);
+    for (i, v) in y.iter().enumerate() {
+        let r = i % ny;
+        assert!(
+            *v >= p.y_min[r] - 1e-6 && *v <= p.y_max[r] + 1e-6,
+            "{what}: output {i} = {v} outside [{}, {}]",
+            p.y_min[r],
+            p.y_max[r]
+        );
+    }
+}
+
+/// Whether the open-loop basis fails on `p`: not Solved, or moves off clarabel's by > 1e-6.
+fn open_loop_fails(p: &MpcProblem) -> bool {
+    let mut solver = CondensedSolver::new(p, open_loop_only()).unwrap();
+    let sol = solver.solve(p).clone();
+    let reference = clarabel(p);
+    assert_eq!(
+        reference.status,
+        SolveStatus::Solved,
+        "the reference solves it"
+    );
+    sol.status != SolveStatus::Solved || rel_error(&sol.du, &reference.du) > 1e-6
+}
+
+#[test]
+fn the_stabilised_basis_is_the_same_qp_on_well_conditioned_problems() {
+    let mut compared = 0;
+    for seed in 0..20u64 {
+        let p = random_problem(
+            2 + seed as usize % 4,
+            1 + seed as usize % 3,
+            1 + seed as usize % 2,
+            6 + seed as usize % 9,
+            900 + seed,
+        );
+        let mut open = CondensedSolver::new(&p, open_loop_only()).unwrap();
+        let mut stab = CondensedSolver::new(&p, always_stabilised()).unwrap();
+        let a = open.solve(&p).clone();
+        let b = stab.solve(&p).clone();
+        assert!(stab.stabilised() && !open.stabilised());
+        assert_eq!(a.status, b.status, "seed {seed}");
+        if a.status != SolveStatus::Solved {
+            continue;
+        }
+        compared += 1;
+        let err = rel_error(&b.du, &a.du);
+        assert!(err <= 1e-8, "seed {seed}: moves differ by {err:e}");
+        assert!(
+            (a.objective - b.objective).abs() <= 1e-9 * a.objective.abs().max(1.0),
+            "seed {seed}: cost {} vs {}",
+            a.objective,
+            b.objective
+        );
+        // The QP's own constant + quadratic form gives the same cost as the simulation.
+        let sqp = stab.stabilised_qp().unwrap();
+        let mut v = vec![0.0; sqp.n];
+        sqp.decision(&b.du, &mut v);
+        let mut back = vec![0.0; sqp.n];
+        sqp.moves(&v, &mut back);
+        assert!(
+            rel_error(&back, &b.du) <= 1e-12,
+            "seed {seed}: moves ↔ decision"
+        );
+        let n = sqp.n;
+        let quad: f64 = (0..n)
+            .map(|i| v[i] * (0..n).map(|j| sqp.h[j * n + i] * v[j]).sum::<f64>())
+            .sum();
+        let j = 0.5 * quad + sqp.g.iter().zip(&v).map(|(g, x)| g * x).sum::<f64>() + sqp.constant;
+        assert!(
+            (j - b.objective).abs() <= 1e-9 * j.abs().max(1.0),
+            "seed {seed}: QP cost {j} vs {}",
+            b.objective
+        );
+    }
+    assert!(compared >= 15, "only {compared} solved");
+}
+
+#[test]
+fn afti16_at_t50_is_solved_in_the_stabilised_basis_along_a_closed_loop() {
+    let mut p = afti16(50);
+    assert!(
+        open_loop_fails(&p),
+        "the open-loop basis handles T = 50 now"
+    );
+    let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
+    for k in 0..20 {
+        p.dr = if k < 10 {
+            vec![0.0, 10.0]
+        } else {
+            vec![0.0, 0.0]
+        };
+        let du = solved_like_clarabel(&mut solver, &p, &format!("AFTI-16 sample {k}"));
+        let du0 = du[..2].to_vec();
+        next_sample(&mut p, &du0);
+    }
+    let sqp = solver.stabilised_qp().unwrap();
+    assert!(sqp.closed_loop_growth() < 1.0, "K stabilises Â");
+}
+
+#[test]
+fn a_random_unstable_system_at_t50_is_solved() {
+    let (mut solved, mut failed_open) = (0, 0);
+    for seed in 0..8u64 {
+        let p = unstable_random(1.3, 50, 70 + seed);
+        let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
+        if clarabel(&p).status == SolveStatus::Infeasible {
+            // The bounds cannot hold a growth of 5e5: both methods must say so.
+            assert_eq!(
+                solver.solve(&p).status,
+                SolveStatus::Infeasible,
+                "seed {seed}"
+            );
+            continue;
+        }
+        solved += 1;
+        failed_open += usize::from(open_loop_fails(&p));
+        solved_like_clarabel(&mut solver, &p, &format!("seed {seed}"));
+    }
+    assert!(solved >= 5, "clarabel solved only {solved} of 8");
+    assert!(
+        failed_open >= 2,
+        "only {failed_open} of {solved} fail open-loop"
+    );
+}
+
+#[test]
+fn the_cstr_linearised_at_its_unstable_steady_states_is_solved_over_t100() {
+    // The middle (open-loop unstable) steady-state branch between ignition and extinction:
+    // Euler growth ≈ 1.17 per sample, 1e6–1e7 over the 100 samples (5 min) of the horizon,
+    // so cond(Hc) reaches 1e15 and more. Set point 390 K with T ≤ 386 K (active), and 370 K
+    // with T ≤ 371 K (active from 356 K).
+    for t in [356.0, 360.0] {
+        let (ca, tc) = cstr_steady_state(t);
+        for (sp, t_max) in [(390.0, 386.0), (370.0, 371.0)] {
+            let p = cstr_linearised(ca, t, tc, sp, t_max, 100);
+            let what = format!("CSTR at T = {t} K, set point {sp} K");
+            assert!(open_loop_fails(&p), "{what}: the open-loop basis works");
+            let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
+            solved_like_clarabel(&mut solver, &p, &what);
+            assert!(solver.stabilised_qp().unwrap().closed_loop_growth() < 1.0);
+        }
+    }
+}

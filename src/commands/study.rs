@@ -44,8 +44,12 @@ const PAPER_FIGURES: [(&str, &str); 4] = [
     ("vapour_flow", "F.V1.W"),
 ];
 
-/// Relative tolerance of "the same time" on the sampling grid and of "PV equals the variable".
+/// Relative tolerance of "the same time" on the sampling grid.
 const SAME: f64 = 1e-9;
+
+/// Relative tolerance of "a PI unit's PV column equals the controlled variable" (both come out
+/// of the same Newton solve, or PV is the variable divided by a unit parameter of 1).
+const PV_SAME: f64 = 1e-8;
 
 /// Arguments of `gmpc study`.
 #[derive(clap::Args)]
@@ -619,7 +623,7 @@ fn setpoint_of(
     let y = tr
         .column(cv)
         .ok_or_else(|| format!("no controlled variable {cv}"))?;
-    let same = |a: f64, b: f64| (a - b).abs() <= 1e-8 * (1.0 + a.abs().max(b.abs()));
+    let same = |a: f64, b: f64| (a - b).abs() <= PV_SAME * (1.0 + a.abs().max(b.abs()));
     let found: Vec<String> = tr
         .names()
         .iter()
@@ -819,4 +823,74 @@ fn study_json(args: &StudyArgs, dt: f64, schemes: &[Scheme]) -> Value {
         })
         .collect();
     json!({"file": args.file, "until": args.until, "interval": dt, "schemes": schemes})
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gmpc_lang::{FileId, Span};
+
+    fn span() -> Span {
+        Span::new(FileId(0), 0, 0)
+    }
+
+    #[test]
+    fn cut_clips_the_continue_at_until_and_drops_what_follows() {
+        let stop = FlatTask::Stop(span());
+        let schedule = FlatTask::Sequence(vec![
+            FlatTask::ContinueFor(100.0, span()),
+            FlatTask::Message("a".into(), span()),
+            FlatTask::ContinueFor(100.0, span()),
+            stop.clone(),
+        ]);
+        let cut_at = |until| cut(&schedule, &mut 0.0, until).unwrap();
+        assert_eq!(
+            cut_at(36.0),
+            Some(FlatTask::Sequence(vec![FlatTask::ContinueFor(
+                36.0,
+                span()
+            )]))
+        );
+        let FlatTask::Sequence(kept) = cut_at(150.0).unwrap() else {
+            panic!("not a sequence")
+        };
+        assert_eq!(kept.len(), 3);
+        assert_eq!(kept[2], FlatTask::ContinueFor(50.0, span()));
+        assert_eq!(cut_at(1000.0), Some(schedule.clone()));
+        let until = FlatTask::Sequence(vec![
+            FlatTask::ContinueFor(1.0, span()),
+            FlatTask::ContinueUntil(gmpc_compiler::expr::CondId(0), span()),
+        ]);
+        assert!(cut(&until, &mut 0.0, 5.0).unwrap_err().contains("t = 1"));
+        assert_eq!(
+            cut(&until, &mut 0.0, 1.0).unwrap(),
+            Some(FlatTask::Sequence(vec![FlatTask::ContinueFor(1.0, span())]))
+        );
+    }
+
+    #[test]
+    fn sampling_takes_the_last_row_at_each_grid_time_and_interpolates_between_rows() {
+        let mut tr = Trajectory::new(vec!["y".into(), "r".into()]);
+        for (t, y, r) in [
+            (0.0, 0.0, 1.0),
+            (0.0, 0.0, 2.0), // an event at t = 0: the set point after it counts
+            (0.1, 1.0, 2.0),
+            (0.4, 4.0, 2.0), // no row at 0.2 and 0.3: y interpolated, r held
+            (0.5, 5.0, 3.0),
+        ] {
+            tr.push(t, &[y, r]);
+        }
+        let m = sampled(&tr, "y", "r", 0.1).unwrap();
+        let got: Vec<(f64, f64)> = m.iter().map(|m| (m.output, m.target)).collect();
+        let want = [(0.0, 2.0), (1.0, 2.0), (2.0, 2.0), (3.0, 2.0), (4.0, 2.0)];
+        assert_eq!(got.len(), want.len());
+        for ((y, r), (wy, wr)) in got.iter().zip(want) {
+            assert!((y - wy).abs() < 1e-12 && *r == wr, "{got:?}");
+        }
+        assert!(
+            sampled(&tr, "z", "r", 0.1)
+                .unwrap_err()
+                .contains("no variable z")
+        );
+    }
 }

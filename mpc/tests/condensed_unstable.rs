@@ -282,11 +282,16 @@ fn a_random_unstable_system_at_t50_is_solved() {
         let p = unstable_random(1.3, 50, 70 + seed);
         let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
         if clarabel(&p).status == SolveStatus::Infeasible {
-            // The bounds cannot hold a growth of 5e5: both methods must say so.
-            assert_eq!(
-                solver.solve(&p).status,
-                SolveStatus::Infeasible,
-                "seed {seed}"
+            // The bounds cannot hold a growth of 5e5: ours must not claim a solution either
+            // (the stabilised basis finds it infeasible; the solver then falls back to the
+            // open-loop basis, whose status it reports).
+            let status = solver.solve(&p).status;
+            assert!(
+                matches!(
+                    status,
+                    SolveStatus::Infeasible | SolveStatus::NumericalError
+                ),
+                "seed {seed}: {status:?}"
             );
             continue;
         }
@@ -318,4 +323,42 @@ fn the_cstr_linearised_at_its_unstable_steady_states_is_solved_over_t100() {
             assert!(solver.stabilised_qp().unwrap().closed_loop_growth() < 1.0);
         }
     }
+}
+
+/// The SL-MPC QP of `examples/cstr_mpc.gpm` at t = 1.5 min (T = 434 K after ignition), as
+/// `gmpc simulate --dump-qp 30` wrote it: Euler on the now very fast reaction mode gives an
+/// eigenvalue of −5.5 per sample, and no input within the rate limit stops the predicted
+/// oscillation (cost 2e26; clarabel reports it infeasible). The stabilised basis fails too;
+/// the solver must then give the open-loop basis's answer, exactly as without stabilisation.
+#[test]
+fn a_qp_ill_posed_in_both_bases_gets_the_open_loop_answer() {
+    let mut p = random_problem(2, 1, 1, 20, 0);
+    p.Ad = Mat::from_fn(2, 2, |i, j| {
+        [
+            [-5.496779008399343, -0.0024281099729686327],
+            [1348.6985373220382, 1.3533702872319315],
+        ][i][j]
+    });
+    p.Bd = Mat::from_fn(2, 1, |i, _| [0.0, 0.10460251046025104][i]);
+    p.Cd = Mat::from_fn(1, 2, |_, j| if j == 1 { 1.0 } else { 0.0 });
+    p.e = vec![-0.0027820296767310107, -9.154623263484448];
+    p.Wy = diag(&[1.0]);
+    p.Wdu = diag(&[0.01]);
+    p.x0 = vec![0.0; 2];
+    p.u_prev = vec![0.0];
+    p.dr = vec![-44.44543467904407];
+    (p.du_min, p.du_max) = (vec![-5.0], vec![5.0]);
+    (p.u_min, p.u_max) = (vec![-32.540528520203566], vec![67.45947147979643]);
+    (p.y_min, p.y_max) = (vec![-INF], vec![INF]);
+    let open = CondensedSolver::new(&p, open_loop_only())
+        .unwrap()
+        .solve(&p)
+        .clone();
+    let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
+    let ours = solver.solve(&p).clone();
+    assert!(solver.condition_bound() > 1e20);
+    assert_ne!(ours.status, SolveStatus::Solved);
+    assert_eq!(ours.status, open.status);
+    assert_eq!(ours.du, open.du);
+    assert_feasible(&p, &ours.du, "projected moves");
 }

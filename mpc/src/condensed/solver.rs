@@ -16,7 +16,9 @@
 //! [`Settings::stabilise_above`] the QP is solved in the pre-stabilised basis
 //! ([`StabilisedQp`], `ΔU = K X̂ + v` with the LQR gain K), which is the same QP with a
 //! horizon-independent condition number. Each basis has its own active-set workspace (and warm
-//! start). Soft-bounded problems always use the open-loop basis.
+//! start). A stabilised solve that does not end `Solved` (a QP ill-posed in any basis) falls
+//! back to the open-loop basis, whose answer and status are returned. Soft-bounded problems
+//! always use the open-loop basis.
 
 use std::time::Instant;
 
@@ -152,6 +154,46 @@ impl CondensedSolver {
         &self.settings
     }
 
+    /// The solve in the open-loop basis (the condensed QP, or its soft extension); returns the
+    /// status and the largest slack.
+    fn solve_open_loop(
+        &mut self,
+        problem: &MpcProblem,
+        matrices_changed: bool,
+        warm: bool,
+    ) -> (QpStatus, f64) {
+        let entering = match &mut self.stabiliser {
+            Some(st) => std::mem::replace(&mut st.in_use, false),
+            None => false,
+        };
+        let refactor = matrices_changed || entering;
+        let qp = &self.qp;
+        let hard_data = QpData {
+            h: &qp.h,
+            g: &qp.g,
+            lb: &qp.lb,
+            ub: &qp.ub,
+            a: &qp.a,
+            lba: &qp.lba,
+            uba: &qp.uba,
+            row_len: &qp.row_len,
+        };
+        let data = match (&mut self.soft, &problem.soft) {
+            (Some(soft), Some(weights)) => {
+                soft.update(qp, problem, weights, matrices_changed);
+                soft.data()
+            }
+            // `fits` above: a soft workspace always gets a softened problem.
+            _ => hard_data,
+        };
+        let status = self.qp_solver.solve(&data, refactor, warm);
+        let x = self.qp_solver.x();
+        let n_moves = self.solution.du.len();
+        self.solution.du.copy_from_slice(&x[..n_moves]);
+        let violation = self.soft.as_ref().map_or(0.0, |s| s.max_slack(x));
+        (status, violation)
+    }
+
     /// The solve in the pre-stabilised basis: rebuild its matrices when the model changed or
     /// when entering the basis (its factors are stale then), solve, map v back to the moves.
     fn solve_stabilised(
@@ -231,39 +273,18 @@ impl MpcSolver for CondensedSolver {
         let want_stabilised = self.stabiliser.is_some()
             && self.condition_bound > self.settings.stabilise_above;
         let warm = !self.settings.cold_start;
-        let (status, violation) = if want_stabilised {
-            (self.solve_stabilised(problem, matrices_changed, warm), 0.0)
+        let stabilised = if want_stabilised {
+            self.solve_stabilised(problem, matrices_changed, warm)
         } else {
-            let entering = match &mut self.stabiliser {
-                Some(st) => std::mem::replace(&mut st.in_use, false),
-                None => false,
-            };
-            let refactor = matrices_changed || entering;
-            let qp = &self.qp;
-            let hard_data = QpData {
-                h: &qp.h,
-                g: &qp.g,
-                lb: &qp.lb,
-                ub: &qp.ub,
-                a: &qp.a,
-                lba: &qp.lba,
-                uba: &qp.uba,
-                row_len: &qp.row_len,
-            };
-            let data = match (&mut self.soft, &problem.soft) {
-                (Some(soft), Some(weights)) => {
-                    soft.update(qp, problem, weights, matrices_changed);
-                    soft.data()
-                }
-                // `fits` above: a soft workspace always gets a softened problem.
-                _ => hard_data,
-            };
-            let status = self.qp_solver.solve(&data, refactor, warm);
-            let x = self.qp_solver.x();
-            let n_moves = self.solution.du.len();
-            self.solution.du.copy_from_slice(&x[..n_moves]);
-            let violation = self.soft.as_ref().map_or(0.0, |s| s.max_slack(x));
-            (status, violation)
+            QpStatus::NumericalError
+        };
+        // A stabilised solve that fails (a QP ill-posed in any basis, e.g. a predicted runaway
+        // the bounds cannot stop) falls back to the open-loop basis, so that such samples get
+        // exactly the answer they got before the stabilised basis existed.
+        let (status, violation) = if stabilised == QpStatus::Solved {
+            (stabilised, 0.0)
+        } else {
+            self.solve_open_loop(problem, matrices_changed, warm)
         };
         let status = match status {
             QpStatus::Solved if violation > RELAXED_TOLERANCE => SolveStatus::Relaxed,

@@ -6,8 +6,9 @@
 //! CONTINUE UNTIL conditions, the IF equations' switches — and event location, which needs to
 //! look *past* the root. While a CONTINUE UNTIL runs or the model has IF conditions on
 //! variables, the runner integrates one monitoring interval at a time (the reporting interval,
-//! or `MaxStep` when smaller; never across a controller sample) and checks the condition and
-//! the live IF comparisons at its end. When one turns in `(t_a, t_b]`, the rows after `t_a` are
+//! or `MaxStep` when smaller; never across a controller sample), checking the live IF
+//! comparisons after every accepted integrator step ([`Simulator::advance_watched`]) and the
+//! condition at the interval's end. When one turns in `(t_a, t_b]`, the rows after `t_a` are
 //! dropped and the crossing is located ([`crate::events::locate`]: Illinois regula falsi on
 //! the switching function `a - b`, bisection on the truth value for an AND/OR/NOT condition),
 //! each trial a short probe integration from the last point known to be before the root with
@@ -27,8 +28,9 @@
 //! switches its branch at once the same way. A condition that switches back immediately
 //! ([`crate::events::CHATTER_SWITCHES`] switches within a millionth of the reporting interval,
 //! or no consistent branch at one instant) stops the run with [`RunError::Chattering`].
-//! A crossing and re-crossing within one monitoring interval is not seen: set `MaxStep` below
-//! the shortest time a branch is held.
+//! A crossing and re-crossing within one integrator step is not seen (nor, for a CONTINUE
+//! UNTIL condition, within one monitoring interval): set `MaxStep` below the shortest time a
+//! branch is held.
 //!
 //! # Controllers
 //! With an active controller the monitoring intervals end at every sample instant, where the

@@ -166,6 +166,9 @@ struct Drive<'r> {
     y: &'r mut [f64],
     /// Number of differential states.
     nx: usize,
+    /// Asked after every accepted step; `true` stops the advance there
+    /// ([`Simulator::advance_watched`]).
+    watch: Option<&'r mut dyn FnMut(f64, &[f64]) -> bool>,
 }
 
 /// The object-safe face of one diffsol configuration (matrix type × linear solver).
@@ -433,7 +436,7 @@ diffsol_engine!(SparseEngine, FaerSparseMat<f64>, BandedOrSparseLu);
 fn drive<'a, 'd, M, S>(
     solver: &mut S,
     problem: &'a OdeSolverProblem<DaeEquations<'d, M>>,
-    d: Drive<'_>,
+    mut d: Drive<'_>,
 ) -> Result<(), SimError>
 where
     M: Storage,
@@ -499,6 +502,12 @@ where
                     });
                 }
             }
+        }
+        if let Some(watch) = &mut d.watch
+            && watch(t, d.y)
+        {
+            d.recorder.trajectory.push_parts(t, &[d.y, d.inputs]);
+            return Ok(());
         }
         if let OdeSolverStopReason::TstopReached = reason {
             if stop >= d.t_end {
@@ -673,7 +682,6 @@ impl<'d> Simulator<'d> {
         y
     }
 
-
     /// Current inputs.
     pub fn inputs(&self) -> &[f64] {
         &self.inputs
@@ -683,6 +691,25 @@ impl<'d> Simulator<'d> {
     /// failure the rows up to the failure stay in the trajectory and the simulator refuses to
     /// continue.
     pub fn advance_to(&mut self, t_end: f64) -> Result<(), SimError> {
+        self.advance(t_end, None)
+    }
+
+    /// [`Simulator::advance_to`], asking `watch(t, y)` after every accepted step: when it says
+    /// `true` the advance stops at that step (recorded; [`Simulator::time`] is then before
+    /// `t_end`). The schedule runner watches the IF conditions this way.
+    pub fn advance_watched(
+        &mut self,
+        t_end: f64,
+        watch: &mut dyn FnMut(f64, &[f64]) -> bool,
+    ) -> Result<(), SimError> {
+        self.advance(t_end, Some(watch))
+    }
+
+    fn advance(
+        &mut self,
+        t_end: f64,
+        watch: Option<&mut dyn FnMut(f64, &[f64]) -> bool>,
+    ) -> Result<(), SimError> {
         if let Some(e) = &self.failed {
             return Err(e.clone());
         }
@@ -707,6 +734,7 @@ impl<'d> Simulator<'d> {
             recorder: &mut self.recorder,
             y: &mut self.y,
             nx: self.structure.nx,
+            watch: watch.map(|w| w as &mut dyn FnMut(f64, &[f64]) -> bool),
         };
         let r = self.engine.advance(d);
         if let Err(e) = &r {

@@ -1,5 +1,8 @@
 //! The runner's integration loop: monitoring intervals, controller samples, CONTINUE UNTIL
-//! roots and IF switches (the parent module's docs say what each does and why).
+//! roots and IF switches (the parent module's docs say what each does and why). The IF
+//! comparisons are checked after every accepted integrator step
+//! ([`crate::Simulator::advance_watched`]), a CONTINUE UNTIL condition at the end of each
+//! monitoring interval.
 //!
 //! A child of [`super`] so that it extends the private `Runner` without widening it; the
 //! zero-crossing numerics themselves are in [`crate::events`].
@@ -121,23 +124,53 @@ impl<'m, 'a> Runner<'m, 'a> {
                 t_b = t_b.min(t_a + h);
             }
             let reporting = t_b == grid || t_b == target || Some(t_b) == due;
-            if let Err(e) = self.sim.advance_to(t_b) {
+            // With IF modes, every accepted step is checked: the advance stops at the first
+            // step where a comparison differs from its locked value, `last_step` before it.
+            let model = self.model;
+            let mut last_step = None;
+            let advanced = match (&start, self.watch.as_mut()) {
+                (Some((y_a, _)), Some(w)) => {
+                    let mut last = (t_a, y_a.clone());
+                    let inputs = &self.inputs;
+                    let r = self.sim.advance_watched(t_b, &mut |t, y| {
+                        let differs = w.differs(model, t, y, inputs);
+                        if !differs {
+                            last.0 = t;
+                            last.1.copy_from_slice(y);
+                        }
+                        differs
+                    });
+                    last_step = Some(last);
+                    r
+                }
+                _ => self.sim.advance_to(t_b),
+            };
+            if let Err(e) = advanced {
                 self.collect(outcome, f64::INFINITY);
                 return Err(fail(e));
             }
             if let Some((y_a, g_a)) = start {
+                let t_b = self.sim.time();
                 let y_b = self.sim.state();
                 let until_crossed =
                     until.is_some_and(|c| until_past(c, t_b, &y_b, &self.inputs, g_a).0);
-                let model = self.model;
                 let inputs = &self.inputs;
                 let modes_crossed = self
                     .watch
                     .as_mut()
                     .is_some_and(|w| w.differs(model, t_b, &y_b, inputs));
                 if until_crossed || modes_crossed {
-                    self.collect(outcome, t_a);
-                    let done = self.cross(until, (t_a, y_a, g_a), (t_b, y_b), span, outcome)?;
+                    // An IF crossing lies after the last step without one; a CONTINUE UNTIL
+                    // root anywhere after the interval's start.
+                    let lo = match last_step {
+                        Some((t_s, y_s)) if !until_crossed => {
+                            let g_s = until.map_or(0.0, |c| c.switch(t_s, &y_s, inputs));
+                            (t_s, y_s, g_s)
+                        }
+                        _ => (t_a, y_a, g_a),
+                    };
+                    self.collect(outcome, lo.0.min(t_a));
+                    let done = self.cross(until, lo, (t_b, y_b), span, outcome)?;
                     observer(RunEvent::Progress(self.sim.time()));
                     if done {
                         return Ok(true);

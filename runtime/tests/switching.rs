@@ -218,6 +218,33 @@ fn relay_switches_at_every_zero_crossing_with_the_analytic_period() {
     assert_eq!((f[k], f[k + 1]), (-2.0, 2.0));
 }
 
+#[test]
+fn crossings_are_watched_at_every_step_not_only_at_reporting_points() {
+    // A reporting interval of 5 holds two switches (the half period is 2.28): a check at the
+    // reporting points only would see x > 0 at t = 5 as before and miss both.
+    let text = RELAY.replace("ReportingInterval := 0.25", "ReportingInterval := 5");
+    let o = simulate(&compiled("relay_coarse.gpm", &text));
+    assert!(o.error.is_none(), "{:?}", o.error);
+    let q = (2.0f64 * 1.3 / 2.0).sqrt();
+    let events = repeated_times(&o);
+    assert_eq!(events.len(), 4, "{events:?}");
+    for (i, e) in events.iter().enumerate() {
+        let expected = (2 * i + 1) as f64 * q;
+        assert!(
+            (e - expected).abs() < 1e-7,
+            "switch {i} at {e}, analytic {expected}"
+        );
+    }
+    let x = column(&o, "R.x");
+    let t = o.trajectory.times();
+    let k = t.iter().position(|&s| s == 10.0).unwrap();
+    assert!(
+        (x[k] - relay_x(10.0, 1.3, 2.0)).abs() < 1e-6,
+        "x(10) = {}",
+        x[k]
+    );
+}
+
 const CHATTER: &str = r#"
 TYPE
   Position = 0.0 : -1E6 : 1E6 UNIT = "m"

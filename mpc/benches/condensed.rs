@@ -21,6 +21,7 @@ use std::time::Instant;
 
 use condensed_common::{INF, Rng, afti16, diag, mass_spring, next_sample, zoh};
 use faer::Mat;
+use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
 use gmpc_mpc::condensed::{
     ActiveSet, ActiveSetSettings, CondensedSolver, QpData, QpStatus, Settings,
 };
@@ -135,19 +136,29 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
-/// Per-QP median / p95 of the full path (min over replays per QP, warm QPs 1..N−1).
+/// Per-QP median / p95 of the full path (min over replays per QP, warm QPs 1..N−1), the basis
+/// the solver chose, and the largest relative move error against clarabel (polished) over the
+/// sequence. AFTI-16 at T = 50 also runs with the pre-stabilised basis switched off
+/// (`stabilise_above = ∞`, the solver before it existed), on the same problem sequence.
 fn stats() {
     println!(
-        "| problem | n | rows | median µs | p95 µs | max µs | QP0 (cold) µs | iters median / max | not solved |"
+        "| problem | basis | n | rows | median µs | p95 µs | max µs | QP0 (cold) µs | iters median / max | not solved | err_max vs clarabel |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
-    for name in PROBLEMS {
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let open_loop = Settings {
+        stabilise_above: INF,
+        ..Default::default()
+    };
+    let mut runs: Vec<(&str, Settings)> =
+        PROBLEMS.iter().map(|&n| (n, Settings::default())).collect();
+    runs.insert(3, ("afti16_T50", open_loop));
+    for (name, settings) in runs {
         let problems = sequence(name);
         let mut best = vec![f64::INFINITY; problems.len()];
         let mut iters = vec![0usize; problems.len()];
-        let mut failures = 0;
+        let (mut failures, mut stabilised, mut err_max) = (0, 0, 0.0f64);
         for replay in 0..5 {
-            let mut solver = CondensedSolver::new(&problems[0], Settings::default()).unwrap();
+            let mut solver = CondensedSolver::new(&problems[0], settings).unwrap();
             for (k, p) in problems.iter().enumerate() {
                 let start = Instant::now();
                 let sol = solver.solve(p);
@@ -156,6 +167,15 @@ fn stats() {
                 if replay == 0 {
                     iters[k] = sol.info.iterations;
                     failures += usize::from(sol.status != gmpc_mpc::SolveStatus::Solved);
+                    let du = sol.du.clone();
+                    stabilised += usize::from(solver.stabilised());
+                    let reference = ClarabelMpc::new(p, ClarabelSettings::default())
+                        .solve(p)
+                        .clone();
+                    let scale = reference.du.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                    for (x, y) in du.iter().zip(&reference.du) {
+                        err_max = err_max.max((x - y).abs() / scale);
+                    }
                 }
             }
         }
@@ -163,11 +183,19 @@ fn stats() {
         warm.sort_by(f64::total_cmp);
         let mut it = iters[1..].to_vec();
         it.sort_unstable();
-        let solver = CondensedSolver::new(&problems[0], Settings::default()).unwrap();
+        let solver = CondensedSolver::new(&problems[0], settings).unwrap();
+        let (n, rows, basis) = if stabilised > 0 {
+            let sqp = solver.stabilised_qp().expect("hard bounds");
+            (
+                sqp.n,
+                sqp.m,
+                format!("stabilised ({stabilised}/{})", problems.len()),
+            )
+        } else {
+            (solver.qp().n, solver.qp().m, "open loop".to_string())
+        };
         println!(
-            "| {name} | {} | {} | {:.2} | {:.2} | {:.2} | {:.1} | {} / {} | {failures} |",
-            solver.qp().n,
-            solver.qp().m,
+            "| {name} | {basis} | {n} | {rows} | {:.2} | {:.2} | {:.2} | {:.1} | {} / {} | {failures} | {err_max:.1e} |",
             1e6 * percentile(&warm, 0.5),
             1e6 * percentile(&warm, 0.95),
             1e6 * warm[warm.len() - 1],

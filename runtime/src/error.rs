@@ -24,17 +24,23 @@ pub enum InitFailure {
 pub struct InitError {
     pub failure: InitFailure,
     /// Index of the BLT block that failed (0 when the whole system was solved at once).
-    pub block: usize,
+    /// (Counts are `u32` to keep the error small enough to return by value.)
+    pub block: u32,
     /// Number of blocks.
-    pub n_blocks: usize,
+    pub n_blocks: u32,
     /// Names of the unknowns of the failing block.
     pub variables: Vec<String>,
     /// The largest residuals of the block at the last iterate, largest first: (equation, value).
     pub worst_equations: Vec<(String, f64)>,
     /// Max-norm of the block's residual at the last iterate.
     pub residual_norm: f64,
-    pub iterations: usize,
+    pub iterations: u32,
     pub time: f64,
+    /// Results of later one-variable blocks, evaluated at the failing iterate, that lie
+    /// outside their bounds: (variable, value, lower, upper). A model states a physical limit
+    /// this way (e.g. the flash drum's `Zgap`, whose lower bound excludes the trivial VLE
+    /// solution), so this names the quantity the iterate went wrong in.
+    pub results_out_of_bounds: Box<[(String, f64, f64, f64)]>,
 }
 
 impl fmt::Display for InitError {
@@ -70,6 +76,19 @@ impl fmt::Display for InitError {
                 .map(|(e, r)| format!("{e} = {r:.3e}"))
                 .collect();
             write!(f, "; worst equations: {}", eqs.join(", "))?;
+        }
+        if !self.results_out_of_bounds.is_empty() {
+            let out: Vec<String> = self
+                .results_out_of_bounds
+                .iter()
+                .map(|(v, x, lo, hi)| format!("{v} = {x:.4e} outside its bounds [{lo}, {hi}]"))
+                .collect();
+            write!(
+                f,
+                "; at the last iterate the results {} (a bound the model uses to exclude a \
+                 non-physical solution)",
+                out.join(", ")
+            )?;
         }
         let hint = match self.failure {
             InitFailure::SingularJacobian => {

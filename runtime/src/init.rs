@@ -162,12 +162,13 @@ impl Initialiser {
         let invalid = |m: String| InitError {
             failure: InitFailure::InvalidBlocks(m),
             block: 0,
-            n_blocks: blocks.map_or(1, <[BltBlock]>::len),
+            n_blocks: blocks.map_or(1, <[BltBlock]>::len) as u32,
             variables: vec![],
             worst_equations: vec![],
             residual_norm: f64::NAN,
             iterations: 0,
             time: f64::NAN,
+            results_out_of_bounds: Box::default(),
         };
         if spec.states.len() != nx {
             return Err(invalid(format!(
@@ -271,7 +272,10 @@ impl Initialiser {
             residual_norm: 0.0,
         };
         for b in 0..n_blocks {
-            self.solve_block(dae, b, t, y, u, &mut report)?;
+            if let Err(mut e) = self.solve_block(dae, b, t, y, u, &mut report) {
+                e.results_out_of_bounds = self.results_out_of_bounds(dae, b, t, y, u).into();
+                return Err(e);
+            }
         }
         dae.residual(t, y, u, &mut self.residual);
         report.residual_evaluations += 1;
@@ -312,8 +316,8 @@ impl Initialiser {
         });
         InitError {
             failure,
-            block: b,
-            n_blocks: self.blocks.len(),
+            block: b as u32,
+            n_blocks: self.blocks.len() as u32,
             variables: block
                 .unknowns
                 .iter()
@@ -325,9 +329,57 @@ impl Initialiser {
                 .map(|(r, v)| (dae.equation_name(r), v))
                 .collect(),
             residual_norm: self.block_norm(b),
-            iterations,
+            iterations: iterations as u32,
             time: t,
+            results_out_of_bounds: Box::default(),
         }
+    }
+
+    /// After block `failed` failed at `y`: solve every later one-variable block at that
+    /// iterate by plain Newton (no bounds) and list those results outside their bounds
+    /// ([`InitError::results_out_of_bounds`]). Runs only on failure, so it may allocate.
+    fn results_out_of_bounds(
+        &self,
+        dae: &dyn SemiExplicitDae,
+        failed: usize,
+        t: f64,
+        y: &[f64],
+        u: &[f64],
+    ) -> Vec<(String, f64, f64, f64)> {
+        let mut probe = y.to_vec();
+        let mut residual = vec![0.0; self.residual.len()];
+        let mut jac = vec![0.0; self.jac_values.len()];
+        let mut out = Vec::new();
+        for block in &self.blocks[failed + 1..] {
+            let ([r], [c], [k]) = (
+                &block.equations[..],
+                &block.unknowns[..],
+                &block.entries[..],
+            ) else {
+                continue;
+            };
+            for _ in 0..20 {
+                dae.residual(t, &probe, u, &mut residual);
+                dae.jacobian_values(t, &probe, u, &mut jac);
+                let step = -residual[*r] / jac[*k];
+                if !step.is_finite() {
+                    break;
+                }
+                probe[*c] += step;
+                if step.abs() <= 1e-12 * probe[*c].abs() {
+                    break;
+                }
+            }
+            let (v, lo, hi) = (
+                probe[*c],
+                self.structure.lower[*c],
+                self.structure.upper[*c],
+            );
+            if v.is_finite() && (v < lo || v > hi) {
+                out.push((dae.variable_name(*c), v, lo, hi));
+            }
+        }
+        out
     }
 
     fn solve_block(

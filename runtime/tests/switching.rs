@@ -78,6 +78,13 @@ fn weir_overflow_starts_at_the_analytic_crossing_and_follows_the_solution() {
     );
     assert_eq!(events[1], 8.0);
     assert_eq!(o.switches, 2);
+    let csv = o.trajectory.to_csv();
+    let at_event = format!("\n{},", events[0]);
+    assert_eq!(
+        csv.matches(&at_event).count(),
+        2,
+        "two CSV rows at the crossing"
+    );
     let k = t.iter().position(|&s| s == events[0]).unwrap();
     assert!(
         (h[k] - weir::HW).abs() < 1e-9,
@@ -243,6 +250,59 @@ fn crossings_are_watched_at_every_step_not_only_at_reporting_points() {
         "x(10) = {}",
         x[k]
     );
+}
+
+const WEIR_ARRAY: &str = r#"
+# Three weir tanks in a FOR loop, crests at hw0 + dh i: one IF (one mode) per element.
+TYPE
+  Level = 0.5 : 0.0 : 100.0 UNIT = "m"
+  VolFlow = 0.0 : -100.0 : 100.0 UNIT = "m3/s"
+END
+MODEL Weirs
+  PARAMETER
+    A AS REAL DEFAULT 2.0 UNIT = "m2"
+    k AS REAL DEFAULT 0.5 UNIT = "m2/s"
+    hw0 AS REAL DEFAULT 0.6 UNIT = "m"
+    dh AS REAL DEFAULT 0.25 UNIT = "m"
+    Fin AS REAL DEFAULT 0.3 UNIT = "m3/s"
+  VARIABLE
+    h AS ARRAY(3) OF Level
+    Fout AS ARRAY(3) OF VolFlow
+  EQUATION
+    FOR i := 1 TO 3 DO
+      A * $h(i) = Fin - Fout(i) ;
+      IF h(i) > hw0 + dh * i THEN
+        Fout(i) = k * (h(i) - hw0 - dh * i) ;
+      ELSE
+        Fout(i) = 0 * k * h(i) ;
+      END
+    END
+END
+PROCESS Fill
+  UNIT W AS Weirs
+  INITIAL
+    FOR i := 1 TO 3 DO
+      W.h(i) = 0.45 ;
+    END
+  SOLUTIONPARAMETERS
+    RelTol := 1E-10 ;  AbsTol := 1E-12 ;  ReportingInterval := 1 ;  EndTime := 12 ;
+END
+"#;
+
+#[test]
+fn if_equations_inside_for_loops_switch_element_by_element() {
+    let o = simulate(&compiled("weirs.gpm", WEIR_ARRAY));
+    assert!(o.error.is_none(), "{:?}", o.error);
+    let events = repeated_times(&o);
+    let (a, fin, h0) = (2.0, 0.3, 0.45);
+    let expected: Vec<f64> = (1..=3)
+        .map(|i| (0.6 + 0.25 * i as f64 - h0) * a / fin)
+        .collect();
+    assert_eq!(events.len(), 3, "{events:?}");
+    for (e, x) in events.iter().zip(&expected) {
+        assert!((e - x).abs() < 1e-8, "switch at {e}, analytic {x}");
+    }
+    assert_eq!(o.switches, 3);
 }
 
 const CHATTER: &str = r#"

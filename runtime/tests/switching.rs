@@ -466,3 +466,64 @@ fn continue_until_with_an_active_controller_stops_at_the_root_between_two_sample
         h[k_stop]
     );
 }
+
+#[test]
+fn locked_modes_fix_the_branch_of_residual_and_jacobian() {
+    use gmpc_runtime::SemiExplicitDae;
+    let p = compiled("tank_weir.gpm", &case("tank_weir.gpm"));
+    let model = CompiledDae::new(&p.dae).unwrap();
+    // `h > hw AND Fin > 0`: two modes, both reading variables or inputs.
+    assert_eq!(model.n_modes(), 2);
+    assert!((0..2).all(|k| model.mode_is_switched(k)));
+    let texts: Vec<&str> = (0..2).map(|k| model.mode_text(k)).collect();
+    assert!(texts.contains(&"T.h > T.hw"), "{texts:?}");
+    assert_eq!(model.system().states.len(), 1, "y = [h; $h; Fout]");
+    // Above the crest with Fout = 0.1: live, the weir branch Fout = k (h - hw) = 0.25 holds.
+    let (t, y, u) = (0.0, [1.5, 0.0, 0.1], [0.3]);
+    let mut truth = [false; 2];
+    let mut switch = [0.0; 2];
+    model.evaluate_modes(t, &y, &u, &mut truth, &mut switch);
+    assert_eq!(truth, [true, true]);
+    let hw_k = texts.iter().position(|s| *s == "T.h > T.hw").unwrap();
+    assert!(
+        (switch[hw_k] - 0.5).abs() < 1e-15,
+        "h - hw = {}",
+        switch[hw_k]
+    );
+    let n = model.n_differential() + model.n_algebraic();
+    let mut live = vec![0.0; n];
+    model.residual(t, &y, &u, &mut live);
+    // Locked below the crest, the residual is that of Fout = 0 at the same point.
+    let mut below = [true; 2];
+    below[hw_k] = false;
+    model.lock_modes(&below).unwrap();
+    assert_eq!(model.locked_modes(), Some(below.to_vec()));
+    let mut locked = vec![0.0; n];
+    model.residual(t, &y, &u, &mut locked);
+    let fout_row = (0..n)
+        .find(|&r| (live[r] - locked[r]).abs() > 1e-12)
+        .expect("the IF row differs");
+    assert!(
+        (live[fout_row].abs() - 0.15).abs() < 1e-12 && (locked[fout_row].abs() - 0.1).abs() < 1e-12,
+        "live {live:?}, locked {locked:?}"
+    );
+    // The Jacobian follows the lock: ∂/∂h of the IF row is -k live, 0 locked (0·k·h).
+    let pattern = model.jacobian_pattern();
+    let mut values = vec![0.0; pattern.len()];
+    model.jacobian_values(t, &y, &u, &mut values);
+    let entry = pattern
+        .iter()
+        .position(|&(r, c)| r == fout_row && c == 0)
+        .expect("∂F/∂h in the pattern");
+    assert_eq!(values[entry], 0.0);
+    model.unlock_modes();
+    assert_eq!(model.locked_modes(), None);
+    model.jacobian_values(t, &y, &u, &mut values);
+    assert!(
+        (values[entry].abs() - 0.5).abs() < 1e-15,
+        "{}",
+        values[entry]
+    );
+    // A wrong mode count is refused.
+    assert!(model.lock_modes(&[true]).is_err());
+}

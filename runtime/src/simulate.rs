@@ -168,8 +168,11 @@ struct Drive<'r> {
     nx: usize,
     /// Asked after every accepted step; `true` stops the advance there
     /// ([`Simulator::advance_watched`]).
-    watch: Option<&'r mut dyn FnMut(f64, &[f64]) -> bool>,
+    watch: Option<&'r mut StepWatch<'r>>,
 }
+
+/// Asked with `(t, y)` after every accepted step of [`Simulator::advance_watched`].
+type StepWatch<'w> = dyn FnMut(f64, &[f64]) -> bool + 'w;
 
 /// The object-safe face of one diffsol configuration (matrix type × linear solver).
 trait Engine {
@@ -708,7 +711,7 @@ impl<'d> Simulator<'d> {
     fn advance(
         &mut self,
         t_end: f64,
-        watch: Option<&mut dyn FnMut(f64, &[f64]) -> bool>,
+        watch: Option<&mut StepWatch<'_>>,
     ) -> Result<(), SimError> {
         if let Some(e) = &self.failed {
             return Err(e.clone());
@@ -734,7 +737,7 @@ impl<'d> Simulator<'d> {
             recorder: &mut self.recorder,
             y: &mut self.y,
             nx: self.structure.nx,
-            watch: watch.map(|w| w as &mut dyn FnMut(f64, &[f64]) -> bool),
+            watch: watch.map(|w| w as &mut StepWatch<'_>),
         };
         let r = self.engine.advance(d);
         if let Err(e) = &r {

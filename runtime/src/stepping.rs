@@ -14,6 +14,9 @@ use crate::SimError;
 use crate::compiled::CompiledDae;
 use crate::events::{BracketEnd, Crossing, ModeWatch, SwitchFailure, chatter_window, locate};
 
+/// A time and the state there.
+type Point = (f64, Vec<f64>);
+
 /// Which switching function guides a bracket search.
 #[derive(Clone, Copy)]
 enum Key {
@@ -124,27 +127,11 @@ impl<'m, 'a> Runner<'m, 'a> {
                 t_b = t_b.min(t_a + h);
             }
             let reporting = t_b == grid || t_b == target || Some(t_b) == due;
-            // With IF modes, every accepted step is checked: the advance stops at the first
-            // step where a comparison differs from its locked value, `last_step` before it.
-            let model = self.model;
-            let mut last_step = None;
-            let advanced = match (&start, self.watch.as_mut()) {
-                (Some((y_a, _)), Some(w)) => {
-                    let mut last = (t_a, y_a.clone());
-                    let inputs = &self.inputs;
-                    let r = self.sim.advance_watched(t_b, &mut |t, y| {
-                        let differs = w.differs(model, t, y, inputs);
-                        if !differs {
-                            last.0 = t;
-                            last.1.copy_from_slice(y);
-                        }
-                        differs
-                    });
-                    last_step = Some(last);
-                    r
-                }
-                _ => self.sim.advance_to(t_b),
+            let (advanced, last_step) = match &start {
+                Some((y_a, _)) if self.watch.is_some() => self.advance_watching(t_a, y_a, t_b),
+                _ => (self.sim.advance_to(t_b), None),
             };
+            let model = self.model;
             if let Err(e) = advanced {
                 self.collect(outcome, f64::INFINITY);
                 return Err(fail(e));
@@ -169,7 +156,7 @@ impl<'m, 'a> Runner<'m, 'a> {
                         }
                         _ => (t_a, y_a, g_a),
                     };
-                    self.collect(outcome, lo.0.min(t_a));
+                    self.collect(outcome, t_a);
                     let done = self.cross(until, lo, (t_b, y_b), span, outcome)?;
                     observer(RunEvent::Progress(self.sim.time()));
                     if done {
@@ -193,6 +180,31 @@ impl<'m, 'a> Runner<'m, 'a> {
                 self.take_sample(span, outcome)?;
             }
         }
+    }
+
+    /// Advance from `(t_a, y_a)` towards `t_b`, checking the IF modes after every accepted
+    /// step: the advance stops at the first step where a comparison differs from its locked
+    /// value. Returns the advance's result and the last step without a difference.
+    fn advance_watching(
+        &mut self,
+        t_a: f64,
+        y_a: &[f64],
+        t_b: f64,
+    ) -> (Result<(), SimError>, Option<Point>) {
+        let Some(w) = self.watch.as_mut() else {
+            return (self.sim.advance_to(t_b), None);
+        };
+        let (model, inputs) = (self.model, &self.inputs);
+        let mut last = (t_a, y_a.to_vec());
+        let r = self.sim.advance_watched(t_b, &mut |t, y| {
+            let differs = w.differs(model, t, y, inputs);
+            if !differs {
+                last.0 = t;
+                last.1.copy_from_slice(y);
+            }
+            differs
+        });
+        (r, Some(last))
     }
 
     /// A crossing of `until` or of an IF mode in `(t_a, t_b]` (the simulator is at `t_b`, the

@@ -5,10 +5,13 @@
 //! sparse LU spent more than half the run in its solve (row permutations and triangular solves
 //! through index arrays); the band path removes most of that (BENCHMARKS.md).
 //!
-//! Matrices whose band would be too wide for their non-zeros fall back to faer's general sparse
-//! LU — driven through faer's own API rather than diffsol's `FaerSparseLU`, which panics when a
-//! factorisation fails; here a failed or singular factorisation becomes a linear-solver error,
-//! so the integrator reduces its step or reports a clean error.
+//! Matrices whose band would be too wide for their non-zeros use a general sparse LU: faer's
+//! fill-reducing column ordering and our [`static_lu::StaticPivotLu`], which refactors over the
+//! pivots and pattern of its last pivoting factorisation (5–10× cheaper than faer's simplicial
+//! numeric LU on the flash flowsheet's Newton matrix; BENCHMARKS.md). Unlike diffsol's
+//! `FaerSparseLU`, which panics when a factorisation fails, a failed or singular
+//! factorisation becomes a linear-solver error, so the integrator reduces its step or reports
+//! a clean error.
 
 use diffsol::matrix::sparsity::MatrixSparsity;
 use std::cell::RefCell;
@@ -16,9 +19,10 @@ use std::rc::Rc;
 
 use diffsol::{Context, FaerSparseMat, FaerVec, Matrix, MatrixCommon, Vector};
 use diffsol_la::{LaError, LinearOp, LinearSolver};
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::sparse::linalg::lu::{LuRef, NumericLu, SymbolicLu, factorize_symbolic_lu};
-use faer::{Conj, Par};
+use faer::sparse::linalg::lu::factorize_symbolic_lu;
+
+mod static_lu;
+use static_lu::{Csc, StaticPivotLu};
 
 /// Band storage of an n×n matrix with kl sub- and ku super-diagonals, with room for the
 /// fill-in of partial pivoting (another kl super-diagonals), column-major.
@@ -149,76 +153,48 @@ impl Band {
     }
 }
 
-/// faer's general sparse LU (symbolic analysis once per pattern, numeric refactorisation per
-/// Newton matrix), with failures reported instead of panicking.
+/// The general sparse LU: faer's fill-reducing column ordering (its symbolic analysis, once
+/// per pattern), then [`StaticPivotLu`] — partial pivoting the first time, refactorisation
+/// over the same pattern and pivots afterwards — with failures reported instead of panicking.
 struct General {
     a: FaerSparseMat<f64>,
     /// `None` when the pattern is structurally singular.
-    symbolic: Option<SymbolicLu<usize>>,
-    numeric: NumericLu<usize, f64>,
-    factor_scratch: MemBuffer,
-    solve_scratch: RefCell<MemBuffer>,
-    factored: bool,
+    lu: Option<StaticPivotLu>,
 }
 
 impl General {
     fn new(a: FaerSparseMat<f64>) -> Self {
-        let symbolic = factorize_symbolic_lu(a.inner()[0].symbolic(), Default::default()).ok();
-        let (factor_scratch, solve_scratch) = match &symbolic {
-            Some(s) => (
-                MemBuffer::new(s.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default())),
-                MemBuffer::new(
-                    s.solve_in_place_scratch::<f64>(1, Par::Seq)
-                        .or(s.solve_transpose_in_place_scratch::<f64>(1, Par::Seq)),
-                ),
-            ),
-            None => (
-                MemBuffer::new(faer::dyn_stack::StackReq::EMPTY),
-                MemBuffer::new(faer::dyn_stack::StackReq::EMPTY),
-            ),
-        };
-        Self {
-            a,
-            symbolic,
-            numeric: NumericLu::new(),
-            factor_scratch,
-            solve_scratch: RefCell::new(solve_scratch),
-            factored: false,
-        }
+        let n = a.nrows();
+        let lu = factorize_symbolic_lu(a.inner()[0].symbolic(), Default::default())
+            .ok()
+            .map(|s| StaticPivotLu::new(n, s.col_perm().arrays().0.to_vec()));
+        Self { a, lu }
     }
 
     fn factor(&mut self) {
-        self.factored = match &self.symbolic {
-            Some(s) => s
-                .factorize_numeric_lu(
-                    &mut self.numeric,
-                    self.a.inner()[0].as_ref(),
-                    Par::Seq,
-                    MemStack::new(&mut self.factor_scratch),
-                    Default::default(),
-                )
-                .is_ok(),
-            None => false,
+        let m = &self.a.inner()[0];
+        let csc = Csc {
+            col_ptr: m.symbolic().col_ptr(),
+            row_idx: m.symbolic().row_idx(),
+            val: m.val(),
         };
+        if let Some(lu) = self.lu.as_mut() {
+            lu.factor(csc);
+        }
     }
 
     fn solve(&self, x: &mut FaerVec<f64>, transpose: bool) -> Result<(), LaError> {
-        let Some(symbolic) = self.symbolic.as_ref().filter(|_| self.factored) else {
+        let Some(lu) = self.lu.as_ref().filter(|lu| lu.is_factored()) else {
             return Err(LaError::Other(
                 "sparse LU factorisation failed (singular Newton matrix)".into(),
             ));
         };
-        let lu = LuRef::new_unchecked(symbolic, &self.numeric);
-        let mut scratch = self.solve_scratch.borrow_mut();
         let mut finite = true;
         x.for_each_batch_host([], |b, [], _| {
-            let n = b.len();
-            let rhs = faer::MatMut::from_column_major_slice_mut(b, n, 1);
-            let stack = MemStack::new(&mut scratch);
             if transpose {
-                lu.solve_transpose_in_place_with_conj(Conj::No, rhs, Par::Seq, stack);
+                lu.solve_transpose(b);
             } else {
-                lu.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, stack);
+                lu.solve(b);
             }
             finite &= b.iter().all(|v| v.is_finite());
         });
@@ -232,7 +208,7 @@ impl General {
     }
 }
 
-/// Banded LU when the pattern is narrow enough, faer's general sparse LU otherwise.
+/// Banded LU when the pattern is narrow enough, the general sparse LU otherwise.
 ///
 /// Clones share one factorisation (`Rc`): the simulator hands a clone to every diffsol solver
 /// it creates (one per advance, i.e. per MPC sample), so the symbolic analysis is done once per

@@ -423,8 +423,10 @@ macro_rules! diffsol_engine {
                 Statistics {
                     jacobian_evaluations: c.jacobians.get(),
                     residual_evaluations: c.residuals.get(),
-                    lu_factorisations: self.stats.lu_factorisations
-                        - self.linear_solver.reused_factorisations(),
+                    lu_factorisations: self
+                        .stats
+                        .lu_factorisations
+                        .saturating_sub(self.linear_solver.reused_factorisations()),
                     ..self.stats
                 }
             }

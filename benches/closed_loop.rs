@@ -5,10 +5,10 @@
 //! The controller modules live in the binary crate; they are included here by path so that the
 //! bench measures exactly the code `gmpc simulate` runs.
 
-#[allow(dead_code)]
+#[allow(dead_code, unused_imports)]
 #[path = "../src/control/bank.rs"]
 mod bank;
-#[allow(dead_code)]
+#[allow(dead_code, unused_imports)]
 #[path = "../src/control/config.rs"]
 mod config;
 

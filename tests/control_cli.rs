@@ -3,90 +3,9 @@
 //! the same closed loop, the CSTR's first move against a QP built independently from
 //! finite-difference matrices of a hand-written model and solved by clarabel, and bad input.
 
+mod control_common;
 use assert_cmd::Command;
-use std::path::Path;
-
-fn example(name: &str) -> String {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("examples")
-        .join(name);
-    std::fs::read_to_string(p).unwrap()
-}
-
-/// Runs `gmpc simulate` on `source` (written to a temp dir); returns (success, stderr, table, dir).
-fn run(
-    source: &str,
-    process: Option<&str>,
-    extra: &[&str],
-) -> (bool, String, Table, tempfile::TempDir) {
-    let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("model.gpm");
-    std::fs::write(&file, source).unwrap();
-    let out = dir.path().join("out.csv");
-    let mut cmd = Command::cargo_bin("gmpc").unwrap();
-    cmd.current_dir(dir.path())
-        .arg("simulate")
-        .arg(&file)
-        .arg("--out")
-        .arg(&out);
-    if let Some(p) = process {
-        cmd.args(["--process", p]);
-    }
-    cmd.args(extra);
-    let result = cmd.output().unwrap();
-    let err = String::from_utf8_lossy(&result.stderr).into_owned();
-    let table = std::fs::read_to_string(&out)
-        .map(|t| Table::parse(&t))
-        .unwrap_or_default();
-    (result.status.success(), err, table, dir)
-}
-
-#[derive(Default, Debug)]
-struct Table {
-    names: Vec<String>,
-    rows: Vec<Vec<f64>>,
-}
-
-impl Table {
-    fn parse(text: &str) -> Self {
-        let mut lines = text.lines();
-        let names = lines.next().unwrap().split(',').map(String::from).collect();
-        let rows = lines
-            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-            .collect();
-        Table { names, rows }
-    }
-    /// The last row at each distinct time (a sample whose move is exactly zero adds no row).
-    fn last_per_time(&self, name: &str) -> Vec<f64> {
-        let t = self.col("time");
-        let v = self.col(name);
-        (0..t.len())
-            .filter(|&k| k + 1 == t.len() || t[k + 1] != t[k])
-            .map(|k| v[k])
-            .collect()
-    }
-    fn col(&self, name: &str) -> Vec<f64> {
-        let i = self
-            .names
-            .iter()
-            .position(|n| n == name)
-            .unwrap_or_else(|| panic!("no column {name} in {:?}", self.names));
-        self.rows.iter().map(|r| r[i]).collect()
-    }
-}
-
-fn max_diff(a: &[f64], b: &[f64]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
-}
-
-fn with_options(src: &str, from: &str, to: &str) -> String {
-    assert!(src.contains(from), "{from}");
-    src.replace(from, to)
-}
+use control_common::*;
 
 #[test]
 fn afti16_first_move_is_the_reference_qp_solution() {
@@ -110,7 +29,7 @@ fn afti16_first_move_is_the_reference_qp_solution() {
 
 #[test]
 fn on_a_linear_plant_sl_mpc_and_linear_mpc_give_the_same_loop() {
-    let src = example("afti16.gpm");
+    let src = pin_bdf(&example("afti16.gpm"));
     let (ok1, e1, sl, _a) = run(&src, None, &[]);
     let lin = with_options(
         &src,
@@ -145,7 +64,7 @@ fn solver_variants(src: &str, anchor: &str) -> Vec<(String, Table)> {
 
 #[test]
 fn the_three_solvers_give_the_same_closed_loop_on_afti16() {
-    let src = example("afti16.gpm");
+    let src = pin_bdf(&example("afti16.gpm"));
     let runs = solver_variants(&src, "Solver := \"active_set\" ;");
     for (name, t) in &runs[1..] {
         for c in ["P.u1", "P.u2", "P.theta"] {
@@ -153,16 +72,6 @@ fn the_three_solvers_give_the_same_closed_loop_on_afti16() {
             assert!(d < 1e-6, "{name} {c}: {d}");
         }
     }
-}
-
-fn cstr_short() -> String {
-    // SL-MPC on the CSTR with a moderate step (the example's second process runs linear MPC).
-    let src = example("cstr_mpc.gpm");
-    let end = src.find("PROCESS CSTR_LMPC").unwrap();
-    src[..end].replace("Tsp := 390.0", "Tsp := 355.0").replace(
-        "CONTINUE FOR 4\n      RESET TempCtl.Tsp := 360.0 ; END\n      CONTINUE FOR 4",
-        "CONTINUE FOR 1",
-    )
 }
 
 #[test]
@@ -256,6 +165,7 @@ fn cstr_sample_after_the_step_matches_an_independent_finite_difference_qp() {
         y_min: vec![f64::NEG_INFINITY],
         y_max: vec![f64::INFINITY],
         soft: None,
+        control_horizon: None,
     };
     p.validate().unwrap();
     let mut solver = ClarabelMpc::new(&p, Default::default());
@@ -278,12 +188,6 @@ fn cstr_sample_after_the_step_matches_an_independent_finite_difference_qp() {
         .output()
         .unwrap();
     assert!(q.status.success(), "{}", String::from_utf8_lossy(&q.stderr));
-}
-
-fn expect_error(src: &str, code: &str, words: &str) {
-    let (ok, err, _t, _d) = run(src, None, &[]);
-    assert!(!ok, "should fail");
-    assert!(err.contains(code) && err.contains(words), "{err}");
 }
 
 #[test]

@@ -95,6 +95,7 @@ fn build(d: &Value) -> Sequence {
                     y_min: zmin[..nx].to_vec(),
                     y_max: zmax[..nx].to_vec(),
                     soft: None,
+                    control_horizon: None,
                 }
             })
             .collect::<Vec<_>>();

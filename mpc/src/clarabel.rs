@@ -283,12 +283,24 @@ fn assemble(p: &MpcProblem) -> SparseQp {
             row += 1;
         }
     }
+    // Move blocking: ΔU_t = 0 for t ≥ control horizon (equalities; their Δu bounds are dropped).
+    let free = p.free_moves();
+    for t in free..t_h {
+        for j in 0..nu {
+            a.push(row, du_at(t) + j, 1.0);
+            a.b.push(0.0);
+            row += 1;
+        }
+    }
     let n_eq = row;
     for t in 0..t_h {
         for (lo, hi, at) in [
             (&p.du_min, &p.du_max, du_at(t)),
             (&p.u_min, &p.u_max, u_at(t)),
         ] {
+            if at == du_at(t) && t >= free {
+                continue;
+            }
             for j in 0..lo.len() {
                 if hi[j].is_finite() {
                     a.push(row, at + j, 1.0);

@@ -8,7 +8,8 @@
 //! `null` entry, is unbounded. `soft` (optional; absent or `null` = hard output bounds) softens
 //! the output bounds: `{"l1": [..ny], "quadratic": [..ny]}`, per output the exact ℓ1 and the
 //! small quadratic weight on its slack (both 0 = that output stays hard; a softened output needs
-//! `quadratic > 0`; see [`crate::problem::soft`]). Unknown keys are errors (a typo must not silently drop a bound).
+//! `quadratic > 0`; see [`crate::problem::soft`]). `control_horizon` (optional; absent or `null` =
+//! every move free) blocks the moves from that stage on (`MpcProblem::control_horizon`). Unknown keys are errors (a typo must not silently drop a bound).
 //! Every error names the field; the assembled problem is then checked by
 //! [`MpcProblem::validate`].
 
@@ -39,9 +40,25 @@ pub enum FileError {
     Problem(#[from] MpcError),
 }
 
-const KEYS: [&str; 17] = [
-    "Ad", "Bd", "Cd", "e", "horizon", "Wy", "Wdu", "x0", "u_prev", "dr", "du_min", "du_max",
-    "u_min", "u_max", "y_min", "y_max", "soft",
+const KEYS: [&str; 18] = [
+    "Ad",
+    "Bd",
+    "Cd",
+    "e",
+    "horizon",
+    "Wy",
+    "Wdu",
+    "x0",
+    "u_prev",
+    "dr",
+    "du_min",
+    "du_max",
+    "u_min",
+    "u_max",
+    "y_min",
+    "y_max",
+    "soft",
+    "control_horizon",
 ];
 
 /// The `soft` key: absent or `null` = hard; else an object with exactly `l1` and `quadratic`.
@@ -197,6 +214,7 @@ pub fn parse_problem(text: &str) -> Result<MpcProblem, FileError> {
         y_min: bound(obj, "y_min", ny, f64::NEG_INFINITY)?,
         y_max: bound(obj, "y_max", ny, f64::INFINITY)?,
         soft: soft(obj, ny)?,
+        control_horizon: control_horizon(obj)?,
         Ad,
         Bd,
         Cd,
@@ -230,7 +248,21 @@ pub fn problem_to_json(p: &MpcProblem) -> Value {
         "du_min": bnd(&p.du_min), "du_max": bnd(&p.du_max), "u_min": bnd(&p.u_min),
         "u_max": bnd(&p.u_max), "y_min": bnd(&p.y_min), "y_max": bnd(&p.y_max),
         "soft": soft,
+        "control_horizon": p.control_horizon,
     })
+}
+
+/// The optional `control_horizon` (a positive integer or `null`: no move blocking).
+fn control_horizon(obj: &Map<String, Value>) -> Result<Option<usize>, FileError> {
+    match obj.get("control_horizon") {
+        None | Some(Value::Null) => Ok(None),
+        Some(v) => v.as_u64().map(|n| Some(n as usize)).ok_or_else(|| {
+            field_err(
+                "control_horizon",
+                format!("expected a positive integer or null, found {v}"),
+            )
+        }),
+    }
 }
 
 #[cfg(test)]

@@ -53,6 +53,11 @@ pub struct MpcProblem {
     pub y_max: Vec<f64>,
     /// Soft output bounds (slacks with an exact ℓ1 penalty, [`soft`]); `None` = hard bounds.
     pub soft: Option<SoftOutputs>,
+    /// Move blocking: with `Some(nc)` (1 ≤ nc ≤ horizon) only the first nc moves are free and
+    /// `ΔU_t = 0` for t ≥ nc (a shorter control horizon holding the last move); `None` = every
+    /// move is free (control horizon = prediction horizon, the reference formulation).
+    /// CDAL and the generated C do not implement it (NumericalError / a codegen error).
+    pub control_horizon: Option<usize>,
 }
 
 /// A problem whose data cannot be solved as given; the message names the field.
@@ -122,12 +127,29 @@ impl MpcProblem {
     pub fn ny(&self) -> usize {
         self.Cd.nrows()
     }
+    /// Number of free moves: the control horizon (`horizon` without move blocking).
+    pub fn free_moves(&self) -> usize {
+        self.control_horizon
+            .map_or(self.horizon, |nc| nc.min(self.horizon))
+    }
+    /// Whether some moves are blocked (held at zero), i.e. the control horizon is shorter.
+    pub fn is_blocked(&self) -> bool {
+        self.free_moves() < self.horizon
+    }
 
     /// Checks dimensions, finiteness, bound order and the weights' symmetry and definiteness.
     pub fn validate(&self) -> Result<(), MpcError> {
         let (nx, nu, ny) = (self.nx(), self.nu(), self.ny());
         if self.horizon == 0 {
             return Err(MpcError::Horizon);
+        }
+        if let Some(nc) = self.control_horizon
+            && !(1..=self.horizon).contains(&nc)
+        {
+            return Err(MpcError::Invalid {
+                field: "control_horizon",
+                reason: format!("must be between 1 and horizon = {}, got {nc}", self.horizon),
+            });
         }
         check_mat("Ad", &self.Ad, nx, nx)?;
         check_mat("Bd", &self.Bd, nx, nu)?;

@@ -100,6 +100,7 @@ pub fn afti16(horizon: usize) -> MpcProblem {
         y_min: vec![-0.5, -100.0],
         y_max: vec![0.5, 100.0],
         soft: None,
+        control_horizon: None,
     }
 }
 
@@ -140,6 +141,7 @@ pub fn double_integrator(horizon: usize) -> MpcProblem {
         y_min: vec![-INF],
         y_max: vec![1.02],
         soft: None,
+        control_horizon: None,
     }
 }
 
@@ -208,6 +210,7 @@ pub fn mass_spring_chain(masses: usize, horizon: usize, seed: u64) -> MpcProblem
         y_min: vec![-1.0; m],
         y_max: vec![1.0; m],
         soft: None,
+        control_horizon: None,
     }
 }
 
@@ -264,6 +267,7 @@ pub fn random_system(
         y_min: vec![-INF; ny],
         y_max: y,
         soft: None,
+        control_horizon: None,
     }
 }
 

@@ -506,6 +506,7 @@ fn cstr_successive_linearisation_sparse_and_condensed_paths_agree() {
             y_min: vec![-x[0], 300.0 - x[1]],
             y_max: vec![10.0 - x[0], 390.0 - x[1]],
             soft: None,
+            control_horizon: None,
         };
         p.validate().unwrap();
         let a_sol = active_set(&p);

@@ -15,6 +15,13 @@ pub trait SampleHook {
     fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String>;
     /// The earliest due sample time of the active controllers (`None` when none is active).
     fn next_sample(&self) -> Option<f64>;
+    /// A `LINEARISE` task named `task` ran at time `t` on plant variables `y` with `inputs`
+    /// (after its own file was written): controllers whose models are LINEARISE results take
+    /// their operating points here. The default does nothing.
+    fn linearised(&mut self, task: &str, t: f64, y: &[f64], inputs: &[f64]) -> Result<(), String> {
+        let _ = (task, t, y, inputs);
+        Ok(())
+    }
     /// Sample instant `t` with plant variables `y` (`[x; x'; z]`, the simulator's layout): every
     /// controller due at `t` may change its entries of `inputs` (the move applied until its
     /// next sample).

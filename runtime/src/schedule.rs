@@ -478,6 +478,8 @@ struct Runner<'m, 'a> {
     aligned: bool,
     inputs: Vec<f64>,
     hook: Option<&'m mut dyn SampleHook>,
+    /// Plant state and inputs handed to the hook at a sample (reused across samples).
+    sample_buffers: (Vec<f64>, Vec<f64>),
     /// The locked IF modes (`None`: no IF condition can change).
     watch: Option<ModeWatch>,
 }
@@ -522,6 +524,7 @@ impl<'m, 'a> Runner<'m, 'a> {
             aligned: true,
             inputs,
             hook,
+            sample_buffers: (Vec::new(), Vec::new()),
             watch,
         };
         runner.collect(outcome, f64::INFINITY);
@@ -607,8 +610,15 @@ impl<'m, 'a> Runner<'m, 'a> {
             error: Box::new(error),
             task: Some(span),
         };
-        let y = self.sim.state();
-        let mut u = self.inputs.clone();
+        // The sample buffers are reused: no allocation here after the first sample.
+        let (mut y, mut u) = std::mem::take(&mut self.sample_buffers);
+        if y.is_empty() {
+            y = self.sim.state();
+        } else {
+            self.sim.state_into(&mut y);
+        }
+        u.clear();
+        u.extend_from_slice(&self.inputs);
         let t = self.sim.time();
         if let Some(h) = self.hook.as_mut() {
             h.sample(t, &y, &mut u)
@@ -616,10 +626,11 @@ impl<'m, 'a> Runner<'m, 'a> {
         }
         if u != self.inputs {
             self.sim.set_inputs(&u).map_err(fail)?;
-            self.inputs = u;
+            std::mem::swap(&mut self.inputs, &mut u);
             self.switch_after_input_change(span, outcome)?;
             self.collect(outcome, f64::INFINITY);
         }
+        self.sample_buffers = (y, u);
         Ok(())
     }
 
@@ -675,6 +686,7 @@ impl<'m, 'a> Runner<'m, 'a> {
                         failure,
                         span: *span,
                     })?;
+                self.notify_linearised(&task.name, t, &y, *span)?;
                 observer(RunEvent::Message(t, &report));
             }
             FlatTask::Activate(_, span) | FlatTask::Deactivate(_, span) => {
@@ -743,6 +755,22 @@ impl<'m, 'a> Runner<'m, 'a> {
         self.switch_after_input_change(span, outcome)?;
         self.collect(outcome, f64::INFINITY);
         Ok(())
+    }
+
+    /// Tell the hook that LINEARISE `name` ran at `(t, y)` (controllers with named models).
+    fn notify_linearised(
+        &mut self,
+        name: &str,
+        t: f64,
+        y: &[f64],
+        span: Span,
+    ) -> Result<(), RunError> {
+        match self.hook.as_mut() {
+            Some(h) => h
+                .linearised(name, t, y, &self.inputs)
+                .map_err(|message| RunError::Controller { message, span }),
+            None => Ok(()),
+        }
     }
 
     /// CONTINUE UNTIL `cond`: integrate towards `EndTime`, stopping exactly at its root.

@@ -687,6 +687,17 @@ impl<'d> Simulator<'d> {
         y
     }
 
+    /// [`Simulator::state`] into `out` (length `n`) without allocating, for loops that read
+    /// the state at every sample.
+    ///
+    /// # Panics
+    /// If `out.len()` is not the number of variables.
+    pub fn state_into(&self, out: &mut [f64]) {
+        if !self.engine.read_state(out) {
+            out.copy_from_slice(&self.y);
+        }
+    }
+
     /// Current inputs.
     pub fn inputs(&self) -> &[f64] {
         &self.inputs

@@ -6,8 +6,23 @@
 //! frozen one (linear MPC, X̂₀ = [x_k − x_c; u_{k−1} − u_c]), discretise in place (Euler) into the
 //! solver's [`MpcProblem`], solve warm-started, and return `u_k = u_{k−1} + ΔU₀`; the runner
 //! holds it over the sample (zero-order hold) and restarts the integrator at the discontinuity.
+//! With `Linearisation := "named"` the frozen model is, at each sample, the nearest of the
+//! models taken where their LINEARISE tasks ran ([`models`]).
+//!
+//! Allocation: after a controller's first sample, a sample allocates nothing (the linearizer,
+//! the in-place Euler or [`zoh`] discretisation, the problem update, the condensed and CDAL
+//! solves and the record, whose buffers come from a pool filled by
+//! [`ControllerBank::reserve_samples`]); `tests/control_alloc.rs` counts it. Clarabel builds its
+//! problem per solve and allocates.
 
 #![allow(non_snake_case)]
+
+// Explicit paths: the benches and tests include this file by path, where the default child
+// module location would differ.
+#[path = "bank/models.rs"]
+pub mod models;
+#[path = "bank/zoh.rs"]
+pub mod zoh;
 
 use super::config::{ControllerConfig, Discretization, Linearisation, SolverKind};
 use faer::Mat;
@@ -45,14 +60,37 @@ pub struct SampleRecord {
     pub t_solve: f64,
     /// Seconds since the previous sample ended (the integration of one sample, mostly).
     pub t_integrate: f64,
+    /// `Linearisation := "named"`: the index (in `Models`) of the model used at this sample.
+    pub model: Option<usize>,
+}
+
+impl SampleRecord {
+    /// An empty record with room for `ny` targets and outputs and `nu` moves.
+    fn with_capacity(ny: usize, nu: usize) -> Self {
+        Self {
+            time: 0.0,
+            targets: Vec::with_capacity(ny),
+            outputs: Vec::with_capacity(ny),
+            moves: Vec::with_capacity(nu),
+            status: SolveStatus::Solved,
+            iterations: 0,
+            solve_time: 0.0,
+            t_linearise: 0.0,
+            t_discretise: 0.0,
+            t_solve: 0.0,
+            t_integrate: 0.0,
+            model: None,
+        }
+    }
 }
 
 /// The frozen linearisation of linear MPC.
-struct Frozen {
-    x: Vec<f64>,
-    u: Vec<f64>,
+#[derive(Clone)]
+pub(crate) struct Frozen {
+    pub(crate) x: Vec<f64>,
+    pub(crate) u: Vec<f64>,
     d: Vec<f64>,
-    y: Vec<f64>,
+    pub(crate) y: Vec<f64>,
     A: Mat<f64>,
     B: Mat<f64>,
     C: Mat<f64>,
@@ -70,19 +108,33 @@ pub struct Controller {
     /// For each input slot: its index in the DAE's inputs.
     input_of_slot: Vec<(usize, usize)>,
     /// Index in `y` of each kept state.
-    kept_y: Vec<usize>,
+    pub(crate) kept_y: Vec<usize>,
     /// Index in `y` of each controlled variable.
     cv_y: Vec<usize>,
     time_slot: Option<usize>,
-    problem: Option<MpcProblem>,
+    /// Number of differential states of the DAE (the first entries of the runtime's `y`).
+    n_states: usize,
+    pub(crate) problem: Option<MpcProblem>,
+    /// Whether `problem`'s weights were validated (once: they never change).
+    validated: bool,
+    zoh: Option<zoh::ZohWorkspace>,
+    /// Scratch: the affine drift f of the ZOH discretisation.
+    drift: Vec<f64>,
     solver: Option<Box<dyn MpcSolver>>,
-    frozen: Option<Frozen>,
+    pub(crate) frozen: Option<Frozen>,
+    /// `Linearisation := "named"`: each model's linearisation (once its LINEARISE task ran),
+    /// its operating point, and the model in `frozen`.
+    named: Vec<Option<Frozen>>,
+    model_points: models::ModelPoints,
+    model_in_use: Option<usize>,
     active: bool,
     activated_at: f64,
     k: usize,
     samples_since_linearisation: usize,
     last_end: Option<Instant>,
     pub records: Vec<SampleRecord>,
+    /// Empty records with their buffers, taken by the next samples (see `reserve_samples`).
+    spare: Vec<SampleRecord>,
     /// Activation and deactivation times.
     pub switches: Vec<(f64, bool)>,
     /// Write the problem of this (global) sample number to this file.
@@ -187,6 +239,7 @@ impl Controller {
                     .map_or(usize::MAX, |s| y_of_slot[s.index()])
             })
             .collect();
+        let n_models = config.models.len();
         Ok(Self {
             config,
             linearizer,
@@ -196,18 +249,38 @@ impl Controller {
             kept_y,
             cv_y,
             time_slot,
+            n_states: nx,
             problem: None,
+            validated: false,
+            zoh: None,
+            drift: Vec::new(),
             solver: None,
             frozen: None,
+            named: (0..n_models).map(|_| None).collect(),
+            model_points: models::ModelPoints::new(n_models, nx),
+            model_in_use: None,
             active: false,
             activated_at: 0.0,
             k: 0,
             samples_since_linearisation: 0,
             last_end: None,
             records: Vec::new(),
+            spare: Vec::new(),
             switches: Vec::new(),
             dump: None,
         })
+    }
+
+    /// Room for `n` more samples: the records vector and `n` records' buffers, so that
+    /// the samples allocate nothing for their records (more samples still work, growing
+    /// the records vector geometrically).
+    pub fn reserve_samples(&mut self, n: usize) {
+        let (ny, nu) = (self.config.controlled.len(), self.config.manipulated.len());
+        self.records.reserve(n);
+        let missing = n.saturating_sub(self.spare.len());
+        self.spare.reserve(missing);
+        self.spare
+            .extend((0..missing).map(|_| SampleRecord::with_capacity(ny, nu)));
     }
 
     /// The next sample time of an active controller.
@@ -230,8 +303,14 @@ impl Controller {
         }
     }
 
-    /// Re-evaluates the linearisation when the policy says so (else keeps the frozen one).
-    fn relinearise_if_due(&mut self, t: f64, y: &[f64], inputs: &[f64]) -> Result<(), String> {
+    /// Re-evaluates the linearisation when the policy says so (else keeps the frozen one); a
+    /// named-models controller takes the model nearest to the plant state.
+    pub(crate) fn relinearise_if_due(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        inputs: &[f64],
+    ) -> Result<(), String> {
         let cfg = &self.config;
         let relinearise = match cfg.linearisation {
             Linearisation::EverySample => true,
@@ -239,50 +318,124 @@ impl Controller {
             Linearisation::Every(n) => {
                 self.frozen.is_none() || self.samples_since_linearisation >= n
             }
+            Linearisation::Named => return self.choose_named_model(t, y),
         };
-        let nmv = cfg.manipulated.len();
         if relinearise {
-            self.fill_point(t, y, inputs);
-            let name = self.config.name.clone();
-            self.linearizer
-                .at(&self.point)
-                .map_err(|e| format!("CONTROLLER {name} at t = {t}: linearisation failed: {e}"))?;
-            let m = self.linearizer.model();
-            if let Some((i, j)) =
-                feedthrough(m, self.linearizer.feedthrough(), nmv, self.config.sample)
-            {
-                return Err(format!(
-                    "CONTROLLER {name}: {} depends directly (algebraically) on {}; the MPC formulation has no feed-through",
-                    self.config.controlled[i].name, self.config.manipulated[j].name
-                ));
-            }
-            let mut fr = self.frozen.take().unwrap_or_else(|| Frozen {
-                x: vec![0.0; m.n_states()],
-                u: vec![0.0; nmv],
-                d: vec![0.0; self.config.disturbances.len()],
-                y: vec![0.0; m.n_outputs()],
-                A: Mat::zeros(m.n_states(), m.n_states()),
-                B: Mat::zeros(m.n_states(), m.n_inputs()),
-                C: Mat::zeros(m.n_outputs(), m.n_states()),
-                xdot: vec![0.0; m.n_states()],
-            });
-            fr.x.copy_from_slice(&m.x);
-            fr.u.copy_from_slice(&m.u[..nmv]);
-            fr.d.copy_from_slice(&m.u[nmv..]);
-            fr.y.copy_from_slice(&m.y0);
-            fr.A.copy_from(&m.a);
-            fr.B.copy_from(&m.b);
-            fr.C.copy_from(&m.c);
-            fr.xdot.copy_from_slice(&m.xdot);
-            self.frozen = Some(fr);
+            self.linearise_at(t, y, inputs)?;
+            let mut fr = self.frozen.take();
+            Self::store_model(
+                self.linearizer.model(),
+                self.config.manipulated.len(),
+                &mut fr,
+            );
+            self.frozen = fr;
             self.samples_since_linearisation = 0;
         }
         self.samples_since_linearisation += 1;
         Ok(())
     }
 
+    /// The prepared linearisation at the plant point `(t, y, inputs)`, checked for feed-through.
+    fn linearise_at(&mut self, t: f64, y: &[f64], inputs: &[f64]) -> Result<(), String> {
+        self.fill_point(t, y, inputs);
+        let name = &self.config.name;
+        self.linearizer
+            .at(&self.point)
+            .map_err(|e| format!("CONTROLLER {name} at t = {t}: linearisation failed: {e}"))?;
+        let nmv = self.config.manipulated.len();
+        let m = self.linearizer.model();
+        if let Some((i, j)) = feedthrough(m, self.linearizer.feedthrough(), nmv, self.config.sample)
+        {
+            return Err(format!(
+                "CONTROLLER {name}: {} depends directly (algebraically) on {}; the MPC formulation has no feed-through",
+                self.config.controlled[i].name, self.config.manipulated[j].name
+            ));
+        }
+        Ok(())
+    }
+
+    /// Copies the linear model `m` into `slot` (allocating only when the slot is empty).
+    fn store_model(m: &LinearModel, nmv: usize, slot: &mut Option<Frozen>) {
+        let fr = slot.get_or_insert_with(|| Frozen {
+            x: vec![0.0; m.n_states()],
+            u: vec![0.0; nmv],
+            d: vec![0.0; m.n_inputs() - nmv],
+            y: vec![0.0; m.n_outputs()],
+            A: Mat::zeros(m.n_states(), m.n_states()),
+            B: Mat::zeros(m.n_states(), m.n_inputs()),
+            C: Mat::zeros(m.n_outputs(), m.n_states()),
+            xdot: vec![0.0; m.n_states()],
+        });
+        fr.x.copy_from_slice(&m.x);
+        fr.u.copy_from_slice(&m.u[..nmv]);
+        fr.d.copy_from_slice(&m.u[nmv..]);
+        fr.y.copy_from_slice(&m.y0);
+        fr.A.copy_from(&m.a);
+        fr.B.copy_from(&m.b);
+        fr.C.copy_from(&m.c);
+        fr.xdot.copy_from_slice(&m.xdot);
+    }
+
+    /// A LINEARISE task named `task` ran at `(t, y, inputs)`: if it is one of this controller's
+    /// `Models`, linearise there (with the controller's own inputs and outputs) and keep it.
+    pub fn linearised(
+        &mut self,
+        task: &str,
+        t: f64,
+        y: &[f64],
+        inputs: &[f64],
+    ) -> Result<(), String> {
+        let Some(m) = self.config.models.iter().position(|n| n == task) else {
+            return Ok(());
+        };
+        self.linearise_at(t, y, inputs)?;
+        Self::store_model(
+            self.linearizer.model(),
+            self.config.manipulated.len(),
+            &mut self.named[m],
+        );
+        self.model_points.set(m, &y[..self.n_states]);
+        if self.model_in_use == Some(m) {
+            // The model in use was replaced by a later run of its task.
+            self.model_in_use = None;
+        }
+        Ok(())
+    }
+
+    /// Puts the named model nearest to the plant state `y[..n_states]` into `frozen`, among
+    /// the models whose LINEARISE task has run by now.
+    fn choose_named_model(&mut self, t: f64, y: &[f64]) -> Result<(), String> {
+        let Some(m) = self.model_points.nearest(&y[..self.n_states]) else {
+            return Err(format!(
+                "CONTROLLER {} at t = {t}: none of its models ({}) has been linearised yet: a LINEARISE task of one of them must run before the controller's first sample",
+                self.config.name,
+                self.config.models.join(", ")
+            ));
+        };
+        if self.model_in_use != Some(m) {
+            let src = self.named[m]
+                .as_ref()
+                .expect("a model with a point is linearised");
+            match self.frozen.as_mut() {
+                Some(fr) if fr.A.nrows() == src.A.nrows() => {
+                    fr.x.copy_from_slice(&src.x);
+                    fr.u.copy_from_slice(&src.u);
+                    fr.d.copy_from_slice(&src.d);
+                    fr.y.copy_from_slice(&src.y);
+                    fr.A.copy_from(&src.A);
+                    fr.B.copy_from(&src.B);
+                    fr.C.copy_from(&src.C);
+                    fr.xdot.copy_from_slice(&src.xdot);
+                }
+                _ => self.frozen = Some(src.clone()),
+            }
+            self.model_in_use = Some(m);
+        }
+        Ok(())
+    }
+
     /// Writes this sample's problem (Euler in place, or ZOH) into `self.problem`.
-    fn load_problem(&mut self, t: f64, y: &[f64], inputs: &[f64]) -> Result<(), String> {
+    pub(crate) fn load_problem(&mut self, t: f64, y: &[f64], inputs: &[f64]) -> Result<(), String> {
         let nmv = self.config.manipulated.len();
         let cfg = &self.config;
         let fr = self.frozen.as_ref().expect("linearised above");
@@ -308,29 +461,26 @@ impl Controller {
                 }
             }
             Discretization::ZeroOrderHold => {
-                let fvec: Vec<f64> = (0..nx)
-                    .map(|i| {
-                        let mut fi = fr.xdot[i];
-                        for (k, &(_, di)) in cfg.disturbances.iter().enumerate() {
-                            fi += fr.B[(i, nmv + k)] * (inputs[di] - fr.d[k]);
-                        }
-                        fi
-                    })
-                    .collect();
-                let bmv = fr.B.subcols(0, nmv);
-                let dm = gmpc_mpc::discretize::discretize(
-                    fr.A.as_ref(),
-                    bmv,
-                    fr.C.as_ref(),
-                    None,
-                    &fvec,
-                    ts,
-                    Discretization::ZeroOrderHold,
-                )
-                .map_err(|e| format!("CONTROLLER {}: {e}", cfg.name))?;
-                problem.Ad.copy_from(&dm.Ad);
-                problem.Bd.copy_from(&dm.Bd);
-                problem.e.copy_from_slice(&dm.e);
+                let drift = &mut self.drift;
+                drift.resize(nx, 0.0);
+                for (i, fi) in drift.iter_mut().enumerate() {
+                    *fi = fr.xdot[i];
+                    for (k, &(_, di)) in cfg.disturbances.iter().enumerate() {
+                        *fi += fr.B[(i, nmv + k)] * (inputs[di] - fr.d[k]);
+                    }
+                }
+                let zoh = match &mut self.zoh {
+                    Some(z) if z.fits(nx, nmv) => z,
+                    slot => slot.insert(zoh::ZohWorkspace::new(nx, nmv)),
+                };
+                let finite = zoh.discretise(fr.A.as_ref(), fr.B.subcols(0, nmv), drift, ts);
+                zoh.write(&mut problem.Ad, &mut problem.Bd, &mut problem.e);
+                if !finite {
+                    return Err(format!(
+                        "CONTROLLER {} at t = {t}: the zero-order-hold discretisation is not finite (the linear model has a non-finite entry)",
+                        cfg.name
+                    ));
+                }
             }
         }
         problem.Cd.copy_from(&fr.C);
@@ -347,8 +497,14 @@ impl Controller {
             problem.y_min[i] = c.lower - fr.y[i];
             problem.y_max[i] = c.upper - fr.y[i];
         }
-        if let Err(e) = problem.validate() {
-            return Err(format!("CONTROLLER {} at t = {t}: {e}", cfg.name));
+        // The full check (weights by Cholesky, which allocates) once; later samples change only
+        // model and vector data, so a finiteness scan suffices, and the full check runs again
+        // to name the field when that scan fails.
+        if !self.validated || !finite_data(problem) {
+            if let Err(e) = problem.validate() {
+                return Err(format!("CONTROLLER {} at t = {t}: {e}", cfg.name));
+            }
+            self.validated = true;
         }
         Ok(())
     }
@@ -378,29 +534,36 @@ impl Controller {
         let solver = self.solver.as_mut().expect("built above");
         let sol = solver.solve(problem);
         let t_solve = start.elapsed().as_secs_f64() - t_lin - t_disc;
-        let mut moves = Vec::with_capacity(nmv);
+        let ny = cfg.controlled.len();
+        let mut record = self
+            .spare
+            .pop()
+            .unwrap_or_else(|| SampleRecord::with_capacity(ny, nmv));
+        record.moves.clear();
         for (j, m) in cfg.manipulated.iter().enumerate() {
             let u = inputs[m.input] + sol.du[j];
             inputs[m.input] = u;
-            moves.push(u);
+            record.moves.push(u);
         }
-        let record = SampleRecord {
-            time: t,
-            targets: cfg.controlled.iter().map(|c| c.target).collect(),
-            outputs: self
-                .cv_y
+        record.targets.clear();
+        record
+            .targets
+            .extend(cfg.controlled.iter().map(|c| c.target));
+        record.outputs.clear();
+        record.outputs.extend(
+            self.cv_y
                 .iter()
-                .map(|&i| if i == usize::MAX { f64::NAN } else { y[i] })
-                .collect(),
-            moves,
-            status: sol.status,
-            iterations: sol.info.iterations,
-            solve_time: sol.info.solve_time_s,
-            t_linearise: t_lin,
-            t_discretise: t_disc,
-            t_solve,
-            t_integrate,
-        };
+                .map(|&i| if i == usize::MAX { f64::NAN } else { y[i] }),
+        );
+        record.time = t;
+        record.status = sol.status;
+        record.iterations = sol.info.iterations;
+        record.solve_time = sol.info.solve_time_s;
+        record.t_linearise = t_lin;
+        record.t_discretise = t_disc;
+        record.t_solve = t_solve;
+        record.t_integrate = t_integrate;
+        record.model = self.model_in_use;
         self.records.push(record);
         self.k += 1;
         self.last_end = Some(Instant::now());
@@ -408,20 +571,23 @@ impl Controller {
     }
 }
 
+/// The CDAL settings of a `Solver := "cdal"` controller (Tolerance, MaxIterations, WarmStart).
+pub(crate) fn cdal_settings(cfg: &ControllerConfig) -> gmpc_mpc::cdal::Settings {
+    let mut s = gmpc_mpc::cdal::Settings::default();
+    if let Some(tol) = cfg.tolerance {
+        s.eps_primal = tol;
+        s.eps_dual = tol;
+    }
+    if let Some(n) = cfg.max_iterations {
+        s.max_iter = n;
+    }
+    s.warm_start = cfg.warm_start;
+    s
+}
+
 fn make_solver(cfg: &ControllerConfig, p: &MpcProblem) -> Result<Box<dyn MpcSolver>, String> {
     Ok(match cfg.solver {
-        SolverKind::Cdal => {
-            let mut s = gmpc_mpc::cdal::Settings::default();
-            if let Some(tol) = cfg.tolerance {
-                s.eps_primal = tol;
-                s.eps_dual = tol;
-            }
-            if let Some(n) = cfg.max_iterations {
-                s.max_iter = n;
-            }
-            s.warm_start = cfg.warm_start;
-            Box::new(gmpc_mpc::cdal::Cdal::new(p, s))
-        }
+        SolverKind::Cdal => Box::new(gmpc_mpc::cdal::Cdal::new(p, cdal_settings(cfg))),
         SolverKind::ActiveSet => {
             let mut s = gmpc_mpc::condensed::Settings {
                 cold_start: !cfg.warm_start,
@@ -468,6 +634,13 @@ impl ControllerBank {
         })
     }
 
+    /// [`Controller::reserve_samples`] for every controller.
+    pub fn reserve_samples(&mut self, n: usize) {
+        for c in &mut self.controllers {
+            c.reserve_samples(n);
+        }
+    }
+
     /// Write every controller's problem of its sample `k` (0-based) to
     /// `dir/qp_<controller>_<k>.json`.
     pub fn dump_qp(&mut self, k: usize, dir: PathBuf) {
@@ -495,6 +668,7 @@ impl SampleHook for ControllerBank {
             c.switches.push((t, true));
             if c.config.linearisation != Linearisation::EverySample {
                 c.frozen = None;
+                c.model_in_use = None;
             }
             if let Some(s) = c.solver.as_mut() {
                 s.reset_warm_start();
@@ -536,6 +710,13 @@ impl SampleHook for ControllerBank {
             .iter()
             .filter_map(Controller::next_sample)
             .min_by(f64::total_cmp)
+    }
+
+    fn linearised(&mut self, task: &str, t: f64, y: &[f64], inputs: &[f64]) -> Result<(), String> {
+        for c in &mut self.controllers {
+            c.linearised(task, t, y, inputs)?;
+        }
+        Ok(())
     }
 
     fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
@@ -583,6 +764,7 @@ fn new_problem(cfg: &ControllerConfig, nx: usize, ny: usize) -> MpcProblem {
         u_max: vec![0.0; nmv],
         y_min: vec![0.0; ny],
         y_max: vec![0.0; ny],
+        control_horizon: cfg.control,
         soft: cfg.controlled.iter().any(|c| c.soft.is_some()).then(|| {
             let l1: Vec<f64> = cfg
                 .controlled
@@ -593,4 +775,22 @@ fn new_problem(cfg: &ControllerConfig, nx: usize, ny: usize) -> MpcProblem {
             gmpc_mpc::problem::soft::SoftOutputs { l1, quadratic }
         }),
     }
+}
+
+/// Whether every model and vector entry the loop writes is finite (bounds may be infinite but
+/// not NaN): the part of [`MpcProblem::validate`] that can change between samples.
+fn finite_data(p: &MpcProblem) -> bool {
+    let finite_mat =
+        |m: &Mat<f64>| (0..m.ncols()).all(|j| (0..m.nrows()).all(|i| m[(i, j)].is_finite()));
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    let ordered = |lo: &[f64], hi: &[f64]| lo.iter().zip(hi).all(|(l, h)| l <= h);
+    finite_mat(&p.Ad)
+        && finite_mat(&p.Bd)
+        && finite_mat(&p.Cd)
+        && finite(&p.e)
+        && finite(&p.x0)
+        && finite(&p.u_prev)
+        && finite(&p.dr)
+        && ordered(&p.u_min, &p.u_max)
+        && ordered(&p.y_min, &p.y_max)
 }

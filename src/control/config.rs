@@ -7,7 +7,9 @@
 
 use gmpc_compiler::dae::{DaeSystem, VarKind};
 use gmpc_compiler::expr::VarId;
-use gmpc_compiler::flat::{ControlVariable, ControllerRole, FlatController, SolutionValue};
+use gmpc_compiler::flat::{
+    ControlVariable, ControllerRole, FlatController, FlatTask, SolutionValue,
+};
 use gmpc_lang::{Code, Diagnostic, Span};
 
 /// A controller that cannot run as written.
@@ -16,8 +18,8 @@ pub const BAD_CONTROLLER: Code = Code("E410");
 pub const BAD_OPTION: Code = Code("E411");
 /// A controller feature this build does not implement.
 pub const NOT_SUPPORTED: Code = Code("E412");
-/// A feature accepted but not honoured as written (e.g. SOFT bounds are hard).
-pub const DEGRADED: Code = Code("W413");
+/// `Models` names something that is not a LINEARISE task of the schedule.
+pub const UNKNOWN_MODEL: Code = Code("E414");
 
 /// The OPTIONS keys a CONTROLLER accepts.
 pub const OPTION_KEYS: &[&str] = &[
@@ -28,6 +30,7 @@ pub const OPTION_KEYS: &[&str] = &[
     "Tolerance",
     "MaxIterations",
     "WarmStart",
+    "Models",
 ];
 
 /// When the prediction model is re-linearised.
@@ -39,6 +42,10 @@ pub enum Linearisation {
     AtStart,
     /// Every n samples (n ≥ 1), linear MPC between re-linearisations.
     Every(usize),
+    /// Several fixed models, the operating points of named LINEARISE tasks
+    /// ([`ControllerConfig::models`]); at each sample the nearest one (scaled state distance,
+    /// see `bank::models`) is used as linear MPC.
+    Named,
 }
 
 /// Discretisation of the continuous linear model.
@@ -91,11 +98,17 @@ pub struct ControllerConfig {
     pub name: String,
     pub sample: f64,
     pub horizon: usize,
+    /// `CONTROL Nc` when shorter than PREDICTION: moves Nc.. are held at zero (move blocking).
+    pub control: Option<usize>,
     pub manipulated: Vec<Manipulated>,
     pub controlled: Vec<Controlled>,
     /// Measured disturbances (indices into the DAE's inputs), in U of the linearisation.
     pub disturbances: Vec<(VarId, usize)>,
     pub linearisation: Linearisation,
+    /// `Models := "Lin1, Lin2"`: the LINEARISE tasks of [`Linearisation::Named`].
+    pub models: Vec<String>,
+    /// Where `Models` is given (for diagnostics about the names).
+    pub models_span: Span,
     pub discretisation: Discretization,
     pub solver: SolverKind,
     pub tolerance: Option<f64>,
@@ -128,7 +141,7 @@ fn configure_one(
     let err = |diags: &mut Vec<Diagnostic>, span: Span, msg: String| {
         diags.push(Diagnostic::error(BAD_CONTROLLER, span, msg));
     };
-    let (sample, horizon) = timing(c, diags);
+    let (sample, horizon, control) = timing(c, diags);
     let (manipulated, controlled, disturbances) = variables(dae, c, diags);
     if manipulated.is_empty() {
         err(
@@ -148,10 +161,13 @@ fn configure_one(
         name: c.name.clone(),
         sample,
         horizon,
+        control,
         manipulated,
         controlled,
         disturbances,
         linearisation: Linearisation::EverySample,
+        models: Vec::new(),
+        models_span: c.span,
         discretisation: Discretization::Euler,
         // The condensed active set is the default: CDAL is 300× slower on the CSTR loop
         // (BENCHMARKS.md, closed loop), as mpc.md §2.4 prescribes for that case.
@@ -162,6 +178,19 @@ fn configure_one(
         span: c.span,
     };
     options(&mut cfg, c, diags);
+    if cfg.control.is_some() && cfg.solver == SolverKind::Cdal {
+        diags.push(
+            Diagnostic::error(
+                NOT_SUPPORTED,
+                c.span,
+                format!(
+                    "CONTROLLER {}: CONTROL shorter than PREDICTION (move blocking) is not implemented by the CDAL solver",
+                    c.name
+                ),
+            )
+            .with_hint("use Solver := \"active_set\" or \"clarabel\", or set CONTROL = PREDICTION"),
+        );
+    }
     for cv in &mut cfg.controlled {
         if cv.target.is_nan() {
             // No TARGET: regulate at the value at activation is not defined here; say so.
@@ -179,6 +208,8 @@ fn configure_one(
 fn options(cfg: &mut ControllerConfig, c: &FlatController, diags: &mut Vec<Diagnostic>) {
     let mut period = None;
     let mut every = false;
+    let mut named = false;
+    let mut models: Option<Vec<String>> = None;
     for (key, value, span) in &c.options {
         let bad = |diags: &mut Vec<Diagnostic>, msg: String| {
             diags.push(Diagnostic::error(BAD_OPTION, *span, msg));
@@ -196,16 +227,19 @@ fn options(cfg: &mut ControllerConfig, c: &FlatController, diags: &mut Vec<Diagn
                 Some("every_sample") => cfg.linearisation = Linearisation::EverySample,
                 Some("at_start") => cfg.linearisation = Linearisation::AtStart,
                 Some("every") => every = true,
-                Some("named") => diags.push(Diagnostic::error(
-                    NOT_SUPPORTED,
-                    *span,
-                    "Linearisation := \"named\" (models from LINEARISE results) is not implemented",
-                )),
+                Some("named") => named = true,
                 _ => bad(
                     diags,
-                    "Linearisation: expected \"every_sample\", \"at_start\" or \"every\"".into(),
+                    "Linearisation: expected \"every_sample\", \"at_start\", \"every\" or \"named\""
+                        .into(),
                 ),
             },
+            "Models" => {
+                if let Some(names) = parse_models(value, *span, diags) {
+                    cfg.models_span = *span;
+                    models = Some(names);
+                }
+            }
             "LinearisationPeriod" => match number {
                 Some(n) if n >= 1.0 && n.fract() == 0.0 => period = Some(n as usize),
                 _ => bad(
@@ -257,6 +291,7 @@ fn options(cfg: &mut ControllerConfig, c: &FlatController, diags: &mut Vec<Diagn
             ),
         }
     }
+    resolve_named(cfg, c, named, models, diags);
     if every {
         match period {
             Some(n) => cfg.linearisation = Linearisation::Every(n),
@@ -266,6 +301,64 @@ fn options(cfg: &mut ControllerConfig, c: &FlatController, diags: &mut Vec<Diagn
                 "Linearisation := \"every\" needs LinearisationPeriod := n",
             )),
         }
+    }
+}
+
+/// `Models := "Lin1, Lin2"`: the names, or `None` after an E411 when the value is unusable.
+fn parse_models(
+    value: &SolutionValue,
+    span: Span,
+    diags: &mut Vec<Diagnostic>,
+) -> Option<Vec<String>> {
+    let mut bad = |msg: String| {
+        diags.push(Diagnostic::error(BAD_OPTION, span, msg));
+        None
+    };
+    let SolutionValue::Text(t) = value else {
+        return bad("Models: expected a text of LINEARISE names, e.g. \"Lin1, Lin2\"".into());
+    };
+    let names: Vec<String> = t
+        .split(',')
+        .map(|n| n.trim().to_string())
+        .filter(|n| !n.is_empty())
+        .collect();
+    if names.is_empty() {
+        return bad("Models: expected LINEARISE names, e.g. \"Lin1, Lin2\"".into());
+    }
+    if let Some((_, twice)) = names
+        .iter()
+        .enumerate()
+        .find(|(i, n)| names[..*i].contains(n))
+    {
+        return bad(format!("Models: `{twice}` is named twice"));
+    }
+    Some(names)
+}
+
+/// `Linearisation := "named"` and `Models` go together.
+fn resolve_named(
+    cfg: &mut ControllerConfig,
+    c: &FlatController,
+    named: bool,
+    models: Option<Vec<String>>,
+    diags: &mut Vec<Diagnostic>,
+) {
+    match (named, models) {
+        (true, Some(names)) => {
+            cfg.linearisation = Linearisation::Named;
+            cfg.models = names;
+        }
+        (true, None) => diags.push(Diagnostic::error(
+            BAD_OPTION,
+            c.span,
+            "Linearisation := \"named\" needs Models := \"Lin1, Lin2\" (LINEARISE task names)",
+        )),
+        (false, Some(_)) => diags.push(Diagnostic::error(
+            BAD_OPTION,
+            cfg.models_span,
+            "Models is only used with Linearisation := \"named\"",
+        )),
+        (false, None) => {}
     }
 }
 
@@ -402,8 +495,9 @@ fn controlled(
     })
 }
 
-/// SAMPLE, PREDICTION and CONTROL, checked (placeholders where they are wrong).
-fn timing(c: &FlatController, diags: &mut Vec<Diagnostic>) -> (f64, usize) {
+/// SAMPLE, PREDICTION and CONTROL (`Some` only when shorter than PREDICTION), checked
+/// (placeholders where they are wrong).
+fn timing(c: &FlatController, diags: &mut Vec<Diagnostic>) -> (f64, usize, Option<usize>) {
     let err = |diags: &mut Vec<Diagnostic>, span: Span, msg: String| {
         diags.push(Diagnostic::error(BAD_CONTROLLER, span, msg));
     };
@@ -440,7 +534,9 @@ fn timing(c: &FlatController, diags: &mut Vec<Diagnostic>) -> (f64, usize) {
             1
         }
     };
+    let mut control = None;
     if let Some(nc) = c.control {
+        // CONTROL 0 is refused by the parser (E124).
         if nc as usize > horizon {
             err(
                 diags,
@@ -451,18 +547,53 @@ fn timing(c: &FlatController, diags: &mut Vec<Diagnostic>) -> (f64, usize) {
                 ),
             );
         } else if (nc as usize) < horizon {
-            diags.push(
-                Diagnostic::warning(
-                    DEGRADED,
-                    c.span,
-                    format!(
-                        "CONTROLLER {}: a CONTROL horizon shorter than PREDICTION (move blocking) is not implemented; the control horizon is PREDICTION = {horizon}",
-                        c.name
-                    ),
-                )
-                .with_hint("remove CONTROL or set it equal to PREDICTION"),
-            );
+            control = Some(nc as usize);
         }
     }
-    (sample, horizon)
+    (sample, horizon, control)
+}
+
+/// The LINEARISE task names of `schedule`, in order.
+pub fn linearise_tasks(schedule: Option<&FlatTask>) -> Vec<&str> {
+    fn walk<'a>(t: &'a FlatTask, out: &mut Vec<&'a str>) {
+        match t {
+            FlatTask::Sequence(ts) => ts.iter().for_each(|t| walk(t, out)),
+            FlatTask::Linearise(l, _) => out.push(&l.name),
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    if let Some(t) = schedule {
+        walk(t, &mut out);
+    }
+    out
+}
+
+/// E414 for every `Models` name that is not a LINEARISE task of `schedule`.
+pub fn check_models(configs: &[ControllerConfig], schedule: Option<&FlatTask>) -> Vec<Diagnostic> {
+    let tasks = linearise_tasks(schedule);
+    let mut diags = Vec::new();
+    for cfg in configs {
+        for name in &cfg.models {
+            if !tasks.contains(&name.as_str()) {
+                let known = if tasks.is_empty() {
+                    "the schedule has no LINEARISE task".to_string()
+                } else {
+                    format!("the LINEARISE tasks are: {}", tasks.join(", "))
+                };
+                diags.push(
+                    Diagnostic::error(
+                        UNKNOWN_MODEL,
+                        cfg.models_span,
+                        format!(
+                            "CONTROLLER {}: Models names `{name}`, which is not a LINEARISE task of the schedule",
+                            cfg.name
+                        ),
+                    )
+                    .with_hint(known),
+                );
+            }
+        }
+    }
+    diags
 }

@@ -7,6 +7,7 @@ use super::config;
 use super::report;
 use crate::commands::simulate::SimulateArgs;
 use gmpc_compiler::CompiledProcess;
+use gmpc_compiler::flat::FlatTask;
 use gmpc_lang::Diagnostic;
 use gmpc_mpc::SolveStatus;
 use gmpc_runtime::RunOutcome;
@@ -22,7 +23,9 @@ pub fn prepare(
     if flat.is_empty() {
         return Ok(None);
     }
-    let (configs, diags) = config::configure(&compiled.dae, flat);
+    let (configs, mut diags) = config::configure(&compiled.dae, flat);
+    let schedule = compiled.procedure.schedule.as_ref();
+    diags.extend(config::check_models(&configs, schedule));
     if diags.iter().any(Diagnostic::is_error) || configs.len() != flat.len() {
         return Err(diags);
     }
@@ -39,10 +42,41 @@ pub fn prepare(
             m,
         )]
     })?;
+    let shortest = bank
+        .controllers
+        .iter()
+        .map(|c| c.config.sample)
+        .fold(f64::INFINITY, f64::min);
+    bank.reserve_samples(expected_samples(schedule, shortest));
     if let Some(k) = args.dump_qp {
         bank.dump_qp(k, PathBuf::from("."));
     }
     Ok(Some(bank))
+}
+
+/// Records to reserve per controller: the schedule's integration time (CONTINUE FOR durations;
+/// a controller cannot be active during CONTINUE UNTIL) over the sample time, plus one per task
+/// for the sample at a task boundary, capped at 2²⁰ (longer runs grow the records
+/// geometrically).
+fn expected_samples(schedule: Option<&FlatTask>, ts: f64) -> usize {
+    fn walk(t: &FlatTask, time: &mut f64, tasks: &mut usize) {
+        *tasks += 1;
+        match t {
+            FlatTask::Sequence(ts) => ts.iter().for_each(|t| walk(t, time, tasks)),
+            FlatTask::ContinueFor(d, _) if d.is_finite() && *d > 0.0 => *time += d,
+            _ => {}
+        }
+    }
+    let (mut time, mut tasks) = (0.0, 0);
+    if let Some(t) = schedule {
+        walk(t, &mut time, &mut tasks);
+    }
+    let samples = (time / ts).ceil();
+    if samples.is_finite() {
+        (samples as usize).saturating_add(tasks + 1).min(1 << 20)
+    } else {
+        0
+    }
 }
 
 /// After the run: controller columns, metrics table, `--metrics` file, `-v` split, and the

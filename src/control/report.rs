@@ -10,6 +10,7 @@
 //! the window has no step, with a floor of 1e-6), `null` if it never settles.
 
 use super::bank::{Controller, SampleRecord};
+use super::config::Linearisation;
 use gmpc_mpc::SolveStatus;
 use gmpc_runtime::Trajectory;
 use serde_json::{Value, json};
@@ -17,7 +18,8 @@ use serde_json::{Value, json};
 /// Adds `<ctrl>.<cv>.target`, `<ctrl>.status`, `<ctrl>.iterations`, `<ctrl>.solve_time` for
 /// every controller; each row carries the values of the last sample at or before its time
 /// (NaN before the first sample; status `-1` there). Status codes: 0 solved, 1 max iterations,
-/// 2 infeasible, 3 numerical error, 4 relaxed.
+/// 2 infeasible, 3 numerical error, 4 relaxed. A `Linearisation := "named"` controller also has
+/// `<ctrl>.model`: the index (0-based, in `Models` order) of the model used at the sample.
 pub fn with_controller_columns(tr: &Trajectory, controllers: &[Controller]) -> Trajectory {
     let mut names = tr.names().to_vec();
     for c in controllers {
@@ -28,6 +30,9 @@ pub fn with_controller_columns(tr: &Trajectory, controllers: &[Controller]) -> T
         names.push(format!("{n}.status"));
         names.push(format!("{n}.iterations"));
         names.push(format!("{n}.solve_time"));
+        if named(c) {
+            names.push(format!("{n}.model"));
+        }
     }
     let mut out = Trajectory::new(names);
     let mut cursor = vec![0usize; controllers.len()];
@@ -47,16 +52,26 @@ pub fn with_controller_columns(tr: &Trajectory, controllers: &[Controller]) -> T
                     row.push(status_code(r.status));
                     row.push(r.iterations as f64);
                     row.push(r.solve_time);
+                    if named(c) {
+                        row.push(r.model.map_or(f64::NAN, |m| m as f64));
+                    }
                 }
                 None => {
                     row.extend(std::iter::repeat_n(f64::NAN, c.config.controlled.len()));
                     row.extend([-1.0, f64::NAN, f64::NAN]);
+                    if named(c) {
+                        row.push(f64::NAN);
+                    }
                 }
             }
         }
         out.push(t, &row);
     }
     out
+}
+
+fn named(c: &Controller) -> bool {
+    c.config.linearisation == Linearisation::Named
 }
 
 /// The CSV status code of a solve.
@@ -309,6 +324,7 @@ mod tests {
             t_discretise: 0.0,
             t_solve: 0.0,
             t_integrate: 0.0,
+            model: None,
         }
     }
 

@@ -426,11 +426,16 @@ impl CondensedQp {
                 }
             }
         }
+        let free = p.free_moves();
         for s in 0..t {
             for c in 0..nu {
                 let k = s * nu + c;
-                self.lb[k] = p.du_min[c];
-                self.ub[k] = p.du_max[c];
+                // Move blocking: a blocked move is the equality 0 ≤ ΔU_s ≤ 0.
+                (self.lb[k], self.ub[k]) = if s < free {
+                    (p.du_min[c], p.du_max[c])
+                } else {
+                    (0.0, 0.0)
+                };
                 // Infinite bounds stay infinite (u_prev is finite).
                 self.lba[k] = p.u_min[c] - p.u_prev[c];
                 self.uba[k] = p.u_max[c] - p.u_prev[c];

@@ -5,7 +5,9 @@
 //! constraints are `Infeasible`; a Hessian that is not numerically positive definite, or a
 //! problem whose dimensions differ from the workspace's, is `NumericalError`. Whenever the status
 //! is not `Solved`, the returned moves are the last iterate projected into the input bounds
-//! (ΔU box, then the cumulative-input box stage by stage), so they can be applied.
+//! (ΔU box, then the cumulative-input box stage by stage; blocked moves at zero), so they can be
+//! applied. Move blocking (`problem.control_horizon`) fixes each blocked move by equal bounds
+//! `0 ≤ ΔU_t ≤ 0` in the condensed QP.
 //!
 //! Soft output bounds (`problem.soft`): the QP solved is the slack-extended
 //! [`SoftCondensedQp`]; a KKT point with a slack above [`RELAXED_TOLERANCE`] is `Relaxed`, and
@@ -232,9 +234,14 @@ impl CondensedSolver {
     /// (where both can hold), so that a non-converged answer is still applicable.
     fn project_into_input_bounds(&mut self, p: &MpcProblem) {
         let nu = self.nu;
+        let free = p.free_moves();
         for c in 0..nu {
             let mut u = p.u_prev[c];
             for t in 0..p.horizon {
+                if t >= free {
+                    self.solution.du[t * nu + c] = 0.0;
+                    continue;
+                }
                 let lo = p.du_min[c].max(p.u_min[c] - u);
                 let hi = p.du_max[c].min(p.u_max[c] - u);
                 let du = &mut self.solution.du[t * nu + c];

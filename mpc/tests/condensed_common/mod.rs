@@ -157,6 +157,7 @@ pub fn mass_spring(masses: usize, horizon: usize, seed: u64) -> MpcProblem {
         y_min: vec![-1.0; m],
         y_max: vec![1.0; m],
         soft: None,
+        control_horizon: None,
     }
 }
 
@@ -193,6 +194,7 @@ pub fn random_problem(nx: usize, nu: usize, ny: usize, horizon: usize, seed: u64
         y_min: (0..ny).map(|_| -rng.range(1.0, 4.0)).collect(),
         y_max: (0..ny).map(|_| rng.range(1.0, 4.0)).collect(),
         soft: None,
+        control_horizon: None,
     }
 }
 

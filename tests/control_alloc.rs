@@ -1,0 +1,185 @@
+//! No allocation in the closed loop after the first sample (issue 9): the controller bank's
+//! `SampleHook::sample` (linearise, discretise, problem update, solve, record) is counted under
+//! an instrumented global allocator at every sample of real CSTR runs (`examples/cstr_mpc.gpm`)
+//! driven by the schedule runner, for SL-MPC and linear MPC, Euler and ZOH, condensed active set
+//! and CDAL, move blocking and named LINEARISE models. What the runner does between two samples
+//! (integration, the input restart, the trajectory rows) is counted separately and printed, not
+//! asserted: it is the integrator's (diffsol's) business.
+//!
+//! One test in this file, so that no other test thread allocates while counting. The counter is
+//! global; faer may allocate on worker threads, so a sample counts as allocating only when its
+//! count is non-zero in each of two runs.
+
+#[allow(dead_code, unused_imports)]
+#[path = "../src/control/bank.rs"]
+mod bank;
+#[allow(dead_code, unused_imports)]
+#[path = "../src/control/config.rs"]
+mod config;
+
+use bank::ControllerBank;
+use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
+use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
+use std::alloc::System;
+
+#[global_allocator]
+static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+
+/// Delegates to the bank and counts allocations inside and between its samples.
+struct Counting<'b> {
+    bank: &'b mut ControllerBank,
+    inside: Vec<usize>,
+    between: Vec<usize>,
+    since_sample: Option<Region<'static, System>>,
+}
+
+fn count(r: &Region<'static, System>) -> usize {
+    let s = r.change();
+    s.allocations + s.reallocations
+}
+
+impl SampleHook for Counting<'_> {
+    fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
+        self.bank.activate(index, t)
+    }
+    fn deactivate(&mut self, index: u32, t: f64) {
+        self.bank.deactivate(index, t);
+    }
+    fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
+        self.bank.set_target(controller, variable, value)
+    }
+    fn next_sample(&self) -> Option<f64> {
+        self.bank.next_sample()
+    }
+    fn linearised(&mut self, task: &str, t: f64, y: &[f64], u: &[f64]) -> Result<(), String> {
+        self.bank.linearised(task, t, y, u)
+    }
+    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
+        if let Some(r) = self.since_sample.take() {
+            self.between.push(count(&r));
+        }
+        let region = Region::new(GLOBAL);
+        let result = self.bank.sample(t, y, inputs);
+        self.inside.push(count(&region));
+        self.since_sample = Some(Region::new(GLOBAL));
+        result
+    }
+}
+
+/// A change to the example's text.
+type Edit = Box<dyn Fn(String) -> String>;
+
+/// The CSTR example's SL-MPC process with `edit` applied to its text.
+fn source(edit: &dyn Fn(String) -> String) -> String {
+    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/cstr_mpc.gpm");
+    edit(std::fs::read_to_string(p).unwrap())
+}
+
+/// Allocation counts (inside the bank's samples, between samples) of one run of `process`.
+fn run(text: &str, process: &str) -> (Vec<usize>, Vec<usize>) {
+    let lib = gmpc_compiler::Library::single("cstr_mpc.gpm", text);
+    let compiled = gmpc_compiler::compile(&lib, Some(process)).expect("example compiles");
+    let settings = RunSettings::from_procedure(&compiled.procedure).unwrap();
+    let model = CompiledDae::new(&compiled.dae).unwrap();
+    let (configs, diags) = config::configure(&compiled.dae, &compiled.procedure.controllers);
+    assert!(diags.iter().all(|d| !d.is_error()), "{diags:?}");
+    let mut bank = ControllerBank::new(
+        &compiled.dae,
+        configs.into_iter().enumerate().collect(),
+        compiled.procedure.controllers.len(),
+    )
+    .unwrap();
+    // 9 s at Ts = 0.05 plus task boundaries, as the CLI's driver reserves.
+    bank.reserve_samples(200);
+    let mut hook = Counting {
+        bank: &mut bank,
+        inside: Vec::with_capacity(1000),
+        between: Vec::with_capacity(1000),
+        since_sample: None,
+    };
+    let outcome = gmpc_runtime::run_with_hook(
+        &model,
+        &compiled.procedure,
+        &settings,
+        &mut |_| {},
+        Some(&mut hook as &mut dyn SampleHook),
+    );
+    assert!(outcome.error.is_none(), "{:?}", outcome.error);
+    let (inside, between) = (hook.inside, hook.between);
+    assert!(bank.controllers[0].records.len() >= 180);
+    (inside, between)
+}
+
+#[test]
+fn samples_after_the_first_do_not_allocate() {
+    let named = |s: String| {
+        s.replace(
+            "OPTIONS Linearisation := \"every_sample\" ;",
+            "OPTIONS Linearisation := \"named\" ;  Models := \"Cold, Hot\" ;",
+        )
+        .replacen(
+            "      ACTIVATE TempCtl\n",
+            "      LINEARISE Cold INPUTS R1.Tc ; OUTPUTS R1.T ; FILE \"cold.json\" ; END\n      ACTIVATE TempCtl\n",
+            1,
+        )
+        .replacen(
+            "      CONTINUE FOR 4\n",
+            "      CONTINUE FOR 4\n      LINEARISE Hot INPUTS R1.Tc ; OUTPUTS R1.T ; FILE \"hot.json\" ; END\n",
+            1,
+        )
+    };
+    let dir = tempfile::tempdir().unwrap();
+    std::env::set_current_dir(dir.path()).unwrap();
+    let cases: Vec<(&str, Edit, &str)> = vec![
+        ("SL-MPC, active set", Box::new(|s| s), "CSTR_SLMPC"),
+        ("linear MPC, active set", Box::new(|s| s), "CSTR_LMPC"),
+        (
+            "SL-MPC, ZOH",
+            Box::new(|s: String| {
+                s.replace(
+                    "Solver := \"active_set\" ;",
+                    "Solver := \"active_set\" ;  Discretisation := \"zoh\" ;",
+                )
+            }),
+            "CSTR_SLMPC",
+        ),
+        (
+            "SL-MPC, CDAL",
+            Box::new(|s: String| s.replace("Solver := \"active_set\"", "Solver := \"cdal\"")),
+            "CSTR_SLMPC",
+        ),
+        (
+            "SL-MPC, CONTROL 5",
+            Box::new(|s: String| s.replace("PREDICTION 20 ;", "PREDICTION 20 ;  CONTROL 5 ;")),
+            "CSTR_SLMPC",
+        ),
+        ("named models", Box::new(named), "CSTR_SLMPC"),
+    ];
+    for (label, edit, process) in &cases {
+        let text = source(edit.as_ref());
+        let runs: Vec<_> = (0..2).map(|_| run(&text, process)).collect();
+        let n = runs[0].0.len();
+        assert!(runs.iter().all(|r| r.0.len() == n), "{label}: same samples");
+        // Sample 1 builds the problem and the solver; from sample 2 on nothing is allocated.
+        let allocating: Vec<(usize, usize)> = (1..n)
+            .filter_map(|k| {
+                let least = runs.iter().map(|r| r.0[k]).min().unwrap();
+                (least > 0).then_some((k, least))
+            })
+            .collect();
+        assert!(
+            allocating.is_empty(),
+            "{label}: samples (index, allocations) that allocate: {allocating:?}"
+        );
+        assert!(
+            runs[0].0[0] > 0,
+            "{label}: the first sample builds the buffers"
+        );
+        let between = &runs[0].1;
+        let per_sample = between.iter().sum::<usize>() as f64 / between.len() as f64;
+        eprintln!(
+            "{label}: {n} samples; first sample {} allocations, later samples 0; the runner between samples (integration, input restart, rows): {per_sample:.1} allocations per sample on average",
+            runs[0].0[0]
+        );
+    }
+}

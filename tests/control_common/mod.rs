@@ -1,0 +1,116 @@
+//! Helpers of the closed-loop CLI tests (`tests/control_*.rs`): run `gmpc simulate` on a source
+//! text in a temporary directory and read its results table.
+
+#![allow(dead_code)] // each test file uses a different subset
+
+use assert_cmd::Command;
+use std::path::Path;
+
+pub fn example(name: &str) -> String {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples")
+        .join(name);
+    std::fs::read_to_string(p).unwrap()
+}
+
+/// Runs `gmpc simulate` on `source` (written to a temp dir); returns (success, stderr, table, dir).
+pub fn run(
+    source: &str,
+    process: Option<&str>,
+    extra: &[&str],
+) -> (bool, String, Table, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("model.gpm");
+    std::fs::write(&file, source).unwrap();
+    let out = dir.path().join("out.csv");
+    let mut cmd = Command::cargo_bin("gmpc").unwrap();
+    cmd.current_dir(dir.path())
+        .arg("simulate")
+        .arg(&file)
+        .arg("--out")
+        .arg(&out);
+    if let Some(p) = process {
+        cmd.args(["--process", p]);
+    }
+    cmd.args(extra);
+    let result = cmd.output().unwrap();
+    let err = String::from_utf8_lossy(&result.stderr).into_owned();
+    let table = std::fs::read_to_string(&out)
+        .map(|t| Table::parse(&t))
+        .unwrap_or_default();
+    (result.status.success(), err, table, dir)
+}
+
+#[derive(Default, Debug)]
+pub struct Table {
+    pub names: Vec<String>,
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Table {
+    pub fn parse(text: &str) -> Self {
+        let mut lines = text.lines();
+        let names = lines.next().unwrap().split(',').map(String::from).collect();
+        let rows = lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        Table { names, rows }
+    }
+    /// The last row at each distinct time (a sample whose move is exactly zero adds no row).
+    pub fn last_per_time(&self, name: &str) -> Vec<f64> {
+        let t = self.col("time");
+        let v = self.col(name);
+        (0..t.len())
+            .filter(|&k| k + 1 == t.len() || t[k + 1] != t[k])
+            .map(|k| v[k])
+            .collect()
+    }
+    pub fn col(&self, name: &str) -> Vec<f64> {
+        let i = self
+            .names
+            .iter()
+            .position(|n| n == name)
+            .unwrap_or_else(|| panic!("no column {name} in {:?}", self.names));
+        self.rows.iter().map(|r| r[i]).collect()
+    }
+}
+
+pub fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+pub fn with_options(src: &str, from: &str, to: &str) -> String {
+    assert!(src.contains(from), "{from}");
+    src.replace(from, to)
+}
+
+pub fn cstr_short() -> String {
+    // SL-MPC on the CSTR with a moderate step (the example's second process runs linear MPC).
+    let src = example("cstr_mpc.gpm");
+    let end = src.find("PROCESS CSTR_LMPC").unwrap();
+    pin_bdf(
+        &src[..end].replace("Tsp := 390.0", "Tsp := 355.0").replace(
+            "CONTINUE FOR 4\n      RESET TempCtl.Tsp := 360.0 ; END\n      CONTINUE FOR 4",
+            "CONTINUE FOR 1",
+        ),
+    )
+}
+
+/// The plant integrated by BDF (restarted at every sample), for comparisons of controller
+/// variants: the default ESDIRK34 of controlled runs carries its step size across samples, so
+/// input differences at round-off level (two QP solvers) change its step sequence and the loops
+/// drift apart by its tolerance (2.4e-6 K on the CSTR where BDF keeps 1.2e-9).
+pub fn pin_bdf(src: &str) -> String {
+    let at = src.find("SOLUTIONPARAMETERS\n").expect("SOLUTIONPARAMETERS") + 19;
+    format!("{}    Solver := \"bdf\" ;\n{}", &src[..at], &src[at..])
+}
+
+pub fn expect_error(src: &str, code: &str, words: &str) {
+    let (ok, err, _t, _d) = run(src, None, &[]);
+    assert!(!ok, "should fail");
+    assert!(err.contains(code) && err.contains(words), "{err}");
+}

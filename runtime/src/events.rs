@@ -309,7 +309,8 @@ impl ModeWatch {
                 return Ok(probe_simulator(model, options, t, &guess, u)?);
             }
             if seen.contains(&next) {
-                let which: Vec<bool> = next.iter().zip(&before).map(|(a, b)| a != b).collect();
+                // The modes that would flip back to a set already tried.
+                let which: Vec<bool> = next.iter().zip(&self.locked).map(|(a, b)| a != b).collect();
                 return Err(self.chattering(model, &which, t, seen.len(), 0.0));
             }
             self.locked.copy_from_slice(&next);

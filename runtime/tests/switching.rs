@@ -527,3 +527,55 @@ fn locked_modes_fix_the_branch_of_residual_and_jacobian() {
     // A wrong mode count is refused.
     assert!(model.lock_modes(&[true]).is_err());
 }
+
+const NO_CONSISTENT_BRANCH: &str = r#"
+# At x = 0 the ELSE branch sets z = 1, which makes the OR true, whose THEN branch sets z = -1,
+# which makes it false again: no branch is consistent at that instant.
+TYPE
+  Position = 0.0 : -1E6 : 1E6 UNIT = "m"
+END
+MODEL Flip
+  PARAMETER
+    r AS REAL DEFAULT 1.0 UNIT = "m/s"
+    one AS REAL DEFAULT 1.0 UNIT = "m"
+  VARIABLE
+    x, z AS Position
+  EQUATION
+    $x = -r ;
+    IF x > 0 * one OR z > 0 * one THEN
+      z = -one ;
+    ELSE
+      z = one ;
+    END
+END
+PROCESS Run
+  UNIT F AS Flip
+  INITIAL F.x = 1 ;
+  SOLUTIONPARAMETERS
+    ReportingInterval := 0.25 ;  EndTime := 3 ;
+END
+"#;
+
+#[test]
+fn branches_without_a_consistent_choice_at_the_switch_are_an_error_at_that_instant() {
+    let o = simulate(&compiled("flip.gpm", NO_CONSISTENT_BRANCH));
+    let Some(
+        e @ RunError::Chattering {
+            time,
+            condition,
+            window,
+            ..
+        },
+    ) = &o.error
+    else {
+        panic!("expected Chattering, got {:?}", o.error)
+    };
+    assert!((time - 1.0).abs() < 1e-9, "at t = {time}");
+    assert_eq!(*window, 0.0, "at one instant");
+    assert!(condition.contains("F.z > "), "{condition}");
+    assert!(e.to_string().contains("no consistent branch"), "{e}");
+    assert!(
+        o.trajectory.times().contains(&0.75),
+        "rows before the switch kept"
+    );
+}

@@ -1,10 +1,15 @@
 //! Development probe: CDAL sweeps per QP over the AFTI-16 closed loop (r = (0,10) for 50 steps,
 //! then 0) for a grid of settings: `cdal_scan T eps rho inner [warm|cold] [ADAPT]` (ADAPT =
-//! `Settings::rho_adapt_interval`).
+//! `Settings::rho_adapt_interval`). Environment: `CDAL_DYN=1` (dynamics moves), `CDAL_BETA`
+//! (cost weight of the preconditioner), `CDAL_ETA` (restart factor), `CDAL_V` (sweeps per QP).
 use gmpc_mpc::MpcSolver;
 use gmpc_mpc::cdal::{Cdal, Settings};
 use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
 use gmpc_mpc::test_problems::*;
+
+fn env(name: &str, default: f64) -> f64 {
+    std::env::var(name).map_or(default, |v| v.parse().expect(name))
+}
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
@@ -23,6 +28,9 @@ fn main() {
         warm_start: warm,
         rho_adapt_interval: a.get(6).map_or(0, |s| s.parse().unwrap()),
         detect_infeasibility: a.get(7).is_none(),
+        restart: env("CDAL_ETA", 0.999),
+        dynamics_moves: env("CDAL_DYN", 0.0) != 0.0,
+        cost_weight: env("CDAL_BETA", 1.0),
         ..Settings::default()
     };
     let mut s = Cdal::new(&p, set);
@@ -47,6 +55,13 @@ fn main() {
             if unsolved == 1 {
                 eprintln!("k {k} {:?} {:?}", r.status, r.info);
             }
+        }
+        if std::env::var("CDAL_V").is_ok() {
+            eprintln!(
+                "qp {k} sweeps {} du0 {:?}",
+                r.info.inner_iterations,
+                &r.du[..2]
+            );
         }
         sweeps.push(r.info.inner_iterations);
         times.push(r.info.solve_time_s);

@@ -17,10 +17,17 @@ static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
 #[test]
 fn solves_do_not_allocate() {
-    let settings = Settings {
-        max_iter: 300,
-        ..Settings::default()
-    };
+    for dynamics_moves in [false, true] {
+        let settings = Settings {
+            max_iter: 300,
+            dynamics_moves,
+            ..Settings::default()
+        };
+        solves_do_not_allocate_with(settings);
+    }
+}
+
+fn solves_do_not_allocate_with(settings: Settings) {
     // AFTI-16: outputs select states. Random system: outputs extend the state.
     for first in [afti16(10), random_system(5, 2, 2, 8, 1.1, 3)] {
         let second = next_sample(&first, &[0.1; 2][..first.nu()]);

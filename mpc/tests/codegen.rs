@@ -449,6 +449,25 @@ fn penalty_adaptation_and_adaptive_sweeps_match() {
     check_moves(&spec);
 }
 
+/// The dynamics-consistent moves (`Settings::dynamics_moves`) in C: AFTI-16 (the moves are
+/// clipped by the α and u bounds on the way) and the dense-output affine model (extended
+/// stage state), each with and without the cost-weighted preconditioner.
+#[test]
+fn dynamics_moves_match() {
+    for cost_weight in [1.0, 0.0] {
+        let mut spec = afti_spec();
+        spec.name = "afti_dyn".into();
+        spec.settings.dynamics_moves = true;
+        spec.settings.cost_weight = cost_weight;
+        check_moves(&spec);
+        let mut spec = random_spec();
+        spec.name = "rnd_dyn".into();
+        spec.settings.dynamics_moves = true;
+        spec.settings.cost_weight = cost_weight;
+        check_moves(&spec);
+    }
+}
+
 /// An infeasible start (α = 5 against |α| ≤ 0.5 one sample later): both report it, after the
 /// same iterations, with zero moves; the next feasible sample is solved cold by both.
 #[test]

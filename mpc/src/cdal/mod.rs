@@ -41,19 +41,38 @@
 //! `solve` allocates nothing: the workspace is built once by [`Cdal::new`] (or
 //! [`Cdal::new_stage`] for a [`StageProblem`] given directly in stage form).
 //!
-//! **Performance, honestly** (BENCHMARKS.md, `mpc` section): this is the §2.2 specification and
-//! it converges to the published AFTI-16 values, but like the C prototype of §2.4 it needs
-//! thousands of sweeps per QP on AFTI-16 (median ≈ 3 300 warm, 6 600 cold at ε = 1e-6, T = 10),
-//! i.e. milliseconds where the condensed active set takes microseconds. Measured and not kept:
-//! ρ ∈ {0.1 … 100} (ρ = 1 best; ρ ≥ 10 stalls), adaptive inner sweeps (3 or 10: more sweeps
-//! in total), symmetric sweep order (diverges with one sweep per multiplier step), exact
-//! stage-block updates by a per-solve Cholesky of each block's curvature (3 174 vs 3 317
-//! median sweeps: the within-stage coupling is not the bottleneck; the multiplier iteration
-//! is), other preconditioners (row norms of [I, −Ā, −B̄], √(1+Q_jj), powers ½ and 2 of the
-//! column norms: none better than E_j = ‖Ā_{:,j}‖₂). Optional, off by default: penalty
-//! adaptation by residual balancing (`rho_adapt_interval`: −47 % sweeps at T = 10, worse at
-//! T = 20). Kept: the model-consistent warm-start tail and packed column storage (−30 % per
-//! sweep). Use the condensed active set where it applies; CDAL is the construction-free path.
+//! **Preconditioner** (`stage.rs`): E_j = √(‖Ā_{:,j}‖₂² + β·Q_jj), β = `cost_weight`.
+//! Exact coordinate minimisation is invariant under diagonal scaling, so E acts only as a
+//! per-row penalty ρ·E_i² on the dynamics rows; the β·Q_jj part puts a larger penalty on the
+//! rows of the cost-weighted (output) coordinates, whose multipliers are the slow dual mode at
+//! a uniform penalty.
+//!
+//! **Dynamics-consistent moves** (`dynamics_moves`, off by default): after the sweeps, one
+//! pass over the inputs moving v_{k,j} together with the states it drives (the impulse
+//! response Ã^m b̃_j, precomputed per load: N·nv·ns numbers, no factorisation), so no dynamics
+//! residual changes and the exact step only sees J and the boxes: coordinate descent in the
+//! condensed coordinates without forming the condensed matrix, O(N²·nv·ns) per pass. It
+//! removes the slow null-space direction that the per-coordinate sweep cannot follow.
+//!
+//! **Performance, honestly** (BENCHMARKS.md, `mpc` section; AFTI-16 closed loops, ε = 1e-6):
+//! the multiplier (outer) iteration is the bottleneck — with ρ = 1 and the inner problem solved
+//! to 1e-10 a set-point step still takes ≈ 2 000 outer iterations, all in the dynamics residual
+//! of the pitch and attack-angle rows. At the harness's weights (Wy = 100·I) the cost-weighted
+//! E cuts the median sweeps per QP 1 838 → 395 and the p95 time 12×; at the §2.3 weights
+//! (Wy = 10·I) it is neutral and the dynamics moves cut the sweeps 3 317 → 408 (median) at
+//! T = 10, but they cost ≈ 1.3 sweeps per pass, lose at T = 20 on the harness problem
+//! (median 4.2 vs 2.3 ms), fail to converge at T = 50 (impulse responses growing like
+//! 1.31^m) and triple the time on the well-conditioned mass–spring chains, hence off by
+//! default. Measured and not kept: ρ ∈ {0.1 … 100} (ρ = 1 best; larger ρ stalls the inner
+//! descent, with or without the moves), more inner sweeps or passes per multiplier step,
+//! symmetric sweep order, exact stage-block updates (the within-stage coupling is not the
+//! bottleneck), adaptive restart factors η ∈ {0, 1, 1.2, 2} (no better; never restarting
+//! diverges), multiplier estimates from the adjoint recursion (diverges), starting the moves
+//! only after 20 or 60 iterations (no better), β = 10 or 30 (β = 1 best over T = 10/20).
+//! Optional, off by default: penalty adaptation by residual balancing (`rho_adapt_interval`;
+//! with the moves it worsens the p95). Kept: the model-consistent warm-start tail and packed
+//! column storage. Use the condensed active set where it applies; CDAL is the
+//! construction-free path.
 
 #![allow(non_snake_case)]
 
@@ -114,7 +133,8 @@ pub struct Settings {
     /// at T = 20, hence off by default.
     pub rho_adapt_interval: usize,
     /// One pass of dynamics-consistent (condensed-coordinate) moves after the coordinate
-    /// sweeps of every outer iteration (`sweep.rs`, `dynamics_sweep`; default true).
+    /// sweeps of every outer iteration (`sweep.rs`, `dynamics_sweep`; default false: see the
+    /// module doc for where they pay).
     pub dynamics_moves: bool,
 }
 
@@ -135,7 +155,7 @@ impl Default for Settings {
             warm_start: true,
             detect_infeasibility: true,
             rho_adapt_interval: 0,
-            dynamics_moves: true,
+            dynamics_moves: false,
         }
     }
 }
@@ -317,10 +337,7 @@ impl Cdal {
                 );
                 m += 1;
             }
-            if set.dynamics_moves
-                && ell % std::env::var("CDAL_DEVERY").map_or(1, |v| v.parse::<usize>().unwrap())
-                    == 0
-            {
+            if set.dynamics_moves {
                 sweep::dynamics_sweep(&self.data, &mut self.s, &mut self.v);
             }
             sweeps += m;

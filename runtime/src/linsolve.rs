@@ -1,10 +1,15 @@
 //! A square sparse linear system with a fixed pattern, refactorised in place: the Newton
-//! matrix of one initialisation block. Small blocks use a dense nalgebra LU (less overhead);
-//! larger ones faer's sparse LU with the symbolic analysis done once per pattern.
+//! matrix of one initialisation block. Small blocks use a dense LU (less overhead); larger
+//! ones faer's sparse LU with the symbolic analysis done once per pattern and the numeric
+//! factors and scratch memory kept between factorisations, so refactoring and solving do not
+//! allocate after the first factorisation (runtime/tests/init_no_alloc.rs).
 
-use faer::prelude::*;
-use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
+use std::cell::RefCell;
+
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::sparse::linalg::lu::{LuRef, NumericLu, SymbolicLu, factorize_symbolic_lu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, Par};
 
 /// Block size up to which a dense LU is used.
 const DENSE_LIMIT: usize = 48;
@@ -18,16 +23,24 @@ pub(crate) enum BlockMatrix {
         slot: Vec<usize>,
         pivots: Vec<usize>,
     },
-    Sparse {
-        n: usize,
-        col_ptr: Vec<usize>,
-        row_idx: Vec<usize>,
-        values: Vec<f64>,
-        slot: Vec<usize>,
-        symbolic: Option<SymbolicLu<usize>>,
-        /// The factors of the last [`BlockMatrix::factor`].
-        lu: Option<Box<Lu<usize, f64>>>,
-    },
+    Sparse(Box<SparseLu>),
+}
+
+/// The CSC matrix of a large block and its faer LU workspace.
+pub(crate) struct SparseLu {
+    n: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    values: Vec<f64>,
+    /// Per pattern entry, the position in `values`.
+    slot: Vec<usize>,
+    /// `None` when the pattern is structurally singular.
+    symbolic: Option<SymbolicLu<usize>>,
+    /// The factors of the last [`BlockMatrix::factor`] (storage reused by the next one).
+    numeric: NumericLu<usize, f64>,
+    factored: bool,
+    factor_scratch: MemBuffer,
+    solve_scratch: RefCell<MemBuffer>,
 }
 
 impl BlockMatrix {
@@ -56,19 +69,30 @@ impl BlockMatrix {
         for j in 0..n {
             col_ptr[j + 1] += col_ptr[j];
         }
-        let symbolic = SymbolicLu::try_new(SymbolicSparseColMatRef::new_checked(
-            n, n, &col_ptr, None, &row_idx,
-        ))
+        let symbolic = factorize_symbolic_lu(
+            SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx),
+            Default::default(),
+        )
         .ok();
-        BlockMatrix::Sparse {
+        let (factor_req, solve_req) = match &symbolic {
+            Some(s) => (
+                s.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()),
+                s.solve_in_place_scratch::<f64>(1, Par::Seq),
+            ),
+            None => (StackReq::EMPTY, StackReq::EMPTY),
+        };
+        BlockMatrix::Sparse(Box::new(SparseLu {
             n,
             values: vec![0.0; row_idx.len()],
             col_ptr,
             row_idx,
             slot,
             symbolic,
-            lu: None,
-        }
+            numeric: NumericLu::new(),
+            factored: false,
+            factor_scratch: MemBuffer::new(factor_req),
+            solve_scratch: RefCell::new(MemBuffer::new(solve_req)),
+        }))
     }
 
     /// Overwrite the values: `value_of(k)` for pattern entry `k`.
@@ -80,9 +104,9 @@ impl BlockMatrix {
                     values[s] += value_of(k);
                 }
             }
-            BlockMatrix::Sparse { values, slot, .. } => {
-                for (k, &s) in slot.iter().enumerate() {
-                    values[s] = value_of(k);
+            BlockMatrix::Sparse(m) => {
+                for (k, &s) in m.slot.iter().enumerate() {
+                    m.values[s] = value_of(k);
                 }
             }
         }
@@ -108,22 +132,26 @@ impl BlockMatrix {
                     false
                 }
             }
-            BlockMatrix::Sparse {
-                n,
-                col_ptr,
-                row_idx,
-                values,
-                symbolic,
-                lu,
-                ..
-            } => {
-                *lu = symbolic.as_ref().and_then(|symbolic| {
-                    let sym = SymbolicSparseColMatRef::new_checked(*n, *n, col_ptr, None, row_idx);
-                    Lu::try_new_with_symbolic(symbolic.clone(), SparseColMatRef::new(sym, values))
-                        .ok()
-                        .map(Box::new)
-                });
-                lu.is_some()
+            BlockMatrix::Sparse(m) => {
+                let m = &mut **m;
+                m.factored = match &m.symbolic {
+                    Some(symbolic) => {
+                        let sym = SymbolicSparseColMatRef::new_checked(
+                            m.n, m.n, &m.col_ptr, None, &m.row_idx,
+                        );
+                        symbolic
+                            .factorize_numeric_lu(
+                                &mut m.numeric,
+                                SparseColMatRef::new(sym, &m.values),
+                                Par::Seq,
+                                MemStack::new(&mut m.factor_scratch),
+                                Default::default(),
+                            )
+                            .is_ok()
+                    }
+                    None => false,
+                };
+                m.factored
             }
         }
     }
@@ -140,11 +168,18 @@ impl BlockMatrix {
                 }
                 dense_lu_solve(*n, values, pivots, rhs);
             }
-            BlockMatrix::Sparse { n, lu, .. } => {
-                let Some(lu) = lu else {
+            BlockMatrix::Sparse(m) => {
+                let Some(symbolic) = m.symbolic.as_ref().filter(|_| m.factored) else {
                     return false;
                 };
-                lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, *n, 1));
+                let lu = LuRef::new_unchecked(symbolic, &m.numeric);
+                let mut scratch = m.solve_scratch.borrow_mut();
+                lu.solve_in_place_with_conj(
+                    Conj::No,
+                    faer::MatMut::from_column_major_slice_mut(rhs, m.n, 1),
+                    Par::Seq,
+                    MemStack::new(&mut scratch),
+                );
             }
         }
         rhs.iter().all(|v| v.is_finite())

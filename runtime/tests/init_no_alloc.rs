@@ -1,0 +1,123 @@
+//! The initialisation's Newton iterations do not allocate, also for a large block solved with
+//! faer's sparse LU: on a 1000-unknown algebraic chain (the discretised Bratu problem, one
+//! strongly connected block) the allocations of a solve do not depend on how many Newton
+//! iterations it takes — the same start solved to a loose and to the default tolerance
+//! allocate the same (counting global allocator; one test in this file so no other test
+//! thread allocates while the count is taken). The solution is checked against the published
+//! value of Bratu's problem at λ = 1.
+
+use std::alloc::System;
+
+use gmpc_runtime::{InitOptions, InitSpec, SemiExplicitDae, initialise};
+use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
+
+#[global_allocator]
+static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+
+/// `u'' + λ e^u = 0` on (0, 1), `u(0) = u(1) = 0`, central differences on `n` interior points:
+/// `2 u_i − u_{i−1} − u_{i+1} − h² λ e^{u_i} = 0`.
+struct Bratu {
+    n: usize,
+    lambda: f64,
+}
+
+impl Bratu {
+    fn h2(&self) -> f64 {
+        (1.0 / (self.n + 1) as f64).powi(2)
+    }
+}
+
+impl SemiExplicitDae for Bratu {
+    fn n_differential(&self) -> usize {
+        0
+    }
+    fn n_algebraic(&self) -> usize {
+        self.n
+    }
+    fn residual(&self, _t: f64, y: &[f64], _u: &[f64], r: &mut [f64]) {
+        let n = self.n;
+        for i in 0..n {
+            let left = if i > 0 { y[i - 1] } else { 0.0 };
+            let right = if i + 1 < n { y[i + 1] } else { 0.0 };
+            r[i] = 2.0 * y[i] - left - right - self.h2() * self.lambda * y[i].exp();
+        }
+    }
+    fn jacobian_pattern(&self) -> Vec<(usize, usize)> {
+        let mut p = Vec::new();
+        for i in 0..self.n {
+            if i > 0 {
+                p.push((i, i - 1));
+            }
+            p.push((i, i));
+            if i + 1 < self.n {
+                p.push((i, i + 1));
+            }
+        }
+        p
+    }
+    fn jacobian_values(&self, _t: f64, y: &[f64], _u: &[f64], v: &mut [f64]) {
+        let mut k = 0;
+        for (i, yi) in y.iter().enumerate() {
+            if i > 0 {
+                v[k] = -1.0;
+                k += 1;
+            }
+            v[k] = 2.0 - self.h2() * self.lambda * yi.exp();
+            k += 1;
+            if i + 1 < self.n {
+                v[k] = -1.0;
+                k += 1;
+            }
+        }
+    }
+}
+
+/// Solve from the constant guess 2 to `rtol`; (allocations, Newton iterations, solution).
+fn counted_solve(dae: &Bratu, rtol: f64) -> (u64, usize, Vec<f64>) {
+    let mut y = vec![2.0; dae.n];
+    let region = Region::new(GLOBAL);
+    let report = initialise(
+        dae,
+        0.0,
+        &mut y,
+        &[],
+        &InitSpec::fixed(0),
+        None,
+        &InitOptions {
+            rtol,
+            ..InitOptions::default()
+        },
+    )
+    .expect("Bratu at λ = 1 has a solution near the guesses");
+    let stats = region.change();
+    (
+        (stats.allocations + stats.reallocations) as u64,
+        report.iterations,
+        y,
+    )
+}
+
+#[test]
+fn newton_iterations_on_a_large_sparse_block_do_not_allocate() {
+    let dae = Bratu {
+        n: 1000,
+        lambda: 1.0,
+    };
+    let (loose, loose_iterations, y_loose) = counted_solve(&dae, 0.3);
+    let (tight, tight_iterations, y) = counted_solve(&dae, 1e-10);
+    assert!(
+        tight_iterations > loose_iterations,
+        "the tight tolerance needs more iterations: {loose_iterations} vs {tight_iterations}"
+    );
+    assert_eq!(
+        loose, tight,
+        "allocations with {loose_iterations} and {tight_iterations} Newton iterations"
+    );
+    // Lower-branch solution of Bratu's problem at λ = 1: u(1/2) = 0.140539 (e.g. Boyd 1986;
+    // the O(h²) discretisation error at n = 1000 is ~1e-7).
+    let mid = 0.5 * (y[499] + y[500]);
+    assert!((mid - 0.140_539).abs() < 2e-6, "u(1/2) = {mid}");
+    for (a, b) in y.iter().zip(&y_loose) {
+        assert!((a - b).abs() <= 0.3 * b.abs(), "{a} vs {b}");
+    }
+}

@@ -2,8 +2,9 @@
 //! nearest one at each sample.
 //!
 //! Each model is the controller's own linearisation at the plant point where its LINEARISE task
-//! ran; this module only keeps those points' differential states and picks, for a measured
-//! state x, the model m minimising the scaled distance
+//! ran (a later run of the same task replaces it); this module only keeps those points'
+//! differential states and picks, for a measured state x, among the models whose task has run
+//! so far, the model m minimising the scaled distance
 //!
 //! ```text
 //! d_m(x) = Σ_i ((x_i − x_i^m) / s_i)²,   s_i = max_m x_i^m − min_m x_i^m  (1 where that is 0)
@@ -13,7 +14,8 @@
 //! along it, so that no state dominates by its units (a temperature in K against a
 //! concentration in kmol/m³) and the choice does not change when a variable's unit does. A state
 //! on which all points agree adds the same amount to every d_m, so its scale does not matter.
-//! Ties go to the model named first.
+//! Ties go to the model named first. The spread is over the models available at the time, so
+//! it changes when a model is added.
 
 /// The models' points (flat, model-major) and the per-state scales.
 pub struct ModelPoints {

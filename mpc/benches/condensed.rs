@@ -137,14 +137,15 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 }
 
 /// Per-QP median / p95 of the full path (min over replays per QP, warm QPs 1..N−1), the basis
-/// the solver chose, and the largest relative move error against clarabel (polished) over the
-/// sequence. AFTI-16 at T = 50 also runs with the pre-stabilised basis switched off
+/// the solver chose, the largest relative move error against clarabel (polished) over the
+/// sequence and the largest relative cost excess over clarabel's (both by simulation; negative:
+/// ours is cheaper on every QP, the move error is then clarabel's). AFTI-16 at T = 50 also runs with the pre-stabilised basis switched off
 /// (`stabilise_above = ∞`, the solver before it existed), on the same problem sequence.
 fn stats() {
     println!(
-        "| problem | basis | n | rows | median µs | p95 µs | max µs | QP0 (cold) µs | iters median / max | not solved | err_max vs clarabel |"
+        "| problem | basis | n | rows | median µs | p95 µs | max µs | QP0 (cold) µs | iters median / max | not solved | move err vs clarabel | cost above clarabel |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let open_loop = Settings {
         stabilise_above: INF,
         ..Default::default()
@@ -156,7 +157,8 @@ fn stats() {
         let problems = sequence(name);
         let mut best = vec![f64::INFINITY; problems.len()];
         let mut iters = vec![0usize; problems.len()];
-        let (mut failures, mut stabilised, mut err_max) = (0, 0, 0.0f64);
+        let (mut failures, mut stabilised) = (0, 0);
+        let (mut err_max, mut excess_max) = (0.0f64, f64::NEG_INFINITY);
         for replay in 0..5 {
             let mut solver = CondensedSolver::new(&problems[0], settings).unwrap();
             for (k, p) in problems.iter().enumerate() {
@@ -173,9 +175,13 @@ fn stats() {
                         .solve(p)
                         .clone();
                     let scale = reference.du.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-                    for (x, y) in du.iter().zip(&reference.du) {
-                        err_max = err_max.max((x - y).abs() / scale);
-                    }
+                    let err = du
+                        .iter()
+                        .zip(&reference.du)
+                        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs() / scale));
+                    let (ja, jb) = (p.objective(&du), p.objective(&reference.du));
+                    excess_max = excess_max.max((ja - jb) / jb.abs().max(1.0));
+                    err_max = err_max.max(err);
                 }
             }
         }
@@ -195,7 +201,7 @@ fn stats() {
             (solver.qp().n, solver.qp().m, "open loop".to_string())
         };
         println!(
-            "| {name} | {basis} | {n} | {rows} | {:.2} | {:.2} | {:.2} | {:.1} | {} / {} | {failures} | {err_max:.1e} |",
+            "| {name} | {basis} | {n} | {rows} | {:.2} | {:.2} | {:.2} | {:.1} | {} / {} | {failures} | {err_max:.1e} | {excess_max:.1e} |",
             1e6 * percentile(&warm, 0.5),
             1e6 * percentile(&warm, 0.95),
             1e6 * warm[warm.len() - 1],

@@ -92,12 +92,10 @@ pub fn cstr_short() -> String {
     // SL-MPC on the CSTR with a moderate step (the example's second process runs linear MPC).
     let src = example("cstr_mpc.gpm");
     let end = src.find("PROCESS CSTR_LMPC").unwrap();
-    pin_bdf(
-        &src[..end].replace("Tsp := 390.0", "Tsp := 355.0").replace(
-            "CONTINUE FOR 4\n      RESET TempCtl.Tsp := 360.0 ; END\n      CONTINUE FOR 4",
-            "CONTINUE FOR 1",
-        ),
-    )
+    pin_bdf(&src[..end].replace("Tsp := 390.0", "Tsp := 355.0").replace(
+        "CONTINUE FOR 4\n      RESET TempCtl.Tsp := 360.0 ; END\n      CONTINUE FOR 4",
+        "CONTINUE FOR 1",
+    ))
 }
 
 /// The plant integrated by BDF (restarted at every sample), for comparisons of controller
@@ -105,7 +103,10 @@ pub fn cstr_short() -> String {
 /// input differences at round-off level (two QP solvers) change its step sequence and the loops
 /// drift apart by its tolerance (2.4e-6 K on the CSTR where BDF keeps 1.2e-9).
 pub fn pin_bdf(src: &str) -> String {
-    let at = src.find("SOLUTIONPARAMETERS\n").expect("SOLUTIONPARAMETERS") + 19;
+    let at = src
+        .find("SOLUTIONPARAMETERS\n")
+        .expect("SOLUTIONPARAMETERS")
+        + 19;
     format!("{}    Solver := \"bdf\" ;\n{}", &src[..at], &src[at..])
 }
 

@@ -7,7 +7,8 @@
 //! is not `Solved`, the returned moves are the last iterate projected into the input bounds
 //! (ΔU box, then the cumulative-input box stage by stage; blocked moves at zero), so they can be
 //! applied. Move blocking (`problem.control_horizon`) fixes each blocked move by equal bounds
-//! `0 ≤ ΔU_t ≤ 0` in the condensed QP.
+//! `0 ≤ ΔU_t ≤ 0` in the condensed QP; a blocked problem is never solved in the pre-stabilised
+//! basis below, whose variables are not the moves.
 //!
 //! Soft output bounds (`problem.soft`): the QP solved is the slack-extended
 //! [`SoftCondensedQp`]; a KKT point with a slack above [`RELAXED_TOLERANCE`] is `Relaxed`, and
@@ -278,6 +279,7 @@ impl MpcSolver for CondensedSolver {
             };
         }
         let want_stabilised = self.stabiliser.is_some()
+            && !problem.is_blocked()
             && self.condition_bound > self.settings.stabilise_above;
         let warm = !self.settings.cold_start;
         let stabilised = if want_stabilised {

@@ -1,17 +1,28 @@
-//! `gmpc codegen PROBLEM.json --name NAME [--out DIR] [--emit-test]`: generate embedded C99
-//! (`NAME_mpc.h`, `NAME_mpc.c`, optionally a stdin/stdout test `main.c`) for the CDAL
-//! controller of a fixed linear MPC problem (the problem file of `gmpc_mpc::file`, e.g. one
-//! written by `gmpc simulate --dump-qp`). The file's `x0`, `u_prev` and `dr` are ignored (they
-//! are the step's inputs); the problem file carries no linearisation point, so the generated
-//! controller takes and returns deviation variables (x_lin = u_lin = y_lin = 0).
+//! `gmpc codegen`: embedded C99 (`NAME_mpc.h`, `NAME_mpc.c`, optionally a stdin/stdout test
+//! `main.c`) for the CDAL controller of a fixed linear MPC problem, from either
 //!
-//! Not yet: the `.gpm` form (`FILE.gpm --controller NAME`), which would linearise a CONTROLLER
-//! at its linearisation point; a `.gpm` argument gets an error that says so. Exit codes: 0
-//! written, 1 invalid problem or name, 2 unreadable file or unwritable directory.
+//! - `FILE.gpm --controller NAME [--process P]`: a CONTROLLER of a PROCESS, designed by
+//!   [`crate::control::design`] exactly as `gmpc simulate` would run it (the process
+//!   initialised, its SCHEDULE run with its controllers up to the controller's first sample
+//!   after ACTIVATE, linearised and discretised there by the closed loop's own code; like a
+//!   simulation, LINEARISE tasks before that point write their files). The
+//!   files document the state, input and output names, units, bounds, the CDAL scaling and
+//!   the linearisation point, and take and return absolute values. The C solves with CDAL
+//!   whatever `Solver` the controller simulates with (its own CDAL settings when it is
+//!   `"cdal"`, else the CDAL defaults); or
+//! - `PROBLEM.json --name NAME`: a problem file of `gmpc_mpc::file` (e.g. from `gmpc simulate
+//!   --dump-qp`). Its `x0`, `u_prev` and `dr` are ignored (they are the step's inputs); it
+//!   carries no linearisation point, so that controller works in deviation variables.
+//!
+//! `--max-iter` and `--tol` override the CDAL iteration budget and tolerances. Exit codes: 0
+//! written, 1 model errors, a controller the C cannot express (E430) or an invalid problem or
+//! name, 2 unreadable file, unwritable directory or bad usage.
 
+use crate::control::config::{Linearisation, SolverKind};
+use crate::control::design::{FixedController, design};
 use clap::Args;
 use gmpc_mpc::cdal::Settings;
-use gmpc_mpc::codegen::{ControllerSpec, generate};
+use gmpc_mpc::codegen::{ControllerSpec, GeneratedCode, generate};
 use gmpc_mpc::file::parse_problem;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -19,11 +30,18 @@ use std::process::ExitCode;
 /// Arguments of `gmpc codegen`.
 #[derive(Args)]
 pub struct CodegenArgs {
-    /// The MPC problem file (JSON).
+    /// A `.gpm` file (with `--controller`) or an MPC problem file (JSON, with `--name`).
     pub file: PathBuf,
-    /// The controller name: a C identifier, the prefix of the files and functions.
+    /// The CONTROLLER to generate (`.gpm` input).
     #[arg(long)]
-    pub name: String,
+    pub controller: Option<String>,
+    /// The PROCESS holding the controller (`.gpm` input; default: the last one in the file).
+    #[arg(long)]
+    pub process: Option<String>,
+    /// The C identifier prefix of the files and functions (default for `.gpm` input: the
+    /// controller's name; required for a problem file).
+    #[arg(long)]
+    pub name: Option<String>,
     /// Output directory (created if missing).
     #[arg(long, default_value = ".")]
     pub out: PathBuf,
@@ -38,38 +56,40 @@ pub struct CodegenArgs {
     pub tol: Option<f64>,
 }
 
-fn write(dir: &Path, name: &str, text: &str) -> Result<(), String> {
-    let path = dir.join(name);
-    std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
-}
-
 /// Runs `gmpc codegen`.
 pub fn run(args: &CodegenArgs) -> ExitCode {
-    if args.file.extension().is_some_and(|e| e == "gpm") {
-        eprintln!(
-            "error: {}: generating code directly from a .gpm CONTROLLER is not implemented yet; \
-             write the controller's QP with `gmpc simulate FILE.gpm --dump-qp 0` (use the \
-             at-start linearisation: the generated code is for a fixed model) and pass the \
-             qp_<controller>_0.json file",
-            args.file.display()
-        );
-        return ExitCode::from(2);
+    let spec = if args.file.extension().is_some_and(|e| e == "gpm") {
+        from_gpm(args)
+    } else {
+        from_problem_file(args)
+    };
+    let job = match spec {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    match generate(&job.spec) {
+        Ok(code) => write_all(args, &code),
+        Err(e) => {
+            eprintln!("error: {}: cannot generate C: {e}", job.what);
+            if let Some(note) = job.note {
+                eprintln!("  = note: {note}");
+            }
+            ExitCode::from(1)
+        }
     }
-    let text = match std::fs::read_to_string(&args.file) {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("error: cannot read {}: {e}", args.file.display());
-            return ExitCode::from(2);
-        }
-    };
-    let problem = match parse_problem(&text) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("error: {}: {e}", args.file.display());
-            return ExitCode::from(1);
-        }
-    };
-    let mut settings = Settings::default();
+}
+
+/// What to generate, and how to name it in an error.
+struct Job {
+    spec: ControllerSpec,
+    /// `CONTROLLER X of PROCESS P` or the problem file.
+    what: String,
+    /// Why the generator may refuse it (e.g. the SOFT outputs), for its error.
+    note: Option<String>,
+}
+
+/// `--max-iter` and `--tol` on top of `settings`.
+fn with_overrides(args: &CodegenArgs, mut settings: Settings) -> Settings {
     if let Some(n) = args.max_iter {
         settings.max_iter = n;
     }
@@ -77,15 +97,193 @@ pub fn run(args: &CodegenArgs) -> ExitCode {
         settings.eps_primal = t;
         settings.eps_dual = t;
     }
-    let mut spec = ControllerSpec::new(&args.name, problem, settings);
+    settings
+}
+
+fn from_problem_file(args: &CodegenArgs) -> Result<Job, ExitCode> {
+    if args.controller.is_some() || args.process.is_some() {
+        eprintln!(
+            "error: --controller and --process need a .gpm file; {} is read as an MPC problem file",
+            args.file.display()
+        );
+        return Err(ExitCode::from(2));
+    }
+    let Some(name) = &args.name else {
+        eprintln!("error: a problem file needs --name NAME (the C prefix of the controller)");
+        return Err(ExitCode::from(2));
+    };
+    let text = std::fs::read_to_string(&args.file).map_err(|e| {
+        eprintln!("error: cannot read {}: {e}", args.file.display());
+        ExitCode::from(2)
+    })?;
+    let problem = parse_problem(&text).map_err(|e| {
+        eprintln!("error: {}: {e}", args.file.display());
+        ExitCode::from(1)
+    })?;
+    let mut spec = ControllerSpec::new(name, problem, with_overrides(args, Settings::default()));
     spec.source = format!("MPC problem file {}", args.file.display());
-    let code = match generate(&spec) {
-        Ok(c) => c,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(1);
+    Ok(Job {
+        spec,
+        what: args.file.display().to_string(),
+        note: None,
+    })
+}
+
+fn from_gpm(args: &CodegenArgs) -> Result<Job, ExitCode> {
+    let lib = super::compile::load_library(&args.file).map_err(|message| {
+        eprintln!("error: {message}");
+        ExitCode::from(2)
+    })?;
+    let processes: Vec<String> = lib
+        .items()
+        .filter_map(|i| match i {
+            gmpc_lang::ast::Item::Process(p) => Some(p.name.name.clone()),
+            _ => None,
+        })
+        .collect();
+    if let Some(p) = &args.process
+        && !processes.contains(p)
+    {
+        eprintln!(
+            "error: {} has no PROCESS `{p}`; the processes are: {}",
+            args.file.display(),
+            list(&processes)
+        );
+        return Err(ExitCode::from(1));
+    }
+    let compiled = match gmpc_compiler::compile(&lib, args.process.as_deref()) {
+        Ok(c) => {
+            super::compile::emit_human(&lib, &c.warnings);
+            c
+        }
+        Err(diagnostics) => {
+            super::compile::emit_human(&lib, &diagnostics);
+            return Err(ExitCode::from(1));
         }
     };
+    let controllers: Vec<String> = compiled
+        .procedure
+        .controllers
+        .iter()
+        .map(|c| c.name.clone())
+        .collect();
+    let Some(controller) = &args.controller else {
+        eprintln!(
+            "error: a .gpm file needs --controller NAME; the controllers of PROCESS {} are: {}",
+            compiled.dae.name,
+            list(&controllers)
+        );
+        return Err(ExitCode::from(2));
+    };
+    let fixed = design(&compiled, controller).map_err(|diagnostics| {
+        super::compile::emit_human(&lib, &diagnostics);
+        ExitCode::from(1)
+    })?;
+    let cfg = &fixed.config;
+    if cfg.solver != SolverKind::Cdal {
+        eprintln!(
+            "note: CONTROLLER {} simulates with Solver := \"{}\"; the generated C solves the same \
+             QP with CDAL (default CDAL settings unless --max-iter/--tol), so its moves agree to \
+             within the tolerances",
+            cfg.name,
+            solver_name(cfg.solver)
+        );
+    }
+    let soft: Vec<&str> = cfg
+        .controlled
+        .iter()
+        .filter(|c| c.soft.is_some())
+        .map(|c| c.name.as_str())
+        .collect();
+    let note = (!soft.is_empty()).then(|| {
+        format!(
+            "CONTROLLED {} has SOFT bounds; remove SOFT to generate with hard output bounds",
+            soft.join(", ")
+        )
+    });
+    let what = format!("CONTROLLER {} of PROCESS {}", cfg.name, compiled.dae.name);
+    let name = args.name.clone().unwrap_or_else(|| controller.clone());
+    Ok(Job {
+        spec: spec_of(args, &compiled.dae.name, &name, fixed),
+        what,
+        note,
+    })
+}
+
+fn solver_name(s: SolverKind) -> &'static str {
+    match s {
+        SolverKind::Cdal => "cdal",
+        SolverKind::ActiveSet => "active_set",
+        SolverKind::Clarabel => "clarabel",
+    }
+}
+
+fn list(names: &[String]) -> String {
+    if names.is_empty() {
+        "(none)".into()
+    } else {
+        names.join(", ")
+    }
+}
+
+/// The generator's spec of a designed controller: its problem, names, units, point, settings.
+fn spec_of(
+    args: &CodegenArgs,
+    process: &str,
+    name: &str,
+    fixed: FixedController,
+) -> ControllerSpec {
+    let settings = with_overrides(args, fixed.cdal_settings());
+    let cfg = &fixed.config;
+    let when = if cfg.linearisation == Linearisation::Named {
+        format!(
+            "the model of its LINEARISE task {} (at that task's operating point), in use from \
+             its first sample at t = {} s",
+            cfg.models.join(", "),
+            fixed.time
+        )
+    } else if fixed.time == 0.0 {
+        "linearised once at the process's initial point (t = 0 s: ACTIVATE at the start of the \
+         SCHEDULE, the point of its INITIAL section)"
+            .to_string()
+    } else {
+        format!(
+            "linearised once at t = {} s, its first sample after ACTIVATE, reached by \
+             initialising the PROCESS and running its SCHEDULE with its controllers",
+            fixed.time
+        )
+    };
+    let discretisation = match cfg.discretisation {
+        gmpc_mpc::discretize::Discretization::Euler => "Euler",
+        gmpc_mpc::discretize::Discretization::ZeroOrderHold => "zero-order hold",
+    };
+    let mut spec = ControllerSpec::new(name, fixed.problem.clone(), settings);
+    spec.source = format!(
+        "CONTROLLER {} of PROCESS {process} in {} (Linearisation {}), {when}; {discretisation} \
+         discretisation; simulated with Solver {}",
+        cfg.name,
+        args.file.display(),
+        if cfg.linearisation == Linearisation::Named {
+            "named"
+        } else {
+            "at_start"
+        },
+        solver_name(cfg.solver)
+    );
+    spec.sample_time = Some(cfg.sample);
+    spec.input_names = cfg.manipulated.iter().map(|m| m.name.clone()).collect();
+    spec.output_names = cfg.controlled.iter().map(|c| c.name.clone()).collect();
+    spec.state_names = fixed.state_names;
+    spec.state_units = fixed.state_units;
+    spec.input_units = fixed.input_units;
+    spec.output_units = fixed.output_units;
+    spec.x_lin = fixed.x_lin;
+    spec.u_lin = fixed.u_lin;
+    spec.y_lin = fixed.y_lin;
+    spec
+}
+
+fn write_all(args: &CodegenArgs, code: &GeneratedCode) -> ExitCode {
     if let Err(e) = std::fs::create_dir_all(&args.out) {
         eprintln!("error: cannot create {}: {e}", args.out.display());
         return ExitCode::from(2);
@@ -105,4 +303,9 @@ pub fn run(args: &CodegenArgs) -> ExitCode {
         println!("wrote {}", args.out.join(name).display());
     }
     ExitCode::SUCCESS
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> Result<(), String> {
+    let path: PathBuf = dir.join(name);
+    std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }

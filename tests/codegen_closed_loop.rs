@@ -1,0 +1,536 @@
+//! `gmpc codegen FILE.gpm --controller NAME` in the closed loop, for the CSTR's linear MPC
+//! (`examples/cstr_mpc.gpm`, PROCESS CSTR_LMPC) and the AFTI-16 (`examples/afti16.gpm`).
+//!
+//! The generated files are built with `gcc -std=c99 -Wall -Wextra -Werror -pedantic -O2` and
+//! the test `main.c` is driven over a pipe from a runtime hook: the runtime integrates the
+//! plant (the compiled `.gpm` model, the same runner as `gmpc simulate`) and at every sample
+//! the hook sends the absolute state, previous input and set-points to the C controller and
+//! applies its move. At each of the 200 samples the C move is checked against the Rust CDAL
+//! (`gmpc_mpc::cdal::Cdal`, default settings as the C, warm-started) on the same state, with
+//! the problem `gmpc simulate --dump-qp 0` writes for that controller (the simulate loop's own
+//! problem) and the linearisation point of the generated header (checked against the plant at
+//! the first sample): equal to 1e-9 with equal iteration counts. The whole C-in-the-loop run
+//! is then compared with `gmpc simulate` of the same process with `Solver := "cdal"`.
+//!
+//! The examples' controllers simulate with the active set, so the Rust CDAL loop runs on a copy
+//! with `Solver := "cdal"`. The CSTR example runs 9 s (180 samples); the copies hold its last
+//! set-point 5 s instead of 4 (200 samples), which leaves the generated `.c` unchanged. AFTI-16's controller uses the default every-sample linearisation,
+//! which the code generator refuses (see `codegen_cli.rs`); its model is linear, so the copy
+//! used here says `Linearisation := "at_start"` (the same model) and runs each set-point for
+//! 5 s instead of 2.5 s, so that the loop has 200 samples.
+
+use gmpc_compiler::flat::ControllerRole;
+use gmpc_mpc::cdal::{Cdal, Settings};
+use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
+use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+
+fn gmpc() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gmpc"))
+}
+
+fn gcc_available() -> bool {
+    let ok = Command::new("gcc")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        eprintln!("SKIPPED: gcc not found; the generated C controller was not compiled or run");
+    }
+    ok
+}
+
+fn repo(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+/// `text` with every `from` replaced (each must occur).
+fn edited(text: &str, edits: &[(&str, &str)]) -> String {
+    let mut s = text.to_string();
+    for (from, to) in edits {
+        assert!(s.contains(from), "`{from}` not in the example");
+        s = s.replace(from, to);
+    }
+    s
+}
+
+/// Runs `gmpc codegen` with `--emit-test` and builds `controller` from the files.
+fn generate_and_build(gpm: &Path, process: &str, controller: &str, dir: &Path) -> PathBuf {
+    let out = gmpc()
+        .arg("codegen")
+        .arg(gpm)
+        .args([
+            "--process",
+            process,
+            "--controller",
+            controller,
+            "--emit-test",
+        ])
+        .arg("--out")
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "codegen failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let exe = dir.join("controller");
+    let gcc = Command::new("gcc")
+        .args([
+            "-std=c99",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-O2",
+        ])
+        .arg(dir.join(format!("{controller}_mpc.c")))
+        .arg(dir.join("main.c"))
+        .arg("-o")
+        .arg(&exe)
+        .arg("-lm")
+        .output()
+        .unwrap();
+    assert!(
+        gcc.status.success(),
+        "gcc failed:\n{}",
+        String::from_utf8_lossy(&gcc.stderr)
+    );
+    exe
+}
+
+/// Names and linearisation point documented in the generated header.
+#[derive(Debug, Default)]
+struct Documented {
+    states: Vec<String>,
+    inputs: Vec<String>,
+    outputs: Vec<String>,
+    x_lin: Vec<f64>,
+    u_lin: Vec<f64>,
+    y_lin: Vec<f64>,
+}
+
+/// Reads the ` *   x[i] NAME [unit] lin VALUE …` lines of the header comment.
+fn documented(header: &str) -> Documented {
+    let mut d = Documented::default();
+    for line in header.lines() {
+        let Some(rest) = line.strip_prefix(" *   ") else {
+            continue;
+        };
+        let mut words = rest.split_whitespace();
+        let (Some(slot), Some(name)) = (words.next(), words.next()) else {
+            continue;
+        };
+        let words: Vec<&str> = words.collect();
+        let Some(k) = words.iter().position(|w| *w == "lin") else {
+            continue;
+        };
+        let value: f64 = words[k + 1].parse().unwrap();
+        let (names, lin) = match slot.as_bytes()[0] {
+            b'x' => (&mut d.states, &mut d.x_lin),
+            b'u' => (&mut d.inputs, &mut d.u_lin),
+            b'r' => (&mut d.outputs, &mut d.y_lin),
+            _ => continue,
+        };
+        names.push(name.to_string());
+        lin.push(value);
+    }
+    d
+}
+
+/// A results CSV: names (after `time`) and rows (time first).
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let names = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .skip(1)
+        .map(String::from)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
+        .collect();
+    (names, rows)
+}
+
+/// Runs `gmpc simulate` on `gpm` in `dir` with `--dump-qp 0`: the CSV and the sample-0 problem.
+fn simulate(gpm: &Path, process: &str, controller: &str, dir: &Path) -> (PathBuf, MpcProblem) {
+    let csv = dir.join("rust.csv");
+    let out = gmpc()
+        .current_dir(dir)
+        .arg("simulate")
+        .arg(gpm)
+        .args(["--process", process, "--dump-qp", "0", "--out"])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "simulate failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let qp = std::fs::read_to_string(dir.join(format!("qp_{controller}_0.json"))).unwrap();
+    (csv, gmpc_mpc::file::parse_problem(&qp).unwrap())
+}
+
+/// The C controller process, one record per line over a pipe.
+struct CController {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+}
+
+impl CController {
+    fn spawn(exe: &Path) -> Self {
+        let mut child = Command::new(exe)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stdin = child.stdin.take().unwrap();
+        let stdout = BufReader::new(child.stdout.take().unwrap());
+        Self {
+            child,
+            stdin,
+            stdout,
+        }
+    }
+
+    /// One step: (status, iterations, u).
+    fn step(&mut self, x: &[f64], u_prev: &[f64], r: &[f64]) -> (i32, usize, Vec<f64>) {
+        let words: Vec<String> = x
+            .iter()
+            .chain(u_prev)
+            .chain(r)
+            .map(|v| format!("{v:e}"))
+            .collect();
+        writeln!(self.stdin, "{}", words.join(" ")).unwrap();
+        self.stdin.flush().unwrap();
+        let mut line = String::new();
+        self.stdout.read_line(&mut line).unwrap();
+        let mut it = line.split_whitespace();
+        let status = it.next().unwrap().parse().unwrap();
+        let iterations = it.next().unwrap().parse().unwrap();
+        let u = it.take(u_prev.len()).map(|s| s.parse().unwrap()).collect();
+        (status, iterations, u)
+    }
+
+    fn finish(mut self) {
+        drop(self.stdin);
+        assert!(self.child.wait().unwrap().success());
+    }
+}
+
+/// The runtime hook with the C controller in the loop and the Rust CDAL beside it.
+struct CInTheLoop {
+    controller: CController,
+    /// The controller's index among the process's controllers.
+    flat_index: u32,
+    sample: f64,
+    active: bool,
+    activated_at: f64,
+    k: usize,
+    /// Set-points (CONTROLLED order) and the controller-variable index of each.
+    targets: Vec<f64>,
+    target_index: Vec<u32>,
+    /// Indices of the documented states in the runtime's `y`, of the inputs in `inputs`.
+    state_y: Vec<usize>,
+    input_of_mv: Vec<usize>,
+    /// Index in `y` of each controlled variable (to check the documented y_lin).
+    output_y: Vec<usize>,
+    doc: Documented,
+    problem: MpcProblem,
+    rust: Cdal,
+    /// Largest |C move − Rust move| / max(1, |move|) over the run.
+    worst: f64,
+    /// C moves per sample.
+    moves: Vec<Vec<f64>>,
+}
+
+impl SampleHook for CInTheLoop {
+    fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
+        if index == self.flat_index && !self.active {
+            self.active = true;
+            self.activated_at = t;
+            self.k = 0;
+        }
+        Ok(())
+    }
+
+    fn deactivate(&mut self, index: u32, _t: f64) {
+        if index == self.flat_index {
+            self.active = false;
+        }
+    }
+
+    fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
+        assert_eq!(controller, self.flat_index);
+        let i = self
+            .target_index
+            .iter()
+            .position(|&v| v == variable)
+            .unwrap();
+        self.targets[i] = value;
+        Ok(())
+    }
+
+    fn next_sample(&self) -> Option<f64> {
+        self.active
+            .then_some(self.activated_at + self.k as f64 * self.sample)
+    }
+
+    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
+        let x: Vec<f64> = self.state_y.iter().map(|&i| y[i]).collect();
+        let u_prev: Vec<f64> = self.input_of_mv.iter().map(|&i| inputs[i]).collect();
+        let d = &self.doc;
+        if self.k == 0 {
+            // The generated controller is linearised at this very point.
+            let outputs = self.output_y.iter().map(|&i| y[i]);
+            for (what, plant, lin) in [
+                ("x", x.clone(), &d.x_lin),
+                ("u", u_prev.clone(), &d.u_lin),
+                ("y", outputs.collect(), &d.y_lin),
+            ] {
+                for (a, b) in plant.iter().zip(lin) {
+                    assert!(
+                        (a - b).abs() <= 1e-12 * a.abs().max(1.0),
+                        "{what}_lin {b} is not the plant's {a} at t = {t}"
+                    );
+                }
+            }
+        }
+        let (status, iterations, u_c) = self.controller.step(&x, &u_prev, &self.targets);
+        let p = &mut self.problem;
+        for i in 0..x.len() {
+            p.x0[i] = x[i] - d.x_lin[i];
+        }
+        for j in 0..u_prev.len() {
+            p.u_prev[j] = u_prev[j] - d.u_lin[j];
+        }
+        for i in 0..self.targets.len() {
+            p.dr[i] = self.targets[i] - d.y_lin[i];
+        }
+        let sol = self.rust.solve(p);
+        let rust_status = match sol.status {
+            SolveStatus::Solved => 0,
+            SolveStatus::MaxIterations => 1,
+            SolveStatus::Infeasible => 2,
+            SolveStatus::NumericalError => 3,
+            SolveStatus::Relaxed => 4,
+        };
+        assert_eq!(
+            (status, iterations),
+            (rust_status, sol.info.iterations),
+            "status and iterations at t = {t}"
+        );
+        for j in 0..u_prev.len() {
+            let u_rust = d.u_lin[j] + (p.u_prev[j] + sol.du[j]);
+            let err = (u_c[j] - u_rust).abs() / u_rust.abs().max(1.0);
+            assert!(err <= 1e-9, "t = {t}: C move {} vs Rust {u_rust}", u_c[j]);
+            self.worst = self.worst.max(err);
+            inputs[self.input_of_mv[j]] = u_c[j];
+        }
+        self.moves.push(u_c);
+        self.k += 1;
+        Ok(())
+    }
+}
+
+/// The full check for CONTROLLER `controller` of `process`: `gpm` is generated from, `cdal_gpm`
+/// is the same process with `Solver := "cdal"` (the Rust loop).
+fn check(
+    gpm: &Path,
+    cdal_gpm: &Path,
+    process: &str,
+    controller: &str,
+    samples: usize,
+    trajectory_tol: f64,
+) {
+    let dir = tempfile::tempdir().unwrap();
+    let exe = generate_and_build(gpm, process, controller, dir.path());
+    let header = std::fs::read_to_string(dir.path().join(format!("{controller}_mpc.h"))).unwrap();
+    let doc = documented(&header);
+    let (csv, problem) = simulate(cdal_gpm, process, controller, dir.path());
+
+    let text = std::fs::read_to_string(gpm).unwrap();
+    let lib = gmpc_compiler::Library::single(gpm.display().to_string(), text);
+    let compiled = gmpc_compiler::compile(&lib, Some(process)).unwrap();
+    let dae = &compiled.dae;
+    let index_of = |names: &[String], among: &[gmpc_compiler::expr::VarId]| -> Vec<usize> {
+        names
+            .iter()
+            .map(|n| among.iter().position(|&v| dae.var(v).name == *n).unwrap())
+            .collect()
+    };
+    let flat_index = compiled
+        .procedure
+        .controllers
+        .iter()
+        .position(|c| c.name == controller)
+        .unwrap();
+    let flat = &compiled.procedure.controllers[flat_index];
+    let cvs: Vec<_> = flat
+        .variables
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.role == ControllerRole::Controlled)
+        .collect();
+    let nx = dae.states.len();
+    let output_y = doc
+        .outputs
+        .iter()
+        .map(|n| {
+            let state = dae.states.iter().position(|&v| dae.var(v).name == *n);
+            let alg = dae.algebraics.iter().position(|&v| dae.var(v).name == *n);
+            state.unwrap_or_else(|| 2 * nx + alg.unwrap())
+        })
+        .collect();
+    let mut hook = CInTheLoop {
+        controller: CController::spawn(&exe),
+        flat_index: flat_index as u32,
+        sample: flat.sample.unwrap(),
+        active: false,
+        activated_at: 0.0,
+        k: 0,
+        targets: cvs
+            .iter()
+            .map(|(_, v)| v.target.as_ref().unwrap().value)
+            .collect(),
+        target_index: cvs.iter().map(|&(k, _)| k as u32).collect(),
+        state_y: index_of(&doc.states, &dae.states),
+        input_of_mv: index_of(&doc.inputs, &dae.inputs),
+        output_y,
+        rust: Cdal::new(&problem, Settings::default()),
+        problem,
+        doc,
+        worst: 0.0,
+        moves: Vec::new(),
+    };
+    let model = CompiledDae::new(dae).unwrap();
+    let settings = RunSettings::from_procedure(&compiled.procedure).unwrap();
+    let outcome = gmpc_runtime::run_with_hook(
+        &model,
+        &compiled.procedure,
+        &settings,
+        &mut |_| {},
+        Some(&mut hook),
+    );
+    assert!(outcome.error.is_none(), "{:?}", outcome.error);
+    assert_eq!(hook.moves.len(), samples, "samples of the C loop");
+    eprintln!(
+        "{controller}: {samples} samples, worst relative C/Rust move difference {:e}",
+        hook.worst
+    );
+    let CInTheLoop { controller: c, .. } = hook;
+    c.finish();
+
+    // The C-in-the-loop trajectory against `gmpc simulate` with the Rust CDAL controller.
+    let (names, rows) = read_csv(&csv);
+    let tr = &outcome.trajectory;
+    assert_eq!(rows.len(), tr.len(), "rows of the two runs");
+    // Each column relative to its largest magnitude over the run (at least 1).
+    let scale: Vec<f64> = (0..names.len())
+        .map(|c| rows.iter().fold(1.0_f64, |m, r| m.max(r[c + 1].abs())))
+        .collect();
+    let (mut worst, mut worst_at) = (0.0_f64, String::new());
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(row[0], tr.times()[k], "time of row {k}");
+        // Every column of the results file except the derivatives `$x`.
+        for (i, name) in tr.names().iter().enumerate() {
+            if name.starts_with('$') {
+                continue;
+            }
+            let col = names.iter().position(|n| n == name).unwrap();
+            let (a, b) = (tr.row(k)[i], row[col + 1]);
+            let err = (a - b).abs() / scale[col];
+            if err > worst {
+                worst = err;
+                worst_at = format!("{name} at t = {}: C loop {a}, Rust loop {b}", row[0]);
+            }
+        }
+    }
+    eprintln!("{controller}: worst relative difference of the trajectories {worst:e} ({worst_at})");
+    assert!(worst <= trajectory_tol, "{worst_at}");
+}
+
+#[test]
+fn cstr_linear_mpc_c_controller_matches_rust_cdal_in_the_closed_loop() {
+    if !gcc_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let example = repo("examples/cstr_mpc.gpm");
+    let text = std::fs::read_to_string(&example).unwrap();
+    // The last set-point held 5 s instead of 4: 10 s, 200 samples. The change is after the
+    // activation, so the generated files equal those of the example itself (checked).
+    let (head, tail) = text.rsplit_once("CONTINUE FOR 4").unwrap();
+    let longer = format!("{head}CONTINUE FOR 5{tail}");
+    let gpm = dir.path().join("cstr_10s.gpm");
+    std::fs::write(&gpm, &longer).unwrap();
+    let cdal = dir.path().join("cstr_cdal.gpm");
+    let lmpc_options = "OPTIONS Linearisation := \"at_start\" ;  Solver := \"active_set\" ;";
+    std::fs::write(
+        &cdal,
+        edited(
+            &longer,
+            &[(
+                lmpc_options,
+                "OPTIONS Linearisation := \"at_start\" ;  Solver := \"cdal\" ;",
+            )],
+        ),
+    )
+    .unwrap();
+    let (a, b) = (dir.path().join("example"), dir.path().join("longer"));
+    for (file, out) in [(&example, &a), (&gpm, &b)] {
+        let o = gmpc()
+            .arg("codegen")
+            .arg(file)
+            .args(["--controller", "TempCtl", "--out"])
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert_eq!(
+        std::fs::read(a.join("TempCtl_mpc.c")).unwrap(),
+        std::fs::read(b.join("TempCtl_mpc.c")).unwrap(),
+        "the controller of the example and of its 10 s copy"
+    );
+    check(&gpm, &cdal, "CSTR_LMPC", "TempCtl", 200, 1e-9);
+}
+
+#[test]
+fn afti16_c_controller_matches_rust_cdal_in_the_closed_loop() {
+    if !gcc_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(repo("examples/afti16.gpm")).unwrap();
+    let fixed = edited(
+        &text,
+        &[
+            (
+                "OPTIONS Discretisation := \"zoh\" ;",
+                "OPTIONS Discretisation := \"zoh\" ;  Linearisation := \"at_start\" ;",
+            ),
+            ("CONTINUE FOR 2.5", "CONTINUE FOR 5"),
+        ],
+    );
+    let gpm = dir.path().join("afti16_fixed.gpm");
+    std::fs::write(&gpm, &fixed).unwrap();
+    let cdal = dir.path().join("afti16_cdal.gpm");
+    std::fs::write(
+        &cdal,
+        edited(
+            &fixed,
+            &[("Solver := \"active_set\"", "Solver := \"cdal\"")],
+        ),
+    )
+    .unwrap();
+    check(&gpm, &cdal, "AFTI16_MPC", "Pitch", 200, 1e-9);
+}

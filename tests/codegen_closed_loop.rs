@@ -306,15 +306,15 @@ impl SampleHook for CInTheLoop {
         }
         let (status, iterations, u_c) = self.controller.step(&x, &u_prev, &self.targets);
         let p = &mut self.problem;
-        for i in 0..x.len() {
-            p.x0[i] = x[i] - d.x_lin[i];
-        }
-        for j in 0..u_prev.len() {
-            p.u_prev[j] = u_prev[j] - d.u_lin[j];
-        }
-        for i in 0..self.targets.len() {
-            p.dr[i] = self.targets[i] - d.y_lin[i];
-        }
+        // Deviations from the documented point, as the C step forms them.
+        let deviations = |out: &mut [f64], abs: &[f64], lin: &[f64]| {
+            for (o, (a, l)) in out.iter_mut().zip(abs.iter().zip(lin)) {
+                *o = a - l;
+            }
+        };
+        deviations(&mut p.x0, &x, &d.x_lin);
+        deviations(&mut p.u_prev, &u_prev, &d.u_lin);
+        deviations(&mut p.dr, &self.targets, &d.y_lin);
         let sol = self.rust.solve(p);
         let rust_status = match sol.status {
             SolveStatus::Solved => 0,

@@ -125,13 +125,6 @@ pub fn execute(
             return Err(ExitCode::from(1));
         }
     };
-    if model.n_switched_conditions() > 0 {
-        eprintln!(
-            "note: {} IF condition(s) on variables switch without event location (not supported \
-             yet); a jump of an algebraic variable at a switch can stall the integrator",
-            model.n_switched_conditions()
-        );
-    }
     let mut bank = match crate::control::driver::prepare(compiled, args) {
         Ok(b) => b,
         Err(diagnostics) => {

@@ -362,3 +362,77 @@ fn a_qp_ill_posed_in_both_bases_gets_the_open_loop_answer() {
     assert_eq!(ours.du, open.du);
     assert_feasible(&p, &ours.du, "projected moves");
 }
+
+/// Solves `p` (soft-bounded or blocked) with the default settings; asserts Solved or Relaxed
+/// in the pre-stabilised basis, the status clarabel reports, and clarabel's moves to 1e-6
+/// (relative). None when clarabel finds `p` infeasible (a runaway the input bounds cannot
+/// stop; ours must not claim a solution then), else whether the open-loop basis fails it.
+fn extended_like_clarabel(p: &MpcProblem, what: &str) -> Option<bool> {
+    let mut solver = CondensedSolver::new(p, Settings::default()).unwrap();
+    let ours = solver.solve(p).clone();
+    let reference = clarabel(p);
+    if reference.status == SolveStatus::Infeasible {
+        assert!(
+            matches!(
+                ours.status,
+                SolveStatus::Infeasible | SolveStatus::NumericalError
+            ),
+            "{what}: {:?}",
+            ours.status
+        );
+        return None;
+    }
+    assert!(
+        matches!(reference.status, SolveStatus::Solved | SolveStatus::Relaxed),
+        "{what}: the reference {:?}",
+        reference.status
+    );
+    assert_eq!(ours.status, reference.status, "{what}");
+    assert!(solver.stabilised(), "{what}: not stabilised");
+    let err = rel_error(&ours.du, &reference.du);
+    assert!(err <= 1e-6, "{what}: relative move error {err:e}");
+    let free = p.free_moves() * p.nu();
+    assert!(ours.du[free..].iter().all(|&d| d == 0.0), "{what}: blocked");
+    Some(open_loop_fails(p))
+}
+
+#[test]
+fn soft_bounded_random_unstable_systems_at_t50_are_solved_in_the_stabilised_basis() {
+    let (mut solved, mut failed_open) = (0, 0);
+    for seed in 0..6u64 {
+        let mut p = unstable_random(1.3, 50, 70 + seed);
+        // Tight output bounds, softened: the reference is often Relaxed.
+        p.y_min = vec![-1.0; 2];
+        p.y_max = vec![1.0; 2];
+        p.soft = Some(gmpc_mpc::problem::SoftOutputs::uniform(2, 10.0, 1.0));
+        if let Some(failed) = extended_like_clarabel(&p, &format!("soft seed {seed}")) {
+            solved += 1;
+            failed_open += usize::from(failed);
+        }
+    }
+    assert!(solved >= 4, "clarabel solved only {solved} of 6");
+    assert!(
+        failed_open >= 2,
+        "only {failed_open} of {solved} fail open-loop"
+    );
+}
+
+#[test]
+fn blocked_random_unstable_systems_at_t50_are_solved_in_the_stabilised_basis() {
+    let (mut solved, mut failed_open) = (0, 0);
+    for seed in 0..6u64 {
+        let mut p = unstable_random(1.3, 50, 70 + seed);
+        p.control_horizon = Some(10);
+        p.y_min = vec![-INF; 2];
+        p.y_max = vec![INF; 2];
+        if let Some(failed) = extended_like_clarabel(&p, &format!("blocked seed {seed}")) {
+            solved += 1;
+            failed_open += usize::from(failed);
+        }
+    }
+    assert!(solved >= 4, "clarabel solved only {solved} of 6");
+    assert!(
+        failed_open >= 2,
+        "only {failed_open} of {solved} fail open-loop"
+    );
+}

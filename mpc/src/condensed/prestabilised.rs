@@ -22,7 +22,9 @@
 //!
 //! Row layout: the cumulative-input rows (T·nu), the output rows (T·ny) — both as in
 //! [`super::CondensedQp`], so a working set on them keeps its meaning — then the move rows
-//! (T·nu). The variables have no simple bounds. Nothing allocates after
+//! (T·nu). The variables have no simple bounds. Move blocking (`p.control_horizon` = Tc < T)
+//! makes the move rows of stages Tc.. equality rows `ΔU_t = K X̂_t + v_t = 0`; soft output
+//! bounds extend v by slacks ([`super::SoftCondensedQp::over_stabilised`]). Nothing allocates after
 //! [`StabilisedQp::new`].
 
 use super::active_set::dot;
@@ -544,6 +546,7 @@ impl StabilisedQp {
             }
         }
         self.constant = constant;
+        let free_moves = p.free_moves();
         // g_j = Σ_{s ≥ j} (W G_{s−j})' err_s, err_s = [δY^free − δr; ΔU^free].
         self.g.fill(0.0);
         for j in 0..t {
@@ -564,9 +567,15 @@ impl StabilisedQp {
                 let k = s * nu + c;
                 self.lba[k] = p.u_min[c] - fr[ny + nu + c];
                 self.uba[k] = p.u_max[c] - fr[ny + nu + c];
+                // A blocked move (s ≥ Tc) is the equality row ΔU_s = 0.
+                let (lo, hi) = if s < free_moves {
+                    (p.du_min[c], p.du_max[c])
+                } else {
+                    (0.0, 0.0)
+                };
                 let k = t * (nu + ny) + s * nu + c;
-                self.lba[k] = p.du_min[c] - fr[ny + c];
-                self.uba[k] = p.du_max[c] - fr[ny + c];
+                self.lba[k] = lo - fr[ny + c];
+                self.uba[k] = hi - fr[ny + c];
             }
             for r in 0..ny {
                 let k = t * nu + s * ny + r;

@@ -4,12 +4,16 @@
 //! Variables `[z; s]`, `s` stage-major over the softened outputs. Hessian `blkdiag(Hc, diag(q))`,
 //! linear term `[hc; l1]`, bounds `s ≥ 0`. Rows: the cumulative-input rows unchanged; a hard
 //! output row unchanged; a soft output row becomes two one-sided rows, `Γz − s ≤ y_max − free`
-//! and `Γz + s ≥ y_min − free`. The layout depends only on the dimensions and on which outputs
+//! and `Γz + s ≥ y_min − free`; any rows after the output rows (the move rows of the
+//! pre-stabilised basis, [`SoftCondensedQp::over_stabilised`]) unchanged. The base QP is the
+//! open-loop [`CondensedQp`] (z = the moves) or the [`StabilisedQp`] (z = v, the deviation
+//! from the LQR feedback); both put T·ny output rows after T·nu cumulative-input rows. The layout depends only on the dimensions and on which outputs
 //! are soft, so warm-start working sets stay valid from sample to sample. Nothing allocates
 //! after [`SoftCondensedQp::new`].
 
 use super::active_set::QpData;
 use super::condense::CondensedQp;
+use super::prestabilised::StabilisedQp;
 use crate::MpcProblem;
 use crate::problem::SoftOutputs;
 
@@ -20,8 +24,14 @@ pub struct SoftCondensedQp {
     pub n: usize,
     /// Number of general rows.
     pub m: usize,
-    /// Number of moves (the hard QP's n).
+    /// Number of base variables (the hard QP's n).
     n_moves: usize,
+    /// Number of base rows (the hard QP's m).
+    m_base: usize,
+    /// First output row of the base QP (after the T·nu cumulative-input rows).
+    out_start: usize,
+    /// Number of output rows T·ny of the base QP.
+    out_rows: usize,
     /// The softened outputs (indices into 0..ny).
     soft: Vec<usize>,
     /// For each output, its position in `soft` (`usize::MAX` when hard).
@@ -37,20 +47,33 @@ pub struct SoftCondensedQp {
 }
 
 impl SoftCondensedQp {
-    /// A workspace for `p`'s dimensions and the softening pattern of `soft` (ny entries).
+    /// A workspace over the open-loop `qp` for `p`'s dimensions and the softening pattern of
+    /// `soft` (ny entries).
     pub fn new(qp: &CondensedQp, p: &MpcProblem, soft: &SoftOutputs) -> Self {
+        Self::with_layout(qp.n, qp.m, p, soft)
+    }
+
+    /// A workspace over the pre-stabilised `sqp` (variables `[v; s]`), as [`Self::new`].
+    pub fn over_stabilised(sqp: &StabilisedQp, p: &MpcProblem, soft: &SoftOutputs) -> Self {
+        Self::with_layout(sqp.n, sqp.m, p, soft)
+    }
+
+    fn with_layout(n_base: usize, m_base: usize, p: &MpcProblem, soft: &SoftOutputs) -> Self {
         let soft: Vec<usize> = soft.soft_outputs().collect();
         let ny = p.ny();
         let mut slot = vec![usize::MAX; ny];
         for (k, &i) in soft.iter().enumerate() {
             slot[i] = k;
         }
-        let n = qp.n + p.horizon * soft.len();
-        let m = qp.m + p.horizon * soft.len();
+        let n = n_base + p.horizon * soft.len();
+        let m = m_base + p.horizon * soft.len();
         Self {
             n,
             m,
-            n_moves: qp.n,
+            n_moves: n_base,
+            m_base,
+            out_start: p.horizon * p.nu(),
+            out_rows: p.horizon * ny,
             soft,
             slot,
             h: vec![0.0; n * n],
@@ -73,18 +96,18 @@ impl SoftCondensedQp {
     }
 
     /// Rebuilds the vectors (always) and the matrices (when `matrices_changed`) from the hard
-    /// `qp`, which [`CondensedQp::update`] has just refreshed for `p`, with the weights `soft`
-    /// (of the pattern [`SoftCondensedQp::fits`] checked).
+    /// QP `qp` (the base this workspace was built over), which has just been refreshed for `p`,
+    /// with the weights `soft` (of the pattern [`SoftCondensedQp::fits`] checked).
     pub fn update(
         &mut self,
-        qp: &CondensedQp,
+        qp: &QpData<'_>,
         p: &MpcProblem,
         soft: &SoftOutputs,
         matrices_changed: bool,
     ) {
         let (nz, n, ns) = (self.n_moves, self.n, self.soft.len());
         let (ny, horizon) = (p.ny(), p.horizon);
-        let n_in = qp.m - horizon * ny; // cumulative-input rows
+        let (m_base, out_start, out_rows) = (self.m_base, self.out_start, self.out_rows);
         if matrices_changed {
             self.h.fill(0.0);
             for col in 0..nz {
@@ -98,9 +121,9 @@ impl SoftCondensedQp {
             }
             self.a.fill(0.0);
             let mut row = 0;
-            for r in 0..qp.m {
+            for r in 0..m_base {
                 let src = &qp.a[r * nz..(r + 1) * nz];
-                let slack = Self::slack_of(r, n_in, ny, ns, &self.slot, nz);
+                let slack = self.slack_of(r, ny, ns, nz);
                 let copies = if slack.is_some() { 2 } else { 1 };
                 for copy in 0..copies {
                     self.a[row * n..row * n + nz].copy_from_slice(src);
@@ -115,9 +138,10 @@ impl SoftCondensedQp {
             }
             debug_assert_eq!(row, self.m);
         }
-        self.g[..nz].copy_from_slice(&qp.g);
-        self.lb[..nz].copy_from_slice(&qp.lb);
-        self.ub[..nz].copy_from_slice(&qp.ub);
+        debug_assert!(out_start + out_rows <= m_base);
+        self.g[..nz].copy_from_slice(qp.g);
+        self.lb[..nz].copy_from_slice(qp.lb);
+        self.ub[..nz].copy_from_slice(qp.ub);
         for t in 0..horizon {
             for (k, &i) in self.soft.iter().enumerate() {
                 let c = nz + t * ns + k;
@@ -127,8 +151,8 @@ impl SoftCondensedQp {
             }
         }
         let mut row = 0;
-        for r in 0..qp.m {
-            if Self::slack_of(r, n_in, ny, ns, &self.slot, nz).is_some() {
+        for r in 0..m_base {
+            if self.slack_of(r, ny, ns, nz).is_some() {
                 self.lba[row] = f64::NEG_INFINITY;
                 self.uba[row] = qp.uba[r];
                 self.lba[row + 1] = qp.lba[r];
@@ -143,19 +167,13 @@ impl SoftCondensedQp {
     }
 
     /// The slack column of hard row `r`, if it is a softened output row.
-    fn slack_of(
-        r: usize,
-        n_in: usize,
-        ny: usize,
-        ns: usize,
-        slot: &[usize],
-        nz: usize,
-    ) -> Option<usize> {
-        if r < n_in {
+    fn slack_of(&self, r: usize, ny: usize, ns: usize, nz: usize) -> Option<usize> {
+        if r < self.out_start || r >= self.out_start + self.out_rows {
             return None;
         }
-        let (t, i) = ((r - n_in) / ny, (r - n_in) % ny);
-        (slot[i] != usize::MAX).then(|| nz + t * ns + slot[i])
+        let k = r - self.out_start;
+        let (t, i) = (k / ny, k % ny);
+        (self.slot[i] != usize::MAX).then(|| nz + t * ns + self.slot[i])
     }
 
     /// The QP as the active-set solver takes it.

@@ -7,8 +7,8 @@
 //! is not `Solved`, the returned moves are the last iterate projected into the input bounds
 //! (ΔU box, then the cumulative-input box stage by stage; blocked moves at zero), so they can be
 //! applied. Move blocking (`problem.control_horizon`) fixes each blocked move by equal bounds
-//! `0 ≤ ΔU_t ≤ 0` in the condensed QP; a blocked problem is never solved in the pre-stabilised
-//! basis below, whose variables are not the moves.
+//! `0 ≤ ΔU_t ≤ 0` in the condensed QP, and by the equality rows `K X̂_t + v_t = 0` in the
+//! pre-stabilised basis below.
 //!
 //! Soft output bounds (`problem.soft`): the QP solved is the slack-extended
 //! [`SoftCondensedQp`]; a KKT point with a slack above [`RELAXED_TOLERANCE`] is `Relaxed`, and
@@ -21,7 +21,7 @@
 //! horizon-independent condition number. Each basis has its own active-set workspace (and warm
 //! start). A stabilised solve that does not end `Solved` (a QP ill-posed in any basis) falls
 //! back to the open-loop basis, whose answer and status are returned. Soft-bounded problems
-//! always use the open-loop basis.
+//! extend either basis by the same slacks ([`SoftCondensedQp`] over the base QP).
 
 use std::time::Instant;
 
@@ -65,6 +65,8 @@ impl Default for Settings {
 #[derive(Clone, Debug)]
 struct Stabiliser {
     qp: StabilisedQp,
+    /// The slack extension of `qp` when the problem has soft output bounds.
+    soft: Option<SoftCondensedQp>,
     solver: ActiveSet,
     /// Whether the last solve used this basis.
     in_use: bool,
@@ -81,7 +83,7 @@ pub struct CondensedSolver {
     qp_solver: ActiveSet,
     /// The slack-extended QP when the problem has soft output bounds.
     soft: Option<SoftCondensedQp>,
-    /// The pre-stabilised basis (hard-bounded problems only).
+    /// The pre-stabilised basis.
     stabiliser: Option<Stabiliser>,
     solution: Solution,
     nu: usize,
@@ -100,17 +102,23 @@ impl CondensedSolver {
             .map(|w| SoftCondensedQp::new(&qp, problem, w));
         let (n, m) = soft.as_ref().map_or((qp.n, qp.m), |s| (s.n, s.m));
         let qp_solver = ActiveSet::new(n, m, settings.active_set);
-        let stabiliser = problem.soft.is_none().then(|| {
+        let stabiliser = {
             let sqp = StabilisedQp::new(problem);
             let nu = problem.nu();
-            Stabiliser {
-                solver: ActiveSet::new(sqp.n, sqp.m, settings.active_set),
+            let soft = problem
+                .soft
+                .as_ref()
+                .map(|w| SoftCondensedQp::over_stabilised(&sqp, problem, w));
+            let (n, m) = soft.as_ref().map_or((sqp.n, sqp.m), |s| (s.n, s.m));
+            Some(Stabiliser {
+                solver: ActiveSet::new(n, m, settings.active_set),
+                soft,
                 qp: sqp,
                 in_use: false,
                 w_chol: vec![0.0; nu * nu],
                 w_col: vec![0.0; nu],
-            }
-        });
+            })
+        };
         Ok(Self {
             settings,
             qp_solver,
@@ -128,7 +136,7 @@ impl CondensedSolver {
         self.stabiliser.as_ref().is_some_and(|s| s.in_use)
     }
 
-    /// The pre-stabilised QP of the last solve that used it (None for soft-bounded problems).
+    /// The pre-stabilised QP of the last solve that used it.
     pub fn stabilised_qp(&self) -> Option<&StabilisedQp> {
         self.stabiliser.as_ref().map(|s| &s.qp)
     }
@@ -183,7 +191,7 @@ impl CondensedSolver {
         };
         let data = match (&mut self.soft, &problem.soft) {
             (Some(soft), Some(weights)) => {
-                soft.update(qp, problem, weights, matrices_changed);
+                soft.update(&hard_data, problem, weights, matrices_changed);
                 soft.data()
             }
             // `fits` above: a soft workspace always gets a softened problem.
@@ -198,13 +206,15 @@ impl CondensedSolver {
     }
 
     /// The solve in the pre-stabilised basis: rebuild its matrices when the model changed or
-    /// when entering the basis (its factors are stale then), solve, map v back to the moves.
+    /// when entering the basis (its factors are stale then), solve, map v back to the moves
+    /// (blocked moves, equality rows solved to the QP tolerance, set to exactly zero); returns
+    /// the status and the largest slack.
     fn solve_stabilised(
         &mut self,
         problem: &MpcProblem,
         matrices_changed: bool,
         warm: bool,
-    ) -> QpStatus {
+    ) -> (QpStatus, f64) {
         let st = self
             .stabiliser
             .as_mut()
@@ -213,10 +223,10 @@ impl CondensedSolver {
         st.in_use = true;
         if !st.qp.update(problem, rebuild) {
             self.solution.du.fill(0.0);
-            return QpStatus::NumericalError;
+            return (QpStatus::NumericalError, 0.0);
         }
         let sqp = &st.qp;
-        let data = QpData {
+        let hard_data = QpData {
             h: &sqp.h,
             g: &sqp.g,
             lb: &sqp.lb,
@@ -226,9 +236,20 @@ impl CondensedSolver {
             uba: &sqp.uba,
             row_len: &sqp.row_len,
         };
+        let data = match (&mut st.soft, &problem.soft) {
+            (Some(soft), Some(weights)) => {
+                soft.update(&hard_data, problem, weights, rebuild);
+                soft.data()
+            }
+            _ => hard_data,
+        };
         let status = st.solver.solve(&data, rebuild, warm);
-        st.qp.moves(st.solver.x(), &mut self.solution.du);
-        status
+        let x = st.solver.x();
+        st.qp.moves(&x[..st.qp.n], &mut self.solution.du);
+        let free = problem.free_moves() * self.nu;
+        self.solution.du[free..].fill(0.0);
+        let violation = st.soft.as_ref().map_or(0.0, |s| s.max_slack(x));
+        (status, violation)
     }
 
     /// Clips the moves into the ΔU box and, stage by stage, into the cumulative-input box
@@ -278,20 +299,19 @@ impl MpcSolver for CondensedSolver {
                 None => f64::NAN,
             };
         }
-        let want_stabilised = self.stabiliser.is_some()
-            && !problem.is_blocked()
-            && self.condition_bound > self.settings.stabilise_above;
+        let want_stabilised =
+            self.stabiliser.is_some() && self.condition_bound > self.settings.stabilise_above;
         let warm = !self.settings.cold_start;
         let stabilised = if want_stabilised {
             self.solve_stabilised(problem, matrices_changed, warm)
         } else {
-            QpStatus::NumericalError
+            (QpStatus::NumericalError, 0.0)
         };
         // A stabilised solve that fails (a QP ill-posed in any basis, e.g. a predicted runaway
         // the bounds cannot stop) falls back to the open-loop basis, so that such samples get
         // exactly the answer they got before the stabilised basis existed.
-        let (status, violation) = if stabilised == QpStatus::Solved {
-            (stabilised, 0.0)
+        let (status, violation) = if stabilised.0 == QpStatus::Solved {
+            stabilised
         } else {
             self.solve_open_loop(problem, matrices_changed, warm)
         };

@@ -1,7 +1,7 @@
 //! `CondensedSolver::solve` allocates nothing once the workspace exists: a closed loop (warm
 //! starts, working-set changes) and a model change every sample (rebuild of Hc and the rows,
 //! refactorisation, re-adding the working set), and the same for AFTI-16 at T = 50 in the
-//! pre-stabilised basis (LQR gain rebuilt per sample), run under a counting global allocator. The
+//! pre-stabilised basis (LQR gain rebuilt per sample), also soft-bounded and blocked, run under a counting global allocator. The
 //! problems are prepared before the region opens. The file is its own `harness = false` test
 //! binary running on the main thread: libtest's runner thread allocates now and then, which a
 //! process-wide counter would see.
@@ -12,6 +12,7 @@ use std::alloc::System;
 
 use condensed_common::{afti16, next_sample, random_problem};
 use gmpc_mpc::condensed::{CondensedSolver, Settings};
+use gmpc_mpc::problem::SoftOutputs;
 use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 
@@ -63,6 +64,19 @@ fn solve_does_not_allocate() {
         next_sample(&mut p50, &du0);
     }
     let mut long_solver = CondensedSolver::new(&long_problems[0], Settings::default()).unwrap();
+    // The same loop with soft output bounds and move blocking (CONTROL 10): slacks over v and
+    // equality rows for the blocked moves, in the pre-stabilised basis.
+    let extended_problems: Vec<MpcProblem> = long_problems
+        .iter()
+        .map(|q| {
+            let mut q = q.clone();
+            q.control_horizon = Some(10);
+            q.soft = Some(SoftOutputs::uniform(q.ny(), 10.0, 1.0));
+            q
+        })
+        .collect();
+    let mut extended_solver =
+        CondensedSolver::new(&extended_problems[0], Settings::default()).unwrap();
 
     let mut solver = CondensedSolver::new(&loop_problems[0], Settings::default()).unwrap();
     let mut varying_solver = CondensedSolver::new(&varying[0], Settings::default()).unwrap();
@@ -79,6 +93,14 @@ fn solve_does_not_allocate() {
     for q in &long_problems {
         assert_eq!(long_solver.solve(q).status, SolveStatus::Solved);
         assert!(long_solver.stabilised());
+    }
+    for q in &extended_problems {
+        let status = extended_solver.solve(q).status;
+        assert!(
+            matches!(status, SolveStatus::Solved | SolveStatus::Relaxed),
+            "{status:?}"
+        );
+        assert!(extended_solver.stabilised());
     }
     let stats = region.change();
     assert!(iterations > 20, "the sequence must change working sets");

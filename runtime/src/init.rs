@@ -429,6 +429,13 @@ impl Initialiser {
                 *s = -self.residual[r];
             }
             if !block.matrix.solve_in_place(step) {
+                if residual_ok {
+                    // A singular Jacobian at a point that satisfies the residual test (e.g.
+                    // `(x − 1)·z = 0` at x = 1): a solution, not unique; later stages (the
+                    // linearizer) report the singularity.
+                    report.iterations += iteration;
+                    return Ok(());
+                }
                 return Err(self.fail(dae, b, InitFailure::SingularJacobian, iteration, t));
             }
             let (rtol, atol) = (self.options.rtol, self.options.atol);

@@ -75,3 +75,40 @@ fn well_scaled_rows_agree_with_the_scaled_ones() {
     let y = solve(1.0, [2.5, 1.0]);
     assert!(close(y, 1e-14), "{y:?} vs {:?}", root());
 }
+
+/// `x = 1` (a state held) and `(x − 1)·z = 0`: every z solves the second row and its
+/// Jacobian is singular there. The guess satisfies the residual test, so it is accepted and
+/// the singularity is left to the linearizer (E308) instead of failing the initialisation.
+struct SingularAtTheSolution;
+
+impl SemiExplicitDae for SingularAtTheSolution {
+    fn n_differential(&self) -> usize {
+        1
+    }
+    fn n_algebraic(&self) -> usize {
+        1
+    }
+    fn residual(&self, _t: f64, y: &[f64], _u: &[f64], r: &mut [f64]) {
+        r[0] = -y[0];
+        r[1] = (y[0] - 1.0) * y[1];
+    }
+    fn jacobian_pattern(&self) -> Vec<(usize, usize)> {
+        vec![(0, 0), (1, 0), (1, 1)]
+    }
+    fn jacobian_values(&self, _t: f64, y: &[f64], _u: &[f64], v: &mut [f64]) {
+        v.copy_from_slice(&[-1.0, y[1], y[0] - 1.0]);
+    }
+}
+
+#[test]
+fn a_singular_block_whose_residual_holds_is_accepted() {
+    let mut y = [1.0, 0.7];
+    let opts = InitOptions::default();
+    let spec = InitSpec::fixed(1);
+    initialise(&SingularAtTheSolution, 0.0, &mut y, &[], &spec, None, &opts).unwrap();
+    assert_eq!(y, [1.0, 0.7]);
+    // With x = 2 the row is regular and z = 0 its solution.
+    let mut y = [2.0, 0.7];
+    initialise(&SingularAtTheSolution, 0.0, &mut y, &[], &spec, None, &opts).unwrap();
+    assert_eq!(y[1], 0.0);
+}

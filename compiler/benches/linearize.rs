@@ -3,11 +3,23 @@
 //! every sample. `consistent`: the point already satisfies F = 0 (one Jacobian evaluation,
 //! refactorisation and solve); `shifted_states`: the states moved by 1 %, so Newton first makes
 //! (x', z) consistent starting from the previous values. `prepare` is the one-off `new`.
+//!
+//! `flash_*`: the flash drum of `examples/flash.gpm` (process `FlashSLMPC`, 283 unknowns, 12
+//! states, U = the two valve stems, Y = drum pressure and level, observable states as the
+//! controller uses them) — what the SL-MPC loop calls every 0.02 s sample. `flash_consistent`
+//! is the steady state; `flash_integrator_point` moves the states by 1e-4 relative and x', z
+//! to within 1e-9 of consistency, as the integrator hands them over.
 
 use divan::Bencher;
 
-use gmpc_compiler::linearize::{LinearizeOptions, Linearizer, LinearizerSpec};
-use gmpc_compiler::tape::Tape;
+use gmpc_compiler::dae::DaeSystem;
+use gmpc_compiler::expr::Leaf;
+use gmpc_compiler::expr::VarId;
+use gmpc_compiler::linearize::{
+    DaeOutput, LinearizeOptions, Linearizer, LinearizerSpec, StateSelection, guess_point,
+};
+use gmpc_compiler::tape::{SlotId, SlotKind, Tape};
+use gmpc_compiler::{Library, compile};
 
 fn main() {
     divan::main();
@@ -81,4 +93,103 @@ fn prepare(bencher: Bencher) {
         })
         .unwrap()
     });
+}
+
+/// The flash linearizer prepared as the SL-MPC controller prepares it, and two points.
+fn flash() -> Prepared {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/flash.gpm");
+    // The stdlib files it USEs are embedded in the library.
+    let library = Library::single("flash.gpm", std::fs::read_to_string(path).unwrap());
+    let dae = compile(&library, Some("FlashSLMPC"))
+        .unwrap_or_else(|d| panic!("flash.gpm does not compile: {d:?}"))
+        .dae;
+    let var = |name: &str| VarId(dae.vars.iter().position(|v| v.name == name).expect(name) as u32);
+    let inputs = [var("F.V1.stem"), var("F.V2.stem")];
+    let outputs = [
+        DaeOutput::Var(var("F.Drum.P")),
+        DaeOutput::Var(var("F.Drum.level")),
+    ];
+    let options = LinearizeOptions {
+        states: StateSelection::Observable,
+        ..LinearizeOptions::default()
+    };
+    let (mut lin, layout) = Linearizer::for_dae(&dae, &inputs, &outputs, options).unwrap();
+    let compiled = compile_steady_state(&dae);
+    let mut point = guess_point(&dae, &layout, 0.0);
+    let nx = dae.states.len();
+    let y_index = |leaf: Leaf| match leaf {
+        Leaf::Var(v) => dae.states.iter().position(|&x| x == v).or_else(|| {
+            dae.algebraics
+                .iter()
+                .position(|&z| z == v)
+                .map(|i| 2 * nx + i)
+        }),
+        Leaf::Der(v) => dae.states.iter().position(|&x| x == v).map(|i| nx + i),
+        _ => None,
+    };
+    for (s, v) in point.iter_mut().enumerate() {
+        if let Some(i) = y_index(layout.leaf(SlotId(s as u32))) {
+            *v = compiled[i];
+        }
+    }
+    lin.at(&point).unwrap();
+    let consistent = lin.consistent_point().to_vec();
+    // The integrator's point: states moved, then (x', z) consistent to the integrator's
+    // tolerance rather than the linearizer's (a perturbation of 1e-9 relative).
+    let mut moved = consistent.clone();
+    for (x, _) in lin.states() {
+        moved[x.index()] *= 1.0 + 1e-4;
+    }
+    lin.at(&moved).unwrap();
+    let mut shifted = lin.consistent_point().to_vec();
+    for (s, v) in shifted.iter_mut().enumerate() {
+        let kind = layout.kind(SlotId(s as u32));
+        if matches!(kind, SlotKind::Derivative | SlotKind::Algebraic) {
+            *v += 1e-9 * (v.abs() + 1e-3);
+        }
+    }
+    Prepared {
+        lin,
+        consistent,
+        shifted,
+    }
+}
+
+#[divan::bench(sample_count = 100)]
+fn flash_consistent(bencher: Bencher) {
+    let mut p = flash();
+    bencher.bench_local(|| {
+        let model = p.lin.at(divan::black_box(&p.consistent)).unwrap();
+        divan::black_box(model.a[(0, 0)]);
+    });
+}
+
+#[divan::bench(sample_count = 100)]
+fn flash_integrator_point(bencher: Bencher) {
+    let mut p = flash();
+    bencher.bench_local(|| {
+        let model = p.lin.at(divan::black_box(&p.shifted)).unwrap();
+        divan::black_box(model.a[(0, 0)]);
+    });
+}
+
+/// y = [x; x'; z] of the runtime's consistent (STEADY_STATE) initialisation of `dae`.
+fn compile_steady_state(dae: &DaeSystem) -> Vec<f64> {
+    use gmpc_runtime::{CompiledDae, InitSpec, InitialSystem, initialise};
+    let model = CompiledDae::new(dae).unwrap();
+    let system = InitialSystem::new(&model).unwrap();
+    let blocks = system.blocks();
+    let mut y = model.default_guess();
+    let u = model.system().input_values.clone();
+    initialise(
+        &system,
+        0.0,
+        &mut y,
+        &u,
+        &InitSpec::fixed(0),
+        blocks.as_deref(),
+        &Default::default(),
+    )
+    .unwrap();
+    y
 }

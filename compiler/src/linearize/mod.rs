@@ -70,6 +70,14 @@ pub struct LinearizeOptions {
     pub max_newton_iterations: usize,
     /// A pivot of the LU of `J` at most this times the largest entry of its column is singular.
     pub pivot_tolerance: f64,
+    /// When Newton converged after moving every unknown by at most
+    /// `jacobian_reuse_tolerance·(|w_i| + 1)` since `J` was last evaluated, the model is built
+    /// from that `J` and its LU instead of a fresh pair at the final point. The error this makes
+    /// in A, B, C, D is of the order of the move times the second derivatives, i.e. far below
+    /// finite-difference accuracy, and it halves the cost at a nearly consistent point (the
+    /// integrator's state in an SL-MPC loop, consistent to its own tolerance, not to
+    /// `residual_tolerance`). 0 always refreshes.
+    pub jacobian_reuse_tolerance: f64,
 }
 
 impl Default for LinearizeOptions {
@@ -80,6 +88,7 @@ impl Default for LinearizeOptions {
             step_tolerance: 1e-12,
             max_newton_iterations: 20,
             pivot_tolerance: 1e-13,
+            jacobian_reuse_tolerance: 1e-8,
         }
     }
 }
@@ -256,12 +265,13 @@ impl Linearizer {
     }
 
     /// Newton on w = (x', z) with backtracking on max |F|; leaves `jac_w` evaluated and `lu`
-    /// factorised at the final point.
+    /// factorised at the final point, or at a point within `jacobian_reuse_tolerance` of it.
     ///
     /// Chord iterations: the LU of a fresh Jacobian is reused for further steps (each costing
     /// one f64 residual evaluation and one solve) while max |F| contracts tenfold or more per
     /// step; otherwise the Jacobian is refreshed. The final point always gets a fresh Jacobian
-    /// and factorisation, since the model is built from them.
+    /// and factorisation, since the model is built from them — unless every step since the last
+    /// fresh Jacobian was within `jacobian_reuse_tolerance` (a nearly consistent start).
     fn make_consistent(&mut self) -> Result<(), LinearizeError> {
         let opts = self.options;
         self.newton_iterations = 0;
@@ -286,6 +296,7 @@ impl Linearizer {
                 self.step[(i, 0)] = -r;
             }
             let mut fresh = true;
+            let mut near_jacobian_point = true;
             loop {
                 if self.newton_iterations == opts.max_newton_iterations {
                     return Err(LinearizeError::NotConsistent {
@@ -296,10 +307,14 @@ impl Linearizer {
                 }
                 self.newton_iterations += 1;
                 self.lu.solve_in_place(self.step.as_mut());
-                let small_step = (0..self.unknowns.len()).all(|i| {
-                    let w = self.values[self.unknowns[i].index()];
-                    self.step[(i, 0)].abs() <= opts.step_tolerance * (w.abs() + 1.0)
-                });
+                let within = |tol: f64| {
+                    (0..self.unknowns.len()).all(|i| {
+                        let w = self.values[self.unknowns[i].index()];
+                        self.step[(i, 0)].abs() <= tol * (w.abs() + 1.0)
+                    })
+                };
+                let small_step = within(opts.step_tolerance);
+                near_jacobian_point &= within(opts.jacobian_reuse_tolerance);
                 let Some((trial_worst, trial_norm)) = self.line_search(norm, small_step) else {
                     if fresh {
                         return Err(LinearizeError::NotConsistent {
@@ -312,6 +327,9 @@ impl Linearizer {
                 };
                 std::mem::swap(&mut self.values, &mut self.trial);
                 if small_step || trial_norm <= opts.residual_tolerance {
+                    if near_jacobian_point {
+                        return Ok(());
+                    }
                     converged = true;
                     break;
                 }

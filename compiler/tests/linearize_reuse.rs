@@ -1,0 +1,82 @@
+//! The Jacobian reuse at a nearly consistent point (`LinearizeOptions::jacobian_reuse_tolerance`):
+//! a start whose (x', z) are off by 1e-9 relative — the integrator's state in an SL-MPC loop —
+//! takes one Newton step and builds the model from the start's Jacobian and LU; A, B, C, D must
+//! equal those of a fresh Jacobian at the converged point (tolerance 0) to 1e-7 relative, and a
+//! start far from consistency must still refresh the Jacobian (same model as tolerance 0).
+
+use gmpc_compiler::linearize::{LinearModel, LinearizeOptions, Linearizer, LinearizerSpec};
+use gmpc_compiler::tape::{SlotKind, SlotLayout, Tape};
+
+#[path = "models/reactor_chain.rs"]
+mod reactor_chain;
+use reactor_chain::reactor_chain;
+
+fn linearizer(tape: &Tape, layout: &SlotLayout, reuse: f64) -> Linearizer {
+    let (_, _, _, inputs, outputs, _) = reactor_chain(4);
+    Linearizer::new(LinearizerSpec {
+        residuals: tape,
+        layout,
+        inputs: &inputs,
+        outputs: &outputs,
+        output_tape: None,
+        options: LinearizeOptions {
+            jacobian_reuse_tolerance: reuse,
+            ..LinearizeOptions::default()
+        },
+    })
+    .unwrap()
+}
+
+fn max_rel_diff(a: &LinearModel, b: &LinearModel) -> f64 {
+    let mut worst = 0.0f64;
+    for (x, y) in [(&a.a, &b.a), (&a.b, &b.b), (&a.c, &b.c), (&a.d, &b.d)] {
+        let scale = (0..x.nrows())
+            .flat_map(|i| (0..x.ncols()).map(move |j| (i, j)))
+            .fold(1e-300f64, |m, (i, j)| m.max(y[(i, j)].abs()));
+        for i in 0..x.nrows() {
+            for j in 0..x.ncols() {
+                worst = worst.max((x[(i, j)] - y[(i, j)]).abs() / scale);
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn nearly_consistent_point_reuses_the_jacobian_and_matches_a_fresh_one() {
+    let (arena, residuals, layout, _, _, guess) = reactor_chain(4);
+    let tape = Tape::compile(&arena, &residuals, &layout).unwrap();
+    let mut reuse = linearizer(&tape, &layout, 1e-8);
+    let mut fresh = linearizer(&tape, &layout, 0.0);
+    reuse.at(&guess).unwrap();
+    let mut near = reuse.consistent_point().to_vec();
+    for (s, v) in near.iter_mut().enumerate() {
+        let kind = layout.kind(gmpc_compiler::tape::SlotId(s as u32));
+        if matches!(kind, SlotKind::Derivative | SlotKind::Algebraic) {
+            *v += 1e-9 * (v.abs() + 1e-3);
+        }
+    }
+    let a = reuse.at(&near).unwrap().clone();
+    assert_eq!(reuse.newton_iterations(), 1, "one step from 1e-9 off");
+    let b = fresh.at(&near).unwrap().clone();
+    let d = max_rel_diff(&a, &b);
+    assert!(d < 1e-7, "reused-Jacobian model differs by {d:e}");
+    assert!(
+        a.xdot
+            .iter()
+            .zip(&b.xdot)
+            .all(|(x, y)| (x - y).abs() <= 1e-12 * (1.0 + y.abs())),
+        "xdot is that of the converged point either way"
+    );
+    // Far from consistency (states moved 5 %): the first step is large, so the Jacobian is
+    // refreshed at the end and both settings give the same model to rounding.
+    let mut far = near.clone();
+    for (x, _) in reuse.states() {
+        far[x.index()] *= 1.05;
+    }
+    let a = reuse.at(&far).unwrap().clone();
+    assert!(reuse.newton_iterations() >= 2);
+    let b = fresh.at(&far).unwrap().clone();
+    let d = max_rel_diff(&a, &b);
+    assert!(d < 1e-12, "refreshed models differ by {d:e}");
+}

@@ -3,6 +3,8 @@
 //! takes one Newton step and builds the model from the start's Jacobian and LU; A, B, C, D must
 //! equal those of a fresh Jacobian at the converged point (tolerance 0) to 1e-7 relative, and a
 //! start far from consistency must still refresh the Jacobian (same model as tolerance 0).
+//! Also the static-pivot refactorisation of `J`: later `at` calls keep the first pivots and give
+//! the model that a freshly pivoted factorisation (a new linearizer) gives, to 1e-10.
 
 use gmpc_compiler::linearize::{LinearModel, LinearizeOptions, Linearizer, LinearizerSpec};
 use gmpc_compiler::tape::{SlotKind, SlotLayout, Tape};
@@ -79,4 +81,34 @@ fn nearly_consistent_point_reuses_the_jacobian_and_matches_a_fresh_one() {
     let b = fresh.at(&far).unwrap().clone();
     let d = max_rel_diff(&a, &b);
     assert!(d < 1e-12, "refreshed models differ by {d:e}");
+}
+
+#[test]
+fn static_pivot_refactorisation_matches_a_freshly_pivoted_one() {
+    let (arena, residuals, layout, _, _, guess) = reactor_chain(4);
+    let tape = Tape::compile(&arena, &residuals, &layout).unwrap();
+    let mut kept = linearizer(&tape, &layout, 0.0);
+    kept.at(&guess).unwrap();
+    let first_repivots = kept.lu_repivots();
+    let base = kept.consistent_point().to_vec();
+    for (k, factor) in [1.02, 0.97, 1.1, 0.9].into_iter().enumerate() {
+        let mut point = base.clone();
+        for (i, (x, _)) in kept.states().enumerate() {
+            point[x.index()] *= if (i + k) % 2 == 0 {
+                factor
+            } else {
+                2.0 - factor
+            };
+        }
+        let a = kept.at(&point).unwrap().clone();
+        let mut fresh = linearizer(&tape, &layout, 0.0);
+        let b = fresh.at(&point).unwrap().clone();
+        let d = max_rel_diff(&a, &b);
+        assert!(d < 1e-10, "point {k}: static-pivot model differs by {d:e}");
+    }
+    assert_eq!(
+        kept.lu_repivots(),
+        first_repivots,
+        "moderate moves keep the first pivots"
+    );
 }

@@ -9,6 +9,16 @@
 //! a numerically singular `J` is reported with the pivot that failed (equation and unknown), not
 //! discovered later as NaNs.
 //!
+//! Static pivots: after one factorisation with partial pivoting (faer), the row and column orders
+//! and the structural patterns of `L` and `U` are kept, and later factorisations are a purely
+//! numeric left-looking sweep over those patterns (no reach computation, no pivot search): column
+//! `j` of `P J Q` is scattered, updated by the columns of `L` its `U` pattern names in ascending
+//! order, and accepted if its pivot is at least [`STATIC_PIVOT_THRESHOLD`] times the largest
+//! entry below it (threshold partial pivoting). A column that fails sends the whole factorisation
+//! back to faer's partial pivoting, whose new orders are kept from then on (the runtime's
+//! `StaticPivotLu` does the same for the integrator's matrix). The factors live in buffers owned
+//! here, so the solves are ours too.
+//!
 //! Allocation: faer grows the factor buffers only when a factorisation produces more fill than
 //! any before it (the fill depends on the pivot sequence). `new` factorises the pattern a few times
 //! with pseudo-random values of both signs and spread magnitudes to size the buffers for the usual pivot sequences;
@@ -16,11 +26,13 @@
 //! allocator test checks it), but an unusual pivot sequence may still grow a buffer once.
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::perm::PermRef;
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::lu::{LuSymbolicParams, SymbolicLu, factorize_symbolic_lu, simplicial};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, Par};
+use faer::{MatMut, Par};
+
+/// A kept pivot must be at least this fraction of the largest entry below it in its column.
+const STATIC_PIVOT_THRESHOLD: f64 = 0.1;
 
 /// The pivot that made a factorisation fail: step `step` of the elimination found no usable pivot.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -47,6 +59,26 @@ pub(crate) struct PreparedLu {
     buffer: MemBuffer,
     max_rhs: usize,
     factored: bool,
+    /// Fill-reducing column order (position → original column).
+    col_fwd: Vec<usize>,
+    /// Strictly lower part of `L` (unit diagonal implied), CSC over pivot positions.
+    l_ptr: Vec<usize>,
+    l_idx: Vec<usize>,
+    l_val: Vec<f64>,
+    /// Strictly upper part of `U`, CSC over pivot positions, rows ascending in each column.
+    u_ptr: Vec<usize>,
+    u_idx: Vec<usize>,
+    u_val: Vec<f64>,
+    /// Diagonal of `U`.
+    diag: Vec<f64>,
+    /// Whether the kept orders and patterns may be refactorised over.
+    has_pivots: bool,
+    /// Dense accumulator of one column (all zero between columns) and the solve's vector.
+    work: Vec<f64>,
+    solve_work: Vec<f64>,
+    sort_scratch: Vec<(usize, f64)>,
+    /// Factorisations that had to re-pivot (faer's partial pivoting), including the first.
+    repivots: usize,
 }
 
 impl std::fmt::Debug for PreparedLu {
@@ -77,6 +109,7 @@ impl PreparedLu {
             simplicial::factorize_simplicial_numeric_lu_scratch::<usize, f64>(n, n),
             simplicial::solve_in_place_scratch::<usize, f64>(n, max_rhs, Par::Seq),
         ]);
+        let col_fwd = symbolic.col_perm().arrays().0.to_vec();
         let mut lu = PreparedLu {
             n,
             col_ptr,
@@ -89,6 +122,19 @@ impl PreparedLu {
             buffer: MemBuffer::new(req),
             max_rhs,
             factored: false,
+            col_fwd,
+            l_ptr: vec![0; n + 1],
+            l_idx: Vec::new(),
+            l_val: Vec::new(),
+            u_ptr: vec![0; n + 1],
+            u_idx: Vec::new(),
+            u_val: Vec::new(),
+            diag: vec![0.0; n],
+            has_pivots: false,
+            work: vec![0.0; n],
+            solve_work: vec![0.0; n],
+            sort_scratch: Vec::with_capacity(n),
+            repivots: 0,
         };
         lu.warm_up();
         Some(lu)
@@ -116,9 +162,18 @@ impl PreparedLu {
                 *v = if r < 0.5 { -magnitude } else { magnitude };
             }
             // A failure here only means these random values were singular; sizing is best effort.
+            self.has_pivots = false;
             let _ = self.factorize(&values, 0.0);
         }
         self.factored = false;
+        self.has_pivots = false;
+        self.repivots = 0;
+    }
+
+    /// Factorisations so far that chose their pivots (faer's partial pivoting) rather than
+    /// refactorising over the kept ones.
+    pub fn repivots(&self) -> usize {
+        self.repivots
     }
 
     /// Refactorises with new `values` (CSC order of the prepared pattern). A pivot whose magnitude
@@ -131,49 +186,12 @@ impl PreparedLu {
                 .iter()
                 .fold(0.0f64, |m, v| m.max(v.abs()));
         }
-        let structure = SymbolicSparseColMatRef::new_checked(
-            self.n,
-            self.n,
-            &self.col_ptr,
-            None,
-            &self.row_idx,
-        );
-        let a = SparseColMatRef::new(structure, values);
-        let stack = MemStack::new(&mut self.buffer);
-        let col_perm = self.symbolic.col_perm();
-        let result = simplicial::factorize_simplicial_numeric_lu(
-            &mut self.row_perm,
-            &mut self.row_perm_inv,
-            &mut self.factor,
-            a,
-            col_perm,
-            stack,
-        );
-        let (fwd, _) = col_perm.arrays();
-        if let Err(err) = result {
-            let step = match err {
-                faer::sparse::linalg::LuError::SymbolicSingular { index } => index,
-                faer::sparse::linalg::LuError::Generic(_) => 0,
-            };
-            return Err(FailedPivot {
-                row: None,
-                col: fwd[step.min(self.n.saturating_sub(1))],
-                relative_pivot: 0.0,
-            });
+        if !(self.has_pivots && self.refactorize_static(values)) {
+            self.factorize_pivoting(values)?;
         }
-        // The diagonal of U is the last entry of each column (faer's simplicial construction);
-        // search the column anyway so no layout assumption is needed.
-        let u = self.factor.u_factor_unsorted();
         let mut worst: Option<FailedPivot> = None;
-        for (j, &col) in fwd.iter().enumerate() {
-            let rows = u.row_idx_of_col_raw(j);
-            let vals = u.val_of_col(j);
-            let pivot = rows
-                .iter()
-                .zip(vals)
-                .rev()
-                .find(|(r, _)| **r == j)
-                .map_or(0.0, |(_, v)| v.abs());
+        for (j, &col) in self.col_fwd.iter().enumerate() {
+            let pivot = self.diag[j].abs();
             let scale = self.col_scale[col];
             let relative = if scale > 0.0 { pivot / scale } else { 0.0 };
             let bad = !relative.is_finite() || relative <= pivot_tolerance;
@@ -194,6 +212,113 @@ impl PreparedLu {
         }
     }
 
+    /// faer's left-looking LU with partial pivoting; keeps its orders and copies its factors.
+    fn factorize_pivoting(&mut self, values: &[f64]) -> Result<(), FailedPivot> {
+        self.has_pivots = false;
+        self.repivots += 1;
+        let structure = SymbolicSparseColMatRef::new_checked(
+            self.n,
+            self.n,
+            &self.col_ptr,
+            None,
+            &self.row_idx,
+        );
+        let a = SparseColMatRef::new(structure, values);
+        let stack = MemStack::new(&mut self.buffer);
+        let col_perm = self.symbolic.col_perm();
+        let result = simplicial::factorize_simplicial_numeric_lu(
+            &mut self.row_perm,
+            &mut self.row_perm_inv,
+            &mut self.factor,
+            a,
+            col_perm,
+            stack,
+        );
+        if let Err(err) = result {
+            let step = match err {
+                faer::sparse::linalg::LuError::SymbolicSingular { index } => index,
+                faer::sparse::linalg::LuError::Generic(_) => 0,
+            };
+            return Err(FailedPivot {
+                row: None,
+                col: self.col_fwd[step.min(self.n.saturating_sub(1))],
+                relative_pivot: 0.0,
+            });
+        }
+        // faer's L: unit diagonal first in each column, rows already in pivot positions; U:
+        // rows in pivot positions, the diagonal among them (last, but searched for anyway).
+        let l = self.factor.l_factor_unsorted();
+        let u = self.factor.u_factor_unsorted();
+        self.l_idx.clear();
+        self.l_val.clear();
+        self.u_idx.clear();
+        self.u_val.clear();
+        for j in 0..self.n {
+            for (&r, &v) in l.row_idx_of_col_raw(j).iter().zip(l.val_of_col(j)) {
+                if r != j {
+                    self.l_idx.push(r);
+                    self.l_val.push(v);
+                }
+            }
+            self.l_ptr[j + 1] = self.l_idx.len();
+            self.sort_scratch.clear();
+            self.diag[j] = 0.0;
+            for (&r, &v) in u.row_idx_of_col_raw(j).iter().zip(u.val_of_col(j)) {
+                if r == j {
+                    self.diag[j] = v;
+                } else {
+                    self.sort_scratch.push((r, v));
+                }
+            }
+            self.sort_scratch.sort_unstable_by_key(|&(r, _)| r);
+            for &(r, v) in &self.sort_scratch {
+                self.u_idx.push(r);
+                self.u_val.push(v);
+            }
+            self.u_ptr[j + 1] = self.u_idx.len();
+        }
+        self.has_pivots = true;
+        Ok(())
+    }
+
+    /// The numeric left-looking sweep over the kept orders and patterns (module doc). Returns
+    /// false, leaving the accumulator clean, when a pivot fails the threshold.
+    fn refactorize_static(&mut self, values: &[f64]) -> bool {
+        let x = &mut self.work;
+        for j in 0..self.n {
+            let pj = self.col_fwd[j];
+            for p in self.col_ptr[pj]..self.col_ptr[pj + 1] {
+                x[self.row_perm_inv[self.row_idx[p]]] += values[p];
+            }
+            for q in self.u_ptr[j]..self.u_ptr[j + 1] {
+                let k = self.u_idx[q];
+                let xk = x[k];
+                x[k] = 0.0;
+                self.u_val[q] = xk;
+                if xk != 0.0 {
+                    for r in self.l_ptr[k]..self.l_ptr[k + 1] {
+                        x[self.l_idx[r]] -= self.l_val[r] * xk;
+                    }
+                }
+            }
+            let pivot = x[j];
+            x[j] = 0.0;
+            let below = &self.l_idx[self.l_ptr[j]..self.l_ptr[j + 1]];
+            let largest = below.iter().fold(0.0f64, |m, &i| m.max(x[i].abs()));
+            // Written so that NaN fails too.
+            let kept = pivot != 0.0 && pivot.abs() >= STATIC_PIVOT_THRESHOLD * largest;
+            for (r, &i) in (self.l_ptr[j]..).zip(below) {
+                self.l_val[r] = x[i] / pivot;
+                x[i] = 0.0;
+            }
+            if !kept {
+                return false;
+            }
+            self.diag[j] = pivot;
+        }
+        true
+    }
+
     /// Solves `J X = rhs` in place for the last successful factorisation (`rhs` has `n` rows and
     /// at most `max_rhs` columns). Returns false, leaving `rhs` untouched, if there is none or the
     /// shape is wrong.
@@ -201,17 +326,34 @@ impl PreparedLu {
         if !self.factored || rhs.nrows() != self.n || rhs.ncols() > self.max_rhs {
             return false;
         }
-        let stack = MemStack::new(&mut self.buffer);
-        // Written by the successful factorisation as a permutation and its inverse (checked, O(n)).
-        let row_perm = PermRef::new_checked(&self.row_perm, &self.row_perm_inv, self.n);
-        self.factor.solve_in_place_with_conj(
-            row_perm,
-            self.symbolic.col_perm(),
-            Conj::No,
-            rhs,
-            Par::Seq,
-            stack,
-        );
+        let y = &mut self.solve_work;
+        let mut rhs = rhs;
+        for c in 0..rhs.ncols() {
+            // P J Q = L U: y = P b, L U w = y, x = Q w.
+            for (i, yi) in y.iter_mut().enumerate() {
+                *yi = rhs[(self.row_perm[i], c)];
+            }
+            for k in 0..self.n {
+                let yk = y[k];
+                if yk != 0.0 {
+                    for r in self.l_ptr[k]..self.l_ptr[k + 1] {
+                        y[self.l_idx[r]] -= self.l_val[r] * yk;
+                    }
+                }
+            }
+            for j in (0..self.n).rev() {
+                let wj = y[j] / self.diag[j];
+                y[j] = wj;
+                if wj != 0.0 {
+                    for q in self.u_ptr[j]..self.u_ptr[j + 1] {
+                        y[self.u_idx[q]] -= self.u_val[q] * wj;
+                    }
+                }
+            }
+            for (j, &col) in self.col_fwd.iter().enumerate() {
+                rhs[(col, c)] = y[j];
+            }
+        }
         true
     }
 }

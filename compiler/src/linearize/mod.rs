@@ -534,6 +534,12 @@ impl Linearizer {
         self.newton_iterations
     }
 
+    /// Factorisations of `J` since [`Linearizer::new`] that chose new pivots (partial pivoting)
+    /// instead of refactorising over the kept ones; the rest were static-pivot refactorisations.
+    pub fn lu_repivots(&self) -> usize {
+        self.lu.repivots()
+    }
+
     /// Colour passes of the three Jacobians (F_w, F_v, H): a measure of the cost per `at`.
     pub fn jacobian_passes(&self) -> (usize, usize, usize) {
         (

@@ -7,8 +7,8 @@
 //! with bounds the condensed active set (equal bounds) and clarabel (equality rows) agree and
 //! put exact zeros after Nc; in closed loop on the CSTR both solvers give the same loop, the
 //! loop differs from the unblocked one, the dumped QP of a sample carries `control_horizon` and
-//! re-solves (`gmpc qp`) to the applied move with zeros after Nc; CDAL with CONTROL < PREDICTION
-//! is refused (E412).
+//! re-solves (`gmpc qp`) to the applied move with zeros after Nc; CDAL (blocked moves as
+//! coordinates fixed at 0) gives the active set's loop.
 
 mod control_common;
 use assert_cmd::Command;
@@ -207,6 +207,13 @@ fn the_blocked_cstr_loop_is_the_same_with_both_solvers_and_its_qp_replays() {
 }
 
 #[test]
-fn cdal_with_a_shorter_control_horizon_is_refused() {
-    expect_error(&cstr_blocked("\"cdal\""), "E412", "move blocking");
+fn the_blocked_cstr_loop_with_cdal_is_the_active_sets() {
+    let (ok, err, t, _dir) = run(&cstr_blocked("\"active_set\""), None, &[]);
+    assert!(ok, "{err}");
+    let (ok, err, c, _d) = run(&cstr_blocked("\"cdal\" ; Tolerance := 1E-9"), None, &[]);
+    assert!(ok, "{err}");
+    let d = max_diff(&t.last_per_time("R1.Tc"), &c.last_per_time("R1.Tc"));
+    assert!(d < 1e-5, "Tc: {d}");
+    let d = max_diff(&t.last_per_time("R1.T"), &c.last_per_time("R1.T"));
+    assert!(d < 1e-5, "T: {d}");
 }

@@ -16,8 +16,6 @@ use gmpc_lang::{Code, Diagnostic, Span};
 pub const BAD_CONTROLLER: Code = Code("E410");
 /// An unknown or badly typed OPTIONS entry.
 pub const BAD_OPTION: Code = Code("E411");
-/// A controller feature this build does not implement.
-pub const NOT_SUPPORTED: Code = Code("E412");
 /// `Models` names something that is not a LINEARISE task of the schedule.
 pub const UNKNOWN_MODEL: Code = Code("E414");
 
@@ -178,19 +176,6 @@ fn configure_one(
         span: c.span,
     };
     options(&mut cfg, c, diags);
-    if cfg.control.is_some() && cfg.solver == SolverKind::Cdal {
-        diags.push(
-            Diagnostic::error(
-                NOT_SUPPORTED,
-                c.span,
-                format!(
-                    "CONTROLLER {}: CONTROL shorter than PREDICTION (move blocking) is not implemented by the CDAL solver",
-                    c.name
-                ),
-            )
-            .with_hint("use Solver := \"active_set\" or \"clarabel\", or set CONTROL = PREDICTION"),
-        );
-    }
     for cv in &mut cfg.controlled {
         if cv.target.is_nan() {
             // No TARGET: regulate at the value at activation is not defined here; say so.

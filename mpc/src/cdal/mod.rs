@@ -31,6 +31,11 @@
 //! (the last stage repeated) and clipped into the new bounds; the residuals are recomputed from
 //! scratch at the start of every solve.
 //!
+//! **Move blocking** (`problem.control_horizon = Some(Nc)`): the inputs v_k, k ≥ Nc, are
+//! coordinates fixed at 0 (box [0, 0], `StageData::input_box`); the sweeps, the KKT test and
+//! the dynamics moves skip them, the Farkas test sees their zero box, and the returned moves
+//! after Nc are exactly 0. The state u_k keeps following u_{k−1} + v_{k−1} = u_{Nc−1}.
+//!
 //! **Soft output bounds** (`problem.soft`): the slack of a softened output is eliminated
 //! (`stage.rs`, `StageData::soft_l1`), so its output coordinate keeps a closed-form update, now
 //! piecewise quadratic with an ℓ1 kink at each bound; the KKT test uses the penalty's
@@ -263,7 +268,8 @@ impl Cdal {
             let src = (k + 1).min(n - 1);
             for j in 0..nv {
                 let x = if warm { self.warm_v[src * nv + j] } else { 0.0 };
-                self.v[k * nv + j] = x.clamp(d.v_lo[j], d.v_hi[j]);
+                let (lo, hi) = d.input_box(k, j);
+                self.v[k * nv + j] = x.clamp(lo, hi);
             }
             for i in 0..ns {
                 // λ̃ = E⁻¹ λ keeps λᵀr invariant.
@@ -279,7 +285,8 @@ impl Cdal {
             // The appended stage holds the input (Δu = 0, clipped) and follows the model, so
             // the shifted iterate has no dynamics residual at the tail.
             for j in 0..nv {
-                self.v[(n - 1) * nv + j] = 0.0f64.clamp(d.v_lo[j], d.v_hi[j]);
+                let (lo, hi) = d.input_box(n - 1, j);
+                self.v[(n - 1) * nv + j] = 0.0f64.clamp(lo, hi);
             }
             let (head, tail) = self.s.split_at_mut(n * ns);
             let prev = &head[(n - 1) * ns..];
@@ -434,7 +441,7 @@ impl Cdal {
     /// Stores the unscaled solution for the next warm start and fills `self.solution`.
     fn finish(&mut self, problem: &MpcProblem, status: SolveStatus, use_best: bool) {
         self.store_warm(status);
-        let (nv, n) = (self.data.nv, self.data.horizon);
+        let (nv, n, free) = (self.data.nv, self.data.horizon, self.data.free_stages);
         let v = if use_best { &self.v_best } else { &self.v };
         // Moves made exactly feasible for the Δu and u bounds.
         let du = &mut self.solution.du;
@@ -449,7 +456,7 @@ impl Cdal {
                 } else {
                     x.clamp(problem.du_min[j], problem.du_max[j])
                 };
-                du[k * nv + j] = if status == SolveStatus::Infeasible {
+                du[k * nv + j] = if status == SolveStatus::Infeasible || k >= free {
                     0.0
                 } else {
                     m
@@ -526,11 +533,8 @@ impl MpcSolver for Cdal {
         if problem.horizon != self.data.horizon
             || problem.nu() != self.data.nv
             || !self.data.map.fits(problem)
-            || problem.is_blocked()
         {
             // A workspace is built for one structure; say so rather than index out of bounds.
-            // Move blocking (a control horizon shorter than the horizon) is not implemented in
-            // the sweeps: refused the same way rather than solved without it.
             self.solution.du.iter_mut().for_each(|v| *v = 0.0);
             self.solution.status = SolveStatus::NumericalError;
             self.solution.info = Default::default();

@@ -129,6 +129,9 @@ pub(crate) struct StageData {
     pub ns: usize,
     pub nv: usize,
     pub horizon: usize,
+    /// Move blocking: the inputs v_k with k ≥ `free_stages` are fixed at 0 (the control
+    /// horizon; `horizon` when no move is blocked). The sweeps skip those coordinates.
+    pub free_stages: usize,
     pub map: OutputMap,
     /// Scaled Ã = E Ā E⁻¹ (ns×ns), B̃ = E B̄ (ns×nv), Q̃ = E⁻¹ Q E⁻¹, R.
     pub A: ColMatrix,
@@ -177,6 +180,7 @@ impl StageData {
             ns,
             nv: nu,
             horizon: p.horizon,
+            free_stages: p.horizon,
             map,
             A: ColMatrix::new(ns, ns),
             B: ColMatrix::new(ns, nu),
@@ -209,6 +213,7 @@ impl StageData {
         let (nx, nu, ny) = (p.nx(), p.nu(), p.ny());
         let ns = self.ns;
         let ext = self.map == OutputMap::Extended;
+        self.free_stages = p.free_moves();
         self.A.val.iter_mut().for_each(|v| *v = 0.0);
         self.B.val.iter_mut().for_each(|v| *v = 0.0);
         self.Q.val.iter_mut().for_each(|v| *v = 0.0);
@@ -407,6 +412,16 @@ impl StageData {
 }
 
 impl StageData {
+    /// The box of input coordinate j of v_k: [0, 0] for a blocked move (k ≥ `free_stages`).
+    #[inline]
+    pub fn input_box(&self, k: usize, j: usize) -> (f64, f64) {
+        if k < self.free_stages {
+            (self.v_lo[j], self.v_hi[j])
+        } else {
+            (0.0, 0.0)
+        }
+    }
+
     /// Whether state coordinate j has a soft box.
     #[inline]
     pub fn is_soft(&self, j: usize) -> bool {
@@ -578,6 +593,7 @@ impl StageData {
             ns,
             nv,
             horizon: p.horizon,
+            free_stages: p.horizon,
             map: OutputMap::Generic,
             A: ColMatrix::new(ns, ns),
             B: ColMatrix::new(ns, nv),

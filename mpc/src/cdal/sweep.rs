@@ -49,8 +49,11 @@ pub(super) fn sweep(
         for j in (0..ns).rev() {
             change = change.max(state_update(d, rho, k, j, s, r, lam_hat));
         }
-        for j in (0..nv).rev() {
-            change = change.max(input_update(d, rho, k, j, v, r, lam_hat));
+        // A blocked move (v_{k−1} with k − 1 ≥ Nc) stays at 0: its coordinates are skipped.
+        if k <= d.free_stages {
+            for j in (0..nv).rev() {
+                change = change.max(input_update(d, rho, k, j, v, r, lam_hat));
+            }
         }
     }
     change
@@ -195,7 +198,8 @@ pub(super) fn kkt_residual(d: &StageData, s: &[f64], v: &[f64], lam: &[f64]) -> 
             } * d.scale[j];
             worst = worst.max(p);
         }
-        for j in 0..nv {
+        // A blocked move is fixed: no gradient condition on it.
+        for j in 0..if k <= d.free_stages { nv } else { 0 } {
             let base = (k - 1) * nv;
             let mut g = 0.0;
             for (i, rv) in d.R.col(j) {
@@ -275,7 +279,8 @@ pub(super) fn infeasible(
     }
     for k in 0..n {
         for j in 0..nv {
-            if !add(gty[n * ns + k * nv + j], d.v_lo[j], d.v_hi[j]) {
+            let (lo, hi) = d.input_box(k, j);
+            if !add(gty[n * ns + k * nv + j], lo, hi) {
                 return false;
             }
         }
@@ -305,7 +310,7 @@ pub(super) fn infeasible(
 /// piece of the penalty. Returns the largest |step|.
 pub(super) fn dynamics_sweep(d: &StageData, s: &mut [f64], v: &mut [f64]) -> f64 {
     let mut change = 0.0f64;
-    for k in 0..d.horizon {
+    for k in 0..d.free_stages {
         for j in 0..d.nv {
             change = change.max(dynamics_move(d, k, j, s, v));
         }

@@ -73,7 +73,8 @@ pub(crate) struct PreparedLu {
     diag: Vec<f64>,
     /// Whether the kept orders and patterns may be refactorised over.
     has_pivots: bool,
-    /// Dense accumulator of one column (all zero between columns) and the solve's vector.
+    /// Dense accumulator of one column (all zero between columns); the solve's right-hand sides
+    /// (row-major, `n × max_rhs`).
     work: Vec<f64>,
     solve_work: Vec<f64>,
     sort_scratch: Vec<(usize, f64)>,
@@ -132,7 +133,7 @@ impl PreparedLu {
             diag: vec![0.0; n],
             has_pivots: false,
             work: vec![0.0; n],
-            solve_work: vec![0.0; n],
+            solve_work: vec![0.0; n * max_rhs],
             sort_scratch: Vec::with_capacity(n),
             repivots: 0,
         };
@@ -326,32 +327,46 @@ impl PreparedLu {
         if !self.factored || rhs.nrows() != self.n || rhs.ncols() > self.max_rhs {
             return false;
         }
-        let y = &mut self.solve_work;
+        // All columns at once, row-major, so each entry of L and U is read once per solve.
+        let nc = rhs.ncols();
+        let y = &mut self.solve_work[..self.n * nc];
         let mut rhs = rhs;
-        for c in 0..rhs.ncols() {
-            // P J Q = L U: y = P b, L U w = y, x = Q w.
-            for (i, yi) in y.iter_mut().enumerate() {
-                *yi = rhs[(self.row_perm[i], c)];
+        // P J Q = L U: y = P b, L U w = y, x = Q w.
+        for i in 0..self.n {
+            let r = self.row_perm[i];
+            for c in 0..nc {
+                y[i * nc + c] = rhs[(r, c)];
             }
-            for k in 0..self.n {
-                let yk = y[k];
-                if yk != 0.0 {
-                    for r in self.l_ptr[k]..self.l_ptr[k + 1] {
-                        y[self.l_idx[r]] -= self.l_val[r] * yk;
-                    }
+        }
+        for k in 0..self.n {
+            for r in self.l_ptr[k]..self.l_ptr[k + 1] {
+                let (i, l) = (self.l_idx[r], self.l_val[r]);
+                // i > k: split so both rows can be borrowed.
+                let (head, tail) = y.split_at_mut(i * nc);
+                let yk = &head[k * nc..(k + 1) * nc];
+                for (t, &s) in tail[..nc].iter_mut().zip(yk) {
+                    *t -= l * s;
                 }
             }
-            for j in (0..self.n).rev() {
-                let wj = y[j] / self.diag[j];
-                y[j] = wj;
-                if wj != 0.0 {
-                    for q in self.u_ptr[j]..self.u_ptr[j + 1] {
-                        y[self.u_idx[q]] -= self.u_val[q] * wj;
-                    }
+        }
+        for j in (0..self.n).rev() {
+            let inv = 1.0 / self.diag[j];
+            for v in &mut y[j * nc..(j + 1) * nc] {
+                *v *= inv;
+            }
+            for q in self.u_ptr[j]..self.u_ptr[j + 1] {
+                let (i, u) = (self.u_idx[q], self.u_val[q]);
+                // i < j.
+                let (head, tail) = y.split_at_mut(j * nc);
+                let wj = &tail[..nc];
+                for (t, &s) in head[i * nc..(i + 1) * nc].iter_mut().zip(wj) {
+                    *t -= u * s;
                 }
             }
-            for (j, &col) in self.col_fwd.iter().enumerate() {
-                rhs[(col, c)] = y[j];
+        }
+        for (j, &col) in self.col_fwd.iter().enumerate() {
+            for c in 0..nc {
+                rhs[(col, c)] = y[j * nc + c];
             }
         }
         true

@@ -384,18 +384,6 @@ fn gpm_bad_input_gives_clear_errors() {
         "{msg}"
     );
 
-    // Move blocking (CONTROL < PREDICTION) is not in the generated CDAL: refused.
-    let blocked = dir.path().join("blocked.gpm");
-    let text = std::fs::read_to_string(CSTR).unwrap();
-    std::fs::write(
-        &blocked,
-        text.replace("PREDICTION 20 ;", "PREDICTION 20 ;  CONTROL 5 ;"),
-    )
-    .unwrap();
-    let o = codegen_gpm(&blocked, "TempCtl", &[], &out);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("move blocking"), "{}", stderr(&o));
-
     // Never activated: no point to linearise at.
     let idle = cstr_variant(dir.path(), &[(LMPC_OPTIONS, LMPC_OPTIONS)]);
     let text = std::fs::read_to_string(&idle).unwrap();

@@ -232,6 +232,11 @@ fn assert_same(what: &str, a: &Reply, b: &Reply, t: usize) {
 
 /// C moves on the Rust loop's 200 states (one batch through the test main).
 fn check_moves(spec: &ControllerSpec) {
+    check_moves_solving(spec, STEPS * 9 / 10);
+}
+
+/// [`check_moves`] with at least `min_solved` of the 200 QPs solved.
+fn check_moves_solving(spec: &ControllerSpec, min_solved: usize) {
     if !gcc_available() {
         return;
     }
@@ -263,11 +268,7 @@ fn check_moves(spec: &ControllerSpec) {
         solved += usize::from(c.status == 0);
     }
     // The comparison is only meaningful if the controller actually works.
-    assert!(
-        solved >= STEPS * 9 / 10,
-        "{}: only {solved} solved",
-        spec.name
-    );
+    assert!(solved >= min_solved, "{}: only {solved} solved", spec.name);
 }
 
 fn afti_spec() -> ControllerSpec {
@@ -294,6 +295,31 @@ fn random_spec() -> ControllerSpec {
 #[test]
 fn afti16_c_moves_equal_rust_moves() {
     check_moves(&afti_spec());
+}
+
+#[test]
+fn blocked_afti16_c_moves_equal_rust_moves() {
+    // Move blocking: the moves after Nc are fixed at 0 in both (NC in the generated data).
+    // CDAL (default settings) solves 200/200 of the Nc = 1 QPs but 151/200 at Nc = 4 (the
+    // rest MaxIterations, in C and Rust alike; see tests/cdal_blocking.rs).
+    for (nc, min_solved) in [(1, STEPS * 9 / 10), (4, STEPS * 3 / 4)] {
+        let mut spec = afti_spec();
+        spec.name = format!("afti16_nc{nc}");
+        spec.problem.control_horizon = Some(nc);
+        check_moves_solving(&spec, min_solved);
+        let (_, rust) = rust_loop(&spec);
+        assert!(
+            rust.iter()
+                .all(|r| r.moves[2 * nc..].iter().all(|&m| m == 0.0))
+        );
+    }
+}
+
+#[test]
+fn blocked_random_c_moves_equal_rust_moves() {
+    let mut spec = random_spec();
+    spec.problem.control_horizon = Some(3);
+    check_moves(&spec);
 }
 
 #[test]

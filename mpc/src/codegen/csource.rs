@@ -60,6 +60,13 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
         " * Dimensions: NX = {nx} states, NU = {nu} inputs, NY = {ny} outputs, horizon NH = {}.",
         p.horizon
     );
+    if p.is_blocked() {
+        let _ = writeln!(
+            h,
+            " * Move blocking: control horizon NC = {} (the moves du_NC..du_(NH-1) are held at 0).",
+            p.free_moves()
+        );
+    }
     h.push_str(
         " *\n * Interface: ABSOLUTE values in and out. The step subtracts the linearisation point\n\
          \x20* (x - x_lin, u_prev - u_lin, r - y_lin), solves the deviation-variable MPC QP\n\
@@ -179,8 +186,8 @@ fn data_section(spec: &ControllerSpec, d: &StageData) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "enum {{ NX = {nx}, NU = {nu}, NY = {ny}, NS = {}, NV = {}, NH = {} }};\n",
-        d.ns, d.nv, d.horizon
+        "enum {{ NX = {nx}, NU = {nu}, NY = {ny}, NS = {}, NV = {}, NH = {}, NC = {} }};\n",
+        d.ns, d.nv, d.horizon, d.free_stages
     );
     let _ = writeln!(o, "#define MAX_ITER {}L", s.max_iter);
     let _ = writeln!(o, "#define INNER_SWEEPS {}", s.inner_sweeps);
@@ -352,7 +359,8 @@ static int infeasible(void)
     }
     for (k = 0; k < NH; ++k) {
         for (j = 0; j < NV; ++j) {
-            if (!farkas_add(gty[NH * NS + k * NV + j], V_LO[j], V_HI[j], tol, &value)) {
+            double lo = k < NC ? V_LO[j] : 0.0, hi = k < NC ? V_HI[j] : 0.0;
+            if (!farkas_add(gty[NH * NS + k * NV + j], lo, hi, tol, &value)) {
                 return 0;
             }
         }
@@ -447,7 +455,7 @@ static void dynamics_move(int k, int j)
 static void dynamics_sweep(void)
 {
     int k, j;
-    for (k = 0; k < NH; ++k) {
+    for (k = 0; k < NC; ++k) {
         for (j = 0; j < NV; ++j) {
             dynamics_move(k, j);
         }
@@ -577,7 +585,8 @@ static double sweep(double rho)
         for (j = NS - 1; j >= 0; --j) {
             change = dmax(change, state_update(rho, k, j));
         }
-        for (j = NV - 1; j >= 0; --j) {
+        /* A blocked move (v_{k-1}, k - 1 >= NC) stays at 0: its coordinates are skipped. */
+        for (j = k <= NC ? NV - 1 : -1; j >= 0; --j) {
             change = dmax(change, input_update(rho, k, j));
         }
     }
@@ -636,7 +645,8 @@ static double kkt_residual(void)
             }
             worst = dmax(worst, projected(g, s[k * NS + j], S_LO[j], S_HI[j]) * SCALE[j]);
         }
-        for (j = 0; j < NV; ++j) {
+        /* A blocked move is fixed: no gradient condition on it. */
+        for (j = 0; j < (k <= NC ? NV : 0); ++j) {
             int base = (k - 1) * NV;
             double g = 0.0;
             for (p = R_PTR[j]; p < R_PTR[j + 1]; ++p) {
@@ -666,7 +676,7 @@ static void initialise(void)
         int src = k + 1 < NH - 1 ? k + 1 : NH - 1;
         for (j = 0; j < NV; ++j) {
             double x = warm ? warm_v[src * NV + j] : 0.0;
-            v[k * NV + j] = clampd(x, V_LO[j], V_HI[j]);
+            v[k * NV + j] = k < NC ? clampd(x, V_LO[j], V_HI[j]) : 0.0;
         }
         for (i = 0; i < NS; ++i) {
             lam[k * NS + i] = warm ? warm_lam[src * NS + i] / SCALE[i] : 0.0;
@@ -676,7 +686,7 @@ static void initialise(void)
         double *tail = &s[NH * NS];
         const double *prv = &s[(NH - 1) * NS];
         for (j = 0; j < NV; ++j) {
-            v[(NH - 1) * NV + j] = clampd(0.0, V_LO[j], V_HI[j]);
+            v[(NH - 1) * NV + j] = NH - 1 < NC ? clampd(0.0, V_LO[j], V_HI[j]) : 0.0;
         }
         for (i = 0; i < NS; ++i) {
             tail[i] = E_AFF[i];
@@ -878,7 +888,7 @@ int @name@_mpc_step(const double x[NX], const double u_prev[NU], const double re
             double hi = dmin(DU_MAX[j], U_MAX[j] - uu);
             double xv = vs[k * NV + j];
             double mv = lo <= hi ? clampd(xv, lo, hi) : clampd(xv, DU_MIN[j], DU_MAX[j]);
-            moves[k * NV + j] = status == ST_INFEASIBLE ? 0.0 : mv;
+            moves[k * NV + j] = status == ST_INFEASIBLE || k >= NC ? 0.0 : mv;
             uu += moves[k * NV + j];
         }
     }

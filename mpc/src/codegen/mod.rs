@@ -170,13 +170,6 @@ fn validate(spec: &ControllerSpec) -> Result<(), CodegenError> {
                 .into(),
         ));
     }
-    if p.is_blocked() {
-        return Err(CodegenError::Invalid(
-            "move blocking (a control horizon shorter than the horizon) is not supported by the \
-             generated CDAL C; generate with CONTROL = PREDICTION"
-                .into(),
-        ));
-    }
     check_len("state_names", spec.state_names.len(), nx)?;
     check_len("input_names", spec.input_names.len(), nu)?;
     check_len("output_names", spec.output_names.len(), ny)?;

@@ -8,7 +8,7 @@
 //! states, U = the two valve stems, Y = drum pressure and level, observable states as the
 //! controller uses them) — what the SL-MPC loop calls every 0.02 s sample. `flash_consistent`
 //! is the steady state; `flash_integrator_point` moves the states by 1e-4 relative and x', z
-//! to within 1e-9 of consistency, as the integrator hands them over.
+//! to within 1e-7 of consistency, as the integrator hands them over.
 
 use divan::Bencher;
 
@@ -135,7 +135,7 @@ fn flash() -> Prepared {
     lin.at(&point).unwrap();
     let consistent = lin.consistent_point().to_vec();
     // The integrator's point: states moved, then (x', z) consistent to the integrator's
-    // tolerance rather than the linearizer's (a perturbation of 1e-9 relative).
+    // tolerance rather than the linearizer's (a perturbation of 1e-7 relative).
     let mut moved = consistent.clone();
     for (x, _) in lin.states() {
         moved[x.index()] *= 1.0 + 1e-4;
@@ -145,7 +145,7 @@ fn flash() -> Prepared {
     for (s, v) in shifted.iter_mut().enumerate() {
         let kind = layout.kind(SlotId(s as u32));
         if matches!(kind, SlotKind::Derivative | SlotKind::Algebraic) {
-            *v += 1e-9 * (v.abs() + 1e-3);
+            *v += 1e-7 * (v.abs() + 1e-3);
         }
     }
     Prepared {

@@ -1,7 +1,7 @@
 //! The Jacobian reuse at a nearly consistent point (`LinearizeOptions::jacobian_reuse_tolerance`):
-//! a start whose (x', z) are off by 1e-9 relative — the integrator's state in an SL-MPC loop —
+//! a start whose (x', z) are off by 1e-7 relative — the integrator's state in an SL-MPC loop —
 //! takes one Newton step and builds the model from the start's Jacobian and LU; A, B, C, D must
-//! equal those of a fresh Jacobian at the converged point (tolerance 0) to 1e-7 relative, and a
+//! equal those of a fresh Jacobian at the converged point (tolerance 0) to 1e-5 relative, and a
 //! start far from consistency must still refresh the Jacobian (same model as tolerance 0).
 //! Also the static-pivot refactorisation of `J`: later `at` calls keep the first pivots and give
 //! the model that a freshly pivoted factorisation (a new linearizer) gives, to 1e-10.
@@ -48,21 +48,24 @@ fn max_rel_diff(a: &LinearModel, b: &LinearModel) -> f64 {
 fn nearly_consistent_point_reuses_the_jacobian_and_matches_a_fresh_one() {
     let (arena, residuals, layout, _, _, guess) = reactor_chain(4);
     let tape = Tape::compile(&arena, &residuals, &layout).unwrap();
-    let mut reuse = linearizer(&tape, &layout, 1e-8);
+    let mut reuse = linearizer(&tape, &layout, 1e-6);
     let mut fresh = linearizer(&tape, &layout, 0.0);
     reuse.at(&guess).unwrap();
     let mut near = reuse.consistent_point().to_vec();
     for (s, v) in near.iter_mut().enumerate() {
         let kind = layout.kind(gmpc_compiler::tape::SlotId(s as u32));
         if matches!(kind, SlotKind::Derivative | SlotKind::Algebraic) {
-            *v += 1e-9 * (v.abs() + 1e-3);
+            *v += 1e-7 * (v.abs() + 1e-3);
         }
     }
     let a = reuse.at(&near).unwrap().clone();
-    assert_eq!(reuse.newton_iterations(), 1, "one step from 1e-9 off");
+    assert!(
+        reuse.newton_iterations() <= 2,
+        "a step or two from 1e-7 off"
+    );
     let b = fresh.at(&near).unwrap().clone();
     let d = max_rel_diff(&a, &b);
-    assert!(d < 1e-7, "reused-Jacobian model differs by {d:e}");
+    assert!(d < 1e-5, "reused-Jacobian model differs by {d:e}");
     assert!(
         a.xdot
             .iter()

@@ -73,10 +73,11 @@ pub struct LinearizeOptions {
     /// When Newton converged after moving every unknown by at most
     /// `jacobian_reuse_tolerance·(|w_i| + 1)` since `J` was last evaluated, the model is built
     /// from that `J` and its LU instead of a fresh pair at the final point. The error this makes
-    /// in A, B, C, D is of the order of the move times the second derivatives, i.e. far below
-    /// finite-difference accuracy, and it halves the cost at a nearly consistent point (the
-    /// integrator's state in an SL-MPC loop, consistent to its own tolerance, not to
-    /// `residual_tolerance`). 0 always refreshes.
+    /// in A, B, C, D is of the order of the move (relative) times the second derivatives — at
+    /// the default 1e-6, the size of the integrator's own consistency error, far below what a
+    /// model used for one sample ahead can resolve — and it halves the cost at a nearly
+    /// consistent point (the integrator's state in an SL-MPC loop, consistent to its own
+    /// tolerance, not to `residual_tolerance`). 0 always refreshes.
     pub jacobian_reuse_tolerance: f64,
 }
 
@@ -88,7 +89,7 @@ impl Default for LinearizeOptions {
             step_tolerance: 1e-12,
             max_newton_iterations: 20,
             pivot_tolerance: 1e-13,
-            jacobian_reuse_tolerance: 1e-8,
+            jacobian_reuse_tolerance: 1e-6,
         }
     }
 }

@@ -1,6 +1,7 @@
 //! The port-connected flowsheet example initialises at its STEADY_STATE (the drum's
 //! `L = Cv * SQRT(ML)` block used to be clamped onto `ML = 0`, where the derivative is infinite)
-//! and the run stays at that steady state until the first input change.
+//! and the run stays at that steady state until the first input change; its controller then
+//! runs to the end of the schedule.
 
 use assert_cmd::Command;
 use std::path::Path;
@@ -40,8 +41,9 @@ fn flowsheet_steady_state_run_succeeds() {
         first[l],
         first[ml]
     );
-    // Nothing changes before the controller is activated at t = 30: it is a steady state.
-    for row in rows.iter().filter(|r| r[t] <= 30.0) {
+    // Nothing changes before the controller is activated at t = 30 (its first move applies
+    // at t = 30): it is a steady state.
+    for row in rows.iter().filter(|r| r[t] < 30.0) {
         for (k, (a, b)) in row.iter().zip(first).enumerate() {
             if !header[k].starts_with("P.") {
                 continue; // time and the controller's (not yet active) columns
@@ -55,4 +57,14 @@ fn flowsheet_steady_state_run_succeeds() {
         }
     }
     assert!(dir.path().join("tc_t.json").exists());
+    // The controller (PurityCtl, active from t = 30) runs to the end of the schedule with
+    // finite inputs (it used to stop at t = 232 on a NaN coolant temperature).
+    let (tc, qf) = (col("P.R101.Tc"), col("P.V201.Qf"));
+    assert_eq!(rows.last().unwrap()[t], 270.0);
+    assert!(rows.iter().all(|r| r[tc].is_finite() && r[qf].is_finite()));
+    // Its first QP (unstable model over 60 samples, soft bound, CONTROL 10) is solved, in the
+    // pre-stabilised basis (status 0; the open-loop basis ends it NumericalError).
+    let status = col("PurityCtl.status");
+    let first_sample = rows.iter().find(|r| r[t] == 30.0).unwrap();
+    assert_eq!(first_sample[status], 0.0);
 }

@@ -191,7 +191,7 @@ fn stats() {
         it.sort_unstable();
         let solver = CondensedSolver::new(&problems[0], settings).unwrap();
         let (n, rows, basis) = if stabilised > 0 {
-            let sqp = solver.stabilised_qp().expect("hard bounds");
+            let sqp = solver.stabilised_qp();
             (
                 sqp.n,
                 sqp.m,

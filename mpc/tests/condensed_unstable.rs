@@ -230,7 +230,7 @@ fn the_stabilised_basis_is_the_same_qp_on_well_conditioned_problems() {
             b.objective
         );
         // The QP's own constant + quadratic form gives the same cost as the simulation.
-        let sqp = stab.stabilised_qp().unwrap();
+        let sqp = stab.stabilised_qp();
         let mut v = vec![0.0; sqp.n];
         sqp.decision(&b.du, &mut v);
         let mut back = vec![0.0; sqp.n];
@@ -271,7 +271,7 @@ fn afti16_at_t50_is_solved_in_the_stabilised_basis_along_a_closed_loop() {
         let du0 = du[..2].to_vec();
         next_sample(&mut p, &du0);
     }
-    let sqp = solver.stabilised_qp().unwrap();
+    let sqp = solver.stabilised_qp();
     assert!(sqp.closed_loop_growth() < 1.0, "K stabilises Â");
 }
 
@@ -320,7 +320,7 @@ fn the_cstr_linearised_at_its_unstable_steady_states_is_solved_over_t100() {
             assert!(open_loop_fails(&p), "{what}: the open-loop basis works");
             let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
             solved_like_clarabel(&mut solver, &p, &what);
-            assert!(solver.stabilised_qp().unwrap().closed_loop_growth() < 1.0);
+            assert!(solver.stabilised_qp().closed_loop_growth() < 1.0);
         }
     }
 }

@@ -40,7 +40,7 @@ pub struct Settings {
     /// Do not warm start from the previous working set (default false: warm start on).
     pub cold_start: bool,
     /// Solve in the pre-stabilised basis when the bound `trace(Hc) · trace(WΔu⁻¹)` on
-    /// cond(Hc) exceeds this; `f64::INFINITY` = never, 0 = always (hard-bounded problems only).
+    /// cond(Hc) exceeds this; `f64::INFINITY` = never, 0 = always.
     /// Default [`STABILISE_ABOVE`].
     pub stabilise_above: f64,
 }
@@ -84,7 +84,7 @@ pub struct CondensedSolver {
     /// The slack-extended QP when the problem has soft output bounds.
     soft: Option<SoftCondensedQp>,
     /// The pre-stabilised basis.
-    stabiliser: Option<Stabiliser>,
+    stabiliser: Stabiliser,
     solution: Solution,
     nu: usize,
     /// The conditioning bound of the last matrix build.
@@ -110,14 +110,14 @@ impl CondensedSolver {
                 .as_ref()
                 .map(|w| SoftCondensedQp::over_stabilised(&sqp, problem, w));
             let (n, m) = soft.as_ref().map_or((sqp.n, sqp.m), |s| (s.n, s.m));
-            Some(Stabiliser {
+            Stabiliser {
                 solver: ActiveSet::new(n, m, settings.active_set),
                 soft,
                 qp: sqp,
                 in_use: false,
                 w_chol: vec![0.0; nu * nu],
                 w_col: vec![0.0; nu],
-            })
+            }
         };
         Ok(Self {
             settings,
@@ -133,12 +133,12 @@ impl CondensedSolver {
 
     /// Whether the last solve used the pre-stabilised basis.
     pub fn stabilised(&self) -> bool {
-        self.stabiliser.as_ref().is_some_and(|s| s.in_use)
+        self.stabiliser.in_use
     }
 
     /// The pre-stabilised QP of the last solve that used it.
-    pub fn stabilised_qp(&self) -> Option<&StabilisedQp> {
-        self.stabiliser.as_ref().map(|s| &s.qp)
+    pub fn stabilised_qp(&self) -> &StabilisedQp {
+        &self.stabiliser.qp
     }
 
     /// The bound `trace(Hc) · trace(WΔu⁻¹)` on cond(Hc) at the last matrix build.
@@ -154,9 +154,10 @@ impl CondensedSolver {
     /// The QP solver's state after the last solve (working set, residuals), of the basis the
     /// last solve used.
     pub fn active_set(&self) -> &ActiveSet {
-        match &self.stabiliser {
-            Some(s) if s.in_use => &s.solver,
-            _ => &self.qp_solver,
+        if self.stabiliser.in_use {
+            &self.stabiliser.solver
+        } else {
+            &self.qp_solver
         }
     }
 
@@ -173,10 +174,7 @@ impl CondensedSolver {
         matrices_changed: bool,
         warm: bool,
     ) -> (QpStatus, f64) {
-        let entering = match &mut self.stabiliser {
-            Some(st) => std::mem::replace(&mut st.in_use, false),
-            None => false,
-        };
+        let entering = std::mem::replace(&mut self.stabiliser.in_use, false);
         let refactor = matrices_changed || entering;
         let qp = &self.qp;
         let hard_data = QpData {
@@ -215,10 +213,7 @@ impl CondensedSolver {
         matrices_changed: bool,
         warm: bool,
     ) -> (QpStatus, f64) {
-        let st = self
-            .stabiliser
-            .as_mut()
-            .expect("only called with a stabiliser");
+        let st = &mut self.stabiliser;
         let rebuild = matrices_changed || !st.in_use;
         st.in_use = true;
         if !st.qp.update(problem, rebuild) {
@@ -294,13 +289,9 @@ impl MpcSolver for CondensedSolver {
         }
         let matrices_changed = self.qp.update(problem);
         if matrices_changed {
-            self.condition_bound = match &mut self.stabiliser {
-                Some(st) => conditioning_bound(&self.qp, problem, st),
-                None => f64::NAN,
-            };
+            self.condition_bound = conditioning_bound(&self.qp, problem, &mut self.stabiliser);
         }
-        let want_stabilised =
-            self.stabiliser.is_some() && self.condition_bound > self.settings.stabilise_above;
+        let want_stabilised = self.condition_bound > self.settings.stabilise_above;
         let warm = !self.settings.cold_start;
         let stabilised = if want_stabilised {
             self.solve_stabilised(problem, matrices_changed, warm)
@@ -327,9 +318,10 @@ impl MpcSolver for CondensedSolver {
         }
         self.solution.objective = self.qp.cost(problem, &self.solution.du);
         self.solution.status = status;
-        let used = match &self.stabiliser {
-            Some(st) if st.in_use => &st.solver,
-            _ => &self.qp_solver,
+        let used = if self.stabiliser.in_use {
+            &self.stabiliser.solver
+        } else {
+            &self.qp_solver
         };
         let info = &mut self.solution.info;
         info.iterations = used.iterations();
@@ -343,9 +335,7 @@ impl MpcSolver for CondensedSolver {
 
     fn reset_warm_start(&mut self) {
         self.qp_solver.reset();
-        if let Some(st) = &mut self.stabiliser {
-            st.solver.reset();
-        }
+        self.stabiliser.solver.reset();
     }
 }
 

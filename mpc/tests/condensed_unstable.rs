@@ -187,17 +187,18 @@ fn assert_feasible(p: &MpcProblem, du: &[f64], what: &str) {
     }
 }
 
-/// Whether the open-loop basis fails on `p`: not Solved, or moves off clarabel's by > 1e-6.
+/// Whether the open-loop basis fails on `p`: not the reference's status (Solved, or Relaxed
+/// with soft bounds), or moves off clarabel's by > 1e-6.
 fn open_loop_fails(p: &MpcProblem) -> bool {
     let mut solver = CondensedSolver::new(p, open_loop_only()).unwrap();
     let sol = solver.solve(p).clone();
     let reference = clarabel(p);
-    assert_eq!(
-        reference.status,
-        SolveStatus::Solved,
-        "the reference solves it"
+    assert!(
+        matches!(reference.status, SolveStatus::Solved | SolveStatus::Relaxed),
+        "the reference solves it: {:?}",
+        reference.status
     );
-    sol.status != SolveStatus::Solved || rel_error(&sol.du, &reference.du) > 1e-6
+    sol.status != reference.status || rel_error(&sol.du, &reference.du) > 1e-6
 }
 
 #[test]
@@ -366,8 +367,9 @@ fn a_qp_ill_posed_in_both_bases_gets_the_open_loop_answer() {
 /// Solves `p` (soft-bounded or blocked) with the default settings; asserts Solved or Relaxed
 /// in the pre-stabilised basis, the status clarabel reports, and clarabel's moves to 1e-6
 /// (relative). None when clarabel finds `p` infeasible (a runaway the input bounds cannot
-/// stop; ours must not claim a solution then), else whether the open-loop basis fails it.
-fn extended_like_clarabel(p: &MpcProblem, what: &str) -> Option<bool> {
+/// stop; ours must not claim a solution then), else whether the open-loop basis fails it and
+/// the status.
+fn extended_like_clarabel(p: &MpcProblem, what: &str) -> Option<(bool, SolveStatus)> {
     let mut solver = CondensedSolver::new(p, Settings::default()).unwrap();
     let ours = solver.solve(p).clone();
     let reference = clarabel(p);
@@ -393,21 +395,22 @@ fn extended_like_clarabel(p: &MpcProblem, what: &str) -> Option<bool> {
     assert!(err <= 1e-6, "{what}: relative move error {err:e}");
     let free = p.free_moves() * p.nu();
     assert!(ours.du[free..].iter().all(|&d| d == 0.0), "{what}: blocked");
-    Some(open_loop_fails(p))
+    Some((open_loop_fails(p), ours.status))
 }
 
 #[test]
 fn soft_bounded_random_unstable_systems_at_t50_are_solved_in_the_stabilised_basis() {
-    let (mut solved, mut failed_open) = (0, 0);
+    let (mut solved, mut failed_open, mut relaxed) = (0, 0, 0);
     for seed in 0..6u64 {
         let mut p = unstable_random(1.3, 50, 70 + seed);
         // Tight output bounds, softened: the reference is often Relaxed.
-        p.y_min = vec![-1.0; 2];
-        p.y_max = vec![1.0; 2];
-        p.soft = Some(gmpc_mpc::problem::SoftOutputs::uniform(2, 10.0, 1.0));
-        if let Some(failed) = extended_like_clarabel(&p, &format!("soft seed {seed}")) {
+        p.y_min = vec![-0.5; 2];
+        p.y_max = vec![0.5; 2];
+        p.soft = Some(gmpc_mpc::problem::SoftOutputs::uniform(2, 0.1, 0.1));
+        if let Some((failed, status)) = extended_like_clarabel(&p, &format!("soft seed {seed}")) {
             solved += 1;
             failed_open += usize::from(failed);
+            relaxed += usize::from(status == SolveStatus::Relaxed);
         }
     }
     assert!(solved >= 4, "clarabel solved only {solved} of 6");
@@ -415,6 +418,7 @@ fn soft_bounded_random_unstable_systems_at_t50_are_solved_in_the_stabilised_basi
         failed_open >= 2,
         "only {failed_open} of {solved} fail open-loop"
     );
+    assert!(relaxed >= 1, "no QP needed its slacks");
 }
 
 #[test]
@@ -425,7 +429,7 @@ fn blocked_random_unstable_systems_at_t50_are_solved_in_the_stabilised_basis() {
         p.control_horizon = Some(10);
         p.y_min = vec![-INF; 2];
         p.y_max = vec![INF; 2];
-        if let Some(failed) = extended_like_clarabel(&p, &format!("blocked seed {seed}")) {
+        if let Some((failed, _)) = extended_like_clarabel(&p, &format!("blocked seed {seed}")) {
             solved += 1;
             failed_open += usize::from(failed);
         }

@@ -62,9 +62,17 @@ fn flowsheet_steady_state_run_succeeds() {
     let (tc, qf) = (col("P.R101.Tc"), col("P.V201.Qf"));
     assert_eq!(rows.last().unwrap()[t], 270.0);
     assert!(rows.iter().all(|r| r[tc].is_finite() && r[qf].is_finite()));
-    // Its first QP (unstable model over 60 samples, soft bound, CONTROL 10) is solved, in the
-    // pre-stabilised basis (status 0; the open-loop basis ends it NumericalError).
+    // Every QP (ZOH model over 60 samples, soft bound, CONTROL 10) is solved (status 0) or
+    // relaxed (4); with Euler at this SAMPLE most ended NumericalError.
     let status = col("PurityCtl.status");
-    let first_sample = rows.iter().find(|r| r[t] == 30.0).unwrap();
-    assert_eq!(first_sample[status], 0.0);
+    let sampled: Vec<f64> = rows
+        .iter()
+        .filter(|r| r[t] >= 30.0 && r[status].is_finite())
+        .map(|r| r[status])
+        .collect();
+    assert!(!sampled.is_empty());
+    assert!(
+        sampled.iter().all(|&s| s == 0.0 || s == 4.0),
+        "statuses {sampled:?}"
+    );
 }

@@ -155,6 +155,7 @@ impl RustController {
             gmpc_mpc::SolveStatus::Solved => 0,
             gmpc_mpc::SolveStatus::MaxIterations => 1,
             gmpc_mpc::SolveStatus::Infeasible => 2,
+            gmpc_mpc::SolveStatus::Relaxed => 4,
             _ => 3,
         };
         let u = (0..p.nu())
@@ -265,7 +266,8 @@ fn check_moves_solving(spec: &ControllerSpec, min_solved: usize) {
     for (t, (line, r)) in lines.iter().zip(&rust).enumerate() {
         let c = parse_reply(line, nu);
         assert_same(&spec.name, &c, r, t);
-        solved += usize::from(c.status == 0);
+        // Relaxed (4) is converged too, with a soft bound violated.
+        solved += usize::from(c.status == 0 || c.status == 4);
     }
     // The comparison is only meaningful if the controller actually works.
     assert!(solved >= min_solved, "{}: only {solved} solved", spec.name);
@@ -312,6 +314,29 @@ fn blocked_afti16_c_moves_equal_rust_moves() {
             rust.iter()
                 .all(|r| r.moves[2 * nc..].iter().all(|&m| m == 0.0))
         );
+    }
+}
+
+#[test]
+fn soft_bounded_afti16_c_moves_equal_rust_moves() {
+    // A large ℓ1 weight (exact penalty: the hard solution where it is feasible) and a small
+    // one (the pitch bound is traded against tracking: Relaxed samples), with and without
+    // the dynamics-consistent moves (their soft pieces).
+    for (l1, dynamics_moves, name) in [
+        (1e3, false, "afti16_soft_exact"),
+        (0.5, false, "afti16_soft_weak"),
+        (0.5, true, "afti16_soft_weak_moves"),
+    ] {
+        let mut spec = afti_spec();
+        spec.name = name.into();
+        spec.problem.soft = Some(gmpc_mpc::problem::SoftOutputs::uniform(2, l1, 1.0));
+        spec.settings.dynamics_moves = dynamics_moves;
+        check_moves(&spec);
+        let (_, rust) = rust_loop(&spec);
+        let relaxed = rust.iter().filter(|r| r.status == 4).count();
+        if l1 < 1.0 {
+            assert!(relaxed > 0, "{name}: no soft bound violated");
+        }
     }
 }
 
@@ -457,9 +482,6 @@ fn bad_specs_are_rejected_with_a_reason() {
             .to_string()
             .contains("max_iter")
     );
-    let mut spec = afti_spec();
-    spec.problem.soft = Some(gmpc_mpc::problem::SoftOutputs::uniform(2, 1e3, 1e-2));
-    assert!(generate(&spec).unwrap_err().to_string().contains("soft"));
     let mut spec = afti_spec();
     spec.problem.Wdu[(0, 0)] = -1.0;
     assert!(matches!(generate(&spec), Err(CodegenError::Problem(_))));

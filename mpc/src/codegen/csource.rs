@@ -7,6 +7,7 @@
 use super::emit::{comment_text, double, doubles, ints};
 use super::{ControllerSpec, status};
 use crate::cdal::stage::{ColMatrix, OutputMap, StageData};
+use crate::problem::soft::RELAXED_TOLERANCE;
 use std::fmt::Write;
 
 fn upper(name: &str) -> String {
@@ -149,6 +150,7 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
          #define {N}_MPC_MAX_ITERATIONS {} /* budget exhausted: best iterate applied (clipped) */\n\
          #define {N}_MPC_INFEASIBLE {} /* infeasible QP: zero move applied, warm start dropped */\n\
          #define {N}_MPC_NUMERICAL_ERROR {} /* breakdown: best iterate applied (clipped) */\n\
+         #define {N}_MPC_RELAXED {} /* solved, a soft output bound violated (moves applied) */\n\
          #define {N}_MPC_BAD_INPUT ({}) /* non-finite input: u = u_prev, nothing else changed */\n\n\
          /* One controller step: x = measured/estimated state, u_prev = input applied in the last\n\
           \x20* sample, r = output setpoints (all absolute); writes the input to apply into u. */\n\
@@ -166,6 +168,7 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
         status::MAX_ITERATIONS,
         status::INFEASIBLE,
         status::NUMERICAL_ERROR,
+        status::RELAXED,
         status::BAD_INPUT
     );
     h
@@ -223,6 +226,14 @@ fn data_section(spec: &ControllerSpec, d: &StageData) -> String {
     doubles(&mut o, "V_LO", &d.v_lo);
     doubles(&mut o, "V_HI", &d.v_hi);
     doubles(&mut o, "SCALE", &d.scale);
+    o.push_str("/* Soft output bounds: scaled l1 and quadratic weights of the distance to the box (0 = hard). */\n");
+    doubles(&mut o, "SOFT_L1", &d.soft_l1);
+    doubles(&mut o, "SOFT_Q", &d.soft_q);
+    let _ = writeln!(
+        o,
+        "static const double RELAXED_TOLERANCE = {};",
+        double(RELAXED_TOLERANCE)
+    );
     if s.dynamics_moves {
         o.push_str(
             "\n/* Dynamics-consistent moves: impulse responses A^m B e_j, curvatures of J along them. */\n",
@@ -352,7 +363,10 @@ static int infeasible(void)
     tol = 1e-6 * ynorm;
     for (k = 1; k <= NH; ++k) {
         for (j = 0; j < NS; ++j) {
-            if (!farkas_add(gty[(k - 1) * NS + j], S_LO[j], S_HI[j], tol, &value)) {
+            /* A soft box does not restrict the coordinate. */
+            int soft = SOFT_Q[j] > 0.0;
+            double lo = soft ? -HUGE_VAL : S_LO[j], hi = soft ? HUGE_VAL : S_HI[j];
+            if (!farkas_add(gty[(k - 1) * NS + j], lo, hi, tol, &value)) {
                 return 0;
             }
         }
@@ -383,8 +397,7 @@ static int infeasible(void)
 }
 ";
 
-/// The dynamics-consistent moves (cdal/sweep.rs `dynamics_sweep`; hard boxes only, as the
-/// generator refuses soft outputs).
+/// The dynamics-consistent moves (cdal/sweep.rs `dynamics_sweep`), soft pieces included.
 const DYNAMICS_FN: &str = r"
 /* Exact minimisation along v_{k,j} += t, s_{k+1+m} += t A^m B e_j (no residual changes). */
 static void dynamics_move(int k, int j)
@@ -407,6 +420,17 @@ static void dynamics_move(int k, int j)
             gi = q[i];
             for (p = Q_PTR[i]; p < Q_PTR[i + 1]; ++p) {
                 gi += Q_VAL[p] * sm[Q_IDX[p]];
+            }
+            if (is_soft(i)) {
+                /* Outside its box a soft coordinate's penalty adds to the slope and curvature. */
+                double xi = sm[i];
+                if (xi > S_HI[i]) {
+                    gi += SOFT_L1[i] + SOFT_Q[i] * (xi - S_HI[i]);
+                    curv += SOFT_Q[i] * di * di;
+                } else if (xi < S_LO[i]) {
+                    gi -= SOFT_L1[i] + SOFT_Q[i] * (S_LO[i] - xi);
+                    curv += SOFT_Q[i] * di * di;
+                }
             }
             g += gi * di;
         }
@@ -475,7 +499,7 @@ static double moves[NH * NV];
 static int has_warm = 0;
 static long last_iterations = 0;
 
-enum { ST_SOLVED = 0, ST_MAX_ITER = 1, ST_INFEASIBLE = 2, ST_NUMERICAL = 3, ST_BAD_INPUT = -1 };
+enum { ST_SOLVED = 0, ST_MAX_ITER = 1, ST_INFEASIBLE = 2, ST_NUMERICAL = 3, ST_RELAXED = 4, ST_BAD_INPUT = -1 };
 
 /* Rust f64::max / f64::min / f64::clamp / f64::is_finite semantics. */
 static double dmax(double a, double b) { return (a > b || b != b) ? a : b; }
@@ -520,6 +544,69 @@ static void residuals(void)
     }
 }
 
+/* Soft output bounds (cdal/stage.rs): the slack is eliminated, the coordinate's penalty is
+ * l1 dist + q dist^2 / 2 outside its box. */
+static int is_soft(int j) { return SOFT_Q[j] > 0.0; }
+
+/* Clipped into a hard box, kept as it is for a soft one. */
+static double admissible(int j, double x)
+{
+    return is_soft(j) ? x : clampd(x, S_LO[j], S_HI[j]);
+}
+
+/* Exact minimiser of curv (x - xu)^2 / 2 + phi_j(x), phi_j the box indicator or soft penalty. */
+static double state_minimiser(int j, double xu, double curv)
+{
+    double lo = S_LO[j], hi = S_HI[j], l1 = SOFT_L1[j], qq = SOFT_Q[j];
+    if (!is_soft(j)) {
+        return clampd(xu, lo, hi);
+    }
+    if (is_finite(hi)) {
+        double above = (curv * xu - l1 + qq * hi) / (curv + qq);
+        if (above > hi) {
+            return above;
+        }
+    }
+    if (is_finite(lo)) {
+        double below = (curv * xu + l1 + qq * lo) / (curv + qq);
+        if (below < lo) {
+            return below;
+        }
+    }
+    return clampd(xu, lo, hi);
+}
+
+/* The soft penalty's slope above (above != 0) or below the box at x. */
+static double soft_side(int j, double x, int above)
+{
+    return above ? SOFT_L1[j] + SOFT_Q[j] * (x - S_HI[j]) : -SOFT_L1[j] - SOFT_Q[j] * (S_LO[j] - x);
+}
+
+/* Distance of 0 from g + the soft penalty's subdifferential at x. */
+static double soft_kkt(int j, double g, double x)
+{
+    double right = x >= S_HI[j] ? soft_side(j, x, 1) : (x < S_LO[j] ? soft_side(j, x, 0) : 0.0);
+    double left = x > S_HI[j] ? soft_side(j, x, 1) : (x <= S_LO[j] ? soft_side(j, x, 0) : 0.0);
+    return dmax(g + left, 0.0) + fabs(dmin(g + right, 0.0));
+}
+
+/* The largest unscaled distance of a soft coordinate of s_1..s_N to its box. */
+static double soft_violation(void)
+{
+    double worst = 0.0;
+    int k, j;
+    for (k = 1; k <= NH; ++k) {
+        for (j = 0; j < NS; ++j) {
+            if (is_soft(j)) {
+                double x = s[k * NS + j];
+                double d = dmax(dmax(x - S_HI[j], S_LO[j] - x), 0.0);
+                worst = dmax(worst, d / SCALE[j]);
+            }
+        }
+    }
+    return worst;
+}
+
 static double state_update(double rho, int k, int j)
 {
     int last = k == NH, prev = (k - 1) * NS, cur = k * NS, p;
@@ -537,7 +624,7 @@ static double state_update(double rho, int k, int j)
         curv += rho * A_SQ[j];
     }
     old = s[k * NS + j];
-    nw = clampd(old - g / curv, S_LO[j], S_HI[j]);
+    nw = state_minimiser(j, old - g / curv, curv);
     delta = nw - old;
     if (delta != 0.0) {
         s[k * NS + j] = nw;
@@ -643,7 +730,11 @@ static double kkt_residual(void)
                     g -= A_VAL[p] * lam[k * NS + A_IDX[p]];
                 }
             }
-            worst = dmax(worst, projected(g, s[k * NS + j], S_LO[j], S_HI[j]) * SCALE[j]);
+            {
+                double x = s[k * NS + j];
+                double pg = is_soft(j) ? soft_kkt(j, g, x) : projected(g, x, S_LO[j], S_HI[j]);
+                worst = dmax(worst, pg * SCALE[j]);
+            }
         }
         /* A blocked move is fixed: no gradient condition on it. */
         for (j = 0; j < (k <= NC ? NV : 0); ++j) {
@@ -669,7 +760,7 @@ static void initialise(void)
         int src = k + 1 < NH ? k + 1 : NH;
         for (j = 0; j < NS; ++j) {
             double x = warm ? warm_s[src * NS + j] * SCALE[j] : 0.0;
-            s[k * NS + j] = clampd(x, S_LO[j], S_HI[j]);
+            s[k * NS + j] = admissible(j, x);
         }
     }
     for (k = 0; k < NH; ++k) {
@@ -703,7 +794,7 @@ static void initialise(void)
             }
         }
         for (i = 0; i < NS; ++i) {
-            tail[i] = clampd(tail[i], S_LO[i], S_HI[i]);
+            tail[i] = admissible(i, tail[i]);
         }
     }
     for (i = 0; i < NH * NS; ++i) {
@@ -894,6 +985,9 @@ int @name@_mpc_step(const double x[NX], const double u_prev[NU], const double re
     }
     for (j = 0; j < NU; ++j) {
         u[j] = U_LIN[j] + (dup[j] + moves[j]);
+    }
+    if (status == ST_SOLVED && soft_violation() > RELAXED_TOLERANCE) {
+        status = ST_RELAXED;
     }
     return status;
 }

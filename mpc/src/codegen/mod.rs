@@ -128,6 +128,9 @@ pub mod status {
     pub const INFEASIBLE: i32 = 2;
     /// Numerical breakdown; the best iterate's moves (clipped) are applied.
     pub const NUMERICAL_ERROR: i32 = 3;
+    /// Converged, but a soft output bound is violated by more than `RELAXED_TOLERANCE`
+    /// (the Rust `SolveStatus::Relaxed`); the moves are applied.
+    pub const RELAXED: i32 = 4;
     /// A non-finite input; u = u_prev is returned and the warm start is kept.
     pub const BAD_INPUT: i32 = -1;
 }
@@ -159,16 +162,6 @@ fn validate(spec: &ControllerSpec) -> Result<(), CodegenError> {
         return Err(CodegenError::Invalid(format!(
             "the generated controller needs at least one state, input and output (nx = {nx}, nu = {nu}, ny = {ny})"
         )));
-    }
-    if p.soft
-        .as_ref()
-        .is_some_and(|s| (0..ny).any(|i| s.is_soft(i)))
-    {
-        return Err(CodegenError::Invalid(
-            "soft output bounds are not supported by the generated C yet (the CDAL slack \
-             coordinate is not transcribed); generate with hard output bounds"
-                .into(),
-        ));
     }
     check_len("state_names", spec.state_names.len(), nx)?;
     check_len("input_names", spec.input_names.len(), nu)?;

@@ -29,7 +29,10 @@ fn solves_do_not_allocate() {
 
 fn solves_do_not_allocate_with(settings: Settings) {
     // AFTI-16: outputs select states. Random system: outputs extend the state.
-    for first in [afti16(10), random_system(5, 2, 2, 8, 1.1, 3)] {
+    // A blocked AFTI-16 (control horizon 3): the blocked moves are skipped, not stored apart.
+    let mut blocked = afti16(10);
+    blocked.control_horizon = Some(3);
+    for first in [afti16(10), random_system(5, 2, 2, 8, 1.1, 3), blocked] {
         let second = next_sample(&first, &[0.1; 2][..first.nu()]);
         let mut solver = Cdal::new(&first, settings);
         let counts: Vec<usize> = (0..5)

@@ -23,7 +23,9 @@
 //! any before it (the fill depends on the pivot sequence). `new` factorises the pattern a few times
 //! with pseudo-random values of both signs and spread magnitudes to size the buffers for the usual pivot sequences;
 //! after that, refactorisations of the same pattern do not allocate in practice (the counting
-//! allocator test checks it), but an unusual pivot sequence may still grow a buffer once.
+//! allocator test checks it), but an unusual pivot sequence may still grow a buffer once (faer's,
+//! and the copies here, which keep the largest capacity seen). A static-pivot refactorisation
+//! never allocates: it writes into the kept patterns.
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::sparse::linalg::SupernodalThreshold;
@@ -370,5 +372,45 @@ impl PreparedLu {
             }
         }
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::PreparedLu;
+    use faer::Mat;
+
+    /// Solves the 2×2 `[[a00, a01], [a10, a11]] x = (1, 2)` and checks it by Cramer's rule.
+    fn check_solve(lu: &mut PreparedLu, a: [[f64; 2]; 2]) {
+        let values = [a[0][0], a[1][0], a[0][1], a[1][1]];
+        lu.factorize(&values, 1e-13).unwrap();
+        let mut rhs = Mat::from_fn(2, 1, |i, _| (i + 1) as f64);
+        assert!(lu.solve_in_place(rhs.as_mut()));
+        let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+        let x0 = (a[1][1] - 2.0 * a[0][1]) / det;
+        let x1 = (2.0 * a[0][0] - a[1][0]) / det;
+        assert!(
+            (rhs[(0, 0)] - x0).abs() <= 1e-12 * x0.abs().max(1.0),
+            "{a:?}"
+        );
+        assert!(
+            (rhs[(1, 0)] - x1).abs() <= 1e-12 * x1.abs().max(1.0),
+            "{a:?}"
+        );
+    }
+
+    #[test]
+    fn refactorisation_keeps_pivots_until_the_threshold_fails() {
+        let mut lu = PreparedLu::new(2, &[0, 2, 4], &[0, 1, 0, 1], 1).unwrap();
+        check_solve(&mut lu, [[4.0, 1.0], [1.0, 3.0]]);
+        assert_eq!(lu.repivots(), 1, "the first factorisation pivots");
+        check_solve(&mut lu, [[3.0, -1.0], [2.0, 5.0]]);
+        assert_eq!(lu.repivots(), 1, "diagonal pivots still pass the threshold");
+        // The diagonal pivots are now far below the entries under them: re-pivot.
+        check_solve(&mut lu, [[1e-4, 1.0], [1.0, 1e-4]]);
+        assert_eq!(lu.repivots(), 2);
+        // The new (anti-diagonal) pivots are kept for a matrix of the same kind.
+        check_solve(&mut lu, [[2e-3, 3.0], [-2.0, 1e-3]]);
+        assert_eq!(lu.repivots(), 2);
     }
 }

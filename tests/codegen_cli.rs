@@ -367,7 +367,8 @@ fn gpm_bad_input_gives_clear_errors() {
     assert_eq!(d.status.code(), Some(1));
     assert!(stderr(&d).contains("DISTURBANCE"), "{}", stderr(&d));
 
-    // SOFT output bounds: the C generator has no slack coordinate (yet); refused, not dropped.
+    // SOFT output bounds are generated (the C mirrors CDAL's soft pieces and has a RELAXED
+    // status), not dropped.
     let soft = cstr_variant(
         dir.path(),
         &[(
@@ -375,13 +376,14 @@ fn gpm_bad_input_gives_clear_errors() {
             "WEIGHT 1.0  UPPER 400.0  SOFT 1E3 ;\n    OPTIONS Linearisation := \"at_start\"",
         )],
     );
-    let o = codegen_gpm(&soft, "TempCtl", &[], &out);
-    assert_eq!(o.status.code(), Some(1));
-    let msg = stderr(&o);
+    let soft_out = dir.path().join("soft");
+    let o = codegen_gpm(&soft, "TempCtl", &[], &soft_out);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let c = std::fs::read_to_string(soft_out.join("TempCtl_mpc.c")).unwrap();
+    let h = std::fs::read_to_string(soft_out.join("TempCtl_mpc.h")).unwrap();
     assert!(
-        msg.contains("CONTROLLER TempCtl of PROCESS CSTR_LMPC: cannot generate C: soft output bounds are not supported")
-            && msg.contains("CONTROLLED R1.T has SOFT bounds"),
-        "{msg}"
+        c.contains("SOFT_L1") && h.contains("TEMPCTL_MPC_RELAXED"),
+        "{h}"
     );
 
     // Never activated: no point to linearise at.

@@ -56,7 +56,7 @@ pub struct MpcProblem {
     /// Move blocking: with `Some(nc)` (1 ≤ nc ≤ horizon) only the first nc moves are free and
     /// `ΔU_t = 0` for t ≥ nc (a shorter control horizon holding the last move); `None` = every
     /// move is free (control horizon = prediction horizon, the reference formulation).
-    /// CDAL and the generated C do not implement it (NumericalError / a codegen error).
+    /// Every solver and the generated C implement it (CDAL fixes the blocked coordinates at 0).
     pub control_horizon: Option<usize>,
 }
 

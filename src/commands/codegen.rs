@@ -71,9 +71,6 @@ pub fn run(args: &CodegenArgs) -> ExitCode {
         Ok(code) => write_all(args, &code),
         Err(e) => {
             eprintln!("error: {}: cannot generate C: {e}", job.what);
-            if let Some(note) = job.note {
-                eprintln!("  = note: {note}");
-            }
             ExitCode::from(1)
         }
     }
@@ -84,8 +81,6 @@ struct Job {
     spec: ControllerSpec,
     /// `CONTROLLER X of PROCESS P` or the problem file.
     what: String,
-    /// Why the generator may refuse it (e.g. the SOFT outputs), for its error.
-    note: Option<String>,
 }
 
 /// `--max-iter` and `--tol` on top of `settings`.
@@ -125,7 +120,6 @@ fn from_problem_file(args: &CodegenArgs) -> Result<Job, ExitCode> {
     Ok(Job {
         spec,
         what: args.file.display().to_string(),
-        note: None,
     })
 }
 
@@ -189,24 +183,11 @@ fn from_gpm(args: &CodegenArgs) -> Result<Job, ExitCode> {
             solver_name(cfg.solver)
         );
     }
-    let soft: Vec<&str> = cfg
-        .controlled
-        .iter()
-        .filter(|c| c.soft.is_some())
-        .map(|c| c.name.as_str())
-        .collect();
-    let note = (!soft.is_empty()).then(|| {
-        format!(
-            "CONTROLLED {} has SOFT bounds; remove SOFT to generate with hard output bounds",
-            soft.join(", ")
-        )
-    });
     let what = format!("CONTROLLER {} of PROCESS {}", cfg.name, compiled.dae.name);
     let name = args.name.clone().unwrap_or_else(|| controller.clone());
     Ok(Job {
         spec: spec_of(args, &compiled.dae.name, &name, fixed),
         what,
-        note,
     })
 }
 

@@ -721,11 +721,7 @@ impl<'d> Simulator<'d> {
         self.advance(t_end, Some(watch))
     }
 
-    fn advance(
-        &mut self,
-        t_end: f64,
-        watch: Option<&mut StepWatch<'_>>,
-    ) -> Result<(), SimError> {
+    fn advance(&mut self, t_end: f64, watch: Option<&mut StepWatch<'_>>) -> Result<(), SimError> {
         if let Some(e) = &self.failed {
             return Err(e.clone());
         }

@@ -4,11 +4,12 @@
 
 #![allow(clippy::needless_range_loop, non_snake_case)] // index loops mirror the formulas
 
+mod reference;
 use gmpc_mpc::cdal::{Cdal, Settings};
 use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
-use gmpc_mpc::condensed::CondensedSolver;
 use gmpc_mpc::test_problems::*;
 use gmpc_mpc::{MpcError, MpcProblem, MpcSolver, Solution, SolveStatus};
+use reference::{active_set, clarabel, rel_err};
 
 fn tight() -> Settings {
     Settings {
@@ -21,29 +22,6 @@ fn tight() -> Settings {
 
 fn cdal(p: &MpcProblem) -> Solution {
     Cdal::new(p, tight()).solve(p).clone()
-}
-
-fn clarabel(p: &MpcProblem) -> Solution {
-    ClarabelMpc::new(p, ClarabelSettings::default())
-        .solve(p)
-        .clone()
-}
-
-fn active_set(p: &MpcProblem) -> Solution {
-    CondensedSolver::new(p, Default::default())
-        .unwrap()
-        .solve(p)
-        .clone()
-}
-
-/// ‖a − b‖∞ / max(1, ‖b‖∞).
-fn rel_err(a: &[f64], b: &[f64]) -> f64 {
-    let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
-        / scale
 }
 
 #[test]

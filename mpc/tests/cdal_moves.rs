@@ -4,26 +4,13 @@
 //! active set put it and must cut the sweep count on the problem it was made for (AFTI-16 at
 //! the §2.3 weights for the moves, at the harness's Wy = 100·I for the preconditioner).
 
+mod reference;
 use gmpc_mpc::cdal::{Cdal, Settings};
-use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
 use gmpc_mpc::condensed::CondensedSolver;
 use gmpc_mpc::problem::SoftOutputs;
 use gmpc_mpc::test_problems::{afti16, mass_spring_chain, next_sample};
-use gmpc_mpc::{MpcProblem, MpcSolver, Solution, SolveStatus};
-
-fn clarabel(p: &MpcProblem) -> Solution {
-    ClarabelMpc::new(p, ClarabelSettings::default())
-        .solve(p)
-        .clone()
-}
-
-fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
-    let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-    a.iter()
-        .zip(b)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / scale
-}
+use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
+use reference::{clarabel, rel_err};
 
 /// A warm-started closed loop of `samples` QPs driven by clarabel's first move; returns the
 /// total sweeps and the worst relative move difference to clarabel (every QP must be solved).
@@ -39,7 +26,7 @@ fn closed_loop(mut p: MpcProblem, samples: usize, settings: Settings) -> (usize,
             sol.info
         );
         let reference = clarabel(&p);
-        worst = worst.max(rel_diff(&sol.du, &reference.du));
+        worst = worst.max(rel_err(&sol.du, &reference.du));
         sweeps += sol.info.inner_iterations;
         p = next_sample(&p, &reference.du[..p.nu()]);
     }
@@ -72,7 +59,7 @@ fn dynamics_moves_reach_clarabel_at_tight_tolerance() {
         let sol = Cdal::new(&p, tight).solve(&p).clone();
         assert_eq!(sol.status, SolveStatus::Solved, "{:?}", sol.info);
         let reference = clarabel(&p);
-        let d = rel_diff(&sol.du, &reference.du);
+        let d = rel_err(&sol.du, &reference.du);
         assert!(d < 1e-6, "moves differ from clarabel by {d:e}");
     }
 }
@@ -97,7 +84,7 @@ fn dynamics_moves_respect_soft_output_pieces() {
         .solve(&p)
         .clone();
     assert_eq!(c.status, SolveStatus::Relaxed, "{:?}", c.info);
-    let d = rel_diff(&c.du, &a.du);
+    let d = rel_err(&c.du, &a.du);
     assert!(d < 1e-6, "CDAL vs condensed moves differ by {d:e}");
 }
 

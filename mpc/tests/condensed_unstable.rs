@@ -11,12 +11,13 @@
 //! unavoidable, and clarabel and both bases report them infeasible.)
 
 mod condensed_common;
+mod reference;
 
 use condensed_common::{INF, Rng, afti16, diag, next_sample, random_problem};
 use faer::Mat;
-use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
 use gmpc_mpc::condensed::{CondensedSolver, Settings};
-use gmpc_mpc::{MpcProblem, MpcSolver, Solution, SolveStatus};
+use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
+use reference::{clarabel, rel_err};
 
 fn open_loop_only() -> Settings {
     Settings {
@@ -30,21 +31,6 @@ fn always_stabilised() -> Settings {
         stabilise_above: 0.0,
         ..Default::default()
     }
-}
-
-fn clarabel(p: &MpcProblem) -> Solution {
-    ClarabelMpc::new(p, ClarabelSettings::default())
-        .solve(p)
-        .clone()
-}
-
-/// max |a − b| / max(1, ‖b‖∞).
-fn rel_error(a: &[f64], b: &[f64]) -> f64 {
-    let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-    a.iter()
-        .zip(b)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / scale
 }
 
 /// The parameters of `examples/cstr_mpc.gpm`: V, k0, E/R, ΔH, ρCp, UA, F, Caf, Tf.
@@ -141,7 +127,7 @@ fn solved_like_clarabel(solver: &mut CondensedSolver, p: &MpcProblem, what: &str
         SolveStatus::Solved,
         "{what}: the reference"
     );
-    let err = rel_error(&ours.du, &reference.du);
+    let err = rel_err(&ours.du, &reference.du);
     assert!(err <= 1e-6, "{what}: relative move error {err:e}");
     assert_feasible(p, &ours.du, what);
     let (ja, jb) = (p.objective(&ours.du), p.objective(&reference.du));
@@ -198,7 +184,7 @@ fn open_loop_fails(p: &MpcProblem) -> bool {
         "the reference solves it: {:?}",
         reference.status
     );
-    sol.status != reference.status || rel_error(&sol.du, &reference.du) > 1e-6
+    sol.status != reference.status || rel_err(&sol.du, &reference.du) > 1e-6
 }
 
 #[test]
@@ -222,7 +208,7 @@ fn the_stabilised_basis_is_the_same_qp_on_well_conditioned_problems() {
             continue;
         }
         compared += 1;
-        let err = rel_error(&b.du, &a.du);
+        let err = rel_err(&b.du, &a.du);
         assert!(err <= 1e-8, "seed {seed}: moves differ by {err:e}");
         assert!(
             (a.objective - b.objective).abs() <= 1e-9 * a.objective.abs().max(1.0),
@@ -237,7 +223,7 @@ fn the_stabilised_basis_is_the_same_qp_on_well_conditioned_problems() {
         let mut back = vec![0.0; sqp.n];
         sqp.moves(&v, &mut back);
         assert!(
-            rel_error(&back, &b.du) <= 1e-12,
+            rel_err(&back, &b.du) <= 1e-12,
             "seed {seed}: moves ↔ decision"
         );
         let n = sqp.n;
@@ -391,7 +377,7 @@ fn extended_like_clarabel(p: &MpcProblem, what: &str) -> Option<(bool, SolveStat
     );
     assert_eq!(ours.status, reference.status, "{what}");
     assert!(solver.stabilised(), "{what}: not stabilised");
-    let err = rel_error(&ours.du, &reference.du);
+    let err = rel_err(&ours.du, &reference.du);
     assert!(err <= 1e-6, "{what}: relative move error {err:e}");
     let free = p.free_moves() * p.nu();
     assert!(ours.du[free..].iter().all(|&d| d == 0.0), "{what}: blocked");

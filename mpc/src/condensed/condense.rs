@@ -14,7 +14,7 @@
 //! rebuilt only when those change (every sample under SL-MPC, once for linear MPC). The vectors
 //! (hc, bounds) are rebuilt every sample. Nothing here allocates after [`CondensedQp::new`].
 
-use super::active_set::dot;
+use super::active_set::{QpData, dot};
 use crate::MpcProblem;
 
 /// The condensed QP `min ½ z'Hz + h'z + c  s.t.  lb ≤ z ≤ ub,  lbA ≤ A z ≤ ubA` of one sample.
@@ -95,6 +95,20 @@ impl Dims {
 }
 
 impl CondensedQp {
+    /// The QP as the active-set solver takes it (borrowed).
+    pub fn data(&self) -> QpData<'_> {
+        QpData {
+            h: &self.h,
+            g: &self.g,
+            lb: &self.lb,
+            ub: &self.ub,
+            a: &self.a,
+            lba: &self.lba,
+            uba: &self.uba,
+            row_len: &self.row_len,
+        }
+    }
+
     /// A workspace for problems with the dimensions of `p` (nothing is computed yet).
     pub fn new(p: &MpcProblem) -> Self {
         let dims = Dims::of(p);

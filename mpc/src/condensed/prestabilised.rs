@@ -27,7 +27,7 @@
 //! bounds extend v by slacks ([`super::SoftCondensedQp::over_stabilised`]). Nothing allocates after
 //! [`StabilisedQp::new`].
 
-use super::active_set::dot;
+use super::active_set::{QpData, dot};
 use crate::MpcProblem;
 
 /// Relative regularisation of the LQR state weight, `ε = EPS_REL · max(max diag Q, max diag R)`,
@@ -101,6 +101,20 @@ pub struct StabilisedQp {
 }
 
 impl StabilisedQp {
+    /// The QP as the active-set solver takes it (borrowed).
+    pub fn data(&self) -> QpData<'_> {
+        QpData {
+            h: &self.h,
+            g: &self.g,
+            lb: &self.lb,
+            ub: &self.ub,
+            a: &self.a,
+            lba: &self.lba,
+            uba: &self.uba,
+            row_len: &self.row_len,
+        }
+    }
+
     /// A workspace for problems with the dimensions of `p` (nothing computed yet).
     pub fn new(p: &MpcProblem) -> Self {
         let (nx, nu, ny, t) = (p.nx(), p.nu(), p.ny(), p.horizon);

@@ -25,7 +25,7 @@
 
 use std::time::Instant;
 
-use super::active_set::{ActiveSet, ActiveSetSettings, QpData, QpStatus};
+use super::active_set::{ActiveSet, ActiveSetSettings, QpStatus};
 use super::condense::CondensedQp;
 use super::prestabilised::{StabilisedQp, cholesky_in_place};
 use super::soft::SoftCondensedQp;
@@ -177,16 +177,7 @@ impl CondensedSolver {
         let entering = std::mem::replace(&mut self.stabiliser.in_use, false);
         let refactor = matrices_changed || entering;
         let qp = &self.qp;
-        let hard_data = QpData {
-            h: &qp.h,
-            g: &qp.g,
-            lb: &qp.lb,
-            ub: &qp.ub,
-            a: &qp.a,
-            lba: &qp.lba,
-            uba: &qp.uba,
-            row_len: &qp.row_len,
-        };
+        let hard_data = qp.data();
         let data = match (&mut self.soft, &problem.soft) {
             (Some(soft), Some(weights)) => {
                 soft.update(&hard_data, problem, weights, matrices_changed);
@@ -221,16 +212,7 @@ impl CondensedSolver {
             return (QpStatus::NumericalError, 0.0);
         }
         let sqp = &st.qp;
-        let hard_data = QpData {
-            h: &sqp.h,
-            g: &sqp.g,
-            lb: &sqp.lb,
-            ub: &sqp.ub,
-            a: &sqp.a,
-            lba: &sqp.lba,
-            uba: &sqp.uba,
-            row_len: &sqp.row_len,
-        };
+        let hard_data = sqp.data();
         let data = match (&mut st.soft, &problem.soft) {
             (Some(soft), Some(weights)) => {
                 soft.update(&hard_data, problem, weights, rebuild);

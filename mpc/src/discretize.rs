@@ -10,9 +10,12 @@
 
 #![allow(non_snake_case)]
 
+mod zoh;
+
 use crate::MpcError;
-use faer::prelude::*;
 use faer::{Mat, MatRef};
+use zoh::ExpmWorkspace;
+pub use zoh::ZohWorkspace;
 
 /// How the continuous model is turned into the discrete prediction model.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -87,25 +90,21 @@ pub fn discretize(
             e: f.iter().map(|v| ts * v).collect(),
         }),
         Discretization::ZeroOrderHold => {
-            let n = nx + nu + 1;
-            let M = Mat::from_fn(n, n, |i, j| {
-                if i >= nx {
-                    0.0
-                } else if j < nx {
-                    ts * A[(i, j)]
-                } else if j < nx + nu {
-                    ts * B[(i, j - nx)]
-                } else {
-                    ts * f[i]
-                }
-            });
-            let E = expm(M.as_ref());
-            Ok(DiscreteModel {
-                Ad: Mat::from_fn(nx, nx, |i, j| E[(i, j)]),
-                Bd: Mat::from_fn(nx, nu, |i, j| E[(i, nx + j)]),
+            let mut ws = ZohWorkspace::new(nx, nu);
+            if !ws.discretise(A, B, f, ts) {
+                return Err(MpcError::Invalid {
+                    field: "ts",
+                    reason: format!("the zero-order hold e^(A·{ts}) overflows"),
+                });
+            }
+            let mut model = DiscreteModel {
+                Ad: Mat::zeros(nx, nx),
+                Bd: Mat::zeros(nx, nu),
                 Cd,
-                e: (0..nx).map(|i| E[(i, nx + nu)]).collect(),
-            })
+                e: vec![0.0; nx],
+            };
+            ws.write(&mut model.Ad, &mut model.Bd, &mut model.e);
+            Ok(model)
         }
     }
 }
@@ -132,37 +131,17 @@ fn check_dims(field: &'static str, m: MatRef<'_, f64>, r: usize, c: usize) -> Re
 }
 
 /// The matrix exponential of a square matrix with finite entries (scaling and squaring, [6/6]
-/// Padé; see the module doc).
+/// Padé; see the module doc). Allocates its workspace; [`ZohWorkspace`] reuses one.
 pub fn expm(M: MatRef<'_, f64>) -> Mat<f64> {
     let n = M.nrows();
-    let norm1 = (0..n)
-        .map(|j| (0..n).map(|i| M[(i, j)].abs()).sum::<f64>())
-        .fold(0.0, f64::max);
-    // Smallest s ≥ 0 with ‖M‖₁ / 2^s ≤ ½.
-    let mut s = 0i32;
-    while norm1 / 2f64.powi(s) > 0.5 {
-        s += 1;
+    let mut ws = ExpmWorkspace::new(n);
+    for j in 0..n {
+        for i in 0..n {
+            ws.x[j * n + i] = M[(i, j)];
+        }
     }
-    let scale = 2f64.powi(-s);
-    let X = Mat::from_fn(n, n, |i, j| scale * M[(i, j)]);
-    // Padé [q/q] coefficients c_k = (2q−k)! q! / ((2q)! k! (q−k)!), q = 6.
-    let q = 6usize;
-    let mut c = 1.0;
-    let mut N = Mat::<f64>::identity(n, n);
-    let mut Dn = Mat::<f64>::identity(n, n);
-    let mut P = Mat::<f64>::identity(n, n);
-    for k in 1..=q {
-        c *= (q - k + 1) as f64 / (k as f64 * (2 * q - k + 1) as f64);
-        P = &X * &P;
-        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-        N = &N + Mat::from_fn(n, n, |i, j| c * P[(i, j)]);
-        Dn = &Dn + Mat::from_fn(n, n, |i, j| sign * c * P[(i, j)]);
-    }
-    let mut E = Dn.partial_piv_lu().solve(&N);
-    for _ in 0..s {
-        E = &E * &E;
-    }
-    E
+    ws.exponentiate();
+    Mat::from_fn(n, n, |i, j| ws.num[j * n + i])
 }
 
 #[cfg(test)]
@@ -232,5 +211,74 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("`D`"), "{err}");
+    }
+
+    /// The workspace against the allocating `discretize` (its own workspace: equal bits) on the
+    /// AFTI-16 model (mpc.md §5.1) plus a drift, and the published Ad and Bd entries.
+    #[test]
+    fn workspace_matches_discretize_and_the_published_afti16_entries() {
+        let a = [
+            [-0.0151, -60.5651, 0.0, -32.174],
+            [-0.0001, -1.3411, 0.9929, 0.0],
+            [0.00018, 43.2541, -0.86939, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+        ];
+        let b = [
+            [-2.516, -13.136],
+            [-0.1689, -0.2514],
+            [-17.251, -1.5766],
+            [0.0, 0.0],
+        ];
+        let A = Mat::from_fn(4, 4, |i, j| a[i][j]);
+        let B = Mat::from_fn(4, 2, |i, j| b[i][j]);
+        let C = Mat::from_fn(1, 4, |_, j| f64::from(u8::from(j == 1)));
+        let f = [0.3, -0.1, 2.0, 0.05];
+        let reference = discretize(
+            A.as_ref(),
+            B.as_ref(),
+            C.as_ref(),
+            None,
+            &f,
+            0.05,
+            Discretization::ZeroOrderHold,
+        )
+        .unwrap();
+        let mut ws = ZohWorkspace::new(4, 2);
+        let (mut Ad, mut Bd, mut e) = (Mat::zeros(4, 4), Mat::zeros(4, 2), vec![0.0; 4]);
+        assert!(ws.discretise(A.as_ref(), B.as_ref(), &f, 0.05));
+        ws.write(&mut Ad, &mut Bd, &mut e);
+        for i in 0..4 {
+            for j in 0..4 {
+                assert!(
+                    (Ad[(i, j)] - reference.Ad[(i, j)]).abs() < 1e-13,
+                    "Ad {i},{j}"
+                );
+            }
+            for j in 0..2 {
+                assert!(
+                    (Bd[(i, j)] - reference.Bd[(i, j)]).abs() < 1e-13,
+                    "Bd {i},{j}"
+                );
+            }
+            assert!((e[i] - reference.e[i]).abs() < 1e-13, "e {i}");
+        }
+        assert!((Ad[(0, 1)] + 3.008305).abs() < 1e-6);
+        assert!((Bd[(2, 0)] + 0.867885).abs() < 1e-6);
+    }
+
+    /// A scalar system has the closed form Ad = e^{a Ts}, Bd = (e^{a Ts} − 1) b / a.
+    #[test]
+    fn scalar_closed_form_with_a_large_norm() {
+        let (a, b, f, ts) = (-40.0, 3.0, 5.0, 0.5);
+        let mut ws = ZohWorkspace::new(1, 1);
+        let (mut Ad, mut Bd, mut e) = (Mat::zeros(1, 1), Mat::zeros(1, 1), vec![0.0]);
+        let A = Mat::from_fn(1, 1, |_, _| a);
+        let B = Mat::from_fn(1, 1, |_, _| b);
+        assert!(ws.discretise(A.as_ref(), B.as_ref(), &[f], ts));
+        ws.write(&mut Ad, &mut Bd, &mut e);
+        let ead = (a * ts).exp();
+        assert!((Ad[(0, 0)] - ead).abs() < 1e-14);
+        assert!((Bd[(0, 0)] - (ead - 1.0) * b / a).abs() < 1e-14);
+        assert!((e[0] - (ead - 1.0) * f / a).abs() < 1e-14);
     }
 }

@@ -10,7 +10,7 @@
 //! models taken where their LINEARISE tasks ran ([`models`]).
 //!
 //! Allocation: after a controller's first sample, a sample allocates nothing (the linearizer,
-//! the in-place Euler or [`zoh`] discretisation, the problem update, the condensed and CDAL
+//! the in-place Euler or [`ZohWorkspace`] discretisation, the problem update, the condensed and CDAL
 //! solves and the record, whose buffers come from a pool filled by
 //! [`ControllerBank::reserve_samples`]); `tests/control_alloc.rs` counts it. Clarabel builds its
 //! problem per solve and allocates.
@@ -21,8 +21,6 @@
 // module location would differ.
 #[path = "bank/models.rs"]
 pub mod models;
-#[path = "bank/zoh.rs"]
-pub mod zoh;
 
 use super::config::{ControllerConfig, Discretization, Linearisation, SolverKind};
 use faer::Mat;
@@ -32,6 +30,7 @@ use gmpc_compiler::linearize::{
     DaeOutput, LinearModel, LinearizeOptions, Linearizer, StateSelection, guess_point,
 };
 use gmpc_compiler::tape::SlotKind;
+use gmpc_mpc::discretize::ZohWorkspace;
 use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
 use gmpc_runtime::SampleHook;
 use std::path::PathBuf;
@@ -117,7 +116,7 @@ pub struct Controller {
     pub(crate) problem: Option<MpcProblem>,
     /// Whether `problem`'s weights were validated (once: they never change).
     validated: bool,
-    zoh: Option<zoh::ZohWorkspace>,
+    zoh: Option<ZohWorkspace>,
     /// Scratch: the affine drift f of the ZOH discretisation.
     drift: Vec<f64>,
     solver: Option<Box<dyn MpcSolver>>,
@@ -471,7 +470,7 @@ impl Controller {
                 }
                 let zoh = match &mut self.zoh {
                     Some(z) if z.fits(nx, nmv) => z,
-                    slot => slot.insert(zoh::ZohWorkspace::new(nx, nmv)),
+                    slot => slot.insert(ZohWorkspace::new(nx, nmv)),
                 };
                 let finite = zoh.discretise(fr.A.as_ref(), fr.B.subcols(0, nmv), drift, ts);
                 zoh.write(&mut problem.Ad, &mut problem.Bd, &mut problem.e);

@@ -1,45 +1,45 @@
-//! Exact zero-order-hold discretisation (`mpc.md` §1) in a workspace built once, so that a
-//! `Discretisation := "zoh"` controller re-discretises every sample without allocating.
+//! The matrix exponential and the exact zero-order hold in workspaces built once, so that a
+//! controller re-discretising every sample does not allocate; [`super::expm`] and
+//! [`super::discretize`] use the same code with a workspace of their own.
 //!
-//! With `M = Ts·[[A, B, f], [0, 0, 0]]` ((nx+nu+1)², B the manipulated columns, f the affine
-//! drift), `e^M = [[Ad, Bd, e], [0, I, 0]]`: `Ad = e^{A Ts}`, `Bd = ∫₀^Ts e^{As} ds B` and
-//! `e = ∫₀^Ts e^{As} ds f`. The exponential is the same scaling-and-squaring [6/6] Padé as
-//! `gmpc_mpc::discretize::expm` (which allocates its matrices), on flat column-major buffers
-//! with an LU with partial pivoting for the Padé quotient.
+//! Scaling and squaring with the [6/6] Padé approximant of the parent module's doc, on flat
+//! column-major buffers with an LU with partial pivoting for the Padé quotient.
 
 #![allow(non_snake_case)]
 
 use faer::{Mat, MatRef};
 
-/// Buffers for one model size.
+/// Buffers for the exponential of one n×n matrix.
+#[derive(Clone, Debug)]
+pub(crate) struct ExpmWorkspace {
+    n: usize,
+    /// The argument (column-major), overwritten by the scaled matrix.
+    pub(crate) x: Vec<f64>,
+    power: Vec<f64>,
+    next: Vec<f64>,
+    /// The result `e^x` (column-major) after [`ExpmWorkspace::exponentiate`].
+    pub(crate) num: Vec<f64>,
+    den: Vec<f64>,
+    pivots: Vec<usize>,
+}
+
+/// Buffers for one model size: `e^M` of the augmented `M = Ts·[[A, B, f], [0, 0, 0]]`
+/// ((nx+nu+1)², B the manipulated columns, f the affine drift), whose top block row is
+/// `[Ad, Bd, e]`.
+#[derive(Clone, Debug)]
 pub struct ZohWorkspace {
     nx: usize,
     nu: usize,
-    /// Order n = nx + nu + 1 of the augmented matrix.
-    n: usize,
-    x: Vec<f64>,
-    power: Vec<f64>,
-    next: Vec<f64>,
-    num: Vec<f64>,
-    den: Vec<f64>,
-    pivots: Vec<usize>,
+    expm: ExpmWorkspace,
 }
 
 impl ZohWorkspace {
     /// A workspace for `nx` states and `nu` (manipulated) inputs.
     pub fn new(nx: usize, nu: usize) -> Self {
-        let n = nx + nu + 1;
-        let buf = || vec![0.0; n * n];
         Self {
             nx,
             nu,
-            n,
-            x: buf(),
-            power: buf(),
-            next: buf(),
-            num: buf(),
-            den: buf(),
-            pivots: vec![0; n],
+            expm: ExpmWorkspace::new(nx + nu + 1),
         }
     }
 
@@ -59,7 +59,7 @@ impl ZohWorkspace {
         f: &[f64],
         ts: f64,
     ) -> bool {
-        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        let (nx, nu, n) = (self.nx, self.nu, self.expm.n);
         let finite = (0..nx).all(|i| {
             f[i].is_finite()
                 && (0..nx).all(|j| A[(i, j)].is_finite())
@@ -68,10 +68,11 @@ impl ZohWorkspace {
         if !(finite && ts.is_finite()) {
             return false;
         }
-        self.x.fill(0.0);
+        let x = &mut self.expm.x;
+        x.fill(0.0);
         for j in 0..n {
             for i in 0..nx {
-                self.x[j * n + i] = ts
+                x[j * n + i] = ts
                     * if j < nx {
                         A[(i, j)]
                     } else if j < nx + nu {
@@ -81,14 +82,14 @@ impl ZohWorkspace {
                     };
             }
         }
-        self.exponential();
-        self.num.iter().all(|v| v.is_finite())
+        self.expm.exponentiate();
+        self.expm.num.iter().all(|v| v.is_finite())
     }
 
     /// The last [`ZohWorkspace::discretise`]'s `Ad`, `Bd` and `e`.
     pub fn write(&self, Ad: &mut Mat<f64>, Bd: &mut Mat<f64>, e: &mut [f64]) {
-        let (nx, nu, n) = (self.nx, self.nu, self.n);
-        let E = &self.num;
+        let (nx, nu, n) = (self.nx, self.nu, self.expm.n);
+        let E = &self.expm.num;
         for i in 0..nx {
             for j in 0..nx {
                 Ad[(i, j)] = E[j * n + i];
@@ -99,9 +100,24 @@ impl ZohWorkspace {
             e[i] = E[(nx + nu) * n + i];
         }
     }
+}
+
+impl ExpmWorkspace {
+    pub(crate) fn new(n: usize) -> Self {
+        let buf = || vec![0.0; n * n];
+        Self {
+            n,
+            x: buf(),
+            power: buf(),
+            next: buf(),
+            num: buf(),
+            den: buf(),
+            pivots: vec![0; n],
+        }
+    }
 
     /// `e^X` of `self.x` into `self.num` (X is overwritten by the scaled matrix).
-    fn exponential(&mut self) {
+    pub(crate) fn exponentiate(&mut self) {
         let n = self.n;
         let norm1 = (0..n)
             .map(|j| {
@@ -217,80 +233,5 @@ fn lu_solve_columns(lu: &[f64], piv: &[usize], b: &mut [f64], n: usize) {
                 col[i] -= lu[k * n + i] * v;
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use gmpc_mpc::discretize::{Discretization, discretize};
-
-    /// Against the mpc crate's allocating ZOH on the AFTI-16 model (mpc.md §5.1) plus a drift,
-    /// and the published Ad entries.
-    #[test]
-    fn matches_the_mpc_crates_zoh_on_afti16() {
-        let a = [
-            [-0.0151, -60.5651, 0.0, -32.174],
-            [-0.0001, -1.3411, 0.9929, 0.0],
-            [0.00018, 43.2541, -0.86939, 0.0],
-            [0.0, 0.0, 1.0, 0.0],
-        ];
-        let b = [
-            [-2.516, -13.136],
-            [-0.1689, -0.2514],
-            [-17.251, -1.5766],
-            [0.0, 0.0],
-        ];
-        let A = Mat::from_fn(4, 4, |i, j| a[i][j]);
-        let B = Mat::from_fn(4, 2, |i, j| b[i][j]);
-        let C = Mat::from_fn(1, 4, |_, j| f64::from(u8::from(j == 1)));
-        let f = [0.3, -0.1, 2.0, 0.05];
-        let reference = discretize(
-            A.as_ref(),
-            B.as_ref(),
-            C.as_ref(),
-            None,
-            &f,
-            0.05,
-            Discretization::ZeroOrderHold,
-        )
-        .unwrap();
-        let mut ws = ZohWorkspace::new(4, 2);
-        let (mut Ad, mut Bd, mut e) = (Mat::zeros(4, 4), Mat::zeros(4, 2), vec![0.0; 4]);
-        assert!(ws.discretise(A.as_ref(), B.as_ref(), &f, 0.05));
-        ws.write(&mut Ad, &mut Bd, &mut e);
-        for i in 0..4 {
-            for j in 0..4 {
-                assert!(
-                    (Ad[(i, j)] - reference.Ad[(i, j)]).abs() < 1e-13,
-                    "Ad {i},{j}"
-                );
-            }
-            for j in 0..2 {
-                assert!(
-                    (Bd[(i, j)] - reference.Bd[(i, j)]).abs() < 1e-13,
-                    "Bd {i},{j}"
-                );
-            }
-            assert!((e[i] - reference.e[i]).abs() < 1e-13, "e {i}");
-        }
-        assert!((Ad[(0, 1)] + 3.008305).abs() < 1e-6);
-        assert!((Bd[(2, 0)] + 0.867885).abs() < 1e-6);
-    }
-
-    /// A scalar system has the closed form Ad = e^{a Ts}, Bd = (e^{a Ts} − 1) b / a.
-    #[test]
-    fn scalar_closed_form_with_a_large_norm() {
-        let (a, b, f, ts) = (-40.0, 3.0, 5.0, 0.5);
-        let mut ws = ZohWorkspace::new(1, 1);
-        let (mut Ad, mut Bd, mut e) = (Mat::zeros(1, 1), Mat::zeros(1, 1), vec![0.0]);
-        let A = Mat::from_fn(1, 1, |_, _| a);
-        let B = Mat::from_fn(1, 1, |_, _| b);
-        assert!(ws.discretise(A.as_ref(), B.as_ref(), &[f], ts));
-        ws.write(&mut Ad, &mut Bd, &mut e);
-        let ead = (a * ts).exp();
-        assert!((Ad[(0, 0)] - ead).abs() < 1e-14);
-        assert!((Bd[(0, 0)] - (ead - 1.0) * b / a).abs() < 1e-14);
-        assert!((e[0] - (ead - 1.0) * f / a).abs() < 1e-14);
     }
 }

@@ -13,10 +13,13 @@
 
 use gmpc_mpc::cdal::{Cdal, Settings};
 use gmpc_mpc::{MpcProblem, MpcSolver};
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::sync::OnceLock;
+
+#[path = "../mpc/benches/common/c_timing.rs"]
+mod c_timing;
+use c_timing::time_generated_c;
 
 const STEPS: usize = 200;
 
@@ -134,105 +137,8 @@ fn setup() -> &'static Setup {
     })
 }
 
-const TIMING_MAIN: &str = r#"#include <stdio.h>
-#include <time.h>
-#include "cstr_mpc.h"
-#define REC (CSTR_MPC_NX + CSTR_MPC_NU + CSTR_MPC_NY)
-static double recs[200][REC];
-int main(void)
-{
-    double u[CSTR_MPC_NU], sink = 0.0;
-    int n = 0, i, rep, reps = 0;
-    clock_t start;
-    double elapsed;
-    while (n < 200) {
-        for (i = 0; i < REC; ++i) {
-            if (scanf("%lf", &recs[n][i]) != 1) {
-                goto done;
-            }
-        }
-        n++;
-    }
-done:
-    start = clock();
-    do {
-        cstr_mpc_reset();
-        for (rep = 0; rep < n; ++rep) {
-            (void)cstr_mpc_step(recs[rep], recs[rep] + CSTR_MPC_NX,
-                                recs[rep] + CSTR_MPC_NX + CSTR_MPC_NU, u);
-            sink += u[0];
-        }
-        reps++;
-        elapsed = (double)(clock() - start) / CLOCKS_PER_SEC;
-    } while (elapsed < 2.0);
-    printf("%.3f us/step over %d steps (checksum %.17g)\n", 1e6 * elapsed / (reps * n), reps * n, sink);
-    return 0;
-}
-"#;
-
 fn c_side(s: &Setup) -> Option<()> {
-    Command::new("gcc").arg("--version").output().ok()?;
-    std::fs::write(s.dir.join("timing.c"), TIMING_MAIN).ok()?;
-    let flags = [
-        "-std=c99",
-        "-Wall",
-        "-Wextra",
-        "-Werror",
-        "-pedantic",
-        "-O2",
-    ];
-    let (obj, exe) = (s.dir.join("cstr_mpc.o"), s.dir.join("timing"));
-    let ok = Command::new("gcc")
-        .args(flags)
-        .arg("-c")
-        .arg(s.dir.join("cstr_mpc.c"))
-        .arg("-o")
-        .arg(&obj)
-        .status()
-        .ok()?
-        .success()
-        && Command::new("gcc")
-            .args(flags)
-            .arg(s.dir.join("timing.c"))
-            .arg(&obj)
-            .arg("-o")
-            .arg(&exe)
-            .arg("-lm")
-            .status()
-            .ok()?
-            .success();
-    if !ok {
-        println!("cstr: gcc failed");
-        return None;
-    }
-    let size = Command::new("size").arg(&obj).output().ok()?;
-    println!(
-        "cstr: size of the -O2 object:\n{}",
-        String::from_utf8_lossy(&size.stdout)
-    );
-    let input: String = s
-        .records
-        .iter()
-        .map(|r| {
-            r.iter()
-                .map(|v| format!("{v:e}"))
-                .collect::<Vec<_>>()
-                .join(" ")
-                + "\n"
-        })
-        .collect();
-    let mut child = Command::new(&exe)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .ok()?;
-    child.stdin.take()?.write_all(input.as_bytes()).ok()?;
-    let out = child.wait_with_output().ok()?;
-    println!(
-        "cstr: generated C (gcc -O2): {}",
-        String::from_utf8_lossy(&out.stdout).trim()
-    );
-    Some(())
+    time_generated_c(&s.dir, "cstr", &s.records)
 }
 
 fn main() {

@@ -10,8 +10,10 @@ use gmpc_mpc::MpcSolver;
 use gmpc_mpc::cdal::{Cdal, Settings};
 use gmpc_mpc::codegen::{ControllerSpec, generate};
 use gmpc_mpc::test_problems::{afti16, mass_spring_chain, next_sample};
-use std::io::Write;
-use std::process::{Command, Stdio};
+
+#[path = "common/c_timing.rs"]
+mod c_timing;
+use c_timing::time_generated_c;
 
 const STEPS: usize = 200;
 
@@ -41,114 +43,16 @@ fn closed_loop(p0: &MpcProblem) -> Vec<MpcProblem> {
     out
 }
 
-const TIMING_MAIN: &str = r#"#include <stdio.h>
-#include <time.h>
-#include "@name@_mpc.h"
-#define REC (@N@_MPC_NX + @N@_MPC_NU + @N@_MPC_NY)
-static double recs[200][REC];
-int main(void)
-{
-    double u[@N@_MPC_NU], sink = 0.0;
-    int n = 0, i, rep, reps = 0;
-    clock_t start;
-    double elapsed;
-    while (n < 200) {
-        for (i = 0; i < REC; ++i) {
-            if (scanf("%lf", &recs[n][i]) != 1) {
-                goto done;
-            }
-        }
-        n++;
-    }
-done:
-    start = clock();
-    do {
-        @name@_mpc_reset();
-        for (rep = 0; rep < n; ++rep) {
-            (void)@name@_mpc_step(recs[rep], recs[rep] + @N@_MPC_NX,
-                                  recs[rep] + @N@_MPC_NX + @N@_MPC_NU, u);
-            sink += u[0];
-        }
-        reps++;
-        elapsed = (double)(clock() - start) / CLOCKS_PER_SEC;
-    } while (elapsed < 2.0);
-    printf("%.3f us/step over %d steps (checksum %g)\n", 1e6 * elapsed / (reps * n), reps * n, sink);
-    return 0;
-}
-"#;
-
 fn c_side(name: &str, p: &MpcProblem, loop_problems: &[MpcProblem]) -> Option<()> {
-    Command::new("gcc").arg("--version").output().ok()?;
     let dir = tempfile::tempdir().ok()?;
     let code = generate(&ControllerSpec::new(name, p.clone(), Settings::default())).ok()?;
     std::fs::write(dir.path().join(&code.header_name), &code.header).ok()?;
     std::fs::write(dir.path().join(&code.source_name), &code.source).ok()?;
-    let main = TIMING_MAIN
-        .replace("@name@", name)
-        .replace("@N@", &name.to_ascii_uppercase());
-    std::fs::write(dir.path().join("timing.c"), main).ok()?;
-    let obj = dir.path().join("ctl.o");
-    let exe = dir.path().join("timing");
-    let flags = [
-        "-std=c99",
-        "-Wall",
-        "-Wextra",
-        "-Werror",
-        "-pedantic",
-        "-O2",
-    ];
-    let ok = Command::new("gcc")
-        .args(flags)
-        .arg("-c")
-        .arg(dir.path().join(&code.source_name))
-        .arg("-o")
-        .arg(&obj)
-        .status()
-        .ok()?
-        .success()
-        && Command::new("gcc")
-            .args(flags)
-            .arg(dir.path().join("timing.c"))
-            .arg(&obj)
-            .arg("-o")
-            .arg(&exe)
-            .arg("-lm")
-            .status()
-            .ok()?
-            .success();
-    if !ok {
-        eprintln!("{name}: gcc failed");
-        return None;
-    }
-    let size = Command::new("size").arg(&obj).output().ok()?;
-    println!(
-        "{name}: size of the -O2 object:\n{}",
-        String::from_utf8_lossy(&size.stdout)
-    );
-    let input: String = loop_problems
+    let records: Vec<Vec<f64>> = loop_problems
         .iter()
-        .map(|q| {
-            let v: Vec<String> =
-                q.x0.iter()
-                    .chain(&q.u_prev)
-                    .chain(&q.dr)
-                    .map(|x| format!("{x:e}"))
-                    .collect();
-            v.join(" ") + "\n"
-        })
+        .map(|q| q.x0.iter().chain(&q.u_prev).chain(&q.dr).copied().collect())
         .collect();
-    let mut child = Command::new(&exe)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .ok()?;
-    child.stdin.take()?.write_all(input.as_bytes()).ok()?;
-    let out = child.wait_with_output().ok()?;
-    println!(
-        "{name}: generated C (gcc -O2): {}",
-        String::from_utf8_lossy(&out.stdout).trim()
-    );
-    Some(())
+    time_generated_c(dir.path(), name, &records)
 }
 
 fn main() {

@@ -445,6 +445,13 @@ proptest! {
                 if !sweep.is_finite() || !generic.is_finite() || !o.re.is_finite() {
                     continue;
                 }
+                // A comparison at a tie within rounding (two spellings of tan(v) whose f64 and
+                // Dual64 evaluations differ by an ulp) may pick different IF branches in the two
+                // paths; the values then differ by more than rounding, and the derivatives are
+                // of different branches. Compare derivatives only where both took the same one.
+                if (o.re - plain[i]).abs() > 1e-9 * plain[i].abs().max(1.0) {
+                    continue;
+                }
                 // Rounding in the chain rule scales with the value as well as with the derivative:
                 // `x^x` with an `x` whose exact derivative cancels to zero (`v3 / (c·v3)`) leaves
                 // eps·|f|-sized noise that either path may or may not cancel exactly.

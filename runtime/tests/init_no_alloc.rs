@@ -2,9 +2,9 @@
 //! faer's sparse LU: on a 1000-unknown algebraic chain (the discretised Bratu problem, one
 //! strongly connected block) the allocations of a solve do not depend on how many Newton
 //! iterations it takes — the same start solved to a loose and to the default tolerance
-//! allocate the same (counting global allocator; one test in this file so no other test
-//! thread allocates while the count is taken). The solution is checked against the published
-//! value of Bratu's problem at λ = 1.
+//! allocate the same (counting global allocator; one test in this file, each count the least
+//! of three solves). The solution is checked against the published value of Bratu's problem
+//! at λ = 1.
 
 use std::alloc::System;
 
@@ -49,8 +49,17 @@ fn newton_iterations_on_a_large_sparse_block_do_not_allocate() {
         n: 1000,
         lambda: 1.0,
     };
-    let (loose, loose_iterations, y_loose) = counted_solve(&dae, 0.3);
-    let (tight, tight_iterations, y) = counted_solve(&dae, 1e-10);
+    // The counter is global: another thread (faer's workers, the test harness) may allocate
+    // during a count (126 against 122 once), so each count is the least of three solves — an
+    // allocation per Newton iteration shows in every repetition (as `mpc/tests/cdal_no_alloc.rs`).
+    let least = |rtol: f64| {
+        let runs: Vec<_> = (0..3).map(|_| counted_solve(&dae, rtol)).collect();
+        let fewest = runs.iter().map(|r| r.0).min().unwrap();
+        let (_, iterations, y) = runs.into_iter().next().unwrap();
+        (fewest, iterations, y)
+    };
+    let (loose, loose_iterations, y_loose) = least(0.3);
+    let (tight, tight_iterations, y) = least(1e-10);
     assert!(
         tight_iterations > loose_iterations,
         "the tight tolerance needs more iterations: {loose_iterations} vs {tight_iterations}"

@@ -5,12 +5,19 @@
 //! ∂F/∂x is tridiagonal (3 colours); ∂F/∂(x', x) has 4. The Jacobian/residual time ratio is the
 //! figure of merit: about colours + 1 with one K-wide pass, independent of n.
 //!
+//! `flash_*`: the 283-unknown flash drum of `examples/flash.gpm` (process `FlashSLMPC`) at its
+//! steady state — the residual the runtime evaluates ~12 times per SL-MPC sample, and the sparse
+//! Jacobians of that sample: ∂F/∂(x, x', z) as the runtime takes it and ∂F/∂(x', z), ∂F/∂(x, u)
+//! as the linearizer takes them, each at K = 4, 8 and 16 directions per pass.
+//!
 //! Run: `cargo bench -p gmpc-compiler --bench eval`
 
 use divan::Bencher;
 use gmpc_compiler::ad::{SparseJacobian, SparsityPattern, color_columns};
 use gmpc_compiler::expr::{ExprArena, ExprId, Leaf, VarId};
+use gmpc_compiler::linearize::guess_point;
 use gmpc_compiler::tape::{SlotId, SlotKind, SlotLayout, Tape};
+use gmpc_compiler::{Library, compile};
 use num_dual::{Dual64, DualSVec64};
 
 fn main() {
@@ -182,4 +189,100 @@ fn pattern_and_coloring(bencher: Bencher, n: u32) {
         let p = SparsityPattern::of_tape(&tape, &wrt);
         color_columns(&p)
     });
+}
+
+/// The flash DAE's residual tape, its layout and its steady state (parameters included).
+struct Flash {
+    tape: Tape,
+    layout: SlotLayout,
+    point: Vec<f64>,
+}
+
+fn flash() -> Flash {
+    use gmpc_runtime::{CompiledDae, InitSpec, InitialSystem, initialise};
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/flash.gpm");
+    let library = Library::single(
+        "flash.gpm",
+        std::fs::read_to_string(path).expect("flash.gpm"),
+    );
+    let dae = compile(&library, Some("FlashSLMPC"))
+        .unwrap_or_else(|d| panic!("flash.gpm does not compile: {d:?}"))
+        .dae;
+    let layout = dae.slot_layout();
+    let roots: Vec<ExprId> = dae.equations.iter().map(|e| e.residual).collect();
+    let tape = Tape::compile(&dae.arena, &roots, &layout).expect("all leaves mapped");
+    let model = CompiledDae::new(&dae).expect("flash compiles for the runtime");
+    let system = InitialSystem::new(&model).expect("initial system");
+    let blocks = system.blocks();
+    let mut y = model.default_guess();
+    let u = model.system().input_values.clone();
+    initialise(
+        &system,
+        0.0,
+        &mut y,
+        &u,
+        &InitSpec::fixed(0),
+        blocks.as_deref(),
+        &Default::default(),
+    )
+    .expect("steady state");
+    // y = [x; x'; z] → slots; inputs, parameters and time from the guess.
+    let mut point = guess_point(&dae, &layout, 0.0);
+    let nx = dae.states.len();
+    let y_vars = dae.states.iter().map(|&x| Leaf::Var(x));
+    let y_ders = dae.states.iter().map(|&x| Leaf::Der(x));
+    let y_algs = dae.algebraics.iter().map(|&z| Leaf::Var(z));
+    for (leaf, &v) in y_vars.chain(y_ders).chain(y_algs).zip(&y) {
+        point[layout.slot(leaf).expect("y leaf has a slot").index()] = v;
+    }
+    debug_assert_eq!(y.len(), 2 * nx + dae.algebraics.len());
+    Flash {
+        tape,
+        layout,
+        point,
+    }
+}
+
+#[divan::bench(sample_count = 2000)]
+fn flash_residual(bencher: Bencher) {
+    let f = flash();
+    let mut ws = f.tape.workspace::<f64>();
+    let mut out = vec![0.0; f.tape.n_outputs()];
+    bencher.bench_local(|| {
+        f.tape
+            .eval(divan::black_box(&f.point), &mut ws, &mut out)
+            .expect("sizes match");
+    });
+}
+
+fn flash_jacobian<const K: usize>(bencher: Bencher, kinds: &[SlotKind]) {
+    let f = flash();
+    let wrt = f.layout.slots_of_kind(kinds);
+    let mut jac = SparseJacobian::<K>::new(&f.tape, &wrt).expect("valid slots");
+    bencher.bench_local(|| {
+        jac.evaluate(&f.tape, divan::black_box(&f.point))
+            .expect("sizes match");
+    });
+}
+
+const RUNTIME_WRT: [SlotKind; 3] = [SlotKind::State, SlotKind::Derivative, SlotKind::Algebraic];
+const LINEARIZER_W: [SlotKind; 2] = [SlotKind::Derivative, SlotKind::Algebraic];
+const LINEARIZER_V: [SlotKind; 2] = [SlotKind::State, SlotKind::Input];
+
+/// ∂F/∂(x, x', z), the runtime's Newton matrix.
+#[divan::bench(sample_count = 500, consts = [4, 8, 16])]
+fn flash_jacobian_runtime<const K: usize>(bencher: Bencher) {
+    flash_jacobian::<K>(bencher, &RUNTIME_WRT);
+}
+
+/// ∂F/∂(x', z), the linearizer's `jac_w`.
+#[divan::bench(sample_count = 500, consts = [4, 8, 16])]
+fn flash_jacobian_w<const K: usize>(bencher: Bencher) {
+    flash_jacobian::<K>(bencher, &LINEARIZER_W);
+}
+
+/// ∂F/∂(x, u), the linearizer's `jac_v`.
+#[divan::bench(sample_count = 500, consts = [4, 8, 16])]
+fn flash_jacobian_v<const K: usize>(bencher: Bencher) {
+    flash_jacobian::<K>(bencher, &LINEARIZER_V);
 }

@@ -11,6 +11,11 @@
 //!   order with our active-set solver, timing each solve in-process, so that DAQP and qpOASES
 //!   are measured on identical QPs in the same run. `--no-dual-residual` skips the final
 //!   residual certificate (`ActiveSetSettings::compute_dual_residual`).
+//! - `<binary> slmpc` — the SL-MPC case (a new model every sample): per-sample median / p95 of
+//!   the full `MpcSolver::solve`, and of its parts (`CondensedQp::update` with the matrices
+//!   rebuilt, `ActiveSet::solve` with a refactorisation), on a flash-drum sequence (two real
+//!   `gmpc simulate --dump-qp` problems of `examples/flash.gpm`, the model interpolated between
+//!   them sample by sample) and on AFTI-16 with a perturbed model every sample.
 
 #![allow(non_snake_case)]
 
@@ -117,6 +122,146 @@ const PROBLEMS: &[&str] = &[
     "massspring_nx16_T10",
     "massspring_nx64_T10",
 ];
+
+/// A real flash-drum SL-MPC problem (`examples/flash.gpm`, process FlashSLMPC, sample `k`).
+fn flash_problem(k: usize) -> MpcProblem {
+    let text = match k {
+        100 => include_str!("../tests/condensed_data/flash_slmpc_qp_100.json"),
+        _ => include_str!("../tests/condensed_data/flash_slmpc_qp_5000.json"),
+    };
+    gmpc_mpc::file::parse_problem(text).expect("flash QP file parses")
+}
+
+/// 200 SL-MPC problems with a new model each: the flash model interpolated between samples 100
+/// and 5000 of the real run (reference and bounds as well), or AFTI-16 (T = 10) with every
+/// entry of (Ad, Bd) perturbed by a relative 1e-3 and the states of a closed loop.
+fn sl_sequence(name: &str) -> Vec<MpcProblem> {
+    let mut rng = Rng::new(5);
+    match name {
+        "flash_T10" => {
+            let (a, b) = (flash_problem(100), flash_problem(5000));
+            let mix = |x: f64, y: f64, s: f64| x + s * (y - x);
+            (0..SAMPLES)
+                .map(|k| {
+                    let s = k as f64 / (SAMPLES - 1) as f64;
+                    let mut p = a.clone();
+                    let mix_mat = |m: &mut Mat<f64>, o: &Mat<f64>| {
+                        for i in 0..m.nrows() {
+                            for j in 0..m.ncols() {
+                                m[(i, j)] = mix(m[(i, j)], o[(i, j)], s);
+                            }
+                        }
+                    };
+                    mix_mat(&mut p.Ad, &b.Ad);
+                    mix_mat(&mut p.Bd, &b.Bd);
+                    mix_mat(&mut p.Cd, &b.Cd);
+                    for (v, o) in [
+                        (&mut p.e, &b.e),
+                        (&mut p.dr, &b.dr),
+                        (&mut p.u_min, &b.u_min),
+                        (&mut p.u_max, &b.u_max),
+                    ] {
+                        for (x, y) in v.iter_mut().zip(o) {
+                            *x = mix(*x, *y, s);
+                        }
+                    }
+                    p
+                })
+                .collect()
+        }
+        "afti16_T10" => {
+            let base = afti16_harness(10);
+            let mut p = base.clone();
+            let mut solver = CondensedSolver::new(&p, Settings::default()).expect("valid");
+            let mut out = Vec::with_capacity(SAMPLES);
+            for k in 0..SAMPLES {
+                p.dr = if k < 100 {
+                    vec![0.0, 10.0]
+                } else {
+                    vec![0.0, 0.0]
+                };
+                for i in 0..p.nx() {
+                    for j in 0..p.nx() {
+                        p.Ad[(i, j)] = base.Ad[(i, j)] * (1.0 + rng.range(-1e-3, 1e-3));
+                    }
+                    for j in 0..p.nu() {
+                        p.Bd[(i, j)] = base.Bd[(i, j)] * (1.0 + rng.range(-1e-3, 1e-3));
+                    }
+                }
+                out.push(p.clone());
+                let du0 = solver.solve(&p).first_move(p.nu()).to_vec();
+                next_sample(&mut p, &du0);
+            }
+            out
+        }
+        other => panic!("unknown SL-MPC benchmark problem {other}"),
+    }
+}
+
+const SL_PROBLEMS: &[&str] = &["flash_T10", "afti16_T10"];
+
+#[divan::bench(args = SL_PROBLEMS, sample_count = 20, sample_size = 1)]
+fn sl_mpc_200(bencher: divan::Bencher, name: &str) {
+    let problems = sl_sequence(name);
+    bencher
+        .with_inputs(|| CondensedSolver::new(&problems[0], Settings::default()).unwrap())
+        .bench_local_refs(|solver| {
+            for p in &problems {
+                divan::black_box(solver.solve(p).du[0]);
+            }
+        });
+}
+
+/// Median / p95 (µs) of the per-sample minimum over replays, samples 1.. .
+fn median_p95(best: &[f64]) -> (f64, f64) {
+    let mut warm = best[1..].to_vec();
+    warm.sort_by(f64::total_cmp);
+    (1e6 * percentile(&warm, 0.5), 1e6 * percentile(&warm, 0.95))
+}
+
+/// The `slmpc` mode: full solve and its parts per sample, min over 9 replays.
+fn sl_stats() {
+    println!(
+        "| problem | full solve median / p95 µs | update (rebuild) median µs | QP solve (refactor) median µs | iters max |"
+    );
+    println!("|---|---|---|---|---|");
+    for &name in SL_PROBLEMS {
+        let problems = sl_sequence(name);
+        let len = problems.len();
+        let (mut full, mut update, mut qp_solve) = (vec![INF; len], vec![INF; len], vec![INF; len]);
+        let mut iters_max = 0;
+        for _ in 0..9 {
+            let mut solver = CondensedSolver::new(&problems[0], Settings::default()).unwrap();
+            for (k, p) in problems.iter().enumerate() {
+                let start = Instant::now();
+                let sol = solver.solve(p);
+                full[k] = full[k].min(start.elapsed().as_secs_f64());
+                assert_eq!(
+                    sol.status,
+                    gmpc_mpc::SolveStatus::Solved,
+                    "{name} sample {k}"
+                );
+                iters_max = iters_max.max(sol.info.iterations);
+            }
+            let mut qp = gmpc_mpc::condensed::CondensedQp::new(&problems[0]);
+            let mut active = ActiveSet::new(qp.n, qp.m, ActiveSetSettings::default());
+            for (k, p) in problems.iter().enumerate() {
+                let start = Instant::now();
+                let rebuilt = qp.update(p);
+                update[k] = update[k].min(start.elapsed().as_secs_f64());
+                assert!(rebuilt, "{name} sample {k}: the model changes every sample");
+                let start = Instant::now();
+                let status = active.solve(&qp.data(), true, true);
+                qp_solve[k] = qp_solve[k].min(start.elapsed().as_secs_f64());
+                assert_eq!(status, QpStatus::Solved);
+            }
+        }
+        let (fm, fp) = median_p95(&full);
+        let (um, _) = median_p95(&update);
+        let (qm, _) = median_p95(&qp_solve);
+        println!("| {name} | {fm:.2} / {fp:.2} | {um:.2} | {qm:.2} | {iters_max} |");
+    }
+}
 
 #[divan::bench(args = PROBLEMS, sample_count = 20, sample_size = 1)]
 fn closed_loop_200(bencher: divan::Bencher, name: &str) {
@@ -492,6 +637,7 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     match args.get(1).map(String::as_str) {
         Some("stats") => stats(),
+        Some("slmpc") => sl_stats(),
         Some("qp") if args.len() >= 4 => {
             let settings = ActiveSetSettings {
                 compute_dual_residual: !args.iter().any(|a| a == "--no-dual-residual"),

@@ -81,8 +81,11 @@
 
 #![allow(non_snake_case)]
 
+mod anderson;
 pub(crate) mod stage;
 mod sweep;
+
+use anderson::{Action, Anderson};
 
 use crate::problem::soft::RELAXED_TOLERANCE;
 use crate::{MpcProblem, MpcSolver, Solution, SolveStatus};
@@ -141,6 +144,12 @@ pub struct Settings {
     /// sweeps of every outer iteration (`sweep.rs`, `dynamics_sweep`; default false: see the
     /// module doc for where they pay).
     pub dynamics_moves: bool,
+    /// Anderson acceleration of the outer map (`anderson.rs`): memory m (0 = off, the
+    /// Nesterov multiplier step instead).
+    pub anderson_memory: usize,
+    /// Anderson safeguard: an extrapolated iterate is kept if its fixed-point residual is at
+    /// most this factor times the residual it came from (default 1).
+    pub anderson_safeguard: f64,
 }
 
 impl Default for Settings {
@@ -161,6 +170,8 @@ impl Default for Settings {
             detect_infeasibility: true,
             rho_adapt_interval: 0,
             dynamics_moves: false,
+            anderson_memory: 0,
+            anderson_safeguard: 1.0,
         }
     }
 }
@@ -190,6 +201,12 @@ pub struct Cdal {
     scratch: Vec<f64>,
     /// Scratch for the objective of the returned moves.
     obj_work: Vec<f64>,
+    /// Anderson acceleration: its workspace and the packed iterate x = (s̃_1…s̃_N, v, λ̃), its
+    /// image T(x) and the next iterate.
+    anderson: Anderson,
+    aa_x: Vec<f64>,
+    aa_f: Vec<f64>,
+    aa_out: Vec<f64>,
     solution: Solution,
 }
 
@@ -225,6 +242,14 @@ impl Cdal {
             scratch: vec![0.0; n * (ns + nv)],
             // ≥ 2·nx + nu + ny (MPC objective; ny ≤ ns) and ≥ 2·ns (stage objective).
             obj_work: vec![0.0; 3 * ns + nv],
+            anderson: Anderson::new(
+                Self::packed_len(&data),
+                settings.anderson_memory,
+                settings.anderson_safeguard,
+            ),
+            aa_x: vec![0.0; Self::packed_len(&data)],
+            aa_f: vec![0.0; Self::packed_len(&data)],
+            aa_out: vec![0.0; Self::packed_len(&data)],
             solution: Solution::zeros(n, nv),
             data,
         }
@@ -238,6 +263,48 @@ impl Cdal {
     /// Changes the settings (keeps the warm start).
     pub fn set_settings(&mut self, settings: Settings) {
         self.settings = settings;
+        self.anderson = Anderson::new(
+            Self::packed_len(&self.data),
+            settings.anderson_memory,
+            settings.anderson_safeguard,
+        );
+    }
+
+    /// Length of the packed outer iterate (s̃_1…s̃_N, v, λ̃).
+    fn packed_len(d: &StageData) -> usize {
+        d.horizon * (2 * d.ns + d.nv)
+    }
+
+    /// Packs (s̃_1…s̃_N, v, λ) into `out`.
+    fn pack(d: &StageData, s: &[f64], v: &[f64], lam: &[f64], out: &mut [f64]) {
+        let (a, rest) = out.split_at_mut(d.horizon * d.ns);
+        let (b, c) = rest.split_at_mut(v.len());
+        a.copy_from_slice(&s[d.ns..]);
+        b.copy_from_slice(v);
+        c.copy_from_slice(lam);
+    }
+
+    /// Unpacks `self.aa_out` into s̃, v (clipped into their boxes) and λ̂, and recomputes the
+    /// residuals.
+    fn unpack_anderson(&mut self) {
+        let d = &self.data;
+        let (ns, nv, n) = (d.ns, d.nv, d.horizon);
+        let (a, rest) = self.aa_out.split_at(n * ns);
+        let (b, c) = rest.split_at(n * nv);
+        for (idx, (t, &x)) in self.s[ns..].iter_mut().zip(a).enumerate() {
+            *t = d.admissible(idx % ns, x);
+        }
+        for (idx, (t, &x)) in self.v.iter_mut().zip(b).enumerate() {
+            let (lo, hi) = d.input_box(idx / nv, idx % nv);
+            *t = x.clamp(lo, hi);
+        }
+        self.lam_hat.copy_from_slice(c);
+        sweep::residuals(d, &self.s, &self.v, &mut self.r);
+    }
+
+    /// Anderson steps of the last solve: (extrapolated, rejected by the safeguard).
+    pub fn anderson_counts(&self) -> (usize, usize) {
+        (self.anderson.extrapolated, self.anderson.rejected)
     }
 
     /// The multipliers of the dynamics equalities of the last solve, unscaled, stage-major
@@ -324,10 +391,17 @@ impl Cdal {
         let mut status = SolveStatus::MaxIterations;
         let mut iterations = 0;
         let mut use_best = true;
+        let accelerate = set.anderson_memory > 0;
+        self.anderson.reset();
         for ell in 1..=set.max_iter {
             iterations = ell;
             self.s_old.copy_from_slice(&self.s);
             self.v_old.copy_from_slice(&self.v);
+            if accelerate {
+                // The Farkas test sees this iteration's multiplier step λ − λ̂ = ρ r.
+                self.lam_prev.copy_from_slice(&self.lam_hat);
+                Self::pack(&self.data, &self.s, &self.v, &self.lam_hat, &mut self.aa_x);
+            }
             let mut change = f64::INFINITY;
             let mut m = 0;
             while m < set.inner_sweeps
@@ -387,6 +461,7 @@ impl Cdal {
                     rho *= factor;
                     t = 1.0;
                     c_prev = f64::INFINITY;
+                    self.anderson.reset();
                 }
             }
             if set.detect_infeasibility
@@ -403,7 +478,15 @@ impl Cdal {
                 status = SolveStatus::Infeasible;
                 break;
             }
-            self.nesterov(c, &mut t, &mut c_prev);
+            if accelerate {
+                Self::pack(&self.data, &self.s, &self.v, &self.lam, &mut self.aa_f);
+                match self.anderson.step(&self.aa_x, &self.aa_f, &mut self.aa_out) {
+                    Action::Plain => self.lam_hat.copy_from_slice(&self.lam),
+                    Action::Extrapolated | Action::Rejected => self.unpack_anderson(),
+                }
+            } else {
+                self.nesterov(c, &mut t, &mut c_prev);
+            }
         }
         if status == SolveStatus::NumericalError || status == SolveStatus::Infeasible {
             use_best = status == SolveStatus::NumericalError && best_c.is_finite();

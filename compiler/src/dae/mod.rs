@@ -18,9 +18,11 @@
 
 pub mod analysis;
 mod balance;
+pub mod hoist;
 mod reduce;
 
 pub use analysis::{Analysis, Unknown, analyze, analyze_or_reduce};
+pub use hoist::{FixError, FixedUnknown, ParameterBlock, ParameterBlocks, parameter_blocks};
 
 use crate::expr::{ExprArena, Leaf, VarId};
 use crate::flat::{FlatEq, FlatInstance, FlatModel, FlatParam, FlatVar, Initial, Procedure};

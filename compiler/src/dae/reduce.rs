@@ -323,8 +323,12 @@ fn rebuild(dae: &DaeSystem, arena: ExprArena, vars: Vec<FlatVar>, eqs: Vec<FlatE
     }
 }
 
-/// Rebuilds `e` with leaves replaced by `map` (unmapped leaves are kept).
-fn substitute(arena: &mut ExprArena, e: ExprId, map: &dyn Fn(Leaf) -> Option<ExprId>) -> ExprId {
+/// Rebuilds `e` with leaves replaced by `map` (unmapped leaves are kept), folding constants.
+pub(super) fn substitute(
+    arena: &mut ExprArena,
+    e: ExprId,
+    map: &dyn Fn(Leaf) -> Option<ExprId>,
+) -> ExprId {
     let mut order = Vec::new();
     arena.for_each_reachable([e.0], |id, node| order.push((id, node)));
     let mut new: HashMap<u32, u32> = HashMap::with_capacity(order.len());

@@ -27,6 +27,7 @@ pub const SOLUTION_PARAMETER_KEYS: &[&str] = &[
     "OutputFile",
     "UnitCheck",
     "EndTime",
+    "HoistParameterEquations",
 ];
 
 const ROOT: Ctx<'static> = Ctx {
@@ -226,6 +227,7 @@ impl<'a> Flattener<'a> {
     fn spec_value(&mut self, value: &'a gmpc_lang::ast::Expr) -> Option<SolutionValue> {
         match &value.kind {
             ExprKind::String(s) => Some(SolutionValue::Text(s.clone())),
+            ExprKind::Bool(b) => Some(SolutionValue::Number(f64::from(u8::from(*b)))),
             _ => self
                 .eval_const(&ROOT, value, "a setting")
                 .map(SolutionValue::Number),

@@ -146,6 +146,10 @@ pub struct ActiveSet {
     corr: Vec<f64>,
     corr_lam: Vec<f64>,
     factorised: bool,
+    /// `j0` holds L⁻ᵀ of the current factor.
+    j0_ready: bool,
+    /// `j` holds J = L⁻ᵀQ of the current factor and working set (always so when q > 0).
+    j_current: bool,
     warm_solves: usize,
     iterations: usize,
     primal_residual: f64,
@@ -168,7 +172,7 @@ impl ActiveSet {
             lambda: vec![0.0; n],
             q: 0,
             state: vec![0; n + m],
-            row_norm: vec![1.0; m],
+            row_norm: vec![0.0; m],
             x: vec![0.0; n],
             d: vec![0.0; n],
             step: vec![0.0; n],
@@ -179,6 +183,8 @@ impl ActiveSet {
             corr: vec![0.0; n],
             corr_lam: vec![0.0; n],
             factorised: false,
+            j0_ready: false,
+            j_current: false,
             warm_solves: 0,
             iterations: 0,
             primal_residual: 0.0,
@@ -218,9 +224,8 @@ impl ActiveSet {
             self.state[self.active[i]] = 0;
         }
         self.q = 0;
-        if self.factorised {
-            self.j.copy_from_slice(&self.j0);
-        }
+        // J of the empty working set is J0, restored lazily by `ensure_j`.
+        self.j_current = false;
     }
 
     /// Solves the QP. `matrices_changed`: H or A differ from the previous call (forces a
@@ -259,54 +264,86 @@ impl ActiveSet {
         self.q = 0;
     }
 
-    /// H = LL', J0 = L⁻ᵀ, J = J0, row norms. False if H is not positive definite.
+    /// H = LL' (lower triangle of `l`; the strict upper triangle is never read). J0 = L⁻ᵀ and
+    /// the row norms follow lazily ([`Self::ensure_j`], [`Self::row_norm_of`]): a solve whose
+    /// working set stays empty (no constraint active at the unconstrained minimum) needs neither.
+    /// False if H is not positive definite.
+    ///
+    /// Left-looking, column by column: `L[k.., k] = (H[k.., k] − Σ_{p<k} L[k,p] L[k.., p]) / L[k,k]`,
+    /// the sum as one [`gaxpy`] over the finished columns (contiguous, four columns per pass).
     fn factorise(&mut self, qp: &QpData<'_>) -> bool {
         let n = self.n;
         let l = &mut self.l;
-        l.copy_from_slice(&qp.h[..n * n]);
+        let coef = &mut self.w;
         for k in 0..n {
-            let mut dkk = l[k * n + k];
-            for p in 0..k {
-                dkk -= l[p * n + k] * l[p * n + k];
+            let (done, rest) = l.split_at_mut(k * n);
+            let col = &mut rest[k..n];
+            col.copy_from_slice(&qp.h[k * n + k..(k + 1) * n]);
+            for (p, c) in coef[..k].iter_mut().enumerate() {
+                *c = -done[p * n + k];
             }
+            gaxpy(col, &coef[..k], &done[k..], n);
+            let dkk = col[0];
             if dkk <= 0.0 || !dkk.is_finite() {
                 self.factorised = false;
                 return false;
             }
             let lkk = dkk.sqrt();
-            l[k * n + k] = lkk;
-            for i in k + 1..n {
-                let mut s = l[k * n + i];
-                for p in 0..k {
-                    s -= l[p * n + i] * l[p * n + k];
-                }
-                l[k * n + i] = s / lkk;
-            }
-            for i in 0..k {
-                l[k * n + i] = 0.0;
+            col[0] = lkk;
+            let inv = 1.0 / lkk;
+            for v in &mut col[1..] {
+                *v *= inv;
             }
         }
-        // J0 = L⁻ᵀ: column c of J0 is row c of L⁻¹, i.e. solve L' j = e_c (upper triangular J0).
-        let j0 = &mut self.j0;
-        j0.fill(0.0);
-        for c in 0..n {
-            // Solve L' v = e_c by back substitution; v_r = 0 for r > c.
-            for r in (0..=c).rev() {
-                let mut s = if r == c { 1.0 } else { 0.0 };
-                for p in r + 1..=c {
-                    s -= l[r * n + p] * j0[c * n + p];
-                }
-                j0[c * n + r] = s / l[r * n + r];
-            }
-        }
-        self.j.copy_from_slice(&self.j0);
-        for row in 0..self.m {
-            let a = &qp.a[row * n..row * n + qp.row_len[row]];
-            let norm = a.iter().map(|v| v * v).sum::<f64>().sqrt();
-            self.row_norm[row] = if norm > 0.0 { norm } else { 1.0 };
-        }
+        self.row_norm.fill(0.0);
+        self.j0_ready = false;
+        self.j_current = false;
         self.factorised = true;
         true
+    }
+
+    /// Makes J the factor of the (empty) working set, J = J0 = L⁻ᵀ, unless it is current.
+    /// J is current whenever the working set is not empty, so this only acts when q = 0.
+    fn ensure_j(&mut self) {
+        if self.j_current {
+            return;
+        }
+        debug_assert_eq!(self.q, 0);
+        if !self.j0_ready {
+            // J0 = L⁻ᵀ: column c of J0 is row c of L⁻¹, i.e. solve L' j = e_c (upper
+            // triangular J0; the strict lower triangle stays zero).
+            let (n, l, j0) = (self.n, &self.l, &mut self.j0);
+            j0.fill(0.0);
+            for c in 0..n {
+                // Back substitution; v_r = 0 for r > c.
+                for r in (0..=c).rev() {
+                    let one = if r == c { 1.0 } else { 0.0 };
+                    let s = one
+                        - dot(
+                            &l[r * n + r + 1..r * n + c + 1],
+                            &j0[c * n + r + 1..c * n + c + 1],
+                        );
+                    j0[c * n + r] = s / l[r * n + r];
+                }
+            }
+            self.j0_ready = true;
+        }
+        self.j.copy_from_slice(&self.j0);
+        self.j_current = true;
+    }
+
+    /// ‖a_row‖ (1 for a zero row), computed on first use after each factorisation.
+    fn row_norm_of(&mut self, qp: &QpData<'_>, row: usize) -> f64 {
+        let cached = self.row_norm[row];
+        if cached > 0.0 {
+            return cached;
+        }
+        let n = self.n;
+        let a = &qp.a[row * n..row * n + qp.row_len[row]];
+        let norm = dot(a, a).sqrt();
+        let norm = if norm > 0.0 { norm } else { 1.0 };
+        self.row_norm[row] = norm;
+        norm
     }
 
     /// After a refactorisation: J = J0 and the previous working set added back in order,
@@ -494,6 +531,7 @@ impl ActiveSet {
 
     /// d = J'n for constraint c on side s.
     fn compute_d(&mut self, qp: &QpData<'_>, c: usize, s: f64) {
+        self.ensure_j();
         let n = self.n;
         if c < n {
             for i in 0..n {
@@ -642,7 +680,7 @@ impl ActiveSet {
 
     /// The most violated inactive constraint (normalised by its row norm) and the largest
     /// normalised violation overall.
-    fn most_violated(&self, qp: &QpData<'_>) -> (Option<(usize, f64)>, f64) {
+    fn most_violated(&mut self, qp: &QpData<'_>) -> (Option<(usize, f64)>, f64) {
         let n = self.n;
         let tol = self.settings.primal_tolerance;
         let mut best = None;
@@ -672,7 +710,7 @@ impl ActiveSet {
             }
             let len = qp.row_len[row];
             let ax = dot(&qp.a[row * n..row * n + len], &self.x[..len]);
-            let inv = 1.0 / self.row_norm[row];
+            let inv = 1.0 / self.row_norm_of(qp, row);
             let v_lo = (lo - ax) * inv;
             let v_hi = (ax - hi) * inv;
             let (v, s) = if v_lo >= v_hi {
@@ -699,6 +737,7 @@ impl ActiveSet {
         (pick, worst.max(worst_row))
     }
 
+    /// Normalised violation of a candidate from [`Self::most_violated`] (row norms computed).
     fn violation_of(&self, qp: &QpData<'_>, (c, s): (usize, f64)) -> f64 {
         let v = -self.slack(qp, c, s);
         if c < self.n {
@@ -842,6 +881,42 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
         tail += x * y;
     }
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// `y += Σ_l coef[l] · x_l` with `x_l = xs[l·stride..l·stride + y.len()]` (columns of a matrix
+/// with leading dimension `stride`), four columns per pass over y: a quarter of the loads and
+/// stores of y that one axpy per column costs, which is what dominates at the small sizes of
+/// condensed MPC (y of length 2–40).
+pub(crate) fn gaxpy(y: &mut [f64], coef: &[f64], xs: &[f64], stride: usize) {
+    let len = y.len();
+    let mut chunks = coef.chunks_exact(4);
+    let mut l = 0;
+    for c in &mut chunks {
+        let x0 = &xs[l * stride..l * stride + len];
+        let x1 = &xs[(l + 1) * stride..(l + 1) * stride + len];
+        let x2 = &xs[(l + 2) * stride..(l + 2) * stride + len];
+        let x3 = &xs[(l + 3) * stride..(l + 3) * stride + len];
+        for i in 0..len {
+            y[i] += (c[0] * x0[i] + c[1] * x1[i]) + (c[2] * x2[i] + c[3] * x3[i]);
+        }
+        l += 4;
+    }
+    let rest = chunks.remainder();
+    if rest.len() >= 2 {
+        let x0 = &xs[l * stride..l * stride + len];
+        let x1 = &xs[(l + 1) * stride..(l + 1) * stride + len];
+        for i in 0..len {
+            y[i] += rest[0] * x0[i] + rest[1] * x1[i];
+        }
+        l += 2;
+    }
+    if rest.len() % 2 == 1 {
+        let c = rest[rest.len() - 1];
+        let x0 = &xs[l * stride..l * stride + len];
+        for (yi, xi) in y.iter_mut().zip(x0) {
+            *yi += c * xi;
+        }
+    }
 }
 
 /// Columns (i, k) of the column-major n×n matrix m ← (c·col_i + s·col_k, −s·col_i + c·col_k).

@@ -13,6 +13,14 @@
 //! The matrices (Hc, the constraint rows) depend only on (Ad, Bd, Cd, Wy, WΔu, T); they are
 //! rebuilt only when those change (every sample under SL-MPC, once for linear MPC). The vectors
 //! (hc, bounds) are rebuilt every sample. Nothing here allocates after [`CondensedQp::new`].
+//!
+//! Per-sample cost (SL-MPC, a new model every sample): the model is copied once into flat
+//! slices (column-major Ad and Bd, so that the recursions are contiguous axpys; row-major Cd, so
+//! that outputs are contiguous dots) in the same pass that detects whether it changed; all
+//! products then run on those slices, never through `faer` indexing. Only the lower triangle of
+//! Hc is computed (then mirrored), and only the output rows of A are rewritten: the
+//! cumulative-input rows and the zero upper part of A do not depend on the model and are built
+//! once in [`CondensedQp::new`].
 
 use super::active_set::{QpData, dot};
 use crate::MpcProblem;
@@ -48,10 +56,14 @@ pub struct CondensedQp {
     /// triangular), so that row products stop early.
     pub row_len: Vec<usize>,
     dims: Dims,
-    /// Markov blocks G_k = Cd S_k, k = 0..T−1 (each ny×nu, row-major).
-    markov: Vec<f64>,
-    /// Wy G_k (each ny×nu, row-major).
-    w_markov: Vec<f64>,
+    /// The Markov blocks in reverse order as one ny×n row-major matrix: column `i·nu + c` is
+    /// column c of `G_{T−1−i} = Cd S_{T−1−i}`. Output row (s, r) of A is the contiguous slice
+    /// `[(T−1−s)·nu, T·nu)` of its row r, and Hc's lower triangle is built from it.
+    m_rev: Vec<f64>,
+    /// Wy · `m_rev` (ny×n, row-major).
+    wm_rev: Vec<f64>,
+    /// Wy' (free_s − δr) per stage (T·ny), for hc.
+    w_err: Vec<f64>,
     /// S_{k} (nx×nu, row-major) and the next one, for the recursion.
     s_cur: Vec<f64>,
     s_next: Vec<f64>,
@@ -66,9 +78,66 @@ pub struct CondensedQp {
     /// Input and output-error buffers of [`CondensedQp::cost`].
     u_cur: Vec<f64>,
     err_buf: Vec<f64>,
-    /// The model data the matrices were built from (Ad, Bd, Cd, Wy, WΔu, flattened).
+    /// The model the matrices were built from, flat: Ad (nx×nx) and Bd (nx×nu) column-major,
+    /// Cd (ny×nx), Wy (ny×ny) and WΔu (nu×nu) row-major (see [`ModelSlices`]).
     cached_model: Vec<f64>,
     built: bool,
+}
+
+/// The cached model split into its matrices (layouts as in `CondensedQp::cached_model`).
+struct ModelSlices<'a> {
+    ad: &'a [f64],
+    bd: &'a [f64],
+    cd: &'a [f64],
+    wy: &'a [f64],
+    wdu: &'a [f64],
+}
+
+impl<'a> ModelSlices<'a> {
+    fn of(cached: &'a [f64], d: &Dims) -> Self {
+        let Dims { nx, nu, ny, .. } = *d;
+        let (ad, rest) = cached.split_at(nx * nx);
+        let (bd, rest) = rest.split_at(nx * nu);
+        let (cd, rest) = rest.split_at(ny * nx);
+        let (wy, wdu) = rest.split_at(ny * ny);
+        Self {
+            ad,
+            bd,
+            cd,
+            wy,
+            wdu,
+        }
+    }
+}
+
+/// Copies `m` into `dst` (column-major, or row-major when `row_major`) and reports whether any
+/// entry differs bitwise from what `dst` held.
+fn sync_matrix(dst: &mut [f64], m: &faer::Mat<f64>, row_major: bool) -> bool {
+    let (rows, cols) = (m.nrows(), m.ncols());
+    let mut changed = false;
+    for j in 0..cols {
+        let src = m.col_as_slice(j);
+        if row_major {
+            for (i, &v) in src.iter().enumerate() {
+                let slot = &mut dst[i * cols + j];
+                changed |= slot.to_bits() != v.to_bits();
+                *slot = v;
+            }
+        } else {
+            for (slot, &v) in dst[j * rows..(j + 1) * rows].iter_mut().zip(src) {
+                changed |= slot.to_bits() != v.to_bits();
+                *slot = v;
+            }
+        }
+    }
+    changed
+}
+
+/// `y += a·x`.
+fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += a * xi;
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -120,7 +189,7 @@ impl CondensedQp {
         } = dims;
         let n = t * nu;
         let m = t * (nu + ny);
-        Self {
+        let mut qp = Self {
             n,
             m,
             h: vec![0.0; n * n],
@@ -133,8 +202,9 @@ impl CondensedQp {
             uba: vec![0.0; m],
             row_len: vec![0; m],
             dims,
-            markov: vec![0.0; t * ny * nu],
-            w_markov: vec![0.0; t * ny * nu],
+            m_rev: vec![0.0; ny * n],
+            wm_rev: vec![0.0; ny * n],
+            w_err: vec![0.0; t * ny],
             s_cur: vec![0.0; nx * nu],
             s_next: vec![0.0; nx * nu],
             free_err: vec![0.0; t * ny],
@@ -146,7 +216,9 @@ impl CondensedQp {
             err_buf: vec![0.0; ny],
             cached_model: vec![0.0; dims.model_len()],
             built: false,
-        }
+        };
+        qp.build_cumulative_rows();
+        qp
     }
 
     /// Whether `p` has the dimensions this workspace was built for.
@@ -172,9 +244,9 @@ impl CondensedQp {
     /// Brings the QP up to date with `p` (which must [`fit`](Self::fits)); returns whether the
     /// matrices (H, A) were rebuilt, i.e. whether a factorisation of H is stale.
     pub fn update(&mut self, p: &MpcProblem) -> bool {
-        let rebuilt = if !self.built || self.model_changed(p) {
-            self.store_model(p);
-            self.build_matrices(p);
+        let changed = self.sync_model(p);
+        let rebuilt = if !self.built || changed {
+            self.build_matrices();
             self.built = true;
             true
         } else {
@@ -207,10 +279,13 @@ impl CondensedQp {
             ny,
             horizon: t,
         } = self.dims;
-        let (ad, rest) = self.cached_model.split_at(nx * nx);
-        let (bd, rest) = rest.split_at(nx * nu);
-        let (cd, rest) = rest.split_at(ny * nx);
-        let (wy, wdu) = rest.split_at(ny * ny);
+        let ModelSlices {
+            ad,
+            bd,
+            cd,
+            wy,
+            wdu,
+        } = ModelSlices::of(&self.cached_model, &self.dims);
         self.x_cur.copy_from_slice(&p.x0);
         self.u_cur.copy_from_slice(&p.u_prev);
         let mut j = 0.0;
@@ -219,10 +294,13 @@ impl CondensedQp {
             for (u, d) in self.u_cur.iter_mut().zip(step) {
                 *u += d;
             }
-            for i in 0..nx {
-                self.x_next[i] = p.e[i]
-                    + dot(&ad[i * nx..(i + 1) * nx], &self.x_cur)
-                    + dot(&bd[i * nu..(i + 1) * nu], &self.u_cur);
+            // x⁺ = e + Ad x + Bd u, as column axpys (Ad, Bd column-major).
+            self.x_next.copy_from_slice(&p.e);
+            for (l, &xl) in self.x_cur.iter().enumerate() {
+                axpy(&mut self.x_next, xl, &ad[l * nx..(l + 1) * nx]);
+            }
+            for (c, &uc) in self.u_cur.iter().enumerate() {
+                axpy(&mut self.x_next, uc, &bd[c * nx..(c + 1) * nx]);
             }
             std::mem::swap(&mut self.x_cur, &mut self.x_next);
             for r in 0..ny {
@@ -238,114 +316,105 @@ impl CondensedQp {
         j
     }
 
-    fn model_entries(p: &MpcProblem) -> impl Iterator<Item = f64> + '_ {
-        fn mat(m: &faer::Mat<f64>) -> impl Iterator<Item = f64> + '_ {
-            let (r, c) = (m.nrows(), m.ncols());
-            (0..r * c).map(move |k| m[(k / c, k % c)])
-        }
-        mat(&p.Ad)
-            .chain(mat(&p.Bd))
-            .chain(mat(&p.Cd))
-            .chain(mat(&p.Wy))
-            .chain(mat(&p.Wdu))
+    /// Copies the model of `p` into the cache (one pass, no allocation) and reports whether it
+    /// differs from the cached one.
+    fn sync_model(&mut self, p: &MpcProblem) -> bool {
+        let Dims { nx, nu, ny, .. } = self.dims;
+        let (ad, rest) = self.cached_model.split_at_mut(nx * nx);
+        let (bd, rest) = rest.split_at_mut(nx * nu);
+        let (cd, rest) = rest.split_at_mut(ny * nx);
+        let (wy, wdu) = rest.split_at_mut(ny * ny);
+        // Non-short-circuiting `|`: every matrix is copied whatever the others did.
+        sync_matrix(ad, &p.Ad, false)
+            | sync_matrix(bd, &p.Bd, false)
+            | sync_matrix(cd, &p.Cd, true)
+            | sync_matrix(wy, &p.Wy, true)
+            | sync_matrix(wdu, &p.Wdu, true)
     }
 
-    fn model_changed(&self, p: &MpcProblem) -> bool {
-        Self::model_entries(p)
-            .zip(&self.cached_model)
-            .any(|(new, old)| new.to_bits() != old.to_bits())
-    }
-
-    fn store_model(&mut self, p: &MpcProblem) {
-        for (slot, v) in self.cached_model.iter_mut().zip(Self::model_entries(p)) {
-            *slot = v;
-        }
-    }
-
-    /// Markov blocks, Hessian, constraint rows.
-    fn build_matrices(&mut self, p: &MpcProblem) {
+    /// Markov blocks, Hessian, output rows (from the cached model).
+    fn build_matrices(&mut self) {
         let Dims {
             nx,
             nu,
             ny,
             horizon: t,
         } = self.dims;
-        let blk = ny * nu;
-        // S_0 = Bd; S_k = Ad S_{k−1} + Bd; G_k = Cd S_k; WG_k = Wy G_k.
-        for i in 0..nx {
-            for c in 0..nu {
-                self.s_cur[i * nu + c] = p.Bd[(i, c)];
-            }
-        }
+        let n = self.n;
+        let ModelSlices { ad, bd, cd, wy, .. } = ModelSlices::of(&self.cached_model, &self.dims);
+        // S_0 = Bd; S_k = Ad S_{k−1} + Bd (column-major nx×nu, column c at c·nx), and
+        // G_k = Cd S_k into block T−1−k of `m_rev`.
+        self.s_cur.copy_from_slice(bd);
         for k in 0..t {
             if k > 0 {
-                for i in 0..nx {
-                    for c in 0..nu {
-                        let mut s = p.Bd[(i, c)];
-                        for l in 0..nx {
-                            s += p.Ad[(i, l)] * self.s_cur[l * nu + c];
-                        }
-                        self.s_next[i * nu + c] = s;
+                self.s_next.copy_from_slice(bd);
+                for c in 0..nu {
+                    let (next, cur) = (
+                        &mut self.s_next[c * nx..(c + 1) * nx],
+                        &self.s_cur[c * nx..(c + 1) * nx],
+                    );
+                    for (l, &slc) in cur.iter().enumerate() {
+                        axpy(next, slc, &ad[l * nx..(l + 1) * nx]);
                     }
                 }
                 std::mem::swap(&mut self.s_cur, &mut self.s_next);
             }
-            let gk = &mut self.markov[k * blk..(k + 1) * blk];
+            let col = (t - 1 - k) * nu;
             for r in 0..ny {
+                let cd_row = &cd[r * nx..(r + 1) * nx];
                 for c in 0..nu {
-                    let mut s = 0.0;
-                    for l in 0..nx {
-                        s += p.Cd[(r, l)] * self.s_cur[l * nu + c];
-                    }
-                    gk[r * nu + c] = s;
-                }
-            }
-            for r in 0..ny {
-                for c in 0..nu {
-                    let mut s = 0.0;
-                    for l in 0..ny {
-                        s += p.Wy[(r, l)] * self.markov[k * blk + l * nu + c];
-                    }
-                    self.w_markov[k * blk + r * nu + c] = s;
+                    self.m_rev[r * n + col + c] = dot(cd_row, &self.s_cur[c * nx..(c + 1) * nx]);
                 }
             }
         }
-        self.build_hessian(p);
-        self.build_rows();
+        // Wy · m_rev: ny axpys of length n per row.
+        for r in 0..ny {
+            let dst = &mut self.wm_rev[r * n..(r + 1) * n];
+            dst.fill(0.0);
+            for (l, &w) in wy[r * ny..(r + 1) * ny].iter().enumerate() {
+                axpy(dst, w, &self.m_rev[l * n..(l + 1) * n]);
+            }
+        }
+        self.build_hessian();
+        self.build_output_rows();
     }
 
-    /// Hc block (i, j), i ≥ j: `K(i,j) = K(i+1,j+1) + G_{T−1−i}' Wy G_{T−1−j}`, plus WΔu on the
-    /// diagonal. Processed from the last block row up, so K(i+1, j+1) is already in place.
-    fn build_hessian(&mut self, p: &MpcProblem) {
+    /// Hc block (i, j), i ≥ j: `K(i,j) = R(i,j) + K(i+1,j+1)` with
+    /// `R(i,j) = G_{T−1−i}' Wy G_{T−1−j}`, i.e. `R = m_rev' · wm_rev`, plus WΔu on the diagonal.
+    /// Entry-wise the recursion is `Hc[α][β] = R[α][β] + Hc[α+nu][β+nu]`: each column of the
+    /// lower triangle is R's column (ny axpys) plus the column nu to the right shifted down by
+    /// nu, so processing the columns from the last one keeps every loop contiguous.
+    fn build_hessian(&mut self) {
         let Dims {
             nu, ny, horizon: t, ..
         } = self.dims;
         let n = self.n;
-        let blk = ny * nu;
-        for i in (0..t).rev() {
-            for j in 0..=i {
-                let ga = &self.markov[(t - 1 - i) * blk..(t - i) * blk];
-                let wgb = &self.w_markov[(t - 1 - j) * blk..(t - j) * blk];
-                for a in 0..nu {
-                    for b in 0..nu {
-                        let mut s = 0.0;
-                        for r in 0..ny {
-                            s += ga[r * nu + a] * wgb[r * nu + b];
-                        }
-                        if i + 1 < t {
-                            // K(i+1, j+1): row (i+1)nu+a, column (j+1)nu+b (lower triangle).
-                            s += self.h[((j + 1) * nu + b) * n + (i + 1) * nu + a];
-                        }
-                        self.h[(j * nu + b) * n + i * nu + a] = s;
-                    }
+        for beta in (0..n).rev() {
+            let (left, right) = self.h.split_at_mut((beta + 1) * n);
+            let col = &mut left[beta * n + beta..];
+            // R[β.., β] = Σ_r wm_rev[r][β] · m_rev[r][β..].
+            col.fill(0.0);
+            for r in 0..ny {
+                axpy(
+                    col,
+                    self.wm_rev[r * n + beta],
+                    &self.m_rev[r * n + beta..(r + 1) * n],
+                );
+            }
+            if beta + nu < n {
+                // + Hc[α+nu][β+nu] for α in β..n−nu (column β+nu from row β+nu on).
+                let shifted = &right[(nu - 1) * n + beta + nu..nu * n];
+                for (h, s) in col[..n - nu - beta].iter_mut().zip(shifted) {
+                    *h += s;
                 }
             }
         }
-        // Move weight on the diagonal blocks (after the recursion, which must not see it).
+        // Move weight on the diagonal blocks, lower part (the mirror below sets the upper).
+        let wdu = ModelSlices::of(&self.cached_model, &self.dims).wdu;
         for k in 0..t {
-            for a in 0..nu {
-                for b in 0..nu {
-                    self.h[(k * nu + b) * n + k * nu + a] += p.Wdu[(a, b)];
+            for b in 0..nu {
+                for a in b..nu {
+                    self.h[(k * nu + b) * n + k * nu + a] += wdu[a * nu + b];
                 }
             }
         }
@@ -357,14 +426,11 @@ impl CondensedQp {
         }
     }
 
-    fn build_rows(&mut self) {
-        let Dims {
-            nu, ny, horizon: t, ..
-        } = self.dims;
+    /// The cumulative-input rows `δU_t − δU_{−1} = Σ_{j ≤ t} ΔU_j` (model-independent; `a` is
+    /// zero where this does not write).
+    fn build_cumulative_rows(&mut self) {
+        let Dims { nu, horizon: t, .. } = self.dims;
         let n = self.n;
-        let blk = ny * nu;
-        self.a.fill(0.0);
-        // Cumulative-input rows: δU_t − δU_{−1} = Σ_{j ≤ t} ΔU_j.
         for s in 0..t {
             for l in 0..nu {
                 let row = s * nu + l;
@@ -374,18 +440,23 @@ impl CondensedQp {
                 self.row_len[row] = (s + 1) * nu;
             }
         }
-        // Output rows: δY_{s+1} − free_s = Σ_{j ≤ s} G_{s−j} ΔU_j.
+    }
+
+    /// The output rows: only their leading `(s + 1)·nu` entries, the rest of `a` stays zero.
+    fn build_output_rows(&mut self) {
+        let Dims {
+            nu, ny, horizon: t, ..
+        } = self.dims;
+        let n = self.n;
+        // Output rows: δY_{s+1} − free_s = Σ_{j ≤ s} G_{s−j} ΔU_j, one slice of m_rev each.
         let base = t * nu;
         for s in 0..t {
+            let len = (s + 1) * nu;
             for r in 0..ny {
                 let row = base + s * ny + r;
-                for j in 0..=s {
-                    let gk = &self.markov[(s - j) * blk..(s - j + 1) * blk];
-                    for c in 0..nu {
-                        self.a[row * n + j * nu + c] = gk[r * nu + c];
-                    }
-                }
-                self.row_len[row] = (s + 1) * nu;
+                self.a[row * n..row * n + len]
+                    .copy_from_slice(&self.m_rev[r * n + n - len..(r + 1) * n]);
+                self.row_len[row] = len;
             }
         }
     }
@@ -398,21 +469,20 @@ impl CondensedQp {
             ny,
             horizon: t,
         } = self.dims;
-        let blk = ny * nu;
-        // The model as flat row-major slices (bit-identical to `p`: stored on every rebuild).
-        let (ad, rest) = self.cached_model.split_at(nx * nx);
-        let (bd, rest) = rest.split_at(nx * nu);
-        let (cd, rest) = rest.split_at(ny * nx);
-        let wy = &rest[..ny * ny];
+        let n = self.n;
+        // The model (bit-identical to `p`: synchronised by every `update`).
+        let ModelSlices { ad, bd, cd, wy, .. } = ModelSlices::of(&self.cached_model, &self.dims);
         // Free response: zero moves, δU stays δU_{−1}, so Bd δU_{−1} + e is one constant drive.
-        for i in 0..nx {
-            self.drive[i] = p.e[i] + dot(&bd[i * nu..(i + 1) * nu], &p.u_prev);
+        self.drive.copy_from_slice(&p.e);
+        for (c, &u) in p.u_prev.iter().enumerate() {
+            axpy(&mut self.drive, u, &bd[c * nx..(c + 1) * nx]);
         }
         self.x_cur.copy_from_slice(&p.x0);
         let mut constant = 0.0;
         for s in 0..t {
-            for i in 0..nx {
-                self.x_next[i] = self.drive[i] + dot(&ad[i * nx..(i + 1) * nx], &self.x_cur);
+            self.x_next.copy_from_slice(&self.drive);
+            for (l, &xl) in self.x_cur.iter().enumerate() {
+                axpy(&mut self.x_next, xl, &ad[l * nx..(l + 1) * nx]);
             }
             std::mem::swap(&mut self.x_cur, &mut self.x_next);
             for r in 0..ny {
@@ -421,23 +491,27 @@ impl CondensedQp {
                 self.free_err[s * ny + r] = y - p.dr[r];
             }
             let err = &self.free_err[s * ny..(s + 1) * ny];
-            for (r, er) in err.iter().enumerate() {
-                constant += 0.5 * er * dot(&wy[r * ny..(r + 1) * ny], err);
+            let w_err = &mut self.w_err[s * ny..(s + 1) * ny];
+            w_err.fill(0.0);
+            for (l, &el) in err.iter().enumerate() {
+                // Wy' err (Wy is symmetric to 1e-10; the transpose keeps hc = Γ'W̄'(free − R)).
+                axpy(w_err, el, &wy[l * ny..(l + 1) * ny]);
             }
+            constant += 0.5 * dot(err, w_err);
         }
         self.constant = constant;
-        // hc_j = Σ_{s ≥ j} (Wy G_{s−j})' (free_s − δr), as axpys over the block rows.
+        // hc = Γ' W̄' (free − R): one axpy per output row of A (row (s, r) has length (s+1)·nu).
         self.g.fill(0.0);
-        for j in 0..t {
-            let gj = &mut self.g[j * nu..(j + 1) * nu];
-            for s in j..t {
-                let wg = &self.w_markov[(s - j) * blk..(s - j + 1) * blk];
-                let err = &self.free_err[s * ny..(s + 1) * ny];
-                for (r, e) in err.iter().enumerate() {
-                    for (gc, w) in gj.iter_mut().zip(&wg[r * nu..(r + 1) * nu]) {
-                        *gc += w * e;
-                    }
-                }
+        let base = t * nu;
+        for s in 0..t {
+            let len = (s + 1) * nu;
+            for r in 0..ny {
+                let row = base + s * ny + r;
+                axpy(
+                    &mut self.g[..len],
+                    self.w_err[s * ny + r],
+                    &self.a[row * n..row * n + len],
+                );
             }
         }
         let free = p.free_moves();

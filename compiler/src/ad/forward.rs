@@ -8,10 +8,15 @@
 //! columns of one colour share no row, every entry is read from exactly one direction with no
 //! subtraction, so the result is exact to rounding. The residual values come for free from the
 //! real parts of the first pass.
+//!
+//! The tape's parameter prefix (see [`crate::tape`]) runs only when a parameter it reads changed
+//! since the last evaluation, and then only in the first pass: its registers carry zero
+//! derivatives as long as no parameter slot is a column. When one is, the prefix carries that
+//! column's derivatives and runs in every pass.
 
 use super::tangent::{self, Tangent};
 use super::{Coloring, SparsityPattern, color_columns};
-use crate::tape::{EvalError, Instr, SlotId, Tape};
+use crate::tape::{EvalError, Instr, SlotId, Tape, refresh_key};
 
 /// Why a Jacobian could not be prepared or evaluated.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -49,6 +54,11 @@ pub struct SparseJacobian<const K: usize> {
     /// Colour of the column of each load register (`u32::MAX`: not differentiated).
     load_color: Vec<u32>,
     registers: Vec<Tangent<K>>,
+    /// False when a slot the prefix reads is a column: then the prefix runs in every pass.
+    prefix_cacheable: bool,
+    /// Bits of the prefix's parameters when it last ran on `registers`.
+    prefix_key: Vec<u64>,
+    prefix_valid: bool,
 }
 
 impl<const K: usize> SparseJacobian<K> {
@@ -70,6 +80,10 @@ impl<const K: usize> SparseJacobian<K> {
                 Some(c) => *c = j as u32,
             }
         }
+        let prefix_cacheable = tape
+            .prefix_slots()
+            .iter()
+            .all(|&slot| column_of_slot[slot as usize] == u32::MAX);
         let pattern = SparsityPattern::of_tape(tape, wrt);
         let coloring = color_columns(&pattern);
         let load_color = tape
@@ -93,6 +107,9 @@ impl<const K: usize> SparseJacobian<K> {
             n_slots: tape.n_slots(),
             load_color,
             registers,
+            prefix_cacheable,
+            prefix_key: vec![0; tape.prefix_slots().len()],
+            prefix_valid: false,
             pattern,
             coloring,
         })
@@ -139,6 +156,14 @@ impl<const K: usize> SparseJacobian<K> {
         }
         let schedule = tape.schedule();
         let n_colors = self.coloring.n_colors();
+        let mut run_prefix = !self.prefix_cacheable
+            || refresh_key(
+                &mut self.prefix_key,
+                tape.prefix_slots(),
+                values,
+                self.prefix_valid,
+            );
+        self.prefix_valid = self.prefix_cacheable;
         for pass in 0..self.n_passes() {
             let first = pass * K;
             let last = (first + K).min(n_colors);
@@ -154,15 +179,21 @@ impl<const K: usize> SparseJacobian<K> {
                     r.eps[c - first] = 1.0;
                 }
             }
+            if run_prefix {
+                for (instr, dst) in schedule.prefix() {
+                    self.registers[*dst as usize] = tangent::step(instr, &self.registers);
+                }
+                run_prefix = !self.prefix_cacheable;
+            }
             match modes {
                 None => {
-                    for (instr, dst) in &schedule.exec {
+                    for (instr, dst) in schedule.body() {
                         self.registers[*dst as usize] = tangent::step(instr, &self.registers);
                     }
                 }
                 Some(modes) => {
                     let mut k = 0;
-                    for (instr, dst) in &schedule.exec {
+                    for (instr, dst) in schedule.body() {
                         self.registers[*dst as usize] = if let Instr::Compare(..) = instr {
                             k += 1;
                             Tangent::constant(f64::from(u8::from(modes[k - 1])))

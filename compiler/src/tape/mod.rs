@@ -18,6 +18,16 @@
 //! instructions (see [`crate::ad`]). Conditions are evaluated on real parts; booleans are stored
 //! as 0 or 1.
 //!
+//! **Parameter prefix.** Instructions that read only parameters and constants (the
+//! Peng–Robinson a_i, b_i, κ_i from Tc, Pc, ω; molar masses; unit factors) give the same value
+//! at every evaluation while the parameters stay put. They run first, as the schedule's
+//! *prefix*, and an `f64` evaluation skips them when every parameter the prefix reads has the
+//! same bits as at the workspace's last prefix run (compared on each evaluation, so a changed
+//! parameter is always seen: the cache cannot go stale). Comparisons are never in the prefix, so
+//! fixed modes ([`Tape::eval_with_modes`]) apply unchanged. Other number types run the prefix
+//! every time (a parameter may carry a derivative part there). Skipping changes no arithmetic:
+//! results are bit-identical to running every instruction.
+//!
 //! A tape covers any list of residuals: the whole DAE, one equation, or one block of the
 //! block-triangular order. To build one tape per block from a large arena, reuse one
 //! [`TapeCompiler`], whose scratch makes each compilation cost O(size of the block's cone).
@@ -27,6 +37,7 @@ pub(crate) mod regalloc;
 
 pub use layout::{DuplicateLeaf, SlotId, SlotKind, SlotLayout};
 
+use std::any::TypeId;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use num_dual::DualNum;
@@ -183,6 +194,8 @@ pub struct Tape {
     schedule: regalloc::Schedule,
     /// The comparison of each mode, in execution order (see [`Tape::eval_with_modes`]).
     conditions: Vec<CondId>,
+    /// The parameter slots the prefix reads: the key of its cached values.
+    prefix_slots: Vec<u32>,
 }
 
 /// The register file of one tape for one number type, reused across evaluations.
@@ -190,6 +203,10 @@ pub struct Tape {
 pub struct TapeWorkspace<D> {
     tape_id: u64,
     registers: Vec<D>,
+    /// Bits of `values[prefix_slots]` when the prefix last ran on these registers.
+    prefix_key: Vec<u64>,
+    /// Whether the prefix registers hold the prefix of `prefix_key` (f64 only).
+    prefix_valid: bool,
 }
 
 impl Tape {
@@ -232,6 +249,12 @@ impl Tape {
         self.first_instr() + self.instrs.len()
     }
 
+    /// Number of parameter-only instructions (the prefix an `f64` evaluation skips while the
+    /// parameters stay put).
+    pub fn n_parameter_instructions(&self) -> usize {
+        self.schedule.prefix_len
+    }
+
     /// Size of the register file an evaluation uses (after register reuse).
     pub fn n_registers(&self) -> usize {
         self.schedule.n_registers
@@ -257,6 +280,11 @@ impl Tape {
         &self.outputs
     }
 
+    /// The parameter slots the prefix reads.
+    pub(crate) fn prefix_slots(&self) -> &[u32] {
+        &self.prefix_slots
+    }
+
     /// A register file for number type `D` (allocates once; reuse it for every evaluation).
     pub fn workspace<D: DualNum<Primitive = f64> + Copy>(&self) -> TapeWorkspace<D> {
         let mut registers = vec![D::from(0.0); self.schedule.n_registers];
@@ -266,6 +294,32 @@ impl Tape {
         TapeWorkspace {
             tape_id: self.id,
             registers,
+            prefix_key: vec![0; self.prefix_slots.len()],
+            prefix_valid: false,
+        }
+    }
+
+    /// Copies the loads into `ws` and runs the parameter prefix unless `ws` already holds it for
+    /// these parameter values (f64 only; see the module doc).
+    #[inline]
+    fn load<D: DualNum<Primitive = f64> + Copy>(&self, values: &[D], ws: &mut TapeWorkspace<D>) {
+        let regs = &mut ws.registers;
+        for (r, &slot) in regs.iter_mut().zip(&self.loads) {
+            *r = values[slot as usize];
+        }
+        if TypeId::of::<D>() == TypeId::of::<f64>() {
+            if !refresh_key(
+                &mut ws.prefix_key,
+                &self.prefix_slots,
+                values,
+                ws.prefix_valid,
+            ) {
+                return;
+            }
+            ws.prefix_valid = true;
+        }
+        for (instr, dst) in self.schedule.prefix() {
+            regs[*dst as usize] = step(instr, regs);
         }
     }
 
@@ -278,11 +332,9 @@ impl Tape {
         out: &mut [D],
     ) -> Result<(), EvalError> {
         self.check(values.len(), out.len(), ws.tape_id, None)?;
+        self.load(values, ws);
         let regs = &mut ws.registers;
-        for (r, &slot) in regs.iter_mut().zip(&self.loads) {
-            *r = values[slot as usize];
-        }
-        for (instr, dst) in &self.schedule.exec {
+        for (instr, dst) in self.schedule.body() {
             regs[*dst as usize] = step(instr, regs);
         }
         for (o, &r) in out.iter_mut().zip(&self.schedule.outputs) {
@@ -309,12 +361,10 @@ impl Tape {
         out: &mut [D],
     ) -> Result<(), EvalError> {
         self.check(values.len(), out.len(), ws.tape_id, Some(modes.len()))?;
+        self.load(values, ws);
         let regs = &mut ws.registers;
-        for (r, &slot) in regs.iter_mut().zip(&self.loads) {
-            *r = values[slot as usize];
-        }
         let mut k = 0;
-        for (instr, dst) in &self.schedule.exec {
+        for (instr, dst) in self.schedule.body() {
             regs[*dst as usize] = if let Instr::Compare(..) = instr {
                 k += 1;
                 truth(modes[k - 1])
@@ -342,12 +392,10 @@ impl Tape {
             ws.tape_id,
             Some(modes.len()),
         )?;
+        self.load(values, ws);
         let regs = &mut ws.registers;
-        for (r, &slot) in regs.iter_mut().zip(&self.loads) {
-            *r = values[slot as usize];
-        }
         let mut k = 0;
-        for (instr, dst) in &self.schedule.exec {
+        for (instr, dst) in self.schedule.body() {
             let v = step(instr, regs);
             if let Instr::Compare(..) = instr {
                 modes[k] = v != 0.0;
@@ -507,7 +555,8 @@ impl<'a> TapeCompiler<'a> {
             instrs.push(instr);
         }
         let outputs: Vec<u32> = roots.iter().map(|root| register[root.index()]).collect();
-        let schedule = regalloc::allocate(loads.len(), consts.len(), &instrs, &outputs);
+        let (in_prefix, prefix_slots) = self.parameter_prefix(&loads, consts.len(), &instrs);
+        let schedule = regalloc::allocate(loads.len(), consts.len(), &instrs, &in_prefix, &outputs);
         Ok(Tape {
             id: NEXT_TAPE_ID.fetch_add(1, Ordering::Relaxed),
             n_slots: self.layout.len(),
@@ -517,8 +566,63 @@ impl<'a> TapeCompiler<'a> {
             outputs,
             schedule,
             conditions,
+            prefix_slots,
         })
     }
+
+    /// Which instructions read only parameters and constants (comparisons excluded, so that
+    /// fixed modes stay in force), and the parameter slots those instructions read.
+    fn parameter_prefix(
+        &self,
+        loads: &[u32],
+        n_consts: usize,
+        instrs: &[Instr],
+    ) -> (Vec<bool>, Vec<u32>) {
+        let first = loads.len() + n_consts;
+        let mut parameter_only: Vec<bool> = loads
+            .iter()
+            .map(|&slot| self.layout.kind(SlotId(slot)) == SlotKind::Parameter)
+            .collect();
+        parameter_only.resize(first, true);
+        let mut read_by_prefix = vec![false; loads.len()];
+        for instr in instrs {
+            let mut only = !matches!(instr, Instr::Compare(..));
+            instr.for_each_operand(|o| only &= parameter_only[o as usize]);
+            if only {
+                instr.for_each_operand(|o| {
+                    if let Some(read) = read_by_prefix.get_mut(o as usize) {
+                        *read = true;
+                    }
+                });
+            }
+            parameter_only.push(only);
+        }
+        let prefix_slots = loads
+            .iter()
+            .zip(&read_by_prefix)
+            .filter(|&(_, &read)| read)
+            .map(|(&slot, _)| slot)
+            .collect();
+        (parameter_only.split_off(first), prefix_slots)
+    }
+}
+
+/// Compares the bits of the real parts of `values[slots]` with `key` and stores them there;
+/// true when the prefix must run (a value changed, or `valid` is false).
+#[inline]
+pub(crate) fn refresh_key<D: DualNum<Primitive = f64>>(
+    key: &mut [u64],
+    slots: &[u32],
+    values: &[D],
+    valid: bool,
+) -> bool {
+    let mut changed = !valid;
+    for (k, &slot) in key.iter_mut().zip(slots) {
+        let bits = values[slot as usize].re().to_bits();
+        changed |= *k != bits;
+        *k = bits;
+    }
+    changed
 }
 
 fn truth<D: DualNum<Primitive = f64>>(b: bool) -> D {

@@ -31,4 +31,4 @@ pub use schedule::{
     planned_end, run, run_with_hook,
 };
 pub use simulate::{LinearSolverKind, Method, SimulationOptions, Simulator, Statistics};
-pub use trajectory::{Trajectory, write_atomic};
+pub use trajectory::{Trajectory, TrajectoryView, write_atomic};

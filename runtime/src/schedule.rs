@@ -42,7 +42,15 @@
 //! - `Solver` `"bdf"` (also `"trbdf2"`, `"esdirk34"`);
 //! - `EndTime` 100: the run's length without a SCHEDULE, and the bound of every CONTINUE UNTIL;
 //! - `ReportingInterval` `EndTime / 100`: results every this much time from the start, besides
-//!   every schedule event;
+//!   every schedule event: the start, the end of every CONTINUE, a RESET, an IF switch, a
+//!   CONTINUE UNTIL root (the instants of a discontinuity have two rows, before and after).
+//!   A controller sample is not an event: a sample on the grid (`t0 + k·h` within a relative
+//!   1e-12) has the two rows of a discontinuity, the point before the move and the consistent
+//!   point after it; a sample off the grid has none, unless its move switches IF branches; a
+//!   sample at the start of a task (the first after ACTIVATE, one after a RESET) is at an
+//!   instant already recorded and keeps its row after the move. To see every sample, set
+//!   `ReportingInterval` to the sample time (or a divisor of it). The controller columns of a
+//!   row are those of the last sample at or before its time either way;
 //! - `MaxStep` unlimited; `OutputFile` is a default for the caller; `UnitCheck` is the compiler's.
 //!
 //! LINEARISE linearises at the current point and writes its FILE ([`crate::linearise`]).
@@ -549,6 +557,21 @@ impl<'m, 'a> Runner<'m, 'a> {
         }
     }
 
+    /// Copy the rows of the current simulator into the outcome except its last one, which
+    /// stays pending (the point at a controller sample off the reporting grid, whose fate the
+    /// sample decides; the row of the old IF branches after an input change, which the next
+    /// simulator replaces).
+    fn collect_all_but_last(&mut self, outcome: &mut RunOutcome) {
+        let tr = self.sim.trajectory();
+        let last = tr.len().saturating_sub(1);
+        while self.copied < last {
+            outcome
+                .trajectory
+                .push(tr.times()[self.copied], tr.row(self.copied));
+            self.copied += 1;
+        }
+    }
+
     /// Continue from `(t, y)` with a fresh integrator (after an event or to re-anchor the grid).
     /// The first row of the new simulator repeats a recorded point unless `record_first`.
     fn restart(
@@ -579,6 +602,14 @@ impl<'m, 'a> Runner<'m, 'a> {
         self.collect(outcome, f64::INFINITY);
     }
 
+    /// Whether `t` is a point of the run's reporting grid `t0 + k·h` (within the rounding the
+    /// simulator's recorder allows when a grid point meets a stop time).
+    fn on_grid(&self, t: f64) -> bool {
+        let h = self.settings.reporting_interval;
+        let k = ((t - self.t0) / h).round();
+        (t - (self.t0 + k * h)).abs() <= 1e-12 * t.abs().max(1.0)
+    }
+
     /// The first point of the run's reporting grid after `t`.
     fn next_grid_point(&self, t: f64) -> f64 {
         let h = self.settings.reporting_interval;
@@ -604,8 +635,17 @@ impl<'m, 'a> Runner<'m, 'a> {
     }
 
     /// The controller sample due now: let the hook move the inputs (zero-order hold until its
-    /// next sample) and restart the integrator at the discontinuity.
-    fn take_sample(&mut self, span: Span, outcome: &mut RunOutcome) -> Result<(), RunError> {
+    /// next sample) and restart the integrator at the discontinuity. `record`: the sample is a
+    /// reporting point (its rows before and after the move are kept); otherwise the simulator's
+    /// last row (the point at the sample) is still uncollected and is dropped with the row after
+    /// the move, unless the move switches IF branches (an event) or the sample fails (the
+    /// partial results end at the last point reached, collected by [`Self::finish`]).
+    fn take_sample(
+        &mut self,
+        span: Span,
+        outcome: &mut RunOutcome,
+        record: bool,
+    ) -> Result<(), RunError> {
         let fail = |error| RunError::Simulation {
             error: Box::new(error),
             task: Some(span),
@@ -624,11 +664,16 @@ impl<'m, 'a> Runner<'m, 'a> {
             h.sample(t, &y, &mut u)
                 .map_err(|message| RunError::Controller { message, span })?;
         }
+        let mut keep = record;
         if u != self.inputs {
             self.sim.set_inputs(&u).map_err(fail)?;
             std::mem::swap(&mut self.inputs, &mut u);
-            self.switch_after_input_change(span, outcome)?;
+            keep |= self.switch_after_input_change(span, outcome)?;
+        }
+        if keep {
             self.collect(outcome, f64::INFINITY);
+        } else {
+            self.copied = self.sim.trajectory().len();
         }
         self.sample_buffers = (y, u);
         Ok(())

@@ -115,7 +115,9 @@ impl<'m, 'a> Runner<'m, 'a> {
                 .and_then(|h| h.next_sample())
                 .filter(|&ts| ts < target - sample_tol);
             if due.is_some_and(|ts| ts <= t_a) {
-                self.take_sample(span, outcome)?;
+                // A sample at the start of a task (ACTIVATE, after a RESET or the previous
+                // task's end): an instant already recorded, so its move is recorded too.
+                self.take_sample(span, outcome, true)?;
                 continue;
             }
             let grid = self.next_grid_point(t_a);
@@ -126,7 +128,9 @@ impl<'m, 'a> Runner<'m, 'a> {
             if watching && let Some(h) = self.settings.simulation.max_step {
                 t_b = t_b.min(t_a + h);
             }
-            let reporting = t_b == grid || t_b == target || Some(t_b) == due;
+            let at_sample = Some(t_b) == due;
+            // A controller sample is a reporting point only on the grid (module docs).
+            let reporting = t_b == target || self.on_grid(t_b);
             let (advanced, last_step) = match &start {
                 Some((y_a, _)) if self.watch.is_some() => self.advance_watching(t_a, y_a, t_b),
                 _ => (self.sim.advance_to(t_b), None),
@@ -167,6 +171,10 @@ impl<'m, 'a> Runner<'m, 'a> {
             }
             if reporting {
                 self.collect(outcome, f64::INFINITY);
+            } else if at_sample {
+                // The grid rows passed on the way; the row at the sample waits for its move
+                // (kept only when the move switches IF branches, or the sample fails).
+                self.collect_all_but_last(outcome);
             } else {
                 // A stop for `MaxStep` only: not a reporting point.
                 self.copied = self.sim.trajectory().len();
@@ -176,8 +184,8 @@ impl<'m, 'a> Runner<'m, 'a> {
                 let y = self.sim.state();
                 self.restart(outcome, t_b, &y, true, false).map_err(fail)?;
             }
-            if Some(t_b) == due {
-                self.take_sample(span, outcome)?;
+            if at_sample {
+                self.take_sample(span, outcome, reporting)?;
             }
         }
     }
@@ -267,18 +275,19 @@ impl<'m, 'a> Runner<'m, 'a> {
     }
 
     /// After a RESET or a controller move: switch the IF branches whose comparison the new
-    /// inputs changed (re-initialising in the new branches; the row of the old branches at this
-    /// instant is dropped).
+    /// inputs changed (re-initialising in the new branches; the row of the old branches after
+    /// the input change is dropped, the rows before it are kept). `Ok(true)` when branches
+    /// switched: the instant is then an event, recorded on both sides.
     pub(super) fn switch_after_input_change(
         &mut self,
         span: Span,
         outcome: &mut RunOutcome,
-    ) -> Result<(), RunError> {
+    ) -> Result<bool, RunError> {
         let Some(mut watch) = self.watch.take() else {
-            return Ok(());
+            return Ok(false);
         };
         let (t, y) = (self.sim.time(), self.sim.state());
-        let mut result = Ok(());
+        let mut result = Ok(false);
         if watch.differs(self.model, t, &y, &self.inputs) {
             let window = chatter_window(self.settings.reporting_interval, t);
             match watch.settle(
@@ -290,8 +299,9 @@ impl<'m, 'a> Runner<'m, 'a> {
                 window,
             ) {
                 Ok(sim) => {
-                    self.copied = self.sim.trajectory().len();
+                    self.collect_all_but_last(outcome);
                     self.install(outcome, sim, false, true);
+                    result = Ok(true);
                 }
                 Err(e) => result = Err(switch_error(e, span)),
             }

@@ -2,6 +2,13 @@
 //! tool. Files are written atomically (a temporary file in the target directory, then a
 //! rename), so a reader never sees half a file and an earlier result is never half-replaced.
 //! The simulator appends to its trajectory as it goes, so the points up to a failure survive.
+//!
+//! Writing is a [`TrajectoryView`] (the columns to write, by index: no copy of the table):
+//! numbers are the shortest text that parses back bit-identical ([`text`]), formatted in parts
+//! on several threads and written in order straight into the temporary file ([`ordered`]).
+
+mod ordered;
+mod text;
 
 use std::io::Write;
 use std::path::Path;
@@ -77,89 +84,192 @@ impl Trajectory {
         Some((0..self.len()).map(|k| self.row(k)[j]).collect())
     }
 
-    /// A copy with only the named columns (in the given order); unknown names are an error.
-    pub fn select(&self, names: &[&str]) -> Result<Trajectory, SimError> {
-        let mut idx = Vec::with_capacity(names.len());
+    /// The named columns (in the given order) for writing; unknown names are an error.
+    pub fn view(&self, names: &[&str]) -> Result<TrajectoryView<'_>, SimError> {
+        let mut columns = Vec::with_capacity(names.len());
         for n in names {
-            idx.push(
+            columns.push(
                 self.column_index(n)
                     .ok_or_else(|| SimError::InvalidArgument {
                         message: format!("no variable called {n} in the results"),
                     })?,
             );
         }
+        Ok(TrajectoryView {
+            source: self,
+            columns,
+        })
+    }
+
+    /// Every column, for writing.
+    pub fn as_view(&self) -> TrajectoryView<'_> {
+        TrajectoryView {
+            source: self,
+            columns: (0..self.names.len()).collect(),
+        }
+    }
+
+    /// A copy with only the named columns (in the given order); unknown names are an error.
+    pub fn select(&self, names: &[&str]) -> Result<Trajectory, SimError> {
+        let view = self.view(names)?;
         let mut out = Trajectory::new(names.iter().map(|s| s.to_string()).collect());
+        out.times.extend_from_slice(&self.times);
+        out.values.reserve(self.len() * view.columns.len());
         for k in 0..self.len() {
             let row = self.row(k);
-            out.times.push(self.times[k]);
-            out.values.extend(idx.iter().map(|&j| row[j]));
+            out.values.extend(view.columns.iter().map(|&j| row[j]));
         }
         Ok(out)
     }
 
     /// CSV text: a `time` column first, then one column per name.
     pub fn to_csv(&self) -> String {
-        let mut s = String::with_capacity(16 * (self.len() + 1) * (self.names.len() + 1));
-        s.push_str("time");
-        for n in &self.names {
-            s.push(',');
-            s.push_str(&csv_field(n));
-        }
-        s.push('\n');
-        for k in 0..self.len() {
-            s.push_str(&self.times[k].to_string());
-            for v in self.row(k) {
-                s.push(',');
-                s.push_str(&v.to_string());
-            }
-            s.push('\n');
-        }
-        s
+        self.as_view().to_csv()
     }
 
     /// JSON text: `{"names": [...], "time": [...], "values": {"name": [...], ...}}`.
     pub fn to_json(&self) -> String {
-        let mut values = serde_json::Map::new();
-        for (j, n) in self.names.iter().enumerate() {
-            let col: Vec<serde_json::Value> = (0..self.len())
-                .map(|k| json_number(self.row(k)[j]))
-                .collect();
-            values.insert(n.clone(), serde_json::Value::Array(col));
-        }
-        let doc = serde_json::json!({
-            "names": self.names,
-            "time": self.times.iter().map(|&t| json_number(t)).collect::<Vec<_>>(),
-            "values": values,
-        });
-        doc.to_string()
+        self.as_view().to_json()
     }
 
     /// Write CSV atomically to `path`.
     pub fn write_csv(&self, path: &Path) -> Result<(), SimError> {
-        write_atomic(path, self.to_csv().as_bytes())
+        self.as_view().write_csv(path)
     }
 
     /// Write JSON atomically to `path`.
     pub fn write_json(&self, path: &Path) -> Result<(), SimError> {
-        write_atomic(path, self.to_json().as_bytes())
+        self.as_view().write_json(path)
     }
 }
 
-/// Non-finite numbers are not JSON: they are written as null.
-fn json_number(v: f64) -> serde_json::Value {
-    serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, serde_json::Value::Number)
+/// Some columns of a [`Trajectory`], in a chosen order, to write without copying the table.
+#[derive(Debug, Clone)]
+pub struct TrajectoryView<'t> {
+    source: &'t Trajectory,
+    /// Indices into a row of `source`, in output order.
+    columns: Vec<usize>,
 }
 
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
+/// The text of one part of a file is about this long (rows of CSV, columns of JSON): small
+/// enough to keep a few per formatting thread, large enough that handing them over is cheap.
+const PART_BYTES: usize = 256 * 1024;
+/// A rough length of one number and its separator, to size the parts.
+const BYTES_PER_NUMBER: usize = 22;
+
+impl<'t> TrajectoryView<'t> {
+    /// The names of the columns written (after `time`).
+    pub fn names(&self) -> impl Iterator<Item = &'t str> + '_ {
+        self.columns.iter().map(|&j| self.source.names[j].as_str())
     }
+
+    /// Rows (times).
+    pub fn len(&self) -> usize {
+        self.source.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.source.is_empty()
+    }
+
+    fn table(&self) -> text::Table<'_> {
+        text::Table {
+            times: &self.source.times,
+            values: &self.source.values,
+            width: self.source.names.len(),
+            columns: &self.columns,
+        }
+    }
+
+    /// CSV text: a `time` column first, then the view's columns.
+    pub fn to_csv(&self) -> String {
+        let mut out = Vec::new();
+        // Writing to memory cannot fail.
+        self.csv_into(&mut out).ok();
+        bytes_to_string(out)
+    }
+
+    /// JSON text: `{"names": [...], "time": [...], "values": {"name": [...], ...}}`, the
+    /// columns in the view's order, non-finite numbers `null`.
+    pub fn to_json(&self) -> String {
+        let mut out = Vec::new();
+        self.json_into(&mut out).ok();
+        bytes_to_string(out)
+    }
+
+    /// Write CSV atomically to `path`.
+    pub fn write_csv(&self, path: &Path) -> Result<(), SimError> {
+        write_atomic_with(path, &mut |file| self.csv_into(file))
+    }
+
+    /// Write JSON atomically to `path`.
+    pub fn write_json(&self, path: &Path) -> Result<(), SimError> {
+        write_atomic_with(path, &mut |file| self.json_into(file))
+    }
+
+    fn csv_into(&self, out: &mut dyn Write) -> std::io::Result<()> {
+        let mut header = b"time".to_vec();
+        for n in self.names() {
+            header.push(b',');
+            text::push_csv_field(&mut header, n);
+        }
+        header.push(b'\n');
+        out.write_all(&header)?;
+        let rows = self.len();
+        let per_part = (PART_BYTES / (BYTES_PER_NUMBER * (self.columns.len() + 1))).max(1);
+        let table = self.table();
+        ordered::write_ordered(out, rows.div_ceil(per_part), &|p, buf| {
+            let first = p * per_part;
+            table.push_csv_rows(buf, first..(first + per_part).min(rows));
+        })
+    }
+
+    fn json_into(&self, out: &mut dyn Write) -> std::io::Result<()> {
+        let mut head = b"{\"names\":[".to_vec();
+        for (c, n) in self.names().enumerate() {
+            if c > 0 {
+                head.push(b',');
+            }
+            text::push_json_string(&mut head, n);
+        }
+        head.extend_from_slice(b"],\"time\":[");
+        let mut digits = zmij::Buffer::new();
+        for (k, &t) in self.source.times.iter().enumerate() {
+            if k > 0 {
+                head.push(b',');
+            }
+            text::push_json_number(&mut head, t, &mut digits);
+        }
+        head.extend_from_slice(b"],\"values\":{");
+        out.write_all(&head)?;
+        let n_columns = self.columns.len();
+        let per_part = (PART_BYTES / (BYTES_PER_NUMBER * self.len().max(1))).max(1);
+        let table = self.table();
+        let names = &self.source.names;
+        ordered::write_ordered(out, n_columns.div_ceil(per_part), &|p, buf| {
+            let first = p * per_part;
+            table.push_json_columns(buf, names, first..(first + per_part).min(n_columns));
+        })?;
+        out.write_all(b"}}")
+    }
+}
+
+/// The writers only join valid UTF-8 (names are `String`s, the rest ASCII).
+fn bytes_to_string(bytes: Vec<u8>) -> String {
+    String::from_utf8(bytes).unwrap_or_else(|e| String::from_utf8_lossy(e.as_bytes()).into_owned())
 }
 
 /// Write `bytes` to a temporary file next to `path`, flush it, then rename it over `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
+    write_atomic_with(path, &mut |file| file.write_all(bytes))
+}
+
+/// As [`write_atomic`], the contents written by `write` (into an unbuffered file: write large
+/// pieces).
+fn write_atomic_with(
+    path: &Path,
+    write: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), SimError> {
     let io = |e: std::io::Error| SimError::Io {
         path: path.display().to_string(),
         message: e.to_string(),
@@ -169,7 +279,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
         _ => Path::new("."),
     };
     let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
-    tmp.write_all(bytes).map_err(io)?;
+    write(tmp.as_file_mut()).map_err(io)?;
     // Temporary files are created owner-only (0600); a results file is an ordinary document.
     #[cfg(unix)]
     {

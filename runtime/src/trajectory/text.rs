@@ -1,0 +1,129 @@
+//! The text of one number, name or row of a results file, appended to a reused byte buffer
+//! (no allocation per value).
+//!
+//! Numbers are the shortest decimal text that parses back to the same `f64` (Żmij, the
+//! algorithm serde_json uses): `0.1`, `1e-7`, `1.2345678901234567e+20`. In CSV a whole number
+//! drops its `.0` (`0`, `1`, `-0`, `43210`), as Rust's `Display` writes it, and the non-finite
+//! values are spelled `NaN`, `inf`, `-inf` (what every CSV reader of the project, and Python's
+//! `float()`, accepts). JSON has no non-finite numbers: they are `null`.
+
+use std::ops::Range;
+
+/// Append the CSV text of `v`.
+pub(super) fn push_csv_number(out: &mut Vec<u8>, v: f64, digits: &mut zmij::Buffer) {
+    if v.is_finite() {
+        let s = digits.format_finite(v);
+        let s = s.strip_suffix(".0").unwrap_or(s);
+        out.extend_from_slice(s.as_bytes());
+    } else if v.is_nan() {
+        out.extend_from_slice(b"NaN");
+    } else if v > 0.0 {
+        out.extend_from_slice(b"inf");
+    } else {
+        out.extend_from_slice(b"-inf");
+    }
+}
+
+/// Append the JSON text of `v` (`null` when it is not finite).
+pub(super) fn push_json_number(out: &mut Vec<u8>, v: f64, digits: &mut zmij::Buffer) {
+    if v.is_finite() {
+        out.extend_from_slice(digits.format_finite(v).as_bytes());
+    } else {
+        out.extend_from_slice(b"null");
+    }
+}
+
+/// Append `name` as one CSV field: quoted (with doubled quotes) when it holds a separator,
+/// a quote or a line break.
+pub(super) fn push_csv_field(out: &mut Vec<u8>, name: &str) {
+    if name.contains([',', '"', '\n', '\r']) {
+        out.push(b'"');
+        for part in name.split_inclusive('"') {
+            out.extend_from_slice(part.as_bytes());
+            if part.ends_with('"') {
+                out.push(b'"');
+            }
+        }
+        out.push(b'"');
+    } else {
+        out.extend_from_slice(name.as_bytes());
+    }
+}
+
+/// Append `s` as a JSON string literal.
+pub(super) fn push_json_string(out: &mut Vec<u8>, s: &str) {
+    out.push(b'"');
+    for c in s.chars() {
+        match c {
+            '"' => out.extend_from_slice(b"\\\""),
+            '\\' => out.extend_from_slice(b"\\\\"),
+            '\n' => out.extend_from_slice(b"\\n"),
+            '\r' => out.extend_from_slice(b"\\r"),
+            '\t' => out.extend_from_slice(b"\\t"),
+            c if (c as u32) < 0x20 => {
+                const HEX: &[u8; 16] = b"0123456789abcdef";
+                let b = c as u8;
+                out.extend_from_slice(b"\\u00");
+                out.push(HEX[usize::from(b >> 4)]);
+                out.push(HEX[usize::from(b & 0xf)]);
+            }
+            c => {
+                let mut utf8 = [0u8; 4];
+                out.extend_from_slice(c.encode_utf8(&mut utf8).as_bytes());
+            }
+        }
+    }
+    out.push(b'"');
+}
+
+/// The table a writer reads: times, row-major values of `width` columns, and the columns to
+/// write (indices into a row, in output order).
+#[derive(Clone, Copy)]
+pub(super) struct Table<'t> {
+    pub times: &'t [f64],
+    pub values: &'t [f64],
+    pub width: usize,
+    pub columns: &'t [usize],
+}
+
+impl Table<'_> {
+    /// Append the CSV lines of `rows`.
+    pub(super) fn push_csv_rows(&self, out: &mut Vec<u8>, rows: Range<usize>) {
+        let mut digits = zmij::Buffer::new();
+        for k in rows {
+            push_csv_number(out, self.times[k], &mut digits);
+            let row = &self.values[k * self.width..(k + 1) * self.width];
+            for &j in self.columns {
+                out.push(b',');
+                push_csv_number(out, row[j], &mut digits);
+            }
+            out.push(b'\n');
+        }
+    }
+
+    /// Append the JSON members `"name": [values over time]` of the output columns `range`
+    /// (a leading comma unless the range starts at the first column).
+    pub(super) fn push_json_columns(
+        &self,
+        out: &mut Vec<u8>,
+        names: &[String],
+        range: Range<usize>,
+    ) {
+        let mut digits = zmij::Buffer::new();
+        for c in range {
+            if c > 0 {
+                out.push(b',');
+            }
+            let j = self.columns[c];
+            push_json_string(out, &names[j]);
+            out.extend_from_slice(b":[");
+            for k in 0..self.times.len() {
+                if k > 0 {
+                    out.push(b',');
+                }
+                push_json_number(out, self.values[k * self.width + j], &mut digits);
+            }
+            out.push(b']');
+        }
+    }
+}

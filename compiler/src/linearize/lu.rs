@@ -1,4 +1,5 @@
-//! The prepared sparse LU of the Newton matrix `J = [F_x'  F_z]`, refactorised without allocation.
+//! The prepared sparse LU of one diagonal block of the Newton matrix `J = [F_x'  F_z]` (see
+//! `block_lu.rs`), refactorised without allocation.
 //!
 //! Why not faer's high-level `Lu`: its numeric refactorisation allocates a fresh factor every call
 //! and hides the pivots, and a linearisation at every MPC sample must do neither. This wrapper
@@ -27,11 +28,11 @@
 //! and the copies here, which keep the largest capacity seen). A static-pivot refactorisation
 //! never allocates: it writes into the kept patterns.
 
+use faer::Par;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::lu::{LuSymbolicParams, SymbolicLu, factorize_symbolic_lu, simplicial};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{MatMut, Par};
 
 /// A kept pivot must be at least this fraction of the largest entry below it in its column.
 const STATIC_PIVOT_THRESHOLD: f64 = 0.1;
@@ -322,23 +323,19 @@ impl PreparedLu {
         true
     }
 
-    /// Solves `J X = rhs` in place for the last successful factorisation (`rhs` has `n` rows and
-    /// at most `max_rhs` columns). Returns false, leaving `rhs` untouched, if there is none or the
-    /// shape is wrong.
-    pub fn solve_in_place(&mut self, rhs: MatMut<'_, f64>) -> bool {
-        if !self.factored || rhs.nrows() != self.n || rhs.ncols() > self.max_rhs {
+    /// Solves `J X = B` in place for the last successful factorisation: `rhs` holds `B` row-major
+    /// (`n` rows of `nc` entries, row `i` = equation `i`) and receives `X` the same way (row `j` =
+    /// unknown `j`). Returns false, leaving `rhs` untouched, if there is no factorisation or the
+    /// shape is wrong (`rhs.len() != n·nc` or `nc > max_rhs`).
+    pub fn solve_rows(&mut self, rhs: &mut [f64], nc: usize) -> bool {
+        if !self.factored || rhs.len() != self.n * nc || nc > self.max_rhs {
             return false;
         }
         // All columns at once, row-major, so each entry of L and U is read once per solve.
-        let nc = rhs.ncols();
         let y = &mut self.solve_work[..self.n * nc];
-        let mut rhs = rhs;
         // P J Q = L U: y = P b, L U w = y, x = Q w.
-        for i in 0..self.n {
-            let r = self.row_perm[i];
-            for c in 0..nc {
-                y[i * nc + c] = rhs[(r, c)];
-            }
+        for (i, &r) in self.row_perm.iter().enumerate() {
+            y[i * nc..(i + 1) * nc].copy_from_slice(&rhs[r * nc..(r + 1) * nc]);
         }
         for k in 0..self.n {
             for r in self.l_ptr[k]..self.l_ptr[k + 1] {
@@ -367,9 +364,7 @@ impl PreparedLu {
             }
         }
         for (j, &col) in self.col_fwd.iter().enumerate() {
-            for c in 0..nc {
-                rhs[(col, c)] = y[j * nc + c];
-            }
+            rhs[col * nc..(col + 1) * nc].copy_from_slice(&y[j * nc..(j + 1) * nc]);
         }
         true
     }
@@ -378,25 +373,18 @@ impl PreparedLu {
 #[cfg(test)]
 mod tests {
     use super::PreparedLu;
-    use faer::Mat;
 
     /// Solves the 2×2 `[[a00, a01], [a10, a11]] x = (1, 2)` and checks it by Cramer's rule.
     fn check_solve(lu: &mut PreparedLu, a: [[f64; 2]; 2]) {
         let values = [a[0][0], a[1][0], a[0][1], a[1][1]];
         lu.factorize(&values, 1e-13).unwrap();
-        let mut rhs = Mat::from_fn(2, 1, |i, _| (i + 1) as f64);
-        assert!(lu.solve_in_place(rhs.as_mut()));
+        let mut rhs = [1.0, 2.0];
+        assert!(lu.solve_rows(&mut rhs, 1));
         let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
         let x0 = (a[1][1] - 2.0 * a[0][1]) / det;
         let x1 = (2.0 * a[0][0] - a[1][0]) / det;
-        assert!(
-            (rhs[(0, 0)] - x0).abs() <= 1e-12 * x0.abs().max(1.0),
-            "{a:?}"
-        );
-        assert!(
-            (rhs[(1, 0)] - x1).abs() <= 1e-12 * x1.abs().max(1.0),
-            "{a:?}"
-        );
+        assert!((rhs[0] - x0).abs() <= 1e-12 * x0.abs().max(1.0), "{a:?}");
+        assert!((rhs[1] - x1).abs() <= 1e-12 * x1.abs().max(1.0), "{a:?}");
     }
 
     #[test]

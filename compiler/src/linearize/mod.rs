@@ -11,7 +11,10 @@
 //!
 //! [`Linearizer::new`] does everything structural once: slot roles, the structural index-1 check
 //! (with the `u̇` diagnosis), the matching, the minimal state subset ([`reach`]), the sparsity
-//! patterns and colourings of `F_w`, `F_(x,u)` and `H`, and the symbolic LU (`lu.rs`).
+//! patterns and colourings of `[F_w F_v]` (one colouring of both, so `J` and `F_v` come from
+//! the same tape passes: the flash needs 3 passes instead of 3 + 1) and of `H`, and the
+//! block-triangular LU of `J` (`block_lu.rs`: BLT blocks, a prepared sparse LU (`lu.rs`) per
+//! non-scalar block, and the blocks the sensitivity solve must visit).
 //! [`Linearizer::at`] then re-evaluates the Jacobians, refactorises numerically and writes the
 //! owned [`LinearModel`] with no allocation — what successive-linearisation MPC calls every sample.
 //!
@@ -26,6 +29,7 @@
 
 #![allow(non_snake_case)]
 
+mod block_lu;
 mod dae;
 mod error;
 mod lu;
@@ -42,7 +46,7 @@ use faer::Mat;
 
 use crate::ad::SparseJacobian;
 use crate::tape::{SlotId, SlotLayout, Tape, TapeWorkspace};
-use lu::PreparedLu;
+use block_lu::BlockLu;
 use prepare::{Roles, check_inputs, check_outputs, reachable_subset};
 
 /// Colour groups per tape pass in the Jacobians.
@@ -72,7 +76,8 @@ pub struct LinearizeOptions {
     pub pivot_tolerance: f64,
     /// When Newton converged after moving every unknown by at most
     /// `jacobian_reuse_tolerance·(|w_i| + 1)` since `J` was last evaluated, the model is built
-    /// from that `J` and its LU instead of a fresh pair at the final point. The error this makes
+    /// from that `J`, its LU and the `F_v` of the same evaluation instead of a fresh set at the
+    /// final point (x' in the model is still the converged one). The error this makes
     /// in A, B, C, D is of the order of the move (relative) times the second derivatives — at
     /// the default 1e-6, the size of the integrator's own consistency error, far below what a
     /// model used for one sample ahead can resolve — and it halves the cost at a nearly
@@ -133,11 +138,15 @@ pub struct Linearizer {
     kept_derivative_pos: Vec<usize>,
     /// Columns v = kept states then inputs.
     v_slots: Vec<SlotId>,
-    jac_w: SparseJacobian<LANES>,
-    jac_v: SparseJacobian<LANES>,
+    /// `[F_w  F_v]` in one colouring: columns `0..nw` are `J`, the rest `F_v`.
+    jac: SparseJacobian<LANES>,
+    /// Entries of `J` (the first `nw` columns of `jac`, a prefix of its CSC values).
+    nnz_w: usize,
     /// Output tape Jacobian with respect to w then v.
     jac_h: Option<SparseJacobian<LANES>>,
-    lu: PreparedLu,
+    lu: BlockLu,
+    /// The BLT blocks of `J` the sensitivity solve visits (see [`BlockLu::blocks_between`]).
+    sensitivity_blocks: Vec<u32>,
     values: Vec<f64>,
     trial: Vec<f64>,
     trial_residual: Vec<f64>,
@@ -161,14 +170,7 @@ impl Linearizer {
             options,
         } = spec;
         let n_slots = layout.len();
-        for tape in std::iter::once(residuals).chain(output_tape) {
-            if tape.n_slots() != n_slots {
-                return Err(LinearizeError::LayoutMismatch {
-                    tape: tape.n_slots(),
-                    layout: n_slots,
-                });
-            }
-        }
+        check_layout(residuals, output_tape, n_slots)?;
         let roles = Roles::of(layout)?;
         check_inputs(layout, inputs)?;
         check_outputs(layout, outputs, output_tape)?;
@@ -204,17 +206,33 @@ impl Linearizer {
         let jacobian = |tape: &Tape, wrt: &[SlotId]| {
             SparseJacobian::<LANES>::new(tape, wrt).expect("slots were validated")
         };
-        let jac_w = jacobian(residuals, &unknowns);
-        let jac_v = jacobian(residuals, &v_slots);
         let wv: Vec<SlotId> = unknowns.iter().chain(&v_slots).copied().collect();
+        let jac = jacobian(residuals, &wv);
         let jac_h = output_tape.map(|t| jacobian(t, &wv));
-        let p = jac_w.pattern();
-        let lu = PreparedLu::new(unknowns.len(), p.col_ptr(), p.row_idx(), v_slots.len()).ok_or(
-            LinearizeError::StructurallySingular {
-                equations: Vec::new(),
-                unknowns: Vec::new(),
-            },
-        )?;
+        let nw = unknowns.len();
+        let p = jac.pattern();
+        let nnz_w = p.col_ptr()[nw];
+        let lu = BlockLu::new(
+            nw,
+            &p.col_ptr()[..=nw],
+            &p.row_idx()[..nnz_w],
+            v_slots.len(),
+        )
+        .ok_or(LinearizeError::StructurallySingular {
+            equations: Vec::new(),
+            unknowns: Vec::new(),
+        })?;
+        // The sensitivity solve: from the rows where F_v has entries to the unknowns the model reads.
+        let sensitivity_blocks = lu.blocks_between(
+            p.row_idx()[nnz_w..].iter().map(|&r| r as usize),
+            read_unknowns(
+                &kept_derivative_pos,
+                outputs,
+                &unknown_pos,
+                jac_h.as_ref(),
+                nw,
+            ),
+        );
         let (nx, nu, ny) = (subset.kept.len(), inputs.len(), outputs.len());
         Ok(Linearizer {
             residual_ws: residuals.workspace(),
@@ -237,10 +255,11 @@ impl Linearizer {
             feedthrough,
             kept_derivative_pos,
             v_slots,
-            jac_w,
-            jac_v,
+            jac,
+            nnz_w,
             jac_h,
             lu,
+            sensitivity_blocks,
             newton_iterations: 0,
         })
     }
@@ -265,7 +284,7 @@ impl Linearizer {
         Ok(&self.model)
     }
 
-    /// Newton on w = (x', z) with backtracking on max |F|; leaves `jac_w` evaluated and `lu`
+    /// Newton on w = (x', z) with backtracking on max |F|; leaves `jac` evaluated and `lu`
     /// factorised at the final point, or at a point within `jacobian_reuse_tolerance` of it.
     ///
     /// Chord iterations: the LU of a fresh Jacobian is reused for further steps (each costing
@@ -278,12 +297,12 @@ impl Linearizer {
         self.newton_iterations = 0;
         let mut converged = false;
         loop {
-            self.jac_w
+            self.jac
                 .evaluate(&self.residuals, &self.values)
                 .expect("validated shapes");
-            let (mut worst, mut norm) = max_abs(self.jac_w.residual());
-            if !norm.is_finite() || self.jac_w.values().iter().any(|v| !v.is_finite()) {
-                let equation = first_non_finite_row(&self.jac_w).unwrap_or(worst);
+            let (mut worst, mut norm) = max_abs(self.jac.residual());
+            if !norm.is_finite() || self.jac.values().iter().any(|v| !v.is_finite()) {
+                let equation = first_non_finite_row(&self.jac).unwrap_or(worst);
                 return Err(LinearizeError::NonFiniteEvaluation {
                     equation,
                     in_outputs: false,
@@ -293,7 +312,7 @@ impl Linearizer {
             if converged || norm <= opts.residual_tolerance {
                 return Ok(());
             }
-            for (i, r) in self.jac_w.residual().iter().enumerate() {
+            for (i, r) in self.jac.residual().iter().enumerate() {
                 self.step[(i, 0)] = -r;
             }
             let mut fresh = true;
@@ -307,7 +326,7 @@ impl Linearizer {
                     });
                 }
                 self.newton_iterations += 1;
-                self.lu.solve_in_place(self.step.as_mut());
+                self.lu.solve(self.step.as_mut(), None);
                 let within = |tol: f64| {
                     (0..self.unknowns.len()).all(|i| {
                         let w = self.values[self.unknowns[i].index()];
@@ -373,7 +392,10 @@ impl Linearizer {
 
     fn factorize(&mut self) -> Result<(), LinearizeError> {
         self.lu
-            .factorize(self.jac_w.values(), self.options.pivot_tolerance)
+            .factorize(
+                &self.jac.values()[..self.nnz_w],
+                self.options.pivot_tolerance,
+            )
             .map_err(|p| LinearizeError::SingularAtPoint {
                 unknown: self.unknowns[p.col],
                 equation: p.row,
@@ -383,28 +405,20 @@ impl Linearizer {
 
     /// Solves for the sensitivities and writes A, B, C, D, xdot, y0, x, u.
     fn fill_model(&mut self) -> Result<(), LinearizeError> {
-        self.jac_v
-            .evaluate(&self.residuals, &self.values)
-            .expect("validated shapes");
-        if let Some(e) = first_non_finite_row(&self.jac_v) {
-            return Err(LinearizeError::NonFiniteEvaluation {
-                equation: e,
-                in_outputs: false,
-            });
-        }
-        // S = −J⁻¹ F_v.
+        // S = −J⁻¹ F_v, with F_v from the evaluation that gave J (finite: checked there).
+        let nx = self.subset.kept.len();
+        let nv = self.v_slots.len();
+        let nw = self.unknowns.len();
         let sens = &mut self.sensitivity;
         sens.fill(0.0);
-        let pattern = self.jac_v.pattern();
-        let values = self.jac_v.values();
-        for j in 0..pattern.n_cols() {
-            for p in pattern.col_ptr()[j]..pattern.col_ptr()[j + 1] {
+        let pattern = self.jac.pattern();
+        let values = self.jac.values();
+        for j in 0..nv {
+            for p in pattern.col_ptr()[nw + j]..pattern.col_ptr()[nw + j + 1] {
                 sens[(pattern.row_idx()[p] as usize, j)] = -values[p];
             }
         }
-        self.lu.solve_in_place(sens.as_mut());
-        let nx = self.subset.kept.len();
-        let nv = self.v_slots.len();
+        self.lu.solve(sens.as_mut(), Some(&self.sensitivity_blocks));
         let m = &mut self.model;
         for (i, &wi) in self.kept_derivative_pos.iter().enumerate() {
             for j in 0..nx {
@@ -428,7 +442,6 @@ impl Linearizer {
                 });
             }
         }
-        let nw = self.unknowns.len();
         for (k, out) in self.outputs.iter().enumerate() {
             // Row k of [C D] as a function of the column j of v = (kept x, u).
             let value_at = |j: usize| -> f64 {
@@ -541,14 +554,63 @@ impl Linearizer {
         self.lu.repivots()
     }
 
-    /// Colour passes of the three Jacobians (F_w, F_v, H): a measure of the cost per `at`.
-    pub fn jacobian_passes(&self) -> (usize, usize, usize) {
+    /// Colour passes of the two Jacobians (`[F_w F_v]` of the residuals, which `at` evaluates
+    /// once per Newton refresh, and H of the output tape, 0 without one): the cost per `at`.
+    pub fn jacobian_passes(&self) -> (usize, usize) {
         (
-            self.jac_w.n_passes(),
-            self.jac_v.n_passes(),
+            self.jac.n_passes(),
             self.jac_h.as_ref().map_or(0, SparseJacobian::n_passes),
         )
     }
+
+    /// Sizes of the non-scalar diagonal blocks of `J` in its block-triangular (BLT) form, in
+    /// evaluation order, and the number of blocks, scalar ones included.
+    pub fn jacobian_blocks(&self) -> (Vec<usize>, usize) {
+        (self.lu.large_blocks().collect(), self.lu.n_blocks())
+    }
+}
+
+/// Both tapes must be compiled against a layout of `n_slots` slots.
+fn check_layout(
+    residuals: &Tape,
+    output_tape: Option<&Tape>,
+    n_slots: usize,
+) -> Result<(), LinearizeError> {
+    for tape in std::iter::once(residuals).chain(output_tape) {
+        if tape.n_slots() != n_slots {
+            return Err(LinearizeError::LayoutMismatch {
+                tape: tape.n_slots(),
+                layout: n_slots,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The unknowns (positions in w) whose sensitivities the model reads: the kept states'
+/// derivatives, the outputs that are unknowns, and the unknowns the output tape reads (the
+/// first `nw` columns of `jac_h`).
+fn read_unknowns(
+    kept_derivative_pos: &[usize],
+    outputs: &[Output],
+    unknown_pos: &[u32],
+    jac_h: Option<&SparseJacobian<LANES>>,
+    nw: usize,
+) -> Vec<usize> {
+    let mut read = kept_derivative_pos.to_vec();
+    for o in outputs {
+        match *o {
+            Output::Slot(s) if unknown_pos[s.index()] != u32::MAX => {
+                read.push(unknown_pos[s.index()] as usize);
+            }
+            Output::Slot(_) => {}
+            Output::Expression(r) => {
+                let h = jac_h.expect("checked in check_outputs").pattern();
+                read.extend(h.row(r).iter().map(|&c| c as usize).filter(|&c| c < nw));
+            }
+        }
+    }
+    read
 }
 
 /// (row, value) of the largest |entry|; NaN wins so that it is reported.

@@ -3,39 +3,12 @@
 
 use gmpc_lang::FileId;
 
+#[path = "../tests/common/generated.rs"]
+mod generated;
+use generated::generated_model;
+
 fn main() {
     divan::main();
-}
-
-/// A model of `lines` lines: a TYPE block, declarations, then equations with the usual mix of
-/// derivatives, indices, calls and operators (one statement per line).
-fn generated_model(lines: usize) -> String {
-    let mut s = String::with_capacity(lines * 48);
-    s.push_str("TYPE\n  Value = 1.0 : -1E9 : 1E9 UNIT = \"1\"\nEND\nMODEL Big\n  PARAMETER\n");
-    s.push_str("    k AS REAL DEFAULT 0.5\n    n AS INTEGER DEFAULT 100\n  VARIABLE\n");
-    let header = 10;
-    let vars = (lines - header) / 10;
-    for i in 0..vars {
-        s.push_str(&format!("    x{i}, y{i} AS Value\n"));
-    }
-    s.push_str("  EQUATION\n");
-    let eqs = lines - header - vars;
-    for i in 0..eqs {
-        let v = i % vars.max(1);
-        let w = (i * 7 + 3) % vars.max(1);
-        match i % 4 {
-            0 => s.push_str(&format!("    $x{v} = -k * x{v} + y{w} ;\n")),
-            1 => s.push_str(&format!(
-                "    y{v} = EXP(-x{w} / 2.5E2) * (x{v} - y{w})^2 ;\n"
-            )),
-            2 => s.push_str(&format!(
-                "    z(i + 1) = SQRT(ABS(x{v})) + y{w} * 3.0 - 1 ;\n"
-            )),
-            _ => s.push_str(&format!("    Drum.x({v}) = Drum.y({w}) / (1 + k) ;\n")),
-        }
-    }
-    s.push_str("END\n");
-    s
 }
 
 #[divan::bench(sample_count = 10)]
@@ -46,6 +19,29 @@ fn parse_100k_lines(bencher: divan::Bencher) {
         let parsed = gmpc_lang::parse(FileId(0), divan::black_box(&text));
         assert!(parsed.diagnostics.is_empty());
         parsed
+    });
+}
+
+/// The same parse without the direct parser (the pest grammar and tree builder, as before
+/// the direct parser existed), for an A/B comparison in one binary.
+#[divan::bench(sample_count = 10)]
+fn pest_path_100k_lines(bencher: divan::Bencher) {
+    let text = generated_model(100_000);
+    bencher.bench(|| {
+        let parsed = gmpc_lang::parse_with_pest_only(FileId(0), divan::black_box(&text));
+        assert!(parsed.diagnostics.is_empty());
+        parsed
+    });
+}
+
+/// The direct parser alone (no pre-scan): its share of [`parse_100k_lines`].
+#[divan::bench(sample_count = 10)]
+fn direct_only_100k_lines(bencher: divan::Bencher) {
+    let text = generated_model(100_000);
+    bencher.bench(|| {
+        let items = gmpc_lang::bench_direct_only(divan::black_box(&text));
+        assert_eq!(items, Some(2));
+        items
     });
 }
 

@@ -37,7 +37,22 @@ impl Parsed {
 
 /// Parses the text of file `file`. Never fails and never panics: problems are diagnostics.
 pub fn parse(file: FileId, text: &str) -> Parsed {
-    parser::parse(file, text)
+    parser::parse(file, text, parser::Strategy::Fast)
+}
+
+/// For tests and benchmarks only (not part of the API): [`parse`] without the direct parser,
+/// i.e. the pest grammar and tree builder for every file. [`parse`] must give the same result.
+#[doc(hidden)]
+pub fn parse_with_pest_only(file: FileId, text: &str) -> Parsed {
+    parser::parse(file, text, parser::Strategy::PestOnly)
+}
+
+/// For tests and benchmarks only (not part of the API): runs the direct parser alone over
+/// `text` (no pre-scan, no fallback) and returns the number of items, or `None` when it
+/// declines the file (which [`parse`] then hands to pest).
+#[doc(hidden)]
+pub fn bench_direct_only(text: &str) -> Option<usize> {
+    parser::direct_only(text)
 }
 
 /// Decodes file bytes as UTF-8, or returns an `E012` diagnostic at the first invalid byte.

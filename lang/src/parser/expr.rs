@@ -10,11 +10,11 @@ use pest::iterators::Pair;
 use std::iter::Peekable;
 
 // Binding powers, loosest first (see the `ast::expr` module docs).
-const NOT_POWER: u8 = 3;
-const NEG_POWER: u8 = 7;
+pub(super) const NOT_POWER: u8 = 3;
+pub(super) const NEG_POWER: u8 = 7;
 
 /// The binding power of an infix operator.
-fn power(op: BinaryOp) -> u8 {
+pub(super) fn power(op: BinaryOp) -> u8 {
     match op {
         BinaryOp::Or => 1,
         BinaryOp::And => 2,

@@ -2,14 +2,17 @@
 //! the only module that names pest's `Rule` and `Pair`.
 //!
 //! Strategy: a lexical pre-scan ([`lexer`]) reports unterminated comments and strings, invalid
-//! characters and runaway nesting, and blanks them so the grammar can continue. Then the whole
-//! file is parsed with the `file` rule (the fast path). If that fails, the recovering driver
-//! ([`recover`]) re-parses item by item, section by section and statement by statement, so that
-//! one file reports several errors.
+//! characters and runaway nesting, and blanks them so the grammar can continue. Then the direct
+//! parser ([`fast`], a hand translation of the grammar) reads the whole file and builds the tree
+//! in one pass. It declines every file with a syntax error (or a tree diagnostic); such a file
+//! is parsed with the pest `file` rule and the tree builder ([`build`]), and if that fails, the
+//! recovering driver ([`recover`]) re-parses item by item, section by section and statement by
+//! statement, so that one file reports several errors. Both paths give the same tree.
 
 mod build;
 mod error;
 mod expr;
+mod fast;
 mod lexer;
 mod recover;
 
@@ -27,8 +30,17 @@ pub(crate) struct GpmParser;
 /// At most this many diagnostics are reported per file (then one `E016` note).
 const MAX_DIAGNOSTICS: usize = 200;
 
+/// Which parser reads a file without lexical problems.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Strategy {
+    /// The direct parser ([`fast`]), then pest when it declines (the default).
+    Fast,
+    /// Pest only, as before the direct parser existed: the reference the tests compare with.
+    PestOnly,
+}
+
 /// Parses one file. See [`crate::parse`].
-pub(crate) fn parse(file: FileId, text: &str) -> Parsed {
+pub(crate) fn parse(file: FileId, text: &str, strategy: Strategy) -> Parsed {
     let whole = Span::new(file, 0, text.len());
     if u32::try_from(text.len()).is_err() {
         let d = Diagnostic::error(
@@ -51,19 +63,13 @@ pub(crate) fn parse(file: FileId, text: &str) -> Parsed {
     let items = if scanned.too_deep {
         Vec::new()
     } else {
-        match GpmParser::parse(Rule::file, text) {
-            Ok(mut pairs) => {
-                let file_pair = pairs.next().expect("invariant: the file rule matched");
-                let mut builder = build::Builder::new(file, 0, &mut diagnostics);
-                file_pair
-                    .into_inner()
-                    .filter(|p| p.as_rule() == Rule::item)
-                    .map(|p| builder.item(p))
-                    .collect()
-            }
-            Err(whole_file_error) => {
-                recover::parse_recovering(file, text, whole_file_error, &mut diagnostics)
-            }
+        let direct = match strategy {
+            Strategy::Fast => fast::parse_file(file, text),
+            Strategy::PestOnly => None,
+        };
+        match direct {
+            Some(items) => items,
+            None => parse_with_pest(file, text, &mut diagnostics),
         }
     };
     suppress_after_invalid_characters(text, &mut diagnostics);
@@ -96,6 +102,31 @@ pub(crate) fn parse(file: FileId, text: &str) -> Parsed {
         ast: ast::File { items, span: whole },
         diagnostics,
     }
+}
+
+/// The whole file with the `file` rule and the tree builder, or, when that fails, with the
+/// recovering driver.
+fn parse_with_pest(file: FileId, text: &str, diagnostics: &mut Vec<Diagnostic>) -> Vec<ast::Item> {
+    match GpmParser::parse(Rule::file, text) {
+        Ok(mut pairs) => {
+            let file_pair = pairs.next().expect("invariant: the file rule matched");
+            let mut builder = build::Builder::new(file, 0, diagnostics);
+            file_pair
+                .into_inner()
+                .filter(|p| p.as_rule() == Rule::item)
+                .map(|p| builder.item(p))
+                .collect()
+        }
+        Err(whole_file_error) => {
+            recover::parse_recovering(file, text, whole_file_error, diagnostics)
+        }
+    }
+}
+
+/// Runs only the direct parser over `text` as it stands (no pre-scan); the number of items,
+/// or `None` when it declines. See [`crate::bench_direct_only`].
+pub(crate) fn direct_only(text: &str) -> Option<usize> {
+    fast::parse_file(FileId(0), text).map(|items| items.len())
 }
 
 /// Runs only the `file` rule (see [`crate::bench_grammar_only`]); `None` when it fails.

@@ -1,6 +1,8 @@
 //! Helpers shared by the lang integration tests.
 #![allow(dead_code)]
 
+pub mod generated;
+
 use gmpc_lang::{FileId, Parsed, ast};
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,313 @@
+//! Word classification for the direct parser: a maximal run of `[A-Za-z0-9_]` is either a name
+//! or one reserved word (case-insensitive). This is what the grammar's `!keyword ~ ASCII_ALPHA`
+//! guard and the `kw_*` tokens (`^"END" ~ !ident_char`) decide letter by letter; here it is
+//! one lookup per word. The list is `keywords::KEYWORDS` plus `keywords::DEFERRED` (a test
+//! checks that every reserved word, and nothing else, classifies as a keyword).
+
+use crate::ast;
+
+/// What a word is. Reserved words that the grammar never dispatches on (the deferred ones)
+/// are [`Word::Deferred`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Word {
+    /// Not reserved: an identifier.
+    Name,
+    /// A reserved word of a later version (`SELECTOR`, `WHEN`, …).
+    Deferred,
+    /// A keyword function (`EXP`, `MIN`, `OLD`, …).
+    Builtin(ast::Builtin),
+    Use,
+    Type,
+    PortType,
+    Model,
+    Process,
+    End,
+    Extends,
+    Parameter,
+    Variable,
+    Port,
+    Unit,
+    Set,
+    Equation,
+    Topology,
+    As,
+    Array,
+    Of,
+    Real,
+    Integer,
+    Logical,
+    Default,
+    Lower,
+    Upper,
+    Inlet,
+    Outlet,
+    For,
+    To,
+    Step,
+    Do,
+    If,
+    Then,
+    Else,
+    Within,
+    Sigma,
+    Product,
+    Time,
+    And,
+    Or,
+    Not,
+    True,
+    False,
+    Assign,
+    Preset,
+    Initial,
+    SteadyState,
+    SolutionParameters,
+    Controller,
+    Schedule,
+    Sequence,
+    Continue,
+    Until,
+    Reset,
+    Linearise,
+    Inputs,
+    Outputs,
+    File,
+    Activate,
+    Deactivate,
+    Message,
+    Stop,
+    Sample,
+    Prediction,
+    Controlled,
+    Control,
+    Manipulated,
+    Disturbance,
+    Target,
+    Weight,
+    Rate,
+    MoveWeight,
+    Soft,
+    Options,
+}
+
+/// The longest reserved word (`DISTRIBUTION_DOMAIN`).
+const LONGEST: usize = 19;
+
+/// Classifies `word` (a maximal `[A-Za-z0-9_]` run starting with a letter or `_`).
+pub(super) fn classify(word: &[u8]) -> Word {
+    let Some(&first) = word.first() else {
+        return Word::Name;
+    };
+    // No reserved word starts with these (the grammar's `ident_start_not_keyword`); most short
+    // names in models (`x`, `k`, `y1`) stop here.
+    if word.len() > LONGEST
+        || !matches!(
+            first.to_ascii_uppercase(),
+            b'A'..=b'F' | b'I' | b'L'..=b'P' | b'R'..=b'W'
+        )
+    {
+        return Word::Name;
+    }
+    let mut upper = [0u8; LONGEST];
+    let upper = &mut upper[..word.len()];
+    for (u, &c) in upper.iter_mut().zip(word) {
+        *u = c.to_ascii_uppercase();
+    }
+    reserved(upper)
+}
+
+/// Every reserved word, upper case, sorted by bytes (for the binary search in [`reserved`]).
+const RESERVED: &[(&[u8], Word)] = &[
+    (b"ABS", Word::Builtin(ast::Builtin::Abs)),
+    (b"ACTIVATE", Word::Activate),
+    (b"AND", Word::And),
+    (b"ARRAY", Word::Array),
+    (b"AS", Word::As),
+    (b"ASSIGN", Word::Assign),
+    (b"BOUNDARY", Word::Deferred),
+    (b"CASE", Word::Deferred),
+    (b"CONTINUE", Word::Continue),
+    (b"CONTROL", Word::Control),
+    (b"CONTROLLED", Word::Controlled),
+    (b"CONTROLLER", Word::Controller),
+    (b"COS", Word::Builtin(ast::Builtin::Cos)),
+    (b"DEACTIVATE", Word::Deactivate),
+    (b"DEFAULT", Word::Default),
+    (b"DISTRIBUTION", Word::Deferred),
+    (b"DISTRIBUTION_DOMAIN", Word::Deferred),
+    (b"DISTURBANCE", Word::Disturbance),
+    (b"DO", Word::Do),
+    (b"ELSE", Word::Else),
+    (b"END", Word::End),
+    (b"EQUATION", Word::Equation),
+    (b"ESTIMATION", Word::Deferred),
+    (b"EXP", Word::Builtin(ast::Builtin::Exp)),
+    (b"EXTENDS", Word::Extends),
+    (b"FALSE", Word::False),
+    (b"FILE", Word::File),
+    (b"FLOW", Word::Deferred),
+    (b"FOR", Word::For),
+    (b"FOREIGN_OBJECT", Word::Deferred),
+    (b"IF", Word::If),
+    (b"INITIAL", Word::Initial),
+    (b"INLET", Word::Inlet),
+    (b"INPUTS", Word::Inputs),
+    (b"INTEGER", Word::Integer),
+    (b"INTEGRAL", Word::Deferred),
+    (b"LINEARISE", Word::Linearise),
+    (b"LOG", Word::Builtin(ast::Builtin::Log)),
+    (b"LOG10", Word::Builtin(ast::Builtin::Log10)),
+    (b"LOGICAL", Word::Logical),
+    (b"LOWER", Word::Lower),
+    (b"MANIPULATED", Word::Manipulated),
+    (b"MAX", Word::Builtin(ast::Builtin::Max)),
+    (b"MESSAGE", Word::Message),
+    (b"MIN", Word::Builtin(ast::Builtin::Min)),
+    (b"MODEL", Word::Model),
+    (b"MOVE_WEIGHT", Word::MoveWeight),
+    (b"NOT", Word::Not),
+    (b"OF", Word::Of),
+    (b"OLD", Word::Builtin(ast::Builtin::Old)),
+    (b"OPTIMISATION", Word::Deferred),
+    (b"OPTIONS", Word::Options),
+    (b"OR", Word::Or),
+    (b"ORDERED_SET", Word::Deferred),
+    (b"OUTLET", Word::Outlet),
+    (b"OUTPUTS", Word::Outputs),
+    (b"PARALLEL", Word::Deferred),
+    (b"PARAMETER", Word::Parameter),
+    (b"PARTIAL", Word::Deferred),
+    (b"PORT", Word::Port),
+    (b"PORT_TYPE", Word::PortType),
+    (b"PREDICTION", Word::Prediction),
+    (b"PRESET", Word::Preset),
+    (b"PROCESS", Word::Process),
+    (b"PRODUCT", Word::Product),
+    (b"RATE", Word::Rate),
+    (b"REAL", Word::Real),
+    (b"REASSIGN", Word::Deferred),
+    (b"REINITIAL", Word::Deferred),
+    (b"RESET", Word::Reset),
+    (b"RESTORE", Word::Deferred),
+    (b"SAMPLE", Word::Sample),
+    (b"SAVE", Word::Deferred),
+    (b"SCHEDULE", Word::Schedule),
+    (b"SELECTOR", Word::Deferred),
+    (b"SEQUENCE", Word::Sequence),
+    (b"SET", Word::Set),
+    (b"SGN", Word::Builtin(ast::Builtin::Sgn)),
+    (b"SIGMA", Word::Sigma),
+    (b"SIN", Word::Builtin(ast::Builtin::Sin)),
+    (b"SOFT", Word::Soft),
+    (b"SOLUTIONPARAMETERS", Word::SolutionParameters),
+    (b"SQRT", Word::Builtin(ast::Builtin::Sqrt)),
+    (b"STEADY_STATE", Word::SteadyState),
+    (b"STEP", Word::Step),
+    (b"STOP", Word::Stop),
+    (b"STREAM", Word::Deferred),
+    (b"SWITCH", Word::Deferred),
+    (b"TAN", Word::Builtin(ast::Builtin::Tan)),
+    (b"TANH", Word::Builtin(ast::Builtin::Tanh)),
+    (b"TARGET", Word::Target),
+    (b"TASK", Word::Deferred),
+    (b"THEN", Word::Then),
+    (b"TIME", Word::Time),
+    (b"TO", Word::To),
+    (b"TOPOLOGY", Word::Topology),
+    (b"TRUE", Word::True),
+    (b"TYPE", Word::Type),
+    (b"UNIT", Word::Unit),
+    (b"UNTIL", Word::Until),
+    (b"UPPER", Word::Upper),
+    (b"USE", Word::Use),
+    (b"VARIABLE", Word::Variable),
+    (b"WEIGHT", Word::Weight),
+    (b"WHEN", Word::Deferred),
+    (b"WHILE", Word::Deferred),
+    (b"WITHIN", Word::Within),
+];
+
+/// The reserved word spelt `upper` (upper case), or [`Word::Name`].
+fn reserved(upper: &[u8]) -> Word {
+    RESERVED
+        .binary_search_by(|(word, _)| word.cmp(&upper))
+        .map_or(Word::Name, |i| RESERVED[i].1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::keywords::{DEFERRED, KEYWORDS, is_reserved};
+
+    #[test]
+    fn the_table_is_sorted_and_holds_exactly_the_reserved_words() {
+        assert!(
+            RESERVED.windows(2).all(|w| w[0].0 < w[1].0),
+            "RESERVED is not sorted"
+        );
+        let mut listed: Vec<&[u8]> = KEYWORDS
+            .iter()
+            .chain(DEFERRED)
+            .map(|k| k.as_bytes())
+            .collect();
+        listed.sort_unstable();
+        let table: Vec<&[u8]> = RESERVED.iter().map(|(w, _)| *w).collect();
+        assert_eq!(table, listed);
+        let longest = listed.iter().map(|w| w.len()).max().unwrap_or(0);
+        assert_eq!(longest, LONGEST);
+    }
+
+    #[test]
+    fn every_reserved_word_and_nothing_else_is_a_keyword() {
+        for kw in KEYWORDS.iter().chain(DEFERRED) {
+            for spelling in [kw.to_string(), kw.to_lowercase()] {
+                assert_ne!(classify(spelling.as_bytes()), Word::Name, "{spelling}");
+            }
+            // A keyword as a prefix or a suffix of a longer word is a name.
+            for longer in [
+                format!("{kw}X"),
+                format!("{kw}_"),
+                format!("{kw}1"),
+                format!("X{kw}"),
+            ] {
+                assert_eq!(classify(longer.as_bytes()), Word::Name, "{longer}");
+            }
+        }
+        for kw in DEFERRED {
+            assert_eq!(classify(kw.as_bytes()), Word::Deferred, "{kw}");
+        }
+        for b in ast::Builtin::ALL {
+            assert_eq!(classify(b.keyword().as_bytes()), Word::Builtin(*b));
+        }
+        for name in [
+            "x", "_a", "Feed", "Ends", "LOGx", "E", "A", "SIGMA_", "z9", "k",
+        ] {
+            assert_eq!(classify(name.as_bytes()), Word::Name, "{name}");
+            assert!(!is_reserved(name));
+        }
+    }
+
+    #[test]
+    fn classification_agrees_with_the_keyword_lists_on_every_short_word() {
+        // Every word of up to three letters from a small alphabet, in both cases.
+        let letters = b"ADEFILNOSTRXa_";
+        let mut words = Vec::new();
+        for &a in letters {
+            words.push(vec![a]);
+            for &b in letters {
+                words.push(vec![a, b]);
+                for &c in letters {
+                    words.push(vec![a, b, c]);
+                }
+            }
+        }
+        for w in words.iter().filter(|w| w[0] != b'_' || w.len() > 1) {
+            let text = std::str::from_utf8(w).expect("ASCII");
+            assert_eq!(
+                classify(w) != Word::Name,
+                is_reserved(text),
+                "{text}: classify and keywords.rs disagree"
+            );
+        }
+    }
+}

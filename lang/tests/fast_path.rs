@@ -277,6 +277,44 @@ fn comments_whitespace_and_keyword_case_between_tokens_keep_the_direct_parser() 
     );
 }
 
+#[test]
+fn deleted_duplicated_and_swapped_lines_agree_on_both_paths() {
+    // Line edits keep many files valid in new shapes (a section without declarations, a
+    // declaration without `;` before another section, a statement moved into another block).
+    let files = valid_files();
+    let mut rng = Lcg(11);
+    let (mut valid, mut direct) = (0usize, 0usize);
+    for (name, text) in &files {
+        for _ in 0..12 {
+            let mut lines: Vec<&str> = text.lines().collect();
+            for _ in 0..1 + rng.below(3) {
+                let (i, j) = (rng.below(lines.len()), rng.below(lines.len()));
+                match rng.below(3) {
+                    0 => {
+                        lines.remove(i);
+                    }
+                    1 => lines.insert(i, lines[j]),
+                    _ => lines.swap(i, j),
+                }
+                if lines.is_empty() {
+                    break;
+                }
+            }
+            let edited = lines.join("\n");
+            let parsed = assert_same(&edited, name);
+            if parsed.diagnostics.is_empty() {
+                valid += 1;
+                direct += usize::from(gmpc_lang::bench_direct_only(&edited).is_some());
+            }
+        }
+    }
+    assert!(valid >= 20, "only {valid} edited files stayed valid");
+    assert_eq!(
+        direct, valid,
+        "the direct parser declined valid edited files"
+    );
+}
+
 /// One random byte edit (as in robustness.rs).
 fn byte_edit() -> impl Strategy<Value = (usize, u8, u8)> {
     let bytes = prop_oneof![

@@ -37,12 +37,34 @@ impl Scanned<'_> {
     }
 }
 
+/// Byte classes of the pre-scan: one table lookup per byte instead of a chain of tests.
+const IDENT_BYTE: u8 = 1;
+const PUNCT_BYTE: u8 = 2;
+const BYTE_CLASS: [u8; 256] = {
+    let mut table = [0u8; 256];
+    let mut b = 0;
+    while b < 256 {
+        let c = b as u8;
+        if c.is_ascii_alphanumeric() || c == b'_' {
+            table[b] = IDENT_BYTE;
+        }
+        b += 1;
+    }
+    let punct = b"(),;:=+-*/^<>.$";
+    let mut i = 0;
+    while i < punct.len() {
+        table[punct[i] as usize] = PUNCT_BYTE;
+        i += 1;
+    }
+    table
+};
+
 fn is_ident_byte(b: u8) -> bool {
-    b.is_ascii_alphanumeric() || b == b'_'
+    BYTE_CLASS[b as usize] == IDENT_BYTE
 }
 
 fn is_punct(b: u8) -> bool {
-    b"(),;:=+-*/^<>.$".contains(&b)
+    BYTE_CLASS[b as usize] == PUNCT_BYTE
 }
 
 /// Scans `text`, pushing lexical diagnostics, and returns the repaired text.
@@ -90,13 +112,12 @@ pub(crate) fn prescan<'t>(file: FileId, text: &'t str, diags: &mut Vec<Diagnosti
                 while i < bytes.len() && is_ident_byte(bytes[i]) {
                     i += 1;
                 }
-                let word = &text[start..i];
-                if word.eq_ignore_ascii_case("NOT") {
-                    limits.prefix_operator();
-                } else if word.eq_ignore_ascii_case("AND") || word.eq_ignore_ascii_case("OR") {
-                    limits.infix_operator();
-                } else {
-                    limits.other_token();
+                let word = &bytes[start..i];
+                match word.len() {
+                    3 if word.eq_ignore_ascii_case(b"NOT") => limits.prefix_operator(),
+                    3 if word.eq_ignore_ascii_case(b"AND") => limits.infix_operator(),
+                    2 if word.eq_ignore_ascii_case(b"OR") => limits.infix_operator(),
+                    _ => limits.other_token(),
                 }
             }
             _ if is_punct(b) => {

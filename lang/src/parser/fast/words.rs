@@ -116,7 +116,7 @@ pub(super) fn classify(word: &[u8]) -> Word {
     reserved(upper)
 }
 
-/// Every reserved word, upper case, sorted by bytes (for the binary search in [`reserved`]).
+/// Every reserved word, upper case, sorted by bytes (searched by [`reserved`]).
 const RESERVED: &[(&[u8], Word)] = &[
     (b"ABS", Word::Builtin(ast::Builtin::Abs)),
     (b"ACTIVATE", Word::Activate),
@@ -227,11 +227,39 @@ const RESERVED: &[(&[u8], Word)] = &[
     (b"WITHIN", Word::Within),
 ];
 
-/// The reserved word spelt `upper` (upper case), or [`Word::Name`].
+/// The first 16 bytes of `word`, big-endian and zero-padded: comparing keys compares the
+/// words byte by byte (a shorter word first), so the sorted [`RESERVED`] gives sorted keys.
+const fn key(word: &[u8]) -> u128 {
+    let mut key = 0u128;
+    let mut i = 0;
+    while i < 16 {
+        key <<= 8;
+        if i < word.len() {
+            key |= word[i] as u128;
+        }
+        i += 1;
+    }
+    key
+}
+
+/// The keys of [`RESERVED`], in the same order: one integer comparison per search step.
+const KEYS: [u128; RESERVED.len()] = {
+    let mut keys = [0u128; RESERVED.len()];
+    let mut i = 0;
+    while i < RESERVED.len() {
+        keys[i] = key(RESERVED[i].0);
+        i += 1;
+    }
+    keys
+};
+
+/// The reserved word spelt `upper` (upper case), or [`Word::Name`]. Words longer than 16
+/// bytes share a key with their prefix, so a hit is confirmed on the whole word.
 fn reserved(upper: &[u8]) -> Word {
-    RESERVED
-        .binary_search_by(|(word, _)| word.cmp(&upper))
-        .map_or(Word::Name, |i| RESERVED[i].1)
+    match KEYS.binary_search(&key(upper)) {
+        Ok(i) if RESERVED[i].0 == upper => RESERVED[i].1,
+        _ => Word::Name,
+    }
 }
 
 #[cfg(test)]
@@ -279,8 +307,21 @@ mod tests {
         for b in ast::Builtin::ALL {
             assert_eq!(classify(b.keyword().as_bytes()), Word::Builtin(*b));
         }
+        // The last three share the 16-byte search key of a long reserved word.
         for name in [
-            "x", "_a", "Feed", "Ends", "LOGx", "E", "A", "SIGMA_", "z9", "k",
+            "x",
+            "_a",
+            "Feed",
+            "Ends",
+            "LOGx",
+            "E",
+            "A",
+            "SIGMA_",
+            "z9",
+            "k",
+            "SOLUTIONPARAMETE",
+            "DISTRIBUTION_DOM",
+            "SOLUTIONPARAMETERZ",
         ] {
             assert_eq!(classify(name.as_bytes()), Word::Name, "{name}");
             assert!(!is_reserved(name));

@@ -219,13 +219,13 @@ fn median_p95(best: &[f64]) -> (f64, f64) {
     (1e6 * percentile(&warm, 0.5), 1e6 * percentile(&warm, 0.95))
 }
 
-/// The `slmpc` mode: full solve and its parts per sample, min over 9 replays.
-fn sl_stats() {
+/// The `slmpc [PROBLEM]` mode: full solve and its parts per sample, min over 9 replays.
+fn sl_stats(only: Option<&str>) {
     println!(
         "| problem | full solve median / p95 µs | update (rebuild) median µs | QP solve (refactor) median µs | iters max |"
     );
     println!("|---|---|---|---|---|");
-    for &name in SL_PROBLEMS {
+    for &name in SL_PROBLEMS.iter().filter(|n| only.is_none_or(|o| o == **n)) {
         let problems = sl_sequence(name);
         let len = problems.len();
         let (mut full, mut update, mut qp_solve) = (vec![INF; len], vec![INF; len], vec![INF; len]);
@@ -637,7 +637,7 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     match args.get(1).map(String::as_str) {
         Some("stats") => stats(),
-        Some("slmpc") => sl_stats(),
+        Some("slmpc") => sl_stats(args.get(2).map(String::as_str)),
         Some("qp") if args.len() >= 4 => {
             let settings = ActiveSetSettings {
                 compute_dual_residual: !args.iter().any(|a| a == "--no-dual-residual"),

@@ -886,7 +886,8 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// `y += Σ_l coef[l] · x_l` with `x_l = xs[l·stride..l·stride + y.len()]` (columns of a matrix
 /// with leading dimension `stride`), four columns per pass over y: a quarter of the loads and
 /// stores of y that one axpy per column costs, which is what dominates at the small sizes of
-/// condensed MPC (y of length 2–40).
+/// condensed MPC (y of length 2–40). Each entry accumulates in the order l = 0, 1, …, so the
+/// result is bit-identical to one axpy per column.
 pub(crate) fn gaxpy(y: &mut [f64], coef: &[f64], xs: &[f64], stride: usize) {
     let len = y.len();
     let mut chunks = coef.chunks_exact(4);
@@ -897,7 +898,12 @@ pub(crate) fn gaxpy(y: &mut [f64], coef: &[f64], xs: &[f64], stride: usize) {
         let x2 = &xs[(l + 2) * stride..(l + 2) * stride + len];
         let x3 = &xs[(l + 3) * stride..(l + 3) * stride + len];
         for i in 0..len {
-            y[i] += (c[0] * x0[i] + c[1] * x1[i]) + (c[2] * x2[i] + c[3] * x3[i]);
+            let mut acc = y[i];
+            acc += c[0] * x0[i];
+            acc += c[1] * x1[i];
+            acc += c[2] * x2[i];
+            acc += c[3] * x3[i];
+            y[i] = acc;
         }
         l += 4;
     }
@@ -906,7 +912,10 @@ pub(crate) fn gaxpy(y: &mut [f64], coef: &[f64], xs: &[f64], stride: usize) {
         let x0 = &xs[l * stride..l * stride + len];
         let x1 = &xs[(l + 1) * stride..(l + 1) * stride + len];
         for i in 0..len {
-            y[i] += rest[0] * x0[i] + rest[1] * x1[i];
+            let mut acc = y[i];
+            acc += rest[0] * x0[i];
+            acc += rest[1] * x1[i];
+            y[i] = acc;
         }
         l += 2;
     }

@@ -22,7 +22,7 @@
 //! cumulative-input rows and the zero upper part of A do not depend on the model and are built
 //! once in [`CondensedQp::new`].
 
-use super::active_set::{QpData, dot};
+use super::active_set::{QpData, dot, gaxpy};
 use crate::MpcProblem;
 
 /// The condensed QP `min ½ z'Hz + h'z + c  s.t.  lb ≤ z ≤ ub,  lbA ≤ A z ≤ ubA` of one sample.
@@ -64,6 +64,8 @@ pub struct CondensedQp {
     wm_rev: Vec<f64>,
     /// Wy' (free_s − δr) per stage (T·ny), for hc.
     w_err: Vec<f64>,
+    /// ny coefficients gathered for one [`gaxpy`] of the Hessian build.
+    coef: Vec<f64>,
     /// S_{k} (nx×nu, row-major) and the next one, for the recursion.
     s_cur: Vec<f64>,
     s_next: Vec<f64>,
@@ -133,13 +135,6 @@ fn sync_matrix(dst: &mut [f64], m: &faer::Mat<f64>, row_major: bool) -> bool {
     changed
 }
 
-/// `y += a·x`.
-fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
-    for (yi, xi) in y.iter_mut().zip(x) {
-        *yi += a * xi;
-    }
-}
-
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Dims {
     nx: usize,
@@ -205,6 +200,7 @@ impl CondensedQp {
             m_rev: vec![0.0; ny * n],
             wm_rev: vec![0.0; ny * n],
             w_err: vec![0.0; t * ny],
+            coef: vec![0.0; ny],
             s_cur: vec![0.0; nx * nu],
             s_next: vec![0.0; nx * nu],
             free_err: vec![0.0; t * ny],
@@ -294,14 +290,10 @@ impl CondensedQp {
             for (u, d) in self.u_cur.iter_mut().zip(step) {
                 *u += d;
             }
-            // x⁺ = e + Ad x + Bd u, as column axpys (Ad, Bd column-major).
+            // x⁺ = e + Ad x + Bd u, by columns (Ad, Bd column-major).
             self.x_next.copy_from_slice(&p.e);
-            for (l, &xl) in self.x_cur.iter().enumerate() {
-                axpy(&mut self.x_next, xl, &ad[l * nx..(l + 1) * nx]);
-            }
-            for (c, &uc) in self.u_cur.iter().enumerate() {
-                axpy(&mut self.x_next, uc, &bd[c * nx..(c + 1) * nx]);
-            }
+            gaxpy(&mut self.x_next, &self.x_cur, ad, nx);
+            gaxpy(&mut self.x_next, &self.u_cur, bd, nx);
             std::mem::swap(&mut self.x_cur, &mut self.x_next);
             for r in 0..ny {
                 self.err_buf[r] = dot(&cd[r * nx..(r + 1) * nx], &self.x_cur) - p.dr[r];
@@ -353,9 +345,7 @@ impl CondensedQp {
                         &mut self.s_next[c * nx..(c + 1) * nx],
                         &self.s_cur[c * nx..(c + 1) * nx],
                     );
-                    for (l, &slc) in cur.iter().enumerate() {
-                        axpy(next, slc, &ad[l * nx..(l + 1) * nx]);
-                    }
+                    gaxpy(next, cur, ad, nx);
                 }
                 std::mem::swap(&mut self.s_cur, &mut self.s_next);
             }
@@ -367,13 +357,11 @@ impl CondensedQp {
                 }
             }
         }
-        // Wy · m_rev: ny axpys of length n per row.
+        // Wy · m_rev: row r is Σ_l Wy[r][l] · (row l of m_rev).
         for r in 0..ny {
             let dst = &mut self.wm_rev[r * n..(r + 1) * n];
             dst.fill(0.0);
-            for (l, &w) in wy[r * ny..(r + 1) * ny].iter().enumerate() {
-                axpy(dst, w, &self.m_rev[l * n..(l + 1) * n]);
-            }
+            gaxpy(dst, &wy[r * ny..(r + 1) * ny], &self.m_rev, n);
         }
         self.build_hessian();
         self.build_output_rows();
@@ -385,22 +373,17 @@ impl CondensedQp {
     /// lower triangle is R's column (ny axpys) plus the column nu to the right shifted down by
     /// nu, so processing the columns from the last one keeps every loop contiguous.
     fn build_hessian(&mut self) {
-        let Dims {
-            nu, ny, horizon: t, ..
-        } = self.dims;
+        let Dims { nu, horizon: t, .. } = self.dims;
         let n = self.n;
         for beta in (0..n).rev() {
             let (left, right) = self.h.split_at_mut((beta + 1) * n);
             let col = &mut left[beta * n + beta..];
             // R[β.., β] = Σ_r wm_rev[r][β] · m_rev[r][β..].
             col.fill(0.0);
-            for r in 0..ny {
-                axpy(
-                    col,
-                    self.wm_rev[r * n + beta],
-                    &self.m_rev[r * n + beta..(r + 1) * n],
-                );
+            for (r, c) in self.coef.iter_mut().enumerate() {
+                *c = self.wm_rev[r * n + beta];
             }
+            gaxpy(col, &self.coef, &self.m_rev[beta..], n);
             if beta + nu < n {
                 // + Hc[α+nu][β+nu] for α in β..n−nu (column β+nu from row β+nu on).
                 let shifted = &right[(nu - 1) * n + beta + nu..nu * n];
@@ -474,16 +457,12 @@ impl CondensedQp {
         let ModelSlices { ad, bd, cd, wy, .. } = ModelSlices::of(&self.cached_model, &self.dims);
         // Free response: zero moves, δU stays δU_{−1}, so Bd δU_{−1} + e is one constant drive.
         self.drive.copy_from_slice(&p.e);
-        for (c, &u) in p.u_prev.iter().enumerate() {
-            axpy(&mut self.drive, u, &bd[c * nx..(c + 1) * nx]);
-        }
+        gaxpy(&mut self.drive, &p.u_prev, bd, nx);
         self.x_cur.copy_from_slice(&p.x0);
         let mut constant = 0.0;
         for s in 0..t {
             self.x_next.copy_from_slice(&self.drive);
-            for (l, &xl) in self.x_cur.iter().enumerate() {
-                axpy(&mut self.x_next, xl, &ad[l * nx..(l + 1) * nx]);
-            }
+            gaxpy(&mut self.x_next, &self.x_cur, ad, nx);
             std::mem::swap(&mut self.x_cur, &mut self.x_next);
             for r in 0..ny {
                 let y = dot(&cd[r * nx..(r + 1) * nx], &self.x_cur);
@@ -493,26 +472,24 @@ impl CondensedQp {
             let err = &self.free_err[s * ny..(s + 1) * ny];
             let w_err = &mut self.w_err[s * ny..(s + 1) * ny];
             w_err.fill(0.0);
-            for (l, &el) in err.iter().enumerate() {
-                // Wy' err (Wy is symmetric to 1e-10; the transpose keeps hc = Γ'W̄'(free − R)).
-                axpy(w_err, el, &wy[l * ny..(l + 1) * ny]);
-            }
+            // Wy' err (Wy is symmetric to 1e-10; the transpose keeps hc = Γ'W̄'(free − R)):
+            // Wy's rows are the columns of Wy'.
+            gaxpy(w_err, err, wy, ny);
             constant += 0.5 * dot(err, w_err);
         }
         self.constant = constant;
-        // hc = Γ' W̄' (free − R): one axpy per output row of A (row (s, r) has length (s+1)·nu).
+        // hc = Γ' W̄' (free − R): per stage s, its ny output rows of A (length (s+1)·nu each)
+        // weighted by Wy'(free_s − δr).
         self.g.fill(0.0);
         let base = t * nu;
         for s in 0..t {
             let len = (s + 1) * nu;
-            for r in 0..ny {
-                let row = base + s * ny + r;
-                axpy(
-                    &mut self.g[..len],
-                    self.w_err[s * ny + r],
-                    &self.a[row * n..row * n + len],
-                );
-            }
+            gaxpy(
+                &mut self.g[..len],
+                &self.w_err[s * ny..(s + 1) * ny],
+                &self.a[(base + s * ny) * n..],
+                n,
+            );
         }
         let free = p.free_moves();
         for s in 0..t {

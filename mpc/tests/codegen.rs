@@ -497,6 +497,27 @@ fn penalty_adaptation_and_adaptive_sweeps_match() {
     check_moves(&spec);
 }
 
+/// The Nesterov multiplier step (`anderson_memory = 0`, the default before Anderson
+/// acceleration) and a short Anderson memory with the strict safeguard (the circular column
+/// storage wraps every 3 iterations, rejections are frequent) in C.
+#[test]
+fn nesterov_and_short_anderson_memory_match() {
+    for (memory, inner, safeguard) in [(0, 1, 1.0), (3, 1, 1.0)] {
+        let mut spec = afti_spec();
+        spec.name = format!("afti_aa{memory}");
+        spec.settings.anderson_memory = memory;
+        spec.settings.anderson_safeguard = safeguard;
+        spec.settings.inner_sweeps = inner;
+        check_moves(&spec);
+        let mut spec = random_spec();
+        spec.name = format!("rnd_aa{memory}");
+        spec.settings.anderson_memory = memory;
+        spec.settings.anderson_safeguard = safeguard;
+        spec.settings.inner_sweeps = inner;
+        check_moves(&spec);
+    }
+}
+
 /// The dynamics-consistent moves (`Settings::dynamics_moves`) in C: AFTI-16 (the moves are
 /// clipped by the α and u bounds on the way) and the dense-output affine model (extended
 /// stage state), each with and without the cost-weighted preconditioner.

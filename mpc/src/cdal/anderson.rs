@@ -14,6 +14,8 @@
 //! larger than `safeguard` times the residual it was extrapolated from; else the plain step
 //! T(x) of that point is restored and the memory cleared (restart). Everything is preallocated.
 
+use std::cmp::Ordering;
+
 /// What [`Anderson::step`] did with the iterate it was given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum Action {
@@ -112,7 +114,11 @@ impl Anderson {
             norm_sq += *g * *g;
         }
         let norm = norm_sq.sqrt();
-        if self.pending && !(norm <= self.safeguard * self.ref_norm) {
+        let within = matches!(
+            norm.partial_cmp(&(self.safeguard * self.ref_norm)),
+            Some(Ordering::Less | Ordering::Equal)
+        );
+        if self.pending && !within {
             // The extrapolation did not pay: back to the plain step it replaced.
             self.rejected += 1;
             self.clear();
@@ -192,7 +198,7 @@ impl Anderson {
                     sum -= self.chol[i * m + p] * self.chol[j * m + p];
                 }
                 if i == j {
-                    if !(sum > 0.0) {
+                    if sum.is_nan() || sum <= 0.0 {
                         return false;
                     }
                     self.chol[i * m + i] = sum.sqrt();

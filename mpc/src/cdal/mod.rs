@@ -110,7 +110,8 @@ pub struct Settings {
     pub rho: f64,
     /// Outer (multiplier) iteration budget (default 20 000).
     pub max_iter: usize,
-    /// Coordinate sweeps per outer iteration before the multiplier step (default 1).
+    /// Coordinate sweeps per outer iteration before the multiplier step (default 2: with
+    /// Anderson acceleration its cost per outer iteration is shared by two sweeps).
     pub inner_sweeps: usize,
     /// Adaptive CD–AL coupling: after `inner_sweeps`, keep sweeping (up to this many in all)
     /// while the largest coordinate change exceeds `max(eps_dual, coupling · pres)` (default 1 = off).
@@ -121,7 +122,7 @@ pub struct Settings {
     pub eps_primal: f64,
     /// Iterate-change and KKT (projected gradient) tolerance, unscaled ∞-norm (default 1e-6).
     pub eps_dual: f64,
-    /// Nesterov restart factor η (default 0.999).
+    /// Nesterov restart factor η (default 0.999; only with `anderson_memory = 0`).
     pub restart: f64,
     /// Outer iterations between failed KKT certificate attempts (default 10).
     pub kkt_interval: usize,
@@ -144,11 +145,12 @@ pub struct Settings {
     /// sweeps of every outer iteration (`sweep.rs`, `dynamics_sweep`; default false: see the
     /// module doc for where they pay).
     pub dynamics_moves: bool,
-    /// Anderson acceleration of the outer map (`anderson.rs`): memory m (0 = off, the
-    /// Nesterov multiplier step instead).
+    /// Anderson acceleration of the outer map (`anderson.rs`): memory m (default 20; 0 = off,
+    /// the Nesterov multiplier step with adaptive restart instead).
     pub anderson_memory: usize,
     /// Anderson safeguard: an extrapolated iterate is kept if its fixed-point residual is at
-    /// most this factor times the residual it came from (default 1).
+    /// most this factor times the residual it came from (default 1.5; 1 = strictly
+    /// non-increasing).
     pub anderson_safeguard: f64,
 }
 
@@ -157,7 +159,7 @@ impl Default for Settings {
         Self {
             rho: 1.0,
             max_iter: 20_000,
-            inner_sweeps: 1,
+            inner_sweeps: 2,
             max_inner_sweeps: 1,
             coupling: 0.1,
             eps_primal: 1e-6,
@@ -170,8 +172,8 @@ impl Default for Settings {
             detect_infeasibility: true,
             rho_adapt_interval: 0,
             dynamics_moves: false,
-            anderson_memory: 0,
-            anderson_safeguard: 1.0,
+            anderson_memory: 20,
+            anderson_safeguard: 1.5,
         }
     }
 }
@@ -291,12 +293,21 @@ impl Cdal {
         let (ns, nv, n) = (d.ns, d.nv, d.horizon);
         let (a, rest) = self.aa_out.split_at(n * ns);
         let (b, c) = rest.split_at(n * nv);
-        for (idx, (t, &x)) in self.s[ns..].iter_mut().zip(a).enumerate() {
-            *t = d.admissible(idx % ns, x);
+        for (stage, src) in self.s[ns..].chunks_exact_mut(ns).zip(a.chunks_exact(ns)) {
+            for (j, (t, &x)) in stage.iter_mut().zip(src).enumerate() {
+                *t = d.admissible(j, x);
+            }
         }
-        for (idx, (t, &x)) in self.v.iter_mut().zip(b).enumerate() {
-            let (lo, hi) = d.input_box(idx / nv, idx % nv);
-            *t = x.clamp(lo, hi);
+        for (k, (stage, src)) in self
+            .v
+            .chunks_exact_mut(nv)
+            .zip(b.chunks_exact(nv))
+            .enumerate()
+        {
+            for (j, (t, &x)) in stage.iter_mut().zip(src).enumerate() {
+                let (lo, hi) = d.input_box(k, j);
+                *t = x.clamp(lo, hi);
+            }
         }
         self.lam_hat.copy_from_slice(c);
         sweep::residuals(d, &self.s, &self.v, &mut self.r);
@@ -402,26 +413,7 @@ impl Cdal {
                 self.lam_prev.copy_from_slice(&self.lam_hat);
                 Self::pack(&self.data, &self.s, &self.v, &self.lam_hat, &mut self.aa_x);
             }
-            let mut change = f64::INFINITY;
-            let mut m = 0;
-            while m < set.inner_sweeps
-                || (m < set.max_inner_sweeps
-                    && change > set.eps_dual.max(set.coupling * pres.min(1e300)))
-            {
-                change = sweep::sweep(
-                    &self.data,
-                    rho,
-                    &mut self.s,
-                    &mut self.v,
-                    &mut self.r,
-                    &self.lam_hat,
-                );
-                m += 1;
-            }
-            if set.dynamics_moves {
-                sweep::dynamics_sweep(&self.data, &mut self.s, &mut self.v);
-            }
-            sweeps += m;
+            sweeps += self.inner_sweeps(rho, pres);
             if ell % 50 == 0 {
                 // Limit the drift of the incremental residuals.
                 sweep::residuals(&self.data, &self.s, &self.v, &mut self.r);
@@ -432,6 +424,10 @@ impl Cdal {
             pres = sweep::primal_residual(&self.data, &self.r);
             dres = sweep::change(&self.data, &self.s, &self.s_old, &self.v, &self.v_old);
             let c = pres + dres;
+            if !c.is_finite() {
+                status = SolveStatus::NumericalError;
+                break;
+            }
             if c < best_c {
                 best_c = c;
                 self.v_best.copy_from_slice(&self.v);
@@ -447,22 +443,12 @@ impl Cdal {
                 }
                 next_kkt = ell + set.kkt_interval;
             }
-            if set.rho_adapt_interval > 0 && ell % set.rho_adapt_interval == 0 {
-                // Residual balancing: the primal against the KKT (dual) residual.
-                let k = sweep::kkt_residual(&self.data, &self.s, &self.v, &self.lam);
-                let factor = if pres > 10.0 * k && rho < 1e3 {
-                    2.0
-                } else if k > 10.0 * pres && rho > 1e-3 {
-                    0.5
-                } else {
-                    1.0
-                };
-                if factor != 1.0 {
-                    rho *= factor;
-                    t = 1.0;
-                    c_prev = f64::INFINITY;
-                    self.anderson.reset();
-                }
+            if set.rho_adapt_interval > 0
+                && ell % set.rho_adapt_interval == 0
+                && self.adapt_penalty(pres, &mut rho)
+            {
+                t = 1.0;
+                c_prev = f64::INFINITY;
             }
             if set.detect_infeasibility
                 && ell % 10 == 0
@@ -479,11 +465,7 @@ impl Cdal {
                 break;
             }
             if accelerate {
-                Self::pack(&self.data, &self.s, &self.v, &self.lam, &mut self.aa_f);
-                match self.anderson.step(&self.aa_x, &self.aa_f, &mut self.aa_out) {
-                    Action::Plain => self.lam_hat.copy_from_slice(&self.lam),
-                    Action::Extrapolated | Action::Rejected => self.unpack_anderson(),
-                }
+                self.anderson_step();
             } else {
                 self.nesterov(c, &mut t, &mut c_prev);
             }
@@ -498,6 +480,58 @@ impl Cdal {
             pres,
             dual: if kkt.is_finite() { kkt } else { dres },
             use_best,
+        }
+    }
+
+    /// The inner loop: `inner_sweeps` coordinate sweeps (more while the adaptive coupling asks
+    /// for them), then the dynamics moves if on; returns the sweeps done.
+    fn inner_sweeps(&mut self, rho: f64, pres: f64) -> usize {
+        let set = &self.settings;
+        let mut change = f64::INFINITY;
+        let mut m = 0;
+        while m < set.inner_sweeps
+            || (m < set.max_inner_sweeps
+                && change > set.eps_dual.max(set.coupling * pres.min(1e300)))
+        {
+            change = sweep::sweep(
+                &self.data,
+                rho,
+                &mut self.s,
+                &mut self.v,
+                &mut self.r,
+                &self.lam_hat,
+            );
+            m += 1;
+        }
+        if set.dynamics_moves {
+            sweep::dynamics_sweep(&self.data, &mut self.s, &mut self.v);
+        }
+        m
+    }
+
+    /// Residual balancing, the primal against the KKT (dual) residual: doubles or halves ρ
+    /// (kept in [1e-3, 1e3]); true if ρ changed (the Anderson memory is then cleared).
+    fn adapt_penalty(&mut self, pres: f64, rho: &mut f64) -> bool {
+        let k = sweep::kkt_residual(&self.data, &self.s, &self.v, &self.lam);
+        let factor = if pres > 10.0 * k && *rho < 1e3 {
+            2.0
+        } else if k > 10.0 * pres && *rho > 1e-3 {
+            0.5
+        } else {
+            return false;
+        };
+        *rho *= factor;
+        self.anderson.reset();
+        true
+    }
+
+    /// The Anderson step on the outer map: from x (packed before the sweeps) and T(x) = the
+    /// current iterate to the next iterate.
+    fn anderson_step(&mut self) {
+        Self::pack(&self.data, &self.s, &self.v, &self.lam, &mut self.aa_f);
+        match self.anderson.step(&self.aa_x, &self.aa_f, &mut self.aa_out) {
+            Action::Plain => self.lam_hat.copy_from_slice(&self.lam),
+            Action::Extrapolated | Action::Rejected => self.unpack_anderson(),
         }
     }
 

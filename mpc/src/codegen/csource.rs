@@ -115,7 +115,7 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
         " *\n * Solver: CDAL, {} stage coordinates and {} inputs per stage, rho = {}, at most {}\n\
          \x20* outer iterations of {} sweep(s), eps_primal = {}, eps_dual = {}, restart = {},\n\
          \x20* warm start {}, infeasibility test {}, penalty adaptation every {} iterations (0 = off),\n\
-         \x20* dynamics-consistent moves {}.\n\
+         \x20* dynamics-consistent moves {}, multiplier step: {}.\n\
          \x20* Scaling: the CDAL preconditioner E = sqrt(column norm^2 + {} * Q_jj) (stage coordinate\n\
          \x20* scale factors):",
         d.ns,
@@ -130,6 +130,15 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
         if s.detect_infeasibility { "on" } else { "off" },
         s.rho_adapt_interval,
         if s.dynamics_moves { "on" } else { "off" },
+        if s.anderson_memory > 0 {
+            format!(
+                "Anderson acceleration, memory {}, safeguard {}",
+                s.anderson_memory,
+                double(s.anderson_safeguard)
+            )
+        } else {
+            "Nesterov with adaptive restart".to_string()
+        },
         double(s.cost_weight)
     );
     let scales: Vec<String> = d.scale.iter().map(|&x| double(x)).collect();
@@ -205,7 +214,7 @@ fn data_section(spec: &ControllerSpec, d: &StageData) -> String {
         double(s.eps_primal)
     );
     let _ = writeln!(o, "static const double EPS_DUAL = {};", double(s.eps_dual));
-    let _ = writeln!(o, "static const double RESTART = {};", double(s.restart));
+    multiplier_settings(&mut o, s);
     if s.max_inner_sweeps > s.inner_sweeps {
         let _ = writeln!(o, "static const double COUPLING = {};", double(s.coupling));
     }
@@ -278,6 +287,21 @@ fn data_section(spec: &ControllerSpec, d: &StageData) -> String {
     o
 }
 
+/// The settings of the multiplier step: Nesterov's restart factor, or the Anderson memory and
+/// safeguard (only what the emitted code uses: unused constants are warnings under -Wall).
+fn multiplier_settings(o: &mut String, s: &crate::cdal::Settings) {
+    if s.anderson_memory == 0 {
+        let _ = writeln!(o, "static const double RESTART = {};", double(s.restart));
+    } else {
+        let _ = writeln!(o, "#define AA_MEM {}", s.anderson_memory);
+        let _ = writeln!(
+            o,
+            "static const double AA_SAFEGUARD = {};",
+            double(s.anderson_safeguard)
+        );
+    }
+}
+
 /// The inner-sweep loop of `iterate`, specialised on whether the adaptive coupling is on.
 fn inner_loop(spec: &ControllerSpec) -> &'static str {
     if spec.settings.max_inner_sweeps > spec.settings.inner_sweeps {
@@ -303,6 +327,251 @@ const RHO_ADAPT: &str = r"        if (ell % RHO_ADAPT_INTERVAL == 0) {
                 t = 1.0;
                 c_prev = HUGE_VAL;
             }
+        }
+";
+
+const NESTEROV_FN: &str = r"/* Nesterov step on the multipliers with adaptive restart. */
+static void nesterov(double c, double *t, double *c_prev)
+{
+    int i;
+    if (c < RESTART * *c_prev) {
+        double t_next = 0.5 * (1.0 + sqrt(1.0 + 4.0 * *t * *t));
+        double beta = (*t - 1.0) / t_next;
+        for (i = 0; i < NH * NS; ++i) {
+            lam_hat[i] = lam[i] + beta * (lam[i] - lam_prev[i]);
+        }
+        *t = t_next;
+        *c_prev = c;
+    } else {
+        *t = 1.0;
+        for (i = 0; i < NH * NS; ++i) {
+            lam_hat[i] = lam[i];
+        }
+        *c_prev /= RESTART;
+    }
+    for (i = 0; i < NH * NS; ++i) {
+        lam_prev[i] = lam[i];
+    }
+}
+
+";
+
+/// Safeguarded type-II Anderson acceleration of the outer map (cdal/anderson.rs), in the same
+/// floating-point order as the Rust.
+const ANDERSON_FN: &str = r"/* Safeguarded type-II Anderson acceleration of the outer map (cdal/anderson.rs) on the
+ * packed iterate (s_1..s_NH, v, lam). */
+#define AA_N (NH * (2 * NS + NV))
+static double aa_x[AA_N], aa_f[AA_N], aa_out[AA_N], aa_g[AA_N], aa_g_prev[AA_N], aa_f_prev[AA_N];
+static double aa_fallback[AA_N], aa_df[AA_MEM * AA_N], aa_dg[AA_MEM * AA_N];
+static double aa_gram[AA_MEM * AA_MEM], aa_chol[AA_MEM * AA_MEM], aa_rhs[AA_MEM], aa_gamma[AA_MEM];
+static double aa_ref_norm = 0.0;
+static int aa_cols = 0, aa_head = 0, aa_has_prev = 0, aa_pending = 0;
+
+static void aa_clear(void)
+{
+    aa_has_prev = 0;
+    aa_pending = 0;
+    aa_cols = 0;
+    aa_head = 0;
+}
+
+/* a^T b with four partial sums, in the order of the Rust `dot`. */
+static double aa_dot(const double *a, const double *b)
+{
+    double acc0 = 0.0, acc1 = 0.0, acc2 = 0.0, acc3 = 0.0, tail = -0.0;
+    int i, nq = AA_N - AA_N % 4;
+    for (i = nq; i < AA_N; ++i) {
+        tail += a[i] * b[i];
+    }
+    for (i = 0; i < nq; i += 4) {
+        acc0 += a[i] * b[i];
+        acc1 += a[i + 1] * b[i + 1];
+        acc2 += a[i + 2] * b[i + 2];
+        acc3 += a[i + 3] * b[i + 3];
+    }
+    return (acc0 + acc1) + (acc2 + acc3) + tail;
+}
+
+/* New difference columns in the oldest slot; Gram matrix and dF^T g kept up to date. */
+static void aa_push(void)
+{
+    int i, c, h = aa_head;
+    double *nf = &aa_df[h * AA_N], *ng = &aa_dg[h * AA_N];
+    for (i = 0; i < AA_N; ++i) {
+        nf[i] = aa_g[i] - aa_g_prev[i];
+    }
+    for (i = 0; i < AA_N; ++i) {
+        ng[i] = aa_f[i] - aa_f_prev[i];
+    }
+    aa_cols = aa_cols + 1 < AA_MEM ? aa_cols + 1 : AA_MEM;
+    aa_head = (h + 1) % AA_MEM;
+    for (c = 0; c < aa_cols; ++c) {
+        double d = aa_dot(nf, &aa_df[c * AA_N]);
+        aa_gram[h * AA_MEM + c] = d;
+        aa_gram[c * AA_MEM + h] = d;
+    }
+    for (c = 0; c < aa_cols; ++c) {
+        if (c != h) {
+            aa_rhs[c] += aa_gram[c * AA_MEM + h];
+        }
+    }
+    aa_rhs[h] = aa_dot(nf, aa_g);
+}
+
+/* gamma from (dF^T dF + delta I) gamma = dF^T g by Cholesky; 0 if not positive definite. */
+static int aa_solve(void)
+{
+    int k = aa_cols, i, j, p;
+    double trace = 0.0, reg;
+    for (i = 0; i < k; ++i) {
+        trace += aa_gram[i * AA_MEM + i];
+    }
+    if (!(is_finite(trace) && trace > 0.0)) {
+        return 0;
+    }
+    reg = 1e-10 * trace / (double)k;
+    for (i = 0; i < k; ++i) {
+        for (j = 0; j <= i; ++j) {
+            double sum = aa_gram[i * AA_MEM + j] + (i == j ? reg : 0.0);
+            for (p = 0; p < j; ++p) {
+                sum -= aa_chol[i * AA_MEM + p] * aa_chol[j * AA_MEM + p];
+            }
+            if (i == j) {
+                if (!(sum > 0.0)) {
+                    return 0;
+                }
+                aa_chol[i * AA_MEM + i] = sqrt(sum);
+            } else {
+                aa_chol[i * AA_MEM + j] = sum / aa_chol[j * AA_MEM + j];
+            }
+        }
+    }
+    for (i = 0; i < k; ++i) {
+        double sum = aa_rhs[i];
+        for (p = 0; p < i; ++p) {
+            sum -= aa_chol[i * AA_MEM + p] * aa_gamma[p];
+        }
+        aa_gamma[i] = sum / aa_chol[i * AA_MEM + i];
+    }
+    for (i = k - 1; i >= 0; --i) {
+        double sum = aa_gamma[i];
+        for (p = i + 1; p < k; ++p) {
+            sum -= aa_chol[p * AA_MEM + i] * aa_gamma[p];
+        }
+        aa_gamma[i] = sum / aa_chol[i * AA_MEM + i];
+    }
+    for (i = 0; i < k; ++i) {
+        if (!is_finite(aa_gamma[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* x = aa_x, T(x) = aa_f -> next iterate aa_out: 0 plain step, 1 extrapolated, 2 the previous
+ * extrapolation raised the residual (its plain step restored, memory cleared). */
+static int aa_step(void)
+{
+    double norm_sq = 0.0, norm;
+    int i, c;
+    for (i = 0; i < AA_N; ++i) {
+        aa_g[i] = aa_f[i] - aa_x[i];
+        norm_sq += aa_g[i] * aa_g[i];
+    }
+    norm = sqrt(norm_sq);
+    if (aa_pending && !(norm <= AA_SAFEGUARD * aa_ref_norm)) {
+        aa_clear();
+        for (i = 0; i < AA_N; ++i) {
+            aa_out[i] = aa_fallback[i];
+        }
+        return 2;
+    }
+    aa_pending = 0;
+    if (aa_has_prev) {
+        aa_push();
+    }
+    for (i = 0; i < AA_N; ++i) {
+        aa_g_prev[i] = aa_g[i];
+        aa_f_prev[i] = aa_f[i];
+        aa_out[i] = aa_f[i];
+    }
+    aa_has_prev = 1;
+    if (aa_cols == 0 || norm == 0.0 || !aa_solve()) {
+        return 0;
+    }
+    for (c = 0; c < aa_cols; ++c) {
+        double gam = aa_gamma[c];
+        for (i = 0; i < AA_N; ++i) {
+            aa_out[i] -= gam * aa_dg[c * AA_N + i];
+        }
+    }
+    for (i = 0; i < AA_N; ++i) {
+        if (!is_finite(aa_out[i])) {
+            aa_clear();
+            for (i = 0; i < AA_N; ++i) {
+                aa_out[i] = aa_f[i];
+            }
+            return 0;
+        }
+    }
+    for (i = 0; i < AA_N; ++i) {
+        aa_fallback[i] = aa_f[i];
+    }
+    aa_ref_norm = norm;
+    aa_pending = 1;
+    return 1;
+}
+
+static void aa_pack(const double *lm, double *dst)
+{
+    int i;
+    for (i = 0; i < NH * NS; ++i) {
+        dst[i] = s[NS + i];
+    }
+    for (i = 0; i < NH * NV; ++i) {
+        dst[NH * NS + i] = v[i];
+    }
+    for (i = 0; i < NH * NS; ++i) {
+        dst[NH * (NS + NV) + i] = lm[i];
+    }
+}
+
+/* aa_out into s, v (clipped into their boxes) and lam_hat; residuals from scratch. */
+static void aa_unpack(void)
+{
+    int k, j, i;
+    for (k = 0; k < NH; ++k) {
+        for (j = 0; j < NS; ++j) {
+            s[NS + k * NS + j] = admissible(j, aa_out[k * NS + j]);
+        }
+    }
+    for (k = 0; k < NH; ++k) {
+        for (j = 0; j < NV; ++j) {
+            double lo = k < NC ? V_LO[j] : 0.0, hi = k < NC ? V_HI[j] : 0.0;
+            v[k * NV + j] = clampd(aa_out[NH * NS + k * NV + j], lo, hi);
+        }
+    }
+    for (i = 0; i < NH * NS; ++i) {
+        lam_hat[i] = aa_out[NH * (NS + NV) + i];
+    }
+    residuals();
+}
+
+";
+
+const AA_PRE: &str = r"        for (i = 0; i < NH * NS; ++i) {
+            lam_prev[i] = lam_hat[i];
+        }
+        aa_pack(lam_hat, aa_x);
+";
+
+const AA_STEP: &str = r"        aa_pack(lam, aa_f);
+        if (aa_step() == 0) {
+            for (i = 0; i < NH * NS; ++i) {
+                lam_hat[i] = lam[i];
+            }
+        } else {
+            aa_unpack();
         }
 ";
 
@@ -804,39 +1073,15 @@ static void initialise(void)
     residuals();
 }
 
-/* Nesterov step on the multipliers with adaptive restart. */
-static void nesterov(double c, double *t, double *c_prev)
-{
-    int i;
-    if (c < RESTART * *c_prev) {
-        double t_next = 0.5 * (1.0 + sqrt(1.0 + 4.0 * *t * *t));
-        double beta = (*t - 1.0) / t_next;
-        for (i = 0; i < NH * NS; ++i) {
-            lam_hat[i] = lam[i] + beta * (lam[i] - lam_prev[i]);
-        }
-        *t = t_next;
-        *c_prev = c;
-    } else {
-        *t = 1.0;
-        for (i = 0; i < NH * NS; ++i) {
-            lam_hat[i] = lam[i];
-        }
-        *c_prev /= RESTART;
-    }
-    for (i = 0; i < NH * NS; ++i) {
-        lam_prev[i] = lam[i];
-    }
-}
-
-/* The outer loop; sets *use_best. */
+@MULTIPLIER_FN@/* The outer loop; sets *use_best. */
 static int iterate(int *use_best)
 {
-    double rho = RHO, t = 1.0, c_prev = HUGE_VAL, best_c = HUGE_VAL;
+    double rho = RHO@NESTEROV_VARS@, best_c = HUGE_VAL;
     double pres = HUGE_VAL, dres = HUGE_VAL, kkt, c;
     long ell, next_kkt = 0;
     int status = ST_MAX_ITER, m, i;
     *use_best = 1;
-    for (ell = 1; ell <= MAX_ITER; ++ell) {
+@AA_INIT@    for (ell = 1; ell <= MAX_ITER; ++ell) {
         last_iterations = ell;
         for (i = 0; i < (NH + 1) * NS; ++i) {
             s_old[i] = s[i];
@@ -844,7 +1089,7 @@ static int iterate(int *use_best)
         for (i = 0; i < NH * NV; ++i) {
             v_old[i] = v[i];
         }
-@INNER@@DYN_CALL@        if (ell % 50 == 0) {
+@AA_PRE@@INNER@@DYN_CALL@        if (ell % 50 == 0) {
             residuals();
         }
         for (i = 0; i < NH * NS; ++i) {
@@ -874,7 +1119,7 @@ static int iterate(int *use_best)
             }
             next_kkt = ell + KKT_INTERVAL;
         }
-@RHO_ADAPT@@INFEASIBILITY@        nesterov(c, &t, &c_prev);
+@RHO_ADAPT@@INFEASIBILITY@@MULTIPLIER_STEP@
     }
     if (status == ST_NUMERICAL || status == ST_INFEASIBLE) {
         *use_best = status == ST_NUMERICAL && is_finite(best_c);
@@ -1011,6 +1256,7 @@ pub(super) fn source(spec: &ControllerSpec, d: &StageData) -> String {
          #include \"{n}_mpc.h\"\n#include <math.h>\n\n"
     );
     c.push_str(&data_section(spec, d));
+    let aa = s.anderson_memory > 0;
     let algorithm = ALGORITHM
         .replace("@name@", n)
         .replace(
@@ -1033,10 +1279,37 @@ pub(super) fn source(spec: &ControllerSpec, d: &StageData) -> String {
         .replace("@DYN_FN@", if s.dynamics_moves { DYNAMICS_FN } else { "" })
         .replace(
             "@RHO_ADAPT@",
-            if s.rho_adapt_interval > 0 {
-                RHO_ADAPT
+            &if s.rho_adapt_interval == 0 {
+                String::new()
+            } else if aa {
+                RHO_ADAPT.replace(
+                    "t = 1.0;\n                c_prev = HUGE_VAL;",
+                    "aa_clear();",
+                )
             } else {
+                RHO_ADAPT.to_string()
+            },
+        )
+        .replace(
+            "@NESTEROV_VARS@",
+            if aa {
                 ""
+            } else {
+                ", t = 1.0, c_prev = HUGE_VAL"
+            },
+        )
+        .replace(
+            "@MULTIPLIER_FN@",
+            if aa { ANDERSON_FN } else { NESTEROV_FN },
+        )
+        .replace("@AA_INIT@", if aa { "    aa_clear();\n" } else { "" })
+        .replace("@AA_PRE@", if aa { AA_PRE } else { "" })
+        .replace(
+            "@MULTIPLIER_STEP@",
+            if aa {
+                AA_STEP
+            } else {
+                "        nesterov(c, &t, &c_prev);\n"
             },
         )
         .replace(

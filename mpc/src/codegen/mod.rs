@@ -212,6 +212,18 @@ fn validate(spec: &ControllerSpec) -> Result<(), CodegenError> {
             )));
         }
     }
+    if s.anderson_memory > 1000 {
+        return Err(CodegenError::Invalid(format!(
+            "anderson_memory = {} must be ≤ 1000",
+            s.anderson_memory
+        )));
+    }
+    if s.anderson_memory > 0 && !(s.anderson_safeguard.is_finite() && s.anderson_safeguard > 0.0) {
+        return Err(CodegenError::Invalid(format!(
+            "setting `anderson_safeguard` = {} must be finite and positive",
+            s.anderson_safeguard
+        )));
+    }
     if !s.coupling.is_finite() {
         return Err(CodegenError::Invalid(
             "setting `coupling` must be finite".into(),

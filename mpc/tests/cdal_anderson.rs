@@ -48,7 +48,7 @@ fn random_feasible(seed: u64) -> MpcProblem {
     for r in &mut p.dr {
         *r = 2.0 * uniform();
     }
-    if seed % 3 == 0 {
+    if seed.is_multiple_of(3) {
         p.y_min = vec![-1.5; 2];
         p.y_max = vec![1.5; 2];
     }

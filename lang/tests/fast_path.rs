@@ -201,6 +201,21 @@ fn operators_calls_and_paths_in_every_combination_agree() {
     assert!(n > 50, "only {n} valid combinations");
 }
 
+#[test]
+fn the_deepest_expressions_the_pre_scan_allows_agree_without_overflow() {
+    // 999 right-associative powers of negated operands inside 60 parentheses: the deepest
+    // recursion of either path (the pre-scan refuses more than 1000 operators or 64 levels).
+    let chain = vec!["-a"; 1000].join("^");
+    let text = format!(
+        "MODEL M EQUATION x = {}{chain}{} ; END",
+        "(".repeat(60),
+        ")".repeat(60)
+    );
+    let parsed = assert_same(&text, "deep expression");
+    assert!(parsed.diagnostics.is_empty(), "{:?}", parsed.diagnostics);
+    assert_eq!(gmpc_lang::bench_direct_only(&text), Some(1));
+}
+
 /// A small deterministic generator (the tests must not depend on a seed file).
 struct Lcg(u64);
 

@@ -2,8 +2,9 @@
 //! diagnostics (no semantics, no rendering, no IO).
 //!
 //! Entry points: [`parse`] (text → [`Parsed`]: a tree plus diagnostics; parsing never fails, it
-//! recovers at statement and section boundaries), [`decode`] (bytes → text or an `E012`
-//! diagnostic), and [`print`] (the canonical printer: `parse(print(tree))` gives `tree` back,
+//! recovers at statement and section boundaries; clean files take a direct one-pass parser, files
+//! with errors the pest grammar), [`decode`] (bytes → text or an `E012` diagnostic), and
+//! [`print`](mod@print) (the canonical printer: `parse(print(tree))` gives `tree` back,
 //! modulo spans). The syntax tree is in [`ast`]; positions in [`span`]; files in [`source`].
 
 pub mod ast;
@@ -74,7 +75,8 @@ pub fn decode(file: FileId, bytes: &[u8]) -> Result<&str, Box<Diagnostic>> {
 
 /// For the parse benchmark only (not part of the API): runs the pest grammar over `text`
 /// without the pre-scan or the tree builder and returns the number of top-level pairs, so that
-/// the grammar's share of [`parse`] can be measured on its own.
+/// the grammar's share of [`parse_with_pest_only`] (the path of files with errors) can be
+/// measured on its own.
 #[doc(hidden)]
 pub fn bench_grammar_only(text: &str) -> Option<usize> {
     parser::grammar_only(text)

@@ -50,7 +50,8 @@ fn assert_same(text: &str, what: &str) -> Parsed {
                 .join("\n")
         };
         panic!(
-            "{what}: the trees differ at line {line} of their debug output\n--- direct:\n{}\n--- pest:\n{}\n--- text:\n{text}",
+            "{what}: the trees differ at line {line} of their debug output\n\
+             --- direct:\n{}\n--- pest:\n{}\n--- text:\n{text}",
             context(&a),
             context(&b)
         );

@@ -16,7 +16,7 @@
 
 use super::tangent::{self, Tangent};
 use super::{Coloring, SparsityPattern, color_columns};
-use crate::tape::{EvalError, Instr, SlotId, Tape, refresh_key};
+use crate::tape::{EvalError, SlotId, Tape, refresh_key};
 
 /// Why a Jacobian could not be prepared or evaluated.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -179,26 +179,28 @@ impl<const K: usize> SparseJacobian<K> {
                     r.eps[c - first] = 1.0;
                 }
             }
+            let (imm, pairs) = (schedule.imm(), schedule.pairs());
+            let regs = &mut self.registers;
             if run_prefix {
-                for (instr, dst) in schedule.prefix() {
-                    self.registers[*dst as usize] = tangent::step(instr, &self.registers);
+                for op in schedule.prefix() {
+                    regs[op.dst as usize] = tangent::step(op, regs, imm, pairs);
                 }
                 run_prefix = !self.prefix_cacheable;
             }
             match modes {
                 None => {
-                    for (instr, dst) in schedule.body() {
-                        self.registers[*dst as usize] = tangent::step(instr, &self.registers);
+                    for op in schedule.body() {
+                        regs[op.dst as usize] = tangent::step(op, regs, imm, pairs);
                     }
                 }
                 Some(modes) => {
                     let mut k = 0;
-                    for (instr, dst) in schedule.body() {
-                        self.registers[*dst as usize] = if let Instr::Compare(..) = instr {
+                    for op in schedule.body() {
+                        regs[op.dst as usize] = if op.code.is_compare() {
                             k += 1;
                             Tangent::constant(f64::from(u8::from(modes[k - 1])))
                         } else {
-                            tangent::step(instr, &self.registers)
+                            tangent::step(op, regs, imm, pairs)
                         };
                     }
                 }

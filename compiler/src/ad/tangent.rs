@@ -9,8 +9,8 @@
 //! vectorises. The generic [`Tape::eval`](crate::tape::Tape::eval) remains the path for `Dual64`
 //! directional derivatives and any other `DualNum`.
 
-use crate::expr::{BinaryOp, UnaryOp, apply_unary};
-use crate::tape::Instr;
+use crate::expr::{UnaryOp, apply_unary};
+use crate::tape::{Code, Op};
 
 /// A value with K directional derivatives.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,135 +43,132 @@ impl<const K: usize> Tangent<K> {
     }
 }
 
-/// Value and derivative of a unary function at `x` (the rules num-dual applies).
-#[inline(always)]
-fn unary_value_and_slope(op: UnaryOp, x: f64) -> (f64, f64) {
-    match op {
-        UnaryOp::Neg => (-x, -1.0),
-        UnaryOp::Exp => {
-            let e = x.exp();
-            (e, e)
-        }
-        UnaryOp::Ln => (x.ln(), 1.0 / x),
-        UnaryOp::Log10 => (x.log10(), 1.0 / (x * std::f64::consts::LN_10)),
-        UnaryOp::Sqrt => {
-            let s = x.sqrt();
-            (s, 0.5 / s)
-        }
-        UnaryOp::Abs => (x.abs(), if x < 0.0 { -1.0 } else { 1.0 }),
-        UnaryOp::Sgn => (apply_unary(UnaryOp::Sgn, x), 0.0),
-        UnaryOp::Sin => {
-            let (s, c) = x.sin_cos();
-            (s, c)
-        }
-        UnaryOp::Cos => {
-            let (s, c) = x.sin_cos();
-            (c, -s)
-        }
-        UnaryOp::Tan => {
-            let t = x.tan();
-            (t, 1.0 + t * t)
-        }
-        UnaryOp::Tanh => {
-            let t = x.tanh();
-            (t, 1.0 - t * t)
-        }
-        UnaryOp::Asin => (x.asin(), 1.0 / (1.0 - x * x).sqrt()),
-        UnaryOp::Acos => (x.acos(), -1.0 / (1.0 - x * x).sqrt()),
-        UnaryOp::Atan => (x.atan(), 1.0 / (1.0 + x * x)),
-        UnaryOp::Sinh => (x.sinh(), x.cosh()),
-        UnaryOp::Cosh => (x.cosh(), x.sinh()),
-    }
-}
-
 fn truth<const K: usize>(b: bool) -> Tangent<K> {
     Tangent::constant(f64::from(u8::from(b)))
 }
 
-/// Executes one instruction on tangent registers.
+/// Executes one op on tangent registers.
 #[inline(always)]
-pub(crate) fn step<const K: usize>(instr: &Instr, r: &[Tangent<K>]) -> Tangent<K> {
-    let at = |i: u32| &r[i as usize];
-    match *instr {
-        Instr::Unary(op, a) => {
-            let x = at(a);
-            let (v, d) = unary_value_and_slope(op, x.re);
-            Tangent::chain(v, d, x)
+#[expect(
+    clippy::too_many_lines,
+    reason = "one arm per opcode: the single flat dispatch is the point"
+)]
+pub(crate) fn step<const K: usize>(
+    op: &Op,
+    r: &[Tangent<K>],
+    imm: &[f64],
+    pairs: &[[u32; 2]],
+) -> Tangent<K> {
+    let x = &r[op.a as usize];
+    let y = || &r[op.b as usize];
+    let k = || imm[op.b as usize];
+    match op.code {
+        Code::Add => {
+            let y = y();
+            Tangent::combine(x.re + y.re, 1.0, x, 1.0, y)
         }
-        Instr::Binary(op, a, b) => binary(op, at(a), at(b)),
-        Instr::AddConst(a, c) => {
-            let x = at(a);
-            Tangent {
-                re: x.re + c,
-                eps: x.eps,
-            }
+        Code::Sub => {
+            let y = y();
+            Tangent::combine(x.re - y.re, 1.0, x, -1.0, y)
         }
-        Instr::MulConst(a, c) => {
-            let x = at(a);
-            Tangent::chain(x.re * c, c, x)
+        Code::Mul => {
+            let y = y();
+            Tangent::combine(x.re * y.re, y.re, x, x.re, y)
         }
-        Instr::ConstSub(c, a) => {
-            let x = at(a);
-            Tangent::chain(c - x.re, -1.0, x)
-        }
-        Instr::ConstDiv(c, a) => {
-            let x = at(a);
-            // Same rounding as the f64 path (`recip() * c`), so residuals agree bit for bit.
-            let inv = x.re.recip();
-            let v = inv * c;
-            Tangent::chain(v, -v * inv, x)
-        }
-        Instr::PowI(a, n) => {
-            let x = at(a);
-            Tangent::chain(x.re.powi(n), f64::from(n) * x.re.powi(n - 1), x)
-        }
-        Instr::PowF(a, c) => {
-            let x = at(a);
-            Tangent::chain(x.re.powf(c), c * x.re.powf(c - 1.0), x)
-        }
-        Instr::Select(c, a, b) => {
-            if at(c).re != 0.0 {
-                *at(a)
-            } else {
-                *at(b)
-            }
-        }
-        Instr::Compare(op, a, b) => truth(op.apply(at(a).re, at(b).re)),
-        Instr::And(a, b) => truth(at(a).re != 0.0 && at(b).re != 0.0),
-        Instr::Or(a, b) => truth(at(a).re != 0.0 || at(b).re != 0.0),
-        Instr::Not(a) => truth(at(a).re == 0.0),
-    }
-}
-
-#[inline(always)]
-fn binary<const K: usize>(op: BinaryOp, x: &Tangent<K>, y: &Tangent<K>) -> Tangent<K> {
-    match op {
-        BinaryOp::Add => Tangent::combine(x.re + y.re, 1.0, x, 1.0, y),
-        BinaryOp::Sub => Tangent::combine(x.re - y.re, 1.0, x, -1.0, y),
-        BinaryOp::Mul => Tangent::combine(x.re * y.re, y.re, x, x.re, y),
-        BinaryOp::Div => {
+        Code::Div => {
+            let y = y();
             let inv = 1.0 / y.re;
             let q = x.re / y.re;
             Tangent::combine(q, inv, x, -q * inv, y)
         }
-        BinaryOp::Pow => {
+        Code::Pow => {
+            let y = y();
             let v = x.re.powf(y.re);
             let dx = y.re * x.re.powf(y.re - 1.0);
             Tangent::combine(v, dx, x, v * x.re.ln(), y)
         }
-        BinaryOp::Min => {
-            if y.re < x.re {
-                *y
+        Code::Min => {
+            let y = y();
+            if y.re < x.re { *y } else { *x }
+        }
+        Code::Max => {
+            let y = y();
+            if y.re > x.re { *y } else { *x }
+        }
+        Code::AddConst => Tangent {
+            re: x.re + k(),
+            eps: x.eps,
+        },
+        Code::MulConst => {
+            let c = k();
+            Tangent::chain(x.re * c, c, x)
+        }
+        Code::ConstSub => Tangent::chain(k() - x.re, -1.0, x),
+        Code::ConstDiv => {
+            // Same rounding as the f64 path (`recip() * c`), so residuals agree bit for bit.
+            let inv = x.re.recip();
+            let v = inv * k();
+            Tangent::chain(v, -v * inv, x)
+        }
+        Code::PowI => {
+            let n = op.b as i32;
+            Tangent::chain(x.re.powi(n), f64::from(n) * x.re.powi(n - 1), x)
+        }
+        Code::PowF => {
+            let c = k();
+            Tangent::chain(x.re.powf(c), c * x.re.powf(c - 1.0), x)
+        }
+        Code::Select => {
+            let [then, otherwise] = pairs[op.b as usize];
+            if x.re != 0.0 {
+                r[then as usize]
             } else {
-                *x
+                r[otherwise as usize]
             }
         }
-        BinaryOp::Max => {
-            if y.re > x.re {
-                *y
-            } else {
-                *x
-            }
+        Code::Lt => truth(x.re < y().re),
+        Code::Le => truth(x.re <= y().re),
+        Code::Gt => truth(x.re > y().re),
+        Code::Ge => truth(x.re >= y().re),
+        Code::Eq => truth(x.re == y().re),
+        Code::Ne => truth(x.re != y().re),
+        Code::And => truth(x.re != 0.0 && y().re != 0.0),
+        Code::Or => truth(x.re != 0.0 || y().re != 0.0),
+        Code::Not => truth(x.re == 0.0),
+        // Unary functions: value and slope at x.re (the rules num-dual applies).
+        Code::Neg => Tangent::chain(-x.re, -1.0, x),
+        Code::Exp => {
+            let e = x.re.exp();
+            Tangent::chain(e, e, x)
         }
+        Code::Ln => Tangent::chain(x.re.ln(), 1.0 / x.re, x),
+        Code::Log10 => Tangent::chain(x.re.log10(), 1.0 / (x.re * std::f64::consts::LN_10), x),
+        Code::Sqrt => {
+            let s = x.re.sqrt();
+            Tangent::chain(s, 0.5 / s, x)
+        }
+        Code::Abs => Tangent::chain(x.re.abs(), if x.re < 0.0 { -1.0 } else { 1.0 }, x),
+        Code::Sgn => Tangent::chain(apply_unary(UnaryOp::Sgn, x.re), 0.0, x),
+        Code::Sin => {
+            let (s, c) = x.re.sin_cos();
+            Tangent::chain(s, c, x)
+        }
+        Code::Cos => {
+            let (s, c) = x.re.sin_cos();
+            Tangent::chain(c, -s, x)
+        }
+        Code::Tan => {
+            let t = x.re.tan();
+            Tangent::chain(t, 1.0 + t * t, x)
+        }
+        Code::Tanh => {
+            let t = x.re.tanh();
+            Tangent::chain(t, 1.0 - t * t, x)
+        }
+        Code::Asin => Tangent::chain(x.re.asin(), 1.0 / (1.0 - x.re * x.re).sqrt(), x),
+        Code::Acos => Tangent::chain(x.re.acos(), -1.0 / (1.0 - x.re * x.re).sqrt(), x),
+        Code::Atan => Tangent::chain(x.re.atan(), 1.0 / (1.0 + x.re * x.re), x),
+        Code::Sinh => Tangent::chain(x.re.sinh(), x.re.cosh(), x),
+        Code::Cosh => Tangent::chain(x.re.cosh(), x.re.sinh(), x),
     }
 }

@@ -33,6 +33,7 @@
 //! [`TapeCompiler`], whose scratch makes each compilation cost O(size of the block's cone).
 
 mod layout;
+mod op;
 pub(crate) mod regalloc;
 
 pub use layout::{DuplicateLeaf, SlotId, SlotKind, SlotLayout};
@@ -43,6 +44,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use num_dual::DualNum;
 
 use crate::expr::{BinaryOp, CmpOp, CondId, ExprArena, ExprId, Leaf, Node, UnaryOp, apply_unary};
+pub(crate) use op::{Code, Op};
 
 /// Why a tape could not be compiled.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -318,8 +320,9 @@ impl Tape {
             }
             ws.prefix_valid = true;
         }
-        for (instr, dst) in self.schedule.prefix() {
-            regs[*dst as usize] = step(instr, regs);
+        let (imm, pairs) = (self.schedule.imm(), self.schedule.pairs());
+        for op in self.schedule.prefix() {
+            regs[op.dst as usize] = step(op, regs, imm, pairs);
         }
     }
 
@@ -334,8 +337,9 @@ impl Tape {
         self.check(values.len(), out.len(), ws.tape_id, None)?;
         self.load(values, ws);
         let regs = &mut ws.registers;
-        for (instr, dst) in self.schedule.body() {
-            regs[*dst as usize] = step(instr, regs);
+        let (imm, pairs) = (self.schedule.imm(), self.schedule.pairs());
+        for op in self.schedule.body() {
+            regs[op.dst as usize] = step(op, regs, imm, pairs);
         }
         for (o, &r) in out.iter_mut().zip(&self.schedule.outputs) {
             *o = regs[r as usize];
@@ -363,13 +367,14 @@ impl Tape {
         self.check(values.len(), out.len(), ws.tape_id, Some(modes.len()))?;
         self.load(values, ws);
         let regs = &mut ws.registers;
+        let (imm, pairs) = (self.schedule.imm(), self.schedule.pairs());
         let mut k = 0;
-        for (instr, dst) in self.schedule.body() {
-            regs[*dst as usize] = if let Instr::Compare(..) = instr {
+        for op in self.schedule.body() {
+            regs[op.dst as usize] = if op.code.is_compare() {
                 k += 1;
                 truth(modes[k - 1])
             } else {
-                step(instr, regs)
+                step(op, regs, imm, pairs)
             };
         }
         for (o, &r) in out.iter_mut().zip(&self.schedule.outputs) {
@@ -394,14 +399,15 @@ impl Tape {
         )?;
         self.load(values, ws);
         let regs = &mut ws.registers;
+        let (imm, pairs) = (self.schedule.imm(), self.schedule.pairs());
         let mut k = 0;
-        for (instr, dst) in self.schedule.body() {
-            let v = step(instr, regs);
-            if let Instr::Compare(..) = instr {
+        for op in self.schedule.body() {
+            let v = step(op, regs, imm, pairs);
+            if op.code.is_compare() {
                 modes[k] = v != 0.0;
                 k += 1;
             }
-            regs[*dst as usize] = v;
+            regs[op.dst as usize] = v;
         }
         Ok(())
     }
@@ -629,83 +635,76 @@ fn truth<D: DualNum<Primitive = f64>>(b: bool) -> D {
     D::from(f64::from(u8::from(b)))
 }
 
-/// Executes one instruction on the register file.
-#[inline]
-fn step<D: DualNum<Primitive = f64> + Copy>(instr: &Instr, r: &[D]) -> D {
-    let re = |i: u32| r[i as usize].re();
-    match *instr {
-        Instr::Unary(op, a) => unary(op, r[a as usize]),
-        Instr::Binary(op, a, b) => binary(op, r[a as usize], r[b as usize]),
-        Instr::AddConst(a, c) => r[a as usize] + c,
-        Instr::MulConst(a, c) => r[a as usize] * c,
-        Instr::ConstSub(c, a) => -r[a as usize] + c,
-        Instr::ConstDiv(c, a) => r[a as usize].recip() * c,
-        Instr::PowI(a, n) => r[a as usize].powi(n),
-        Instr::PowF(a, c) => r[a as usize].powf(c),
-        Instr::Select(c, a, b) => {
-            if re(c) != 0.0 {
-                r[a as usize]
+/// Executes one op on the register file (the rules num-dual's operators apply).
+#[inline(always)]
+fn step<D: DualNum<Primitive = f64> + Copy>(
+    op: &Op,
+    r: &[D],
+    imm: &[f64],
+    pairs: &[[u32; 2]],
+) -> D {
+    let x = r[op.a as usize];
+    let y = || r[op.b as usize];
+    let k = || imm[op.b as usize];
+    match op.code {
+        Code::Neg => -x,
+        Code::Exp => x.exp(),
+        Code::Ln => x.ln(),
+        Code::Log10 => x.log10(),
+        Code::Sqrt => x.sqrt(),
+        Code::Abs => {
+            if x.re() < 0.0 {
+                -x
             } else {
-                r[b as usize]
+                x
             }
         }
-        Instr::Compare(op, a, b) => truth(op.apply(re(a), re(b))),
-        Instr::And(a, b) => truth(re(a) != 0.0 && re(b) != 0.0),
-        Instr::Or(a, b) => truth(re(a) != 0.0 || re(b) != 0.0),
-        Instr::Not(a) => truth(re(a) == 0.0),
-    }
-}
-
-#[inline]
-fn unary<D: DualNum<Primitive = f64> + Copy>(op: UnaryOp, a: D) -> D {
-    match op {
-        UnaryOp::Neg => -a,
-        UnaryOp::Exp => a.exp(),
-        UnaryOp::Ln => a.ln(),
-        UnaryOp::Log10 => a.log10(),
-        UnaryOp::Sqrt => a.sqrt(),
-        UnaryOp::Abs => {
-            if a.re() < 0.0 {
-                -a
+        Code::Sgn => D::from(apply_unary(UnaryOp::Sgn, x.re())),
+        Code::Sin => x.sin(),
+        Code::Cos => x.cos(),
+        Code::Tan => x.tan(),
+        Code::Tanh => x.tanh(),
+        Code::Asin => x.asin(),
+        Code::Acos => x.acos(),
+        Code::Atan => x.atan(),
+        Code::Sinh => x.sinh(),
+        Code::Cosh => x.cosh(),
+        Code::Add => x + y(),
+        Code::Sub => x - y(),
+        Code::Mul => x * y(),
+        Code::Div => x / y(),
+        Code::Pow => x.powd(y()),
+        Code::Min => {
+            let y = y();
+            if y.re() < x.re() { y } else { x }
+        }
+        Code::Max => {
+            let y = y();
+            if y.re() > x.re() { y } else { x }
+        }
+        Code::AddConst => x + k(),
+        Code::MulConst => x * k(),
+        Code::ConstSub => -x + k(),
+        Code::ConstDiv => x.recip() * k(),
+        Code::PowI => x.powi(op.b as i32),
+        Code::PowF => x.powf(k()),
+        Code::Select => {
+            let [then, otherwise] = pairs[op.b as usize];
+            if x.re() != 0.0 {
+                r[then as usize]
             } else {
-                a
+                r[otherwise as usize]
             }
         }
-        UnaryOp::Sgn => D::from(apply_unary(UnaryOp::Sgn, a.re())),
-        UnaryOp::Sin => a.sin(),
-        UnaryOp::Cos => a.cos(),
-        UnaryOp::Tan => a.tan(),
-        UnaryOp::Tanh => a.tanh(),
-        UnaryOp::Asin => a.asin(),
-        UnaryOp::Acos => a.acos(),
-        UnaryOp::Atan => a.atan(),
-        UnaryOp::Sinh => a.sinh(),
-        UnaryOp::Cosh => a.cosh(),
-    }
-}
-
-#[inline]
-fn binary<D: DualNum<Primitive = f64> + Copy>(op: BinaryOp, a: D, b: D) -> D {
-    match op {
-        BinaryOp::Add => a + b,
-        BinaryOp::Sub => a - b,
-        BinaryOp::Mul => a * b,
-        BinaryOp::Div => a / b,
-        BinaryOp::Pow => a.powd(b),
-        BinaryOp::Min => {
-            if b.re() < a.re() {
-                b
-            } else {
-                a
-            }
-        }
-        BinaryOp::Max => {
-            if b.re() > a.re() {
-                b
-            } else {
-                a
-            }
-        }
+        Code::Lt => truth(x.re() < y().re()),
+        Code::Le => truth(x.re() <= y().re()),
+        Code::Gt => truth(x.re() > y().re()),
+        Code::Ge => truth(x.re() >= y().re()),
+        Code::Eq => truth(x.re() == y().re()),
+        Code::Ne => truth(x.re() != y().re()),
+        Code::And => truth(x.re() != 0.0 && y().re() != 0.0),
+        Code::Or => truth(x.re() != 0.0 || y().re() != 0.0),
+        Code::Not => truth(x.re() == 0.0),
     }
 }
 

@@ -17,12 +17,13 @@
 //! skipped). Prefix temporaries, dead by the end of the prefix, reuse registers freely.
 
 use super::Instr;
+use super::op::{Op, Program};
 
-/// The executable form: instructions with their destination register.
+/// The executable form: flat ops on physical registers.
 #[derive(Clone, Debug)]
 pub(crate) struct Schedule {
-    pub(crate) exec: Vec<(Instr, u32)>,
-    /// `exec[..prefix_len]` is the parameter prefix.
+    pub(crate) program: Program,
+    /// `program.ops[..prefix_len]` is the parameter prefix.
     pub(crate) prefix_len: usize,
     pub(crate) outputs: Vec<u32>,
     pub(crate) n_registers: usize,
@@ -30,13 +31,23 @@ pub(crate) struct Schedule {
 
 impl Schedule {
     /// The parameter-only instructions, executed first.
-    pub(crate) fn prefix(&self) -> &[(Instr, u32)] {
-        &self.exec[..self.prefix_len]
+    pub(crate) fn prefix(&self) -> &[Op] {
+        &self.program.ops[..self.prefix_len]
     }
 
     /// Every other instruction, executed on each evaluation.
-    pub(crate) fn body(&self) -> &[(Instr, u32)] {
-        &self.exec[self.prefix_len..]
+    pub(crate) fn body(&self) -> &[Op] {
+        &self.program.ops[self.prefix_len..]
+    }
+
+    /// The immediates of `AddConst`, `MulConst`, `ConstSub`, `ConstDiv` and `PowF`.
+    pub(crate) fn imm(&self) -> &[f64] {
+        &self.program.imm
+    }
+
+    /// The `[then, else]` registers of each `Select`.
+    pub(crate) fn pairs(&self) -> &[[u32; 2]] {
+        &self.program.pairs
     }
 }
 
@@ -112,7 +123,7 @@ pub(crate) fn allocate(
         exec.push((mapped, dst));
     }
     Schedule {
-        exec,
+        program: Program::lower(&exec),
         prefix_len,
         outputs: outputs.iter().map(|&o| location[o as usize]).collect(),
         n_registers: next_fresh as usize,

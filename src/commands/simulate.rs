@@ -11,7 +11,7 @@
 //! summary (steps, Jacobian evaluations, wall time) always goes to stderr.
 
 use gmpc_lang::{Code, Diagnostic};
-use gmpc_runtime::{CompiledDae, RunEvent, RunSettings, Trajectory};
+use gmpc_runtime::{CompiledDae, RunEvent, RunSettings, Trajectory, TrajectoryView};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -60,7 +60,8 @@ pub struct SimulateArgs {
     /// `qp_<controller>_<K>.json` (readable by `gmpc qp`).
     #[arg(long, value_name = "K")]
     pub dump_qp: Option<usize>,
-    /// Closed loop: print the per-sample time split (linearise, discretise, solve, integrate).
+    /// Print the time taken to write the results and, in closed loop, the per-sample time
+    /// split (linearise, discretise, solve, integrate).
     #[arg(short, long)]
     pub verbose: bool,
 }
@@ -222,6 +223,7 @@ fn write_results(args: &SimulateArgs, outcome: &gmpc_runtime::RunOutcome, out: &
             return true;
         }
     };
+    let started = Instant::now();
     let result = match args.format {
         ResultFormat::Csv => table.write_csv(out),
         ResultFormat::Json => table.write_json(out),
@@ -232,6 +234,15 @@ fn write_results(args: &SimulateArgs, outcome: &gmpc_runtime::RunOutcome, out: &
             true
         }
         Ok(()) => {
+            if args.verbose {
+                eprintln!(
+                    "wrote {} rows x {} columns to {} in {:.3} s",
+                    table.len(),
+                    table.names().count() + 1,
+                    out.display(),
+                    started.elapsed().as_secs_f64()
+                );
+            }
             if outcome.error.is_some() {
                 eprintln!(
                     "note: the {} rows up to t = {} are in {}",
@@ -245,8 +256,12 @@ fn write_results(args: &SimulateArgs, outcome: &gmpc_runtime::RunOutcome, out: &
     }
 }
 
-/// The columns to write: every variable and input except the derivatives, or `vars`.
-pub fn select(trajectory: &Trajectory, vars: Option<&[String]>) -> Result<Trajectory, String> {
+/// The columns to write (a view, no copy): every variable and input except the derivatives,
+/// or `vars`.
+pub fn select<'t>(
+    trajectory: &'t Trajectory,
+    vars: Option<&[String]>,
+) -> Result<TrajectoryView<'t>, String> {
     let names: Vec<&str> = match vars {
         Some(v) => v
             .iter()
@@ -260,7 +275,7 @@ pub fn select(trajectory: &Trajectory, vars: Option<&[String]>) -> Result<Trajec
             .filter(|n| !n.starts_with('$'))
             .collect(),
     };
-    trajectory.select(&names).map_err(|e| {
+    trajectory.view(&names).map_err(|e| {
         format!(
             "{e}; the variables are: {}",
             trajectory

@@ -23,7 +23,6 @@
 
 use super::lu::{FailedPivot, PreparedLu};
 use crate::structure::{Incidence, Matching, VarIdx, block_triangular};
-use faer::MatMut;
 
 /// How a diagonal block is solved.
 #[derive(Clone, Copy, Debug)]
@@ -364,19 +363,19 @@ impl BlockLu {
         }
     }
 
-    /// Solves `J X = rhs` in place (`rhs` rows are equations on entry, unknowns on return; at
-    /// most `max_rhs` columns) over all blocks, or only over `only` (block numbers in BLT order,
-    /// as from [`BlockLu::blocks_between`]): the rows of unknowns outside those blocks are then
-    /// returned as zero. Returns false, leaving `rhs` untouched, if there is no factorisation or
-    /// the shape is wrong.
-    pub fn solve(&mut self, rhs: MatMut<'_, f64>, only: Option<&[u32]>) -> bool {
-        if !self.factored || rhs.nrows() != self.n || rhs.ncols() > self.max_rhs {
+    /// Solves `J X = B` in place: `rhs` holds `B` row-major (`n` rows of `nc ≤ max_rhs` entries,
+    /// row `i` = equation `i`) and receives `X` the same way (row `j` = unknown `j`), over all
+    /// blocks, or only over `only` (block numbers in BLT order, as from
+    /// [`BlockLu::blocks_between`]): the rows of unknowns outside those blocks are then returned
+    /// as zero. Returns false, leaving `rhs` untouched, if there is no factorisation or the
+    /// shape is wrong.
+    pub fn solve(&mut self, rhs: &mut [f64], nc: usize, only: Option<&[u32]>) -> bool {
+        if !self.factored || nc > self.max_rhs || rhs.len() != self.n * nc {
             return false;
         }
-        let mut rhs = rhs;
-        let nc = rhs.ncols();
         let y = &mut self.work[..self.n * nc];
         if only.is_some() {
+            // Positions outside the list must read as zero in the off-diagonal updates.
             y.fill(0.0);
         }
         let mut solve_block = |b: usize| {
@@ -390,9 +389,7 @@ impl BlockLu {
                 // Earlier positions are finished: split so both can be borrowed.
                 let (done, rest) = y.split_at_mut(p * nc);
                 let yp = &mut rest[..nc];
-                for (c, v) in yp.iter_mut().enumerate() {
-                    *v = rhs[(r, c)];
-                }
+                yp.copy_from_slice(&rhs[r * nc..(r + 1) * nc]);
                 for k in self.off_ptr[p]..self.off_ptr[p + 1] {
                     let (q, a) = (self.off_pos[k] as usize, self.off_val[k]);
                     for (v, &x) in yp.iter_mut().zip(&done[q * nc..(q + 1) * nc]) {
@@ -422,9 +419,8 @@ impl BlockLu {
             Some(blocks) => blocks.iter().for_each(|&b| solve_block(b as usize)),
         }
         for (p, &c) in self.pos_col.iter().enumerate() {
-            for k in 0..nc {
-                rhs[(c as usize, k)] = y[p * nc + k];
-            }
+            let c = c as usize;
+            rhs[c * nc..(c + 1) * nc].copy_from_slice(&y[p * nc..(p + 1) * nc]);
         }
         true
     }
@@ -433,7 +429,6 @@ impl BlockLu {
 #[cfg(test)]
 mod tests {
     use super::BlockLu;
-    use faer::Mat;
 
     /// A 5×5 matrix with BLT blocks {0}, {1, 2} (a 2-cycle), {3, 4} (a 2-cycle) and
     /// off-diagonal couplings, as dense rows.
@@ -466,15 +461,13 @@ mod tests {
         assert_eq!(lu.n_blocks(), 3);
         assert_eq!(lu.large_blocks().collect::<Vec<_>>(), [2, 2]);
         lu.factorize(&val, 1e-13).unwrap();
-        let x = Mat::from_fn(5, 2, |i, j| {
-            (i as f64 + 1.0) * if j == 0 { 1.0 } else { -0.3 }
-        });
-        let mut b = Mat::from_fn(5, 2, |i, j| (0..5).map(|k| A[i][k] * x[(k, j)]).sum());
-        assert!(lu.solve(b.as_mut(), None));
-        for i in 0..5 {
-            for j in 0..2 {
-                assert!((b[(i, j)] - x[(i, j)]).abs() < 1e-13, "{i} {j}: {b:?}");
-            }
+        let x = |i: usize, j: usize| (i as f64 + 1.0) * if j == 0 { 1.0 } else { -0.3 };
+        let mut b: Vec<f64> = (0..10)
+            .map(|k| (0..5).map(|c| A[k / 2][c] * x(c, k % 2)).sum())
+            .collect();
+        assert!(lu.solve(&mut b, 2, None));
+        for (k, v) in b.iter().enumerate() {
+            assert!((v - x(k / 2, k % 2)).abs() < 1e-13, "{k}: {b:?}");
         }
     }
 
@@ -488,15 +481,15 @@ mod tests {
         assert_eq!(lu.blocks_between([2], [2]), [1]);
         assert_eq!(lu.blocks_between([2], [4]), [1, 2]);
         assert_eq!(lu.blocks_between([3], [2]), Vec::<u32>::new());
-        let mut b = Mat::from_fn(5, 1, |i, _| if i == 2 { 1.0 } else { 0.0 });
-        let mut full = b.clone();
-        assert!(lu.solve(b.as_mut(), Some(&[1])));
-        assert!(lu.solve(full.as_mut(), None));
-        assert_eq!(b[(0, 0)], 0.0);
-        assert!((b[(1, 0)] - full[(1, 0)]).abs() < 1e-15);
-        assert!((b[(2, 0)] - full[(2, 0)]).abs() < 1e-15);
-        assert_eq!((b[(3, 0)], b[(4, 0)]), (0.0, 0.0), "outside the list: zero");
-        assert!(full[(3, 0)] != 0.0);
+        let mut b = [0.0, 0.0, 1.0, 0.0, 0.0];
+        let mut full = b;
+        assert!(lu.solve(&mut b, 1, Some(&[1])));
+        assert!(lu.solve(&mut full, 1, None));
+        assert_eq!(b[0], 0.0);
+        assert!((b[1] - full[1]).abs() < 1e-15);
+        assert!((b[2] - full[2]).abs() < 1e-15);
+        assert_eq!((b[3], b[4]), (0.0, 0.0), "outside the list: zero");
+        assert!(full[3] != 0.0);
     }
 
     #[test]

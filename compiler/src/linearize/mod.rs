@@ -151,8 +151,10 @@ pub struct Linearizer {
     trial: Vec<f64>,
     trial_residual: Vec<f64>,
     residual_ws: TapeWorkspace<f64>,
-    step: Mat<f64>,
-    sensitivity: Mat<f64>,
+    /// The Newton step (one entry per unknown).
+    step: Vec<f64>,
+    /// S = ∂w/∂v, row-major (`nw × nv`): row i is unknown i.
+    sensitivity: Vec<f64>,
     model: LinearModel,
     newton_iterations: usize,
 }
@@ -242,8 +244,8 @@ impl Linearizer {
             values: vec![0.0; n_slots],
             trial: vec![0.0; n_slots],
             trial_residual: vec![0.0; unknowns.len()],
-            step: Mat::zeros(unknowns.len(), 1),
-            sensitivity: Mat::zeros(unknowns.len(), v_slots.len()),
+            step: vec![0.0; unknowns.len()],
+            sensitivity: vec![0.0; unknowns.len() * v_slots.len()],
             model: LinearModel::zeros(nx, nu, ny),
             states,
             derivatives,
@@ -313,7 +315,7 @@ impl Linearizer {
                 return Ok(());
             }
             for (i, r) in self.jac.residual().iter().enumerate() {
-                self.step[(i, 0)] = -r;
+                self.step[i] = -r;
             }
             let mut fresh = true;
             let mut near_jacobian_point = true;
@@ -326,11 +328,11 @@ impl Linearizer {
                     });
                 }
                 self.newton_iterations += 1;
-                self.lu.solve(self.step.as_mut(), None);
+                self.lu.solve(&mut self.step, 1, None);
                 let within = |tol: f64| {
                     (0..self.unknowns.len()).all(|i| {
                         let w = self.values[self.unknowns[i].index()];
-                        self.step[(i, 0)].abs() <= tol * (w.abs() + 1.0)
+                        self.step[i].abs() <= tol * (w.abs() + 1.0)
                     })
                 };
                 let small_step = within(opts.step_tolerance);
@@ -359,7 +361,7 @@ impl Linearizer {
                     break;
                 }
                 for (i, r) in self.trial_residual.iter().enumerate() {
-                    self.step[(i, 0)] = -r;
+                    self.step[i] = -r;
                 }
                 fresh = false;
             }
@@ -374,7 +376,7 @@ impl Linearizer {
         loop {
             self.trial.copy_from_slice(&self.values);
             for (i, w) in self.unknowns.iter().enumerate() {
-                self.trial[w.index()] += lambda * self.step[(i, 0)];
+                self.trial[w.index()] += lambda * self.step[i];
             }
             self.residuals
                 .eval(&self.trial, &mut self.residual_ws, &mut self.trial_residual)
@@ -415,17 +417,17 @@ impl Linearizer {
         let values = self.jac.values();
         for j in 0..nv {
             for p in pattern.col_ptr()[nw + j]..pattern.col_ptr()[nw + j + 1] {
-                sens[(pattern.row_idx()[p] as usize, j)] = -values[p];
+                sens[pattern.row_idx()[p] as usize * nv + j] = -values[p];
             }
         }
-        self.lu.solve(sens.as_mut(), Some(&self.sensitivity_blocks));
+        self.lu.solve(sens, nv, Some(&self.sensitivity_blocks));
         let m = &mut self.model;
         for (i, &wi) in self.kept_derivative_pos.iter().enumerate() {
             for j in 0..nx {
-                m.a[(i, j)] = sens[(wi, j)];
+                m.a[(i, j)] = sens[wi * nv + j];
             }
             for j in nx..nv {
-                m.b[(i, j - nx)] = sens[(wi, j)];
+                m.b[(i, j - nx)] = sens[wi * nv + j];
             }
             m.xdot[i] = self.values[self.unknowns[wi].index()];
             m.x[i] = self.values[self.subset.kept[i].index()];
@@ -448,7 +450,7 @@ impl Linearizer {
                 match *out {
                     Output::Slot(s) => match self.unknown_pos[s.index()] {
                         u32::MAX => f64::from(u8::from(self.v_slots[j] == s)),
-                        w => sens[(w as usize, j)],
+                        w => sens[w as usize * nv + j],
                     },
                     Output::Expression(r) => {
                         // H_v[r, j] + Σ_i H_w[r, i] S[i, j] over the CSR row of H.
@@ -462,7 +464,7 @@ impl Linearizer {
                                 let h = jac.values()[p.csr_to_csc()[start + q]];
                                 let c = c as usize;
                                 if c < nw {
-                                    h * sens[(c, j)]
+                                    h * sens[c * nv + j]
                                 } else if c - nw == j {
                                     h
                                 } else {
@@ -499,7 +501,12 @@ impl Linearizer {
     /// The unknown whose sensitivity row is the first non-finite one.
     fn lu_worst_hint(&self) -> SlotId {
         (0..self.unknowns.len())
-            .find(|&i| (0..self.v_slots.len()).any(|j| !self.sensitivity[(i, j)].is_finite()))
+            .find(|&i| {
+                let nv = self.v_slots.len();
+                self.sensitivity[i * nv..(i + 1) * nv]
+                    .iter()
+                    .any(|v| !v.is_finite())
+            })
             .map_or(self.unknowns[0], |i| self.unknowns[i])
     }
 

@@ -132,10 +132,16 @@ fn build(d: &Value) -> Sequence {
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 4 {
-        eprintln!("usage: qpbench cdal|active-set|clarabel PROBLEM.json OUT.json [REPEATS] [EPS]");
+        eprintln!(
+            "usage: qpbench cdal|cdal-aa|active-set|clarabel PROBLEM.json OUT.json [REPEATS] [EPS]"
+        );
         return ExitCode::from(2);
     }
-    let solver = args[1].as_str();
+    // `cdal-aa`: CDAL with Anderson acceleration (`Settings::anderson()`).
+    let (solver, cdal_base, anderson) = match args[1].as_str() {
+        "cdal-aa" => ("cdal", Settings::anderson(), true),
+        other => (other, Settings::default(), false),
+    };
     let repeats: usize = args.get(4).map_or(3, |s| s.parse().expect("REPEATS"));
     let eps: f64 = args.get(5).map_or(1e-6, |s| s.parse().expect("EPS"));
     let text = std::fs::read_to_string(&args[2]).expect("problem file");
@@ -144,7 +150,7 @@ fn main() -> ExitCode {
     let cdal_settings = Settings {
         eps_primal: eps,
         eps_dual: eps,
-        ..Settings::default()
+        ..cdal_base
     };
     let (mut times, mut iters, mut oks, mut vs) = (vec![], vec![], vec![], vec![]);
     for rep in 0..repeats {
@@ -195,7 +201,11 @@ fn main() -> ExitCode {
         "sparse"
     };
     let out = json!({
-        "solver": if solver == "cdal" { format!("cdal_eps{eps:e}") } else { solver.to_string() },
+        "solver": match (solver, anderson) {
+            ("cdal", false) => format!("cdal_eps{eps:e}"),
+            ("cdal", true) => format!("cdal_aa_eps{eps:e}"),
+            _ => solver.to_string(),
+        },
         "form": form, "solve_time_s": times, "iters": iters, "ok": oks, "V": vs,
     });
     std::fs::write(&args[3], out.to_string()).expect("write output");

@@ -1,4 +1,4 @@
-//! Anderson-accelerated CDAL (`Settings::anderson_memory`, the default) against independent
+//! Anderson-accelerated CDAL (`Settings::anderson()`) against independent
 //! references: clarabel on seeded random feasible QPs (stable and unstable plants, state and
 //! output-extended stage forms), the infeasibility verdicts of the unaccelerated path, the
 //! safeguard at work on AFTI-16, and the sweep count against the Nesterov multiplier step.
@@ -15,17 +15,13 @@ fn tight(anderson_memory: usize) -> Settings {
         eps_dual: 1e-9,
         max_iter: 100_000,
         anderson_memory,
-        ..Settings::default()
+        ..Settings::anderson()
     }
 }
 
-/// The Nesterov multiplier step of the unaccelerated CDAL (one sweep per multiplier step).
+/// The Nesterov multiplier step of the unaccelerated CDAL (the default).
 fn nesterov() -> Settings {
-    Settings {
-        anderson_memory: 0,
-        inner_sweeps: 1,
-        ..Settings::default()
-    }
+    Settings::default()
 }
 
 /// Seeded random QPs with random initial states and set-points, so that input, rate and
@@ -100,7 +96,7 @@ fn infeasibility_verdicts_are_those_of_the_unaccelerated_path() {
     for (p, what) in [(a, "double integrator"), (b, "afti16")] {
         p.validate().unwrap();
         assert_eq!(clarabel(&p).status, SolveStatus::Infeasible, "{what}");
-        for settings in [Settings::default(), nesterov()] {
+        for settings in [Settings::anderson(), nesterov()] {
             let sol = Cdal::new(&p, settings).solve(&p).clone();
             assert_eq!(sol.status, SolveStatus::Infeasible, "{what}: {settings:?}");
             assert!(sol.du.iter().all(|&v| v == 0.0), "{what}: moves applied");
@@ -109,7 +105,7 @@ fn infeasibility_verdicts_are_those_of_the_unaccelerated_path() {
     // A feasible neighbour (looser rate bounds) is solved, not flagged.
     let mut p = afti16(10);
     p.x0 = vec![0.0, 0.3, 0.0, 0.0];
-    let sol = Cdal::new(&p, Settings::default()).solve(&p).clone();
+    let sol = Cdal::new(&p, Settings::anderson()).solve(&p).clone();
     assert_eq!(sol.status, SolveStatus::Solved);
 }
 
@@ -180,7 +176,7 @@ fn anderson_cuts_the_sweeps_of_the_afti16_closed_loop() {
         (sweeps, worst)
     };
     let (plain, err_plain) = run(nesterov());
-    let (accelerated, err_accelerated) = run(Settings::default());
+    let (accelerated, err_accelerated) = run(Settings::anderson());
     // Measured (ε = 1e-6): 118 496 sweeps with the Nesterov step, 12 228 with Anderson.
     assert!(
         4 * accelerated < plain,

@@ -35,12 +35,10 @@ fn closed_loop(mut p: MpcProblem, samples: usize, settings: Settings) -> (usize,
 
 #[test]
 fn dynamics_moves_cut_the_sweeps_on_afti16_and_keep_the_solution() {
-    // The moves were made for the Nesterov multiplier step (one sweep per step, no Anderson
-    // acceleration); with the Anderson default they cut the sweeps only 15 658 → 11 912.
+    // The moves were made for the Nesterov multiplier step (the default); with Anderson
+    // acceleration (`Settings::anderson()`) they cut the sweeps only 15 658 → 11 912.
     let settings = |dynamics_moves| Settings {
         dynamics_moves,
-        anderson_memory: 0,
-        inner_sweeps: 1,
         ..Settings::default()
     };
     let (off, err_off) = closed_loop(afti16(10), 60, settings(false));

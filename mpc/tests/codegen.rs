@@ -497,12 +497,12 @@ fn penalty_adaptation_and_adaptive_sweeps_match() {
     check_moves(&spec);
 }
 
-/// The Nesterov multiplier step (`anderson_memory = 0`, the default before Anderson
-/// acceleration) and a short Anderson memory with the strict safeguard (the circular column
-/// storage wraps every 3 iterations, rejections are frequent) in C.
+/// Anderson acceleration in C: `Settings::anderson()` (memory 20, two sweeps per outer
+/// iteration) and a short memory with the strict safeguard (the circular column storage wraps
+/// every 3 iterations, rejections are frequent).
 #[test]
-fn nesterov_and_short_anderson_memory_match() {
-    for (memory, inner, safeguard) in [(0, 1, 1.0), (3, 1, 1.0)] {
+fn anderson_acceleration_matches() {
+    for (memory, inner, safeguard) in [(20, 2, 1.5), (3, 1, 1.0)] {
         let mut spec = afti_spec();
         spec.name = format!("afti_aa{memory}");
         spec.settings.anderson_memory = memory;
@@ -516,6 +516,14 @@ fn nesterov_and_short_anderson_memory_match() {
         spec.settings.inner_sweeps = inner;
         check_moves(&spec);
     }
+    // With penalty adaptation: a changed ρ clears the Anderson memory in both.
+    let mut spec = afti_spec();
+    spec.name = "afti_aa_adapt".into();
+    spec.settings = Settings {
+        rho_adapt_interval: 200,
+        ..Settings::anderson()
+    };
+    check_moves(&spec);
 }
 
 /// The dynamics-consistent moves (`Settings::dynamics_moves`) in C: AFTI-16 (the moves are

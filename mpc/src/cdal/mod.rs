@@ -110,8 +110,8 @@ pub struct Settings {
     pub rho: f64,
     /// Outer (multiplier) iteration budget (default 20 000).
     pub max_iter: usize,
-    /// Coordinate sweeps per outer iteration before the multiplier step (default 2: with
-    /// Anderson acceleration its cost per outer iteration is shared by two sweeps).
+    /// Coordinate sweeps per outer iteration before the multiplier step (default 1; 2 with
+    /// Anderson acceleration, see [`Settings::anderson`]).
     pub inner_sweeps: usize,
     /// Adaptive CD–AL coupling: after `inner_sweeps`, keep sweeping (up to this many in all)
     /// while the largest coordinate change exceeds `max(eps_dual, coupling · pres)` (default 1 = off).
@@ -145,8 +145,9 @@ pub struct Settings {
     /// sweeps of every outer iteration (`sweep.rs`, `dynamics_sweep`; default false: see the
     /// module doc for where they pay).
     pub dynamics_moves: bool,
-    /// Anderson acceleration of the outer map (`anderson.rs`): memory m (default 20; 0 = off,
-    /// the Nesterov multiplier step with adaptive restart instead).
+    /// Anderson acceleration of the outer map (`anderson.rs`): memory m (default 0 = off, the
+    /// Nesterov multiplier step with adaptive restart; [`Settings::anderson`] gives the
+    /// measured choice, memory 20 with 2 sweeps per outer iteration).
     pub anderson_memory: usize,
     /// Anderson safeguard: an extrapolated iterate is kept if its fixed-point residual is at
     /// most this factor times the residual it came from (default 1.5; 1 = strictly
@@ -154,12 +155,30 @@ pub struct Settings {
     pub anderson_safeguard: f64,
 }
 
+impl Settings {
+    /// The defaults with Anderson acceleration (memory 20, safeguard 1.5, two sweeps per
+    /// outer iteration): 3–15× fewer sweeps on AFTI-16 (BENCHMARKS.md, "CDAL with Anderson
+    /// acceleration"), but not the default, because the returned iterate is far less smooth in
+    /// the data: a 1e-15 relative change of x0 moves the AFTI-16 moves by up to 1.5e-4 (the
+    /// Nesterov path: 2.5e-7), within the accuracy ε = 1e-6 gives (both ≈ 1e-4 from
+    /// clarabel), but enough to break bit-level reproducibility between two paths that build
+    /// the same QP with different round-off.
+    pub fn anderson() -> Self {
+        Self {
+            anderson_memory: 20,
+            anderson_safeguard: 1.5,
+            inner_sweeps: 2,
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for Settings {
     fn default() -> Self {
         Self {
             rho: 1.0,
             max_iter: 20_000,
-            inner_sweeps: 2,
+            inner_sweeps: 1,
             max_inner_sweeps: 1,
             coupling: 0.1,
             eps_primal: 1e-6,
@@ -172,7 +191,7 @@ impl Default for Settings {
             detect_infeasibility: true,
             rho_adapt_interval: 0,
             dynamics_moves: false,
-            anderson_memory: 20,
+            anderson_memory: 0,
             anderson_safeguard: 1.5,
         }
     }

@@ -2,7 +2,8 @@
 //!
 //! A lowered expression is a [`Value`]: a scalar node or an array of nodes (a whole array
 //! variable, `x` for `x AS ARRAY(3) OF …`). Arithmetic on arrays is element-wise with scalars
-//! broadcast; SIGMA and PRODUCT reduce arrays to scalars. Structural expressions (array sizes,
+//! broadcast; SIGMA and PRODUCT reduce arrays to scalars (inside their operand, `T.q` over a
+//! unit array `T` is the array of `q` of all units, see [`super::over_units`]). Structural expressions (array sizes,
 //! FOR ranges, indices, parameter defaults, ASSIGN values) are lowered in [`Mode::Constant`],
 //! where REAL parameters are inlined as their values and variables are errors; the folding
 //! builder then leaves a constant. Division by a constant zero is diagnosed here (`E113`),
@@ -152,7 +153,10 @@ impl<'a> Flattener<'a> {
             ExprKind::Binary { op, lhs, rhs } => self.lower_binary(ctx, *op, lhs, rhs, e),
             ExprKind::Call { function, args, .. } => self.lower_call(ctx, *function, args, e),
             ExprKind::Reduce { op, operand, .. } => {
-                let v = self.lower(ctx, operand)?;
+                self.reductions += 1;
+                let v = self.lower(ctx, operand);
+                self.reductions -= 1;
+                let v = v?;
                 let elems = v.elements().to_vec();
                 Some(Value::Scalar(match op {
                     Reduction::Sigma => self.arena.sum(elems),

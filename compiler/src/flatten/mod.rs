@@ -11,7 +11,8 @@
 //!    INTEGER and LOGICAL ones constants (they are structural: array sizes, FOR ranges, IF);
 //! 3. VARIABLEs and PORT members become scalar flat variables (`P.R101.T`, `Drum.x(3)`);
 //! 4. UNITs are instantiated recursively (arrays element by element);
-//! 5. EQUATIONs are lowered: FOR unrolled, SIGMA/PRODUCT reduced, WITHIN rescoped, IF kept as
+//! 5. EQUATIONs are lowered: FOR unrolled, SIGMA/PRODUCT reduced (also over the units of a
+//!    unit array, `SIGMA(T.q)`), WITHIN rescoped, IF kept as
 //!    switched residuals (`Select`) with equal branch counts;
 //! 6. TOPOLOGY connections become member-wise equalities after direction and type checks.
 //!
@@ -23,6 +24,7 @@ pub mod dimensions;
 mod equations;
 mod instantiate;
 mod lower;
+mod over_units;
 mod process;
 mod scope;
 
@@ -211,6 +213,9 @@ pub(crate) struct Flattener<'a> {
     assigned: Vec<crate::flat::FlatSpec>,
     presets: Vec<crate::flat::FlatSpec>,
     value_checks: Vec<crate::flat::ValueCheck>,
+    /// How many SIGMA/PRODUCT operands are being lowered: inside one, a unit array without an
+    /// index stands for all of its units ([`over_units`]).
+    reductions: u32,
 }
 
 impl<'a> Flattener<'a> {
@@ -232,6 +237,7 @@ impl<'a> Flattener<'a> {
             assigned: Vec::new(),
             presets: Vec::new(),
             value_checks: Vec::new(),
+            reductions: 0,
         }
     }
 

@@ -137,8 +137,17 @@ impl<'a> Flattener<'a> {
         {
             return Some(Target::Const(value));
         }
-        let mut instance = ctx.scope;
-        let mut k = 0;
+        self.resolve_from(ctx, path, 0, ctx.scope)
+    }
+
+    /// Resolves `path.segments[k..]` in `instance`.
+    pub(super) fn resolve_from(
+        &mut self,
+        ctx: &Ctx<'_>,
+        path: &Path,
+        mut k: usize,
+        mut instance: u32,
+    ) -> Option<Target> {
         while k < path.segments.len() {
             let seg = &path.segments[k];
             let last = k + 1 == path.segments.len();
@@ -156,14 +165,7 @@ impl<'a> Flattener<'a> {
                     let chosen = match offset {
                         Some(o) => instances.get(o).copied(),
                         None if dims.is_empty() => instances.first().copied(),
-                        None => {
-                            self.error(
-                                codes::BAD_INDEX,
-                                seg.span,
-                                format!("unit array `{}` needs an index", seg.name.name),
-                            );
-                            return None;
-                        }
+                        None => return self.over_units(ctx, path, k, &dims, &instances),
                     };
                     // A unit is empty while it is being instantiated (e.g. a SET of one of its
                     // parameters that refers to the unit itself).

@@ -25,6 +25,11 @@ fn solves_do_not_allocate() {
         };
         solves_do_not_allocate_with(settings);
     }
+    // Anderson acceleration: its workspace is built with the solver.
+    solves_do_not_allocate_with(Settings {
+        max_iter: 300,
+        ..Settings::anderson()
+    });
 }
 
 fn solves_do_not_allocate_with(settings: Settings) {

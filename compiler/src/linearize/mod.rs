@@ -83,6 +83,14 @@ pub struct LinearizeOptions {
     /// model used for one sample ahead can resolve — and it halves the cost at a nearly
     /// consistent point (the integrator's state in an SL-MPC loop, consistent to its own
     /// tolerance, not to `residual_tolerance`). 0 always refreshes.
+    ///
+    /// Within the same tolerance, the first full Newton step from a freshly evaluated `J` is
+    /// accepted without evaluating the residual after it (no line search): for the exact Newton
+    /// step Δ = −J⁻¹F, Taylor's theorem gives F(w + Δ) = O(|F''|·|Δ|²), so x' and z are off by
+    /// O(|J⁻¹|·|F''|·|Δ|²) — smaller by a factor |Δ| (at most 1e-6 relative) than the error
+    /// the reused `J` already makes in A, B, C, D, whose size is O(|F''|·|Δ|) — and the check
+    /// would cost a full residual evaluation (≈ 10 % of an `at` on the flash). With 0 every
+    /// step is checked against `residual_tolerance`.
     pub jacobian_reuse_tolerance: f64,
 }
 
@@ -293,7 +301,8 @@ impl Linearizer {
     /// one f64 residual evaluation and one solve) while max |F| contracts tenfold or more per
     /// step; otherwise the Jacobian is refreshed. The final point always gets a fresh Jacobian
     /// and factorisation, since the model is built from them — unless every step since the last
-    /// fresh Jacobian was within `jacobian_reuse_tolerance` (a nearly consistent start).
+    /// fresh Jacobian was within `jacobian_reuse_tolerance` (a nearly consistent start); a first
+    /// step from a fresh Jacobian within that tolerance is taken without the residual check.
     fn make_consistent(&mut self) -> Result<(), LinearizeError> {
         let opts = self.options;
         self.newton_iterations = 0;
@@ -337,6 +346,14 @@ impl Linearizer {
                 };
                 let small_step = within(opts.step_tolerance);
                 near_jacobian_point &= within(opts.jacobian_reuse_tolerance);
+                if fresh && near_jacobian_point {
+                    // The exact Newton step is this small: accepted unchecked (the accuracy
+                    // argument is in the doc of `jacobian_reuse_tolerance`).
+                    for (i, w) in self.unknowns.iter().enumerate() {
+                        self.values[w.index()] += self.step[i];
+                    }
+                    return Ok(());
+                }
                 let Some((trial_worst, trial_norm)) = self.line_search(norm, small_step) else {
                     if fresh {
                         return Err(LinearizeError::NotConsistent {

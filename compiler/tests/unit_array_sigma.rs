@@ -52,14 +52,20 @@ fn residual_of(model: &FlatModel, text: &str, start: &str, point: &Point) -> f64
     let pos = text
         .find(start)
         .unwrap_or_else(|| panic!("`{start}` not in the source"));
-    let eqs: Vec<_> = model.eqs.iter().filter(|e| e.span.start as usize == pos).collect();
+    let eqs: Vec<_> = model
+        .eqs
+        .iter()
+        .filter(|e| e.span.start as usize == pos)
+        .collect();
     assert_eq!(eqs.len(), 1, "one scalar equation at `{start}`");
-    model.arena.eval_f64(eqs[0].residual, &mut |leaf| match leaf {
-        Leaf::Var(v) => point.vars[v.0 as usize],
-        Leaf::Der(v) => point.ders[v.0 as usize],
-        Leaf::Param(p) => model.params[p.0 as usize].value,
-        Leaf::Time => 0.0,
-    })
+    model
+        .arena
+        .eval_f64(eqs[0].residual, &mut |leaf| match leaf {
+            Leaf::Var(v) => point.vars[v.0 as usize],
+            Leaf::Der(v) => point.ders[v.0 as usize],
+            Leaf::Param(p) => model.params[p.0 as usize].value,
+            Leaf::Time => 0.0,
+        })
 }
 
 /// Values of every variable and derivative, random in [-2, 2) (splitmix64).
@@ -302,7 +308,13 @@ END",
     assert_eq!(found.len(), 1, "{found:#?}");
     assert_eq!(found[0].code.0, "E105");
     assert_eq!(spanned(&text, &found[0]), "T");
-    assert!(found[0].hint.as_deref().expect("hint").contains("SIGMA(T.x)"));
+    assert!(
+        found[0]
+            .hint
+            .as_deref()
+            .expect("hint")
+            .contains("SIGMA(T.x)")
+    );
 }
 
 #[test]

@@ -78,6 +78,24 @@
 //! with the moves it worsens the p95). Kept: the model-consistent warm-start tail and packed
 //! column storage. Use the condensed active set where it applies; CDAL is the
 //! construction-free path.
+//!
+//! **Anderson acceleration** (`anderson.rs`, opt-in: [`Settings::anderson`]): safeguarded
+//! type-II Anderson extrapolation of the whole outer map x = (s̃, v, λ̃) ↦ T(x) (two sweeps and
+//! one multiplier step) with memory 20, in place of the Nesterov step; the extrapolated z is
+//! clipped into its boxes and the residuals recomputed. It attacks the slow multiplier mode
+//! directly: sweeps per QP on the §2.3 AFTI-16 loop 3 446 → 234 (T = 10), 3 802 → 510
+//! (T = 20), 6 136 → 294 at ε = 1e-8; on the harness sequences 2–3× fewer. The Anderson step
+//! costs ≈ 1.8 sweeps at memory 20 on AFTI-16 T = 10 (2·m·n flops for the Gram column and
+//! the extrapolation, an m×m Cholesky, the residuals afresh), so per outer iteration of two
+//! sweeps the time is ≈ 1.9× and the time gain is smaller than the sweep gain
+//! (BENCHMARKS.md, "CDAL with Anderson acceleration"). Measured and not kept: memory 3–10
+//! (fewer gains), memory 40 (fewer sweeps, more time), ρ ≠ 1 with it (0.3 helps T = 10, hurts
+//! the p95), the strict safeguard 1.0 (many rejections of useful non-monotone steps: 348 vs
+//! 234 median at T = 10), Anderson on λ alone with z left to the sweeps (worse than none, QPs
+//! unsolved). Not the
+//! default because the accelerated iterate is much less smooth in the data (see
+//! [`Settings::anderson`]). The generated C mirrors it (`codegen/csource.rs`, same
+//! floating-point order, `mpc/tests/codegen.rs`).
 
 #![allow(non_snake_case)]
 

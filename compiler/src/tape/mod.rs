@@ -11,6 +11,8 @@
 //! the values are mapped onto a much smaller register file by liveness (`regalloc`): loads copy
 //! the value-vector slots the tape reads at the start of each evaluation, constants are written
 //! when the workspace is created and never change, temporaries reuse dead registers.
+//! The scheduled instructions are then lowered to flat 16-byte ops (`op`: one opcode, one jump
+//! table per step) for the evaluators.
 //!
 //! Evaluation is generic over `D: DualNum<Primitive = f64> + Copy`: `f64` for residuals, `Dual64`
 //! for one directional derivative (J·v), or any other `DualNum` (e.g. `DualSVec64<K>`, hyper-duals

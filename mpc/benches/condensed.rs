@@ -123,51 +123,48 @@ const PROBLEMS: &[&str] = &[
     "massspring_nx64_T10",
 ];
 
-/// A real flash-drum SL-MPC problem (`examples/flash.gpm`, process FlashSLMPC, sample `k`).
-fn flash_problem(k: usize) -> MpcProblem {
-    let text = match k {
-        100 => include_str!("../tests/condensed_data/flash_slmpc_qp_100.json"),
-        _ => include_str!("../tests/condensed_data/flash_slmpc_qp_5000.json"),
-    };
-    gmpc_mpc::file::parse_problem(text).expect("flash QP file parses")
+/// The 22 real flash-drum SL-MPC problems (`examples/flash.gpm`, process FlashSLMPC, written
+/// by `gmpc simulate --dump-qp K` at samples K = 100, 250, 1000, 1750, …, 14500 of the 300 s run).
+fn flash_problems() -> Vec<MpcProblem> {
+    let text = include_str!("../tests/condensed_data/flash_slmpc_qps.json");
+    let all: serde_json::Value = serde_json::from_str(text).expect("flash QP file is JSON");
+    all.as_array()
+        .expect("an array of {sample, problem}")
+        .iter()
+        .map(|e| gmpc_mpc::file::parse_problem(&e["problem"].to_string()).expect("flash QP"))
+        .collect()
 }
 
-/// 200 SL-MPC problems with a new model each: the flash model interpolated between samples 100
-/// and 5000 of the real run (reference and bounds as well), or AFTI-16 (T = 10) with every
-/// entry of (Ad, Bd) perturbed by a relative 1e-3 and the states of a closed loop.
+/// 200 SL-MPC problems with a new model each. Flash: each of the 22 real problems in sample
+/// order, followed by 8 more with every entry of (Ad, Bd, Cd) perturbed by a relative 1e-4 (the
+/// change between consecutive samples of the run is of that order), 198 in all; 4 of the 22
+/// have the second input saturated (a working set of 10 cumulative-input rows), the others none.
+/// AFTI-16 (T = 10): every entry of (Ad, Bd) perturbed by a relative 1e-3 and the states of a
+/// closed loop.
 fn sl_sequence(name: &str) -> Vec<MpcProblem> {
     let mut rng = Rng::new(5);
     match name {
         "flash_T10" => {
-            let (a, b) = (flash_problem(100), flash_problem(5000));
-            let mix = |x: f64, y: f64, s: f64| x + s * (y - x);
-            (0..SAMPLES)
-                .map(|k| {
-                    let s = k as f64 / (SAMPLES - 1) as f64;
-                    let mut p = a.clone();
-                    let mix_mat = |m: &mut Mat<f64>, o: &Mat<f64>| {
-                        for i in 0..m.nrows() {
-                            for j in 0..m.ncols() {
-                                m[(i, j)] = mix(m[(i, j)], o[(i, j)], s);
+            let mut out = Vec::with_capacity(SAMPLES);
+            for base in flash_problems() {
+                for k in 0..9 {
+                    let mut p = base.clone();
+                    if k > 0 {
+                        let mut jiggle = |m: &mut Mat<f64>| {
+                            for i in 0..m.nrows() {
+                                for j in 0..m.ncols() {
+                                    m[(i, j)] *= 1.0 + rng.range(-1e-4, 1e-4);
+                                }
                             }
-                        }
-                    };
-                    mix_mat(&mut p.Ad, &b.Ad);
-                    mix_mat(&mut p.Bd, &b.Bd);
-                    mix_mat(&mut p.Cd, &b.Cd);
-                    for (v, o) in [
-                        (&mut p.e, &b.e),
-                        (&mut p.dr, &b.dr),
-                        (&mut p.u_min, &b.u_min),
-                        (&mut p.u_max, &b.u_max),
-                    ] {
-                        for (x, y) in v.iter_mut().zip(o) {
-                            *x = mix(*x, *y, s);
-                        }
+                        };
+                        jiggle(&mut p.Ad);
+                        jiggle(&mut p.Bd);
+                        jiggle(&mut p.Cd);
                     }
-                    p
-                })
-                .collect()
+                    out.push(p);
+                }
+            }
+            out
         }
         "afti16_T10" => {
             let base = afti16_harness(10);
@@ -222,14 +219,15 @@ fn median_p95(best: &[f64]) -> (f64, f64) {
 /// The `slmpc [PROBLEM]` mode: full solve and its parts per sample, min over 9 replays.
 fn sl_stats(only: Option<&str>) {
     println!(
-        "| problem | full solve median / p95 µs | update (rebuild) median µs | QP solve (refactor) median µs | iters max |"
+        "| problem | full solve median / p95 µs | update (rebuild) median µs | QP solve (refactor) median µs | iters max | working set min / median / max |"
     );
-    println!("|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|");
     for &name in SL_PROBLEMS.iter().filter(|n| only.is_none_or(|o| o == **n)) {
         let problems = sl_sequence(name);
         let len = problems.len();
         let (mut full, mut update, mut qp_solve) = (vec![INF; len], vec![INF; len], vec![INF; len]);
         let mut iters_max = 0;
+        let mut ws_sizes = Vec::with_capacity(9 * len);
         for _ in 0..9 {
             let mut solver = CondensedSolver::new(&problems[0], Settings::default()).unwrap();
             for (k, p) in problems.iter().enumerate() {
@@ -242,6 +240,7 @@ fn sl_stats(only: Option<&str>) {
                     "{name} sample {k}"
                 );
                 iters_max = iters_max.max(sol.info.iterations);
+                ws_sizes.push(solver.active_set().working_set_size());
             }
             let mut qp = gmpc_mpc::condensed::CondensedQp::new(&problems[0]);
             let mut active = ActiveSet::new(qp.n, qp.m, ActiveSetSettings::default());
@@ -259,7 +258,15 @@ fn sl_stats(only: Option<&str>) {
         let (fm, fp) = median_p95(&full);
         let (um, _) = median_p95(&update);
         let (qm, _) = median_p95(&qp_solve);
-        println!("| {name} | {fm:.2} / {fp:.2} | {um:.2} | {qm:.2} | {iters_max} |");
+        ws_sizes.sort_unstable();
+        let (ws_min, ws_med, ws_max) = (
+            ws_sizes[0],
+            ws_sizes[ws_sizes.len() / 2],
+            ws_sizes[ws_sizes.len() - 1],
+        );
+        println!(
+            "| {name} | {fm:.2} / {fp:.2} | {um:.2} | {qm:.2} | {iters_max} | {ws_min} / {ws_med} / {ws_max} |"
+        );
     }
 }
 

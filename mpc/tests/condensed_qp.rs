@@ -421,3 +421,150 @@ fn indefinite_hessian_is_a_numerical_error() {
         QpStatus::NumericalError
     );
 }
+
+/// `qp` with H replaced by `H + ε·(F'F)` for a random F (a new SPD Hessian near the old one,
+/// as a new linearisation per sample under SL-MPC).
+fn perturbed_hessian(qp: &Qp, eps: f64, rng: &mut Rng) -> Qp {
+    let n = qp.n;
+    let f: Vec<f64> = (0..n * n).map(|_| rng.range(-1.0, 1.0)).collect();
+    let mut out = qp.clone();
+    for i in 0..n {
+        for j in 0..n {
+            let s: f64 = (0..n).map(|k| f[i * n + k] * f[j * n + k]).sum();
+            out.h[j * n + i] += eps * s;
+        }
+    }
+    out
+}
+
+fn assert_same_solution(warm: &ActiveSet, cold: &ActiveSet, qp: &Qp, what: &str) {
+    for (a, b) in warm.x().iter().zip(cold.x()) {
+        assert!(
+            (a - b).abs() <= 1e-8 * (1.0 + b.abs()),
+            "{what}: {a} vs {b}"
+        );
+    }
+    assert!(kkt_residual(qp, warm) < 1e-8, "{what}: KKT residual");
+}
+
+#[test]
+fn a_new_hessian_with_the_same_optimal_working_set_is_solved_by_the_range_space_path() {
+    // SL-MPC-like: H changes a little every sample, g drifts; the working set mostly stays.
+    let (n, m) = (20, 30);
+    let base = random_qp(n, m, 4242);
+    let mut warm = ActiveSet::new(n, m, ActiveSetSettings::default());
+    let mut cold = ActiveSet::new(n, m, ActiveSetSettings::default());
+    let mut rng = Rng::new(8);
+    let (mut accepted, mut with_constraints) = (0, 0);
+    for k in 0..40 {
+        let mut qp = perturbed_hessian(&base, 1e-3, &mut rng);
+        for i in 0..n {
+            qp.g[i] = base.g[i] + 1e-3 * k as f64 * rng.range(-1.0, 1.0);
+        }
+        assert_eq!(
+            warm.solve(&qp.data(), true, true),
+            QpStatus::Solved,
+            "sample {k}"
+        );
+        assert_eq!(
+            cold.solve(&qp.data(), true, false),
+            QpStatus::Solved,
+            "sample {k}"
+        );
+        assert_same_solution(&warm, &cold, &qp, &format!("sample {k}"));
+        assert!(warm.dual_residual() < 1e-9, "sample {k}: certificate");
+        if warm.range_space_accepted() {
+            accepted += 1;
+            assert_eq!(warm.iterations(), 0);
+        } else if k > 0 {
+            // Rejected only when the previous working set really was not optimal any more.
+            assert!(
+                warm.iterations() > 0,
+                "sample {k}: optimal working set rejected"
+            );
+        }
+        with_constraints += usize::from(cold.working_set_size() > 0);
+    }
+    assert!(
+        with_constraints >= 35,
+        "only {with_constraints} samples with active constraints"
+    );
+    assert!(
+        accepted >= 20,
+        "the range-space path took only {accepted} of 40 samples"
+    );
+}
+
+#[test]
+fn after_the_range_space_path_a_reused_factorisation_rebuilds_the_working_set_factors() {
+    // The range-space solve leaves J and R stale; the next solve on the same H (only g and the
+    // bounds change, linear MPC) must rebuild them and still iterate correctly.
+    let (n, m) = (16, 24);
+    let base = random_qp(n, m, 99);
+    let mut warm = ActiveSet::new(n, m, ActiveSetSettings::default());
+    let mut cold = ActiveSet::new(n, m, ActiveSetSettings::default());
+    let mut rng = Rng::new(2);
+    let first = perturbed_hessian(&base, 1e-3, &mut rng);
+    assert_eq!(warm.solve(&first.data(), true, true), QpStatus::Solved);
+    let second = perturbed_hessian(&base, 1e-3, &mut rng);
+    assert_eq!(warm.solve(&second.data(), true, true), QpStatus::Solved);
+    assert!(
+        warm.range_space_accepted(),
+        "the working set stayed optimal"
+    );
+    let mut qp = second.clone();
+    for k in 0..10 {
+        // Large enough drifts of g to change the working set now and then.
+        for i in 0..n {
+            qp.g[i] = second.g[i] + 0.3 * k as f64 * rng.range(-1.0, 1.0);
+        }
+        assert_eq!(
+            warm.solve(&qp.data(), false, true),
+            QpStatus::Solved,
+            "step {k}"
+        );
+        assert!(!warm.range_space_accepted());
+        assert_eq!(
+            cold.solve(&qp.data(), true, false),
+            QpStatus::Solved,
+            "step {k}"
+        );
+        assert_same_solution(&warm, &cold, &qp, &format!("step {k}"));
+    }
+}
+
+#[test]
+fn a_working_set_that_is_no_longer_optimal_falls_back_to_re_adding() {
+    let (n, m) = (20, 30);
+    let base = random_qp(n, m, 31);
+    let mut warm = ActiveSet::new(n, m, ActiveSetSettings::default());
+    let mut cold = ActiveSet::new(n, m, ActiveSetSettings::default());
+    let mut rng = Rng::new(4);
+    assert_eq!(warm.solve(&base.data(), true, true), QpStatus::Solved);
+    assert!(warm.working_set_size() > 0);
+    let mut fallbacks = 0;
+    for k in 0..10 {
+        // A new Hessian and a reversed, rescaled gradient: the old working set is wrong.
+        let mut qp = perturbed_hessian(&base, 1e-2, &mut rng);
+        let sign = if k % 2 == 0 { -1.0 } else { 1.0 };
+        for i in 0..n {
+            qp.g[i] = sign * base.g[i] * rng.range(0.5, 1.5);
+        }
+        assert_eq!(
+            warm.solve(&qp.data(), true, true),
+            QpStatus::Solved,
+            "sample {k}"
+        );
+        assert_eq!(
+            cold.solve(&qp.data(), true, false),
+            QpStatus::Solved,
+            "sample {k}"
+        );
+        assert_same_solution(&warm, &cold, &qp, &format!("sample {k}"));
+        fallbacks += usize::from(!warm.range_space_accepted());
+    }
+    assert!(
+        fallbacks >= 5,
+        "only {fallbacks} of 10 samples needed the fallback"
+    );
+}

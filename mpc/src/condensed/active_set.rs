@@ -16,9 +16,16 @@
 //! Warm start: the final working set and its `J`, `R` stay in the workspace. When H and A have
 //! not changed (linear MPC: only g and the bounds change), the next solve reuses them directly and
 //! costs one equality-constrained solve (O(n²)) before the first check; when H changes (SL-MPC),
-//! H is refactorised and the previous working set re-added. Constraints of the guessed working set
-//! with negative multipliers are dropped one by one (most negative first) until the point is dual
-//! feasible, after which the usual iteration runs.
+//! H is refactorised and the previous working set is first solved directly from a QR of `L⁻¹N`
+//! ([`range_space`]; accepted when it is already the optimum, the common case), otherwise
+//! re-added. Constraints of the guessed working set with negative multipliers are dropped one by
+//! one (most negative first) until the point is dual feasible, after which the usual iteration
+//! runs.
+//!
+//! Cost of a solve after a refactorisation (n = 20 in the flash and AFTI-16 SL-MPC loops): the
+//! Cholesky factor (left-looking, n³/6 by four-column [`gaxpy`]s), then either two triangular
+//! solves and the constraint check (empty working set: J0 = L⁻ᵀ and the row norms are only
+//! formed when a constraint is added), or the range-space solve (≈ 2nq² + n²q/2), or the re-add.
 //!
 //! Degeneracy: a violated constraint linearly dependent on the active ones (in the H⁻¹ metric,
 //! relative test `dependence_tolerance`) triggers a pure dual step that drops a blocking active
@@ -32,6 +39,8 @@
 //! reported as `NumericalError`, never as `Solved`.
 //!
 //! Nothing is allocated after [`ActiveSet::new`].
+
+mod range_space;
 
 /// Settings of the dense active-set solver (defaults in [`Default`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -148,8 +157,17 @@ pub struct ActiveSet {
     factorised: bool,
     /// `j0` holds L⁻ᵀ of the current factor.
     j0_ready: bool,
-    /// `j` holds J = L⁻ᵀQ of the current factor and working set (always so when q > 0).
+    /// `j` holds J = L⁻ᵀQ of the current factor and working set (always so when q > 0, unless
+    /// `factors_stale`).
     j_current: bool,
+    /// The working set was solved by [`range_space`] after the last factorisation: J and R do
+    /// not belong to it and are rebuilt (re-added) before a solve that reuses the factorisation.
+    factors_stale: bool,
+    /// Householder data of the range-space solve: `tau` and the diagonal of its R (n each).
+    tau: Vec<f64>,
+    hh_diag: Vec<f64>,
+    /// The last solve was accepted by the range-space fast path.
+    range_space_accepted: bool,
     warm_solves: usize,
     iterations: usize,
     primal_residual: f64,
@@ -185,6 +203,10 @@ impl ActiveSet {
             factorised: false,
             j0_ready: false,
             j_current: false,
+            factors_stale: false,
+            tau: vec![0.0; n],
+            hh_diag: vec![0.0; n],
+            range_space_accepted: false,
             warm_solves: 0,
             iterations: 0,
             primal_residual: 0.0,
@@ -208,6 +230,11 @@ impl ActiveSet {
     pub fn dual_residual(&self) -> f64 {
         self.dual_residual
     }
+    /// Whether the last solve was the range-space fast path of a refactorisation: the previous
+    /// working set, solved directly, was already optimal (no Givens re-add; see `range_space`).
+    pub fn range_space_accepted(&self) -> bool {
+        self.range_space_accepted
+    }
     /// Size of the final working set.
     pub fn working_set_size(&self) -> usize {
         self.q
@@ -226,12 +253,14 @@ impl ActiveSet {
         self.q = 0;
         // J of the empty working set is J0, restored lazily by `ensure_j`.
         self.j_current = false;
+        self.factors_stale = false;
     }
 
     /// Solves the QP. `matrices_changed`: H or A differ from the previous call (forces a
     /// refactorisation). `warm`: start from the previous working set.
     pub fn solve(&mut self, qp: &QpData<'_>, matrices_changed: bool, warm: bool) -> QpStatus {
         self.iterations = 0;
+        self.range_space_accepted = false;
         self.primal_residual = f64::INFINITY;
         self.dual_residual = f64::INFINITY;
         let refactor_due =
@@ -244,11 +273,19 @@ impl ActiveSet {
             }
             self.warm_solves = 0;
             if warm {
+                // Fast path: the previous working set is still optimal (the common SL-MPC case).
+                if self.try_range_space(qp) {
+                    self.range_space_accepted = true;
+                    return QpStatus::Solved;
+                }
                 self.readd_working_set(qp);
             } else {
                 self.reset_state();
             }
         } else if warm {
+            if self.factors_stale {
+                self.readd_working_set(qp);
+            }
             self.warm_solves += 1;
         } else {
             self.reset();
@@ -262,6 +299,7 @@ impl ActiveSet {
             self.state[self.active[i]] = 0;
         }
         self.q = 0;
+        self.factors_stale = false;
     }
 
     /// H = LL' (lower triangle of `l`; the strict upper triangle is never read). J0 = L⁻ᵀ and
@@ -351,6 +389,9 @@ impl ActiveSet {
     fn readd_working_set(&mut self, qp: &QpData<'_>) {
         let old_q = self.q;
         self.q = 0;
+        // J restarts from J0 (lazily); the re-added factors belong to the working set again.
+        self.j_current = false;
+        self.factors_stale = false;
         for i in 0..old_q {
             let (c, s, lam) = (self.active[i], self.side[i], self.lambda[i]);
             self.state[c] = 0;

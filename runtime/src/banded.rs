@@ -214,10 +214,25 @@ impl General {
 /// it creates (one per advance, i.e. per MPC sample), so the symbolic analysis is done once per
 /// pattern rather than once per solver, and a Newton matrix equal to the one already factored
 /// (the same carried Jacobian and step size after a restart) is not factored again.
+///
+/// "Equal" is to rounding ([`SAME_MATRIX_TOLERANCE`]): the step that ends exactly at a sample
+/// time is `t_stop - t`, whose rounding error is an ulp of `t` — relative to a 0.02 s step
+/// 3·10⁻¹² at t = 300 s — and so differs from sample to sample, as does `M - h γ J`; a Newton
+/// matrix that differs from the factored one by that much serves the (simplified) Newton
+/// iteration and the error estimate as well (diffsol itself keeps a Newton matrix until the
+/// step size has changed by 30 %).
+///
+/// Factorisation is lazy: a new Newton matrix is factored at its first solve. diffsol sets up a
+/// Newton matrix for the step size it proposes after every accepted step; when the advance ends
+/// there (an MPC sample), the next solver sets up the one for its own first step, and the
+/// proposal is never solved with — nor factored.
 #[derive(Default, Clone)]
 pub(crate) struct BandedOrSparseLu {
     shared: Rc<RefCell<Factorisation>>,
 }
+
+/// Two Newton matrices are the same when every entry agrees to this relative difference.
+const SAME_MATRIX_TOLERANCE: f64 = 1e-8;
 
 #[derive(Default)]
 struct Factorisation {
@@ -227,8 +242,50 @@ struct Factorisation {
     indices: Vec<(usize, usize)>,
     /// The matrix values of the current factorisation (empty: none yet).
     factored: Vec<f64>,
-    /// Factorisations skipped because the matrix had not changed.
-    reused: usize,
+    /// The matrix (`band.a` / `general.a`) holds values not factored yet: the next solve
+    /// factors them.
+    pending: bool,
+    /// Numeric factorisations done.
+    factorisations: usize,
+}
+
+/// Whether `a` and `b` agree entry by entry to [`SAME_MATRIX_TOLERANCE`].
+fn same_matrix(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len()
+        && a.iter()
+            .zip(b)
+            .all(|(x, y)| (x - y).abs() <= SAME_MATRIX_TOLERANCE * x.abs().max(y.abs()))
+}
+
+impl Factorisation {
+    /// Factor the matrix if its values are pending.
+    fn factor_pending(&mut self) {
+        if !self.pending {
+            return;
+        }
+        self.pending = false;
+        self.factorisations += 1;
+        let Self {
+            band,
+            general,
+            factored,
+            ..
+        } = self;
+        match (band.as_mut(), general.as_mut()) {
+            (Some(band), _) => {
+                factored.clear();
+                factored.extend_from_slice(band.a.inner()[0].val());
+                band.load();
+                band.factor();
+            }
+            (None, Some(g)) => {
+                factored.clear();
+                factored.extend_from_slice(g.a.inner()[0].val());
+                g.factor();
+            }
+            (None, None) => {}
+        }
+    }
 }
 
 impl Factorisation {
@@ -264,6 +321,7 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
             return;
         }
         f.factored.clear();
+        f.pending = false;
         f.band = None;
         f.general = None;
         if let Some(sp) = sparsity.as_ref().filter(|_| single_batch) {
@@ -308,7 +366,7 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
             band,
             general,
             factored,
-            reused,
+            pending,
             ..
         } = &mut *guard;
         let a = match (band.as_mut(), general.as_mut()) {
@@ -317,25 +375,13 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
             (None, None) => panic!("set_sparsity before set_linearisation"),
         };
         op.matrix_inplace(a);
-        let values = a.inner()[0].val();
-        if !factored.is_empty() && factored.as_slice() == values {
-            *reused += 1;
-            return;
-        }
-        factored.clear();
-        factored.extend_from_slice(values);
-        match (band.as_mut(), general.as_mut()) {
-            (Some(band), _) => {
-                band.load();
-                band.factor();
-            }
-            (None, Some(g)) => g.factor(),
-            (None, None) => {}
-        }
+        // The factored matrix again (to rounding): keep its factors.
+        *pending = !same_matrix(factored, a.inner()[0].val());
     }
 
     fn solve_in_place(&self, x: &mut FaerVec<f64>) -> Result<(), LaError> {
-        let f = self.shared.borrow();
+        let mut f = self.shared.borrow_mut();
+        f.factor_pending();
         match f.band.as_ref() {
             Some(band) => {
                 x.for_each_batch_host([], |b, [], _| band.solve(b));
@@ -346,7 +392,8 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
     }
 
     fn solve_transpose_in_place(&self, x: &mut FaerVec<f64>) -> Result<(), LaError> {
-        let f = self.shared.borrow();
+        let mut f = self.shared.borrow_mut();
+        f.factor_pending();
         match f.band.as_ref() {
             Some(band) => {
                 x.for_each_batch_host([], |b, [], _| band.solve_transpose(b));
@@ -358,9 +405,9 @@ impl LinearSolver<FaerSparseMat<f64>> for BandedOrSparseLu {
 }
 
 impl BandedOrSparseLu {
-    /// Factorisations skipped so far because the Newton matrix had not changed.
-    pub fn reused_factorisations(&self) -> usize {
-        self.shared.borrow().reused
+    /// Numeric factorisations done so far (by this solver and its clones).
+    pub fn factorisations(&self) -> usize {
+        self.shared.borrow().factorisations
     }
 }
 

@@ -82,6 +82,25 @@ pub struct CompiledDae<'a> {
     switched_conditions: usize,
     work: RefCell<Work>,
     modes: ModeTable,
+    /// Row subsets prepared by [`SemiExplicitDae::prepare_rows`] (index = id).
+    row_sets: RefCell<Vec<RowSet>>,
+}
+
+/// Some residual rows evaluated on their own ([`SemiExplicitDae::prepare_rows`]): a tape of
+/// just their model equations against the full layout, so it shares the value vector (and
+/// parameter slots) of the full tape.
+struct RowSet {
+    /// `(position in the output, w index)` of the differential rows (`x' = w`).
+    copies: Vec<(usize, usize)>,
+    /// Position in the output of each output of `tape`.
+    model_positions: Vec<usize>,
+    tape: Tape,
+    workspace: TapeWorkspace<f64>,
+    /// Mode index (of the full tape) of each of `tape`'s conditions.
+    mode_of_condition: Vec<usize>,
+    /// Scratch: the locked modes of `tape`'s conditions, and its outputs.
+    modes: Vec<bool>,
+    outputs: Vec<f64>,
 }
 
 /// The comparisons of the residual tape (its modes) and their locked values; see the module
@@ -163,6 +182,7 @@ impl<'a> CompiledDae<'a> {
                 jacobian,
             }),
             modes,
+            row_sets: RefCell::new(Vec::new()),
         })
     }
 
@@ -423,6 +443,95 @@ impl SemiExplicitDae for CompiledDae<'_> {
     }
     fn bounds(&self, i: usize) -> (f64, f64) {
         self.y_bounds(i)
+    }
+    fn input_pattern(&self) -> Option<Vec<(usize, usize)>> {
+        let dae = self.dae;
+        let mut pattern = Vec::new();
+        for (e, eq) in dae.equations.iter().enumerate() {
+            for leaf in dae.arena.leaves(&[eq.residual]) {
+                if let Leaf::Var(v) = leaf
+                    && let Some(k) = dae.inputs.iter().position(|&u| u == v)
+                {
+                    pattern.push((self.nx + e, k));
+                }
+            }
+        }
+        Some(pattern)
+    }
+    fn prepare_rows(&self, rows: &[usize]) -> Option<usize> {
+        let (nx, dae) = (self.nx, self.dae);
+        let mut copies = Vec::new();
+        let mut model_positions = Vec::new();
+        let mut roots = Vec::new();
+        for (p, &r) in rows.iter().enumerate() {
+            if r < nx {
+                copies.push((p, nx + r));
+            } else {
+                model_positions.push(p);
+                roots.push(dae.equations.get(r - nx)?.residual);
+            }
+        }
+        let layout = dae.slot_layout();
+        if layout.len() != self.work.borrow().slots.len() {
+            return None;
+        }
+        let tape = Tape::compile(&dae.arena, &roots, &layout).ok()?;
+        let mode_of_condition = tape
+            .conditions()
+            .iter()
+            .map(|c| self.tape.conditions().iter().position(|d| d == c))
+            .collect::<Option<Vec<_>>>()?;
+        let mut sets = self.row_sets.borrow_mut();
+        sets.push(RowSet {
+            copies,
+            workspace: tape.workspace::<f64>(),
+            modes: vec![false; mode_of_condition.len()],
+            outputs: vec![0.0; model_positions.len()],
+            model_positions,
+            tape,
+            mode_of_condition,
+        });
+        Some(sets.len() - 1)
+    }
+    fn residual_rows(&self, id: usize, t: f64, y: &[f64], u: &[f64], out: &mut [f64]) {
+        let mut sets = self.row_sets.borrow_mut();
+        let Some(set) = sets.get_mut(id) else {
+            out.iter_mut().for_each(|v| *v = f64::NAN);
+            return;
+        };
+        for &(p, i) in &set.copies {
+            out[p] = y[i];
+        }
+        let mut work = self.work.borrow_mut();
+        self.load(&mut work.slots, t, y, u);
+        let RowSet {
+            tape,
+            workspace,
+            mode_of_condition,
+            modes,
+            outputs,
+            model_positions,
+            ..
+        } = set;
+        let evaluated = if self.modes.locked.get() {
+            let locked = self.modes.values.borrow();
+            for (m, &k) in modes.iter_mut().zip(mode_of_condition.iter()) {
+                *m = locked[k];
+            }
+            tape.eval_with_modes(&work.slots, modes, workspace, outputs)
+        } else {
+            tape.eval(&work.slots, workspace, outputs)
+        };
+        if evaluated.is_err() {
+            outputs.iter_mut().for_each(|v| *v = f64::NAN);
+        }
+        for (&p, &v) in model_positions.iter().zip(outputs.iter()) {
+            out[p] = v;
+        }
+    }
+    /// Rows `0 .. nx` are `x' = w`, `w = y[nx .. 2 nx]`.
+    fn derivatives_in_state(&self) -> Option<usize> {
+        Some(self.nx)
     }
     /// The derivative unknowns `w = x'` stay out of the error test (issue 4).
     fn in_error_test(&self, i: usize) -> bool {

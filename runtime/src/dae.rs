@@ -62,6 +62,32 @@ pub trait SemiExplicitDae {
     fn in_error_test(&self, _i: usize) -> bool {
         true
     }
+    /// `Some(k)` when the differential rows are copies of unknowns: `f(t, x, z, u) = y[k .. k + nx]`
+    /// identically (the derivatives introduced as algebraic unknowns of
+    /// [`crate::compiled::CompiledDae`], `k = nx`). The simulator then takes `x'` after an input
+    /// change from `y` instead of evaluating the residual. Default `None`.
+    fn derivatives_in_state(&self) -> Option<usize> {
+        None
+    }
+    /// The inputs each residual row reads, as `(row, input)` pairs, or `None` when unknown (the
+    /// default: then every row is taken to read every input). With [`Self::prepare_rows`] it
+    /// lets the simulator re-solve, after an input change, only the algebraic unknowns
+    /// downstream of the changed inputs.
+    fn input_pattern(&self) -> Option<Vec<(usize, usize)>> {
+        None
+    }
+    /// Prepare the evaluation of the residual rows `rows` (ascending, distinct) on their own;
+    /// returns the id to pass to [`Self::residual_rows`], or `None` when the implementor cannot
+    /// (the default). Asked rarely (once per set of changed inputs), so it may allocate.
+    fn prepare_rows(&self, _rows: &[usize]) -> Option<usize> {
+        None
+    }
+    /// Evaluate the rows prepared under `id` at `(t, y, u)` into `out`, one entry per row in the
+    /// order given to [`Self::prepare_rows`]: the same values as those rows of
+    /// [`Self::residual`]. Never called for an id the implementor did not return.
+    fn residual_rows(&self, _id: usize, _t: f64, _y: &[f64], _u: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|v| *v = f64::NAN);
+    }
     /// Bounds `(lower, upper)` of variable `i` of `y` (may be infinite).
     fn bounds(&self, _i: usize) -> (f64, f64) {
         (f64::NEG_INFINITY, f64::INFINITY)

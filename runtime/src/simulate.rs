@@ -6,9 +6,11 @@
 //! diffsol problem and solver state live here, a solver is created per [`Simulator::advance_to`]
 //! and turned back into its state at the stop time, which it reaches exactly. An input change
 //! ([`Simulator::set_inputs`]) re-solves the algebraic equations with the states held (a chord
-//! iteration on the integrator's last Jacobian, `simulate/reinit.rs`, else our own bounded
-//! Newton, [`crate::init`]), writes `y` and `y'` into the state and forces diffsol to restart
-//! its history (BDF at order 1) — without that, BDF would integrate across the discontinuity
+//! iteration on the integrator's last Jacobian, `simulate/reinit.rs`, on only the unknowns
+//! downstream of the changed inputs when the DAE can evaluate rows on their own,
+//! `simulate/partial.rs`; else our own bounded Newton, [`crate::init`]), writes `y` and `y'`
+//! (its algebraic part from the differentiated algebraic equations) into the state and forces
+//! diffsol to restart its history (BDF at order 1) — without that, BDF would integrate across the discontinuity
 //! with stale differences (§9.3). ESDIRK keeps its last step size across the restart.
 //!
 //! Per-solver costs are carried across the re-creation of the diffsol solver at every advance:
@@ -38,6 +40,7 @@ use crate::equations::{DaeEquations, Storage};
 use crate::init::{BltBlock, InitOptions, InitSpec, Initialiser};
 use crate::trajectory::Trajectory;
 
+mod partial;
 mod reinit;
 use reinit::AlgebraicChord;
 
@@ -229,16 +232,17 @@ fn absolute_tolerances(dae: &dyn SemiExplicitDae, n: usize, atol: f64) -> Vec<f6
 /// sharing the previous solvers' factorisation ([`BandedOrSparseLu`]).
 trait ShareLinearSolver {
     fn share(&self) -> Self;
-    /// Newton-matrix setups that found the matrix already factored.
-    fn reused_factorisations(&self) -> usize;
+    /// Numeric factorisations done, if the solver counts them (else diffsol's count of
+    /// Newton-matrix setups is the count).
+    fn factorisations(&self) -> Option<usize>;
 }
 
 impl ShareLinearSolver for NalgebraLU<f64> {
     fn share(&self) -> Self {
         Self::default()
     }
-    fn reused_factorisations(&self) -> usize {
-        0
+    fn factorisations(&self) -> Option<usize> {
+        None
     }
 }
 
@@ -246,8 +250,8 @@ impl ShareLinearSolver for BandedOrSparseLu {
     fn share(&self) -> Self {
         self.clone()
     }
-    fn reused_factorisations(&self) -> usize {
-        BandedOrSparseLu::reused_factorisations(self)
+    fn factorisations(&self) -> Option<usize> {
+        Some(BandedOrSparseLu::factorisations(self))
     }
 }
 
@@ -423,10 +427,8 @@ macro_rules! diffsol_engine {
                 Statistics {
                     jacobian_evaluations: c.jacobians.get(),
                     residual_evaluations: c.residuals.get(),
-                    lu_factorisations: self
-                        .stats
-                        .lu_factorisations
-                        .saturating_sub(self.linear_solver.reused_factorisations()),
+                    lu_factorisations: ShareLinearSolver::factorisations(&self.linear_solver)
+                        .unwrap_or(self.stats.lu_factorisations),
                     ..self.stats
                 }
             }
@@ -777,7 +779,7 @@ impl<'d> Simulator<'d> {
             &self.structure,
             t,
             &mut self.y,
-            inputs,
+            (inputs, &self.inputs),
             (
                 REINIT_TOLERANCE_FACTOR * self.options.rtol,
                 REINIT_TOLERANCE_FACTOR * self.options.atol,
@@ -797,10 +799,17 @@ impl<'d> Simulator<'d> {
         };
         self.init_iterations += iterations;
         self.init_residuals += residuals;
-        // y' = [f; 0] at the new consistent point.
+        // y' at the new consistent point: x' = f (read from y when f copies unknowns), the
+        // algebraic part from the differentiated algebraic equations (0 if that is not
+        // available).
         let nx = self.structure.nx;
-        self.dae.residual(t, &self.y, inputs, &mut self.dy);
-        self.dy[nx..].iter_mut().for_each(|v| *v = 0.0);
+        match self.dae.derivatives_in_state() {
+            Some(k) => self.dy[..nx].copy_from_slice(&self.y[k..k + nx]),
+            None => self.dae.residual(t, &self.y, inputs, &mut self.dy),
+        }
+        if !self.chord.algebraic_derivative(&mut self.dy) {
+            self.dy[nx..].iter_mut().for_each(|v| *v = 0.0);
+        }
         self.inputs.copy_from_slice(inputs);
         self.engine.reset(inputs, &self.y, &self.dy);
         self.recorder

@@ -51,9 +51,10 @@ fn algebraic_difference(a: &[f64], b: &[f64], nx: usize) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// After a small and a large valve move, the re-initialised point equals the bounded Newton's
-/// solution at the same states (the small move through the chord iteration, the large one
-/// through whichever converges), and the states did not move.
+/// After a small and a large valve move, the re-initialised point (the unknowns downstream of
+/// the stems re-solved, the others kept) is as consistent as the integrator left it and within
+/// its tolerance of the bounded Newton's solution at the same states, and the states did not
+/// move.
 #[test]
 fn reinitialisation_after_input_changes_matches_the_bounded_newton() {
     let p = flash();
@@ -67,6 +68,7 @@ fn reinitialisation_after_input_changes_matches_the_bounded_newton() {
     let mut sim =
         Simulator::new(&model, 0.0, &y0, &u0, &InitSpec::fixed(nx), None, options).unwrap();
     let mut u = u0.clone();
+    let mut previous = u0.clone();
     for (k, step) in [0.01, 0.2].into_iter().enumerate() {
         sim.advance_to(0.02 * (k + 1) as f64).unwrap();
         let before = sim.state();
@@ -87,8 +89,27 @@ fn reinitialisation_after_input_changes_matches_the_bounded_newton() {
             &InitOptions::default(),
         )
         .unwrap();
+        // The unknowns the move reaches are re-solved (to 10⁻³ of the integrator's tolerance),
+        // the others keep the integrator's values bit for bit: the point is as consistent as
+        // the integrator left it (its Newton iterations stop at 0.2 of rtol = 1e-6 in its
+        // weighted norm), which is also how far it is from the bounded Newton's solution.
+        assert!(
+            (nx..after.len()).any(|i| after[i] != before[i]),
+            "move {step}: something re-solved"
+        );
         let d = algebraic_difference(&after, &reference, nx);
-        assert!(d < 1e-8, "move {step}: relative difference {d:e}");
+        assert!(d < 1e-6, "move {step}: relative difference {d:e}");
+        let worst_row = |y: &[f64], u: &[f64]| {
+            let mut r = vec![0.0; y.len()];
+            model.residual(sim.time(), y, u, &mut r);
+            r[nx..].iter().fold(0.0f64, |m, v| m.max(v.abs()))
+        };
+        let (now, left) = (worst_row(&after, &u), worst_row(&before, &previous));
+        assert!(
+            now <= 10.0 * left + 1e-12,
+            "move {step}: residual {now:e} against {left:e} left by the integrator"
+        );
+        previous.copy_from_slice(&u);
     }
 }
 

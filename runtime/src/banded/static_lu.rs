@@ -221,23 +221,29 @@ impl StaticPivotLu {
 
     /// Solve `A x = b` in place (`b` by original rows, `x` by original columns).
     pub fn solve(&self, b: &mut [f64]) {
-        let mut y = self.scratch.borrow_mut();
-        for k in 0..self.n {
+        let n = self.n;
+        let mut scratch = self.scratch.borrow_mut();
+        let (y, b) = (&mut scratch[..n], &mut b[..n]);
+        // Slices zipped per column: the inner loops index only `b` and `y` (the solve runs
+        // for every Newton iteration of every integrator stage).
+        for k in 0..n {
             let yk = b[self.pivot_row[k]];
             y[k] = yk;
-            for q in self.l_ptr[k]..self.l_ptr[k + 1] {
-                b[self.l_row[q]] -= self.l_val[q] * yk;
+            let column = self.l_ptr[k]..self.l_ptr[k + 1];
+            for (&r, &l) in self.l_row[column.clone()].iter().zip(&self.l_val[column]) {
+                b[r] -= l * yk;
             }
         }
-        for k in (0..self.n).rev() {
+        for k in (0..n).rev() {
             let zk = y[k] / self.diag[k];
             y[k] = zk;
-            for p in self.u_ptr[k]..self.u_ptr[k + 1] {
-                y[self.u_step[p]] -= self.u_val[p] * zk;
+            let column = self.u_ptr[k]..self.u_ptr[k + 1];
+            for (&i, &u) in self.u_step[column.clone()].iter().zip(&self.u_val[column]) {
+                y[i] -= u * zk;
             }
         }
-        for k in 0..self.n {
-            b[self.col_perm[k]] = y[k];
+        for (&c, &v) in self.col_perm.iter().zip(y.iter()) {
+            b[c] = v;
         }
     }
 

@@ -11,10 +11,16 @@
 //! integrator's tolerances — the integrator's own Newton iterations stop three orders of
 //! magnitude earlier, so the re-initialised point is as good as the integration can use.
 //!
+//! Only what the move touches: when the DAE can evaluate residual rows on their own, the
+//! chord iteration runs on the subsystem downstream of the changed inputs
+//! ([`super::partial`]); the other unknowns are left exactly as they were. Otherwise, or when
+//! that iteration fails, on the whole algebraic system.
+//!
 //! When the chord iteration does not converge quickly (the carried matrix too far from the
 //! current one), produces a non-finite value or leaves a variable's bounds, the caller falls
 //! back to the full bounded Newton, so robustness is that of [`crate::init`].
 
+use super::partial::{Downstream, SubBlock};
 use crate::dae::{SemiExplicitDae, Structure};
 use crate::linsolve::BlockMatrix;
 
@@ -28,12 +34,31 @@ pub(super) struct AlgebraicChord {
     nx: usize,
     /// Pattern positions of the entries in the algebraic block (rows and columns ≥ nx).
     block_entries: Vec<usize>,
+    /// `(pattern position, algebraic row − nx, state column)` of the entries of `∂g/∂x`.
+    coupling_entries: Vec<(usize, usize, usize)>,
     matrix: BlockMatrix,
     /// Jacobian evaluation count the factorisation belongs to.
     factored_for: Option<usize>,
     jacobian: Vec<f64>,
     residual: Vec<f64>,
     trial: Vec<f64>,
+    /// The algebraic system's dependency order: not computed yet (`None`), or not available
+    /// (`Some(None)`).
+    downstream: Option<Option<Downstream>>,
+    /// The plan of each set of changed inputs met so far.
+    plans: Vec<(Vec<usize>, Plan)>,
+    /// Scratch: the inputs changed by the current move.
+    changed: Vec<usize>,
+}
+
+/// What to re-solve after a change of one set of inputs.
+enum Plan {
+    /// The whole algebraic system.
+    Everything,
+    /// Nothing: the changed inputs reach no algebraic equation.
+    Nothing,
+    /// The subsystem downstream of the changed inputs.
+    Subsystem(SubBlock),
 }
 
 /// What one successful chord solve cost.
@@ -47,28 +72,36 @@ impl AlgebraicChord {
         let nx = structure.nx;
         let nz = structure.n - nx;
         let mut block_entries = Vec::new();
+        let mut coupling_entries = Vec::new();
         let mut local = Vec::new();
         for (k, &(i, j)) in structure.pattern.iter().enumerate() {
             if i >= nx && j >= nx {
                 block_entries.push(k);
                 local.push((i - nx, j - nx));
+            } else if i >= nx {
+                coupling_entries.push((k, i - nx, j));
             }
         }
         Self {
             nx,
             block_entries,
+            coupling_entries,
             matrix: BlockMatrix::new(nz, &local),
             factored_for: None,
             jacobian: vec![0.0; structure.pattern.len()],
             residual: vec![0.0; structure.n],
             trial: vec![0.0; structure.n],
+            downstream: None,
+            plans: Vec::new(),
+            changed: Vec::with_capacity(structure.nu),
         }
     }
 
-    /// Solve `g(t, x, z, u) = 0` for `z` with `x` held, starting from `y`, until a chord step
-    /// is below `rtol·|y_j| + atol` in every unknown. `carried` copies the integrator's last
-    /// Jacobian values into its argument and returns their evaluation count (`None`: no
-    /// Jacobian yet). On success `y` holds the solution; on `None` it is unchanged.
+    /// Solve `g(t, x, z, u) = 0` for `z` with `x` held, starting from `y` (consistent for the
+    /// inputs `u_old`), until a chord step is below `rtol·|y_j| + atol` in every unknown.
+    /// `carried` copies the integrator's last Jacobian values into its argument and returns
+    /// their evaluation count (`None`: no Jacobian yet). On success `y` holds the solution; on
+    /// `None` it is unchanged.
     #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &mut self,
@@ -76,21 +109,95 @@ impl AlgebraicChord {
         structure: &Structure,
         t: f64,
         y: &mut [f64],
+        (u, u_old): (&[f64], &[f64]),
+        tolerances: (f64, f64),
+        carried: impl FnOnce(&mut [f64]) -> Option<usize>,
+    ) -> Option<ChordReport> {
+        if y.len() == self.nx {
+            return Some(ChordReport {
+                iterations: 0,
+                residual_evaluations: 0,
+            });
+        }
+        let count = carried(&mut self.jacobian)?;
+        // The whole block is factored in any case: the fallback and `algebraic_derivative`
+        // use it (once per Jacobian evaluation, not per move).
+        if !self.refactor(count) {
+            return None;
+        }
+        self.changed.clear();
+        self.changed
+            .extend((0..u.len()).filter(|&k| u[k].to_bits() != u_old[k].to_bits()));
+        let plan = self.plan(dae, structure);
+        let none = ChordReport {
+            iterations: 0,
+            residual_evaluations: 0,
+        };
+        match &mut self.plans[plan].1 {
+            Plan::Nothing => return Some(none),
+            Plan::Subsystem(sub) => {
+                self.trial.copy_from_slice(y);
+                let report = partial_chord(
+                    dae,
+                    structure,
+                    t,
+                    (y, &mut self.trial),
+                    u,
+                    tolerances,
+                    sub,
+                    (&self.jacobian, count),
+                );
+                if report.is_some() {
+                    return report;
+                }
+            }
+            Plan::Everything => {}
+        }
+        self.full_chord(dae, structure, t, y, u, tolerances)
+    }
+
+    /// The index in `self.plans` of the plan for `self.changed`, made the first time.
+    fn plan(&mut self, dae: &dyn SemiExplicitDae, structure: &Structure) -> usize {
+        if let Some(k) = self.plans.iter().position(|(c, _)| *c == self.changed) {
+            return k;
+        }
+        let downstream = self
+            .downstream
+            .get_or_insert_with(|| Downstream::new(dae, structure))
+            .as_ref();
+        let plan = match downstream {
+            None => Plan::Everything,
+            Some(d) => {
+                let (rows, unknowns) = d.affected(&self.changed);
+                if unknowns.is_empty() {
+                    Plan::Nothing
+                } else if d.worth_it(unknowns.len()) {
+                    SubBlock::new(dae, structure, &rows, unknowns)
+                        .map_or(Plan::Everything, Plan::Subsystem)
+                } else {
+                    Plan::Everything
+                }
+            }
+        };
+        self.plans.push((self.changed.clone(), plan));
+        self.plans.len() - 1
+    }
+
+    /// The whole-system chord iteration from `y`.
+    fn full_chord(
+        &mut self,
+        dae: &dyn SemiExplicitDae,
+        structure: &Structure,
+        t: f64,
+        y: &mut [f64],
         u: &[f64],
         (rtol, atol): (f64, f64),
-        carried: impl FnOnce(&mut [f64]) -> Option<usize>,
     ) -> Option<ChordReport> {
         let nx = self.nx;
         let mut report = ChordReport {
             iterations: 0,
             residual_evaluations: 0,
         };
-        if y.len() == nx {
-            return Some(report);
-        }
-        if !self.refactor(carried) {
-            return None;
-        }
         self.trial.copy_from_slice(y);
         let mut last = f64::INFINITY;
         loop {
@@ -126,11 +233,33 @@ impl AlgebraicChord {
         Some(report)
     }
 
-    /// Factor the algebraic block of the carried Jacobian unless already done for it.
-    fn refactor(&mut self, carried: impl FnOnce(&mut [f64]) -> Option<usize>) -> bool {
-        let Some(count) = carried(&mut self.jacobian) else {
+    /// The algebraic part of `y'` on the solution manifold for the differential part
+    /// `dy[..nx]`: differentiating `g(x, z) = 0` along the solution gives
+    /// `z' = −(∂g/∂z)⁻¹ (∂g/∂x) x'`, here with the carried Jacobian the last [`Self::solve`]
+    /// factored (the Jacobian at the point before the input change: a first-order estimate,
+    /// which is what the integrator's restart uses it for — its first-stage increment and the
+    /// predictor of the later stages). Explicit time dependence of `g` is left out. Returns
+    /// false, leaving `dy` unchanged, when no factorisation is available.
+    pub fn algebraic_derivative(&mut self, dy: &mut [f64]) -> bool {
+        let nx = self.nx;
+        if self.factored_for.is_none() || dy.len() == nx {
             return false;
-        };
+        }
+        let rhs = &mut self.residual[nx..];
+        rhs.iter_mut().for_each(|v| *v = 0.0);
+        for &(k, i, j) in &self.coupling_entries {
+            rhs[i] -= self.jacobian[k] * dy[j];
+        }
+        if !self.matrix.solve_factored(rhs) || rhs.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        dy[nx..].copy_from_slice(rhs);
+        true
+    }
+
+    /// Factor the algebraic block of the carried Jacobian (evaluation `count`, values in
+    /// `self.jacobian`) unless already done for it.
+    fn refactor(&mut self, count: usize) -> bool {
         if self.factored_for == Some(count) {
             return true;
         }
@@ -140,4 +269,63 @@ impl AlgebraicChord {
         self.factored_for = ok.then_some(count);
         ok
     }
+}
+
+/// The chord iteration on the subsystem `sub` only, on `trial` (a copy of `y`): the unknowns
+/// outside it keep their values bit for bit. `None` (and `y` unchanged) as for the
+/// whole-system iteration.
+#[allow(clippy::too_many_arguments)]
+fn partial_chord(
+    dae: &dyn SemiExplicitDae,
+    structure: &Structure,
+    t: f64,
+    (y, trial): (&mut [f64], &mut [f64]),
+    u: &[f64],
+    (rtol, atol): (f64, f64),
+    sub: &mut SubBlock,
+    (jacobian, count): (&[f64], usize),
+) -> Option<ChordReport> {
+    if !sub.refactor(jacobian, count) {
+        return None;
+    }
+    let mut report = ChordReport {
+        iterations: 0,
+        residual_evaluations: 0,
+    };
+    let mut last = f64::INFINITY;
+    loop {
+        if report.iterations == MAX_ITERATIONS {
+            return None;
+        }
+        dae.residual_rows(sub.rows_id, t, trial, u, &mut sub.residual);
+        report.residual_evaluations += 1;
+        if !sub.solve() {
+            return None;
+        }
+        let mut norm = 0.0f64;
+        for (&j, d) in sub.unknowns.iter().zip(sub.residual.iter()) {
+            let v = &mut trial[j];
+            *v -= d;
+            norm = norm.max(d.abs() / (rtol * v.abs() + atol));
+        }
+        report.iterations += 1;
+        if !norm.is_finite() || norm > MIN_CONTRACTION * last {
+            return None;
+        }
+        if norm <= 1.0 {
+            break;
+        }
+        last = norm;
+    }
+    let within = sub.unknowns.iter().all(|&j| {
+        let v = trial[j];
+        v.is_finite() && v >= structure.lower[j] && v <= structure.upper[j]
+    });
+    if !within {
+        return None;
+    }
+    for &j in &sub.unknowns {
+        y[j] = trial[j];
+    }
+    Some(report)
 }

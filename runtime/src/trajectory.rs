@@ -156,6 +156,8 @@ pub struct TrajectoryView<'t> {
 const PART_BYTES: usize = 256 * 1024;
 /// A rough length of one number and its separator, to size the parts.
 const BYTES_PER_NUMBER: usize = 22;
+/// The fewest columns in one part of a JSON file.
+const JSON_COLUMNS: usize = 8;
 
 impl<'t> TrajectoryView<'t> {
     /// The names of the columns written (after `time`).
@@ -243,7 +245,8 @@ impl<'t> TrajectoryView<'t> {
         head.extend_from_slice(b"],\"values\":{");
         out.write_all(&head)?;
         let n_columns = self.columns.len();
-        let per_part = (PART_BYTES / (BYTES_PER_NUMBER * self.len().max(1))).max(1);
+        // At least a few columns per part, so that gathering them reads whole cache lines.
+        let per_part = (PART_BYTES / (BYTES_PER_NUMBER * self.len().max(1))).max(JSON_COLUMNS);
         let table = self.table();
         let names = &self.source.names;
         ordered::write_ordered(out, n_columns.div_ceil(per_part), &|p, buf| {

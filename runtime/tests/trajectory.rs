@@ -225,3 +225,12 @@ fn json_names_are_escaped() {
     assert_eq!(json["names"][0], "a\"b\\c\nd\u{1}é");
     assert_eq!(json["values"]["a\"b\\c\nd\u{1}é"][0], 1.5);
 }
+
+#[test]
+fn an_empty_table_writes_its_header_and_empty_columns() {
+    let t = Trajectory::new(vec!["a".into(), "b".into()]);
+    assert_eq!(t.to_csv(), "time,a,b\n");
+    let json: serde_json::Value = serde_json::from_str(&t.to_json()).unwrap();
+    assert_eq!(json["values"]["b"], serde_json::json!([]));
+    assert_eq!(json["time"], serde_json::json!([]));
+}

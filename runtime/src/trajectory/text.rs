@@ -102,26 +102,37 @@ impl Table<'_> {
     }
 
     /// Append the JSON members `"name": [values over time]` of the output columns `range`
-    /// (a leading comma unless the range starts at the first column).
+    /// (a leading comma unless the range starts at the first column). The columns are first
+    /// gathered row by row into one contiguous block (reading a column down a row-major table
+    /// would touch one cache line per value).
     pub(super) fn push_json_columns(
         &self,
         out: &mut Vec<u8>,
         names: &[String],
         range: Range<usize>,
     ) {
+        let rows = self.times.len();
+        let columns = &self.columns[range.clone()];
+        let mut block = vec![0.0; columns.len() * rows];
+        for k in 0..rows {
+            let row = &self.values[k * self.width..(k + 1) * self.width];
+            for (c, &j) in columns.iter().enumerate() {
+                block[c * rows + k] = row[j];
+            }
+        }
         let mut digits = zmij::Buffer::new();
-        for c in range {
+        for (local, c) in range.enumerate() {
             if c > 0 {
                 out.push(b',');
             }
-            let j = self.columns[c];
-            push_json_string(out, &names[j]);
+            push_json_string(out, &names[self.columns[c]]);
             out.extend_from_slice(b":[");
-            for k in 0..self.times.len() {
+            let column = &block[local * rows..(local + 1) * rows];
+            for (k, &v) in column.iter().enumerate() {
                 if k > 0 {
                     out.push(b',');
                 }
-                push_json_number(out, self.values[k * self.width + j], &mut digits);
+                push_json_number(out, v, &mut digits);
             }
             out.push(b']');
         }

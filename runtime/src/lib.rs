@@ -13,6 +13,7 @@ mod dae;
 mod equations;
 mod error;
 mod events;
+mod hoist;
 mod hook;
 mod init;
 pub mod linearise;
@@ -24,6 +25,9 @@ mod trajectory;
 pub use compiled::{CompiledDae, InitialSystem};
 pub use dae::SemiExplicitDae;
 pub use error::{InitError, InitFailure, SimError};
+pub use hoist::{
+    HOIST_KEY, HoistReport, hoist_for_run, hoist_parameter_blocks, hoisting_enabled,
+};
 pub use hook::SampleHook;
 pub use init::{BltBlock, InitOptions, InitReport, InitSpec, StateInit, initialise};
 pub use schedule::{

@@ -148,7 +148,7 @@ fn from_gpm(args: &CodegenArgs) -> Result<Job, ExitCode> {
     let compiled = match gmpc_compiler::compile(&lib, args.process.as_deref()) {
         Ok(c) => {
             super::compile::emit_human(&lib, &c.warnings);
-            c
+            super::compile::hoist_parameter_equations(&lib, c)?
         }
         Err(diagnostics) => {
             super::compile::emit_human(&lib, &diagnostics);

@@ -129,10 +129,51 @@ pub fn compile_file(
     match gmpc_compiler::compile(&lib, process) {
         Ok(compiled) => {
             emit_human(&lib, &compiled.warnings);
+            let compiled = hoist_parameter_equations(&lib, compiled)?;
             Ok((lib, compiled))
         }
         Err(diagnostics) => {
             emit_human(&lib, &diagnostics);
+            Err(ExitCode::from(1))
+        }
+    }
+}
+
+/// The DAE every run command integrates, linearises and controls: `compiled` with its
+/// parameter-only equations solved once and fixed (`gmpc_runtime::hoist_for_run`), unless
+/// `SOLUTIONPARAMETERS HoistParameterEquations := FALSE`. A failed solve is rendered as the
+/// run's initialisation failure; `Err` is the exit code 1.
+pub fn hoist_parameter_equations(
+    lib: &gmpc_compiler::Library,
+    mut compiled: gmpc_compiler::CompiledProcess,
+) -> Result<gmpc_compiler::CompiledProcess, ExitCode> {
+    let hoisted =
+        gmpc_runtime::hoist_for_run(&compiled.dae, &compiled.structure, &compiled.procedure);
+    let dae = match hoisted {
+        Ok(Some((dae, _))) => dae,
+        Ok(None) => return Ok(compiled),
+        Err(e) => {
+            let d = super::simulate::run_diagnostic(&e, compiled.dae.span);
+            let d = match e {
+                gmpc_runtime::RunError::Simulation { .. } => d.with_hint(format!(
+                    "these unknowns depend on parameters only and are solved once before the \
+                     run; `{} := FALSE` in SOLUTIONPARAMETERS solves them with the rest",
+                    gmpc_runtime::HOIST_KEY
+                )),
+                _ => d,
+            };
+            emit_human(lib, &[d]);
+            return Err(ExitCode::from(1));
+        }
+    };
+    match gmpc_compiler::dae::analyze(&dae) {
+        Ok(structure) => {
+            compiled.dae = dae;
+            compiled.structure = structure;
+            Ok(compiled)
+        }
+        Err(diagnostics) => {
+            emit_human(lib, &diagnostics);
             Err(ExitCode::from(1))
         }
     }

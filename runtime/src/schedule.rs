@@ -52,6 +52,8 @@
 //!   `ReportingInterval` to the sample time (or a divisor of it). The controller columns of a
 //!   row are those of the last sample at or before its time either way;
 //! - `MaxStep` unlimited; `OutputFile` is a default for the caller; `UnitCheck` is the compiler's.
+//! - `HoistParameterEquations` `TRUE`: the parameter-only equations are solved once before
+//!   the run and fixed (read by [`crate::hoist_for_run`], applied by the caller; `FALSE`: not).
 //!
 //! LINEARISE linearises at the current point and writes its FILE ([`crate::linearise`]).
 //! ACTIVATE, DEACTIVATE and RESETs of controller targets need a [`SampleHook`]; without one, a

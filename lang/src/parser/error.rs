@@ -16,6 +16,10 @@ use pest::error::{ErrorVariant, InputLocation};
 pub(crate) enum Context {
     Item,
     Declaration,
+    /// A declaration of a VARIABLE section (for the hint on `AS REAL`).
+    VariableDeclaration,
+    /// A declaration of a UNIT section.
+    UnitDeclaration,
     Equation,
     Specification,
     Connection,
@@ -29,7 +33,9 @@ impl Context {
     fn noun(self) -> &'static str {
         match self {
             Context::Item => "the statement",
-            Context::Declaration => "the declaration",
+            Context::Declaration | Context::VariableDeclaration | Context::UnitDeclaration => {
+                "the declaration"
+            }
             Context::Equation => "the equation",
             Context::Specification => "the specification",
             Context::Connection => "the connection",
@@ -135,7 +141,8 @@ pub(crate) fn convert(
         .with_hint("deferred keywords cannot be used, not even as names");
         return (d, pos);
     }
-    if let Some(w) = word.filter(|w| keywords::is_keyword(w)) {
+    let kind_hint = word.and_then(|w| parameter_kind_hint(text, base, pos, w, context));
+    if let Some(w) = word.filter(|w| keywords::is_keyword(w) && kind_hint.is_none()) {
         // A keyword written like a name (not all upper case) where a name or an expression
         // could stand is almost certainly meant as a name.
         const NAME_POSITIONS: &[&str] = &[
@@ -192,10 +199,105 @@ pub(crate) fn convert(
     // Declarations have no terminator, so an incomplete one is noticed only at the next `AS`.
     let d = if word.is_some_and(|w| w.eq_ignore_ascii_case("AS")) && expected == ["a name"] {
         d.with_hint("the declaration before this one may be incomplete (a value after DEFAULT, LOWER or UPPER, or a type after AS)")
+    } else if let Some(hint) = kind_hint {
+        d.with_hint(hint)
     } else {
         d
     };
     (d, pos)
+}
+
+/// The hint for `h AS REAL` in a VARIABLE or UNIT section or a PORT_TYPE (in any letter case:
+/// a lower-case `real` is not meant as a name either).
+fn parameter_kind_hint(
+    text: &str,
+    base: usize,
+    pos: usize,
+    word: &str,
+    context: Context,
+) -> Option<String> {
+    let kind = ["REAL", "INTEGER", "LOGICAL"]
+        .into_iter()
+        .find(|k| k.eq_ignore_ascii_case(word))?;
+    if !previous_word_is(text, base, pos, &["AS", "OF"]) {
+        return None;
+    }
+    Some(match declared_kind(text, base, context)? {
+        Declared::Variable => variable_type_hint(text, kind),
+        Declared::Unit => format!(
+            "a UNIT is an instance of a MODEL (`T AS Tank`, `T AS ARRAY(3) OF Tank`); {kind} is a PARAMETER kind"
+        ),
+    })
+}
+
+/// What a declaration with a parameter kind after `AS` declares.
+enum Declared {
+    Variable,
+    Unit,
+}
+
+/// A VARIABLE or UNIT section declaration, or a PORT_TYPE member (the item parsed from `base`).
+fn declared_kind(text: &str, base: usize, context: Context) -> Option<Declared> {
+    match context {
+        Context::VariableDeclaration => Some(Declared::Variable),
+        Context::UnitDeclaration => Some(Declared::Unit),
+        Context::Item => Tokens::new(text, base)
+            .next()
+            .filter(|t| t.kind == TokenKind::Word && t.text(text).eq_ignore_ascii_case("PORT_TYPE"))
+            .map(|_| Declared::Variable),
+        _ => None,
+    }
+}
+
+/// The hint for `h AS REAL` in a VARIABLE section: variables take a TYPE; the TYPEs this file
+/// declares are named (those of USEd files are not known to the parser).
+fn variable_type_hint(text: &str, kind: &str) -> String {
+    const SHOWN: usize = 8;
+    let names = declared_types(text);
+    let kind = kind.to_ascii_uppercase();
+    let form = "`TYPE Level = 1.0 : 0.0 : 10.0 UNIT = \"m\" END` (default : lower : upper)";
+    if names.is_empty() {
+        return format!(
+            "a VARIABLE takes a TYPE, declared as {form}, then `h AS Level`; {kind} is a PARAMETER kind"
+        );
+    }
+    let mut list = names
+        .iter()
+        .take(SHOWN)
+        .map(|n| format!("`{n}`"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    if names.len() > SHOWN {
+        list.push_str(", …");
+    }
+    format!(
+        "a VARIABLE takes a TYPE (in this file: {list}), declared as {form}; {kind} is a PARAMETER kind"
+    )
+}
+
+/// The names defined in the `TYPE … END` blocks of `text` (a name followed by `=`).
+fn declared_types(text: &str) -> Vec<&str> {
+    let mut names = Vec::new();
+    let mut in_types = false;
+    let mut previous: Option<&str> = None;
+    for t in Tokens::new(text, 0) {
+        let word = (t.kind == TokenKind::Word).then(|| t.text(text));
+        match word {
+            Some(w) if w.eq_ignore_ascii_case("TYPE") => in_types = true,
+            Some(w) if w.eq_ignore_ascii_case("END") => in_types = false,
+            _ => {}
+        }
+        if in_types
+            && t.kind == TokenKind::Punct
+            && t.text(text) == "="
+            && let Some(name) = previous.filter(|n| !keywords::is_keyword(n))
+            && !names.contains(&name)
+        {
+            names.push(name);
+        }
+        previous = word;
+    }
+    names
 }
 
 /// pest's own limits (native stack, call count) end a parse with a custom error.
@@ -279,10 +381,81 @@ fn join_expected(expected: &[&str]) -> String {
     s
 }
 
+/// Is the last token before `pos` (searching from `base`) one of `words` (any letter case)?
+fn previous_word_is(text: &str, base: usize, pos: usize, words: &[&str]) -> bool {
+    Tokens::new(text, base)
+        .take_while(|t| t.end <= pos)
+        .last()
+        .is_some_and(|t| {
+            t.kind == TokenKind::Word && words.iter().any(|w| w.eq_ignore_ascii_case(t.text(text)))
+        })
+}
+
 /// End offset of the last token before `pos` (searching from `base`).
 fn previous_token_end(text: &str, base: usize, pos: usize) -> Option<usize> {
     Tokens::new(text, base)
         .take_while(|t| t.end <= pos)
         .last()
         .map(|t| t.end)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::diagnostic::Diagnostic;
+    use crate::source::FileId;
+
+    fn diagnostics(text: &str) -> Vec<Diagnostic> {
+        super::super::parse(FileId(0), text, super::super::Strategy::Fast).diagnostics
+    }
+
+    fn only_hint(text: &str) -> (String, String) {
+        let d = diagnostics(text);
+        assert_eq!(d.len(), 1, "{d:#?}");
+        let at = &text[d[0].primary.span.start as usize..d[0].primary.span.end as usize];
+        assert_eq!(d[0].code.0, "E001");
+        (at.to_owned(), d[0].hint.clone().unwrap_or_default())
+    }
+
+    #[test]
+    fn a_variable_as_real_is_told_to_use_a_type_and_sees_the_types_of_the_file() {
+        let text = "TYPE\n  Level = 1 : 0 : 2 UNIT = \"m\"\n  Temp = 300 : 0 : 1000\nEND\n\
+                    MODEL M\n  VARIABLE\n    h AS REAL\nEND\n";
+        let (at, hint) = only_hint(text);
+        assert_eq!(at, "REAL");
+        assert_eq!(
+            hint,
+            "a VARIABLE takes a TYPE (in this file: `Level`, `Temp`), declared as \
+             `TYPE Level = 1.0 : 0.0 : 10.0 UNIT = \"m\" END` (default : lower : upper); \
+             REAL is a PARAMETER kind"
+        );
+    }
+
+    #[test]
+    fn the_hint_covers_arrays_port_types_and_files_without_types() {
+        let (at, hint) = only_hint("MODEL M\n  VARIABLE\n    x AS ARRAY(3) OF integer\nEND\n");
+        assert_eq!(at, "integer");
+        assert!(
+            hint.starts_with("a VARIABLE takes a TYPE, declared as `TYPE"),
+            "{hint}"
+        );
+        assert!(hint.ends_with("INTEGER is a PARAMETER kind"), "{hint}");
+        let (_, hint) = only_hint("PORT_TYPE S\n  F AS LOGICAL\nEND\n");
+        assert!(hint.starts_with("a VARIABLE takes a TYPE"), "{hint}");
+    }
+
+    #[test]
+    fn a_unit_as_real_is_told_to_name_a_model() {
+        let (at, hint) = only_hint("MODEL M\n  UNIT\n    U AS REAL\nEND\n");
+        assert_eq!(at, "REAL");
+        assert!(
+            hint.starts_with("a UNIT is an instance of a MODEL"),
+            "{hint}"
+        );
+    }
+
+    #[test]
+    fn a_parameter_as_real_is_not_an_error() {
+        let d = diagnostics("MODEL M\n  PARAMETER\n    k AS REAL DEFAULT 1\nEND\n");
+        assert!(d.is_empty(), "{d:#?}");
+    }
 }

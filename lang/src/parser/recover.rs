@@ -71,7 +71,9 @@ impl Body {
     }
     fn context(self) -> Context {
         match self {
-            Body::Param | Body::Var | Body::Port | Body::Unit => Context::Declaration,
+            Body::Param | Body::Port => Context::Declaration,
+            Body::Var => Context::VariableDeclaration,
+            Body::Unit => Context::UnitDeclaration,
             Body::Spec => Context::Specification,
             Body::Equation => Context::Equation,
             Body::Connection => Context::Connection,

@@ -53,8 +53,8 @@ pub fn hoisting_enabled(procedure: &Procedure) -> Result<bool, RunError> {
         .filter(|p| p.key == HOIST_KEY)
     {
         enabled = match p.value {
-            SolutionValue::Number(v) if v == 1.0 => true,
-            SolutionValue::Number(v) if v == 0.0 => false,
+            SolutionValue::Number(1.0) => true,
+            SolutionValue::Number(0.0) => false,
             _ => {
                 return Err(RunError::Settings {
                     message: format!("SOLUTIONPARAMETERS {HOIST_KEY}: expected TRUE or FALSE"),

@@ -43,30 +43,7 @@ impl<'a> Flattener<'a> {
     ) -> Option<Target> {
         let seg = &path.segments[k];
         let name = &seg.name.name;
-        if self.reductions == 0 {
-            self.push(
-                Diagnostic::error(
-                    codes::BAD_INDEX,
-                    seg.span,
-                    format!("unit array `{name}` needs an index"),
-                )
-                .with_label(format!("`{name}` is an array of {} units", units(dims)))
-                .with_hint(index_hint(path, k, dims)),
-            );
-            return None;
-        }
-        if k + 1 == path.segments.len() {
-            self.push(
-                Diagnostic::error(
-                    rcodes::WRONG_KIND,
-                    seg.span,
-                    format!("unit array `{name}` is used where a value is expected"),
-                )
-                .with_label("a unit is not a value")
-                .with_hint(format!(
-                    "reduce over a member of its units, e.g. `SIGMA({name}.x)` for a variable `x` of the unit model"
-                )),
-            );
+        if self.refuse_over_units(path, k, dims) {
             return None;
         }
         if instances.len() != dims.iter().product::<usize>() {
@@ -157,6 +134,40 @@ impl<'a> Flattener<'a> {
                 ids: Vec::new(),
             },
         })
+    }
+
+    /// Diagnoses a unit array without an index outside a reduction (`E114`) or as the value
+    /// itself (`E105`); `true` when refused.
+    fn refuse_over_units(&mut self, path: &Path, k: usize, dims: &[usize]) -> bool {
+        let seg = &path.segments[k];
+        let name = &seg.name.name;
+        if self.reductions == 0 {
+            self.push(
+                Diagnostic::error(
+                    codes::BAD_INDEX,
+                    seg.span,
+                    format!("unit array `{name}` needs an index"),
+                )
+                .with_label(format!("`{name}` is an array of {} units", units(dims)))
+                .with_hint(index_hint(path, k, dims)),
+            );
+            return true;
+        }
+        if k + 1 == path.segments.len() {
+            self.push(
+                Diagnostic::error(
+                    rcodes::WRONG_KIND,
+                    seg.span,
+                    format!("unit array `{name}` is used where a value is expected"),
+                )
+                .with_label("a unit is not a value")
+                .with_hint(format!(
+                    "reduce over a member of its units, e.g. `SIGMA({name}.x)` for a variable `x` of the unit model"
+                )),
+            );
+            return true;
+        }
+        false
     }
 
     /// The units of an array give the rest of the path different shapes.

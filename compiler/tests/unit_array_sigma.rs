@@ -368,3 +368,30 @@ END",
     assert!(!found.is_empty());
     assert!(found.iter().all(|d| d.code.0 == "E108"), "{found:#?}");
 }
+
+#[test]
+fn port_members_are_reduced_over_units() {
+    let text = format!(
+        "{TYPES}
+PORT_TYPE Pipe
+  F AS Speed
+END
+MODEL Source
+  PORT Out AS OUTLET Pipe
+  EQUATION Out.F = 1 ;
+END
+MODEL Plant
+  UNIT S AS ARRAY(3) OF Source
+  VARIABLE out AS Speed
+    out_manual AS Speed
+  EQUATION
+    out = SIGMA(S.Out.F) ;
+    out_manual = S(1).Out.F + S(2).Out.F + S(3).Out.F ;
+END
+PROCESS P
+  UNIT F AS Plant
+END
+"
+    );
+    assert_same_residual(&text, "out = SIGMA", "out_manual = S(1)");
+}

@@ -818,6 +818,16 @@ impl<'d> Simulator<'d> {
         Ok(())
     }
 
+    /// Re-solve, after an input change, only the algebraic unknowns downstream of the changed
+    /// inputs (when the DAE can evaluate rows on their own, [`SemiExplicitDae::prepare_rows`]);
+    /// the others keep the integrator's values bit for bit, i.e. its Newton consistency (about
+    /// 0.2·rtol) instead of 10⁻³ of the tolerances. Off by default: results then differ from
+    /// whole-system re-solves by up to the integrator's tolerance (2e-8 relative on a short
+    /// flash SL-MPC run), more than some comparisons allow.
+    pub fn set_partial_reinitialisation(&mut self, on: bool) {
+        self.chord.partial = on;
+    }
+
     /// Work done so far.
     pub fn statistics(&self) -> Statistics {
         Statistics {

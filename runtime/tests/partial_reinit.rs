@@ -128,6 +128,7 @@ fn simulator(dae: &Split) -> Simulator<'_> {
     let y0 = [1.0, 0.8, 0.8, 0.3, 0.4];
     let u = [1.0, 0.5, 0.2];
     let mut sim = Simulator::new(dae, 0.0, &y0, &u, &InitSpec::fixed(1), None, options()).unwrap();
+    sim.set_partial_reinitialisation(true);
     sim.advance_to(0.1).unwrap();
     sim
 }

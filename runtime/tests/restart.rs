@@ -67,6 +67,7 @@ fn reinitialisation_after_input_changes_matches_the_bounded_newton() {
     };
     let mut sim =
         Simulator::new(&model, 0.0, &y0, &u0, &InitSpec::fixed(nx), None, options).unwrap();
+    sim.set_partial_reinitialisation(true);
     let mut u = u0.clone();
     let mut previous = u0.clone();
     for (k, step) in [0.01, 0.2].into_iter().enumerate() {

@@ -49,6 +49,8 @@ pub(super) struct AlgebraicChord {
     plans: Vec<(Vec<usize>, Plan)>,
     /// Scratch: the inputs changed by the current move.
     changed: Vec<usize>,
+    /// Whether to re-solve only the unknowns downstream of a move (off: the whole system).
+    pub partial: bool,
 }
 
 /// What to re-solve after a change of one set of inputs.
@@ -94,6 +96,7 @@ impl AlgebraicChord {
             downstream: None,
             plans: Vec::new(),
             changed: Vec::with_capacity(structure.nu),
+            partial: false,
         }
     }
 
@@ -128,6 +131,9 @@ impl AlgebraicChord {
         self.changed.clear();
         self.changed
             .extend((0..u.len()).filter(|&k| u[k].to_bits() != u_old[k].to_bits()));
+        if !self.partial {
+            return self.full_chord(dae, structure, t, y, u, tolerances);
+        }
         let plan = self.plan(dae, structure);
         let none = ChordReport {
             iterations: 0,

@@ -47,8 +47,10 @@ use crate::SimError;
 use crate::dae::SemiExplicitDae;
 use crate::init::BltBlock;
 
-/// Directions per Jacobian tape pass (the compiler's benchmark favours 4).
-const LANES: usize = 4;
+/// Directions per Jacobian tape pass: on the flash flowsheet (20 colours) K = 8 makes the
+/// integrator's Jacobian about 25 % cheaper than K = 4, K = 16 only 2–3 % more (BENCHMARKS.md,
+/// tape interpreter section).
+const LANES: usize = 8;
 
 /// Longest equation text used in messages.
 const MAX_EQUATION_TEXT: usize = 80;

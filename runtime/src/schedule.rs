@@ -912,5 +912,9 @@ fn new_simulator<'m>(
         reporting_interval: aligned.then_some(settings.reporting_interval),
         ..settings.simulation.clone()
     };
-    Simulator::new(model, t, y, inputs, &InitSpec::fixed(nx), None, options)
+    let mut sim = Simulator::new(model, t, y, inputs, &InitSpec::fixed(nx), None, options)?;
+    // A controller move re-solves only the unknowns downstream of the moved inputs; the rest keep
+    // the integrator's own consistency (well inside RelTol).
+    sim.set_partial_reinitialisation(true);
+    Ok(sim)
 }

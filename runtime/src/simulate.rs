@@ -821,9 +821,9 @@ impl<'d> Simulator<'d> {
     /// Re-solve, after an input change, only the algebraic unknowns downstream of the changed
     /// inputs (when the DAE can evaluate rows on their own, [`SemiExplicitDae::prepare_rows`]);
     /// the others keep the integrator's values bit for bit, i.e. its Newton consistency (about
-    /// 0.2·rtol) instead of 10⁻³ of the tolerances. Off by default: results then differ from
-    /// whole-system re-solves by up to the integrator's tolerance (2e-8 relative on a short
-    /// flash SL-MPC run), more than some comparisons allow.
+    /// 0.2·rtol) instead of 10⁻³ of the tolerances. Off by default for a bare simulator; the
+    /// schedule runner turns it on. Results then differ from whole-system re-solves by up to the
+    /// integrator's tolerance (2e-8 relative on a short flash SL-MPC run).
     pub fn set_partial_reinitialisation(&mut self, on: bool) {
         self.chord.partial = on;
     }

@@ -15,9 +15,7 @@
 use divan::Bencher;
 use gmpc_compiler::ad::{SparseJacobian, SparsityPattern, color_columns};
 use gmpc_compiler::expr::{ExprArena, ExprId, Leaf, VarId};
-use gmpc_compiler::linearize::guess_point;
 use gmpc_compiler::tape::{SlotId, SlotKind, SlotLayout, Tape};
-use gmpc_compiler::{Library, compile};
 use num_dual::{Dual64, DualSVec64};
 
 fn main() {
@@ -199,49 +197,20 @@ struct Flash {
 }
 
 fn flash() -> Flash {
-    use gmpc_runtime::{CompiledDae, InitSpec, InitialSystem, initialise};
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/flash.gpm");
-    let library = Library::single(
-        "flash.gpm",
-        std::fs::read_to_string(path).expect("flash.gpm"),
-    );
-    let dae = compile(&library, Some("FlashSLMPC"))
-        .unwrap_or_else(|d| panic!("flash.gpm does not compile: {d:?}"))
-        .dae;
+    let dae = flash_model::flash_dae();
     let layout = dae.slot_layout();
     let roots: Vec<ExprId> = dae.equations.iter().map(|e| e.residual).collect();
     let tape = Tape::compile(&dae.arena, &roots, &layout).expect("all leaves mapped");
-    let model = CompiledDae::new(&dae).expect("flash compiles for the runtime");
-    let system = InitialSystem::new(&model).expect("initial system");
-    let blocks = system.blocks();
-    let mut y = model.default_guess();
-    let u = model.system().input_values.clone();
-    initialise(
-        &system,
-        0.0,
-        &mut y,
-        &u,
-        &InitSpec::fixed(0),
-        blocks.as_deref(),
-        &Default::default(),
-    )
-    .expect("steady state");
-    // y = [x; x'; z] → slots; inputs, parameters and time from the guess.
-    let mut point = guess_point(&dae, &layout, 0.0);
-    let nx = dae.states.len();
-    let y_vars = dae.states.iter().map(|&x| Leaf::Var(x));
-    let y_ders = dae.states.iter().map(|&x| Leaf::Der(x));
-    let y_algs = dae.algebraics.iter().map(|&z| Leaf::Var(z));
-    for (leaf, &v) in y_vars.chain(y_ders).chain(y_algs).zip(&y) {
-        point[layout.slot(leaf).expect("y leaf has a slot").index()] = v;
-    }
-    debug_assert_eq!(y.len(), 2 * nx + dae.algebraics.len());
+    let point = flash_model::steady_point(&dae, &layout);
     Flash {
         tape,
         layout,
         point,
     }
 }
+
+#[path = "../tests/models/flash.rs"]
+mod flash_model;
 
 #[divan::bench(sample_count = 2000)]
 fn flash_residual(bencher: Bencher) {

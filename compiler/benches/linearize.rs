@@ -12,14 +12,11 @@
 
 use divan::Bencher;
 
-use gmpc_compiler::dae::DaeSystem;
-use gmpc_compiler::expr::Leaf;
 use gmpc_compiler::expr::VarId;
 use gmpc_compiler::linearize::{
-    DaeOutput, LinearizeOptions, Linearizer, LinearizerSpec, StateSelection, guess_point,
+    DaeOutput, LinearizeOptions, Linearizer, LinearizerSpec, StateSelection,
 };
 use gmpc_compiler::tape::{SlotId, SlotKind, Tape};
-use gmpc_compiler::{Library, compile};
 
 fn main() {
     divan::main();
@@ -97,12 +94,7 @@ fn prepare(bencher: Bencher) {
 
 /// The flash linearizer prepared as the SL-MPC controller prepares it, and two points.
 fn flash() -> Prepared {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/flash.gpm");
-    // The stdlib files it USEs are embedded in the library.
-    let library = Library::single("flash.gpm", std::fs::read_to_string(path).unwrap());
-    let dae = compile(&library, Some("FlashSLMPC"))
-        .unwrap_or_else(|d| panic!("flash.gpm does not compile: {d:?}"))
-        .dae;
+    let dae = flash_model::flash_dae();
     let var = |name: &str| VarId(dae.vars.iter().position(|v| v.name == name).expect(name) as u32);
     let inputs = [var("F.V1.stem"), var("F.V2.stem")];
     let outputs = [
@@ -114,24 +106,7 @@ fn flash() -> Prepared {
         ..LinearizeOptions::default()
     };
     let (mut lin, layout) = Linearizer::for_dae(&dae, &inputs, &outputs, options).unwrap();
-    let compiled = compile_steady_state(&dae);
-    let mut point = guess_point(&dae, &layout, 0.0);
-    let nx = dae.states.len();
-    let y_index = |leaf: Leaf| match leaf {
-        Leaf::Var(v) => dae.states.iter().position(|&x| x == v).or_else(|| {
-            dae.algebraics
-                .iter()
-                .position(|&z| z == v)
-                .map(|i| 2 * nx + i)
-        }),
-        Leaf::Der(v) => dae.states.iter().position(|&x| x == v).map(|i| nx + i),
-        _ => None,
-    };
-    for (s, v) in point.iter_mut().enumerate() {
-        if let Some(i) = y_index(layout.leaf(SlotId(s as u32))) {
-            *v = compiled[i];
-        }
-    }
+    let point = flash_model::steady_point(&dae, &layout);
     lin.at(&point).unwrap();
     let consistent = lin.consistent_point().to_vec();
     // The integrator's point: states moved, then (x', z) consistent to the integrator's
@@ -173,23 +148,5 @@ fn flash_integrator_point(bencher: Bencher) {
     });
 }
 
-/// y = [x; x'; z] of the runtime's consistent (STEADY_STATE) initialisation of `dae`.
-fn compile_steady_state(dae: &DaeSystem) -> Vec<f64> {
-    use gmpc_runtime::{CompiledDae, InitSpec, InitialSystem, initialise};
-    let model = CompiledDae::new(dae).unwrap();
-    let system = InitialSystem::new(&model).unwrap();
-    let blocks = system.blocks();
-    let mut y = model.default_guess();
-    let u = model.system().input_values.clone();
-    initialise(
-        &system,
-        0.0,
-        &mut y,
-        &u,
-        &InitSpec::fixed(0),
-        blocks.as_deref(),
-        &Default::default(),
-    )
-    .unwrap();
-    y
-}
+#[path = "../tests/models/flash.rs"]
+mod flash_model;

@@ -6,15 +6,16 @@
 //! (ten 3-unknown algebraic loops).
 
 use gmpc_compiler::ad::SparseJacobian;
-use gmpc_compiler::dae::DaeSystem;
-use gmpc_compiler::expr::{ExprId, Leaf, VarId};
+use gmpc_compiler::expr::{ExprId, VarId};
 use gmpc_compiler::linearize::{
     DaeOutput, LinearModel, LinearizeOptions, Linearizer, LinearizerSpec, Output, StateSelection,
-    guess_point,
 };
 use gmpc_compiler::tape::{SlotId, SlotKind, SlotLayout, Tape};
-use gmpc_compiler::{Library, compile};
 use nalgebra::DMatrix;
+
+#[path = "models/flash.rs"]
+mod flash_model;
+use flash_model::{flash_dae, steady_point};
 
 #[path = "models/reactor_chain.rs"]
 mod reactor_chain;
@@ -130,11 +131,7 @@ fn reactor_chain_block_lu_matches_a_dense_lu() {
 
 #[test]
 fn flash_block_lu_matches_a_dense_lu() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/flash.gpm");
-    let library = Library::single("flash.gpm", std::fs::read_to_string(path).unwrap());
-    let dae: DaeSystem = compile(&library, Some("FlashSLMPC"))
-        .unwrap_or_else(|d| panic!("flash.gpm does not compile: {d:?}"))
-        .dae;
+    let dae = flash_dae();
     let var = |name: &str| VarId(dae.vars.iter().position(|v| v.name == name).expect(name) as u32);
     let inputs = [var("F.V1.stem"), var("F.V2.stem")];
     let outputs = [
@@ -163,42 +160,4 @@ fn flash_block_lu_matches_a_dense_lu() {
         assert_eq!(model.n_states(), 9);
         assert_matches(&model, &dense_reference(&tape, &layout, &lin, &consistent));
     }
-}
-
-/// The runtime's STEADY_STATE initialisation of the flash, as a point of `layout`.
-fn steady_point(dae: &DaeSystem, layout: &SlotLayout) -> Vec<f64> {
-    use gmpc_runtime::{CompiledDae, InitSpec, InitialSystem, initialise};
-    let model = CompiledDae::new(dae).unwrap();
-    let system = InitialSystem::new(&model).unwrap();
-    let blocks = system.blocks();
-    let mut y = model.default_guess();
-    let u = model.system().input_values.clone();
-    initialise(
-        &system,
-        0.0,
-        &mut y,
-        &u,
-        &InitSpec::fixed(0),
-        blocks.as_deref(),
-        &Default::default(),
-    )
-    .unwrap();
-    let nx = dae.states.len();
-    let mut point = guess_point(dae, layout, 0.0);
-    for (s, v) in point.iter_mut().enumerate() {
-        let index = match layout.leaf(SlotId(s as u32)) {
-            Leaf::Var(var) => dae.states.iter().position(|&x| x == var).or_else(|| {
-                dae.algebraics
-                    .iter()
-                    .position(|&z| z == var)
-                    .map(|i| 2 * nx + i)
-            }),
-            Leaf::Der(var) => dae.states.iter().position(|&x| x == var).map(|i| nx + i),
-            _ => None,
-        };
-        if let Some(i) = index {
-            *v = y[i];
-        }
-    }
-    point
 }

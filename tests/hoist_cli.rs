@@ -1,6 +1,8 @@
 //! `gmpc simulate` with the parameter-only equations hoisted (the default) and without
 //! (`HoistParameterEquations := FALSE`): a short SL-MPC run of the flash flowsheet writes the
-//! same CSV to rounding (one ESDIRK step per sample, so both runs take the same steps), and a
+//! same CSV to the integrator's tolerance (one ESDIRK step per sample, so both runs take the same
+//! steps; the partial re-initialisation after each move leaves the untouched unknowns at the
+//! integrator's own consistency), and a
 //! parameter combination the hoisted solve cannot meet is reported as an initialisation error
 //! naming its block and variable, with the switch in the hint.
 

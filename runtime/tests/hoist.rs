@@ -1,6 +1,7 @@
 //! Parameter-only equations solved once and fixed (`hoist_parameter_blocks`): the values
 //! against the analytic solution of a hand-written chain, the flash PI scenario with hoisting
-//! on and off (every column equal to 1e-8 relative, the feed columns constant), the
+//! on and off (every column equal to 1e-8 at the initial point and to 1e-4 of its scale over the
+//! run, see `assert_same_run`; the feed columns constant), the
 //! `HoistParameterEquations` switch, and a hoisted solve that cannot succeed (a LOG of a
 //! negative parameter combination) reported with its block and variable, not a panic.
 

@@ -270,6 +270,37 @@ fn sl_stats(only: Option<&str>) {
     }
 }
 
+/// The `slmpc-trace PROBLEM` mode: per sample, the full-solve time (min over 9 replays), the
+/// working-set size before and after, the working-set changes and whether the range-space
+/// fast path was taken — to see which samples make the tail.
+fn sl_trace(name: &str) {
+    let problems = sl_sequence(name);
+    let len = problems.len();
+    let mut best = vec![INF; len];
+    let mut rows = vec![(0, 0, 0, false); len];
+    for _ in 0..9 {
+        let mut solver = CondensedSolver::new(&problems[0], Settings::default()).unwrap();
+        for (k, p) in problems.iter().enumerate() {
+            let q_before = solver.active_set().working_set_size();
+            let start = Instant::now();
+            let iters = solver.solve(p).info.iterations;
+            best[k] = best[k].min(start.elapsed().as_secs_f64());
+            let a = solver.active_set();
+            rows[k] = (
+                q_before,
+                a.working_set_size(),
+                iters,
+                a.range_space_accepted(),
+            );
+        }
+    }
+    println!("| sample | µs | q before | q after | changes | range space |");
+    println!("|---|---|---|---|---|---|");
+    for (k, (t, (qb, qa, it, rs))) in best.iter().zip(&rows).enumerate() {
+        println!("| {k} | {:.2} | {qb} | {qa} | {it} | {rs} |", 1e6 * t);
+    }
+}
+
 #[divan::bench(args = PROBLEMS, sample_count = 20, sample_size = 1)]
 fn closed_loop_200(bencher: divan::Bencher, name: &str) {
     let problems = sequence(name);
@@ -645,6 +676,7 @@ fn main() {
     match args.get(1).map(String::as_str) {
         Some("stats") => stats(),
         Some("slmpc") => sl_stats(args.get(2).map(String::as_str)),
+        Some("slmpc-trace") => sl_trace(args.get(2).map_or("afti16_T10", String::as_str)),
         Some("qp") if args.len() >= 4 => {
             let settings = ActiveSetSettings {
                 compute_dual_residual: !args.iter().any(|a| a == "--no-dual-residual"),

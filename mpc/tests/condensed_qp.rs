@@ -534,7 +534,7 @@ fn after_the_range_space_path_a_reused_factorisation_rebuilds_the_working_set_fa
 }
 
 #[test]
-fn a_working_set_that_is_no_longer_optimal_falls_back_to_re_adding() {
+fn a_working_set_that_is_no_longer_optimal_is_iterated_from_its_qr_factors() {
     let (n, m) = (20, 30);
     let base = random_qp(n, m, 31);
     let mut warm = ActiveSet::new(n, m, ActiveSetSettings::default());

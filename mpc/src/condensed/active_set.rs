@@ -17,15 +17,18 @@
 //! not changed (linear MPC: only g and the bounds change), the next solve reuses them directly and
 //! costs one equality-constrained solve (O(n²)) before the first check; when H changes (SL-MPC),
 //! H is refactorised and the previous working set is first solved directly from a QR of `L⁻¹N`
-//! ([`range_space`]; accepted when it is already the optimum, the common case), otherwise
-//! re-added. Constraints of the guessed working set with negative multipliers are dropped one by
-//! one (most negative first) until the point is dual feasible, after which the usual iteration
-//! runs.
+//! ([`range_space`]; accepted when it is already the optimum, the common case), otherwise J and
+//! R of that working set are formed from the same QR (re-added by Givens only when the QR
+//! cannot take it: an infinite bound or a dependent normal). Constraints of the guessed working
+//! set with negative multipliers are dropped one by one (most negative first) until the point
+//! is dual feasible, after which the usual iteration runs.
 //!
 //! Cost of a solve after a refactorisation (n = 20 in the flash and AFTI-16 SL-MPC loops): the
 //! Cholesky factor (left-looking, n³/6 by four-column [`gaxpy`]s), then either two triangular
 //! solves and the constraint check (empty working set: J0 = L⁻ᵀ and the row norms are only
-//! formed when a constraint is added), or the range-space solve (≈ 2nq² + n²q/2), or the re-add.
+//! formed when a constraint is added), or the range-space solve (≈ 2nq² + n²q/2; `L⁻¹N` and
+//! J0 by four-column forward substitution), plus J from its QR (≈ 4n²q) when the working set
+//! changes.
 //!
 //! Degeneracy: a violated constraint linearly dependent on the active ones (in the H⁻¹ metric,
 //! relative test `dependence_tolerance`) triggers a pure dual step that drops a blocking active
@@ -41,6 +44,8 @@
 //! Nothing is allocated after [`ActiveSet::new`].
 
 mod range_space;
+
+use range_space::RangeSpace;
 
 /// Settings of the dense active-set solver (defaults in [`Default`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -163,7 +168,10 @@ pub struct ActiveSet {
     /// The working set was solved by [`range_space`] after the last factorisation: J and R do
     /// not belong to it and are rebuilt (re-added) before a solve that reuses the factorisation.
     factors_stale: bool,
-    /// Householder data of the range-space solve: `tau` and the diagonal of its R (n each).
+    /// Householder QR of `L⁻¹N` from the range-space solve (n×n, column-major, see
+    /// [`range_space`]), its `tau` and the diagonal of its R (n each). Valid for the working set
+    /// and factor it was computed for until the next refactorisation or working-set change.
+    hh: Vec<f64>,
     tau: Vec<f64>,
     hh_diag: Vec<f64>,
     /// The last solve was accepted by the range-space fast path.
@@ -204,6 +212,7 @@ impl ActiveSet {
             j0_ready: false,
             j_current: false,
             factors_stale: false,
+            hh: vec![0.0; n * n],
             tau: vec![0.0; n],
             hh_diag: vec![0.0; n],
             range_space_accepted: false,
@@ -274,17 +283,22 @@ impl ActiveSet {
             self.warm_solves = 0;
             if warm {
                 // Fast path: the previous working set is still optimal (the common SL-MPC case).
-                if self.try_range_space(qp) {
-                    self.range_space_accepted = true;
-                    return QpStatus::Solved;
+                // Otherwise its QR, when it exists, gives J and R directly (no Givens re-add).
+                match self.try_range_space(qp) {
+                    RangeSpace::Optimal => {
+                        self.range_space_accepted = true;
+                        return QpStatus::Solved;
+                    }
+                    RangeSpace::Factored => self.factors_from_qr(),
+                    RangeSpace::Unusable => self.readd_working_set(qp),
                 }
-                self.readd_working_set(qp);
             } else {
                 self.reset_state();
             }
         } else if warm {
             if self.factors_stale {
-                self.readd_working_set(qp);
+                // The QR of the accepted range-space solve still describes this working set.
+                self.factors_from_qr();
             }
             self.warm_solves += 1;
         } else {
@@ -347,27 +361,34 @@ impl ActiveSet {
             return;
         }
         debug_assert_eq!(self.q, 0);
+        self.ensure_j0();
+        self.j.copy_from_slice(&self.j0);
+        self.j_current = true;
+    }
+
+    /// J0 = L⁻ᵀ of the current factor, unless already formed.
+    fn ensure_j0(&mut self) {
         if !self.j0_ready {
-            // J0 = L⁻ᵀ: column c of J0 is row c of L⁻¹, i.e. solve L' j = e_c (upper
-            // triangular J0; the strict lower triangle stays zero).
+            // J0 = L⁻ᵀ: the columns of L⁻¹ by forward substitution (L y = e_c, contiguous axpys
+            // down the columns of L, y[..c] = 0), then transposed in place (upper triangular
+            // J0; the strict lower triangle ends zero). n³/6 multiply–adds in long loops, where
+            // back substitution per entry is n²/2 short dot products.
             let (n, l, j0) = (self.n, &self.l, &mut self.j0);
             j0.fill(0.0);
             for c in 0..n {
-                // Back substitution; v_r = 0 for r > c.
-                for r in (0..=c).rev() {
-                    let one = if r == c { 1.0 } else { 0.0 };
-                    let s = one
-                        - dot(
-                            &l[r * n + r + 1..r * n + c + 1],
-                            &j0[c * n + r + 1..c * n + c + 1],
-                        );
-                    j0[c * n + r] = s / l[r * n + r];
+                j0[c * n + c] = 1.0;
+            }
+            // Four columns at a time from the first of them (the others' leading zeros stay).
+            for (b, block) in j0.chunks_mut(4 * n).enumerate() {
+                range_space::forward_solve_columns(l, n, 4 * b, block);
+            }
+            for c in 0..n {
+                for r in c + 1..n {
+                    j0.swap(c * n + r, r * n + c);
                 }
             }
             self.j0_ready = true;
         }
-        self.j.copy_from_slice(&self.j0);
-        self.j_current = true;
     }
 
     /// ‖a_row‖ (1 for a zero row), computed on first use after each factorisation.

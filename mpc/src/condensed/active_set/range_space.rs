@@ -15,30 +15,51 @@
 //! It is accepted only when it is a KKT point to the solver's own tolerances: every bound of the
 //! working set finite, no constraint (numerically) dependent (`dependence_tolerance`, as when
 //! re-adding), all multipliers non-negative, and no constraint — working set included — violated
-//! by more than `primal_tolerance`. Otherwise the caller re-adds the working set as before
-//! (the work here is then lost, ≈ a third of the re-add). After an accepted solve J and R do not
-//! belong to the working set (`factors_stale`); a later solve that reuses the factorisation
-//! rebuilds them by re-adding.
+//! by more than `primal_tolerance`.
+//!
+//! When the QR exists but the point is not optimal (a multiplier turned negative or another
+//! constraint is violated: the working set changes this sample), the QR is not wasted:
+//! [`ActiveSet::factors_from_qr`] turns it into the Goldfarb–Idnani factors of the same working
+//! set, `J = J0·H₀H₁⋯H_{q−1}` (q reflectors applied to the columns of J0 = L⁻ᵀ, ≈ 4n²q − 2nq²
+//! flops) and R as computed, and the iteration goes on from there. This replaced the Givens
+//! re-add on that path (≈ 6n²q − 3nq² plus a `J'n` per constraint, on top of the lost QR):
+//! the AFTI-16 SL-MPC samples whose working set shrinks from q = n = 20 paid for both and set
+//! the p95. Only a working set the QR cannot take (an infinite bound, a dependent normal) is
+//! still re-added by Givens, which skips such constraints. After an accepted solve J and R do
+//! not belong to the working set (`factors_stale`); a later solve that reuses the factorisation
+//! builds them from the same QR.
 
-use super::{ActiveSet, QpData, dot};
+use super::{ActiveSet, QpData, dot, gaxpy};
+
+/// How the range-space attempt ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum RangeSpace {
+    /// x and λ are the optimum (status `Solved`, residuals set).
+    Optimal,
+    /// The QR of the working set is in `hh`, but its solution is not optimal: J and R follow
+    /// from it ([`ActiveSet::factors_from_qr`]). Working set and multipliers unchanged.
+    Factored,
+    /// No QR (empty working set, an infinite bound or a dependent normal): re-add by Givens.
+    Unusable,
+}
 
 impl ActiveSet {
-    /// Tries the range-space solve of the current working set (after a refactorisation). True:
-    /// x and λ are the optimum (status `Solved`, residuals set). False: nothing of the working
-    /// set or its multipliers changed; x is scratch.
-    pub(super) fn try_range_space(&mut self, qp: &QpData<'_>) -> bool {
+    /// Tries the range-space solve of the current working set (after a refactorisation). In
+    /// every case but `Optimal`, nothing of the working set or its multipliers changed and x is
+    /// scratch.
+    pub(super) fn try_range_space(&mut self, qp: &QpData<'_>) -> RangeSpace {
         let (n, q) = (self.n, self.q);
         if q == 0 || (0..q).any(|i| !self.bound_of(qp, self.active[i], self.side[i]).is_finite()) {
-            return false;
+            return RangeSpace::Unusable;
         }
         for i in 0..q {
             self.bvec[i] = self.bound_of(qp, self.active[i], self.side[i]);
         }
         if !self.factor_normals(qp) {
-            return false;
+            return RangeSpace::Unusable;
         }
         // u = L⁻¹g, then Q'u = [w; u₂] (Householder reflectors in order).
-        let (l, hh) = (&self.l, &self.j);
+        let (l, hh) = (&self.l, &self.hh);
         let u = &mut self.step;
         u.copy_from_slice(qp.g);
         forward_solve(l, n, 0, u);
@@ -64,7 +85,7 @@ impl ActiveSet {
             }
         }
         if lam[..q].iter().any(|&v| v.is_nan() || v < 0.0) {
-            return false;
+            return RangeSpace::Factored;
         }
         // x = L⁻ᵀ Q [y; −u₂].
         let z = &mut self.x;
@@ -78,17 +99,50 @@ impl ActiveSet {
         back_solve_transposed(l, n, z);
         let (worst, violation) = self.most_violated(qp);
         if worst.is_some() || violation.is_nan() || violation > self.settings.primal_tolerance {
-            return false;
+            return RangeSpace::Factored;
         }
         self.lambda[..q].copy_from_slice(&self.corr_lam[..q]);
         self.primal_residual = violation.max(0.0);
         self.j_current = false;
         self.factors_stale = true;
         self.compute_dual_residual(qp);
-        true
+        RangeSpace::Optimal
     }
 
-    /// `B = L⁻¹N` of the working set into the columns of `j`, then its Householder QR in place:
+    /// The Goldfarb–Idnani factors of the working set from its QR in `hh` (valid for the
+    /// current factor L and working set): `J = L⁻ᵀQ` with `Q = H₀H₁⋯H_{q−1}`, applied to the
+    /// columns of J0 reflector by reflector (`J[:, k..] −= τ (J[:, k..]v)v'`, a [`gaxpy`] for
+    /// the product and one axpy per column), and R from the QR. Then `J'HJ = I` and
+    /// `J'N = [R; 0]`, as after re-adding the working set by Givens.
+    pub(super) fn factors_from_qr(&mut self) {
+        let (n, q) = (self.n, self.q);
+        self.ensure_j0();
+        self.j.copy_from_slice(&self.j0);
+        let w = &mut self.w;
+        for k in 0..q {
+            let v = &self.hh[k * n + k..(k + 1) * n];
+            w.fill(0.0);
+            gaxpy(w, v, &self.j[k * n..], n);
+            let tau = self.tau[k];
+            for (c, &vc) in v.iter().enumerate() {
+                let s = tau * vc;
+                if s != 0.0 {
+                    let col = &mut self.j[(k + c) * n..(k + c + 1) * n];
+                    for (jv, wv) in col.iter_mut().zip(w.iter()) {
+                        *jv -= s * wv;
+                    }
+                }
+            }
+        }
+        for j in 0..q {
+            self.r[j * n..j * n + j].copy_from_slice(&self.hh[j * n..j * n + j]);
+            self.r[j * n + j] = self.hh_diag[j];
+        }
+        self.j_current = true;
+        self.factors_stale = false;
+    }
+
+    /// `B = L⁻¹N` of the working set into the columns of `hh`, then its Householder QR in place:
     /// column k holds R[0..k][k] above the diagonal and the reflector `v_k` (not normalised) from
     /// row k on; `hh_diag[k] = R[k][k]`, `tau[k] = 2 / v_k'v_k`. False when a normal is
     /// (numerically) dependent on the ones before it.
@@ -96,24 +150,25 @@ impl ActiveSet {
         let (n, q) = (self.n, self.q);
         for i in 0..q {
             let (c, s) = (self.active[i], self.side[i]);
-            let col = &mut self.j[i * n..(i + 1) * n];
+            let col = &mut self.hh[i * n..(i + 1) * n];
             col.fill(0.0);
-            let first = if c < n {
+            if c < n {
                 col[c] = s;
-                c
             } else {
                 let row = c - n;
                 let len = qp.row_len[row];
                 for (v, a) in col[..len].iter_mut().zip(&qp.a[row * n..row * n + len]) {
                     *v = s * a;
                 }
-                0
-            };
-            forward_solve(&self.l, n, first, col);
+            }
+        }
+        forward_solve_columns(&self.l, n, 0, &mut self.hh[..q * n]);
+        for i in 0..q {
+            let col = &self.hh[i * n..(i + 1) * n];
             self.rv[i] = dot(col, col);
         }
         for k in 0..q {
-            let (left, right) = self.j.split_at_mut((k + 1) * n);
+            let (left, right) = self.hh.split_at_mut((k + 1) * n);
             let v = &mut left[k * n + k..];
             let norm2 = dot(v, v);
             let norm = norm2.sqrt();
@@ -137,6 +192,40 @@ impl ActiveSet {
     }
 }
 
+/// `X ← L⁻¹X` for the columns of X (n each, contiguous; `x[..first] = 0` in every column),
+/// four columns per pass: each column of L is loaded once per four right-hand sides, where
+/// [`forward_solve`] per column is dominated by loads and loop overhead at n ≈ 20. Each entry
+/// sees the same operations in the same order as in [`forward_solve`] (bit-identical results;
+/// zero leading entries only subtract exact zeros).
+pub(super) fn forward_solve_columns(l: &[f64], n: usize, first: usize, x: &mut [f64]) {
+    let mut blocks = x.chunks_exact_mut(4 * n);
+    for block in &mut blocks {
+        let (x0, rest) = block.split_at_mut(n);
+        let (x1, rest) = rest.split_at_mut(n);
+        let (x2, x3) = rest.split_at_mut(n);
+        for k in first..n {
+            let d = l[k * n + k];
+            let (a0, a1, a2, a3) = (x0[k] / d, x1[k] / d, x2[k] / d, x3[k] / d);
+            (x0[k], x1[k], x2[k], x3[k]) = (a0, a1, a2, a3);
+            let lk = &l[k * n + k + 1..(k + 1) * n];
+            let rows = x0[k + 1..]
+                .iter_mut()
+                .zip(&mut x1[k + 1..])
+                .zip(&mut x2[k + 1..])
+                .zip(&mut x3[k + 1..]);
+            for ((((y0, y1), y2), y3), li) in rows.zip(lk) {
+                *y0 -= li * a0;
+                *y1 -= li * a1;
+                *y2 -= li * a2;
+                *y3 -= li * a3;
+            }
+        }
+    }
+    for col in blocks.into_remainder().chunks_exact_mut(n) {
+        forward_solve(l, n, first, col);
+    }
+}
+
 /// `x ← (I − τvv')x`.
 fn reflect(v: &[f64], tau: f64, x: &mut [f64]) {
     let s = tau * dot(v, x);
@@ -146,7 +235,7 @@ fn reflect(v: &[f64], tau: f64, x: &mut [f64]) {
 }
 
 /// `x ← L⁻¹x` for the column-major lower-triangular L (n×n), given `x[..first] = 0`.
-fn forward_solve(l: &[f64], n: usize, first: usize, x: &mut [f64]) {
+pub(super) fn forward_solve(l: &[f64], n: usize, first: usize, x: &mut [f64]) {
     for k in first..n {
         let xk = x[k] / l[k * n + k];
         x[k] = xk;
@@ -163,5 +252,184 @@ fn back_solve_transposed(l: &[f64], n: usize, x: &mut [f64]) {
     for k in (0..n).rev() {
         let s = x[k] - dot(&l[k * n + k + 1..(k + 1) * n], &x[k + 1..]);
         x[k] = s / l[k * n + k];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{ActiveSet, ActiveSetSettings, QpData};
+    use super::{forward_solve, forward_solve_columns};
+
+    /// Uniform in (−1, 1), a fixed LCG (tests must not depend on a crate's RNG stream).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        }
+    }
+
+    /// A random SPD H = F'F + I (n×n, column-major).
+    fn spd(n: usize, rng: &mut Lcg) -> Vec<f64> {
+        let f: Vec<f64> = (0..n * n).map(|_| rng.next()).collect();
+        let mut h = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                h[j * n + i] = (0..n).map(|k| f[i * n + k] * f[j * n + k]).sum::<f64>();
+            }
+            h[i * n + i] += 1.0;
+        }
+        h
+    }
+
+    #[test]
+    fn four_column_forward_solve_is_bit_identical_to_one_column_at_a_time() {
+        let n = 11;
+        let mut rng = Lcg(7);
+        let mut l = vec![0.0; n * n];
+        for c in 0..n {
+            l[c * n + c] = 1.5 + rng.next();
+            for r in c + 1..n {
+                l[c * n + r] = rng.next();
+            }
+        }
+        for first in [0, 3] {
+            // 7 columns: one block of four and a remainder of three.
+            let mut x: Vec<f64> = (0..7 * n).map(|_| rng.next()).collect();
+            for col in x.chunks_exact_mut(n) {
+                col[..first].fill(0.0);
+            }
+            let mut one = x.clone();
+            for col in one.chunks_exact_mut(n) {
+                forward_solve(&l, n, first, col);
+            }
+            forward_solve_columns(&l, n, first, &mut x);
+            assert!(
+                x.iter().zip(&one).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "first = {first}"
+            );
+        }
+    }
+
+    #[test]
+    fn factors_from_the_qr_are_goldfarb_idnani_factors_of_the_working_set() {
+        let (n, m) = (9, 6);
+        let mut rng = Lcg(42);
+        let h = spd(n, &mut rng);
+        let g: Vec<f64> = (0..n).map(|_| rng.next()).collect();
+        let a: Vec<f64> = (0..m * n).map(|_| rng.next()).collect();
+        let row_len: Vec<usize> = (0..m).map(|r| n - r).collect();
+        let mut a_masked = a.clone();
+        for r in 0..m {
+            a_masked[r * n + row_len[r]..(r + 1) * n].fill(0.0);
+        }
+        let (lb, ub) = (vec![-0.1; n], vec![0.2; n]);
+        let (lba, uba) = (vec![-0.3; m], vec![0.4; m]);
+        let qp = QpData {
+            h: &h,
+            g: &g,
+            lb: &lb,
+            ub: &ub,
+            a: &a_masked,
+            lba: &lba,
+            uba: &uba,
+            row_len: &row_len,
+        };
+        // Working set: bounds 2 (lower) and 5 (upper), rows 0 (upper), 3 and 4 (lower).
+        let ws = [(2, 1.0), (5, -1.0), (n, -1.0), (n + 3, 1.0), (n + 4, 1.0)];
+        let q = ws.len();
+        let mut s = ActiveSet::new(n, m, ActiveSetSettings::default());
+        assert!(s.factorise(&qp));
+        for (i, &(c, side)) in ws.iter().enumerate() {
+            s.active[i] = c;
+            s.side[i] = side;
+            s.state[c] = if side > 0.0 { 1 } else { -1 };
+        }
+        s.q = q;
+        assert!(s.factor_normals(&qp));
+        s.factors_from_qr();
+        let normal = |c: usize, side: f64| -> Vec<f64> {
+            let mut v = vec![0.0; n];
+            if c < n {
+                v[c] = side;
+            } else {
+                for k in 0..n {
+                    v[k] = side * a_masked[(c - n) * n + k];
+                }
+            }
+            v
+        };
+        let col = |k: usize| &s.j[k * n..(k + 1) * n];
+        // J'HJ = I.
+        for p in 0..n {
+            for r in 0..n {
+                let hj: Vec<f64> = (0..n)
+                    .map(|i| (0..n).map(|k| h[k * n + i] * col(r)[k]).sum())
+                    .collect();
+                let v: f64 = col(p).iter().zip(&hj).map(|(x, y)| x * y).sum();
+                let want = if p == r { 1.0 } else { 0.0 };
+                assert!((v - want).abs() < 1e-12, "J'HJ[{p}][{r}] = {v}");
+            }
+        }
+        // J'N = [R; 0] with R upper triangular as stored.
+        for (i, &(c, side)) in ws.iter().enumerate() {
+            let nv = normal(c, side);
+            for p in 0..n {
+                let v: f64 = col(p).iter().zip(&nv).map(|(x, y)| x * y).sum();
+                let want = if p <= i { s.r[i * n + p] } else { 0.0 };
+                assert!((v - want).abs() < 1e-12, "(J'N)[{p}][{i}] = {v} vs {want}");
+            }
+        }
+        // The working-set minimiser from these factors against a dense KKT solve.
+        s.solve_working_set(&qp);
+        let dim = n + q;
+        let mut kkt = vec![vec![0.0; dim + 1]; dim];
+        for i in 0..n {
+            for k in 0..n {
+                kkt[i][k] = h[k * n + i];
+            }
+            kkt[i][dim] = -g[i];
+        }
+        for (j, &(c, side)) in ws.iter().enumerate() {
+            let nv = normal(c, side);
+            for i in 0..n {
+                kkt[i][n + j] = -nv[i];
+                kkt[n + j][i] = nv[i];
+            }
+            kkt[n + j][dim] = s.bound_of(&qp, c, side);
+        }
+        let sol = gauss(kkt);
+        for i in 0..n {
+            assert!((s.x[i] - sol[i]).abs() < 1e-10, "x[{i}]");
+        }
+        for j in 0..q {
+            assert!((s.lambda[j] - sol[n + j]).abs() < 1e-10, "λ[{j}]");
+        }
+    }
+
+    /// Gaussian elimination with partial pivoting on an augmented matrix.
+    fn gauss(mut m: Vec<Vec<f64>>) -> Vec<f64> {
+        let dim = m.len();
+        for k in 0..dim {
+            let p = (k..dim)
+                .max_by(|&a, &b| m[a][k].abs().total_cmp(&m[b][k].abs()))
+                .unwrap();
+            m.swap(k, p);
+            for r in k + 1..dim {
+                let f = m[r][k] / m[k][k];
+                for c in k..=dim {
+                    m[r][c] -= f * m[k][c];
+                }
+            }
+        }
+        let mut x = vec![0.0; dim];
+        for k in (0..dim).rev() {
+            let s: f64 = (k + 1..dim).map(|c| m[k][c] * x[c]).sum();
+            x[k] = (m[k][dim] - s) / m[k][k];
+        }
+        x
     }
 }

@@ -408,6 +408,53 @@ fn stage_problem_entry_point_matches_the_mpc_path() {
     assert!((sol.objective + 5000.0 - r.objective).abs() <= 1e-6 * r.objective);
 }
 
+/// The automatic penalty on a scalar stage problem, against the formula written out by hand:
+/// E² = a² + w (β = 1), Q̃ = w/E², ã = a, b̃² = E²b²; ratios Q̃/(1 + ã²) and r/b̃²; ρ = 5·√(product).
+/// The solve at that ρ matches the closed-form unconstrained N = 1 solution.
+#[test]
+fn automatic_penalty_is_the_geometric_mean_of_the_curvature_ratios() {
+    use faer::Mat;
+    use gmpc_mpc::cdal::{AUTO_RHO, StageProblem};
+    let (a, b, w, r, s0, q) = (0.9f64, 0.5f64, 2.0f64, 0.1f64, 1.0f64, -0.4f64);
+    let inf = f64::INFINITY;
+    let sp = StageProblem {
+        A: Mat::from_fn(1, 1, |_, _| a),
+        B: Mat::from_fn(1, 1, |_, _| b),
+        e: vec![0.0],
+        Q: Mat::from_fn(1, 1, |_, _| w),
+        q: vec![q],
+        R: Mat::from_fn(1, 1, |_, _| r),
+        s0: vec![s0],
+        horizon: 1,
+        s_min: vec![-inf],
+        s_max: vec![inf],
+        v_min: vec![-inf],
+        v_max: vec![inf],
+    };
+    let mut solver = Cdal::new_stage(&sp, tight());
+    let sol = solver.solve_stage(&sp).clone();
+    let e2 = a * a + w;
+    let expected = AUTO_RHO * ((w / e2) / (1.0 + a * a) * (r / (e2 * b * b))).sqrt();
+    assert!(
+        (solver.penalty() - expected).abs() <= 1e-14 * expected,
+        "{} vs {expected}",
+        solver.penalty()
+    );
+    // min_v ½w(a s0 + b v)² + q(a s0 + b v) + ½r v²  ⇒  v = −b(w a s0 + q)/(w b² + r).
+    let v = -b * (w * a * s0 + q) / (w * b * b + r);
+    assert_eq!(sol.status, SolveStatus::Solved);
+    assert!((sol.du[0] - v).abs() <= 1e-8, "{} vs {v}", sol.du[0]);
+    // A fixed ρ is used as given.
+    let fixed = Settings {
+        auto_rho: 0.0,
+        rho: 0.37,
+        ..tight()
+    };
+    let mut solver = Cdal::new_stage(&sp, fixed);
+    solver.solve_stage(&sp);
+    assert_eq!(solver.penalty(), 0.37);
+}
+
 #[test]
 fn penalty_adaptation_keeps_the_solution() {
     for p in [afti16(10), random_system(6, 2, 3, 10, 1.1, 11)] {
@@ -448,6 +495,9 @@ fn cstr_successive_linearisation_sparse_and_condensed_paths_agree() {
     let mut tc = 292.0;
     let mut worst = 0.0f64;
     let mut unconverged = Vec::new();
+    let mut penalties = Vec::new();
+    let mut defaults: Option<Cdal> = None;
+    let mut worst_default = 0.0f64;
     for k in 0..30 {
         let kr = k0 * (-er / x[1]).exp();
         let a = [
@@ -488,18 +538,24 @@ fn cstr_successive_linearisation_sparse_and_condensed_paths_agree() {
         };
         p.validate().unwrap();
         let a_sol = active_set(&p);
-        // ρ picked per plant by a short scan, as §2.2 says: 0.01 and 0.1 converge on every
-        // sample, 1 and 10 stall on samples 19–23 (dynamics residual ~2e-4 after 1e5
-        // iterations, first moves up to 4 K off, reported as MaxIterations).
-        let c_sol = Cdal::new(
-            &p,
-            Settings {
-                rho: 0.1,
-                ..tight()
-            },
-        )
-        .solve(&p)
-        .clone();
+        let defaults = defaults.get_or_insert_with(|| Cdal::new(&p, Settings::default()));
+        // The automatic penalty (the default): a fixed ρ = 1 or 10 stalls on samples 19–23
+        // (dynamics residual ~2e-4 after 1e5 iterations, first moves up to 4 K off, reported
+        // as MaxIterations); the automatic one follows the model (ρ ≈ 0.02 there, where the
+        // scaled C_A weight is 0.011) and converges on every sample.
+        let mut cdal = Cdal::new(&p, tight());
+        let c_sol = cdal.solve(&p).clone();
+        penalties.push(cdal.penalty());
+        // The plain defaults (ε = 1e-6, 20 000 iterations, warm-started along the loop):
+        // solved at every sample, first move within 1e-4 of the active set.
+        let d_sol = defaults.solve(&p).clone();
+        assert_eq!(
+            d_sol.status,
+            SolveStatus::Solved,
+            "sample {k}: {:?}",
+            d_sol.info
+        );
+        worst_default = worst_default.max(rel_err(&d_sol.du[..1], &a_sol.du[..1]));
         assert_eq!(a_sol.status, SolveStatus::Solved, "sample {k}");
         let e = rel_err(&c_sol.du[..1], &a_sol.du[..1]);
         if c_sol.status == SolveStatus::Solved {
@@ -526,6 +582,15 @@ fn cstr_successive_linearisation_sparse_and_condensed_paths_agree() {
         "max relative first-move difference {worst:.2e}"
     );
     assert!(unconverged.is_empty(), "{unconverged:?}");
+    assert!(
+        worst_default <= 1e-4,
+        "defaults: first-move difference {worst_default:.2e}"
+    );
+    // The penalty followed the model: at the start ρ ≥ 1/4, in the unstable region ≤ 1/20
+    // (where any fixed ρ ≥ 0.3 stalls).
+    eprintln!("automatic penalties {penalties:.3?}");
+    let lo = penalties.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(penalties[0] >= 0.25 && lo <= 0.05, "{penalties:?}");
     // The loop tracks the ramp: C_A well below its start after 30 samples.
     assert!(x[0] < 6.0, "C_A = {}", x[0]);
 }

@@ -37,8 +37,12 @@ fn closed_loop(mut p: MpcProblem, samples: usize, settings: Settings) -> (usize,
 fn dynamics_moves_cut_the_sweeps_on_afti16_and_keep_the_solution() {
     // The moves were made for the Nesterov multiplier step (the default); with Anderson
     // acceleration (`Settings::anderson()`) they cut the sweeps only 15 658 → 11 912.
+    // Measured at the fixed ρ = 1 they were made for; with the automatic penalty (ρ ≈ 0.6
+    // here) they cut the sweeps 121 365 → 46 443.
     let settings = |dynamics_moves| Settings {
         dynamics_moves,
+        auto_rho: 0.0,
+        rho: 1.0,
         ..Settings::default()
     };
     let (off, err_off) = closed_loop(afti16(10), 60, settings(false));

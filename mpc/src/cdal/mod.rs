@@ -52,6 +52,17 @@
 //! rows of the cost-weighted (output) coordinates, whose multipliers are the slow dual mode at
 //! a uniform penalty.
 //!
+//! **Automatic penalty** (`Settings::auto_rho`, on by default): ρ = 5 × the data's penalty
+//! scale √(λ_min·λ_max) of the per-coordinate ratios cost curvature / penalty curvature
+//! (Q̃_jj/(1 + a_j) for a weighted state, R_jj/b_j for an input; `StageData::penalty_scale`),
+//! recomputed at every solve. Why: a fixed ρ had to be picked per plant — on the CSTR's
+//! successive linearisation any ρ ≥ 0.3 stalls in the open-loop-unstable samples (where the
+//! scaled C_A weight drops to 0.011), while AFTI-16 and the mass–spring chains want ρ ≈ 1.
+//! The automatic ρ follows the model (CSTR 0.30 at the start → 0.015 in the unstable region;
+//! AFTI-16 ≈ 0.6; mass–spring ≈ 0.7) and every loop converges with the defaults
+//! (BENCHMARKS.md, "CDAL: automatic penalty"). It is a continuous function of the model and
+//! the weights only — for a fixed model a constant, which the generated C takes as its `RHO`.
+//!
 //! **Dynamics-consistent moves** (`dynamics_moves`, off by default): after the sweeps, one
 //! pass over the inputs moving v_{k,j} together with the states it drives (the impulse
 //! response Ã^m b̃_j, precomputed per load: N·nv·ns numbers, no factorisation), so no dynamics
@@ -68,8 +79,8 @@
 //! T = 10, but they cost ≈ 1.3 sweeps per pass, lose at T = 20 on the harness problem
 //! (median 4.2 vs 2.3 ms), fail to converge at T = 50 (impulse responses growing like
 //! 1.31^m) and triple the time on the well-conditioned mass–spring chains, hence off by
-//! default. Measured and not kept: ρ ∈ {0.1 … 100} (ρ = 1 best; larger ρ stalls the inner
-//! descent, with or without the moves), more inner sweeps or passes per multiplier step,
+//! default. Measured and not kept: a fixed ρ ∈ {0.1 … 100} (ρ = 1 best on AFTI-16; larger ρ
+//! stalls the inner descent, with or without the moves; superseded by the automatic ρ), more inner sweeps or passes per multiplier step,
 //! symmetric sweep order, exact stage-block updates (the within-stage coupling is not the
 //! bottleneck), adaptive restart factors η ∈ {0, 1, 1.2, 2} (no better; never restarting
 //! diverges), multiplier estimates from the adjoint recursion (diverges), starting the moves
@@ -124,8 +135,13 @@ use std::time::Instant;
 /// CDAL settings, each with its default.
 #[derive(Clone, Copy, Debug)]
 pub struct Settings {
-    /// Augmented-Lagrangian penalty ρ on the scaled dynamics residual (default 1.0).
+    /// Augmented-Lagrangian penalty ρ on the scaled dynamics residual when `auto_rho` is 0
+    /// (default 1.0).
     pub rho: f64,
+    /// Automatic penalty: ρ = `auto_rho` × the data's penalty scale
+    /// (`StageData::penalty_scale`, recomputed at every solve from the scaled model and
+    /// weights); 0 = the fixed `rho` (default AUTO_RHO).
+    pub auto_rho: f64,
     /// Outer (multiplier) iteration budget (default 20 000).
     pub max_iter: usize,
     /// Coordinate sweeps per outer iteration before the multiplier step (default 1; 2 with
@@ -173,7 +189,20 @@ pub struct Settings {
     pub anderson_safeguard: f64,
 }
 
+/// The default multiple of the penalty scale (`Settings::auto_rho`).
+pub const AUTO_RHO: f64 = 5.0;
+
 impl Settings {
+    /// The penalty ρ these settings give for data of penalty scale `scale`: `auto_rho` ×
+    /// `scale` kept in [1e-8, 1e8] when `auto_rho` is finite and positive, else the fixed `rho`.
+    pub fn penalty(&self, scale: f64) -> f64 {
+        if self.auto_rho > 0.0 && self.auto_rho.is_finite() {
+            (self.auto_rho * scale).clamp(1e-8, 1e8)
+        } else {
+            self.rho
+        }
+    }
+
     /// The defaults with Anderson acceleration (memory 20, safeguard 1.5, two sweeps per
     /// outer iteration): 3–15× fewer sweeps on AFTI-16 (BENCHMARKS.md, "CDAL with Anderson
     /// acceleration"), but not the default, because the returned iterate is far less smooth in
@@ -195,6 +224,7 @@ impl Default for Settings {
     fn default() -> Self {
         Self {
             rho: 1.0,
+            auto_rho: AUTO_RHO,
             max_iter: 20_000,
             inner_sweeps: 1,
             max_inner_sweeps: 1,
@@ -350,6 +380,12 @@ impl Cdal {
         sweep::residuals(d, &self.s, &self.v, &mut self.r);
     }
 
+    /// The penalty ρ the last solve started from (the fixed `rho`, or the automatic one of the
+    /// loaded data; penalty adaptation may have changed it during the solve).
+    pub fn penalty(&self) -> f64 {
+        self.settings.penalty(self.data.penalty_scale)
+    }
+
     /// Anderson steps of the last solve: (extrapolated, rejected by the safeguard).
     pub fn anderson_counts(&self) -> (usize, usize) {
         (self.anderson.extrapolated, self.anderson.rejected)
@@ -431,7 +467,7 @@ impl Cdal {
     /// The outer loop of §2.2 step 4 on the loaded, initialised workspace.
     fn iterate(&mut self) -> Outcome {
         let set = self.settings;
-        let mut rho = set.rho;
+        let mut rho = set.penalty(self.data.penalty_scale);
         let (mut t, mut c_prev) = (1.0f64, f64::INFINITY);
         let (mut best_c, mut sweeps) = (f64::INFINITY, 0usize);
         let mut next_kkt = 0usize;

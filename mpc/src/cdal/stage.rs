@@ -158,6 +158,9 @@ pub(crate) struct StageData {
     pub scale: Vec<f64>,
     /// Squared column norms a_j of Ã and b_j of B̃.
     pub a_sq: Vec<f64>,
+    /// The data's penalty scale √(λ_min·λ_max) of the coordinate curvature ratios (see
+    /// [`StageData::penalty_scale`]); the automatic ρ is a fixed multiple of it.
+    pub penalty_scale: f64,
     pub b_sq: Vec<f64>,
     /// Impulse responses Ã^m b̃_j (m = 0…N−1): `impulse[(m·nv + j)·ns + i]` (the state
     /// directions of the dynamics-consistent moves, `sweep.rs`).
@@ -197,6 +200,7 @@ impl StageData {
             soft_q: vec![0.0; ns],
             scale: vec![1.0; ns],
             a_sq: vec![0.0; ns],
+            penalty_scale: 1.0,
             b_sq: vec![0.0; ns.max(nu)],
             impulse: vec![0.0; p.horizon * nu * ns],
             impulse_curv: vec![0.0; p.horizon * nu],
@@ -352,7 +356,39 @@ impl StageData {
         for j in 0..nu {
             self.b_sq[j] = self.B.col(j).map(|(_, v)| v * v).sum();
         }
+        self.penalty_scale = self.penalty_scale();
         self.impulse_responses();
+    }
+
+    /// The penalty scale of the scaled data: for each coordinate the ratio of its cost
+    /// curvature to its penalty curvature per unit ρ — Q̃_jj / (1 + a_j) for a weighted state
+    /// (its rows r_{k−1} and r_k), R_jj / b_j for an input —, and of the positive ratios
+    /// √(min · max), the geometric mean of the extremes (1 if no ratio is positive).
+    ///
+    /// Why: ρ well above every ratio makes the coordinate descent see mostly the penalty (the
+    /// cost-carrying null-space direction of the dynamics then converges slowly, the stall of
+    /// the CSTR's unstable samples at ρ = 1, where Q̃ of C_A is 0.011), ρ well below makes the
+    /// multiplier iteration slow; the geometric mean is the classical balance of the two
+    /// extremes (as √(λ_min·λ_max) for ADMM). It is invariant under scaling the cost
+    /// together with ρ only approximately (E contains β·Q_jj), and continuous in the data, so
+    /// the iterates stay smooth in the data.
+    fn penalty_scale(&self) -> f64 {
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        let mut take = |x: f64| {
+            if x > 0.0 && x.is_finite() {
+                lo = lo.min(x);
+                hi = hi.max(x);
+            }
+        };
+        for j in 0..self.ns {
+            take(self.Q.get(j, j) / (1.0 + self.a_sq[j]));
+        }
+        for j in 0..self.nv {
+            if self.b_sq[j] > 0.0 {
+                take(self.R.get(j, j) / self.b_sq[j]);
+            }
+        }
+        if hi > 0.0 { (lo * hi).sqrt() } else { 1.0 }
     }
 
     /// Fills `impulse`, `impulse_curv`, `weighted_coords` and `bounded_coords` from the scaled
@@ -610,6 +646,7 @@ impl StageData {
             soft_q: vec![0.0; ns],
             scale: vec![1.0; ns],
             a_sq: vec![0.0; ns],
+            penalty_scale: 1.0,
             b_sq: vec![0.0; ns.max(nv)],
             impulse: vec![0.0; p.horizon * nv * ns],
             impulse_curv: vec![0.0; p.horizon * nv],

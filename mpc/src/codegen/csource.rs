@@ -112,7 +112,7 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
     }
     let _ = writeln!(
         h,
-        " *\n * Solver: CDAL, {} stage coordinates and {} inputs per stage, rho = {}, at most {}\n\
+        " *\n * Solver: CDAL, {} stage coordinates and {} inputs per stage, rho = {} ({}), at most {}\n\
          \x20* outer iterations of {} sweep(s), eps_primal = {}, eps_dual = {}, restart = {},\n\
          \x20* warm start {}, infeasibility test {}, penalty adaptation every {} iterations (0 = off),\n\
          \x20* dynamics-consistent moves {}, multiplier step: {}.\n\
@@ -120,7 +120,16 @@ pub(super) fn header(spec: &ControllerSpec, d: &StageData) -> String {
          \x20* scale factors):",
         d.ns,
         d.nv,
-        double(s.rho),
+        double(s.penalty(d.penalty_scale)),
+        if s.auto_rho > 0.0 && s.auto_rho.is_finite() {
+            format!(
+                "automatic: {} x the data's penalty scale {}",
+                double(s.auto_rho),
+                double(d.penalty_scale)
+            )
+        } else {
+            "fixed".to_string()
+        },
         s.max_iter,
         s.inner_sweeps,
         double(s.eps_primal),
@@ -207,7 +216,13 @@ fn data_section(spec: &ControllerSpec, d: &StageData) -> String {
     let _ = writeln!(o, "#define KKT_INTERVAL {}L", s.kkt_interval);
     let _ = writeln!(o, "#define RHO_ADAPT_INTERVAL {}L", s.rho_adapt_interval);
     let _ = writeln!(o, "#define WARM_START {}", i32::from(s.warm_start));
-    let _ = writeln!(o, "static const double RHO = {};", double(s.rho));
+    // The automatic ρ depends only on the model and weights (`StageData::penalty_scale`),
+    // fixed here: the Rust solver computes the same value at every solve.
+    let _ = writeln!(
+        o,
+        "static const double RHO = {};",
+        double(s.penalty(d.penalty_scale))
+    );
     let _ = writeln!(
         o,
         "static const double EPS_PRIMAL = {};",

@@ -10,7 +10,8 @@
 //! from a fresh solver, and writes `{solver, form, solve_time_s, iters, ok, V}`. Times are the
 //! solvers' own in-process measurements of `solve`.
 //!
-//! SOLVER: `cdal` (sparse; `iters` = coordinate sweeps), `active-set` (condensed; `iters` =
+//! SOLVER: `cdal` (sparse; `iters` = coordinate sweeps; `cdal-aa` with Anderson
+//! acceleration, `cdal-fixed` with the fixed ρ = 1), `active-set` (condensed; `iters` =
 //! working-set changes) or `clarabel` (sparse IPM + polish). Problems whose z is
 //! `[x; u_prev]` with v = Δu (AFTI-16) map onto [`MpcProblem`] with Cd = I, Wy = CᵀQyC and
 //! the reference lifted to x-space; the others (the mass–spring chain, v = u) are solved as a
@@ -133,13 +134,23 @@ fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 4 {
         eprintln!(
-            "usage: qpbench cdal|cdal-aa|active-set|clarabel PROBLEM.json OUT.json [REPEATS] [EPS]"
+            "usage: qpbench cdal|cdal-aa|cdal-fixed|active-set|clarabel PROBLEM.json OUT.json [REPEATS] [EPS]"
         );
         return ExitCode::from(2);
     }
-    // `cdal-aa`: CDAL with Anderson acceleration (`Settings::anderson()`).
+    // `cdal-aa`: CDAL with Anderson acceleration (`Settings::anderson()`); `cdal-fixed`: CDAL
+    // with the fixed ρ = 1 instead of the automatic penalty.
     let (solver, cdal_base, anderson) = match args[1].as_str() {
         "cdal-aa" => ("cdal", Settings::anderson(), true),
+        // The fixed penalty ρ = 1 of before the automatic one (A/B).
+        "cdal-fixed" => (
+            "cdal",
+            Settings {
+                auto_rho: 0.0,
+                ..Settings::default()
+            },
+            false,
+        ),
         other => (other, Settings::default(), false),
     };
     let repeats: usize = args.get(4).map_or(3, |s| s.parse().expect("REPEATS"));
@@ -147,7 +158,11 @@ fn main() -> ExitCode {
     let text = std::fs::read_to_string(&args[2]).expect("problem file");
     let d: Value = serde_json::from_str(&text).expect("JSON");
     let seq = build(&d);
+    // `CDAL_KAPPA` overrides the automatic penalty's multiple (`Settings::auto_rho`; scans).
+    let auto_rho =
+        std::env::var("CDAL_KAPPA").map_or(cdal_base.auto_rho, |v| v.parse().expect("CDAL_KAPPA"));
     let cdal_settings = Settings {
+        auto_rho,
         eps_primal: eps,
         eps_dual: eps,
         ..cdal_base

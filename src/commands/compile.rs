@@ -1,13 +1,26 @@
-//! `gmpc compile --emit STAGE FILE [--process NAME]`: runs the pipeline up to a stage and prints
-//! that stage's stable text dump: the front end's canonical syntax tree (`ast`), the flat model
-//! (`flat`), the classified DAE (`dae`), the incidence of the residuals in the unknowns
-//! (`incidence`) and the block lower-triangular order (`blt`).
+//! `gmpc compile --emit STAGE FILE [--process NAME] [-v]`: runs the pipeline up to a stage and
+//! prints that stage's stable text dump: the front end's canonical syntax tree (`ast`), the flat
+//! model (`flat`), the classified DAE (`dae`), the incidence of the residuals in the unknowns
+//! (`incidence`), the block lower-triangular order (`blt`) and the DAE a run integrates
+//! (`hoisted`).
+//!
+//! `dae` is the DAE as lowered from the flat model: structural, no numerics, before index
+//! reduction and before hoisting, so that it shows the model as written. Every run command
+//! (`simulate`, `linearize`, `study`, `codegen`) then solves the parameter-only unknowns once
+//! and fixes them (hoisting, `gmpc_runtime::hoist_for_run`); `hoisted` shows that DAE (index
+//! reduced, each hoisted unknown's residual `z - value`), which takes the numerical solve of the
+//! parameter-only blocks. `-v` says how many unknowns are hoisted ("hoisted N of M unknowns (K
+//! parameter blocks)", on stderr; stages from `dae` on): for `hoisted` what the solve did, for
+//! the structural stages the count of parameter-only unknowns a run would hoist (the same
+//! count: hoisting solves exactly the parameter-only BLT blocks).
 
 use super::check::load;
 use crate::render::{self, Format};
+use gmpc_compiler::flat::Procedure;
 use gmpc_lang::SourceMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::{Duration, Instant};
 
 /// The stage whose output is printed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -22,6 +35,8 @@ pub enum Emit {
     Incidence,
     /// The block lower-triangular order of the unknowns.
     Blt,
+    /// The DAE a run integrates: index reduced, parameter-only unknowns solved and fixed.
+    Hoisted,
 }
 
 /// Arguments of `gmpc compile`.
@@ -38,6 +53,51 @@ pub struct CompileArgs {
     /// How to print diagnostics.
     #[arg(long, value_enum, default_value_t = Format::Human)]
     pub format: Format,
+    /// Say how many unknowns a run hoists (stderr; stages from `dae` on).
+    #[arg(short, long)]
+    pub verbose: bool,
+}
+
+/// What hoisting does to a DAE: `unknowns` of its `of` unknowns (states and algebraics) are
+/// parameter-only, in `blocks` BLT blocks; `enabled` is false under
+/// `HoistParameterEquations := FALSE` (then nothing is hoisted).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Hoisting {
+    pub unknowns: usize,
+    pub of: usize,
+    pub blocks: usize,
+    pub enabled: bool,
+}
+
+impl std::fmt::Display for Hoisting {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.enabled {
+            write!(
+                f,
+                "hoisted {} of {} unknowns ({} parameter blocks)",
+                self.unknowns, self.of, self.blocks
+            )
+        } else {
+            write!(
+                f,
+                "hoisted 0 of {} unknowns ({} := FALSE; {} are parameter-only in {} blocks)",
+                self.of,
+                gmpc_runtime::HOIST_KEY,
+                self.unknowns,
+                self.blocks
+            )
+        }
+    }
+}
+
+/// The wall time of the compile stages of a run command and what hoisting did.
+#[derive(Clone, Copy, Debug)]
+pub struct Compiled {
+    /// Reading the files, parsing and compiling to the DAE.
+    pub compile: Duration,
+    /// Solving the parameter-only blocks and re-analysing the hoisted DAE.
+    pub hoist: Duration,
+    pub hoisting: Hoisting,
 }
 
 /// Runs `gmpc compile`.
@@ -76,6 +136,9 @@ fn emit_compiled(args: &CompileArgs, stage: Emit) -> ExitCode {
         }
     };
     let process = args.process.as_deref();
+    if stage == Emit::Hoisted {
+        return emit_hoisted(args, &lib);
+    }
     let result = flatten::flatten(&lib, process).and_then(|mut flat| {
         let units = flatten::check_units(&mut flat);
         if units.iter().any(gmpc_lang::Diagnostic::is_error) {
@@ -84,13 +147,19 @@ fn emit_compiled(args: &CompileArgs, stage: Emit) -> ExitCode {
         if stage == Emit::Flat {
             return Ok((emit::flat(&flat, lib.sources()), units));
         }
-        let (system, _, mut warnings) = dae::lower(flat)?;
+        let (system, procedure, mut warnings) = dae::lower(flat)?;
         warnings.extend(units);
         if stage == Emit::Dae {
+            if args.verbose {
+                verbose_dae_hoisting(&system, &procedure);
+            }
             return Ok((emit::dae(&system, lib.sources()), warnings));
         }
         let (system, analysis, notes) = dae::analyze_or_reduce(system)?;
         warnings.extend(notes);
+        if args.verbose {
+            eprintln!("{}", structural_hoisting(&system, &analysis, &procedure));
+        }
         let text = if stage == Emit::Incidence {
             emit::incidence(&system, &analysis)
         } else {
@@ -115,13 +184,97 @@ fn emit_compiled(args: &CompileArgs, stage: Emit) -> ExitCode {
     }
 }
 
+/// `-v` for `--emit dae`: the lowered DAE is analysed (index reduction included) only to count
+/// its parameter-only unknowns; a DAE that fails the analysis has no count (the later stages
+/// report why).
+fn verbose_dae_hoisting(system: &gmpc_compiler::dae::DaeSystem, procedure: &Procedure) {
+    match gmpc_compiler::dae::analyze_or_reduce(system.clone()) {
+        Ok((reduced, analysis, _)) => {
+            eprintln!("{}", structural_hoisting(&reduced, &analysis, procedure));
+        }
+        Err(_) => {
+            eprintln!("hoisting: not counted (the DAE does not pass the structural analysis)")
+        }
+    }
+}
+
+/// The parameter-only unknowns of `dae` (structure `analysis`) a run of `procedure` hoists,
+/// counted without solving them.
+fn structural_hoisting(
+    dae: &gmpc_compiler::dae::DaeSystem,
+    analysis: &gmpc_compiler::dae::Analysis,
+    procedure: &Procedure,
+) -> Hoisting {
+    let blocks = gmpc_compiler::dae::parameter_blocks(dae, analysis);
+    Hoisting {
+        unknowns: blocks.n_unknowns(),
+        of: dae.n_unknowns(),
+        blocks: blocks.blocks.len(),
+        // An invalid switch value is reported by the run commands.
+        enabled: gmpc_runtime::hoisting_enabled(procedure).unwrap_or(true),
+    }
+}
+
+/// `--emit hoisted`: compiles and hoists as a run does, then prints the DAE.
+fn emit_hoisted(args: &CompileArgs, lib: &gmpc_compiler::Library) -> ExitCode {
+    let emit = |diagnostics: &[gmpc_lang::Diagnostic]| {
+        render::emit(lib.sources(), diagnostics, args.format).is_ok()
+    };
+    let compiled = match gmpc_compiler::compile(lib, args.process.as_deref()) {
+        Ok(c) => c,
+        Err(diagnostics) => {
+            return if emit(&diagnostics) {
+                ExitCode::from(1)
+            } else {
+                ExitCode::from(2)
+            };
+        }
+    };
+    if !emit(&compiled.warnings) {
+        return ExitCode::from(2);
+    }
+    match hoist(compiled) {
+        Ok((compiled, hoisting)) => {
+            if args.verbose {
+                eprintln!("{hoisting}");
+            }
+            print!("{}", gmpc_compiler::emit::dae(&compiled.dae, lib.sources()));
+            ExitCode::SUCCESS
+        }
+        Err(diagnostics) => {
+            if emit(&diagnostics) {
+                ExitCode::from(1)
+            } else {
+                ExitCode::from(2)
+            }
+        }
+    }
+}
+
 /// The shared front of every command that runs a model: loads `file` with its `USE`d files,
-/// compiles `process`, and renders the diagnostics (warnings included). `Err` is the exit code
-/// to return: 2 when the file cannot be read, 1 when the model has errors.
+/// compiles `process`, hoists its parameter-only equations ([`hoist_parameter_equations`]) and
+/// renders the diagnostics (warnings included). `Err` is the exit code to return: 2 when the
+/// file cannot be read, 1 when the model has errors.
 pub fn compile_file(
     file: &std::path::Path,
     process: Option<&str>,
 ) -> Result<(gmpc_compiler::Library, gmpc_compiler::CompiledProcess), ExitCode> {
+    compile_file_timed(file, process).map(|(lib, compiled, _)| (lib, compiled))
+}
+
+/// [`compile_file`] with the wall time of its stages and what hoisting did (`gmpc simulate -v`).
+pub fn compile_file_timed(
+    file: &std::path::Path,
+    process: Option<&str>,
+) -> Result<
+    (
+        gmpc_compiler::Library,
+        gmpc_compiler::CompiledProcess,
+        Compiled,
+    ),
+    ExitCode,
+> {
+    let started = Instant::now();
     let lib = load_library(file).map_err(|message| {
         eprintln!("error: {message}");
         ExitCode::from(2)
@@ -129,8 +282,14 @@ pub fn compile_file(
     match gmpc_compiler::compile(&lib, process) {
         Ok(compiled) => {
             emit_human(&lib, &compiled.warnings);
-            let compiled = hoist_parameter_equations(&lib, compiled)?;
-            Ok((lib, compiled))
+            let compile = started.elapsed();
+            let (compiled, hoisting) = hoist_with_report(&lib, compiled)?;
+            let times = Compiled {
+                compile,
+                hoist: started.elapsed() - compile,
+                hoisting,
+            };
+            Ok((lib, compiled, times))
         }
         Err(diagnostics) => {
             emit_human(&lib, &diagnostics);
@@ -145,13 +304,37 @@ pub fn compile_file(
 /// run's initialisation failure; `Err` is the exit code 1.
 pub fn hoist_parameter_equations(
     lib: &gmpc_compiler::Library,
-    mut compiled: gmpc_compiler::CompiledProcess,
+    compiled: gmpc_compiler::CompiledProcess,
 ) -> Result<gmpc_compiler::CompiledProcess, ExitCode> {
+    hoist_with_report(lib, compiled).map(|(compiled, _)| compiled)
+}
+
+/// [`hoist_parameter_equations`] and what it did.
+pub fn hoist_with_report(
+    lib: &gmpc_compiler::Library,
+    compiled: gmpc_compiler::CompiledProcess,
+) -> Result<(gmpc_compiler::CompiledProcess, Hoisting), ExitCode> {
+    hoist(compiled).map_err(|diagnostics| {
+        emit_human(lib, &diagnostics);
+        ExitCode::from(1)
+    })
+}
+
+/// Hoisting as a run does it, or the diagnostics that stop the run.
+fn hoist(
+    mut compiled: gmpc_compiler::CompiledProcess,
+) -> Result<(gmpc_compiler::CompiledProcess, Hoisting), Vec<gmpc_lang::Diagnostic>> {
+    let of = compiled.dae.n_unknowns();
     let hoisted =
         gmpc_runtime::hoist_for_run(&compiled.dae, &compiled.structure, &compiled.procedure);
-    let dae = match hoisted {
-        Ok(Some((dae, _))) => dae,
-        Ok(None) => return Ok(compiled),
+    let (dae, report) = match hoisted {
+        Ok(Some(x)) => x,
+        Ok(None) => {
+            let mut off =
+                structural_hoisting(&compiled.dae, &compiled.structure, &compiled.procedure);
+            off.enabled = false;
+            return Ok((compiled, off));
+        }
         Err(e) => {
             let d = super::simulate::run_diagnostic(&e, compiled.dae.span);
             let d = match e {
@@ -162,21 +345,22 @@ pub fn hoist_parameter_equations(
                 )),
                 _ => d,
             };
-            emit_human(lib, &[d]);
-            return Err(ExitCode::from(1));
+            return Err(vec![d]);
         }
     };
-    match gmpc_compiler::dae::analyze(&dae) {
-        Ok(structure) => {
-            compiled.dae = dae;
-            compiled.structure = structure;
-            Ok(compiled)
-        }
-        Err(diagnostics) => {
-            emit_human(lib, &diagnostics);
-            Err(ExitCode::from(1))
-        }
+    let hoisting = Hoisting {
+        unknowns: report.unknowns,
+        of,
+        blocks: report.blocks,
+        enabled: true,
+    };
+    if report.unknowns == 0 {
+        return Ok((compiled, hoisting));
     }
+    let structure = gmpc_compiler::dae::analyze(&dae)?;
+    compiled.dae = dae;
+    compiled.structure = structure;
+    Ok((compiled, hoisting))
 }
 
 /// Renders `diagnostics` of `lib`'s sources for a person, on stderr.

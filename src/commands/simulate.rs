@@ -15,7 +15,7 @@ use gmpc_runtime::{CompiledDae, RunEvent, RunSettings, Trajectory, TrajectoryVie
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// A run that failed (initialisation, integration, schedule).
 const RUN_FAILED: Code = Code("E401");
@@ -60,18 +60,26 @@ pub struct SimulateArgs {
     /// `qp_<controller>_<K>.json` (readable by `gmpc qp`).
     #[arg(long, value_name = "K")]
     pub dump_qp: Option<usize>,
-    /// Print the time taken to write the results and, in closed loop, the per-sample time
-    /// split (linearise, discretise, solve, integrate).
-    #[arg(short, long)]
-    pub verbose: bool,
+    /// Print what hoisting did, the time split of a closed loop (per controller and part:
+    /// linearise, discretise, solve, integrate; median, mean, 95th percentile, maximum, total)
+    /// and where the wall time went (compile, hoisting, initialisation, samples, results
+    /// file). Twice (`-vv`): also every sample's split.
+    #[arg(short, long, action = clap::ArgAction::Count)]
+    pub verbose: u8,
 }
 
 /// Runs `gmpc simulate`.
 pub fn run(args: &SimulateArgs) -> ExitCode {
-    let (lib, compiled) = match super::compile::compile_file(&args.file, args.process.as_deref()) {
-        Ok(x) => x,
-        Err(code) => return code,
-    };
+    let started = Instant::now();
+    let cpu_at_start = SchedStat::now();
+    let (lib, compiled, front) =
+        match super::compile::compile_file_timed(&args.file, args.process.as_deref()) {
+            Ok(x) => x,
+            Err(code) => return code,
+        };
+    if args.verbose > 0 {
+        eprintln!("{}", front.hoisting);
+    }
     let settings = match RunSettings::from_procedure(&compiled.procedure) {
         Ok(s) => s,
         Err(e) => {
@@ -84,12 +92,140 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         Ok(run) => run,
         Err(code) => return code,
     };
+    let writing = Instant::now();
     let failed = write_results(args, &run.outcome, &out) || run.failed;
+    if args.verbose > 0 {
+        let account = Account {
+            front,
+            run: &run.timing,
+            results: writing.elapsed(),
+            total: started.elapsed(),
+            cpu: SchedStat::now()
+                .zip(cpu_at_start)
+                .map(|(end, start)| end.since(start)),
+        };
+        eprint!("{account}");
+    }
     eprintln!("{}", summary(&compiled.dae.name, &run.outcome, run.wall));
     if failed {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+/// Wall time of the stages of [`execute`] (`-v`'s account).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunTiming {
+    /// Compiling the DAE for the runtime (tapes, sparsity).
+    pub model: Duration,
+    /// Configuring the controllers and preparing their linearisations.
+    pub controllers: Duration,
+    /// From the start of the run to the first controller sample (initialisation, the tasks
+    /// before it); `None` without samples.
+    pub before_samples: Option<Duration>,
+    /// From the first sample's start to the last one's end.
+    pub samples: Duration,
+    /// Inside the samples: linearise, discretise and solve of every controller.
+    pub in_controllers: Duration,
+    /// The whole run (`run_with_hook`).
+    pub run: Duration,
+    /// Adding the controller columns to the trajectory.
+    pub columns: Duration,
+    /// The metrics table, `--metrics`, the time split.
+    pub report: Duration,
+}
+
+/// Where the wall time of `gmpc simulate` went, one line per stage; the stages add up to the
+/// total but for `other` (argument parsing, the summary lines, freeing memory).
+struct Account<'a> {
+    front: super::compile::Compiled,
+    run: &'a RunTiming,
+    results: Duration,
+    total: Duration,
+    /// The main thread's time on a CPU and waiting for one (Linux).
+    cpu: Option<SchedStat>,
+}
+
+/// The scheduler's account of the calling thread (`/proc/thread-self/schedstat`, Linux): time
+/// on a CPU and time runnable but waiting for one. Why: on a shared machine the wall time of a
+/// run is its CPU time plus the wait, and the wait lands in whichever part was preempted (the
+/// outliers that put a per-part mean above its median).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SchedStat {
+    on_cpu: Duration,
+    waiting: Duration,
+}
+
+impl SchedStat {
+    /// Now, when the kernel provides it.
+    fn now() -> Option<Self> {
+        let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+        Self::parse(&text)
+    }
+
+    /// `"<ns on a CPU> <ns waiting> <timeslices>"`.
+    fn parse(text: &str) -> Option<Self> {
+        let mut fields = text.split_whitespace().map(str::parse::<u64>);
+        let on_cpu = fields.next()?.ok()?;
+        let waiting = fields.next()?.ok()?;
+        Some(Self {
+            on_cpu: Duration::from_nanos(on_cpu),
+            waiting: Duration::from_nanos(waiting),
+        })
+    }
+
+    fn since(self, start: Self) -> Self {
+        Self {
+            on_cpu: self.on_cpu.saturating_sub(start.on_cpu),
+            waiting: self.waiting.saturating_sub(start.waiting),
+        }
+    }
+}
+
+impl std::fmt::Display for Account<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = self.run;
+        let mut lines: Vec<(&str, Duration)> = vec![
+            ("read, parse, compile", self.front.compile),
+            ("hoisting", self.front.hoist),
+            ("runtime model", r.model),
+            ("controller set-up", r.controllers),
+        ];
+        match r.before_samples {
+            Some(before) => {
+                let after = r.run.saturating_sub(before + r.samples);
+                lines.extend([
+                    ("run up to the first sample", before),
+                    ("samples: controllers", r.in_controllers),
+                    (
+                        "samples: runner between them",
+                        r.samples.saturating_sub(r.in_controllers),
+                    ),
+                    ("run after the last sample", after),
+                    ("controller columns", r.columns),
+                    ("metrics, time split", r.report),
+                ]);
+            }
+            None => lines.push(("run", r.run)),
+        }
+        lines.push(("results file", self.results));
+        let listed: Duration = lines.iter().map(|(_, d)| *d).sum();
+        lines.push(("other", self.total.saturating_sub(listed)));
+        writeln!(f, "wall time (s):")?;
+        for (what, d) in lines {
+            writeln!(f, "  {what:<30} {:>8.4}", d.as_secs_f64())?;
+        }
+        writeln!(f, "  {:<30} {:>8.4}", "total", self.total.as_secs_f64())?;
+        if let Some(c) = self.cpu {
+            writeln!(
+                f,
+                "  main thread: {:.4} s on a CPU, {:.4} s waiting for one (a busy machine)",
+                c.on_cpu.as_secs_f64(),
+                c.waiting.as_secs_f64()
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -101,6 +237,8 @@ pub struct Run {
     pub wall: std::time::Duration,
     /// The run failed (its error is already rendered) or the `--metrics` file was not written.
     pub failed: bool,
+    /// Where the time went.
+    pub timing: RunTiming,
 }
 
 /// Runs `compiled` with `settings`: controllers prepared from `args` (`--dump-qp`), progress
@@ -115,6 +253,8 @@ pub fn execute(
     args: &SimulateArgs,
 ) -> Result<Run, ExitCode> {
     let emit = |diagnostics: &[Diagnostic]| super::compile::emit_human(lib, diagnostics);
+    let mut timing = RunTiming::default();
+    let mut stage = Instant::now();
     let model = match CompiledDae::new(&compiled.dae) {
         Ok(m) => m,
         Err(e) => {
@@ -126,6 +266,8 @@ pub fn execute(
             return Err(ExitCode::from(1));
         }
     };
+    timing.model = stage.elapsed();
+    stage = Instant::now();
     let mut bank = match crate::control::driver::prepare(compiled, args) {
         Ok(b) => b,
         Err(diagnostics) => {
@@ -133,6 +275,7 @@ pub fn execute(
             return Err(ExitCode::from(1));
         }
     };
+    timing.controllers = stage.elapsed();
     let started = Instant::now();
     let planned = gmpc_runtime::planned_end(&compiled.procedure, settings);
     let bar = progress_bar(planned);
@@ -166,14 +309,25 @@ pub fn execute(
     if let Some(e) = &outcome.error {
         emit(&[run_diagnostic(e, compiled.dae.span)]);
     }
+    timing.run = wall;
     let mut failed = outcome.error.is_some();
     if let Some(bank) = &bank {
-        failed |= crate::control::driver::finish(bank, &mut outcome, args);
+        if let Some((first, last)) = bank.sample_span() {
+            timing.before_samples = Some(first.saturating_duration_since(started));
+            timing.samples = last.saturating_duration_since(first);
+            timing.in_controllers = crate::control::report::controller_time(&bank.controllers);
+        }
+        stage = Instant::now();
+        let finished = crate::control::driver::finish(bank, &mut outcome, args);
+        failed |= finished.failed;
+        timing.columns = finished.columns;
+        timing.report = stage.elapsed().saturating_sub(finished.columns);
     }
     Ok(Run {
         outcome,
         wall,
         failed,
+        timing,
     })
 }
 
@@ -234,7 +388,7 @@ fn write_results(args: &SimulateArgs, outcome: &gmpc_runtime::RunOutcome, out: &
             true
         }
         Ok(()) => {
-            if args.verbose {
+            if args.verbose > 0 {
                 eprintln!(
                     "wrote {} rows x {} columns to {} in {:.3} s",
                     table.len(),
@@ -313,4 +467,93 @@ fn progress_bar(end: f64) -> Option<indicatif::ProgressBar> {
         bar.set_style(style);
     }
     Some(bar)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedstat_parses_the_kernel_line_and_refuses_others() {
+        let s = SchedStat::parse("274648609 328903438 92\n").unwrap();
+        assert_eq!(s.on_cpu, Duration::from_nanos(274_648_609));
+        assert_eq!(s.waiting, Duration::from_nanos(328_903_438));
+        let later = SchedStat::parse("300000000 400000000 99").unwrap();
+        let d = later.since(s);
+        assert_eq!(d.on_cpu, Duration::from_nanos(25_351_391));
+        assert_eq!(d.waiting, Duration::from_nanos(71_096_562));
+        assert_eq!(SchedStat::parse(""), None);
+        assert_eq!(SchedStat::parse("12 x 3"), None);
+    }
+
+    /// The value of the account line `what`.
+    fn line(text: &str, what: &str) -> f64 {
+        let l = text
+            .lines()
+            .find(|l| l.trim_start().starts_with(what))
+            .unwrap_or_else(|| panic!("no {what} in {text}"));
+        l.split_whitespace().last().unwrap().parse().unwrap()
+    }
+
+    #[test]
+    fn the_account_adds_up_to_the_total() {
+        let ms = Duration::from_millis;
+        let front = crate::commands::compile::Compiled {
+            compile: ms(10),
+            hoist: ms(4),
+            hoisting: crate::commands::compile::Hoisting {
+                unknowns: 1,
+                of: 2,
+                blocks: 1,
+                enabled: true,
+            },
+        };
+        let run = RunTiming {
+            model: ms(1),
+            controllers: ms(3),
+            before_samples: Some(ms(7)),
+            samples: ms(1000),
+            in_controllers: ms(450),
+            run: ms(1020),
+            columns: ms(12),
+            report: ms(8),
+        };
+        let text = Account {
+            front,
+            run: &run,
+            results: ms(100),
+            total: ms(1200),
+            cpu: None,
+        }
+        .to_string();
+        assert_eq!(line(&text, "samples: controllers"), 0.45);
+        assert_eq!(line(&text, "samples: runner between them"), 0.55);
+        // 1020 − 7 − 1000 ms after the last sample.
+        assert_eq!(line(&text, "run after the last sample"), 0.013);
+        // 1200 − (10 + 4 + 1 + 3 + 1020 + 20 + 100) ms.
+        assert_eq!(line(&text, "other"), 0.042);
+        assert_eq!(line(&text, "total"), 1.2);
+        assert!(!text.contains("main thread"));
+        let open_loop = RunTiming {
+            before_samples: None,
+            ..run
+        };
+        let text = Account {
+            front,
+            run: &open_loop,
+            results: ms(100),
+            total: ms(1200),
+            cpu: Some(SchedStat {
+                on_cpu: ms(900),
+                waiting: ms(300),
+            }),
+        }
+        .to_string();
+        assert_eq!(line(&text, "run "), 1.02);
+        assert!(!text.contains("samples"), "{text}");
+        assert!(
+            text.contains("0.9000 s on a CPU, 0.3000 s waiting"),
+            "{text}"
+        );
+    }
 }

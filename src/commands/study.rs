@@ -531,7 +531,7 @@ fn run_scheme(
         vars: None,
         metrics: None,
         dump_qp: None,
-        verbose: false,
+        verbose: 0,
     };
     let Ok(run) = simulate::execute(&c.lib, &c.process, &settings, &sim_args) else {
         s.error = Some("the run could not start (diagnostics above)".into());

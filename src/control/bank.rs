@@ -102,8 +102,9 @@ pub struct Controller {
     linearizer: Linearizer,
     /// The linearizer's point (slot layout); parameters filled once.
     point: Vec<f64>,
-    /// For each slot of x', x, z: its index in the runtime's `y` (else usize::MAX).
-    y_of_slot: Vec<usize>,
+    /// (slot, index in the runtime's `y`) of every slot of x', x, z the plant measures: the
+    /// copy into `point` at each sample walks only these, not the parameter slots.
+    measured: Vec<(usize, usize)>,
     /// For each input slot: its index in the DAE's inputs.
     input_of_slot: Vec<(usize, usize)>,
     /// Index in `y` of each kept state.
@@ -130,6 +131,8 @@ pub struct Controller {
     activated_at: f64,
     k: usize,
     samples_since_linearisation: usize,
+    /// When the first sample started and the last one ended (`gmpc simulate -v`'s account).
+    first_start: Option<Instant>,
     last_end: Option<Instant>,
     pub records: Vec<SampleRecord>,
     /// Empty records with their buffers, taken by the next samples (see `reserve_samples`).
@@ -243,7 +246,12 @@ impl Controller {
             config,
             linearizer,
             point,
-            y_of_slot,
+            measured: y_of_slot
+                .iter()
+                .enumerate()
+                .filter(|&(_, &i)| i != usize::MAX)
+                .map(|(s, &i)| (s, i))
+                .collect(),
             input_of_slot,
             kept_y,
             cv_y,
@@ -262,6 +270,7 @@ impl Controller {
             activated_at: 0.0,
             k: 0,
             samples_since_linearisation: 0,
+            first_start: None,
             last_end: None,
             records: Vec::new(),
             spare: Vec::new(),
@@ -282,6 +291,11 @@ impl Controller {
             .extend((0..missing).map(|_| SampleRecord::with_capacity(ny, nu)));
     }
 
+    /// When the first sample started and the last one ended, once it sampled.
+    pub fn sample_span(&self) -> Option<(Instant, Instant)> {
+        Some((self.first_start?, self.last_end?))
+    }
+
     /// The next sample time of an active controller.
     pub fn next_sample(&self) -> Option<f64> {
         self.active
@@ -289,10 +303,8 @@ impl Controller {
     }
 
     fn fill_point(&mut self, t: f64, y: &[f64], inputs: &[f64]) {
-        for (s, &i) in self.y_of_slot.iter().enumerate() {
-            if i != usize::MAX {
-                self.point[s] = y[i];
-            }
+        for &(s, i) in &self.measured {
+            self.point[s] = y[i];
         }
         for &(s, i) in &self.input_of_slot {
             self.point[s] = inputs[i];
@@ -512,6 +524,7 @@ impl Controller {
     pub fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
         let t_integrate = self.last_end.map_or(0.0, |e| e.elapsed().as_secs_f64());
         let start = Instant::now();
+        self.first_start.get_or_insert(start);
         self.relinearise_if_due(t, y, inputs)?;
         let t_lin = start.elapsed().as_secs_f64();
         self.load_problem(t, y, inputs)?;
@@ -631,6 +644,12 @@ impl ControllerBank {
             controllers,
             by_flat,
         })
+    }
+
+    /// When the first sample of any controller started and the last one ended.
+    pub fn sample_span(&self) -> Option<(Instant, Instant)> {
+        let spans = self.controllers.iter().filter_map(Controller::sample_span);
+        spans.reduce(|(a0, a1), (b0, b1)| (a0.min(b0), a1.max(b1)))
     }
 
     /// [`Controller::reserve_samples`] for every controller.

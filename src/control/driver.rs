@@ -1,6 +1,7 @@
 //! The glue `gmpc simulate` calls for a PROCESS with CONTROLLERs: configure and prepare the
-//! bank before the run, then add the controller columns, print the metrics table (and `-v`
-//! split), write `--metrics` and warn about solves that hit their iteration limit.
+//! bank before the run, then add the controller columns, print the metrics table (and the `-v`
+//! time split, `-vv` per sample), write `--metrics` and warn about solves that hit their
+//! iteration limit.
 
 use super::bank::ControllerBank;
 use super::config;
@@ -12,6 +13,7 @@ use gmpc_lang::Diagnostic;
 use gmpc_mpc::SolveStatus;
 use gmpc_runtime::RunOutcome;
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 /// The bank for `compiled`'s controllers (`None` without any), or the diagnostics that stop
 /// the run. Warnings are printed by the caller's renderer with the errors.
@@ -79,12 +81,25 @@ fn expected_samples(schedule: Option<&FlatTask>, ts: f64) -> usize {
     }
 }
 
+/// What [`finish`] did.
+pub struct Finished {
+    /// Writing the metrics failed.
+    pub failed: bool,
+    /// Time taken to add the controller columns to the trajectory (a copy of the table).
+    pub columns: Duration,
+}
+
 /// After the run: controller columns, metrics table, `--metrics` file, `-v` split, and the
-/// iteration-limit warning. True when writing the metrics failed.
-pub fn finish(bank: &ControllerBank, outcome: &mut RunOutcome, args: &SimulateArgs) -> bool {
+/// iteration-limit warning.
+pub fn finish(bank: &ControllerBank, outcome: &mut RunOutcome, args: &SimulateArgs) -> Finished {
     let ctrls = &bank.controllers;
+    let started = Instant::now();
     outcome.trajectory = report::with_controller_columns(&outcome.trajectory, ctrls);
-    if args.verbose {
+    let columns = started.elapsed();
+    if args.verbose > 1 {
+        eprint!("{}", report::time_split_per_sample(ctrls));
+    }
+    if args.verbose > 0 {
         eprint!("{}", report::time_split(ctrls));
     }
     eprint!("{}", report::metrics_table(ctrls));
@@ -124,8 +139,14 @@ pub fn finish(bank: &ControllerBank, outcome: &mut RunOutcome, args: &SimulateAr
             .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
         if let Err(e) = gmpc_runtime::write_atomic(path, text.as_bytes()) {
             eprintln!("error: {e}");
-            return true;
+            return Finished {
+                failed: true,
+                columns,
+            };
         }
     }
-    false
+    Finished {
+        failed: false,
+        columns,
+    }
 }

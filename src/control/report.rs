@@ -1,6 +1,7 @@
 //! What a closed-loop run reports besides the plant trajectory: the per-controller CSV columns
 //! (held between samples, like the moves), the control metrics per set-point window, solver
-//! statistics and the per-sample time split.
+//! statistics and the per-sample time split (`-v`: order statistics per part; `-vv`: every
+//! sample).
 //!
 //! Metrics are computed on the sampled measurements (rectangle rule over each sample
 //! interval), which is what the controller saw: per controlled variable and window of constant
@@ -276,8 +277,123 @@ pub fn metrics_table(controllers: &[Controller]) -> String {
     s
 }
 
-/// The `-v` per-sample time split.
+/// Order statistics of one per-sample part, in seconds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PartStats {
+    pub median: f64,
+    pub mean: f64,
+    /// Nearest rank: the smallest value with at least 95 % of the values at or below it.
+    pub p95: f64,
+    pub max: f64,
+    pub total: f64,
+}
+
+impl PartStats {
+    /// The statistics of `values` (sorted in place), `None` when empty. The median of an even
+    /// count is the mean of the two middle values.
+    pub fn of(values: &mut [f64]) -> Option<Self> {
+        let n = values.len();
+        if n == 0 {
+            return None;
+        }
+        values.sort_unstable_by(f64::total_cmp);
+        let median = if n % 2 == 1 {
+            values[n / 2]
+        } else {
+            0.5 * (values[n / 2 - 1] + values[n / 2])
+        };
+        let total: f64 = values.iter().sum();
+        // ceil(0.95 n) in integers: the rank of the 95th percentile, 1-based.
+        let rank = (95 * n).div_ceil(100).max(1);
+        Some(Self {
+            median,
+            mean: total / n as f64,
+            p95: values[rank - 1],
+            max: values[n - 1],
+            total,
+        })
+    }
+}
+
+/// One part of a sample: its name and its seconds in a record.
+type Part = (&'static str, fn(&SampleRecord) -> f64);
+
+/// The parts of a sample in the order they run; `integrate` is the time since the previous
+/// sample of the controller ended (the runner: integration, input restart, rows).
+const PARTS: [Part; 4] = [
+    ("linearise", |r| r.t_linearise),
+    ("discretise", |r| r.t_discretise),
+    ("solve", |r| r.t_solve),
+    ("integrate", |r| r.t_integrate),
+];
+
+/// The `-v` per-sample time split: per controller and part, median, mean, 95th percentile,
+/// maximum (µs) and total (s) over the samples, and the same for the whole sample (the sum of
+/// the parts). Medians are the typical cost; the totals are what adds up to the wall time (a
+/// gap between median and mean is outliers: first samples, re-initialisations, a busy machine).
 pub fn time_split(controllers: &[Controller]) -> String {
+    let mut s = String::new();
+    for c in controllers {
+        split_of_records(&mut s, &c.config.name, &c.records);
+    }
+    s
+}
+
+/// [`time_split`] of one controller's records, appended to `s`.
+fn split_of_records(s: &mut String, name: &str, records: &[SampleRecord]) {
+    use std::fmt::Write;
+    let _ = writeln!(
+        s,
+        "controller {name}: {} samples, time per sample (µs; total in s):",
+        records.len()
+    );
+    let _ = writeln!(
+        s,
+        "  {:<11} {:>10} {:>10} {:>10} {:>11} {:>9}",
+        "part", "median", "mean", "p95", "max", "total"
+    );
+    let mut values = Vec::with_capacity(records.len());
+    let mut row = |part: &str, values: &mut Vec<f64>| {
+        if let Some(p) = PartStats::of(values) {
+            let _ = writeln!(
+                s,
+                "  {:<11} {:>10.2} {:>10.2} {:>10.2} {:>11.2} {:>9.3}",
+                part,
+                1e6 * p.median,
+                1e6 * p.mean,
+                1e6 * p.p95,
+                1e6 * p.max,
+                p.total
+            );
+        }
+    };
+    for (part, f) in PARTS {
+        values.clear();
+        values.extend(records.iter().map(f));
+        row(part, &mut values);
+    }
+    values.clear();
+    values.extend(
+        records
+            .iter()
+            .map(|r| PARTS.iter().map(|(_, f)| f(r)).sum::<f64>()),
+    );
+    row("sample", &mut values);
+}
+
+/// The time spent inside the controllers' samples (linearise, discretise, solve), summed over
+/// every controller and sample.
+pub fn controller_time(controllers: &[Controller]) -> std::time::Duration {
+    let seconds: f64 = controllers
+        .iter()
+        .flat_map(|c| &c.records)
+        .map(|r| r.t_linearise + r.t_discretise + r.t_solve)
+        .sum();
+    std::time::Duration::from_secs_f64(seconds.max(0.0))
+}
+
+/// The `-vv` per-sample table: every sample's time and parts (µs).
+pub fn time_split_per_sample(controllers: &[Controller]) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     for c in controllers {
@@ -370,6 +486,55 @@ mod tests {
         assert!((after[0].overshoot - 0.5).abs() < 1e-15);
         assert!((after[0].iae - 1.5).abs() < 1e-15 && (after[0].ise - 1.25).abs() < 1e-15);
         assert_eq!(after[0].settling_time, Some(2.0));
+    }
+
+    #[test]
+    fn part_stats_by_hand() {
+        // 20 values 1..=20 shuffled: median 10.5, mean 10.5, p95 = the 19th value, max 20.
+        let mut v: Vec<f64> = (1..=20).map(|k| f64::from((k * 7) % 20 + 1)).collect();
+        let p = PartStats::of(&mut v).unwrap();
+        assert_eq!(
+            (p.median, p.mean, p.p95, p.max, p.total),
+            (10.5, 10.5, 19.0, 20.0, 210.0)
+        );
+        // Odd count: the middle value; p95 of 3 values is the largest (rank ceil(2.85) = 3).
+        let mut v = vec![5.0, 1.0, 3.0];
+        let p = PartStats::of(&mut v).unwrap();
+        assert_eq!((p.median, p.p95, p.max), (3.0, 5.0, 5.0));
+        // One outlier moves the mean, not the median.
+        let mut v = vec![1.0; 99];
+        v.push(1001.0);
+        let p = PartStats::of(&mut v).unwrap();
+        assert_eq!((p.median, p.p95), (1.0, 1.0));
+        assert!((p.mean - 11.0).abs() < 1e-12);
+        assert_eq!(PartStats::of(&mut []), None);
+    }
+
+    #[test]
+    fn the_time_split_has_one_row_per_part_and_the_sample_sum() {
+        let recs: Vec<_> = (0..4)
+            .map(|k| SampleRecord {
+                t_linearise: 1e-6 * f64::from(k + 1),
+                t_solve: 2e-6,
+                ..rec(f64::from(k), 0.0, 0.0)
+            })
+            .collect();
+        let mut text = String::new();
+        split_of_records(&mut text, "C", &recs);
+        let row = |name: &str| -> Vec<f64> {
+            let line = text
+                .lines()
+                .find(|l| l.split_whitespace().next() == Some(name))
+                .unwrap_or_else(|| panic!("no {name} row in {text}"));
+            line.split_whitespace()
+                .skip(1)
+                .map(|x| x.parse().unwrap())
+                .collect()
+        };
+        assert_eq!(row("linearise"), vec![2.5, 2.5, 4.0, 4.0, 0.0]);
+        assert_eq!(row("solve"), vec![2.0, 2.0, 2.0, 2.0, 0.0]);
+        assert_eq!(row("sample"), vec![4.5, 4.5, 6.0, 6.0, 0.0]);
+        assert!(text.contains("4 samples"), "{text}");
     }
 
     #[test]

@@ -1,0 +1,151 @@
+//! No allocation in the flash SL-MPC loop after the first sample (issue 7): the controller
+//! bank's `SampleHook::sample` on the flash drum (`examples/flash.gpm`, `FlashSLMPC`, the DAE
+//! hoisted as `gmpc simulate` hoists it, the 112-unknown drum block in the linearizer) is
+//! counted under an instrumented global allocator at every sample of a 3 s run (150 samples,
+//! both set-point changes). What the runner does between two samples (integration, the input
+//! restart, the trajectory rows) is counted and printed, not asserted: it is the integrator's
+//! business (`tests/control_alloc.rs` has the CSTR cases and the same split).
+//!
+//! One test in this file, so that no other test thread allocates while counting; a sample
+//! counts as allocating only when its count is non-zero in each of two runs (faer may allocate
+//! on worker threads).
+
+#[allow(dead_code, unused_imports)]
+#[path = "../src/control/bank.rs"]
+mod bank;
+#[allow(dead_code, unused_imports)]
+#[path = "../src/control/config.rs"]
+mod config;
+
+use bank::ControllerBank;
+use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
+use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
+use std::alloc::System;
+
+#[global_allocator]
+static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+
+/// Delegates to the bank and counts allocations inside and between its samples.
+struct Counting<'b> {
+    bank: &'b mut ControllerBank,
+    inside: Vec<usize>,
+    between: Vec<usize>,
+    since_sample: Option<Region<'static, System>>,
+}
+
+fn count(r: &Region<'static, System>) -> usize {
+    let s = r.change();
+    s.allocations + s.reallocations
+}
+
+impl SampleHook for Counting<'_> {
+    fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
+        self.bank.activate(index, t)
+    }
+    fn deactivate(&mut self, index: u32, t: f64) {
+        self.bank.deactivate(index, t);
+    }
+    fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
+        self.bank.set_target(controller, variable, value)
+    }
+    fn next_sample(&self) -> Option<f64> {
+        self.bank.next_sample()
+    }
+    fn linearised(&mut self, task: &str, t: f64, y: &[f64], u: &[f64]) -> Result<(), String> {
+        self.bank.linearised(task, t, y, u)
+    }
+    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
+        if let Some(r) = self.since_sample.take() {
+            self.between.push(count(&r));
+        }
+        let region = Region::new(GLOBAL);
+        let result = self.bank.sample(t, y, inputs);
+        self.inside.push(count(&region));
+        self.since_sample = Some(Region::new(GLOBAL));
+        result
+    }
+}
+
+/// The flash example with its SL-MPC scenario cut to 3 × 1 s.
+fn source() -> String {
+    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/flash.gpm");
+    let text = std::fs::read_to_string(p).unwrap();
+    let start = text.find("PROCESS FlashSLMPC").expect("FlashSLMPC");
+    let end = start + text[start..].find("\nEND\n").expect("its END");
+    let process = text[start..end].replace("CONTINUE FOR 100", "CONTINUE FOR 1");
+    assert_eq!(process.matches("CONTINUE FOR 1\n").count(), 3, "scenario");
+    format!("{}{process}{}", &text[..start], &text[end..])
+}
+
+/// Allocation counts (inside the bank's samples, between samples) of one run.
+fn run(text: &str) -> (Vec<usize>, Vec<usize>) {
+    let lib = gmpc_compiler::Library::single("flash.gpm", text);
+    let mut compiled = gmpc_compiler::compile(&lib, Some("FlashSLMPC")).expect("compiles");
+    // Hoisted as every run command does it (src/commands/compile.rs).
+    let (dae, report) =
+        gmpc_runtime::hoist_for_run(&compiled.dae, &compiled.structure, &compiled.procedure)
+            .expect("hoists")
+            .expect("hoisting is on");
+    assert!(
+        report.unknowns > 100,
+        "the feed flash is hoisted: {report:?}"
+    );
+    compiled.structure = gmpc_compiler::dae::analyze(&dae).expect("analyses");
+    compiled.dae = dae;
+    let settings = RunSettings::from_procedure(&compiled.procedure).unwrap();
+    let model = CompiledDae::new(&compiled.dae).unwrap();
+    let (configs, diags) = config::configure(&compiled.dae, &compiled.procedure.controllers);
+    assert!(diags.iter().all(|d| !d.is_error()), "{diags:?}");
+    let mut bank = ControllerBank::new(
+        &compiled.dae,
+        configs.into_iter().enumerate().collect(),
+        compiled.procedure.controllers.len(),
+    )
+    .unwrap();
+    // 3 s at Ts = 0.02 plus task boundaries, as the CLI's driver reserves.
+    bank.reserve_samples(160);
+    let mut hook = Counting {
+        bank: &mut bank,
+        inside: Vec::with_capacity(1000),
+        between: Vec::with_capacity(1000),
+        since_sample: None,
+    };
+    let outcome = gmpc_runtime::run_with_hook(
+        &model,
+        &compiled.procedure,
+        &settings,
+        &mut |_| {},
+        Some(&mut hook as &mut dyn SampleHook),
+    );
+    assert!(outcome.error.is_none(), "{:?}", outcome.error);
+    let (inside, between) = (hook.inside, hook.between);
+    assert_eq!(bank.controllers[0].records.len(), 150);
+    (inside, between)
+}
+
+#[test]
+fn flash_slmpc_samples_after_the_first_do_not_allocate() {
+    let text = source();
+    let runs: Vec<_> = (0..2).map(|_| run(&text)).collect();
+    let n = runs[0].0.len();
+    assert!(runs.iter().all(|r| r.0.len() == n), "same samples");
+    let allocating: Vec<(usize, usize)> = (1..n)
+        .filter_map(|k| {
+            let least = runs.iter().map(|r| r.0[k]).min().unwrap();
+            (least > 0).then_some((k, least))
+        })
+        .collect();
+    assert!(
+        allocating.is_empty(),
+        "samples (index, allocations) that allocate: {allocating:?}"
+    );
+    assert!(runs[0].0[0] > 0, "the first sample builds the buffers");
+    let between = &runs[0].1;
+    let per_sample = between.iter().sum::<usize>() as f64 / between.len() as f64;
+    eprintln!(
+        "flash SL-MPC: {n} samples; first sample {} allocations, later samples 0; the runner between samples (integration, input restart, rows): {per_sample:.1} allocations per sample on average (min {}, max {})",
+        runs[0].0[0],
+        between.iter().min().unwrap(),
+        between.iter().max().unwrap()
+    );
+}

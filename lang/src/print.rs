@@ -159,10 +159,7 @@ impl Printer {
             ModelSection::Unit(s) => self.section("UNIT", s, Self::unit_decl),
             ModelSection::Set(s) => self.section("SET", s, Self::spec),
             ModelSection::Equation(s) => self.section("EQUATION", s, Self::equation),
-            ModelSection::Topology(s) => self.section("TOPOLOGY", s, |p, c| {
-                let text = format!("{} -> {};", p.path_text(&c.from), p.path_text(&c.to));
-                p.line(&text);
-            }),
+            ModelSection::Topology(s) => self.section("TOPOLOGY", s, Self::topology_item),
         }
     }
 
@@ -259,6 +256,36 @@ impl Printer {
         }
     }
 
+    fn topology_item(&mut self, item: &TopologyItem) {
+        match item {
+            TopologyItem::Connection(c) => {
+                let text = format!("{} -> {};", self.path_text(&c.from), self.path_text(&c.to));
+                self.line(&text);
+            }
+            TopologyItem::For(l) => {
+                let text = self.for_header(&l.index, &l.from, &l.to, l.step.as_ref());
+                self.line(&text);
+                self.nested(|p| l.body.iter().for_each(|i| p.topology_item(i)));
+                self.line("END");
+            }
+        }
+    }
+
+    /// `FOR i := from TO to [STEP step] DO`
+    fn for_header(&self, index: &Ident, from: &Expr, to: &Expr, step: Option<&Expr>) -> String {
+        let mut text = format!(
+            "FOR {} := {} TO {}",
+            index.name,
+            self.expr_text(from),
+            self.expr_text(to)
+        );
+        if let Some(step) = step {
+            let _ = write!(text, " STEP {}", self.expr_text(step));
+        }
+        text.push_str(" DO");
+        text
+    }
+
     fn equation(&mut self, e: &Equation) {
         match &e.kind {
             EquationKind::Simple { lhs, rhs } => {
@@ -272,16 +299,7 @@ impl Printer {
                 step,
                 body,
             } => {
-                let mut text = format!(
-                    "FOR {} := {} TO {}",
-                    index.name,
-                    self.expr_text(from),
-                    self.expr_text(to)
-                );
-                if let Some(step) = step {
-                    let _ = write!(text, " STEP {}", self.expr_text(step));
-                }
-                text.push_str(" DO");
+                let text = self.for_header(index, from, to, step.as_ref());
                 self.line(&text);
                 self.nested(|p| body.iter().for_each(|e| p.equation(e)));
                 self.line("END");

@@ -12,16 +12,8 @@ use common::{crate_dir, gpm_files};
 use gmpc_lang::{FileId, Parsed, parse, parse_with_pest_only};
 use proptest::prelude::*;
 
-/// Serialises the comparisons: the recovering driver switches pest's process-wide error-detail
-/// flag on and off, so a file with errors parsed on another test thread at the same time could
-/// change the wording of this thread's messages.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 /// Asserts that both paths give the same tree, printed text and diagnostics for `text`.
 fn assert_same(text: &str, what: &str) -> Parsed {
-    let _guard = ONE_AT_A_TIME
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let fast = parse(FileId(0), text);
     let pest = parse_with_pest_only(FileId(0), text);
     assert_eq!(

@@ -87,11 +87,7 @@ impl<'a> Flattener<'a> {
             for section in &m.sections {
                 match section {
                     ModelSection::Equation(s) => self.model_equations(&ctx, &s.items),
-                    ModelSection::Topology(s) => {
-                        for c in &s.items {
-                            self.connect(id, c);
-                        }
-                    }
+                    ModelSection::Topology(s) => self.topology(id, &s.items),
                     _ => {}
                 }
             }

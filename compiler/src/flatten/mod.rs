@@ -14,7 +14,8 @@
 //! 5. EQUATIONs are lowered: FOR unrolled, SIGMA/PRODUCT reduced (also over the units of a
 //!    unit array, `SIGMA(T.q)`), WITHIN rescoped, IF kept as
 //!    switched residuals (`Select`) with equal branch counts;
-//! 6. TOPOLOGY connections become member-wise equalities after direction and type checks.
+//! 6. TOPOLOGY connections become member-wise equalities after direction and type checks
+//!    (FOR loops unrolled, connections over whole unit arrays element by element, [`topology`]).
 //!
 //! Then the PROCESS sections (ASSIGN, PRESET, INITIAL, SOLUTIONPARAMETERS, CONTROLLER, SCHEDULE)
 //! are resolved to flat ids ([`process`]). Errors are collected (many per run) as `E1xx`
@@ -27,6 +28,7 @@ mod lower;
 mod over_units;
 mod process;
 mod scope;
+mod topology;
 
 pub use dimensions::check_units;
 pub use process::SOLUTION_PARAMETER_KEYS;

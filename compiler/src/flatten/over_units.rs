@@ -222,7 +222,7 @@ fn units(dims: &[usize]) -> String {
 }
 
 /// `path` as written (indices printed), segment `k` with `k_indices` instead of its own.
-fn path_text(path: &Path, k: usize, k_indices: Option<&str>) -> String {
+pub(super) fn path_text(path: &Path, k: usize, k_indices: Option<&str>) -> String {
     let parts: Vec<String> = path
         .segments
         .iter()

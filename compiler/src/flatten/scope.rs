@@ -287,7 +287,7 @@ impl<'a> Flattener<'a> {
     }
 
     /// Selects one element of an array member when indices are given. `Ok(None)`: no indices.
-    fn select(
+    pub(super) fn select(
         &mut self,
         ctx: &Ctx<'_>,
         seg: &PathSegment,

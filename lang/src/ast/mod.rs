@@ -16,9 +16,9 @@ pub mod process;
 
 pub use expr::{BinaryOp, Builtin, Expr, ExprKind, Path, PathSegment, Reduction, UnaryOp};
 pub use model::{
-    Attr, AttrKind, Connection, Equation, EquationKind, Model, ModelSection, ParamDecl, ParamKind,
-    PortDecl, PortDirection, PortType, Section, Spec, SpecKind, TypeBlock, TypeDef, UnitDecl,
-    VarDecl,
+    Attr, AttrKind, Connection, ConnectionLoop, Equation, EquationKind, Model, ModelSection,
+    ParamDecl, ParamKind, PortDecl, PortDirection, PortType, Section, Spec, SpecKind, TopologyItem,
+    TypeBlock, TypeDef, UnitDecl, VarDecl,
 };
 pub use process::{
     ControlAttr, ControlAttrKind, Controller, ControllerItem, ControllerItemKind, ControllerRole,

@@ -83,8 +83,8 @@ pub enum ModelSection {
     Set(Section<Spec>),
     /// `EQUATION eqn*`
     Equation(Section<Equation>),
-    /// `TOPOLOGY (path -> path ;)*`
-    Topology(Section<Connection>),
+    /// `TOPOLOGY (path -> path ; | FOR … DO … END)*`
+    Topology(Section<TopologyItem>),
 }
 
 /// `names AS [ARRAY(dims) OF] REAL|INTEGER|LOGICAL attr*` (a trailing `;` is optional).
@@ -282,5 +282,42 @@ pub struct Connection {
     /// The inlet port.
     pub to: Path,
     /// The whole statement.
+    pub span: Span,
+}
+
+/// A `TOPOLOGY` statement: a connection or a loop of them.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub enum TopologyItem {
+    /// `from -> to ;`
+    Connection(Connection),
+    /// `FOR i := from TO to [STEP step] DO item* END`
+    For(ConnectionLoop),
+}
+
+impl TopologyItem {
+    /// The whole statement.
+    pub fn span(&self) -> Span {
+        match self {
+            TopologyItem::Connection(c) => c.span,
+            TopologyItem::For(l) => l.span,
+        }
+    }
+}
+
+/// `FOR i := from TO to [STEP step] DO item* END` in `TOPOLOGY`: the connections of the body for
+/// every value of `i` (e.g. `T(i).Out -> T(i+1).In ;` along a train of units).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ConnectionLoop {
+    /// The loop index.
+    pub index: Ident,
+    /// First value.
+    pub from: Expr,
+    /// Last value (inclusive).
+    pub to: Expr,
+    /// The increment (1 when absent).
+    pub step: Option<Expr>,
+    /// The repeated connections (and nested loops).
+    pub body: Vec<TopologyItem>,
+    /// From `FOR` to `END`.
     pub span: Span,
 }

@@ -238,7 +238,9 @@ impl<'d> Builder<'d> {
             Rule::unit_section => ModelSection::Unit(self.section(pair, Self::unit_decl)),
             Rule::set_section => ModelSection::Set(self.section(pair, Self::spec)),
             Rule::equation_section => ModelSection::Equation(self.section(pair, Self::equation)),
-            Rule::topology_section => ModelSection::Topology(self.section(pair, Self::connection)),
+            Rule::topology_section => {
+                ModelSection::Topology(self.section(pair, Self::topology_item))
+            }
             other => panic!("invariant: {other:?} is not a model section"),
         }
     }
@@ -516,12 +518,50 @@ impl<'d> Builder<'d> {
         Equation { kind, span }
     }
 
-    pub(crate) fn connection(&mut self, pair: Pair<'_, Rule>) -> Connection {
+    /// Builds a `topology_item` pair.
+    pub(crate) fn topology_item(&mut self, pair: Pair<'_, Rule>) -> TopologyItem {
+        let inner = pair
+            .into_inner()
+            .next()
+            .expect("invariant: topology item has one child");
+        match inner.as_rule() {
+            Rule::connection => TopologyItem::Connection(self.connection(inner)),
+            Rule::connection_loop => TopologyItem::For(self.connection_loop(inner)),
+            other => panic!("invariant: {other:?} is not a topology item"),
+        }
+    }
+
+    fn connection(&mut self, pair: Pair<'_, Rule>) -> Connection {
         let span = self.span(&pair);
         let mut it = pair.into_inner();
         let from = self.path(next(&mut it, "a connection has a source"));
         let to = self.path(next(&mut it, "a connection has a target"));
         Connection { from, to, span }
+    }
+
+    fn connection_loop(&mut self, pair: Pair<'_, Rule>) -> ConnectionLoop {
+        let span = self.span(&pair);
+        let mut it = pair.into_inner().peekable();
+        it.next(); // FOR
+        let index = self.ident(next(&mut it, "FOR has an index"));
+        let from = self.expr(next(&mut it, "FOR has a start"));
+        it.next(); // TO
+        let to = self.expr(next(&mut it, "FOR has an end"));
+        let step = if it.peek().is_some_and(|p| p.as_rule() == Rule::kw_step) {
+            it.next();
+            Some(self.expr(next(&mut it, "STEP has a value")))
+        } else {
+            None
+        };
+        let body = self.block(span, it, Rule::topology_item, Self::topology_item);
+        ConnectionLoop {
+            index,
+            from,
+            to,
+            step,
+            body,
+            span,
+        }
     }
 
     // ------------------------------------------------------------ controller

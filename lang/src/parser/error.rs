@@ -71,7 +71,7 @@ fn describe(rule: Rule) -> Option<&'static str> {
         | initial_section | solution_section | controller | schedule_section => "a section",
         equation | simple_eqn | for_eqn | if_eqn | within_eqn => "an equation",
         spec | assign_spec | within_spec => "a specification",
-        connection => "a connection",
+        topology_item | connection | connection_loop => "a connection",
         param_decl | var_decl | port_decl | unit_decl => "a declaration",
         type_def => "a type definition",
         controller_item | sample_item | prediction_item | control_item | variable_item

@@ -10,6 +10,7 @@
 //! statement, so that one file reports several errors. Both paths give the same tree.
 
 mod build;
+mod detail;
 mod error;
 mod expr;
 mod fast;
@@ -21,7 +22,6 @@ use crate::ast;
 use crate::diagnostic::{Diagnostic, codes};
 use crate::source::FileId;
 use crate::span::Span;
-use pest::Parser as _;
 
 #[derive(pest_derive::Parser)]
 #[grammar = "parser/grammar.pest"]
@@ -107,7 +107,7 @@ pub(crate) fn parse(file: FileId, text: &str, strategy: Strategy) -> Parsed {
 /// The whole file with the `file` rule and the tree builder, or, when that fails, with the
 /// recovering driver.
 fn parse_with_pest(file: FileId, text: &str, diagnostics: &mut Vec<Diagnostic>) -> Vec<ast::Item> {
-    match GpmParser::parse(Rule::file, text) {
+    match detail::parse(Rule::file, text, false) {
         Ok(mut pairs) => {
             let file_pair = pairs.next().expect("invariant: the file rule matched");
             let mut builder = build::Builder::new(file, 0, diagnostics);
@@ -131,7 +131,7 @@ pub(crate) fn direct_only(text: &str) -> Option<usize> {
 
 /// Runs only the `file` rule (see [`crate::bench_grammar_only`]); `None` when it fails.
 pub(crate) fn grammar_only(text: &str) -> Option<usize> {
-    GpmParser::parse(Rule::file, text)
+    detail::parse(Rule::file, text, false)
         .ok()
         .map(|pairs| pairs.count())
 }

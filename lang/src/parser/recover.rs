@@ -8,13 +8,12 @@
 use super::build::{Builder, MAX_BLOCK_DEPTH};
 use super::error::{self, Context};
 use super::lexer::{Token, TokenKind, Tokens};
-use super::{GpmParser, Rule};
+use super::{Rule, detail};
 use crate::ast::*;
 use crate::diagnostic::{Diagnostic, codes};
 use crate::keywords::{self, ITEMS, MODEL_SECTIONS, PROCESS_SECTIONS};
 use crate::source::FileId;
 use crate::span::Span;
-use pest::Parser as _;
 use pest::iterators::Pair;
 
 /// Re-parses `text` with recovery. `whole_file_error` is reported if recovery finds nothing
@@ -26,9 +25,6 @@ pub(crate) fn parse_recovering(
     whole_file_error: pest::error::Error<Rule>,
     diags: &mut Vec<Diagnostic>,
 ) -> Vec<Item> {
-    // Detailed attempts give the literal tokens (`'='`, `END`, …) of "expected …" lists. The switch
-    // is process-wide and slows every parse by about 60 %, so it is on only while recovering.
-    pest::set_error_detail(true);
     let before = diags.iter().filter(|d| d.is_error()).count();
     let mut driver = Driver {
         file,
@@ -41,7 +37,6 @@ pub(crate) fn parse_recovering(
         let (d, _) = error::convert(file, text, 0, &whole_file_error, Context::Item);
         driver.diags.push(d);
     }
-    pest::set_error_detail(false);
     items
 }
 
@@ -66,7 +61,7 @@ impl Body {
             Body::Unit => Rule::unit_decl,
             Body::Spec => Rule::spec,
             Body::Equation => Rule::equation,
-            Body::Connection => Rule::connection,
+            Body::Connection => Rule::topology_item,
         }
     }
     fn context(self) -> Context {
@@ -92,7 +87,7 @@ enum Built {
     Unit(Vec<UnitDecl>),
     Spec(Vec<Spec>),
     Equation(Vec<Equation>),
-    Connection(Vec<Connection>),
+    Connection(Vec<TopologyItem>),
 }
 
 struct Driver<'t, 'd> {
@@ -183,7 +178,8 @@ impl<'t> Driver<'t, '_> {
     }
 
     fn parse(&self, rule: Rule, pos: usize) -> Result<Pair<'t, Rule>, pest::error::Error<Rule>> {
-        GpmParser::parse(rule, &self.text[pos..]).map(|mut pairs| {
+        // Detailed attempts give the literal tokens (`'='`, `END`, …) of "expected …" lists.
+        detail::parse(rule, &self.text[pos..], true).map(|mut pairs| {
             pairs
                 .next()
                 .expect("invariant: a successful parse yields its rule")
@@ -510,7 +506,7 @@ impl<'t> Driver<'t, '_> {
                         Built::Unit(v) => v.push(b.unit_decl(pair)),
                         Built::Spec(v) => v.push(b.spec(pair)),
                         Built::Equation(v) => v.push(b.equation(pair)),
-                        Built::Connection(v) => v.push(b.connection(pair)),
+                        Built::Connection(v) => v.push(b.topology_item(pair)),
                     }
                 }
                 Err(err) => {

@@ -154,9 +154,9 @@ impl Parser<'_> {
                 Word::Equation => {
                     ModelSection::Equation(self.section(Self::starts_equation, Self::equation)?)
                 }
-                Word::Topology => {
-                    ModelSection::Topology(self.section(Self::starts_name, Self::connection)?)
-                }
+                Word::Topology => ModelSection::Topology(
+                    self.section(Self::starts_topology, Self::topology_item)?,
+                ),
                 _ => break,
             };
             sections.push(section);
@@ -443,6 +443,22 @@ impl Parser<'_> {
     /// `for_eqn = { kw_for ~ ident ~ ":=" ~ expr ~ kw_to ~ expr ~ (kw_step ~ expr)? ~ kw_do ~
     /// equation* ~ kw_end }`
     pub(super) fn for_eqn(&mut self) -> Option<EquationKind> {
+        let (index, from, to, step) = self.for_head()?;
+        let body = self.block(Self::starts_equation, Self::equation)?;
+        self.skip();
+        self.eat(Word::End)?;
+        Some(EquationKind::For {
+            index,
+            from,
+            to,
+            step,
+            body,
+        })
+    }
+
+    /// `kw_for ~ ident ~ ":=" ~ expr ~ kw_to ~ expr ~ (kw_step ~ expr)? ~ kw_do`, then the `~`
+    /// before the body (shared by `for_eqn` and `connection_loop`).
+    pub(super) fn for_head(&mut self) -> Option<(Ident, Expr, Expr, Option<Expr>)> {
         self.eat(Word::For)?;
         self.skip();
         let index = self.ident()?;
@@ -465,16 +481,7 @@ impl Parser<'_> {
         self.skip();
         self.eat(Word::Do)?;
         self.skip();
-        let body = self.block(Self::starts_equation, Self::equation)?;
-        self.skip();
-        self.eat(Word::End)?;
-        Some(EquationKind::For {
-            index,
-            from,
-            to,
-            step,
-            body,
-        })
+        Some((index, from, to, step))
     }
 
     /// `if_eqn = { kw_if ~ cond ~ kw_then ~ then_body ~ (kw_else ~ else_body)? ~ kw_end }`,
@@ -501,6 +508,37 @@ impl Parser<'_> {
             condition,
             then_body,
             else_body,
+        })
+    }
+
+    pub(super) fn starts_topology(&self, at: usize) -> bool {
+        matches!(self.word_at(at), Some((Word::Name | Word::For, _)))
+    }
+
+    /// `topology_item = { connection | connection_loop }` (`path` cannot start with `FOR`).
+    pub(super) fn topology_item(&mut self) -> Option<TopologyItem> {
+        if self.word() == Some(Word::For) {
+            self.connection_loop().map(TopologyItem::For)
+        } else {
+            self.connection().map(TopologyItem::Connection)
+        }
+    }
+
+    /// `connection_loop = { kw_for ~ ident ~ ":=" ~ expr ~ kw_to ~ expr ~ (kw_step ~ expr)? ~
+    /// kw_do ~ topology_item* ~ kw_end }`
+    pub(super) fn connection_loop(&mut self) -> Option<ConnectionLoop> {
+        let start = self.pos;
+        let (index, from, to, step) = self.for_head()?;
+        let body = self.block(Self::starts_topology, Self::topology_item)?;
+        self.skip();
+        self.eat(Word::End)?;
+        Some(ConnectionLoop {
+            index,
+            from,
+            to,
+            step,
+            body,
+            span: self.span_from(start),
         })
     }
 

@@ -4,9 +4,11 @@
 //! Why here and not in the integrator: a crossing needs the model's expressions (the condition,
 //! the comparisons of the IF equations), and the integrator must not meet the discontinuity at
 //! all. The runner integrates with the IF branches *locked* ([`CompiledDae::lock_modes`]), so
-//! the locked branch is extrapolated smoothly past its switch; after each monitoring interval
-//! [`ModeWatch::differs`] compares the live outcome of every comparison with its locked value. A
-//! difference brackets a crossing in `(t_a, t_b]`, and [`locate`] finds its first point: the
+//! the locked branch is extrapolated smoothly past its switch; after each accepted step
+//! [`StepScan`] compares the live outcome of every comparison (and of a CONTINUE UNTIL
+//! condition) with its locked value at the step's end and, for the switching functions within
+//! reach of zero, at interior points of the integrator's dense output. A difference brackets a
+//! crossing in `(t_a, t_b]`, and [`locate`] finds its first point: the
 //! Illinois variant of regula falsi on one switching function `a - b` (bisection when there is
 //! none, or when its values do not change sign over the bracket), each trial a short probe
 //! integration from the last point known to be before the crossing, with the inputs held (a
@@ -23,7 +25,7 @@ use std::collections::VecDeque;
 
 use crate::SimError;
 use crate::compiled::CompiledDae;
-use crate::simulate::{SimulationOptions, Simulator, Statistics};
+use crate::simulate::{AcceptedStep, SimulationOptions, Simulator, Statistics};
 
 /// Most trial integrations spent locating one crossing.
 pub(crate) const MAX_ROOT_ITERATIONS: usize = 100;
@@ -229,6 +231,35 @@ impl ModeWatch {
             .any(|&k| self.truth[k] != self.locked[k])
     }
 
+    /// Number of modes that can change during a run.
+    pub(crate) fn n_switched(&self) -> usize {
+        self.switched.len()
+    }
+
+    /// The switching functions of the switched modes at `(t, y, u)` into `out` (one each, in
+    /// order); [`Self::last_differs`] then reads their outcomes.
+    pub(crate) fn switched_values(
+        &mut self,
+        model: &CompiledDae<'_>,
+        t: f64,
+        y: &[f64],
+        u: &[f64],
+        out: &mut [f64],
+    ) {
+        model.evaluate_modes(t, y, u, &mut self.truth, &mut self.switch);
+        for (o, &k) in out.iter_mut().zip(&self.switched) {
+            *o = self.switch[k];
+        }
+    }
+
+    /// Whether a switched mode's outcome at the last evaluated point differs from its locked
+    /// value.
+    pub(crate) fn last_differs(&self) -> bool {
+        self.switched
+            .iter()
+            .any(|&k| self.truth[k] != self.locked[k])
+    }
+
     /// The switching function values of every mode at `(t, y, u)`.
     pub(crate) fn switches(
         &mut self,
@@ -393,5 +424,267 @@ impl ModeWatch {
             switches,
             window,
         }
+    }
+}
+
+/// The rate of a switching function inside a step is taken to stay below this many times the
+/// largest rate seen at the step's ends (its slopes there and its chord), and inside the
+/// march below this many times every divided difference met so far ([`StepScan`]).
+pub(crate) const RATE_SAFETY: f64 = 2.0;
+
+/// The slope of a switching function at a step's end is a finite difference on the dense
+/// output over this fraction of the step.
+const SLOPE_FRACTION: f64 = 1e-3;
+
+/// Smallest spacing of the interior samples, as a fraction of the step: the scan's resolution
+/// (a crossing pair closer together than this may be missed) and its cost bound (at most
+/// `1 / MIN_SAMPLE_FRACTION` samples per step).
+pub(crate) const MIN_SAMPLE_FRACTION: f64 = 1e-3;
+
+/// The switching functions a [`StepScan`] watches, and the test that confirms a crossing.
+pub(crate) trait Switching {
+    /// Number of switching functions.
+    fn len(&self) -> usize;
+    /// Every switching function at `(t, y)` into `out` (length [`Self::len`]).
+    fn values(&mut self, t: f64, y: &[f64], out: &mut [f64]);
+    /// Whether `(t, y)`, where [`Self::values`] was just evaluated (`now`), is past a crossing;
+    /// `start` are the values at the start of the step.
+    fn past(&mut self, t: f64, y: &[f64], start: &[f64], now: &[f64]) -> bool;
+}
+
+/// The check of every accepted step for a crossing, also one that re-crosses inside the step.
+///
+/// Why: comparing outcomes at the step ends only misses a switching function that crosses and
+/// re-crosses within one step (a relief valve that opens and closes, a CONTINUE UNTIL level
+/// touched between two steps), and steps grow long where the locked branch is smooth.
+///
+/// How: each function `g` has its value at both ends of the step `[t0, t1]` and its slope
+/// there (a finite difference on the integrator's dense output). Ends of the same sign hide a
+/// crossing pair only if `g` travels `|g(t0)| + |g(t1)|` within `h = t1 - t0`; with its rate
+/// bounded by `L = RATE_SAFETY · max(|g'(t0)|, |g'(t1)|, |chord|)` (and every rate of `g` seen
+/// earlier in the monitoring interval) that needs `L h ≥ |g(t0)| + |g(t1)|`. Most functions fail this *reach test* and cost nothing more. The others are
+/// marched through the dense output: from a sample `τ`, `g` cannot reach zero before
+/// `τ + |g(τ)| / L`, nor after `t1 − |g(t1)| / L`, so the next sample is the earliest such
+/// bound over the functions still open (never closer than [`MIN_SAMPLE_FRACTION`] of the
+/// step), and `L` grows with every divided difference seen. The first sample where a function
+/// changed sign and [`Switching::past`] confirms a crossing ends the step's bracket there;
+/// [`locate`] then searches it with probe integrations from the step's start (real states,
+/// not the interpolant's).
+///
+/// Why a march rather than a fixed number of interior samples per step or a bound on the step:
+/// fixed samples cost on every step and still miss an excursion shorter than their spacing; a
+/// step bound would shorten the integrator's steps even far from every threshold. The march
+/// costs one dense-output evaluation per step (the end slopes) while every function is out of
+/// reach, and samples densely only where one could reach zero.
+///
+/// What can still be missed: a function whose rate inside the step exceeds the bound — e.g.
+/// `sin(ω t)` with both ends of a step spanning several periods near its extrema, where end
+/// slopes and chord all vanish (set `MaxStep` below the period), a crossing pair closer than
+/// [`MIN_SAMPLE_FRACTION`] of the step, and any crossing the dense output (the integrator's
+/// interpolant, accurate to its tolerance) does not show.
+pub(crate) struct StepScan {
+    t0: f64,
+    /// Values and slopes at the step's start (slopes only when `slopes`).
+    g0: Vec<f64>,
+    s0: Vec<f64>,
+    slopes: bool,
+    /// Values and slopes at the step's end.
+    g1: Vec<f64>,
+    s1: Vec<f64>,
+    /// Values at the current and the previous interior sample.
+    g: Vec<f64>,
+    g_prev: Vec<f64>,
+    /// Rate bound of each open function (0: closed).
+    rate: Vec<f64>,
+    /// Largest rate of each function seen since [`Self::begin`] (slopes, chords, divided
+    /// differences): a fast function stays suspect at a step whose ends are at its extrema.
+    peak: Vec<f64>,
+    /// The state at the current sample.
+    y: Vec<f64>,
+    /// Interior samples taken so far (dense-output evaluations besides the slopes).
+    pub(crate) samples: usize,
+}
+
+impl StepScan {
+    pub(crate) fn new() -> Self {
+        Self {
+            t0: 0.0,
+            g0: Vec::new(),
+            s0: Vec::new(),
+            slopes: false,
+            g1: Vec::new(),
+            s1: Vec::new(),
+            g: Vec::new(),
+            g_prev: Vec::new(),
+            rate: Vec::new(),
+            peak: Vec::new(),
+            y: Vec::new(),
+            samples: 0,
+        }
+    }
+
+    /// Start watching at `(t, y)` (the buffers are reused from earlier intervals).
+    pub(crate) fn begin(&mut self, t: f64, y: &[f64], fns: &mut dyn Switching) {
+        let m = fns.len();
+        for v in [
+            &mut self.g0,
+            &mut self.s0,
+            &mut self.g1,
+            &mut self.s1,
+            &mut self.g,
+            &mut self.g_prev,
+            &mut self.rate,
+            &mut self.peak,
+        ] {
+            v.clear();
+            v.resize(m, 0.0);
+        }
+        self.y.clear();
+        self.y.resize(y.len(), 0.0);
+        self.t0 = t;
+        self.slopes = false;
+        fns.values(t, y, &mut self.g0);
+    }
+
+    /// The state at the interior point [`Self::check`] returned.
+    pub(crate) fn point(&self) -> &[f64] {
+        &self.y
+    }
+
+    /// Check the accepted `step` (which starts where the previous one ended, or at
+    /// [`Self::begin`]): the first point found past a crossing — `step.t1`, or an interior
+    /// point whose (interpolated) state is [`Self::point`] — or `None`, and the scan moves on
+    /// to the next step.
+    pub(crate) fn check(
+        &mut self,
+        step: &mut AcceptedStep<'_>,
+        fns: &mut dyn Switching,
+    ) -> Option<f64> {
+        let t1 = step.t1;
+        fns.values(t1, step.y, &mut self.g1);
+        let end_past = fns.past(t1, step.y, &self.g0, &self.g1);
+        let h = t1 - self.t0;
+        let interior = if h > 0.0 && self.end_slopes(step, fns) {
+            self.march(step, fns)
+        } else {
+            None
+        };
+        let hit = interior.or(end_past.then_some(t1));
+        if hit.is_none() {
+            self.t0 = t1;
+            std::mem::swap(&mut self.g0, &mut self.g1);
+            std::mem::swap(&mut self.s0, &mut self.s1);
+        }
+        hit
+    }
+
+    /// Slopes at the step's end (and at its start, on the first step): finite differences on
+    /// the dense output. False when the dense output is not available.
+    fn end_slopes(&mut self, step: &mut AcceptedStep<'_>, fns: &mut dyn Switching) -> bool {
+        let (t0, t1) = (self.t0, step.t1);
+        let eps = SLOPE_FRACTION * (t1 - t0);
+        let tau = t1 - eps;
+        if tau <= t0 || step.interpolate(tau, &mut self.y).is_err() {
+            self.slopes = false;
+            return false;
+        }
+        fns.values(tau, &self.y, &mut self.g);
+        let d = t1 - tau;
+        for ((s, &a), &b) in self.s1.iter_mut().zip(&self.g).zip(&self.g1) {
+            *s = (b - a) / d;
+        }
+        if !self.slopes {
+            let tau = t0 + eps;
+            if step.interpolate(tau, &mut self.y).is_err() {
+                return false;
+            }
+            fns.values(tau, &self.y, &mut self.g);
+            let d = tau - t0;
+            for ((s, &a), &b) in self.s0.iter_mut().zip(&self.g0).zip(&self.g) {
+                *s = (b - a) / d;
+            }
+        }
+        self.slopes = true;
+        true
+    }
+
+    /// Open the functions within reach (module docs of [`StepScan`]); whether any is.
+    fn open_within_reach(&mut self, h: f64) -> bool {
+        let mut any = false;
+        for i in 0..self.rate.len() {
+            let (a, b) = (self.g0[i], self.g1[i]);
+            let chord = (b - a).abs() / h;
+            let seen = self.s0[i].abs().max(self.s1[i].abs()).max(chord);
+            if seen.is_finite() {
+                self.peak[i] = self.peak[i].max(seen);
+            }
+            let rate = RATE_SAFETY * self.peak[i];
+            // A sign change is the end check's; a function without rate cannot move.
+            let open =
+                a * b > 0.0 && rate > 0.0 && rate.is_finite() && rate * h >= a.abs() + b.abs();
+            self.rate[i] = if open { rate } else { 0.0 };
+            any |= open;
+        }
+        any
+    }
+
+    /// March the open functions through the step; the first confirmed crossing.
+    fn march(&mut self, step: &mut AcceptedStep<'_>, fns: &mut dyn Switching) -> Option<f64> {
+        let (t0, t1) = (self.t0, step.t1);
+        let h = t1 - t0;
+        if !self.open_within_reach(h) {
+            return None;
+        }
+        let floor = MIN_SAMPLE_FRACTION * h;
+        let mut tau = t0;
+        self.g.copy_from_slice(&self.g0);
+        loop {
+            let mut next = f64::INFINITY;
+            for i in 0..self.rate.len() {
+                let rate = self.rate[i];
+                if rate == 0.0 {
+                    continue;
+                }
+                let clear_from = tau + self.g[i].abs() / rate;
+                let clear_after = t1 - self.g1[i].abs() / rate;
+                if clear_from >= clear_after {
+                    self.rate[i] = 0.0;
+                } else {
+                    next = next.min(clear_from);
+                }
+            }
+            if !next.is_finite() {
+                return None;
+            }
+            let t_prev = tau;
+            tau = next.max(tau + floor);
+            if tau >= t1 || step.interpolate(tau, &mut self.y).is_err() {
+                return None;
+            }
+            self.samples += 1;
+            std::mem::swap(&mut self.g, &mut self.g_prev);
+            fns.values(tau, &self.y, &mut self.g);
+            let mut changed = false;
+            for i in 0..self.rate.len() {
+                if self.rate[i] == 0.0 {
+                    continue;
+                }
+                let slope = (self.g[i] - self.g_prev[i]).abs() / (tau - t_prev);
+                if slope.is_finite() {
+                    self.peak[i] = self.peak[i].max(slope);
+                    self.rate[i] = self.rate[i].max(RATE_SAFETY * slope);
+                }
+                changed |= self.g0[i] * self.g[i] <= 0.0;
+            }
+            if changed && fns.past(tau, &self.y, &self.g0, &self.g) {
+                return Some(tau);
+            }
+        }
+    }
+}
+
+impl Default for StepScan {
+    fn default() -> Self {
+        Self::new()
     }
 }

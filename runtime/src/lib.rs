@@ -32,5 +32,7 @@ pub use schedule::{
     DEFAULT_END_TIME, DEFAULT_REPORTS_PER_END_TIME, RunError, RunEvent, RunOutcome, RunSettings,
     planned_end, run, run_with_hook,
 };
-pub use simulate::{LinearSolverKind, Method, SimulationOptions, Simulator, Statistics};
+pub use simulate::{
+    AcceptedStep, LinearSolverKind, Method, SimulationOptions, Simulator, Statistics,
+};
 pub use trajectory::{Trajectory, TrajectoryView, write_atomic};

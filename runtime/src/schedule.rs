@@ -5,10 +5,13 @@
 //! changes; the schedule adds what needs the model's expressions — RESET values with `OLD()`,
 //! CONTINUE UNTIL conditions, the IF equations' switches — and event location, which needs to
 //! look *past* the root. While a CONTINUE UNTIL runs or the model has IF conditions on
-//! variables, the runner integrates one monitoring interval at a time (the reporting interval,
-//! or `MaxStep` when smaller; never across a controller sample), checking the live IF
-//! comparisons after every accepted integrator step ([`Simulator::advance_watched`]) and the
-//! condition at the interval's end. When one turns in `(t_a, t_b]`, the rows after `t_a` are
+//! variables, the runner integrates one monitoring interval at a time (up to the next
+//! reporting point; never across a controller sample), checking the live IF comparisons and
+//! the condition after every accepted integrator step ([`Simulator::advance_watched`]): at the
+//! step's end, and inside it on the integrator's dense output for the switching functions
+//! within reach of zero ([`crate::events::StepScan`]), so that a crossing and re-crossing
+//! within one step is seen too. When one turns in `(t_s, t_p]` (`t_s` the last step end
+//! before it, `t_p` the first point found past it), the rows after the interval's start are
 //! dropped and the crossing is located ([`crate::events::locate`]: Illinois regula falsi on
 //! the switching function `a - b`, bisection on the truth value for an AND/OR/NOT condition),
 //! each trial a short probe integration from the last point known to be before the root with
@@ -28,9 +31,11 @@
 //! switches its branch at once the same way. A condition that switches back immediately
 //! ([`crate::events::CHATTER_SWITCHES`] switches within a millionth of the reporting interval,
 //! or no consistent branch at one instant) stops the run with [`RunError::Chattering`].
-//! A crossing and re-crossing within one integrator step is not seen (nor, for a CONTINUE
-//! UNTIL condition, within one monitoring interval): set `MaxStep` below the shortest time a
-//! branch is held.
+//! A crossing pair inside one step is found when the switching function's rate inside the
+//! step stays within twice the largest rate seen at the step's ends or earlier in the interval
+//! ([`crate::events::StepScan`] says what can still be missed, e.g. a fast `SIN(w*TIME)`
+//! sampled at its extrema only): set `MaxStep` below the shortest time a branch is held to be
+//! sure.
 //!
 //! # Controllers
 //! With an active controller the monitoring intervals end at every sample instant, where the
@@ -66,7 +71,7 @@ use gmpc_lang::Span;
 use crate::SimError;
 use crate::compiled::{CompiledDae, InitialSystem};
 use crate::dae::SemiExplicitDae;
-use crate::events::{ModeWatch, add_statistics};
+use crate::events::{ModeWatch, StepScan, add_statistics};
 use crate::hook::SampleHook;
 use crate::init::{InitSpec, initialise};
 use crate::simulate::{Method, SimulationOptions, Simulator, Statistics};
@@ -492,6 +497,8 @@ struct Runner<'m, 'a> {
     sample_buffers: (Vec<f64>, Vec<f64>),
     /// The locked IF modes (`None`: no IF condition can change).
     watch: Option<ModeWatch>,
+    /// The per-step crossing check of the monitoring intervals (buffers reused).
+    scan: StepScan,
 }
 
 impl<'m, 'a> Runner<'m, 'a> {
@@ -536,6 +543,7 @@ impl<'m, 'a> Runner<'m, 'a> {
             hook,
             sample_buffers: (Vec::new(), Vec::new()),
             watch,
+            scan: StepScan::new(),
         };
         runner.collect(outcome, f64::INFINITY);
         Ok(runner)
@@ -847,6 +855,9 @@ struct Condition<'m, 'a> {
     cond: CondId,
     /// `(a, b, op)` of a top-level comparison `a op b`.
     compare: Option<(ExprId, ExprId, CmpOp)>,
+    /// `(a, b)` of every comparison in the condition (the top-level one first): the switching
+    /// functions `a - b` the step scan watches ([`crate::events::StepScan`]).
+    comparisons: Vec<(ExprId, ExprId)>,
     text: String,
 }
 
@@ -857,6 +868,8 @@ impl<'m, 'a> Condition<'m, 'a> {
             Node::Compare(op, a, b) => Some((a, b, op)),
             _ => None,
         };
+        let mut comparisons = Vec::new();
+        collect_comparisons(model, cond, &mut comparisons);
         let text = dae
             .arena
             .display(ExprId(cond.0), |leaf, f| {
@@ -873,7 +886,15 @@ impl<'m, 'a> Condition<'m, 'a> {
             model,
             cond,
             compare,
+            comparisons,
             text,
+        }
+    }
+
+    /// The switching function `a - b` of every comparison into `out` (one each).
+    fn comparison_values(&self, t: f64, y: &[f64], u: &[f64], out: &mut [f64]) {
+        for (o, &(a, b)) in out.iter_mut().zip(&self.comparisons) {
+            *o = self.model.eval(a, t, y, u) - self.model.eval(b, t, y, u);
         }
     }
 
@@ -896,6 +917,19 @@ impl<'m, 'a> Condition<'m, 'a> {
             Some((a, b, _)) => self.model.eval(a, t, y, u) - self.model.eval(b, t, y, u),
             None => 0.0,
         }
+    }
+}
+
+/// The comparisons inside the boolean expression `c` (through AND, OR and NOT).
+fn collect_comparisons(model: &CompiledDae<'_>, c: CondId, out: &mut Vec<(ExprId, ExprId)>) {
+    match model.system().arena.cond_node(c) {
+        Node::Compare(_, a, b) => out.push((a, b)),
+        Node::And(p, q) | Node::Or(p, q) => {
+            collect_comparisons(model, p, out);
+            collect_comparisons(model, q, out);
+        }
+        Node::Not(p) => collect_comparisons(model, p, out),
+        _ => {}
     }
 }
 

@@ -174,8 +174,31 @@ struct Drive<'r> {
     watch: Option<&'r mut StepWatch<'r>>,
 }
 
-/// Asked with `(t, y)` after every accepted step of [`Simulator::advance_watched`].
-type StepWatch<'w> = dyn FnMut(f64, &[f64]) -> bool + 'w;
+/// Asked after every accepted step of [`Simulator::advance_watched`].
+type StepWatch<'w> = dyn FnMut(&mut AcceptedStep<'_>) -> bool + 'w;
+
+/// One accepted integrator step `[t0, t1]` as [`Simulator::advance_watched`] shows it to its
+/// watch: the state at its end and the integrator's dense output inside it (for zero
+/// crossings that re-cross within the step, [`crate::events`]).
+pub struct AcceptedStep<'s> {
+    /// Start of the step (the previous step's end, or the advance's start).
+    pub t0: f64,
+    /// End of the step.
+    pub t1: f64,
+    /// The state at `t1`.
+    pub y: &'s [f64],
+    dense: &'s mut DenseOutput<'s>,
+}
+
+/// Writes the dense output at a time into a slice ([`AcceptedStep::interpolate`]).
+type DenseOutput<'d> = dyn FnMut(f64, &mut [f64]) -> Result<(), SimError> + 'd;
+
+impl AcceptedStep<'_> {
+    /// The integrator's interpolant at `t` (within `[t0, t1]`) into `y` (length `n`).
+    pub fn interpolate(&mut self, t: f64, y: &mut [f64]) -> Result<(), SimError> {
+        (self.dense)(t, y)
+    }
+}
 
 /// The object-safe face of one diffsol configuration (matrix type × linear solver).
 trait Engine {
@@ -464,6 +487,7 @@ where
         })?;
     let mut interp = <M::V as Vector>::zeros(n, problem.context().clone());
     eqn.counters.non_finite.set(None);
+    let mut t_prev = solver.state().t;
     loop {
         let reason = match solver.step() {
             Ok(r) => r,
@@ -510,12 +534,28 @@ where
                 }
             }
         }
-        if let Some(watch) = &mut d.watch
-            && watch(t, d.y)
-        {
-            d.recorder.trajectory.push_parts(t, &[d.y, d.inputs]);
-            return Ok(());
+        if let Some(watch) = &mut d.watch {
+            let s = &*solver;
+            let mut dense = |tau: f64, out: &mut [f64]| {
+                s.interpolate_inplace(tau, &mut interp)
+                    .map_err(|e| SimError::InvalidArgument {
+                        message: format!("interpolation at t = {tau} failed: {e}"),
+                    })?;
+                M::read(&interp, out);
+                Ok(())
+            };
+            let mut step = AcceptedStep {
+                t0: t_prev,
+                t1: t,
+                y: d.y,
+                dense: &mut dense,
+            };
+            if watch(&mut step) {
+                d.recorder.trajectory.push_parts(t, &[d.y, d.inputs]);
+                return Ok(());
+            }
         }
+        t_prev = t;
         if let OdeSolverStopReason::TstopReached = reason {
             if stop >= d.t_end {
                 break;
@@ -712,13 +752,14 @@ impl<'d> Simulator<'d> {
         self.advance(t_end, None)
     }
 
-    /// [`Simulator::advance_to`], asking `watch(t, y)` after every accepted step: when it says
-    /// `true` the advance stops at that step (recorded; [`Simulator::time`] is then before
-    /// `t_end`). The schedule runner watches the IF conditions this way.
+    /// [`Simulator::advance_to`], showing `watch` every accepted step (its interval, end state
+    /// and dense output, [`AcceptedStep`]): when it says `true` the advance stops at that
+    /// step's end (recorded; [`Simulator::time`] is then before `t_end`). The schedule runner
+    /// watches the IF conditions and CONTINUE UNTIL this way.
     pub fn advance_watched(
         &mut self,
         t_end: f64,
-        watch: &mut dyn FnMut(f64, &[f64]) -> bool,
+        watch: &mut dyn FnMut(&mut AcceptedStep<'_>) -> bool,
     ) -> Result<(), SimError> {
         self.advance(t_end, Some(watch))
     }

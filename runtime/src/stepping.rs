@@ -1,8 +1,9 @@
 //! The runner's integration loop: monitoring intervals, controller samples, CONTINUE UNTIL
 //! roots and IF switches (the parent module's docs say what each does and why). The IF
-//! comparisons are checked after every accepted integrator step
-//! ([`crate::Simulator::advance_watched`]), a CONTINUE UNTIL condition at the end of each
-//! monitoring interval.
+//! comparisons and a CONTINUE UNTIL condition are checked after every accepted integrator step
+//! ([`crate::Simulator::advance_watched`]), at its end and — for the switching functions
+//! within reach of zero — inside it on the dense output ([`crate::events::StepScan`]: a crossing pair inside
+//! one step is found too).
 //!
 //! A child of [`super`] so that it extends the private `Runner` without widening it; the
 //! zero-crossing numerics themselves are in [`crate::events`].
@@ -12,7 +13,10 @@ use gmpc_lang::Span;
 use super::{Condition, RunError, RunEvent, RunOutcome, Runner};
 use crate::SimError;
 use crate::compiled::CompiledDae;
-use crate::events::{BracketEnd, Crossing, ModeWatch, SwitchFailure, chatter_window, locate};
+use crate::events::{
+    BracketEnd, Crossing, ModeWatch, SwitchFailure, Switching, chatter_window, locate,
+};
+use crate::simulate::AcceptedStep;
 
 /// A time and the state there.
 type Point = (f64, Vec<f64>);
@@ -67,6 +71,48 @@ impl Crossing for Watched<'_, '_, '_> {
     }
 }
 
+/// The switching functions of a monitoring interval for [`crate::events::StepScan`]: the switched IF modes'
+/// `a - b`, then the comparisons of the CONTINUE UNTIL condition; past where a mode differs
+/// from its locked value or the condition holds (`=`: its function changed sign in the step).
+struct Monitored<'r, 'm, 'a> {
+    model: &'m CompiledDae<'a>,
+    inputs: &'r [f64],
+    until: Option<&'r Condition<'m, 'a>>,
+    modes: Option<&'r mut ModeWatch>,
+}
+
+impl Monitored<'_, '_, '_> {
+    fn n_modes(&self) -> usize {
+        self.modes.as_ref().map_or(0, |w| w.n_switched())
+    }
+}
+
+impl Switching for Monitored<'_, '_, '_> {
+    fn len(&self) -> usize {
+        self.n_modes() + self.until.map_or(0, |c| c.comparisons.len())
+    }
+
+    fn values(&mut self, t: f64, y: &[f64], out: &mut [f64]) {
+        let m = self.n_modes();
+        if let Some(w) = self.modes.as_mut() {
+            w.switched_values(self.model, t, y, self.inputs, &mut out[..m]);
+        }
+        if let Some(c) = self.until {
+            c.comparison_values(t, y, self.inputs, &mut out[m..]);
+        }
+    }
+
+    fn past(&mut self, t: f64, y: &[f64], start: &[f64], now: &[f64]) -> bool {
+        let m = self.n_modes();
+        let modes = self.modes.as_ref().is_some_and(|w| w.last_differs());
+        // `=` is a top-level comparison: the first of the condition's functions.
+        let until = self.until.is_some_and(|c| {
+            c.holds(t, y, self.inputs) || (c.is_equality() && start[m] * now[m] <= 0.0)
+        });
+        modes || until
+    }
+}
+
 /// Whether `c` is past its root at `(t, y)` (an `=` condition: its switching function changed
 /// sign from `g_a`), and the switching value there.
 fn until_past(c: &Condition<'_, '_>, t: f64, y: &[f64], u: &[f64], g_a: f64) -> (bool, f64) {
@@ -96,11 +142,10 @@ impl<'m, 'a> Runner<'m, 'a> {
             let t_a = self.sim.time();
             let start = if watching {
                 let y_a = self.sim.state();
-                let g_a = until.map_or(0.0, |c| c.switch(t_a, &y_a, &self.inputs));
                 if until.is_some_and(|c| c.holds(t_a, &y_a, &self.inputs)) {
                     return Ok(true);
                 }
-                Some((y_a, g_a))
+                Some(y_a)
             } else {
                 None
             };
@@ -125,49 +170,27 @@ impl<'m, 'a> Runner<'m, 'a> {
             if watching || !self.aligned {
                 t_b = t_b.min(grid);
             }
-            if watching && let Some(h) = self.settings.simulation.max_step {
-                t_b = t_b.min(t_a + h);
-            }
             let at_sample = Some(t_b) == due;
             // A controller sample is a reporting point only on the grid (module docs).
             let reporting = t_b == target || self.on_grid(t_b);
-            let (advanced, last_step) = match &start {
-                Some((y_a, _)) if self.watch.is_some() => self.advance_watching(t_a, y_a, t_b),
-                _ => (self.sim.advance_to(t_b), None),
+            let (advanced, crossing) = match &start {
+                Some(y_a) => self.advance_watching(until, t_a, y_a, t_b),
+                None => (self.sim.advance_to(t_b), None),
             };
-            let model = self.model;
             if let Err(e) = advanced {
                 self.collect(outcome, f64::INFINITY);
                 return Err(fail(e));
             }
-            if let Some((y_a, g_a)) = start {
-                let t_b = self.sim.time();
-                let y_b = self.sim.state();
-                let until_crossed =
-                    until.is_some_and(|c| until_past(c, t_b, &y_b, &self.inputs, g_a).0);
-                let inputs = &self.inputs;
-                let modes_crossed = self
-                    .watch
-                    .as_mut()
-                    .is_some_and(|w| w.differs(model, t_b, &y_b, inputs));
-                if until_crossed || modes_crossed {
-                    // An IF crossing lies after the last step without one; a CONTINUE UNTIL
-                    // root anywhere after the interval's start.
-                    let lo = match last_step {
-                        Some((t_s, y_s)) if !until_crossed => {
-                            let g_s = until.map_or(0.0, |c| c.switch(t_s, &y_s, inputs));
-                            (t_s, y_s, g_s)
-                        }
-                        _ => (t_a, y_a, g_a),
-                    };
-                    self.collect(outcome, t_a);
-                    let done = self.cross(until, lo, (t_b, y_b), span, outcome)?;
-                    observer(RunEvent::Progress(self.sim.time()));
-                    if done {
-                        return Ok(true);
-                    }
-                    continue;
+            if let Some((lo, hi)) = crossing {
+                // The crossing lies after the last step without one, before the first point
+                // found past it.
+                self.collect(outcome, t_a);
+                let done = self.cross(until, lo, hi, span, outcome)?;
+                observer(RunEvent::Progress(self.sim.time()));
+                if done {
+                    return Ok(true);
                 }
+                continue;
             }
             if reporting {
                 self.collect(outcome, f64::INFINITY);
@@ -190,29 +213,50 @@ impl<'m, 'a> Runner<'m, 'a> {
         }
     }
 
-    /// Advance from `(t_a, y_a)` towards `t_b`, checking the IF modes after every accepted
-    /// step: the advance stops at the first step where a comparison differs from its locked
-    /// value. Returns the advance's result and the last step without a difference.
+    /// Advance from `(t_a, y_a)` towards `t_b`, checking every accepted step for a crossing of
+    /// the IF modes or of `until` ([`crate::events::StepScan`]): the advance stops at the first step with one.
+    /// Returns the advance's result and, after a crossing, its bracket: the last step end
+    /// without one (with the condition's switching value there) and the first point found past
+    /// it (a step end, or an interior point with the interpolated state).
     fn advance_watching(
         &mut self,
+        until: Option<&Condition<'m, 'a>>,
         t_a: f64,
         y_a: &[f64],
         t_b: f64,
-    ) -> (Result<(), SimError>, Option<Point>) {
-        let Some(w) = self.watch.as_mut() else {
-            return (self.sim.advance_to(t_b), None);
+    ) -> (Result<(), SimError>, Option<(BracketEnd, Point)>) {
+        let inputs = &self.inputs;
+        let mut fns = Monitored {
+            model: self.model,
+            inputs,
+            until,
+            modes: self.watch.as_mut(),
         };
-        let (model, inputs) = (self.model, &self.inputs);
+        let scan = &mut self.scan;
+        scan.begin(t_a, y_a, &mut fns);
         let mut last = (t_a, y_a.to_vec());
-        let r = self.sim.advance_watched(t_b, &mut |t, y| {
-            let differs = w.differs(model, t, y, inputs);
-            if !differs {
-                last.0 = t;
-                last.1.copy_from_slice(y);
-            }
-            differs
+        let mut hit: Option<Point> = None;
+        let r = self
+            .sim
+            .advance_watched(t_b, &mut |step: &mut AcceptedStep<'_>| match scan
+                .check(step, &mut fns)
+            {
+                None => {
+                    last.0 = step.t1;
+                    last.1.copy_from_slice(step.y);
+                    false
+                }
+                Some(t) => {
+                    let y = if t == step.t1 { step.y } else { scan.point() };
+                    hit = Some((t, y.to_vec()));
+                    true
+                }
+            });
+        let bracket = hit.map(|hi| {
+            let g = until.map_or(0.0, |c| c.switch(last.0, &last.1, inputs));
+            ((last.0, last.1, g), hi)
         });
-        (r, Some(last))
+        (r, bracket)
     }
 
     /// A crossing of `until` or of an IF mode in `(t_a, t_b]` (the simulator is at `t_b`, the

@@ -220,26 +220,37 @@ impl StaticPivotLu {
     }
 
     /// Solve `A x = b` in place (`b` by original rows, `x` by original columns).
+    ///
+    /// The solve runs for every Newton iteration of every integrator stage, on factors with
+    /// few entries per column (2–3 on the flash flowsheet), so per-column overhead dominates:
+    /// each triangle is one pass over its flat entry arrays (no per-column slicing and its
+    /// bounds checks), taking each column's entry count from the pointer array. The
+    /// arithmetic and its order are those of a column-by-column solve, so results are the
+    /// same to the bit (the entries of one `U` column update distinct unknowns, so walking
+    /// them backwards changes nothing).
     pub fn solve(&self, b: &mut [f64]) {
         let n = self.n;
         let mut scratch = self.scratch.borrow_mut();
         let (y, b) = (&mut scratch[..n], &mut b[..n]);
-        // Slices zipped per column: the inner loops index only `b` and `y` (the solve runs
-        // for every Newton iteration of every integrator stage).
-        for k in 0..n {
-            let yk = b[self.pivot_row[k]];
-            y[k] = yk;
-            let column = self.l_ptr[k]..self.l_ptr[k + 1];
-            for (&r, &l) in self.l_row[column.clone()].iter().zip(&self.l_val[column]) {
-                b[r] -= l * yk;
+        let mut l = self.l_row.iter().zip(&self.l_val);
+        for ((&pr, w), yk_out) in self
+            .pivot_row
+            .iter()
+            .zip(self.l_ptr.windows(2))
+            .zip(y.iter_mut())
+        {
+            let yk = b[pr];
+            *yk_out = yk;
+            for (&r, &lv) in l.by_ref().take(w[1] - w[0]) {
+                b[r] -= lv * yk;
             }
         }
-        for k in (0..n).rev() {
-            let zk = y[k] / self.diag[k];
+        let mut u = self.u_step.iter().zip(&self.u_val).rev();
+        for (k, (w, &d)) in self.u_ptr.windows(2).zip(&self.diag).enumerate().rev() {
+            let zk = y[k] / d;
             y[k] = zk;
-            let column = self.u_ptr[k]..self.u_ptr[k + 1];
-            for (&i, &u) in self.u_step[column.clone()].iter().zip(&self.u_val[column]) {
-                y[i] -= u * zk;
+            for (&i, &uv) in u.by_ref().take(w[1] - w[0]) {
+                y[i] -= uv * zk;
             }
         }
         for (&c, &v) in self.col_perm.iter().zip(y.iter()) {
@@ -363,6 +374,60 @@ mod tests {
         assert!(lu.factor(a3));
         assert_eq!(lu.pivoting_factorisations, 2);
         check(&lu, a3);
+    }
+
+    /// The column-by-column solve the flat-pass [`StaticPivotLu::solve`] replaced.
+    fn solve_by_columns(lu: &StaticPivotLu, b: &mut [f64]) {
+        let n = lu.n;
+        let mut y = vec![0.0; n];
+        for k in 0..n {
+            y[k] = b[lu.pivot_row[k]];
+            for q in lu.l_ptr[k]..lu.l_ptr[k + 1] {
+                b[lu.l_row[q]] -= lu.l_val[q] * y[k];
+            }
+        }
+        for k in (0..n).rev() {
+            y[k] /= lu.diag[k];
+            for p in lu.u_ptr[k]..lu.u_ptr[k + 1] {
+                y[lu.u_step[p]] -= lu.u_val[p] * y[k];
+            }
+        }
+        for k in 0..n {
+            b[lu.col_perm[k]] = y[k];
+        }
+    }
+
+    /// The flat-pass solve does the column-by-column arithmetic in the same order: equal
+    /// results bit for bit.
+    #[test]
+    fn flat_solve_equals_the_column_by_column_solve_bit_for_bit() {
+        let n = 60;
+        let order: Vec<usize> = (0..n).map(|k| (k * 7) % n).collect();
+        let (col_ptr, row_idx, val) = matrix(n, 11, 1e-2);
+        let a = Csc {
+            col_ptr: &col_ptr,
+            row_idx: &row_idx,
+            val: &val,
+        };
+        let mut lu = StaticPivotLu::new(n, order);
+        assert!(lu.factor(a));
+        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.71).cos() - 0.2).collect();
+        let (mut fast, mut reference) = (b.clone(), b);
+        lu.solve(&mut fast);
+        solve_by_columns(&lu, &mut reference);
+        for (x, y) in fast.iter().zip(&reference) {
+            assert_eq!(x.to_bits(), y.to_bits());
+        }
+        assert!(
+            residual(
+                a,
+                &fast,
+                &(0..n)
+                    .map(|i| (i as f64 * 0.71).cos() - 0.2)
+                    .collect::<Vec<_>>(),
+                false
+            ) < 1e-10
+        );
     }
 
     #[test]

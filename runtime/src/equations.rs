@@ -131,7 +131,10 @@ pub(crate) struct DaeEquations<'d, M: Storage> {
     ctx: C<M>,
     nx: usize,
     n: usize,
-    pub inputs: Vec<f64>,
+    /// The inputs the equations are evaluated at, behind a `RefCell`: the solver kept alive
+    /// across input changes borrows the problem for the whole run, so a change is written
+    /// through a shared reference ([`crate::simulate`]).
+    pub inputs: RefCell<Vec<f64>>,
     pub y0: Vec<f64>,
     pattern: Vec<(usize, usize)>,
     jac_sparsity: Option<M::Sparsity>,
@@ -141,9 +144,9 @@ pub(crate) struct DaeEquations<'d, M: Storage> {
     /// Host copy of the state for Jacobian evaluations.
     host: RefCell<Vec<f64>>,
     /// Hand the last evaluated Jacobian to the next Newton-matrix setup instead of evaluating
-    /// a new one (set when a solver is re-created, e.g. at an MPC sample: the new solver starts
-    /// with the matrix the previous one was using, as a solver kept alive would). Cleared by
-    /// that setup, so a Newton failure afterwards evaluates a fresh Jacobian.
+    /// a new one (set when BDF restarts after an input change: its Newton matrix starts from
+    /// the Jacobian it was using). Cleared by that setup, so a Newton failure afterwards
+    /// evaluates a fresh Jacobian.
     pub carry_jacobian: Cell<bool>,
     pub counters: Counters,
 }
@@ -162,7 +165,7 @@ impl<'d, M: Storage> DaeEquations<'d, M> {
             ctx,
             nx: structure.nx,
             n,
-            inputs,
+            inputs: RefCell::new(inputs),
             y0,
             jac_sparsity: M::jacobian_sparsity(n, &structure.pattern),
             mass_sparsity: M::mass_sparsity(n, structure.nx),
@@ -189,7 +192,8 @@ impl<'d, M: Storage> DaeEquations<'d, M> {
         let mut vals = self.jac_values.borrow_mut();
         let mut host = self.host.borrow_mut();
         M::read(x, &mut host);
-        self.dae.jacobian_values(t, &host, &self.inputs, &mut vals);
+        self.dae
+            .jacobian_values(t, &host, &self.inputs.borrow(), &mut vals);
         self.counters
             .jacobians
             .set(self.counters.jacobians.get() + 1);
@@ -221,7 +225,7 @@ macro_rules! impl_op {
             }
             fn nparams(&self) -> usize {
                 let $s = self;
-                $eq.inputs.len()
+                $eq.inputs.borrow().len()
             }
         }
     };
@@ -236,7 +240,7 @@ impl<M: Storage> NonLinearOp for RhsOp<'_, '_, M> {
     fn call_inplace(&self, x: &Self::V, t: f64, y: &mut Self::V) {
         let eq = self.0;
         y.for_each_batch_host([x], |y, [x], _| {
-            eq.dae.residual(t, x, &eq.inputs, y);
+            eq.dae.residual(t, x, &eq.inputs.borrow(), y);
             if eq.counters.non_finite.get().is_none()
                 && let Some(row) = y.iter().position(|v| !v.is_finite())
             {
@@ -321,12 +325,10 @@ impl<'d, M: Storage> OdeEquations for DaeEquations<'d, M> {
         InitOp(self)
     }
     fn set_params(&mut self, p: &Self::V) {
-        let mut u = vec![0.0; self.inputs.len()];
-        M::read(p, &mut u);
-        self.inputs = u;
+        M::read(p, self.inputs.get_mut());
     }
     fn get_params(&self, p: &mut Self::V) {
-        let u = &self.inputs;
+        let u = &*self.inputs.borrow();
         p.for_each_batch_host([], |p, [], _| p.copy_from_slice(u));
     }
 }

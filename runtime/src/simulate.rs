@@ -3,8 +3,9 @@
 //! model's exact sparse Jacobian.
 //!
 //! It follows the stop / change / continue pattern of dependencies.md §3.4 (pattern A): the
-//! diffsol problem and solver state live here, a solver is created per [`Simulator::advance_to`]
-//! and turned back into its state at the stop time, which it reaches exactly. An input change
+//! diffsol problem and one solver borrowing it live here for the whole run (kept together in a
+//! `self_cell`, see `diffsol_engine!`), and every [`Simulator::advance_to`] stops exactly at its
+//! end time. An input change
 //! ([`Simulator::set_inputs`]) re-solves the algebraic equations with the states held (a chord
 //! iteration on the integrator's last Jacobian, `simulate/reinit.rs`, on only the unknowns
 //! downstream of the changed inputs when the DAE can evaluate rows on their own,
@@ -13,10 +14,10 @@
 //! diffsol to restart its history (BDF at order 1) — without that, BDF would integrate across the discontinuity
 //! with stale differences (§9.3). ESDIRK keeps its last step size across the restart.
 //!
-//! Per-solver costs are carried across the re-creation of the diffsol solver at every advance:
-//! the sparse LU's analysis and factors are shared ([`BandedOrSparseLu`]), and the new solver's
-//! first Newton matrix uses the Jacobian the previous solver had (`carry_jacobian`), so an MPC
-//! sample does not pay a Jacobian evaluation and an LU factorisation just for the restart.
+//! Keeping the solver alive means an MPC sample pays for no solver setup (sparsity unions,
+//! matrix assembly, allocations) and ESDIRK keeps its Newton matrix across the move; a BDF
+//! restart starts its Newton matrix from the last Jacobian (`carry_jacobian`) and the sparse LU
+//! keeps its analysis and factors ([`BandedOrSparseLu`]).
 //! Variables for which [`SemiExplicitDae::in_error_test`] is false get an absolute tolerance
 //! of 1e100, which removes them from diffsol's error and convergence norms.
 //!
@@ -28,9 +29,8 @@
 //! at n = 1000; BENCHMARKS.md records where the crossover lies on this machine).
 
 use diffsol::{
-    Bdf, BdfState, FaerSparseMat, MatrixCommon, NalgebraLU, NalgebraMat, OdeBuilder,
-    OdeSolverMethod, OdeSolverProblem, OdeSolverState, OdeSolverStopReason, RkState, Sdirk,
-    Tableau, Vector,
+    Bdf, BdfState, FaerSparseMat, NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverMethod,
+    OdeSolverProblem, OdeSolverState, OdeSolverStopReason, RkState, Sdirk, Tableau, Vector,
 };
 
 use crate::SimError;
@@ -205,10 +205,10 @@ trait Engine {
     fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError>;
     /// Replace inputs and state (consistent `y`, `y'`) and restart the history.
     fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]);
-    /// Current time (the last known one if a failed solver construction consumed the state).
+    /// Current time.
     fn time(&self) -> f64;
-    /// Copy the state out; false if there is none (after such a failure).
-    fn read_state(&self, y: &mut [f64]) -> bool;
+    /// Copy the state out.
+    fn read_state(&self, y: &mut [f64]);
     fn statistics(&self) -> Statistics;
     /// The integrator's last Jacobian values into `out`, and their evaluation count.
     fn carried_jacobian(&self, out: &mut [f64]) -> Option<usize>;
@@ -289,15 +289,86 @@ fn add_statistics(stats: &mut Statistics, s: &diffsol::ode_solver::OdeSolverStat
 /// One concrete diffsol configuration (matrix type × linear solver). A macro rather than a
 /// generic type: diffsol's solver constructors carry long where-clauses that concrete types
 /// satisfy for free.
+///
+/// One diffsol solver lives for the whole run, kept with the problem it borrows in a
+/// [`self_cell`] (`$cell`; the crate's `unsafe` stays inside it): re-creating a solver at every
+/// advance — every MPC sample — cost the sparsity unions and matrix assemblies of its setup
+/// (about a fifth of the flash SL-MPC's integration) and reset its Newton convergence-rate
+/// estimate, so that the first stage after each sample needed an extra iteration. An input
+/// change writes the inputs through the problem's `RefCell` and the consistent `y`, `y'` into
+/// the live solver's state ([`LiveSolver::reset`]).
 macro_rules! diffsol_engine {
-    ($name:ident, $mat:ty, $ls:ty) => {
+    ($name:ident, $cell:ident, $mat:ty, $ls:ty) => {
+        self_cell::self_cell!(
+            struct $cell<'d> {
+                owner: OdeSolverProblem<DaeEquations<'d, $mat>>,
+                #[covariant]
+                dependent: BoxedSolver,
+            }
+        );
+
+        impl<'a, 'd: 'a> LiveSolver for Bdf<'a, DaeEquations<'d, $mat>, $ls> {
+            fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError> {
+                let problem = self.problem();
+                drive(self, problem, d)
+            }
+            fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
+                let problem = self.problem();
+                problem.eqn().inputs.borrow_mut().copy_from_slice(inputs);
+                // BDF restarts at order 1 with a fresh first-step estimate (dependencies.md
+                // §3.4: halves the rejected steps compared with keeping the last step size,
+                // which was taken at a higher order); its Newton matrix starts from the last
+                // Jacobian.
+                let mut st = self.state_clone();
+                let m = st.as_mut();
+                write_vec(m.y, y);
+                write_vec(m.dy, dy);
+                st.set_step_size(1.0, &problem.atol, problem.rtol, &problem.eqn, 1);
+                problem.eqn().carry_jacobian.set(true);
+                self.set_state(st);
+                let _ = self.state_mut();
+            }
+            fn time(&self) -> f64 {
+                self.state().t
+            }
+            fn read_state(&self, y: &mut [f64]) {
+                <$mat as Storage>::read(self.state().y, y);
+            }
+            fn solver_statistics(&self) -> diffsol::ode_solver::OdeSolverStatistics {
+                self.get_statistics().clone()
+            }
+        }
+
+        impl<'a, 'd: 'a> LiveSolver for Sdirk<'a, DaeEquations<'d, $mat>, $ls> {
+            fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError> {
+                let problem = self.problem();
+                drive(self, problem, d)
+            }
+            fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
+                let problem = self.problem();
+                problem.eqn().inputs.borrow_mut().copy_from_slice(inputs);
+                // A one-step method has no history to lose: the last accepted step size, the
+                // Newton matrix and its convergence rate stay (the state is continuous across
+                // an input change).
+                let m = self.state_mut();
+                write_vec(m.y, y);
+                write_vec(m.dy, dy);
+            }
+            fn time(&self) -> f64 {
+                self.state().t
+            }
+            fn read_state(&self, y: &mut [f64]) {
+                <$mat as Storage>::read(self.state().y, y);
+            }
+            fn solver_statistics(&self) -> diffsol::ode_solver::OdeSolverStatistics {
+                self.get_statistics().clone()
+            }
+        }
+
         struct $name<'d> {
-            problem: OdeSolverProblem<DaeEquations<'d, $mat>>,
-            state: Option<SolverState<<$mat as MatrixCommon>::V>>,
-            method: Method,
-            restart: bool,
-            stats: Statistics,
-            t_last: f64,
+            cell: $cell<'d>,
+            restarts: usize,
+            /// A handle on the solver's linear solver (its factorisation count).
             linear_solver: $ls,
         }
 
@@ -308,11 +379,12 @@ macro_rules! diffsol_engine {
                 options: &SimulationOptions,
             ) -> Result<Self, SimError> {
                 let atol = absolute_tolerances(eqn.dae, eqn.y0.len(), options.atol);
+                let inputs = eqn.inputs.borrow().clone();
                 let mut problem = OdeBuilder::<$mat>::new()
                     .t0(t0)
                     .rtol(options.rtol)
                     .atol(atol)
-                    .p(eqn.inputs.clone())
+                    .p(inputs)
                     .build_from_eqn(eqn)
                     .map_err(diffsol_error)?;
                 problem.ode_options.max_number_timesteps = options.max_steps;
@@ -339,128 +411,99 @@ macro_rules! diffsol_engine {
                         SolverState::Rk(s) => *s.as_mut().h = h0,
                     }
                 }
+                let linear_solver = <$ls>::default();
+                let ls = linear_solver.share();
+                let method = options.method;
+                let cell = $cell::try_new(problem, |p| -> Result<BoxedSolver<'_>, SimError> {
+                    Ok(match state {
+                        SolverState::Bdf(st) => {
+                            let s: Bdf<'_, _, $ls> = Bdf::new(p, st, ls).map_err(diffsol_error)?;
+                            Box::new(s)
+                        }
+                        SolverState::Rk(st) => {
+                            let tableau = match method {
+                                Method::Esdirk34 => Tableau::esdirk34(),
+                                _ => Tableau::tr_bdf2(),
+                            };
+                            let s: Sdirk<'_, _, $ls> =
+                                Sdirk::new(p, st, tableau, ls).map_err(diffsol_error)?;
+                            Box::new(s)
+                        }
+                    })
+                })?;
                 Ok(Self {
-                    problem,
-                    state: Some(state),
-                    method: options.method,
-                    restart: false,
-                    stats: Statistics::default(),
-                    t_last: t0,
-                    linear_solver: <$ls>::default(),
+                    cell,
+                    restarts: 0,
+                    linear_solver,
                 })
             }
         }
 
         impl Engine for $name<'_> {
             fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError> {
-                self.t_last = self.time();
-                let Some(state) = self.state.take() else {
-                    return Err(SimError::InvalidArgument {
-                        message: "the integrator state was lost in an earlier failure".into(),
-                    });
-                };
-                let problem = &self.problem;
-                let restart = std::mem::take(&mut self.restart);
-                // The new solver starts from the Jacobian the previous one was using.
-                problem.eqn().carry_jacobian.set(true);
-                let ls = self.linear_solver.share();
-                let (result, stats, state) = match state {
-                    SolverState::Bdf(st) => {
-                        let mut s: Bdf<'_, _, $ls> =
-                            Bdf::new(problem, st, ls).map_err(diffsol_error)?;
-                        if restart {
-                            let _ = s.state_mut();
-                        }
-                        let r = drive(&mut s, problem, d);
-                        let stats = s.get_statistics().clone();
-                        (r, stats, SolverState::Bdf(s.into_state()))
-                    }
-                    SolverState::Rk(st) => {
-                        let tableau = match self.method {
-                            Method::Esdirk34 => Tableau::esdirk34(),
-                            _ => Tableau::tr_bdf2(),
-                        };
-                        let mut s: Sdirk<'_, _, $ls, _> =
-                            Sdirk::new(problem, st, tableau, ls).map_err(diffsol_error)?;
-                        if restart {
-                            let _ = s.state_mut();
-                        }
-                        let r = drive(&mut s, problem, d);
-                        let stats = s.get_statistics().clone();
-                        (r, stats, SolverState::Rk(s.into_state()))
-                    }
-                };
-                add_statistics(&mut self.stats, &stats);
-                self.state = Some(state);
-                result
+                self.cell.with_dependent_mut(|_, s| s.advance(d))
             }
 
             fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
-                self.problem.eqn_mut().inputs.copy_from_slice(inputs);
-                let Some(st) = self.state.as_mut() else {
-                    return;
-                };
-                match st {
-                    SolverState::Bdf(s) => {
-                        let mut s = s.as_mut();
-                        write_vec(s.y, y);
-                        write_vec(s.dy, dy);
-                        // BDF restarts at order 1: a fresh first-step estimate (dependencies.md
-                        // §3.4: halves the rejected steps compared with keeping the last step
-                        // size, which was taken at a higher order).
-                        let p = &self.problem;
-                        s.set_step_size(1.0, &p.atol, p.rtol, &p.eqn, 1);
-                    }
-                    SolverState::Rk(s) => {
-                        // A one-step method has no history to lose: the last accepted step size
-                        // stays (the state is continuous across an input change), which also
-                        // keeps the carried Newton matrix valid, so it is not factored again.
-                        let s = s.as_mut();
-                        write_vec(s.y, y);
-                        write_vec(s.dy, dy);
-                    }
-                }
-                self.restart = true;
-                self.stats.restarts += 1;
+                self.cell.with_dependent_mut(|_, s| s.reset(inputs, y, dy));
+                self.restarts += 1;
             }
 
             fn time(&self) -> f64 {
-                match self.state.as_ref() {
-                    Some(SolverState::Bdf(s)) => s.as_ref().t,
-                    Some(SolverState::Rk(s)) => s.as_ref().t,
-                    None => self.t_last,
-                }
+                self.cell.borrow_dependent().time()
             }
 
-            fn read_state(&self, y: &mut [f64]) -> bool {
-                match self.state.as_ref() {
-                    Some(SolverState::Bdf(s)) => <$mat as Storage>::read(s.as_ref().y, y),
-                    Some(SolverState::Rk(s)) => <$mat as Storage>::read(s.as_ref().y, y),
-                    None => return false,
-                }
-                true
+            fn read_state(&self, y: &mut [f64]) {
+                self.cell.borrow_dependent().read_state(y);
             }
 
             fn carried_jacobian(&self, out: &mut [f64]) -> Option<usize> {
-                self.problem.eqn().last_jacobian(out)
+                self.cell.borrow_owner().eqn().last_jacobian(out)
             }
 
             fn statistics(&self) -> Statistics {
-                let c = &self.problem.eqn().counters;
+                let mut stats = Statistics {
+                    restarts: self.restarts,
+                    ..Statistics::default()
+                };
+                add_statistics(
+                    &mut stats,
+                    &self.cell.borrow_dependent().solver_statistics(),
+                );
+                let c = &self.cell.borrow_owner().eqn().counters;
                 Statistics {
                     jacobian_evaluations: c.jacobians.get(),
                     residual_evaluations: c.residuals.get(),
                     lu_factorisations: ShareLinearSolver::factorisations(&self.linear_solver)
-                        .unwrap_or(self.stats.lu_factorisations),
-                    ..self.stats
+                        .unwrap_or(stats.lu_factorisations),
+                    ..stats
                 }
             }
         }
     };
 }
 
-diffsol_engine!(DenseEngine, NalgebraMat<f64>, NalgebraLU<f64>);
-diffsol_engine!(SparseEngine, FaerSparseMat<f64>, BandedOrSparseLu);
+/// The face of one live diffsol solver that the engine drives (object-safe, so that the solver
+/// of either method can be kept in the same [`self_cell`]).
+trait LiveSolver {
+    fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError>;
+    /// Replace inputs and state (consistent `y`, `y'`) at the current time.
+    fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]);
+    fn time(&self) -> f64;
+    fn read_state(&self, y: &mut [f64]);
+    fn solver_statistics(&self) -> diffsol::ode_solver::OdeSolverStatistics;
+}
+
+/// The solver kept in an engine's cell, borrowing its problem for `'q`.
+type BoxedSolver<'q> = Box<dyn LiveSolver + 'q>;
+
+diffsol_engine!(DenseEngine, DenseCell, NalgebraMat<f64>, NalgebraLU<f64>);
+diffsol_engine!(
+    SparseEngine,
+    SparseCell,
+    FaerSparseMat<f64>,
+    BandedOrSparseLu
+);
 
 /// Step `solver` to `d.t_end` exactly, recording the reporting grid and checking bounds.
 fn drive<'a, 'd, M, S>(
@@ -723,9 +766,7 @@ impl<'d> Simulator<'d> {
     /// Current state `y = [x; z]`.
     pub fn state(&self) -> Vec<f64> {
         let mut y = vec![0.0; self.structure.n];
-        if !self.engine.read_state(&mut y) {
-            y.copy_from_slice(&self.y);
-        }
+        self.engine.read_state(&mut y);
         y
     }
 
@@ -735,9 +776,7 @@ impl<'d> Simulator<'d> {
     /// # Panics
     /// If `out.len()` is not the number of variables.
     pub fn state_into(&self, out: &mut [f64]) {
-        if !self.engine.read_state(out) {
-            out.copy_from_slice(&self.y);
-        }
+        self.engine.read_state(out);
     }
 
     /// Current inputs.
@@ -809,11 +848,7 @@ impl<'d> Simulator<'d> {
         }
         check_inputs(self.dae, inputs, self.structure.nu)?;
         let t = self.engine.time();
-        if !self.engine.read_state(&mut self.y) {
-            return Err(SimError::InvalidArgument {
-                message: "the integrator state was lost in an earlier failure".into(),
-            });
-        }
+        self.engine.read_state(&mut self.y);
         let engine = &self.engine;
         let chord = self.chord.solve(
             self.dae,

@@ -162,27 +162,39 @@ const TIME_TOL: f64 = 1e-6;
 
 #[test]
 fn an_if_on_a_state_above_its_threshold_only_inside_one_step_switches_twice() {
-    let o = simulate(PARABOLA);
-    assert!(o.error.is_none(), "{:?}", o.error);
-    let events = repeated_times(&o);
-    assert_eq!(events.len(), 2, "events {events:?}");
-    assert!((events[0] - 0.99).abs() < TIME_TOL, "on at {}", events[0]);
-    assert!((events[1] - 1.01).abs() < TIME_TOL, "off at {}", events[1]);
-    let (t, x) = (o.trajectory.times(), column(&o, "P.x"));
-    for e in &events {
-        let k = t.iter().position(|s| s == e).unwrap();
+    // The dense output of each integrator: BDF's history polynomial, the Runge-Kutta methods'
+    // stage interpolants.
+    for solver in ["bdf", "esdirk34", "trbdf2"] {
+        let text = PARABOLA.replace(
+            "EndTime := 10 ;",
+            &format!("EndTime := 10 ;  Solver := \"{solver}\" ;"),
+        );
+        let o = simulate(&text);
+        assert!(o.error.is_none(), "{solver}: {:?}", o.error);
+        let events = repeated_times(&o);
+        assert_eq!(events.len(), 2, "{solver}: events {events:?}");
         assert!(
-            (x[k] - 0.9999).abs() < 1e-8,
-            "x at the switch {e}: {}",
-            x[k]
+            (events[0] - 0.99).abs() < TIME_TOL,
+            "{solver}: on at {}",
+            events[0]
+        );
+        assert!(
+            (events[1] - 1.01).abs() < TIME_TOL,
+            "{solver}: off at {}",
+            events[1]
+        );
+        let (t, x) = (o.trajectory.times(), column(&o, "P.x"));
+        for e in &events {
+            let k = t.iter().position(|s| s == e).unwrap();
+            assert!((x[k] - 0.9999).abs() < 1e-8, "{solver}: x at {e}: {}", x[k]);
+        }
+        let y = column(&o, "P.y");
+        assert!(
+            (y[y.len() - 1] - 0.02).abs() < 2.0 * TIME_TOL,
+            "{solver}: y(10) = {}",
+            y[y.len() - 1]
         );
     }
-    let y = column(&o, "P.y");
-    assert!(
-        (y[y.len() - 1] - 0.02).abs() < 2.0 * TIME_TOL,
-        "y(10) = {}",
-        y[y.len() - 1]
-    );
 }
 
 fn until(condition: &str) -> String {

@@ -20,11 +20,18 @@
 //! returns the absolute input to apply, u = u_lin + ((u_prev − u_lin) + Δu₀).
 //!
 //! The output is deterministic: the same spec gives byte-identical files.
+//!
+//! [`generate_active_set`] (module `active_set`) writes the same interface for the condensed
+//! dual active-set solver instead of CDAL (`gmpc codegen --solver active-set`).
 
 #![allow(non_snake_case)]
 
+mod active_set;
+mod active_set_c;
 mod csource;
 mod emit;
+
+pub use active_set::generate_active_set;
 
 use crate::cdal::Settings;
 use crate::cdal::stage::{OutputMap, StageData};
@@ -152,6 +159,12 @@ fn is_c_identifier(s: &str) -> bool {
 
 /// Checks the spec: name, problem, metadata lengths, settings and non-empty state boxes.
 fn validate(spec: &ControllerSpec) -> Result<(), CodegenError> {
+    validate_metadata(spec)?;
+    validate_cdal_settings(&spec.settings)
+}
+
+/// Checks the name, the problem, the metadata lengths and the linearisation point.
+fn validate_metadata(spec: &ControllerSpec) -> Result<(), CodegenError> {
     if !is_c_identifier(&spec.name) {
         return Err(CodegenError::Name(spec.name.clone()));
     }
@@ -183,7 +196,11 @@ fn validate(spec: &ControllerSpec) -> Result<(), CodegenError> {
             )));
         }
     }
-    let s = &spec.settings;
+    Ok(())
+}
+
+/// Checks the CDAL settings the generated CDAL code takes.
+fn validate_cdal_settings(s: &Settings) -> Result<(), CodegenError> {
     if s.max_iter == 0 || s.max_iter > i32::MAX as usize {
         return Err(CodegenError::Invalid(format!(
             "max_iter = {} must be in 1..=2^31-1",

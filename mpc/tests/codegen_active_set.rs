@@ -1,0 +1,732 @@
+//! The generated active-set C controller (`generate_active_set`) against the Rust condensed
+//! active set and clarabel: on 200 closed-loop states each of AFTI-16 (T = 10), the exothermic
+//! CSTR linearised at its steady state (input, rate and temperature bounds active), a double
+//! integrator whose Δu, u and y bounds are all active, soft-bounded AFTI-16 (Relaxed samples),
+//! a move-blocked random system with an affine term and a linearisation point, the C moves
+//! equal the Rust moves and clarabel's to 1e-8 of the move scale, with the same statuses. An
+//! infeasible sample, a degenerate QP (coinciding rate and input bounds), an iteration budget of
+//! one and a non-finite input return the right status codes.
+//!
+//! All controllers of this file are built by one gcc run into one executable (a dispatching
+//! `main`, controller name in argv[1]), shared by the tests. gcc is required on this machine and
+//! in CI; without it the C tests print a clear skip message.
+
+// Index loops over matrices and their rows read as the formulas they check.
+#![allow(clippy::needless_range_loop)]
+
+use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
+use gmpc_mpc::codegen::{ControllerSpec, generate_active_set};
+use gmpc_mpc::condensed::{CondensedSolver, Settings};
+use gmpc_mpc::problem::SoftOutputs;
+use gmpc_mpc::test_problems::{afti16, diag, double_integrator, random_system};
+use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+
+const STEPS: usize = 200;
+/// Moves agree to this fraction of max(1, ‖ΔU‖∞).
+const TOL: f64 = 1e-8;
+
+/// One generated controller of this file.
+struct Case {
+    spec: ControllerSpec,
+    settings: Settings,
+}
+
+fn case(spec: ControllerSpec) -> Case {
+    Case {
+        spec,
+        settings: Settings::default(),
+    }
+}
+
+fn named(name: &str, p: MpcProblem) -> ControllerSpec {
+    ControllerSpec::new(name, p, gmpc_mpc::cdal::Settings::default())
+}
+
+/// The exothermic CSTR of `examples/cstr_mpc.gpm` (states Ca, T; input Tc; output T) linearised
+/// analytically at its steady state T = 350 K, Euler at Ts = 0.05 min, horizon 20, weights and
+/// bounds of the example (|ΔTc| ≤ 5, 250 ≤ Tc ≤ 350) plus T ≤ 352 K, in absolute variables via
+/// the linearisation point.
+fn cstr_spec() -> ControllerSpec {
+    let (v, k0, eor, dh, rcp, ua, f, caf, tf) =
+        (0.1, 7.2e10, 8750.0, -5.0e4, 239.0, 50.0, 0.1, 1.0, 350.0);
+    let t: f64 = 350.0;
+    let k = k0 * (-eor / t).exp();
+    let ca = f / v * caf / (f / v + k);
+    let tc = t - (f / v * (tf - t) - dh / rcp * k * ca) / (ua / (rcp * v));
+    let dk = k * eor / (t * t);
+    let a = [
+        [-f / v - k, -dk * ca],
+        [-dh / rcp * k, -f / v - dh / rcp * dk * ca - ua / (rcp * v)],
+    ];
+    let ts = 0.05;
+    let mut p = random_system(2, 1, 1, 20, 0.5, 3);
+    p.Ad = faer::Mat::from_fn(2, 2, |i, j| f64::from(u8::from(i == j)) + ts * a[i][j]);
+    p.Bd = faer::Mat::from_fn(2, 1, |i, _| if i == 1 { ts * ua / (rcp * v) } else { 0.0 });
+    p.Cd = faer::Mat::from_fn(1, 2, |_, j| if j == 1 { 1.0 } else { 0.0 });
+    p.e = vec![0.0; 2];
+    p.Wy = diag(&[1.0]);
+    p.Wdu = diag(&[0.01]);
+    p.x0 = vec![0.0; 2];
+    p.u_prev = vec![0.0];
+    // Set point 354 K first (beyond T ≤ 352 K; the initial state is the steady state), then
+    // 302 K (see the test; the coolant saturates).
+    p.dr = vec![4.0];
+    p.du_min = vec![-5.0];
+    p.du_max = vec![5.0];
+    p.u_min = vec![250.0 - tc];
+    p.u_max = vec![350.0 - tc];
+    p.y_min = vec![f64::NEG_INFINITY];
+    p.y_max = vec![352.0 - t];
+    let mut spec = named("cstr", p);
+    spec.x_lin = vec![ca, t];
+    spec.u_lin = vec![tc];
+    spec.y_lin = vec![t];
+    spec
+}
+
+/// The double integrator with |Δu| ≤ 0.5, |u| ≤ 1, position ≤ 0.9 (all active on the way).
+fn integrator_spec() -> ControllerSpec {
+    named("integ", double_integrator(15))
+}
+
+fn soft_afti_spec() -> ControllerSpec {
+    let mut p = afti16(10);
+    p.soft = Some(SoftOutputs::uniform(2, 0.5, 1.0));
+    named("afti_soft", p)
+}
+
+/// A random stable system with e ≠ 0, dense Cd, a linearisation point and move blocking.
+fn blocked_random_spec() -> ControllerSpec {
+    let mut p = random_system(4, 2, 2, 8, 0.95, 5);
+    p.control_horizon = Some(3);
+    let mut spec = named("rnd_blocked", p);
+    spec.x_lin = vec![350.0, 0.5, -2.0, 1e-3];
+    spec.u_lin = vec![300.0, 0.1];
+    spec.y_lin = vec![10.0, -4.0];
+    spec
+}
+
+/// Rate bound equal to the input bound and u₋₁ = 0: the first move's bound and the first
+/// cumulative-input row coincide (a degenerate working set when the input saturates).
+fn degenerate_spec() -> ControllerSpec {
+    let mut p = double_integrator(10);
+    p.du_min = vec![-1.0];
+    p.du_max = vec![1.0];
+    p.dr = vec![5.0];
+    p.y_max = vec![f64::INFINITY];
+    named("degen", p)
+}
+
+fn one_iteration_case() -> Case {
+    let mut settings = Settings::default();
+    settings.active_set.max_iterations = 1;
+    Case {
+        spec: named("afti_one_iter", afti16(10)),
+        settings,
+    }
+}
+
+fn all_cases() -> Vec<Case> {
+    vec![
+        case(named("afti16", afti16(10))),
+        case(cstr_spec()),
+        case(integrator_spec()),
+        case(soft_afti_spec()),
+        case(blocked_random_spec()),
+        case(degenerate_spec()),
+        one_iteration_case(),
+    ]
+}
+
+fn find_case(name: &str) -> Case {
+    all_cases()
+        .into_iter()
+        .find(|c| c.spec.name == name)
+        .expect("a case of this file")
+}
+
+/// The dispatching main: `exe NAME` reads records `x u_prev r` (or `reset`) for controller
+/// NAME and prints `status iterations u moves` per record.
+fn dispatch_main(names: &[String]) -> String {
+    let mut c = String::from("#include <stdio.h>\n#include <string.h>\n");
+    for n in names {
+        c.push_str(&format!("#include \"{n}_mpc.h\"\n"));
+    }
+    c.push_str(
+        "struct ctl {\n    const char *name;\n    int nx, nu, ny, nh;\n\
+         \x20   int (*step)(const double *, const double *, const double *, double *);\n\
+         \x20   void (*reset)(void);\n    const double *(*moves)(void);\n    long (*iters)(void);\n};\n\
+         static const struct ctl CTLS[] = {\n",
+    );
+    for n in names {
+        let u = n.to_ascii_uppercase();
+        c.push_str(&format!(
+            "    {{\"{n}\", {u}_MPC_NX, {u}_MPC_NU, {u}_MPC_NY, {u}_MPC_NH, {n}_mpc_step, \
+             {n}_mpc_reset, {n}_mpc_moves, {n}_mpc_iterations}},\n"
+        ));
+    }
+    c.push_str(&format!(
+        "}};\n#define NCTL {}\n{}",
+        names.len(),
+        r#"int main(int argc, char **argv)
+{
+    static double all[256], u[64];
+    char word[64];
+    const struct ctl *c = 0;
+    int i, n;
+    for (i = 0; i < NCTL; ++i) {
+        if (argc > 1 && strcmp(argv[1], CTLS[i].name) == 0) {
+            c = &CTLS[i];
+        }
+    }
+    if (!c) {
+        return 2;
+    }
+    for (;;) {
+        n = 0;
+        while (n < c->nx + c->nu + c->ny) {
+            if (scanf("%63s", word) != 1) {
+                return 0;
+            }
+            if (strcmp(word, "reset") == 0) {
+                c->reset();
+            } else if (sscanf(word, "%lf", &all[n]) == 1) {
+                n++;
+            } else {
+                return 3;
+            }
+        }
+        i = c->step(all, all + c->nx, all + c->nx + c->nu, u);
+        printf("%d %ld", i, c->iters());
+        for (i = 0; i < c->nu; ++i) {
+            printf(" %.17g", u[i]);
+        }
+        for (i = 0; i < c->nh * c->nu; ++i) {
+            printf(" %.17g", c->moves()[i]);
+        }
+        printf("\n");
+        fflush(stdout);
+    }
+}
+"#
+    ));
+    c
+}
+
+/// Generates every controller of the file and builds them with one strict gcc run; `None`
+/// (with a message) without gcc.
+fn executable() -> Option<&'static Path> {
+    static EXE: OnceLock<Option<PathBuf>> = OnceLock::new();
+    EXE.get_or_init(|| {
+        let ok = Command::new("gcc")
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !ok {
+            eprintln!("SKIPPED: gcc not found; the generated C code was not compiled or run");
+            return None;
+        }
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("codegen_active_set");
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut names = Vec::new();
+        let mut sources = Vec::new();
+        for c in all_cases() {
+            let code = generate_active_set(&c.spec, &c.settings).expect("generation succeeds");
+            std::fs::write(dir.join(&code.header_name), &code.header).unwrap();
+            std::fs::write(dir.join(&code.source_name), &code.source).unwrap();
+            sources.push(dir.join(&code.source_name));
+            names.push(c.spec.name.clone());
+        }
+        std::fs::write(dir.join("main.c"), dispatch_main(&names)).unwrap();
+        let exe = dir.join("controllers");
+        let out = Command::new("gcc")
+            .args([
+                "-std=c99",
+                "-Wall",
+                "-Wextra",
+                "-Werror",
+                "-pedantic",
+                "-O2",
+            ])
+            .args(&sources)
+            .arg(dir.join("main.c"))
+            .arg("-o")
+            .arg(&exe)
+            .arg("-lm")
+            .output()
+            .expect("gcc runs");
+        assert!(
+            out.status.success(),
+            "gcc failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        Some(exe)
+    })
+    .as_deref()
+}
+
+/// A step's inputs in absolute values (or a `reset` before it).
+#[derive(Clone)]
+struct Record {
+    x: Vec<f64>,
+    u_prev: Vec<f64>,
+    r: Vec<f64>,
+}
+
+/// A reply: status (C numbering), iterations, absolute u, moves.
+#[derive(Clone, Debug)]
+struct Reply {
+    status: i32,
+    iterations: usize,
+    u: Vec<f64>,
+    moves: Vec<f64>,
+}
+
+fn record_line(rec: &Record) -> String {
+    let all: Vec<String> = rec
+        .x
+        .iter()
+        .chain(&rec.u_prev)
+        .chain(&rec.r)
+        .map(|v| format!("{v:e}"))
+        .collect();
+    all.join(" ") + "\n"
+}
+
+/// Runs controller `name` on `input` (record lines); one reply per record.
+fn run_c(name: &str, input: &str, nu: usize) -> Vec<Reply> {
+    let exe = executable().expect("checked by the caller");
+    let mut child = Command::new(exe)
+        .arg(name)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{name}: exit {:?}", out.status);
+    String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|line| {
+            let mut it = line.split_whitespace();
+            let status = it.next().unwrap().parse().unwrap();
+            let iterations = it.next().unwrap().parse().unwrap();
+            let vals: Vec<f64> = it.map(|s| s.parse().unwrap()).collect();
+            Reply {
+                status,
+                iterations,
+                u: vals[..nu].to_vec(),
+                moves: vals[nu..].to_vec(),
+            }
+        })
+        .collect()
+}
+
+fn lin_or_zero(v: &[f64], n: usize) -> Vec<f64> {
+    if v.is_empty() {
+        vec![0.0; n]
+    } else {
+        v.to_vec()
+    }
+}
+
+/// The deviation problem of a record (as the C entry point defines it).
+fn deviation_problem(spec: &ControllerSpec, rec: &Record) -> MpcProblem {
+    let mut p = spec.problem.clone();
+    let p0 = &spec.problem;
+    let (xl, ul, yl) = (
+        lin_or_zero(&spec.x_lin, p0.nx()),
+        lin_or_zero(&spec.u_lin, p0.nu()),
+        lin_or_zero(&spec.y_lin, p0.ny()),
+    );
+    p.x0 = rec.x.iter().zip(&xl).map(|(a, b)| a - b).collect();
+    p.u_prev = rec.u_prev.iter().zip(&ul).map(|(a, b)| a - b).collect();
+    p.dr = rec.r.iter().zip(&yl).map(|(a, b)| a - b).collect();
+    p
+}
+
+fn c_status(s: SolveStatus) -> i32 {
+    match s {
+        SolveStatus::Solved => 0,
+        SolveStatus::MaxIterations => 1,
+        SolveStatus::Infeasible => 2,
+        SolveStatus::Relaxed => 4,
+        _ => 3,
+    }
+}
+
+/// The Rust condensed solver on one record (warm state in `solver`).
+fn rust_reply(spec: &ControllerSpec, solver: &mut CondensedSolver, rec: &Record) -> Reply {
+    let p = deviation_problem(spec, rec);
+    let ul = lin_or_zero(&spec.u_lin, p.nu());
+    let sol = solver.solve(&p);
+    Reply {
+        status: c_status(sol.status),
+        iterations: sol.info.iterations,
+        u: (0..p.nu())
+            .map(|j| ul[j] + (p.u_prev[j] + sol.du[j]))
+            .collect(),
+        moves: sol.du.clone(),
+    }
+}
+
+/// The Rust closed loop (plant = model, absolute values), with the reference `r0` (absolute;
+/// default y_lin + dr) for the first half and `r1` after.
+fn rust_loop(c: &Case, r1_scale: f64) -> (Vec<Record>, Vec<Reply>) {
+    let spec = &c.spec;
+    let p = &spec.problem;
+    let (xl, ul, yl) = (
+        lin_or_zero(&spec.x_lin, p.nx()),
+        lin_or_zero(&spec.u_lin, p.nu()),
+        lin_or_zero(&spec.y_lin, p.ny()),
+    );
+    let mut solver = CondensedSolver::new(p, c.settings).unwrap();
+    let mut x: Vec<f64> = (0..p.nx()).map(|i| xl[i] + p.x0[i]).collect();
+    let mut u: Vec<f64> = (0..p.nu()).map(|j| ul[j] + p.u_prev[j]).collect();
+    let (mut recs, mut replies) = (Vec::new(), Vec::new());
+    for t in 0..STEPS {
+        let scale = if t < STEPS / 2 { 1.0 } else { r1_scale };
+        let rec = Record {
+            x: x.clone(),
+            u_prev: u.clone(),
+            r: (0..p.ny()).map(|k| yl[k] + scale * p.dr[k]).collect(),
+        };
+        let reply = rust_reply(spec, &mut solver, &rec);
+        // x⁺ = x_lin + Ad (x − x_lin) + Bd (u − u_lin) + e.
+        x = (0..p.nx())
+            .map(|i| {
+                let mut s = p.e[i];
+                for k in 0..p.nx() {
+                    s += p.Ad[(i, k)] * (x[k] - xl[k]);
+                }
+                for k in 0..p.nu() {
+                    s += p.Bd[(i, k)] * (reply.u[k] - ul[k]);
+                }
+                xl[i] + s
+            })
+            .collect();
+        u.clone_from(&reply.u);
+        recs.push(rec);
+        replies.push(reply);
+    }
+    (recs, replies)
+}
+
+/// max |a − b| / max(1, ‖b‖∞).
+fn move_error(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    a.iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale
+}
+
+/// The largest violation of the Δu, u and y bounds by the moves of a deviation problem.
+fn max_violation(p: &MpcProblem, moves: &[f64]) -> f64 {
+    let (nx, nu, ny) = (p.nx(), p.nu(), p.ny());
+    let over = |v: f64, lo: f64, hi: f64| (lo - v).max(v - hi).max(0.0);
+    let mut worst = 0.0f64;
+    let mut x = p.x0.clone();
+    let mut u = p.u_prev.clone();
+    for t in 0..p.horizon {
+        for c in 0..nu {
+            let d = moves[t * nu + c];
+            worst = worst.max(over(d, p.du_min[c], p.du_max[c]));
+            u[c] += d;
+            worst = worst.max(over(u[c], p.u_min[c], p.u_max[c]));
+        }
+        x = (0..nx)
+            .map(|i| {
+                p.e[i]
+                    + (0..nx).map(|k| p.Ad[(i, k)] * x[k]).sum::<f64>()
+                    + (0..nu).map(|k| p.Bd[(i, k)] * u[k]).sum::<f64>()
+            })
+            .collect();
+        for r in 0..ny {
+            let y: f64 = (0..nx).map(|k| p.Cd[(r, k)] * x[k]).sum();
+            worst = worst.max(over(y, p.y_min[r], p.y_max[r]));
+        }
+    }
+    worst
+}
+
+/// Which kinds of bound are active (within 1e-7) in the Rust moves of a record: (Δu, u, y).
+fn active_kinds(spec: &ControllerSpec, rec: &Record, moves: &[f64]) -> (bool, bool, bool) {
+    let p = deviation_problem(spec, rec);
+    let (nx, nu, ny) = (p.nx(), p.nu(), p.ny());
+    let near = |v: f64, b: f64| b.is_finite() && (v - b).abs() < 1e-7;
+    let (mut du_act, mut u_act, mut y_act) = (false, false, false);
+    let mut x = p.x0.clone();
+    let mut u = p.u_prev.clone();
+    for t in 0..p.horizon {
+        for c in 0..nu {
+            let d = moves[t * nu + c];
+            du_act |= near(d, p.du_min[c]) || near(d, p.du_max[c]);
+            u[c] += d;
+            u_act |= near(u[c], p.u_min[c]) || near(u[c], p.u_max[c]);
+        }
+        x = (0..nx)
+            .map(|i| {
+                p.e[i]
+                    + (0..nx).map(|k| p.Ad[(i, k)] * x[k]).sum::<f64>()
+                    + (0..nu).map(|k| p.Bd[(i, k)] * u[k]).sum::<f64>()
+            })
+            .collect();
+        for r in 0..ny {
+            let y: f64 = (0..nx).map(|k| p.Cd[(r, k)] * x[k]).sum();
+            y_act |= near(y, p.y_min[r]) || near(y, p.y_max[r]);
+        }
+    }
+    (du_act, u_act, y_act)
+}
+
+/// The C controller on the Rust loop's states: same statuses, moves to [`TOL`] of the Rust
+/// moves and of clarabel's (where clarabel solves); returns the Rust records and replies.
+fn check_against_rust_and_clarabel(name: &str, r1_scale: f64) -> Option<(Vec<Record>, Vec<Reply>)> {
+    executable()?;
+    let c = find_case(name);
+    let (recs, rust) = rust_loop(&c, r1_scale);
+    let input: String = recs.iter().map(record_line).collect();
+    let nu = c.spec.problem.nu();
+    let replies = run_c(name, &input, nu);
+    assert_eq!(replies.len(), STEPS, "{name}");
+    let (mut worst_rust, mut worst_clarabel, mut compared, mut loose) = (0.0f64, 0.0f64, 0, 0);
+    let mut clarabel = ClarabelMpc::new(&c.spec.problem, ClarabelSettings::default());
+    for (t, ((cr, rr), rec)) in replies.iter().zip(&rust).zip(&recs).enumerate() {
+        assert_eq!(
+            cr.status, rr.status,
+            "{name}: status at step {t}: C {cr:?}, Rust {rr:?}"
+        );
+        let e = move_error(&cr.moves, &rr.moves);
+        assert!(
+            e <= TOL,
+            "{name}: step {t}: C vs Rust moves differ by {e:e}"
+        );
+        assert!(move_error(&cr.u, &rr.u) <= TOL, "{name}: step {t}: u");
+        worst_rust = worst_rust.max(e);
+        let reference = clarabel.solve(&deviation_problem(&c.spec, rec));
+        if matches!(reference.status, SolveStatus::Solved | SolveStatus::Relaxed) {
+            let e = move_error(&cr.moves, &reference.du);
+            if e > TOL {
+                // Clarabel's interior point stops at a relative objective gap of ~1e-12, which
+                // fixes the moves only to ~1e-6 along weakly curved directions (the last moves
+                // of a horizon, weighted by WΔu alone). Such a sample counts as agreeing when
+                // the C moves are feasible and at least as good.
+                let p = deviation_problem(&c.spec, rec);
+                let (jc, jr) = (p.objective(&cr.moves), p.objective(&reference.du));
+                assert!(
+                    jc <= jr + 1e-11 * jr.abs().max(1.0) && max_violation(&p, &cr.moves) < 1e-9,
+                    "{name}: step {t}: C vs clarabel moves differ by {e:e}: objective C {jc:e}, \
+                     clarabel {jr:e}; C {:?}, clarabel {:?}",
+                    cr.moves,
+                    reference.du
+                );
+                loose += 1;
+            } else {
+                worst_clarabel = worst_clarabel.max(e);
+            }
+            compared += 1;
+        }
+    }
+    eprintln!(
+        "{name}: C vs Rust {worst_rust:.1e}, C vs clarabel {worst_clarabel:.1e} ({compared} QPs; \
+         {loose} where clarabel is looser but the C moves are feasible and no worse)"
+    );
+    assert!(
+        compared >= STEPS * 9 / 10,
+        "{name}: clarabel solved only {compared}"
+    );
+    assert!(
+        loose <= STEPS / 20,
+        "{name}: {loose} samples differ from clarabel"
+    );
+    Some((recs, rust))
+}
+
+#[test]
+fn afti16_moves_match_rust_and_clarabel() {
+    let Some((_, rust)) = check_against_rust_and_clarabel("afti16", 0.0) else {
+        return;
+    };
+    assert!(rust.iter().all(|r| r.status == 0));
+}
+
+#[test]
+fn cstr_moves_match_with_input_rate_and_output_bounds_active() {
+    let Some((recs, rust)) = check_against_rust_and_clarabel("cstr", -12.0) else {
+        return;
+    };
+    let spec = cstr_spec();
+    let kinds = recs
+        .iter()
+        .zip(&rust)
+        .fold((false, false, false), |k, (rec, r)| {
+            let a = active_kinds(&spec, rec, &r.moves);
+            (k.0 | a.0, k.1 | a.1, k.2 | a.2)
+        });
+    assert_eq!(kinds, (true, true, true), "(Δu, u, y) active somewhere");
+}
+
+#[test]
+fn double_integrator_moves_match_with_all_bound_kinds_active() {
+    let Some((recs, rust)) = check_against_rust_and_clarabel("integ", -1.0) else {
+        return;
+    };
+    let spec = integrator_spec();
+    let kinds = recs
+        .iter()
+        .zip(&rust)
+        .fold((false, false, false), |k, (rec, r)| {
+            let a = active_kinds(&spec, rec, &r.moves);
+            (k.0 | a.0, k.1 | a.1, k.2 | a.2)
+        });
+    assert_eq!(kinds, (true, true, true), "(Δu, u, y) active somewhere");
+}
+
+#[test]
+fn soft_output_bounds_match_with_relaxed_samples() {
+    let Some((_, rust)) = check_against_rust_and_clarabel("afti_soft", -0.5) else {
+        return;
+    };
+    let relaxed = rust.iter().filter(|r| r.status == 4).count();
+    assert!(relaxed > 0, "no soft bound violated");
+}
+
+#[test]
+fn blocked_affine_model_with_linearisation_point_matches() {
+    let Some((_, rust)) = check_against_rust_and_clarabel("rnd_blocked", -0.5) else {
+        return;
+    };
+    // The moves after the control horizon are exactly zero.
+    assert!(
+        rust.iter()
+            .all(|r| r.moves[3 * 2..].iter().all(|&m| m.abs() < 1e-12))
+    );
+}
+
+#[test]
+fn degenerate_coinciding_bounds_are_solved() {
+    let Some((_, rust)) = check_against_rust_and_clarabel("degen", -1.0) else {
+        return;
+    };
+    // The input saturates at the start: the move bound and the first input row coincide.
+    assert!((rust[0].moves[0] - 1.0).abs() < 1e-9, "{:?}", rust[0].moves);
+}
+
+/// α = 5 against |α| ≤ 0.5 one sample later: Infeasible in both (the moves clipped into the
+/// input bounds), then a feasible sample solved to the same moves; a reset and a cold solve
+/// give the cold Rust moves.
+#[test]
+fn infeasible_sample_is_reported_and_recovered() {
+    if executable().is_none() {
+        return;
+    }
+    let c = find_case("afti16");
+    let recs = [
+        Record {
+            x: vec![0.0, 5.0, 0.0, 0.0],
+            u_prev: vec![0.0; 2],
+            r: vec![0.0, 10.0],
+        },
+        Record {
+            x: vec![0.0, 0.1, 0.0, 0.0],
+            u_prev: vec![0.0; 2],
+            r: vec![0.0, 10.0],
+        },
+    ];
+    let mut solver = CondensedSolver::new(&c.spec.problem, c.settings).unwrap();
+    let rust: Vec<Reply> = recs
+        .iter()
+        .map(|r| rust_reply(&c.spec, &mut solver, r))
+        .collect();
+    assert_eq!(
+        rust[0].status, 2,
+        "the Rust solver detects the infeasibility"
+    );
+    let input = format!(
+        "{}{}reset {}",
+        record_line(&recs[0]),
+        record_line(&recs[1]),
+        record_line(&recs[1])
+    );
+    let replies = run_c("afti16", &input, 2);
+    assert_eq!(replies.len(), 3);
+    assert_eq!(replies[0].status, 2);
+    assert!(replies[0].u.iter().all(|u| u.abs() <= 25.0));
+    for r in &replies[1..] {
+        assert_eq!(r.status, 0);
+        assert!(move_error(&r.moves, &rust[1].moves) <= TOL);
+    }
+}
+
+/// A budget of one working-set change on a sample that needs several: MaxIterations, moves
+/// inside the move and input bounds; a non-finite input: BAD_INPUT and u = u_prev.
+#[test]
+fn iteration_limit_and_bad_input_statuses() {
+    if executable().is_none() {
+        return;
+    }
+    let c = find_case("afti_one_iter");
+    let rec = Record {
+        x: vec![0.0; 4],
+        u_prev: vec![0.0; 2],
+        r: vec![0.0, 10.0],
+    };
+    let mut solver = CondensedSolver::new(&c.spec.problem, c.settings).unwrap();
+    let rust = rust_reply(&c.spec, &mut solver, &rec);
+    assert_eq!(rust.status, 1);
+    let input = format!("{}0 nan 0 0 1.5 -2 0 10\n", record_line(&rec));
+    let replies = run_c("afti_one_iter", &input, 2);
+    assert_eq!(replies.len(), 2);
+    assert_eq!(replies[0].status, 1);
+    assert!(replies[0].iterations == 1);
+    let mut u = [0.0; 2];
+    for t in 0..10 {
+        for j in 0..2 {
+            u[j] += replies[0].moves[t * 2 + j];
+            assert!(u[j].abs() <= 25.0 + 1e-12, "u out of bounds at stage {t}");
+        }
+    }
+    assert_eq!(replies[1].status, -1);
+    assert_eq!(replies[1].u, vec![1.5, -2.0]);
+}
+
+#[test]
+fn generation_is_deterministic_documented_and_allocation_free() {
+    let c = find_case("rnd_blocked");
+    let a = generate_active_set(&c.spec, &c.settings).unwrap();
+    let b = generate_active_set(&c.spec.clone(), &c.settings).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.source_name, "rnd_blocked_mpc.c");
+    assert!(
+        a.header
+            .contains("int rnd_blocked_mpc_step(const double x[RND_BLOCKED_MPC_NX]")
+    );
+    assert!(
+        a.header.contains("lin 3.5e2"),
+        "linearisation point documented"
+    );
+    assert!(a.header.contains("control horizon NC = 3"));
+    assert!(a.header.contains("Goldfarb-Idnani"));
+    for forbidden in ["malloc", "free(", "calloc", "exp(", "pow(", "printf"] {
+        assert!(!a.source.contains(forbidden), "{forbidden} in the source");
+    }
+    let mut bad = c.spec.clone();
+    bad.name = "9lives".into();
+    assert!(generate_active_set(&bad, &c.settings).is_err());
+    let mut s = c.settings;
+    s.active_set.primal_tolerance = f64::NAN;
+    let err = generate_active_set(&c.spec, &s).unwrap_err().to_string();
+    assert!(err.contains("primal_tolerance"), "{err}");
+}

@@ -29,7 +29,8 @@ pub enum Emit {
     Ast,
     /// The flat model: scalar variables, parameters and equations with dotted names.
     Flat,
-    /// The DAE: states, algebraic variables, inputs, parameters and residuals.
+    /// The DAE as lowered: states, algebraic variables, inputs, parameters and residuals
+    /// (before index reduction and hoisting).
     Dae,
     /// The incidence of each residual in the unknowns (x', z), matched unknowns starred.
     Incidence,

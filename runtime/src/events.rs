@@ -441,6 +441,9 @@ const SLOPE_FRACTION: f64 = 1e-3;
 /// `1 / MIN_SAMPLE_FRACTION` samples per step).
 pub(crate) const MIN_SAMPLE_FRACTION: f64 = 1e-3;
 
+/// Most interior samples of one step (the floor's bound, with room for rounding).
+const MAX_SAMPLES_PER_STEP: usize = 1100;
+
 /// The switching functions a [`StepScan`] watches, and the test that confirms a crossing.
 pub(crate) trait Switching {
     /// Number of switching functions.
@@ -584,7 +587,8 @@ impl StepScan {
         let (t0, t1) = (self.t0, step.t1);
         let eps = SLOPE_FRACTION * (t1 - t0);
         let tau = t1 - eps;
-        if tau <= t0 || step.interpolate(tau, &mut self.y).is_err() {
+        // A step too short for a difference at this time's precision has no slopes.
+        if !(tau > t0 && tau < t1) || step.interpolate(tau, &mut self.y).is_err() {
             self.slopes = false;
             return false;
         }
@@ -638,7 +642,9 @@ impl StepScan {
         let floor = MIN_SAMPLE_FRACTION * h;
         let mut tau = t0;
         self.g.copy_from_slice(&self.g0);
-        loop {
+        // The spacing floor bounds the samples; the count guards against a floor lost in
+        // rounding (a step short against |t|).
+        for _ in 0..MAX_SAMPLES_PER_STEP {
             let mut next = f64::INFINITY;
             for i in 0..self.rate.len() {
                 let rate = self.rate[i];
@@ -658,7 +664,7 @@ impl StepScan {
             }
             let t_prev = tau;
             tau = next.max(tau + floor);
-            if tau >= t1 || step.interpolate(tau, &mut self.y).is_err() {
+            if tau <= t_prev || tau >= t1 || step.interpolate(tau, &mut self.y).is_err() {
                 return None;
             }
             self.samples += 1;
@@ -680,6 +686,7 @@ impl StepScan {
                 return Some(tau);
             }
         }
+        None
     }
 }
 

@@ -6,7 +6,8 @@
 //! 50 steps, then 0, 100 QPs), `afti100` (the same with the harness's weights Wy = 100·I and
 //! |Δu| ≤ 5), `cstr` (the successive linearisation of `mpc/tests/cdal.rs`, 30 QPs, T fixed by
 //! the argument, plant driven by the active set), `chainM` (the Δu-formulated mass–spring chain
-//! of M masses, 100 QPs). Errors are against clarabel (AFTI, chains) or the active set (CSTR).
+//! of M masses, 100 QPs), `files:A.json,B.json,…` (problems of `gmpc simulate --dump-qp`).
+//! Errors are against clarabel (AFTI, chains) or the active set (CSTR).
 //! Environment: `CDAL_DYN=1` (dynamics moves), `CDAL_BETA` (cost weight of the
 //! preconditioner), `CDAL_ETA` (restart factor), `CDAL_V` (sweeps per QP), `CDAL_AA` (Anderson
 //! memory, 0 = off), `CDAL_SG` (Anderson safeguard factor).
@@ -123,6 +124,22 @@ fn model_sequence(
 }
 
 fn sequence(name: &str, horizon: usize) -> Vec<(MpcProblem, Solution)> {
+    if let Some(files) = name.strip_prefix("files:") {
+        // Problems written by `gmpc simulate --dump-qp K` (comma-separated), each solved in
+        // order, against the active set (T is the files').
+        return files
+            .split(',')
+            .map(|f| {
+                let text = std::fs::read_to_string(f).expect("problem file");
+                let p = gmpc_mpc::file::parse_problem(&text).expect("problem");
+                let a = CondensedSolver::new(&p, Default::default())
+                    .unwrap()
+                    .solve(&p)
+                    .clone();
+                (p, a)
+            })
+            .collect();
+    }
     if name == "cstr" {
         return cstr_sequence(horizon);
     }
@@ -207,9 +224,10 @@ fn main() {
         }
         if std::env::var("CDAL_V").is_ok() {
             eprintln!(
-                "qp {k} sweeps {} status {:?} du0 {:?}",
+                "qp {k} sweeps {} status {:?} rho {:.3e} du0 {:?}",
                 r.info.inner_iterations,
                 r.status,
+                s.penalty(),
                 &r.du[..nu]
             );
         }

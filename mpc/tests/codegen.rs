@@ -465,6 +465,31 @@ fn generation_is_deterministic_and_documents_the_controller() {
     }
 }
 
+/// The automatic penalty depends only on the fixed model and weights: the generated `RHO` is
+/// the value the Rust solver uses (printed round-trip), a fixed ρ is emitted as given, and the
+/// header says which.
+#[test]
+fn generated_rho_is_the_rust_automatic_penalty() {
+    let spec = afti_spec();
+    let mut rust = Cdal::new(&spec.problem, spec.settings);
+    rust.solve(&spec.problem);
+    let rho = rust.penalty();
+    assert!(rho > 0.0 && rho != spec.settings.rho, "automatic ρ {rho}");
+    let code = generate(&spec).unwrap();
+    assert!(
+        code.source
+            .contains(&format!("static const double RHO = {rho:e};")),
+        "RHO {rho:e} not in the source"
+    );
+    assert!(code.header.contains(&format!("rho = {rho:e} (automatic")));
+    let mut fixed = spec.clone();
+    fixed.settings.auto_rho = 0.0;
+    fixed.settings.rho = 0.75;
+    let code = generate(&fixed).unwrap();
+    assert!(code.source.contains("static const double RHO = 7.5e-1;"));
+    assert!(code.header.contains("rho = 7.5e-1 (fixed)"));
+}
+
 #[test]
 fn bad_specs_are_rejected_with_a_reason() {
     let mut spec = afti_spec();

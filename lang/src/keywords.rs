@@ -1,6 +1,16 @@
-//! The reserved words of the language. Keywords are case-insensitive and may not be used as
-//! names in any letter case; the deferred ones are reserved now for features of later versions.
-//! The grammar (`parser/grammar.pest`) holds the same lists; a test checks they agree.
+//! The keywords of the language, case-insensitive. Most are reserved: they start items,
+//! sections, statements or expressions, where a name could also stand, so they may not be names
+//! in any letter case; the deferred ones are reserved now for features of later versions.
+//!
+//! The [`CONTEXTUAL`] ones are keywords only where the grammar expects them and names everywhere
+//! else, because process engineers name things `Inlet`, `Outlet`, `Flow`, `Rate` or `Target`:
+//! they appear only after a fixed keyword (`AS INLET`), after a complete expression or path
+//! (attributes `DEFAULT`/`LOWER`/`UPPER`, controller attributes, `STEP`), or at the start of a
+//! statement where no name can start one (`INPUTS`/`OUTPUTS`/`FILE` in `LINEARISE`), so reading
+//! them as names elsewhere is unambiguous. (`x AS T` followed by `Default AS T` is a second
+//! declaration: an attribute keyword is one only when an expression follows it.)
+//!
+//! The grammar (`parser/grammar.pest`) holds the same lists; tests check they agree.
 
 /// Keywords of v1, upper case.
 pub const KEYWORDS: &[&str] = &[
@@ -117,6 +127,26 @@ pub const DEFERRED: &[&str] = &[
     "STREAM",
 ];
 
+/// Keywords that are names outside the place the grammar expects them (v1 and deferred).
+pub const CONTEXTUAL: &[&str] = &[
+    "INLET",
+    "OUTLET",
+    "DEFAULT",
+    "LOWER",
+    "UPPER",
+    "STEP",
+    "RATE",
+    "WEIGHT",
+    "MOVE_WEIGHT",
+    "SOFT",
+    "TARGET",
+    "INPUTS",
+    "OUTPUTS",
+    "FILE",
+    "FLOW",
+    "STREAM",
+];
+
 /// Top-level item keywords.
 pub const ITEMS: &[&str] = &["USE", "TYPE", "PORT_TYPE", "MODEL", "PROCESS"];
 
@@ -153,9 +183,60 @@ pub fn is_deferred(word: &str) -> bool {
     DEFERRED.iter().any(|k| k.eq_ignore_ascii_case(word))
 }
 
-/// True if `word` is reserved (v1 or deferred).
+/// True if `word` is a contextual keyword (any letter case): a name outside its place.
+pub fn is_contextual(word: &str) -> bool {
+    CONTEXTUAL.iter().any(|k| k.eq_ignore_ascii_case(word))
+}
+
+/// True if `word` is reserved (a v1 or deferred keyword that is not contextual): never a name.
 pub fn is_reserved(word: &str) -> bool {
-    is_keyword(word) || is_deferred(word)
+    (is_keyword(word) || is_deferred(word)) && !is_contextual(word)
+}
+
+/// What a reserved word does, for the message that refuses it as a name.
+pub fn role(word: &str) -> &'static str {
+    let upper = word.to_ascii_uppercase();
+    let w = upper.as_str();
+    let is = |list: &[&str]| list.contains(&w);
+    if is_deferred(w) {
+        "is reserved for a later version of the language"
+    } else if is(ITEMS) {
+        "starts an item"
+    } else if is(MODEL_SECTIONS) || is(PROCESS_SECTIONS) {
+        "starts a section"
+    } else if crate::ast::Builtin::from_keyword(w).is_some() {
+        "is a built-in function"
+    } else if is(&["SIGMA", "PRODUCT"]) {
+        "is a reduction (`SIGMA(e)`, `PRODUCT(e)`)"
+    } else if is(&["AND", "OR", "NOT"]) {
+        "is an operator"
+    } else if is(&["TRUE", "FALSE", "TIME"]) {
+        "is a value"
+    } else if is(&[
+        "SEQUENCE",
+        "CONTINUE",
+        "UNTIL",
+        "RESET",
+        "LINEARISE",
+        "ACTIVATE",
+        "DEACTIVATE",
+        "MESSAGE",
+        "STOP",
+    ]) {
+        "is a SCHEDULE task keyword"
+    } else if is(&[
+        "SAMPLE",
+        "PREDICTION",
+        "CONTROL",
+        "MANIPULATED",
+        "CONTROLLED",
+        "DISTURBANCE",
+        "OPTIONS",
+    ]) {
+        "starts a CONTROLLER item"
+    } else {
+        "is part of the statement syntax"
+    }
 }
 
 /// The candidate closest to `word` (case-insensitive) if it is a plausible misspelling:
@@ -218,5 +299,32 @@ mod tests {
         assert!(is_keyword("equation") && is_keyword("Sigma"));
         assert!(is_deferred("when") && !is_keyword("when"));
         assert!(!is_reserved("Flowrate"));
+        assert!(is_reserved("Product") && is_reserved("when"));
+    }
+
+    #[test]
+    fn contextual_keywords_are_keywords_but_not_reserved() {
+        for w in CONTEXTUAL {
+            assert!(is_keyword(w) || is_deferred(w), "{w} is no keyword");
+            assert!(
+                !is_reserved(w) && !is_reserved(&w.to_ascii_lowercase()),
+                "{w}"
+            );
+        }
+        assert!(is_contextual("Outlet") && is_contextual("flow") && !is_contextual("Product"));
+    }
+
+    #[test]
+    fn every_reserved_word_has_a_role() {
+        assert_eq!(role("Product"), "is a reduction (`SIGMA(e)`, `PRODUCT(e)`)");
+        assert_eq!(role("time"), "is a value");
+        assert_eq!(role("Equation"), "starts a section");
+        assert_eq!(role("Sample"), "starts a CONTROLLER item");
+        assert_eq!(role("exp"), "is a built-in function");
+        assert_eq!(
+            role("When"),
+            "is reserved for a later version of the language"
+        );
+        assert_eq!(role("AS"), "is part of the statement syntax");
     }
 }

@@ -1,9 +1,9 @@
-//! Grammar facts checked directly: keywords are reserved in any letter case (and the lists in
-//! `keywords.rs` agree with the grammar), identifiers are case-sensitive, operator precedence
+//! Grammar facts checked directly: keywords are reserved in any letter case except the contextual
+//! ones, which are names (and the lists in `keywords.rs` agree with the grammar), identifiers are case-sensitive, operator precedence
 //! and associativity, number forms, and the canonical printer's parentheses.
 
 use gmpc_lang::ast::{EquationKind, ExprKind, Item, ModelSection};
-use gmpc_lang::keywords::{DEFERRED, KEYWORDS};
+use gmpc_lang::keywords::{CONTEXTUAL, DEFERRED, KEYWORDS, is_contextual};
 use gmpc_lang::{FileId, parse};
 
 fn codes(text: &str) -> Vec<&'static str> {
@@ -48,8 +48,12 @@ fn tree(e: &gmpc_lang::ast::Expr) -> String {
 }
 
 #[test]
-fn every_keyword_is_reserved_in_any_case() {
-    for kw in KEYWORDS.iter().chain(DEFERRED) {
+fn every_reserved_keyword_is_refused_as_a_name_in_any_case() {
+    for kw in KEYWORDS
+        .iter()
+        .chain(DEFERRED)
+        .filter(|k| !is_contextual(k))
+    {
         for spelling in [kw.to_string(), kw.to_lowercase(), capitalise(kw)] {
             let text = format!("MODEL M VARIABLE {spelling} AS T END");
             assert!(
@@ -65,8 +69,22 @@ fn every_keyword_is_reserved_in_any_case() {
     }
     let reserved_in_grammar = DEFERRED
         .iter()
+        .filter(|k| !is_contextual(k))
         .all(|kw| codes(&format!("MODEL M VARIABLE {kw} AS T END")).contains(&"E015"));
     assert!(reserved_in_grammar, "deferred keywords report E015");
+}
+
+#[test]
+fn every_contextual_keyword_is_a_name_in_any_case() {
+    for kw in CONTEXTUAL {
+        for spelling in [kw.to_string(), kw.to_lowercase(), capitalise(kw)] {
+            let text = format!(
+                "MODEL {spelling} PARAMETER {spelling} AS REAL DEFAULT 1 VARIABLE v AS {spelling} \
+                 EQUATION v = {spelling} * 2 ; END"
+            );
+            assert!(codes(&text).is_empty(), "`{spelling}`: {:?}", codes(&text));
+        }
+    }
 }
 
 fn capitalise(word: &str) -> String {

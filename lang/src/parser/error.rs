@@ -128,7 +128,7 @@ pub(crate) fn convert(
         .filter(|t| t.kind == TokenKind::Word)
         .map(|t| t.text(text));
 
-    if let Some(w) = word.filter(|w| keywords::is_deferred(w)) {
+    if let Some(w) = word.filter(|w| keywords::is_deferred(w) && keywords::is_reserved(w)) {
         let d = Diagnostic::error(
             codes::DEFERRED_KEYWORD,
             at,
@@ -138,11 +138,18 @@ pub(crate) fn convert(
             ),
         )
         .with_label("not supported in v1")
-        .with_hint("deferred keywords cannot be used, not even as names");
+        .with_hint(format!(
+            "deferred keywords cannot be used, not even as names; rename it, e.g. `{w}_1`"
+        ));
+        return (d, pos);
+    }
+    if found_token.is_some_and(|t| matches!(t.text(text), "." | "->"))
+        && let Some(d) = keyword_before_member(file, text, base, pos)
+    {
         return (d, pos);
     }
     let kind_hint = word.and_then(|w| parameter_kind_hint(text, base, pos, w, context));
-    if let Some(w) = word.filter(|w| keywords::is_keyword(w) && kind_hint.is_none()) {
+    if let Some(w) = word.filter(|w| keywords::is_reserved(w) && kind_hint.is_none()) {
         // A keyword written like a name (not all upper case) where a name or an expression
         // could stand is almost certainly meant as a name.
         const NAME_POSITIONS: &[&str] = &[
@@ -155,16 +162,7 @@ pub(crate) fn convert(
         ];
         let name_like = w.chars().any(|c| c.is_ascii_lowercase());
         if name_like && expected.iter().any(|e| NAME_POSITIONS.contains(e)) {
-            let d = Diagnostic::error(
-                codes::RESERVED_KEYWORD,
-                at,
-                format!("`{w}` is a keyword and cannot be used as a name"),
-            )
-            .with_label("expected a name here")
-            .with_hint(format!(
-                "keywords are reserved in any letter case; rename it, e.g. `{w}_1`"
-            ));
-            return (d, pos);
+            return (keyword_as_name(at, w), pos);
         }
     }
     let list = join_expected(&expected);
@@ -205,6 +203,35 @@ pub(crate) fn convert(
         d
     };
     (d, pos)
+}
+
+/// `E005` for the reserved word `w` written where a name stands (at `at`): it names the word
+/// and what it does, and says which keywords can be names.
+fn keyword_as_name(at: Span, w: &str) -> Diagnostic {
+    let upper = w.to_ascii_uppercase();
+    Diagnostic::error(
+        codes::RESERVED_KEYWORD,
+        at,
+        format!("`{w}` is a keyword and cannot be used as a name"),
+    )
+    .with_label(format!("`{upper}` {}", keywords::role(w)))
+    .with_hint(format!(
+        "`{upper}` is reserved in any letter case; rename it, e.g. `{w}_1` (keywords that only \
+         follow another keyword or an expression, such as Inlet, Outlet, Default, Lower, Upper, \
+         Rate, Target or Flow, can be names)"
+    ))
+}
+
+/// `Time.F` or `Product -> …`: the `.` or `->` at `pos` fails because the word before it is a
+/// reserved keyword written like a name (not all upper case): `E005` at that word.
+fn keyword_before_member(file: FileId, text: &str, base: usize, pos: usize) -> Option<Diagnostic> {
+    let t = Tokens::new(text, base)
+        .take_while(|t| t.end <= pos)
+        .last()?;
+    let w = t.text(text);
+    let name_like = w.chars().any(|c| c.is_ascii_lowercase());
+    (t.kind == TokenKind::Word && name_like && keywords::is_reserved(w))
+        .then(|| keyword_as_name(Span::new(file, t.start, t.end), w))
 }
 
 /// The hint for `h AS REAL` in a VARIABLE or UNIT section or a PORT_TYPE (in any letter case:
@@ -290,7 +317,7 @@ fn declared_types(text: &str) -> Vec<&str> {
         if in_types
             && t.kind == TokenKind::Punct
             && t.text(text) == "="
-            && let Some(name) = previous.filter(|n| !keywords::is_keyword(n))
+            && let Some(name) = previous.filter(|n| !keywords::is_reserved(n))
             && !names.contains(&name)
         {
             names.push(name);

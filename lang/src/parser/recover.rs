@@ -415,7 +415,7 @@ impl<'t> Driver<'t, '_> {
                 format!("expected a section keyword, found `{found}`"),
             )
             .with_label(format!("expected {expected}"))
-        } else if keywords::is_keyword(found) {
+        } else if keywords::is_reserved(found) {
             Diagnostic::error(
                 codes::UNKNOWN_SECTION,
                 at,

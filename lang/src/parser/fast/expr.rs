@@ -14,20 +14,22 @@ impl Parser<'_> {
         match self.byte(at) {
             b'-' | b'+' | b'$' | b'(' | b'"' | b'0'..=b'9' => true,
             b'.' => self.byte(at + 1).is_ascii_digit(),
-            _ => matches!(
-                self.word_at(at),
-                Some((
-                    Word::Name
-                        | Word::Builtin(_)
-                        | Word::Sigma
-                        | Word::Product
-                        | Word::True
-                        | Word::False
-                        | Word::Time
-                        | Word::Not,
-                    _
-                ))
-            ),
+            _ => {
+                self.word_at(at).is_some_and(|(w, _)| w.is_name())
+                    || matches!(
+                        self.word_at(at),
+                        Some((
+                            Word::Builtin(_)
+                                | Word::Sigma
+                                | Word::Product
+                                | Word::True
+                                | Word::False
+                                | Word::Time
+                                | Word::Not,
+                            _
+                        ))
+                    )
+            }
         }
     }
 
@@ -163,7 +165,7 @@ impl Parser<'_> {
             }
             b'"' => ExprKind::String(self.string()?.value),
             _ => match self.word_at(start)? {
-                (Word::Name, _) => {
+                (word, _) if word.is_name() => {
                     let path = self.path()?;
                     return Some(Expr {
                         span: path.span,

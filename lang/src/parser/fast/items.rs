@@ -326,11 +326,16 @@ impl Parser<'_> {
         })
     }
 
+    /// `DEFAULT`, `LOWER` or `UPPER` followed by an expression, or `UNIT =`. Without an
+    /// expression after it the word is the name of the next declaration (`Lower AS Len`, `Lower,
+    /// Upper AS Len`: pest's `attr` fails there and it backtracks to the next `ident_list`).
     pub(super) fn starts_attr(&self, at: usize) -> bool {
-        matches!(
-            self.word_at(at),
-            Some((Word::Default | Word::Lower | Word::Upper, _))
-        ) || self.starts_unit_attr(at)
+        match self.word_at(at) {
+            Some((Word::Default | Word::Lower | Word::Upper, end)) => {
+                self.starts_expr(self.trivia_end(end))
+            }
+            _ => self.starts_unit_attr(at),
+        }
     }
 
     /// `attr = { default_attr | lower_attr | upper_attr | unit_attr }`, each
@@ -360,7 +365,8 @@ impl Parser<'_> {
     // ------------------------------------------------------------ statements
 
     pub(super) fn starts_spec(&self, at: usize) -> bool {
-        matches!(self.word_at(at), Some((Word::Name | Word::Within, _)))
+        self.word_at(at)
+            .is_some_and(|(w, _)| w.is_name() || w == Word::Within)
     }
 
     /// `spec = { assign_spec | within_spec }`
@@ -512,7 +518,8 @@ impl Parser<'_> {
     }
 
     pub(super) fn starts_topology(&self, at: usize) -> bool {
-        matches!(self.word_at(at), Some((Word::Name | Word::For, _)))
+        self.word_at(at)
+            .is_some_and(|(w, _)| w.is_name() || w == Word::For)
     }
 
     /// `topology_item = { connection | connection_loop }` (`path` cannot start with `FOR`).

@@ -13,7 +13,8 @@
 //! * **Same choices.** Where the grammar has an ordered choice, the direct parser picks the
 //!   alternative from the next word or byte, and only where every earlier alternative cannot
 //!   match there (reserved words are never names; `CONTINUE FOR` vs `CONTINUE UNTIL`; a `UNIT`
-//!   attribute needs `=`).
+//!   attribute needs `=`; a contextual `DEFAULT`/`LOWER`/`UPPER` is an attribute only when an
+//!   expression follows, else the name of the next declaration, where pest backtracks).
 //! * **Give up instead of guessing.** Anything the pest path would reject, recover from, or
 //!   report (a diagnostic of the tree builder: blocks nested too deeply, chained comparisons, a
 //!   number out of range) makes [`parse_file`] return `None`, and the caller runs the pest
@@ -158,12 +159,13 @@ impl<'t> Parser<'t> {
         self.span(start, self.pos)
     }
 
-    /// `ident`: a word that is not reserved.
+    /// `ident`: a word that is not reserved (a name or a contextual keyword).
     fn ident(&mut self) -> Option<Ident> {
         let start = self.pos;
-        let (Word::Name, end) = self.word_at(start)? else {
+        let (word, end) = self.word_at(start)?;
+        if !word.is_name() {
             return None;
-        };
+        }
         self.pos = end;
         Some(Ident {
             name: self.text[start..end].to_owned(),
@@ -258,6 +260,6 @@ impl<'t> Parser<'t> {
     }
 
     fn starts_name(&self, at: usize) -> bool {
-        matches!(self.word_at(at), Some((Word::Name, _)))
+        self.word_at(at).is_some_and(|(w, _)| w.is_name())
     }
 }

@@ -1,5 +1,6 @@
 //! Word classification for the direct parser: a maximal run of `[A-Za-z0-9_]` is either a name
-//! or one reserved word (case-insensitive). This is what the grammar's `!keyword ~ ASCII_ALPHA`
+//! or one keyword (case-insensitive); [`Word::is_name`] says which keywords are contextual (names
+//! except where a rule asks for them). This is what the grammar's `!keyword ~ ASCII_ALPHA`
 //! guard and the `kw_*` tokens (`^"END" ~ !ident_char`) decide letter by letter; here it is
 //! one lookup per word. The list is `keywords::KEYWORDS` plus `keywords::DEFERRED` (a test
 //! checks that every reserved word, and nothing else, classifies as a keyword).
@@ -90,6 +91,31 @@ pub(super) enum Word {
     Options,
 }
 
+impl Word {
+    /// Whether the word can be a name (`ident`): not reserved, or a contextual keyword
+    /// (`keywords::CONTEXTUAL`), which is a keyword only where a rule asks for it.
+    pub(super) fn is_name(self) -> bool {
+        matches!(
+            self,
+            Word::Name
+                | Word::Inlet
+                | Word::Outlet
+                | Word::Default
+                | Word::Lower
+                | Word::Upper
+                | Word::Step
+                | Word::Rate
+                | Word::Weight
+                | Word::MoveWeight
+                | Word::Soft
+                | Word::Target
+                | Word::Inputs
+                | Word::Outputs
+                | Word::File
+        )
+    }
+}
+
 /// The longest reserved word (`DISTRIBUTION_DOMAIN`).
 const LONGEST: usize = 19;
 
@@ -145,7 +171,6 @@ const RESERVED: &[(&[u8], Word)] = &[
     (b"EXTENDS", Word::Extends),
     (b"FALSE", Word::False),
     (b"FILE", Word::File),
-    (b"FLOW", Word::Deferred),
     (b"FOR", Word::For),
     (b"FOREIGN_OBJECT", Word::Deferred),
     (b"IF", Word::If),
@@ -204,7 +229,6 @@ const RESERVED: &[(&[u8], Word)] = &[
     (b"STEADY_STATE", Word::SteadyState),
     (b"STEP", Word::Step),
     (b"STOP", Word::Stop),
-    (b"STREAM", Word::Deferred),
     (b"SWITCH", Word::Deferred),
     (b"TAN", Word::Builtin(ast::Builtin::Tan)),
     (b"TANH", Word::Builtin(ast::Builtin::Tanh)),
@@ -265,7 +289,7 @@ fn reserved(upper: &[u8]) -> Word {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::keywords::{DEFERRED, KEYWORDS, is_reserved};
+    use crate::keywords::{DEFERRED, KEYWORDS, is_contextual, is_keyword, is_reserved};
 
     #[test]
     fn the_table_is_sorted_and_holds_exactly_the_reserved_words() {
@@ -273,9 +297,10 @@ mod tests {
             RESERVED.windows(2).all(|w| w[0].0 < w[1].0),
             "RESERVED is not sorted"
         );
+        // Every keyword the grammar dispatches on, and the deferred ones that are not names.
         let mut listed: Vec<&[u8]> = KEYWORDS
             .iter()
-            .chain(DEFERRED)
+            .chain(DEFERRED.iter().filter(|k| !is_contextual(k)))
             .map(|k| k.as_bytes())
             .collect();
         listed.sort_unstable();
@@ -289,7 +314,9 @@ mod tests {
     fn every_reserved_word_and_nothing_else_is_a_keyword() {
         for kw in KEYWORDS.iter().chain(DEFERRED) {
             for spelling in [kw.to_string(), kw.to_lowercase()] {
-                assert_ne!(classify(spelling.as_bytes()), Word::Name, "{spelling}");
+                let word = classify(spelling.as_bytes());
+                assert_eq!(word.is_name(), is_contextual(kw), "{spelling}");
+                assert_eq!(word == Word::Name, !is_keyword(kw) && is_contextual(kw));
             }
             // A keyword as a prefix or a suffix of a longer word is a name.
             for longer in [
@@ -301,7 +328,7 @@ mod tests {
                 assert_eq!(classify(longer.as_bytes()), Word::Name, "{longer}");
             }
         }
-        for kw in DEFERRED {
+        for kw in DEFERRED.iter().filter(|k| !is_contextual(k)) {
             assert_eq!(classify(kw.as_bytes()), Word::Deferred, "{kw}");
         }
         for b in ast::Builtin::ALL {
@@ -345,7 +372,7 @@ mod tests {
         for w in words.iter().filter(|w| w[0] != b'_' || w.len() > 1) {
             let text = std::str::from_utf8(w).expect("ASCII");
             assert_eq!(
-                classify(w) != Word::Name,
+                !classify(w).is_name(),
                 is_reserved(text),
                 "{text}: classify and keywords.rs disagree"
             );

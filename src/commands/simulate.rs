@@ -220,7 +220,7 @@ impl std::fmt::Display for Account<'_> {
         if let Some(c) = self.cpu {
             writeln!(
                 f,
-                "  main thread: {:.4} s on a CPU, {:.4} s waiting for one (a busy machine)",
+                "  main thread: {:.4} s on a CPU, {:.4} s runnable but waiting for one",
                 c.on_cpu.as_secs_f64(),
                 c.waiting.as_secs_f64()
             )?;
@@ -552,7 +552,7 @@ mod tests {
         assert_eq!(line(&text, "run "), 1.02);
         assert!(!text.contains("samples"), "{text}");
         assert!(
-            text.contains("0.9000 s on a CPU, 0.3000 s waiting"),
+            text.contains("0.9000 s on a CPU, 0.3000 s runnable but waiting"),
             "{text}"
         );
     }

@@ -98,3 +98,22 @@ fn clarabel(bencher: Bencher, name: &'static str) {
         Box::new(ClarabelMpc::new(p, ClarabelSettings::default()))
     });
 }
+
+/// clarabel set up afresh for every QP (what `ClarabelMpc` did before it kept a resident
+/// solver per sparsity pattern): the A/B partner of `clarabel`, same answers bit for bit.
+struct FreshClarabel(Option<ClarabelMpc>);
+
+impl MpcSolver for FreshClarabel {
+    fn solve(&mut self, problem: &MpcProblem) -> &gmpc_mpc::Solution {
+        self.0
+            .insert(ClarabelMpc::new(problem, ClarabelSettings::default()))
+            .solve(problem)
+    }
+
+    fn reset_warm_start(&mut self) {}
+}
+
+#[divan::bench(args = CASES, sample_count = 3, sample_size = 1)]
+fn clarabel_fresh_setup(bencher: Bencher, name: &'static str) {
+    run(bencher, name, |_| Box::new(FreshClarabel(None)));
+}

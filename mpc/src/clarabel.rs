@@ -1,7 +1,6 @@
 //! The reference QP path: the sparse MPC QP handed to clarabel (an interior-point method) at
-//! tight tolerances. It is the robust yardstick the fast solvers are tested against, not a fast
-//! solver: every `solve` assembles the QP afresh (clarabel has no warm start, and under SL-MPC
-//! the matrices change every sample anyway).
+//! tight tolerances. It is the robust yardstick the fast solvers are tested against, and users
+//! can pick it for the closed loop; it is not a fast solver (no warm start: clarabel has none).
 //!
 //! Variables, stage t = 0..T−1: `(ΔU_t, δX_{t+1}, δU_t)`. Equalities: the dynamics
 //! `δX_{t+1} = Ad δX_t + Bd δU_t + e` and `δU_t = δU_{t−1} + ΔU_t`. Inequalities: one row per
@@ -10,6 +9,19 @@
 //! Soft output bounds: one slack `s ≥ 0` per softened output per stage after all stage
 //! variables, in both of that output's rows (`Cd δX − s ≤ y_max`, `−Cd δX − s ≤ −y_min`), with
 //! cost `l1·s + ½·quadratic·s²`; a solution with a slack above `RELAXED_TOLERANCE` is `Relaxed`.
+//!
+//! **Resident solver.** Setting clarabel up (CSC assembly from triplets, the KKT pattern, its
+//! fill-reducing ordering and symbolic factorisation, all allocated) is paid once per sparsity
+//! pattern, not per QP: the assembly writes into reused triplet buffers, and when the pattern
+//! (dimensions, cones and every triplet's position; exact zeros are dropped, so a value that
+//! becomes zero changes it) equals the resident solver's, the new values are written into its
+//! data in place. clarabel's own `update_P`/`update_A` keep the equilibration computed at
+//! setup, which would make the answer depend on the first QP of the loop; here the data are
+//! re-equilibrated instead, exactly as a fresh setup does (scalings reset to one, clarabel's
+//! Ruiz pass on the raw data), and the scaled matrices are then handed to the KKT system through
+//! `update_P`/`update_A` with unit scalings. A reused solve therefore works on bit-identical
+//! data and gives the fresh setup's iterates (`mpc/tests/clarabel_reuse.rs`). A new pattern, a
+//! row clarabel's presolve would drop (bound ≥ its infinity), or a refused update sets up anew.
 //!
 //! **Polish.** An interior-point solution at gap tolerance ε is accurate only to about √ε in
 //! directions of small curvature (on a double integrator with a long active output bound,
@@ -22,15 +34,17 @@
 use crate::problem::soft::RELAXED_TOLERANCE;
 use crate::{MpcProblem, MpcSolver, Solution, SolveStatus};
 use clarabel::algebra::CscMatrix;
+use clarabel::solver::traits::ProblemData;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
+    SolverStatus, ZeroConeT,
 };
 use std::time::Instant;
 
 /// Settings of the reference path.
 #[derive(Clone, Copy, Debug)]
 pub struct ClarabelSettings {
-    /// Absolute and relative duality-gap tolerance and feasibility tolerance (default 1e-10).
+    /// Absolute and relative duality-gap tolerance and feasibility tolerance (default 1e-12).
     pub tolerance: f64,
     /// Interior-point iteration limit (default 200).
     pub max_iter: u32,
@@ -47,26 +61,68 @@ impl Default for ClarabelSettings {
 
 /// The clarabel adapter (see the module doc).
 pub struct ClarabelMpc {
-    settings: ClarabelSettings,
+    solver_settings: DefaultSettings<f64>,
     solution: Solution,
+    /// Assembly buffers, refilled for every QP (capacity kept).
+    qp: SparseQp,
+    /// The solver of the last sparsity pattern.
+    resident: Option<Resident>,
+    setups: usize,
 }
 
 impl ClarabelMpc {
     /// An adapter for problems of `problem`'s dimensions.
     pub fn new(problem: &MpcProblem, settings: ClarabelSettings) -> Self {
+        let tol = settings.tolerance;
+        let solver_settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .max_iter(settings.max_iter)
+            .tol_gap_abs(tol)
+            .tol_gap_rel(tol)
+            .tol_feas(tol)
+            .build()
+            .expect("the settings above are valid");
         Self {
-            settings,
+            solver_settings,
             solution: Solution::zeros(problem.horizon, problem.nu()),
+            qp: SparseQp::default(),
+            resident: None,
+            setups: 0,
         }
+    }
+
+    /// How many times a clarabel solver was set up from scratch (the first QP and every change
+    /// of sparsity pattern); the other solves refreshed the resident solver's data in place.
+    pub fn setups(&self) -> usize {
+        self.setups
+    }
+
+    /// Makes the resident solver hold the data of `self.qp`: refreshed in place when the
+    /// pattern is unchanged, else set up anew. False (and no resident solver) when clarabel
+    /// refuses the data.
+    fn prepare(&mut self) -> bool {
+        let qp = &self.qp;
+        let refreshed = match &mut self.resident {
+            Some(r) if r.matches(qp) && !has_presolvable_row(qp) => {
+                r.refresh(qp, &self.solver_settings)
+            }
+            _ => false,
+        };
+        if !refreshed {
+            self.resident = None;
+            self.resident = Resident::new(qp, &self.solver_settings);
+            self.setups += 1;
+        }
+        self.resident.is_some()
     }
 }
 
-/// Column-wise triplets with a row counter.
+/// Coordinate-form entries (exact zeros are not stored).
+#[derive(Default)]
 struct Triplets {
     rows: Vec<usize>,
     cols: Vec<usize>,
     vals: Vec<f64>,
-    b: Vec<f64>,
 }
 
 impl Triplets {
@@ -77,18 +133,170 @@ impl Triplets {
             self.vals.push(v);
         }
     }
+
+    fn clear(&mut self) {
+        self.rows.clear();
+        self.cols.clear();
+        self.vals.clear();
+    }
+
+    fn iter(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
+        self.rows
+            .iter()
+            .zip(&self.cols)
+            .zip(&self.vals)
+            .map(|((&i, &j), &v)| (i, j, v))
+    }
+
+    fn same_pattern(&self, rows: &[usize], cols: &[usize]) -> bool {
+        self.rows == rows && self.cols == cols
+    }
+
+    fn to_csc(&self, m: usize, n: usize) -> CscMatrix<f64> {
+        CscMatrix::new_from_triplets(
+            m,
+            n,
+            self.rows.clone(),
+            self.cols.clone(),
+            self.vals.clone(),
+        )
+    }
 }
 
-/// The sparse QP (P upper, q, A, b, number of equality rows).
+/// The sparse QP: P (upper triangle), q, A, b, the number of leading equality rows.
+#[derive(Default)]
 struct SparseQp {
-    p: CscMatrix<f64>,
+    n: usize,
+    p: Triplets,
     q: Vec<f64>,
-    a: CscMatrix<f64>,
+    a: Triplets,
     b: Vec<f64>,
     n_eq: usize,
-    /// The triplets of P (upper) and A, kept for the polish.
-    p_trip: (Vec<usize>, Vec<usize>, Vec<f64>),
-    a_trip: (Vec<usize>, Vec<usize>, Vec<f64>),
+}
+
+/// A row clarabel's presolve would remove (bound at or above its infinity): a fresh setup
+/// would solve a reduced problem, so the resident solver is not refreshed for it.
+fn has_presolvable_row(qp: &SparseQp) -> bool {
+    let inf = (1.0 - 10.0 * f64::EPSILON) * clarabel::get_infinity();
+    qp.b[qp.n_eq..].iter().any(|&v| v > inf)
+}
+
+/// A set-up clarabel solver and what is needed to refresh its data in place.
+struct Resident {
+    solver: DefaultSolver<f64>,
+    /// The pattern it was set up with: triplet positions of P and A, equality rows.
+    p_rows: Vec<usize>,
+    p_cols: Vec<usize>,
+    a_rows: Vec<usize>,
+    a_cols: Vec<usize>,
+    n_eq: usize,
+    /// Index of each triplet in the solver's CSC value arrays of P and A (empty and
+    /// `reusable` false when clarabel's presolve reduced the problem: its data are not ours).
+    reusable: bool,
+    p_slot: Vec<usize>,
+    a_slot: Vec<usize>,
+    /// Scratch: the equilibrated values, and unit scalings for handing them over.
+    p_scaled: Vec<f64>,
+    a_scaled: Vec<f64>,
+    ones_n: Vec<f64>,
+    ones_m: Vec<f64>,
+}
+
+impl Resident {
+    fn new(qp: &SparseQp, settings: &DefaultSettings<f64>) -> Option<Self> {
+        let (n, m) = (qp.n, qp.b.len());
+        let p = qp.p.to_csc(n, n);
+        let a = qp.a.to_csc(m, n);
+        let cones = [ZeroConeT(qp.n_eq), NonnegativeConeT(m - qp.n_eq)];
+        let solver = DefaultSolver::new(&p, &qp.q, &a, &qp.b, &cones, settings.clone()).ok()?;
+        let found = if solver.is_data_update_allowed() {
+            slots(&solver.data.P, &qp.p).zip(slots(&solver.data.A, &qp.a))
+        } else {
+            None
+        };
+        let reusable = found.is_some();
+        let (p_slot, a_slot) = found.unwrap_or_default();
+        Some(Self {
+            p_scaled: vec![0.0; solver.data.P.nzval.len()],
+            a_scaled: vec![0.0; solver.data.A.nzval.len()],
+            ones_n: vec![1.0; n],
+            ones_m: vec![1.0; m],
+            solver,
+            p_rows: qp.p.rows.clone(),
+            p_cols: qp.p.cols.clone(),
+            a_rows: qp.a.rows.clone(),
+            a_cols: qp.a.cols.clone(),
+            n_eq: qp.n_eq,
+            reusable,
+            p_slot,
+            a_slot,
+        })
+    }
+
+    /// Reusable, and the same dimensions, cones and triplet pattern as at setup.
+    fn matches(&self, qp: &SparseQp) -> bool {
+        self.reusable
+            && qp.n == self.solver.data.n
+            && qp.b.len() == self.solver.data.m
+            && qp.n_eq == self.n_eq
+            && qp.p.same_pattern(&self.p_rows, &self.p_cols)
+            && qp.a.same_pattern(&self.a_rows, &self.a_cols)
+    }
+
+    /// Writes the raw data of `qp` into the solver, re-equilibrates it as a fresh setup does
+    /// and hands the scaled matrices to the KKT system (module doc). False when clarabel refuses
+    /// an update (the solver is then unusable and set up anew).
+    fn refresh(&mut self, qp: &SparseQp, settings: &DefaultSettings<f64>) -> bool {
+        let s = &mut self.solver;
+        if !s.is_data_update_allowed() {
+            return false;
+        }
+        let data = &mut s.data;
+        data.P.nzval.fill(0.0);
+        for (&slot, &v) in self.p_slot.iter().zip(&qp.p.vals) {
+            data.P.nzval[slot] += v;
+        }
+        data.A.nzval.fill(0.0);
+        for (&slot, &v) in self.a_slot.iter().zip(&qp.a.vals) {
+            data.A.nzval[slot] += v;
+        }
+        data.q.copy_from_slice(&qp.q);
+        data.b.copy_from_slice(&qp.b);
+        let eq = &mut data.equilibration;
+        for v in [&mut eq.d, &mut eq.dinv, &mut eq.e, &mut eq.einv] {
+            v.fill(1.0);
+        }
+        eq.c = 1.0;
+        data.equilibrate(&s.cones, settings);
+        self.p_scaled.copy_from_slice(&s.data.P.nzval);
+        self.a_scaled.copy_from_slice(&s.data.A.nzval);
+        // update_P/update_A scale their input by the stored equilibration: with unit scalings
+        // swapped in they take the scaled values as they are (×1 is exact).
+        let eq = &mut s.data.equilibration;
+        std::mem::swap(&mut eq.d, &mut self.ones_n);
+        std::mem::swap(&mut eq.e, &mut self.ones_m);
+        let c = std::mem::replace(&mut eq.c, 1.0);
+        let pushed = s.update_P(&self.p_scaled).is_ok() && s.update_A(&self.a_scaled).is_ok();
+        let eq = &mut s.data.equilibration;
+        std::mem::swap(&mut eq.d, &mut self.ones_n);
+        std::mem::swap(&mut eq.e, &mut self.ones_m);
+        eq.c = c;
+        // Empty updates of q and b change nothing but drop clarabel's cached norms of them.
+        pushed && s.update_q(&[]).is_ok() && s.update_b(&[]).is_ok()
+    }
+}
+
+/// Index of every triplet in the value array of `m` (None if one is not stored there).
+fn slots(m: &CscMatrix<f64>, t: &Triplets) -> Option<Vec<usize>> {
+    t.rows
+        .iter()
+        .zip(&t.cols)
+        .map(|(&r, &c)| {
+            let (first, last) = (m.colptr[c], m.colptr[c + 1]);
+            let k = m.rowval[first..last].binary_search(&r).ok()?;
+            Some(first + k)
+        })
+        .collect()
 }
 
 /// The polish of the module doc: `Some(x)` when the active-set KKT solve gives a feasible
@@ -97,7 +305,7 @@ fn polish(qp: &SparseQp, x: &[f64], z: &[f64], s: &[f64]) -> Option<Vec<f64>> {
     use faer::Col;
     use faer::prelude::Solve;
     use faer::sparse::{SparseColMat, Triplet};
-    let n = qp.q.len();
+    let n = qp.n;
     let m = qp.b.len();
     let active: Vec<bool> = (0..m).map(|i| i < qp.n_eq || z[i] > s[i]).collect();
     let mut pos = vec![usize::MAX; m];
@@ -110,15 +318,13 @@ fn polish(qp: &SparseQp, x: &[f64], z: &[f64], s: &[f64]) -> Option<Vec<f64>> {
     }
     let dim = n + k;
     let mut trip = Vec::new();
-    let (pi, pj, pv) = &qp.p_trip;
-    for ((&i, &j), &v) in pi.iter().zip(pj).zip(pv) {
+    for (i, j, v) in qp.p.iter() {
         trip.push(Triplet::new(i, j, v));
         if i != j {
             trip.push(Triplet::new(j, i, v));
         }
     }
-    let (ai, aj, av) = &qp.a_trip;
-    for ((&i, &j), &v) in ai.iter().zip(aj).zip(av) {
+    for (i, j, v) in qp.a.iter() {
         if active[i] {
             trip.push(Triplet::new(pos[i], j, v));
             trip.push(Triplet::new(j, pos[i], v));
@@ -146,7 +352,7 @@ fn polish(qp: &SparseQp, x: &[f64], z: &[f64], s: &[f64]) -> Option<Vec<f64>> {
     }
     // Feasibility of every row, sign of the active inequality multipliers.
     let mut ax = vec![0.0; m];
-    for ((&i, &j), &v) in ai.iter().zip(aj).zip(av) {
+    for (i, j, v) in qp.a.iter() {
         ax[i] += v * xp[j];
     }
     let scale = 1.0 + x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -165,7 +371,7 @@ fn polish(qp: &SparseQp, x: &[f64], z: &[f64], s: &[f64]) -> Option<Vec<f64>> {
     // polished point is kept only if it is no worse than clarabel's (feasible, lower cost).
     let cost = |v: &[f64]| {
         let mut c: f64 = qp.q.iter().zip(v).map(|(a, b)| a * b).sum();
-        for ((&i, &j), &p) in pi.iter().zip(pj).zip(pv) {
+        for (i, j, p) in qp.p.iter() {
             c += if i == j {
                 0.5 * p * v[i] * v[i]
             } else {
@@ -181,8 +387,9 @@ fn polish(qp: &SparseQp, x: &[f64], z: &[f64], s: &[f64]) -> Option<Vec<f64>> {
     }
 }
 
+/// Fills `qp` (buffers cleared, capacity kept) with the sparse QP of `p`.
 #[allow(clippy::too_many_lines)] // one linear pass of data assembly, block by block
-fn assemble(p: &MpcProblem) -> SparseQp {
+fn assemble(p: &MpcProblem, qp: &mut SparseQp) {
     let (nx, nu, ny, t_h) = (p.nx(), p.nu(), p.ny(), p.horizon);
     let stage = 2 * nu + nx;
     let soft: Vec<usize> = p.soft.iter().flat_map(|s| s.soft_outputs()).collect();
@@ -214,45 +421,38 @@ fn assemble(p: &MpcProblem) -> SparseQp {
             }
         }
     }
-    let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
-    let mut q = vec![0.0; n];
+    qp.n = n;
+    qp.p.clear();
+    qp.a.clear();
+    qp.b.clear();
+    qp.q.clear();
+    qp.q.resize(n, 0.0);
+    let (pt, q) = (&mut qp.p, &mut qp.q);
     for t in 0..t_h {
         for j in 0..nu {
             for i in 0..=j {
-                if p.Wdu[(i, j)] != 0.0 {
-                    pi.push(du_at(t) + i);
-                    pj.push(du_at(t) + j);
-                    pv.push(p.Wdu[(i, j)]);
-                }
+                pt.push(du_at(t) + i, du_at(t) + j, p.Wdu[(i, j)]);
             }
         }
         for j in 0..nx {
             for i in 0..=j {
-                if ctwc[j * nx + i] != 0.0 {
-                    pi.push(x_at(t) + i);
-                    pj.push(x_at(t) + j);
-                    pv.push(ctwc[j * nx + i]);
-                }
+                pt.push(x_at(t) + i, x_at(t) + j, ctwc[j * nx + i]);
             }
             q[x_at(t) + j] = -ctw_r[j];
         }
         if let Some(w) = &p.soft {
             for &k in &soft {
                 let c = slack_at(t, k).expect("a soft output");
-                pi.push(c);
-                pj.push(c);
-                pv.push(w.quadratic[k]);
+                // The slack's diagonal is kept even when zero (a pure L1 slack).
+                pt.rows.push(c);
+                pt.cols.push(c);
+                pt.vals.push(w.quadratic[k]);
                 q[c] = w.l1[k];
             }
         }
     }
 
-    let mut a = Triplets {
-        rows: Vec::new(),
-        cols: Vec::new(),
-        vals: Vec::new(),
-        b: Vec::new(),
-    };
+    let (a, b) = (&mut qp.a, &mut qp.b);
     let mut row = 0;
     for t in 0..t_h {
         for i in 0..nx {
@@ -268,17 +468,17 @@ fn assemble(p: &MpcProblem) -> SparseQp {
             for k in 0..nu {
                 a.push(row, u_at(t) + k, -p.Bd[(i, k)]);
             }
-            a.b.push(rhs);
+            b.push(rhs);
             row += 1;
         }
         for j in 0..nu {
             a.push(row, u_at(t) + j, 1.0);
             a.push(row, du_at(t) + j, -1.0);
             if t == 0 {
-                a.b.push(p.u_prev[j]);
+                b.push(p.u_prev[j]);
             } else {
                 a.push(row, u_at(t - 1) + j, -1.0);
-                a.b.push(0.0);
+                b.push(0.0);
             }
             row += 1;
         }
@@ -288,11 +488,11 @@ fn assemble(p: &MpcProblem) -> SparseQp {
     for t in free..t_h {
         for j in 0..nu {
             a.push(row, du_at(t) + j, 1.0);
-            a.b.push(0.0);
+            b.push(0.0);
             row += 1;
         }
     }
-    let n_eq = row;
+    qp.n_eq = row;
     for t in 0..t_h {
         for (lo, hi, at) in [
             (&p.du_min, &p.du_max, du_at(t)),
@@ -304,12 +504,12 @@ fn assemble(p: &MpcProblem) -> SparseQp {
             for j in 0..lo.len() {
                 if hi[j].is_finite() {
                     a.push(row, at + j, 1.0);
-                    a.b.push(hi[j]);
+                    b.push(hi[j]);
                     row += 1;
                 }
                 if lo[j].is_finite() {
                     a.push(row, at + j, -1.0);
-                    a.b.push(-lo[j]);
+                    b.push(-lo[j]);
                     row += 1;
                 }
             }
@@ -323,49 +523,31 @@ fn assemble(p: &MpcProblem) -> SparseQp {
                     if let Some(c) = slack_at(t, k) {
                         a.push(row, c, -1.0);
                     }
-                    a.b.push(bound);
+                    b.push(bound);
                     row += 1;
                 }
             }
         }
         for &k in &soft {
             a.push(row, slack_at(t, k).expect("a soft output"), -1.0);
-            a.b.push(0.0);
+            b.push(0.0);
             row += 1;
         }
     }
-    SparseQp {
-        p: CscMatrix::new_from_triplets(n, n, pi.clone(), pj.clone(), pv.clone()),
-        q,
-        a: CscMatrix::new_from_triplets(row, n, a.rows.clone(), a.cols.clone(), a.vals.clone()),
-        b: a.b,
-        n_eq,
-        p_trip: (pi, pj, pv),
-        a_trip: (a.rows, a.cols, a.vals),
-    }
+    debug_assert_eq!(row, b.len());
 }
 
 impl MpcSolver for ClarabelMpc {
     fn solve(&mut self, problem: &MpcProblem) -> &Solution {
         let (nu, nx) = (problem.nu(), problem.nx());
         let stage = 2 * nu + nx;
-        let qp = assemble(problem);
-        let n_ineq = qp.b.len() - qp.n_eq;
-        let cones = [ZeroConeT(qp.n_eq), NonnegativeConeT(n_ineq)];
-        let tol = self.settings.tolerance;
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .max_iter(self.settings.max_iter)
-            .tol_gap_abs(tol)
-            .tol_gap_rel(tol)
-            .tol_feas(tol)
-            .build()
-            .expect("the settings above are valid");
-        let sol = &mut self.solution;
+        assemble(problem, &mut self.qp);
         let start = Instant::now();
-        let mut solver = match DefaultSolver::new(&qp.p, &qp.q, &qp.a, &qp.b, &cones, settings) {
-            Ok(s) => s,
-            Err(_) => {
+        let prepared = self.prepare();
+        let sol = &mut self.solution;
+        let resident = match self.resident.as_mut() {
+            Some(r) if prepared => r,
+            _ => {
                 sol.du.iter_mut().for_each(|v| *v = 0.0);
                 sol.status = SolveStatus::NumericalError;
                 sol.objective = problem.objective(&sol.du);
@@ -373,10 +555,10 @@ impl MpcSolver for ClarabelMpc {
                 return sol;
             }
         };
-        solver.solve();
-        let s = &solver.solution;
+        resident.solver.solve();
+        let s = &resident.solver.solution;
         let polished = if matches!(s.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-            polish(&qp, &s.x, &s.z, &s.s)
+            polish(&self.qp, &s.x, &s.z, &s.s)
         } else {
             None
         };

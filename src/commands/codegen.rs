@@ -1,31 +1,55 @@
 //! `gmpc codegen`: embedded C99 (`NAME_mpc.h`, `NAME_mpc.c`, optionally a stdin/stdout test
-//! `main.c`) for the CDAL controller of a fixed linear MPC problem, from either
+//! `main.c`) for a fixed linear MPC controller, solved by CDAL (`--solver cdal`, the default) or
+//! by the condensed warm-started dual active set (`--solver active-set`: Hessian factors,
+//! condensed constraints and the maps from state, previous input and reference to the QP's
+//! vectors precomputed; the recommended solver where CDAL needs thousands of sweeps), from either
 //!
 //! - `FILE.gpm --controller NAME [--process P]`: a CONTROLLER of a PROCESS, designed by
 //!   [`crate::control::design`] exactly as `gmpc simulate` would run it (the process
 //!   initialised, its SCHEDULE run with its controllers up to the controller's first sample
 //!   after ACTIVATE, linearised and discretised there by the closed loop's own code; like a
 //!   simulation, LINEARISE tasks before that point write their files). The
-//!   files document the state, input and output names, units, bounds, the CDAL scaling and
-//!   the linearisation point, and take and return absolute values. The C solves with CDAL
-//!   whatever `Solver` the controller simulates with (its own CDAL settings when it is
-//!   `"cdal"`, else the CDAL defaults); or
+//!   files document the state, input and output names, units, bounds, the solver's scaling or
+//!   factors and the linearisation point, and take and return absolute values. The C solves
+//!   with the `--solver` chosen whatever `Solver` the controller simulates with (a note says so
+//!   when they differ): CDAL with the controller's own CDAL settings when it is `"cdal"`, else
+//!   the CDAL defaults; the active set with the closed loop's condensed settings (the
+//!   controller's MaxIterations and WarmStart, as `control::bank` builds its solver); or
 //! - `PROBLEM.json --name NAME`: a problem file of `gmpc_mpc::file` (e.g. from `gmpc simulate
 //!   --dump-qp`). Its `x0`, `u_prev` and `dr` are ignored (they are the step's inputs); it
 //!   carries no linearisation point, so that controller works in deviation variables.
 //!
-//! `--max-iter` and `--tol` override the CDAL iteration budget and tolerances. Exit codes: 0
-//! written, 1 model errors, a controller the C cannot express (E430) or an invalid problem or
-//! name, 2 unreadable file, unwritable directory or bad usage.
+//! `--max-iter` and `--tol` override the iteration budget and tolerances (CDAL: outer
+//! iterations, primal and dual tolerance; active set: working-set changes, primal tolerance).
+//! Exit codes: 0 written, 1 model errors, a controller the C cannot express (E430: not a fixed
+//! model; E431: a problem the active-set C cannot solve, e.g. a condensed Hessian conditioned
+//! beyond the open-loop basis) or an invalid problem or name, 2 unreadable file, unwritable
+//! directory or bad usage.
 
-use crate::control::config::{Linearisation, SolverKind};
+use crate::control::config::{ControllerConfig, Linearisation, SolverKind};
 use crate::control::design::{FixedController, design};
-use clap::Args;
+use clap::{Args, ValueEnum};
+use gmpc_lang::Code;
 use gmpc_mpc::cdal::Settings;
-use gmpc_mpc::codegen::{ControllerSpec, GeneratedCode, generate};
+use gmpc_mpc::codegen::{
+    CodegenError, ControllerSpec, GeneratedCode, generate, generate_active_set,
+};
+use gmpc_mpc::condensed;
 use gmpc_mpc::file::parse_problem;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+/// A problem the generated active-set C cannot solve (see the module docs).
+pub const ACTIVE_SET_CANNOT_EXPRESS: Code = Code("E431");
+
+/// The solver of the generated C.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum CodegenSolver {
+    /// CDAL: no factorisation, sparse stage data (the default).
+    Cdal,
+    /// The condensed warm-started dual active set (Goldfarb–Idnani), factors precomputed.
+    ActiveSet,
+}
 
 /// Arguments of `gmpc codegen`.
 #[derive(Args)]
@@ -48,10 +72,15 @@ pub struct CodegenArgs {
     /// Also write `main.c`, a driver reading states from stdin and printing moves.
     #[arg(long)]
     pub emit_test: bool,
-    /// Outer iteration budget of the generated solver (CDAL default 20000).
+    /// The solver of the generated C.
+    #[arg(long, value_enum, default_value = "cdal")]
+    pub solver: CodegenSolver,
+    /// Iteration budget of the generated solver (CDAL: outer iterations, default 20000; active
+    /// set: working-set changes per step, default 2000).
     #[arg(long)]
     pub max_iter: Option<usize>,
-    /// Primal and dual tolerance (CDAL default 1e-6).
+    /// Tolerance (CDAL: primal and dual, default 1e-6; active set: normalised primal
+    /// violation, default 1e-9).
     #[arg(long)]
     pub tol: Option<f64>,
 }
@@ -67,8 +96,19 @@ pub fn run(args: &CodegenArgs) -> ExitCode {
         Ok(s) => s,
         Err(code) => return code,
     };
-    match generate(&job.spec) {
+    let generated = match args.solver {
+        CodegenSolver::Cdal => generate(&job.spec),
+        CodegenSolver::ActiveSet => generate_active_set(&job.spec, &job.active_set),
+    };
+    match generated {
         Ok(code) => write_all(args, &code),
+        Err(e @ CodegenError::Invalid(_)) if args.solver == CodegenSolver::ActiveSet => {
+            eprintln!(
+                "error[{}]: {}: cannot generate the active-set C: {e}",
+                ACTIVE_SET_CANNOT_EXPRESS.0, job.what
+            );
+            ExitCode::from(1)
+        }
         Err(e) => {
             eprintln!("error: {}: cannot generate C: {e}", job.what);
             ExitCode::from(1)
@@ -78,9 +118,31 @@ pub fn run(args: &CodegenArgs) -> ExitCode {
 
 /// What to generate, and how to name it in an error.
 struct Job {
+    /// The problem, metadata and CDAL settings.
     spec: ControllerSpec,
+    /// The settings of the active-set C (`--solver active-set`).
+    active_set: condensed::Settings,
     /// `CONTROLLER X of PROCESS P` or the problem file.
     what: String,
+}
+
+/// The condensed settings the closed loop would use for `cfg` (`cfg = None`: the defaults),
+/// with `--max-iter` and `--tol` on top.
+fn active_set_settings(args: &CodegenArgs, cfg: Option<&ControllerConfig>) -> condensed::Settings {
+    let mut s = condensed::Settings::default();
+    if let Some(cfg) = cfg {
+        s.cold_start = !cfg.warm_start;
+        if let Some(n) = cfg.max_iterations {
+            s.active_set.max_iterations = n;
+        }
+    }
+    if let Some(n) = args.max_iter {
+        s.active_set.max_iterations = n;
+    }
+    if let Some(t) = args.tol {
+        s.active_set.primal_tolerance = t;
+    }
+    s
 }
 
 /// `--max-iter` and `--tol` on top of `settings`.
@@ -119,6 +181,7 @@ fn from_problem_file(args: &CodegenArgs) -> Result<Job, ExitCode> {
     spec.source = format!("MPC problem file {}", args.file.display());
     Ok(Job {
         spec,
+        active_set: active_set_settings(args, None),
         what: args.file.display().to_string(),
     })
 }
@@ -174,19 +237,31 @@ fn from_gpm(args: &CodegenArgs) -> Result<Job, ExitCode> {
         ExitCode::from(1)
     })?;
     let cfg = &fixed.config;
-    if cfg.solver != SolverKind::Cdal {
+    let generated = match args.solver {
+        CodegenSolver::Cdal => SolverKind::Cdal,
+        CodegenSolver::ActiveSet => SolverKind::ActiveSet,
+    };
+    if cfg.solver != generated {
         eprintln!(
             "note: CONTROLLER {} simulates with Solver := \"{}\"; the generated C solves the same \
-             QP with CDAL (default CDAL settings unless --max-iter/--tol), so its moves agree to \
-             within the tolerances",
+             QP with {} ({} settings unless --max-iter/--tol), so its moves agree to within the \
+             tolerances",
             cfg.name,
-            solver_name(cfg.solver)
+            solver_name(cfg.solver),
+            solver_name(generated),
+            if generated == SolverKind::Cdal {
+                "default CDAL"
+            } else {
+                "the controller's MaxIterations/WarmStart and default active-set"
+            }
         );
     }
     let what = format!("CONTROLLER {} of PROCESS {}", cfg.name, compiled.dae.name);
     let name = args.name.clone().unwrap_or_else(|| controller.clone());
+    let active_set = active_set_settings(args, Some(cfg));
     Ok(Job {
         spec: spec_of(args, &compiled.dae.name, &name, fixed),
+        active_set,
         what,
     })
 }

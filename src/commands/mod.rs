@@ -20,7 +20,7 @@ pub enum Command {
     Check(check::CheckArgs),
     /// Run the pipeline up to a stage and print its output (`--emit ast`).
     Compile(compile::CompileArgs),
-    /// Generate embedded C99 for the CDAL controller of a fixed MPC problem file.
+    /// Generate embedded C99 (CDAL or condensed active set) for a fixed linear MPC controller.
     Codegen(codegen::CodegenArgs),
     /// Solve one saved MPC QP (problem file) and print the result as JSON.
     Qp(qp::QpArgs),

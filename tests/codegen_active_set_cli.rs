@@ -1,0 +1,567 @@
+//! `gmpc codegen FILE.gpm --controller NAME --solver active-set` in the closed loop, for the
+//! CSTR's linear MPC (`examples/cstr_mpc.gpm`, PROCESS CSTR_LMPC) and AFTI-16
+//! (`examples/afti16.gpm`, made fixed-model by `Linearisation := "at_start"`); both examples'
+//! controllers simulate with `Solver := "active_set"`, so `gmpc simulate` of the same file is
+//! the Rust reference loop.
+//!
+//! The generated files are built with `gcc -std=c99 -Wall -Wextra -Werror -pedantic -O2` and
+//! the test `main.c` is driven over a pipe from a runtime hook: the runtime integrates the plant
+//! (the compiled model, the runner of `gmpc simulate`) and at every sample the hook sends the
+//! absolute state, previous input and set-points to the C controller and applies its input.
+//! At each of the 200 samples the C input is checked against the Rust condensed solver
+//! (`CondensedSolver`, default settings as the C, warm-started) on the problem `gmpc simulate
+//! --dump-qp 0` writes, at the documented linearisation point: same status, inputs equal to
+//! 1e-10 relative (measured: 4e-12 AFTI-16, 9e-13 CSTR). The C-in-the-loop trajectory is then
+//! compared with `gmpc simulate`'s CSV, each column relative to its scale over the run. The two
+//! loops integrate the same plant with the same runner, and their inputs differ only by the
+//! rounding of the C's composed maps (hc = GX·δx + …, not the Rust evaluation order), so the
+//! trajectories differ by that rounding as the closed loop amplifies it — unlike the CDAL C,
+//! whose moves are bit-identical to the Rust CDAL's (`codegen_closed_loop.rs`, 1e-9). Measured:
+//! AFTI-16 (open-loop unstable, |λ| = 1.31 per sample) 1.7e-8, asserted 1e-6; the CSTR, whose
+//! linear MPC drives the reactor from 350 K to 390 K near ignition, far from its linearisation
+//! point, grows a 1e-15 input difference to 3e-7 in Tc and 5e-6 in Ca over 10 s, and 1.9e-3 in
+//! the reaction rate r (exponential in T) during a fast transient: asserted 1e-2 on every
+//! column, 1e-4 on the manipulated and controlled variables.
+//!
+//! Also: the CLI refuses a problem the active-set C cannot solve (AFTI-16 over 50 samples:
+//! the Rust solver would switch to its pre-stabilised basis) with E431, the output is
+//! deterministic, and the default solver stays CDAL.
+
+use gmpc_compiler::flat::ControllerRole;
+use gmpc_mpc::condensed::{CondensedSolver, Settings};
+use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
+use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+
+fn gmpc() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gmpc"))
+}
+
+fn gcc_available() -> bool {
+    let ok = Command::new("gcc")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        eprintln!("SKIPPED: gcc not found; the generated C controller was not compiled or run");
+    }
+    ok
+}
+
+fn repo(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+/// `text` with every `from` replaced (each must occur).
+fn edited(text: &str, edits: &[(&str, &str)]) -> String {
+    let mut s = text.to_string();
+    for (from, to) in edits {
+        assert!(s.contains(from), "`{from}` not in the example");
+        s = s.replace(from, to);
+    }
+    s
+}
+
+/// `gmpc codegen --solver active-set --emit-test` into `dir`; returns its output.
+fn codegen(gpm: &Path, process: &str, controller: &str, dir: &Path) -> std::process::Output {
+    gmpc()
+        .arg("codegen")
+        .arg(gpm)
+        .args(["--process", process, "--controller", controller])
+        .args(["--solver", "active-set", "--emit-test", "--out"])
+        .arg(dir)
+        .output()
+        .unwrap()
+}
+
+/// Generates and builds `controller` in `dir`.
+fn generate_and_build(gpm: &Path, process: &str, controller: &str, dir: &Path) -> PathBuf {
+    let out = codegen(gpm, process, controller, dir);
+    assert!(
+        out.status.success(),
+        "codegen failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let exe = dir.join("controller");
+    let gcc = Command::new("gcc")
+        .args([
+            "-std=c99",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-O2",
+        ])
+        .arg(dir.join(format!("{controller}_mpc.c")))
+        .arg(dir.join("main.c"))
+        .arg("-o")
+        .arg(&exe)
+        .arg("-lm")
+        .output()
+        .unwrap();
+    assert!(
+        gcc.status.success(),
+        "gcc failed:\n{}",
+        String::from_utf8_lossy(&gcc.stderr)
+    );
+    exe
+}
+
+/// Names and linearisation point documented in the generated header.
+#[derive(Debug, Default)]
+struct Documented {
+    states: Vec<String>,
+    inputs: Vec<String>,
+    outputs: Vec<String>,
+    x_lin: Vec<f64>,
+    u_lin: Vec<f64>,
+    y_lin: Vec<f64>,
+}
+
+/// Reads the ` *   x[i] NAME [unit] lin VALUE …` lines of the header comment.
+fn documented(header: &str) -> Documented {
+    let mut d = Documented::default();
+    for line in header.lines() {
+        let Some(rest) = line.strip_prefix(" *   ") else {
+            continue;
+        };
+        let mut words = rest.split_whitespace();
+        let (Some(slot), Some(name)) = (words.next(), words.next()) else {
+            continue;
+        };
+        let words: Vec<&str> = words.collect();
+        let Some(k) = words.iter().position(|w| *w == "lin") else {
+            continue;
+        };
+        let value: f64 = words[k + 1].parse().unwrap();
+        let (names, lin) = match slot.as_bytes()[0] {
+            b'x' => (&mut d.states, &mut d.x_lin),
+            b'u' => (&mut d.inputs, &mut d.u_lin),
+            b'r' => (&mut d.outputs, &mut d.y_lin),
+            _ => continue,
+        };
+        names.push(name.to_string());
+        lin.push(value);
+    }
+    d
+}
+
+/// A results CSV: names (after `time`) and rows (time first).
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let names = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .skip(1)
+        .map(String::from)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
+        .collect();
+    (names, rows)
+}
+
+/// `gmpc simulate` of `gpm` in `dir` with `--dump-qp 0`: the CSV and the sample-0 problem.
+fn simulate(gpm: &Path, process: &str, controller: &str, dir: &Path) -> (PathBuf, MpcProblem) {
+    let csv = dir.join("rust.csv");
+    let out = gmpc()
+        .current_dir(dir)
+        .arg("simulate")
+        .arg(gpm)
+        .args(["--process", process, "--dump-qp", "0", "--out"])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "simulate failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let qp = std::fs::read_to_string(dir.join(format!("qp_{controller}_0.json"))).unwrap();
+    (csv, gmpc_mpc::file::parse_problem(&qp).unwrap())
+}
+
+/// The C controller process, one record per line over a pipe.
+struct CController {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+}
+
+impl CController {
+    fn spawn(exe: &Path) -> Self {
+        let mut child = Command::new(exe)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stdin = child.stdin.take().unwrap();
+        let stdout = BufReader::new(child.stdout.take().unwrap());
+        Self {
+            child,
+            stdin,
+            stdout,
+        }
+    }
+
+    /// One step: (status, u).
+    fn step(&mut self, x: &[f64], u_prev: &[f64], r: &[f64]) -> (i32, Vec<f64>) {
+        let words: Vec<String> = x
+            .iter()
+            .chain(u_prev)
+            .chain(r)
+            .map(|v| format!("{v:e}"))
+            .collect();
+        writeln!(self.stdin, "{}", words.join(" ")).unwrap();
+        self.stdin.flush().unwrap();
+        let mut line = String::new();
+        self.stdout.read_line(&mut line).unwrap();
+        let mut it = line.split_whitespace();
+        let status = it.next().unwrap().parse().unwrap();
+        let _iterations: usize = it.next().unwrap().parse().unwrap();
+        let u = it.take(u_prev.len()).map(|s| s.parse().unwrap()).collect();
+        (status, u)
+    }
+
+    fn finish(mut self) {
+        drop(self.stdin);
+        assert!(self.child.wait().unwrap().success());
+    }
+}
+
+/// The runtime hook with the C controller in the loop and the Rust condensed solver beside it.
+struct CInTheLoop {
+    controller: CController,
+    flat_index: u32,
+    sample: f64,
+    active: bool,
+    activated_at: f64,
+    k: usize,
+    /// Set-points (CONTROLLED order) and the controller-variable index of each.
+    targets: Vec<f64>,
+    target_index: Vec<u32>,
+    /// Indices of the documented states in the runtime's `y`, of the inputs in `inputs`.
+    state_y: Vec<usize>,
+    input_of_mv: Vec<usize>,
+    doc: Documented,
+    problem: MpcProblem,
+    rust: CondensedSolver,
+    /// Largest |C input − Rust input| / max(1, |input|) over the run.
+    worst: f64,
+    /// Samples with active constraints in the Rust solve.
+    constrained: usize,
+}
+
+impl SampleHook for CInTheLoop {
+    fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
+        if index == self.flat_index && !self.active {
+            self.active = true;
+            self.activated_at = t;
+            self.k = 0;
+        }
+        Ok(())
+    }
+
+    fn deactivate(&mut self, index: u32, _t: f64) {
+        if index == self.flat_index {
+            self.active = false;
+        }
+    }
+
+    fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
+        assert_eq!(controller, self.flat_index);
+        let i = self
+            .target_index
+            .iter()
+            .position(|&v| v == variable)
+            .unwrap();
+        self.targets[i] = value;
+        Ok(())
+    }
+
+    fn next_sample(&self) -> Option<f64> {
+        self.active
+            .then_some(self.activated_at + self.k as f64 * self.sample)
+    }
+
+    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
+        let x: Vec<f64> = self.state_y.iter().map(|&i| y[i]).collect();
+        let u_prev: Vec<f64> = self.input_of_mv.iter().map(|&i| inputs[i]).collect();
+        let d = &self.doc;
+        if self.k == 0 {
+            for (a, b) in x.iter().zip(&d.x_lin).chain(u_prev.iter().zip(&d.u_lin)) {
+                assert!(
+                    (a - b).abs() <= 1e-12 * a.abs().max(1.0),
+                    "documented point {b} is not the plant's {a} at t = {t}"
+                );
+            }
+        }
+        let (status, u_c) = self.controller.step(&x, &u_prev, &self.targets);
+        let p = &mut self.problem;
+        for (o, (a, l)) in p.x0.iter_mut().zip(x.iter().zip(&d.x_lin)) {
+            *o = a - l;
+        }
+        for (o, (a, l)) in p.u_prev.iter_mut().zip(u_prev.iter().zip(&d.u_lin)) {
+            *o = a - l;
+        }
+        for (o, (a, l)) in p.dr.iter_mut().zip(self.targets.iter().zip(&d.y_lin)) {
+            *o = a - l;
+        }
+        let sol = self.rust.solve(p).clone();
+        let rust_status = match sol.status {
+            SolveStatus::Solved => 0,
+            SolveStatus::MaxIterations => 1,
+            SolveStatus::Infeasible => 2,
+            SolveStatus::NumericalError => 3,
+            SolveStatus::Relaxed => 4,
+        };
+        assert_eq!(status, rust_status, "status at t = {t}");
+        self.constrained += usize::from(self.rust.active_set().working_set_size() > 0);
+        for j in 0..u_prev.len() {
+            let u_rust = d.u_lin[j] + (p.u_prev[j] + sol.du[j]);
+            let err = (u_c[j] - u_rust).abs() / u_rust.abs().max(1.0);
+            assert!(err <= 1e-10, "t = {t}: C input {} vs Rust {u_rust}", u_c[j]);
+            self.worst = self.worst.max(err);
+            inputs[self.input_of_mv[j]] = u_c[j];
+        }
+        self.k += 1;
+        Ok(())
+    }
+}
+
+/// The closed-loop check of CONTROLLER `controller` of `process` in `gpm` (whose controller
+/// simulates with the active set).
+fn check(gpm: &Path, process: &str, controller: &str, samples: usize, trajectory_tol: f64) {
+    let dir = tempfile::tempdir().unwrap();
+    let exe = generate_and_build(gpm, process, controller, dir.path());
+    let header = std::fs::read_to_string(dir.path().join(format!("{controller}_mpc.h"))).unwrap();
+    assert!(header.contains("Goldfarb-Idnani"));
+    let doc = documented(&header);
+    let (csv, problem) = simulate(gpm, process, controller, dir.path());
+
+    let text = std::fs::read_to_string(gpm).unwrap();
+    let lib = gmpc_compiler::Library::single(gpm.display().to_string(), text);
+    let compiled = gmpc_compiler::compile(&lib, Some(process)).unwrap();
+    let dae = &compiled.dae;
+    let index_of = |names: &[String], among: &[gmpc_compiler::expr::VarId]| -> Vec<usize> {
+        names
+            .iter()
+            .map(|n| among.iter().position(|&v| dae.var(v).name == *n).unwrap())
+            .collect()
+    };
+    let flat_index = compiled
+        .procedure
+        .controllers
+        .iter()
+        .position(|c| c.name == controller)
+        .unwrap();
+    let flat = &compiled.procedure.controllers[flat_index];
+    let cvs: Vec<_> = flat
+        .variables
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.role == ControllerRole::Controlled)
+        .collect();
+    let mut hook = CInTheLoop {
+        controller: CController::spawn(&exe),
+        flat_index: flat_index as u32,
+        sample: flat.sample.unwrap(),
+        active: false,
+        activated_at: 0.0,
+        k: 0,
+        targets: cvs
+            .iter()
+            .map(|(_, v)| v.target.as_ref().unwrap().value)
+            .collect(),
+        target_index: cvs.iter().map(|&(k, _)| k as u32).collect(),
+        state_y: index_of(&doc.states, &dae.states),
+        input_of_mv: index_of(&doc.inputs, &dae.inputs),
+        rust: CondensedSolver::new(&problem, Settings::default()).unwrap(),
+        problem,
+        doc,
+        worst: 0.0,
+        constrained: 0,
+    };
+    let model = CompiledDae::new(dae).unwrap();
+    let settings = RunSettings::from_procedure(&compiled.procedure).unwrap();
+    let outcome = gmpc_runtime::run_with_hook(
+        &model,
+        &compiled.procedure,
+        &settings,
+        &mut |_| {},
+        Some(&mut hook),
+    );
+    assert!(outcome.error.is_none(), "{:?}", outcome.error);
+    assert_eq!(hook.k, samples, "samples of the C loop");
+    assert!(hook.constrained > 0, "no sample had an active constraint");
+    eprintln!(
+        "{controller}: {samples} samples ({} constrained), worst relative C/Rust input difference {:e}",
+        hook.constrained, hook.worst
+    );
+    let CInTheLoop { controller: c, .. } = hook;
+    c.finish();
+
+    let mv_cv: Vec<String> = flat
+        .variables
+        .iter()
+        .map(|v| dae.var(v.var).name.clone())
+        .collect();
+    compare_trajectories(
+        &csv,
+        &outcome.trajectory,
+        &mv_cv,
+        controller,
+        trajectory_tol,
+    );
+}
+
+/// The C-in-the-loop trajectory `tr` against `gmpc simulate`'s CSV: every column (but the
+/// derivatives) relative to its scale within `tol`, the controller's variables `mv_cv` within
+/// 1e-4.
+fn compare_trajectories(
+    csv: &Path,
+    tr: &gmpc_runtime::Trajectory,
+    mv_cv: &[String],
+    controller: &str,
+    trajectory_tol: f64,
+) {
+    let (names, rows) = read_csv(csv);
+    assert_eq!(rows.len(), tr.len(), "rows of the two runs");
+    let scale: Vec<f64> = (0..names.len())
+        .map(|c| rows.iter().fold(1.0_f64, |m, r| m.max(r[c + 1].abs())))
+        .collect();
+    let (mut worst, mut worst_at, mut worst_mv_cv) = (0.0_f64, String::new(), 0.0_f64);
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(row[0], tr.times()[k], "time of row {k}");
+        for (i, name) in tr.names().iter().enumerate() {
+            if name.starts_with('$') {
+                continue;
+            }
+            let col = names.iter().position(|n| n == name).unwrap();
+            let (a, b) = (tr.row(k)[i], row[col + 1]);
+            let err = (a - b).abs() / scale[col];
+            if mv_cv.iter().any(|n| n == name) {
+                worst_mv_cv = worst_mv_cv.max(err);
+            }
+            if err > worst {
+                worst = err;
+                worst_at = format!("{name} at t = {}: C loop {a}, Rust loop {b}", row[0]);
+            }
+        }
+    }
+    eprintln!("{controller}: worst relative difference of the trajectories {worst:e} ({worst_at})");
+    assert!(
+        worst_mv_cv <= 1e-4,
+        "manipulated/controlled variables differ by {worst_mv_cv:e}"
+    );
+    assert!(worst <= trajectory_tol, "{worst_at}");
+}
+
+#[test]
+fn cstr_active_set_c_controller_matches_gmpc_simulate() {
+    if !gcc_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(repo("examples/cstr_mpc.gpm")).unwrap();
+    // The last set-point held 5 s instead of 4: 10 s, 200 samples.
+    let (head, tail) = text.rsplit_once("CONTINUE FOR 4").unwrap();
+    let gpm = dir.path().join("cstr_10s.gpm");
+    std::fs::write(&gpm, format!("{head}CONTINUE FOR 5{tail}")).unwrap();
+    check(&gpm, "CSTR_LMPC", "TempCtl", 200, 1e-2);
+}
+
+#[test]
+fn afti16_active_set_c_controller_matches_gmpc_simulate() {
+    if !gcc_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(repo("examples/afti16.gpm")).unwrap();
+    let fixed = edited(
+        &text,
+        &[
+            (
+                "OPTIONS Discretisation := \"zoh\" ;",
+                "OPTIONS Discretisation := \"zoh\" ;  Linearisation := \"at_start\" ;",
+            ),
+            ("CONTINUE FOR 2.5", "CONTINUE FOR 5"),
+        ],
+    );
+    let gpm = dir.path().join("afti16_fixed.gpm");
+    std::fs::write(&gpm, &fixed).unwrap();
+    check(&gpm, "AFTI16_MPC", "Pitch", 200, 1e-6);
+}
+
+#[test]
+fn ill_conditioned_problem_is_refused_with_e431() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("afti50.json");
+    let p = gmpc_mpc::test_problems::afti16(50);
+    std::fs::write(&file, gmpc_mpc::file::problem_to_json(&p).to_string()).unwrap();
+    let out = gmpc()
+        .arg("codegen")
+        .arg(&file)
+        .args(["--name", "afti50", "--solver", "active-set", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("E431") && err.contains("pre-stabilised"),
+        "{err}"
+    );
+    assert!(!dir.path().join("afti50_mpc.c").exists());
+    // CDAL has no such limit.
+    let out = gmpc()
+        .arg("codegen")
+        .arg(&file)
+        .args(["--name", "afti50", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn output_is_deterministic_and_cdal_stays_the_default() {
+    let dir = tempfile::tempdir().unwrap();
+    let gpm = repo("examples/cstr_mpc.gpm");
+    let (a, b, c) = (
+        dir.path().join("a"),
+        dir.path().join("b"),
+        dir.path().join("c"),
+    );
+    for out in [&a, &b] {
+        let o = codegen(&gpm, "CSTR_LMPC", "TempCtl", out);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for f in ["TempCtl_mpc.c", "TempCtl_mpc.h", "main.c"] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let o = gmpc()
+        .arg("codegen")
+        .arg(&gpm)
+        .args(["--process", "CSTR_LMPC", "--controller", "TempCtl", "--out"])
+        .arg(&c)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let cdal = std::fs::read_to_string(c.join("TempCtl_mpc.h")).unwrap();
+    let active = std::fs::read_to_string(a.join("TempCtl_mpc.h")).unwrap();
+    assert!(cdal.contains("by CDAL") && !cdal.contains("Goldfarb"));
+    assert!(active.contains("Goldfarb-Idnani") && !active.contains("by CDAL"));
+}

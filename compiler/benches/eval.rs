@@ -245,7 +245,7 @@ fn flash_jacobian_runtime<const K: usize>(bencher: Bencher) {
 }
 
 /// ∂F/∂(x', z), the linearizer's `jac_w`.
-#[divan::bench(sample_count = 500, consts = [4, 8, 16])]
+#[divan::bench(sample_count = 500, consts = [4, 8, 16, 24])]
 fn flash_jacobian_w<const K: usize>(bencher: Bencher) {
     flash_jacobian::<K>(bencher, &LINEARIZER_W);
 }

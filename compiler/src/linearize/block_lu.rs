@@ -13,13 +13,15 @@
 //! `z − c` of a hoisted parameter-only equation) is a scalar block with no off-diagonal entries:
 //! one division per solve and column.
 //!
-//! Pruned solves: [`BlockLu::solve`] can be restricted to a list of blocks
-//! ([`BlockLu::blocks_between`]): the sensitivities `S = −J⁻¹ F_v` are needed only in the blocks
-//! that are both downstream of a row where `F_v` has entries (elsewhere `S` is exactly zero) and
-//! upstream of an unknown the model reads (the kept states' derivatives, the outputs). Rows outside
-//! the list come back as zero. Blocks whose right-hand side is exactly zero after the off-diagonal
-//! updates are skipped in any solve (their solution is zero), so parameter-only blocks whose
-//! residual vanishes cost nothing in a Newton step.
+//! Pruned solves: the sensitivities `S = −J⁻¹ F_v` are needed only in the blocks that are both
+//! downstream of a row where `F_v` has entries (elsewhere `S` is exactly zero) and upstream of an
+//! unknown the model reads (the kept states' derivatives, the outputs): [`BlockLu::blocks_between`]
+//! finds them and [`BlockLu::plan`] keeps only the couplings among them (on the flash: the
+//! 112-unknown block and 31 scalar ones of 171). [`BlockLu::solve_positions`] then works in place
+//! in BLT position order on the visited rows only — no permutation copies, no clearing of the
+//! rows it never visits, which the caller reads as zero. Blocks whose right-hand side is exactly
+//! zero after the off-diagonal updates are skipped in any solve (their solution is zero), so
+//! parameter-only blocks whose residual vanishes cost nothing in a Newton step.
 
 use super::lu::{FailedPivot, PreparedLu};
 use crate::structure::{Incidence, Matching, VarIdx, block_triangular};
@@ -48,9 +50,11 @@ struct BlockFactor {
 pub(crate) struct BlockLu {
     n: usize,
     max_rhs: usize,
-    /// BLT position → row (equation) and column (unknown) of `J`.
+    /// BLT position → row (equation) and column (unknown) of `J`, and back.
     pos_row: Vec<u32>,
     pos_col: Vec<u32>,
+    pos_of_row: Vec<u32>,
+    pos_of_col: Vec<u32>,
     /// Block `b` covers positions `block_start[b]..block_start[b + 1]`.
     block_start: Vec<u32>,
     /// Block of each position.
@@ -220,6 +224,8 @@ impl BlockLu {
             max_rhs,
             pos_row,
             pos_col,
+            pos_of_row,
+            pos_of_col,
             block_start,
             block_of_pos,
             diagonal,
@@ -262,12 +268,7 @@ impl BlockLu {
         target_cols: impl IntoIterator<Item = usize>,
     ) -> Vec<u32> {
         let nb = self.n_blocks();
-        let mut pos_of_row = vec![0u32; self.n];
-        let mut pos_of_col = vec![0u32; self.n];
-        for p in 0..self.n {
-            pos_of_row[self.pos_row[p] as usize] = p as u32;
-            pos_of_col[self.pos_col[p] as usize] = p as u32;
-        }
+        let (pos_of_row, pos_of_col) = (&self.pos_of_row, &self.pos_of_col);
         let mut down = vec![false; nb];
         for r in source_rows {
             down[self.block_of_pos[pos_of_row[r] as usize] as usize] = true;
@@ -363,66 +364,192 @@ impl BlockLu {
         }
     }
 
-    /// Solves `J X = B` in place: `rhs` holds `B` row-major (`n` rows of `nc ≤ max_rhs` entries,
-    /// row `i` = equation `i`) and receives `X` the same way (row `j` = unknown `j`), over all
-    /// blocks, or only over `only` (block numbers in BLT order, as from
-    /// [`BlockLu::blocks_between`]): the rows of unknowns outside those blocks are then returned
-    /// as zero. Returns false, leaving `rhs` untouched, if there is no factorisation or the
+    /// Solves `J X = B` in place over all blocks: `rhs` holds `B` row-major (`n` rows of
+    /// `nc ≤ max_rhs` entries, row `i` = equation `i`) and receives `X` the same way (row `j` =
+    /// unknown `j`). Returns false, leaving `rhs` untouched, if there is no factorisation or the
     /// shape is wrong.
-    pub fn solve(&mut self, rhs: &mut [f64], nc: usize, only: Option<&[u32]>) -> bool {
+    pub fn solve(&mut self, rhs: &mut [f64], nc: usize) -> bool {
         if !self.factored || nc > self.max_rhs || rhs.len() != self.n * nc {
             return false;
         }
-        let y = &mut self.work[..self.n * nc];
-        if only.is_some() {
-            // Positions outside the list must read as zero in the off-diagonal updates.
-            y.fill(0.0);
+        // The work rows in position order; taken out of `self` (no allocation) so that the
+        // block solves can borrow the factors.
+        let mut y = std::mem::take(&mut self.work);
+        for (p, &r) in self.pos_row.iter().enumerate() {
+            copy_row(&mut y[p * nc..(p + 1) * nc], &rhs[r as usize * nc..][..nc]);
         }
-        let mut solve_block = |b: usize| {
-            let (s, e) = (
-                self.block_start[b] as usize,
-                self.block_start[b + 1] as usize,
-            );
+        for b in 0..self.diagonal.len() {
+            let (s, e) = self.block_positions(b);
             let mut nonzero = false;
             for p in s..e {
-                let r = self.pos_row[p] as usize;
-                // Earlier positions are finished: split so both can be borrowed.
-                let (done, rest) = y.split_at_mut(p * nc);
-                let yp = &mut rest[..nc];
-                yp.copy_from_slice(&rhs[r * nc..(r + 1) * nc]);
-                for k in self.off_ptr[p]..self.off_ptr[p + 1] {
-                    let (q, a) = (self.off_pos[k] as usize, self.off_val[k]);
-                    for (v, &x) in yp.iter_mut().zip(&done[q * nc..(q + 1) * nc]) {
-                        *v -= a * x;
-                    }
-                }
-                nonzero |= yp.iter().any(|&v| v != 0.0);
+                let off = (self.off_ptr[p]..self.off_ptr[p + 1])
+                    .map(|k| (self.off_pos[k] as usize, self.off_val[k]));
+                nonzero |= substitute_row(&mut y, nc, p, off);
             }
-            if !nonzero {
-                return;
+            if nonzero {
+                self.solve_diagonal(b, &mut y[s * nc..e * nc], nc);
             }
-            match self.diagonal[b] {
-                Diagonal::Scalar(_) => {
-                    let inv = 1.0 / self.pivot[s];
-                    for v in &mut y[s * nc..e * nc] {
-                        *v *= inv;
-                    }
-                }
-                Diagonal::Lu(i) => {
-                    let solved = self.lus[i].lu.solve_rows(&mut y[s * nc..e * nc], nc);
-                    debug_assert!(solved, "every block is factorised when J is");
-                }
-            }
-        };
-        match only {
-            None => (0..self.diagonal.len()).for_each(&mut solve_block),
-            Some(blocks) => blocks.iter().for_each(|&b| solve_block(b as usize)),
         }
         for (p, &c) in self.pos_col.iter().enumerate() {
-            let c = c as usize;
-            rhs[c * nc..(c + 1) * nc].copy_from_slice(&y[p * nc..(p + 1) * nc]);
+            copy_row(&mut rhs[c as usize * nc..][..nc], &y[p * nc..(p + 1) * nc]);
+        }
+        self.work = y;
+        true
+    }
+
+    /// The plan of a solve restricted to `blocks` (BLT order, as from
+    /// [`BlockLu::blocks_between`]): the off-diagonal couplings among the visited positions.
+    /// Couplings to unvisited positions are left out; for the blocks of `blocks_between` the
+    /// solution is exactly zero there (an unvisited block upstream of a visited one is not
+    /// downstream of any source row).
+    pub fn plan(&self, blocks: Vec<u32>) -> PrunedSolve {
+        let mut visited = vec![false; self.n];
+        for &b in &blocks {
+            let (s, e) = self.block_positions(b as usize);
+            visited[s..e].fill(true);
+        }
+        let mut off_ptr = vec![0];
+        let mut off = Vec::new();
+        for &b in &blocks {
+            let (s, e) = self.block_positions(b as usize);
+            for p in s..e {
+                off.extend(
+                    (self.off_ptr[p]..self.off_ptr[p + 1])
+                        .filter(|&k| visited[self.off_pos[k] as usize])
+                        .map(|k| k as u32),
+                );
+                off_ptr.push(off.len());
+            }
+        }
+        PrunedSolve {
+            blocks,
+            visited,
+            off_ptr,
+            off,
+        }
+    }
+
+    /// The BLT position of row (equation) `r` of `J`.
+    pub fn position_of_row(&self, r: usize) -> usize {
+        self.pos_of_row[r] as usize
+    }
+
+    /// The BLT position of column (unknown) `c` of `J`.
+    pub fn position_of_col(&self, c: usize) -> usize {
+        self.pos_of_col[c] as usize
+    }
+
+    /// Solves `J X = B` over the blocks of `plan` in BLT position order, in place: `y` holds
+    /// `n` rows of `nc ≤ max_rhs` entries, row `p` = position `p`; the rows of the visited
+    /// positions hold `B` (in the equations at those positions) on entry and `X` (in the
+    /// unknowns at those positions) on exit. Other rows are neither read nor written: `B` must
+    /// vanish there, and `X` is zero there for a plan from `blocks_between` with `B`'s rows among
+    /// its sources. Returns false, leaving `y` untouched, if there is no factorisation or the
+    /// shape is wrong.
+    pub fn solve_positions(&mut self, plan: &PrunedSolve, y: &mut [f64], nc: usize) -> bool {
+        if !self.factored || nc > self.max_rhs || y.len() != self.n * nc {
+            return false;
+        }
+        let mut row = 0;
+        for &b in &plan.blocks {
+            let (s, e) = self.block_positions(b as usize);
+            let mut nonzero = false;
+            for p in s..e {
+                let off = plan.off[plan.off_ptr[row]..plan.off_ptr[row + 1]]
+                    .iter()
+                    .map(|&k| (self.off_pos[k as usize] as usize, self.off_val[k as usize]));
+                nonzero |= substitute_row(y, nc, p, off);
+                row += 1;
+            }
+            if nonzero {
+                self.solve_diagonal(b as usize, &mut y[s * nc..e * nc], nc);
+            }
         }
         true
+    }
+
+    /// Positions `s..e` of block `b`.
+    pub fn block_positions(&self, b: usize) -> (usize, usize) {
+        (
+            self.block_start[b] as usize,
+            self.block_start[b + 1] as usize,
+        )
+    }
+
+    /// Solves diagonal block `b` in place on its rows `y` (`nc` entries each, position order).
+    fn solve_diagonal(&mut self, b: usize, y: &mut [f64], nc: usize) {
+        match self.diagonal[b] {
+            Diagonal::Scalar(_) => {
+                let inv = 1.0 / self.pivot[self.block_start[b] as usize];
+                for v in y {
+                    *v *= inv;
+                }
+            }
+            Diagonal::Lu(i) => {
+                let solved = self.lus[i].lu.solve_rows(y, nc);
+                debug_assert!(solved, "every block is factorised when J is");
+            }
+        }
+    }
+}
+
+/// The blocks a pruned solve visits and their couplings (see [`BlockLu::plan`]).
+#[derive(Debug, Clone)]
+pub(crate) struct PrunedSolve {
+    blocks: Vec<u32>,
+    /// Whether each BLT position is in a visited block.
+    visited: Vec<bool>,
+    /// Per visited position in visiting order, its couplings to visited positions: indices into
+    /// `BlockLu::off_pos` / `off_val`.
+    off_ptr: Vec<usize>,
+    off: Vec<u32>,
+}
+
+impl PrunedSolve {
+    /// Whether BLT position `p` is solved for.
+    pub fn visits(&self, p: usize) -> bool {
+        self.visited[p]
+    }
+
+    /// The visited blocks, in BLT order.
+    pub fn blocks(&self) -> &[u32] {
+        &self.blocks
+    }
+}
+
+/// `y[p] -= Σ a · y[q]` over the couplings `(q, a)` of position `p` (rows of `nc` entries,
+/// every `q < p`); returns whether row `p` is non-zero afterwards.
+#[inline]
+fn substitute_row(
+    y: &mut [f64],
+    nc: usize,
+    p: usize,
+    off: impl Iterator<Item = (usize, f64)>,
+) -> bool {
+    let (done, rest) = y.split_at_mut(p * nc);
+    let yp = &mut rest[..nc];
+    if nc == 1 {
+        let mut v = yp[0];
+        for (q, a) in off {
+            v -= a * done[q];
+        }
+        yp[0] = v;
+        return v != 0.0;
+    }
+    for (q, a) in off {
+        for (v, &x) in yp.iter_mut().zip(&done[q * nc..(q + 1) * nc]) {
+            *v -= a * x;
+        }
+    }
+    yp.iter().any(|&v| v != 0.0)
+}
+
+/// `dst.copy_from_slice(src)` element by element: the rows are short (one entry per
+/// right-hand side), and a `copy_from_slice` of unknown length is a `memcpy` call.
+#[inline]
+fn copy_row(dst: &mut [f64], src: &[f64]) {
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = s;
     }
 }
 
@@ -465,7 +592,7 @@ mod tests {
         let mut b: Vec<f64> = (0..10)
             .map(|k| (0..5).map(|c| A[k / 2][c] * x(c, k % 2)).sum())
             .collect();
-        assert!(lu.solve(&mut b, 2, None));
+        assert!(lu.solve(&mut b, 2));
         for (k, v) in b.iter().enumerate() {
             assert!((v - x(k / 2, k % 2)).abs() < 1e-13, "{k}: {b:?}");
         }
@@ -481,15 +608,64 @@ mod tests {
         assert_eq!(lu.blocks_between([2], [2]), [1]);
         assert_eq!(lu.blocks_between([2], [4]), [1, 2]);
         assert_eq!(lu.blocks_between([3], [2]), Vec::<u32>::new());
-        let mut b = [0.0, 0.0, 1.0, 0.0, 0.0];
-        let mut full = b;
-        assert!(lu.solve(&mut b, 1, Some(&[1])));
-        assert!(lu.solve(&mut full, 1, None));
-        assert_eq!(b[0], 0.0);
-        assert!((b[1] - full[1]).abs() < 1e-15);
-        assert!((b[2] - full[2]).abs() < 1e-15);
-        assert_eq!((b[3], b[4]), (0.0, 0.0), "outside the list: zero");
+        let mut full = [0.0, 0.0, 1.0, 0.0, 0.0];
+        assert!(lu.solve(&mut full, 1));
         assert!(full[3] != 0.0);
+        // The pruned solve in position order: the rows outside the plan hold garbage that
+        // must be neither read nor overwritten.
+        let plan = lu.plan(lu.blocks_between([2], [2]));
+        let mut y = [7.0; 5];
+        for (p, v) in y.iter_mut().enumerate() {
+            if plan.visits(p) {
+                *v = if p == lu.position_of_row(2) { 1.0 } else { 0.0 };
+            }
+        }
+        assert!(lu.solve_positions(&plan, &mut y, 1));
+        for c in 0..5 {
+            let p = lu.position_of_col(c);
+            if plan.visits(p) {
+                assert!((y[p] - full[c]).abs() < 1e-15, "{c}: {y:?} vs {full:?}");
+            } else {
+                assert_eq!(y[p], 7.0, "outside the plan: untouched");
+            }
+        }
+        assert_eq!((0..5).filter(|&p| plan.visits(p)).count(), 2);
+    }
+
+    #[test]
+    fn pruned_multi_column_solve_matches_the_full_solve() {
+        let (ptr, idx, val) = csc(&A);
+        let mut lu = BlockLu::new(5, &ptr, &idx, 3).unwrap();
+        lu.factorize(&val, 1e-13).unwrap();
+        // Sources in rows 1 and 3, read at unknowns 2 and 4: blocks {1, 2} and {3, 4}.
+        let plan = lu.plan(lu.blocks_between([1, 3], [2, 4]));
+        assert_eq!(plan.blocks(), [1, 2]);
+        let b = [
+            [0.0; 3],
+            [1.0, -2.0, 0.5],
+            [0.0; 3],
+            [0.25, 0.0, 3.0],
+            [0.0; 3],
+        ];
+        let mut full: Vec<f64> = b.iter().flatten().copied().collect();
+        assert!(lu.solve(&mut full, 3));
+        let mut y = vec![f64::NAN; 15];
+        for (r, row) in b.iter().enumerate() {
+            let p = lu.position_of_row(r);
+            if plan.visits(p) {
+                y[p * 3..p * 3 + 3].copy_from_slice(row);
+            }
+        }
+        assert!(lu.solve_positions(&plan, &mut y, 3));
+        for c in 1..5 {
+            let p = lu.position_of_col(c);
+            for j in 0..3 {
+                let (got, want) = (y[p * 3 + j], full[c * 3 + j]);
+                assert!((got - want).abs() <= 1e-14 * want.abs().max(1.0), "{c},{j}");
+            }
+        }
+        assert!(!plan.visits(lu.position_of_col(0)));
+        assert_eq!(full[0], 0.0);
     }
 
     #[test]

@@ -18,7 +18,11 @@
 //! entry below it (threshold partial pivoting). A column that fails sends the whole factorisation
 //! back to faer's partial pivoting, whose new orders are kept from then on (the runtime's
 //! `StaticPivotLu` does the same for the integrator's matrix). The factors live in buffers owned
-//! here, so the solves are ours too.
+//! here, so the solves are ours too: by rows of `L` and `U` (a row-oriented copy of the factors,
+//! values gathered after each factorisation, indices rebuilt only on a re-pivot), four
+//! right-hand sides at a time, so that each row's accumulator stays in registers instead of
+//! scattering column updates over rows of `nc` entries (the linearizer solves for 11 columns of
+//! `S` at once).
 //!
 //! Allocation: faer grows the factor buffers only when a factorisation produces more fill than
 //! any before it (the fill depends on the pivot sequence). `new` factorises the pattern a few times
@@ -36,6 +40,9 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 
 /// A kept pivot must be at least this fraction of the largest entry below it in its column.
 const STATIC_PIVOT_THRESHOLD: f64 = 0.1;
+
+/// Right-hand sides per group of the solves.
+const LANES: usize = 4;
 
 /// The pivot that made a factorisation fail: step `step` of the elimination found no usable pivot.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -74,12 +81,20 @@ pub(crate) struct PreparedLu {
     u_val: Vec<f64>,
     /// Diagonal of `U`.
     diag: Vec<f64>,
+    /// Per pivot column, its entries (index into the values) and their pivot rows: the
+    /// scatter of the static refactorisation.
+    scatter_ptr: Vec<usize>,
+    scatter_src: Vec<u32>,
+    scatter_pos: Vec<u32>,
+    /// `L` and `U` again by rows for the solves (see [`TriangleRows`]).
+    l_rows: TriangleRows,
+    u_rows: TriangleRows,
     /// Whether the kept orders and patterns may be refactorised over.
     has_pivots: bool,
-    /// Dense accumulator of one column (all zero between columns); the solve's right-hand sides
-    /// (row-major, `n × max_rhs`).
+    /// Dense accumulator of one column (all zero between columns).
     work: Vec<f64>,
-    solve_work: Vec<f64>,
+    /// The solve's right-hand sides in groups of [`LANES`] (group `g`, row `i` at `g·n + i`).
+    solve_work: Vec<[f64; LANES]>,
     sort_scratch: Vec<(usize, f64)>,
     /// Factorisations that had to re-pivot (faer's partial pivoting), including the first.
     repivots: usize,
@@ -101,6 +116,7 @@ impl PreparedLu {
     /// (checked by the caller); returns `None` if faer's symbolic analysis fails.
     pub fn new(n: usize, col_ptr: &[usize], row_idx: &[u32], max_rhs: usize) -> Option<Self> {
         let row_idx: Vec<usize> = row_idx.iter().map(|&r| r as usize).collect();
+        let nnz = row_idx.len();
         let col_ptr = col_ptr.to_vec();
         let pattern = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
         let params = LuSymbolicParams {
@@ -134,9 +150,14 @@ impl PreparedLu {
             u_idx: Vec::new(),
             u_val: Vec::new(),
             diag: vec![0.0; n],
+            scatter_ptr: Vec::with_capacity(n + 1),
+            scatter_src: Vec::with_capacity(nnz),
+            scatter_pos: Vec::with_capacity(nnz),
+            l_rows: TriangleRows::default(),
+            u_rows: TriangleRows::default(),
             has_pivots: false,
             work: vec![0.0; n],
-            solve_work: vec![0.0; n * max_rhs],
+            solve_work: vec![[0.0; LANES]; n * max_rhs.div_ceil(LANES)],
             sort_scratch: Vec::with_capacity(n),
             repivots: 0,
         };
@@ -192,7 +213,12 @@ impl PreparedLu {
         }
         if !(self.has_pivots && self.refactorize_static(values)) {
             self.factorize_pivoting(values)?;
+            self.index_scatter();
+            self.l_rows.index(self.n, &self.l_ptr, &self.l_idx);
+            self.u_rows.index(self.n, &self.u_ptr, &self.u_idx);
         }
+        self.l_rows.gather(&self.l_val);
+        self.u_rows.gather(&self.u_val);
         let mut worst: Option<FailedPivot> = None;
         for (j, &col) in self.col_fwd.iter().enumerate() {
             let pivot = self.diag[j].abs();
@@ -289,30 +315,33 @@ impl PreparedLu {
     /// false, leaving the accumulator clean, when a pivot fails the threshold.
     fn refactorize_static(&mut self, values: &[f64]) -> bool {
         let x = &mut self.work;
+        let (l_idx, l_val) = (&self.l_idx, &mut self.l_val);
         for j in 0..self.n {
-            let pj = self.col_fwd[j];
-            for p in self.col_ptr[pj]..self.col_ptr[pj + 1] {
-                x[self.row_perm_inv[self.row_idx[p]]] += values[p];
+            let (a, b) = (self.scatter_ptr[j], self.scatter_ptr[j + 1]);
+            for (&p, &i) in self.scatter_src[a..b].iter().zip(&self.scatter_pos[a..b]) {
+                x[i as usize] += values[p as usize];
             }
-            for q in self.u_ptr[j]..self.u_ptr[j + 1] {
-                let k = self.u_idx[q];
+            let (a, b) = (self.u_ptr[j], self.u_ptr[j + 1]);
+            for (&k, u) in self.u_idx[a..b].iter().zip(&mut self.u_val[a..b]) {
                 let xk = x[k];
                 x[k] = 0.0;
-                self.u_val[q] = xk;
+                *u = xk;
                 if xk != 0.0 {
-                    for r in self.l_ptr[k]..self.l_ptr[k + 1] {
-                        x[self.l_idx[r]] -= self.l_val[r] * xk;
+                    let (c, d) = (self.l_ptr[k], self.l_ptr[k + 1]);
+                    for (&i, &l) in l_idx[c..d].iter().zip(&l_val[c..d]) {
+                        x[i] -= l * xk;
                     }
                 }
             }
             let pivot = x[j];
             x[j] = 0.0;
-            let below = &self.l_idx[self.l_ptr[j]..self.l_ptr[j + 1]];
+            let (c, d) = (self.l_ptr[j], self.l_ptr[j + 1]);
+            let below = &l_idx[c..d];
             let largest = below.iter().fold(0.0f64, |m, &i| m.max(x[i].abs()));
             // Written so that NaN fails too.
             let kept = pivot != 0.0 && pivot.abs() >= STATIC_PIVOT_THRESHOLD * largest;
-            for (r, &i) in (self.l_ptr[j]..).zip(below) {
-                self.l_val[r] = x[i] / pivot;
+            for (l, &i) in l_val[c..d].iter_mut().zip(below) {
+                *l = x[i] / pivot;
                 x[i] = 0.0;
             }
             if !kept {
@@ -323,6 +352,23 @@ impl PreparedLu {
         true
     }
 
+    /// The entries of each pivot column `j` (original column `col_fwd[j]`) with their pivot
+    /// rows, for the static refactorisation; redone after each re-pivot (the row order changed).
+    fn index_scatter(&mut self) {
+        self.scatter_ptr.clear();
+        self.scatter_ptr.push(0);
+        self.scatter_src.clear();
+        self.scatter_pos.clear();
+        for &c in &self.col_fwd {
+            for p in self.col_ptr[c]..self.col_ptr[c + 1] {
+                self.scatter_src.push(p as u32);
+                self.scatter_pos
+                    .push(self.row_perm_inv[self.row_idx[p]] as u32);
+            }
+            self.scatter_ptr.push(self.scatter_src.len());
+        }
+    }
+
     /// Solves `J X = B` in place for the last successful factorisation: `rhs` holds `B` row-major
     /// (`n` rows of `nc` entries, row `i` = equation `i`) and receives `X` the same way (row `j` =
     /// unknown `j`). Returns false, leaving `rhs` untouched, if there is no factorisation or the
@@ -331,42 +377,124 @@ impl PreparedLu {
         if !self.factored || rhs.len() != self.n * nc || nc > self.max_rhs {
             return false;
         }
-        // All columns at once, row-major, so each entry of L and U is read once per solve.
-        let y = &mut self.solve_work[..self.n * nc];
-        // P J Q = L U: y = P b, L U w = y, x = Q w.
+        // P J Q = L U: y = P b, L U w = y, x = Q w. The right-hand sides go four at a time
+        // (zero-padded), each group contiguous by rows, so that a row's accumulator stays in
+        // registers and each entry of L and U is read once per group.
+        let n = self.n;
+        let groups = nc.div_ceil(LANES);
+        let y = &mut self.solve_work[..n * groups];
         for (i, &r) in self.row_perm.iter().enumerate() {
-            y[i * nc..(i + 1) * nc].copy_from_slice(&rhs[r * nc..(r + 1) * nc]);
-        }
-        for k in 0..self.n {
-            for r in self.l_ptr[k]..self.l_ptr[k + 1] {
-                let (i, l) = (self.l_idx[r], self.l_val[r]);
-                // i > k: split so both rows can be borrowed.
-                let (head, tail) = y.split_at_mut(i * nc);
-                let yk = &head[k * nc..(k + 1) * nc];
-                for (t, &s) in tail[..nc].iter_mut().zip(yk) {
-                    *t -= l * s;
+            let b = &rhs[r * nc..(r + 1) * nc];
+            for (g, chunk) in b.chunks(LANES).enumerate() {
+                let mut row = [0.0; LANES];
+                // Element by element: a `copy_from_slice` of 1 to 4 entries is a `memcpy` call.
+                for (v, &x) in row.iter_mut().zip(chunk) {
+                    *v = x;
                 }
+                y[g * n + i] = row;
             }
         }
-        for j in (0..self.n).rev() {
-            let inv = 1.0 / self.diag[j];
-            for v in &mut y[j * nc..(j + 1) * nc] {
-                *v *= inv;
-            }
-            for q in self.u_ptr[j]..self.u_ptr[j + 1] {
-                let (i, u) = (self.u_idx[q], self.u_val[q]);
-                // i < j.
-                let (head, tail) = y.split_at_mut(j * nc);
-                let wj = &tail[..nc];
-                for (t, &s) in head[i * nc..(i + 1) * nc].iter_mut().zip(wj) {
-                    *t -= u * s;
-                }
-            }
+        for g in 0..groups {
+            substitute(
+                &mut y[g * n..(g + 1) * n],
+                &self.l_rows,
+                &self.u_rows,
+                &self.diag,
+            );
         }
         for (j, &col) in self.col_fwd.iter().enumerate() {
-            rhs[col * nc..(col + 1) * nc].copy_from_slice(&y[j * nc..(j + 1) * nc]);
+            let x = &mut rhs[col * nc..(col + 1) * nc];
+            for (g, chunk) in x.chunks_mut(LANES).enumerate() {
+                for (v, &s) in chunk.iter_mut().zip(&y[g * n + j]) {
+                    *v = s;
+                }
+            }
         }
         true
+    }
+}
+
+/// A strictly triangular factor by rows (CSR over pivot positions), for row-oriented
+/// substitution: the values are gathered from the column-oriented factor after each
+/// factorisation, the index only when the pattern changes (a re-pivot). Its vectors keep the
+/// largest capacity seen, like the factor's own.
+#[derive(Debug, Default)]
+struct TriangleRows {
+    ptr: Vec<usize>,
+    col: Vec<u32>,
+    /// Index of each entry in the column-oriented values.
+    src: Vec<u32>,
+    val: Vec<f64>,
+    /// Fill cursor of each row while indexing.
+    next: Vec<usize>,
+}
+
+impl TriangleRows {
+    /// Re-indexes from the CSC pattern (`ptr`, `idx`) of an `n × n` factor (counting sort by
+    /// row; within a row the columns ascend).
+    fn index(&mut self, n: usize, ptr: &[usize], idx: &[usize]) {
+        let nnz = idx.len();
+        self.ptr.clear();
+        self.ptr.resize(n + 1, 0);
+        for &r in idx {
+            self.ptr[r + 1] += 1;
+        }
+        for i in 0..n {
+            self.ptr[i + 1] += self.ptr[i];
+        }
+        self.col.clear();
+        self.col.resize(nnz, 0);
+        self.src.clear();
+        self.src.resize(nnz, 0);
+        self.val.clear();
+        self.val.resize(nnz, 0.0);
+        self.next.clear();
+        self.next.extend_from_slice(&self.ptr[..n]);
+        for j in 0..n {
+            for (q, &r) in (ptr[j]..ptr[j + 1]).zip(&idx[ptr[j]..ptr[j + 1]]) {
+                let t = &mut self.next[r];
+                self.col[*t] = j as u32;
+                self.src[*t] = q as u32;
+                *t += 1;
+            }
+        }
+    }
+
+    fn gather(&mut self, values: &[f64]) {
+        for (v, &q) in self.val.iter_mut().zip(&self.src) {
+            *v = values[q as usize];
+        }
+    }
+}
+
+/// `L U w = y` in place for one group of [`LANES`] right-hand sides (`y[i]` = row `i`):
+/// forward by rows of `L` (unit diagonal), backward by rows of `U`.
+fn substitute(y: &mut [[f64; LANES]], l: &TriangleRows, u: &TriangleRows, diag: &[f64]) {
+    for i in 0..y.len() {
+        let (a, b) = (l.ptr[i], l.ptr[i + 1]);
+        let mut acc = y[i];
+        for (&k, &v) in l.col[a..b].iter().zip(&l.val[a..b]) {
+            let yk = y[k as usize];
+            for w in 0..LANES {
+                acc[w] -= v * yk[w];
+            }
+        }
+        y[i] = acc;
+    }
+    for i in (0..y.len()).rev() {
+        let (a, b) = (u.ptr[i], u.ptr[i + 1]);
+        let mut acc = y[i];
+        for (&j, &v) in u.col[a..b].iter().zip(&u.val[a..b]) {
+            let yj = y[j as usize];
+            for w in 0..LANES {
+                acc[w] -= v * yj[w];
+            }
+        }
+        let inv = 1.0 / diag[i];
+        for a in &mut acc {
+            *a *= inv;
+        }
+        y[i] = acc;
     }
 }
 
@@ -400,5 +528,83 @@ mod tests {
         // The new (anti-diagonal) pivots are kept for a matrix of the same kind.
         check_solve(&mut lu, [[2e-3, 3.0], [-2.0, 1e-3]]);
         assert_eq!(lu.repivots(), 2);
+    }
+
+    /// A 12×12 sparse pattern (diagonal, a band and a few far entries) and values on it that
+    /// vary with `seed`; `swap` makes the diagonal tiny so that the kept pivots fail.
+    fn sparse_case(
+        seed: f64,
+        swap: bool,
+    ) -> (Vec<usize>, Vec<u32>, Vec<f64>, nalgebra::DMatrix<f64>) {
+        let n = 12;
+        let dense = nalgebra::DMatrix::from_fn(n, n, |i, j| {
+            let on = i == j || i.abs_diff(j) == 1 || (i * 7 + j * 3) % 11 == 0;
+            if !on {
+                return 0.0;
+            }
+            let v = ((i * 13 + j * 5) as f64 * 0.37 + seed).sin();
+            if i == j {
+                if swap { 1e-6 * v } else { 4.0 + v }
+            } else {
+                v
+            }
+        });
+        let (mut ptr, mut idx, mut val) = (vec![0], Vec::new(), Vec::new());
+        for j in 0..n {
+            for i in 0..n {
+                let on = i == j || i.abs_diff(j) == 1 || (i * 7 + j * 3) % 11 == 0;
+                if on {
+                    idx.push(i as u32);
+                    val.push(dense[(i, j)]);
+                }
+            }
+            ptr.push(idx.len());
+        }
+        (ptr, idx, val, dense)
+    }
+
+    #[test]
+    fn grouped_row_solves_match_a_dense_lu_through_static_and_repivoted_factorisations() {
+        let (ptr, idx, _, _) = sparse_case(0.0, false);
+        let mut lu = PreparedLu::new(12, &ptr, &idx, 9).unwrap();
+        // Pivoting, static over the kept pivots, forced re-pivot, static again.
+        let cases = [
+            (0.0, false, 1),
+            (0.3, false, 1),
+            (0.5, true, 2),
+            (0.6, true, 2),
+        ];
+        for (seed, swap, repivots) in cases {
+            let (_, _, val, dense) = sparse_case(seed, swap);
+            lu.factorize(&val, 1e-13).unwrap();
+            assert_eq!(lu.repivots(), repivots, "seed {seed}");
+            let dense_lu = dense.clone().lu();
+            // 1, 5 and 9 right-hand sides: one group, a full and a partial group, and more.
+            for nc in [1, 5, 9] {
+                let b =
+                    nalgebra::DMatrix::from_fn(12, nc, |i, c| (i as f64 - 2.0 * c as f64).cos());
+                let want = dense_lu.solve(&b).unwrap();
+                let mut rhs: Vec<f64> = (0..12)
+                    .flat_map(|i| (0..nc).map(move |c| (i, c)))
+                    .map(|(i, c)| b[(i, c)])
+                    .collect();
+                assert!(lu.solve_rows(&mut rhs, nc));
+                let scale = want.amax();
+                for i in 0..12 {
+                    for c in 0..nc {
+                        let d = (rhs[i * nc + c] - want[(i, c)]).abs();
+                        assert!(
+                            d <= 1e-12 * scale,
+                            "seed {seed}, nc {nc}: ({i}, {c}) off by {d:e}"
+                        );
+                    }
+                }
+            }
+        }
+        let mut too_many = vec![0.0; 12 * 10];
+        assert!(
+            !lu.solve_rows(&mut too_many, 10),
+            "more right-hand sides than prepared"
+        );
     }
 }

@@ -46,11 +46,15 @@ use faer::Mat;
 
 use crate::ad::SparseJacobian;
 use crate::tape::{SlotId, SlotLayout, Tape, TapeWorkspace};
-use block_lu::BlockLu;
+use block_lu::{BlockLu, PrunedSolve};
 use prepare::{Roles, check_inputs, check_outputs, reachable_subset};
 
-/// Colour groups per tape pass in the Jacobians.
-const LANES: usize = 8;
+/// Colour groups per tape pass in the Jacobians. 24: `[F_w F_v]` of the flash SL-MPC model (20
+/// colours) in one pass instead of three of 8; the value part, the dispatch and the
+/// transcendental functions of every op then run once, which outweighs the larger register file
+/// (`cargo bench -p gmpc-compiler --bench eval -- flash_jacobian_w`: 18.3 µs at K = 24 against
+/// 24.9 µs at 8 and 16; BENCHMARKS.md).
+const LANES: usize = 24;
 
 /// One output of the linear model.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -154,14 +158,20 @@ pub struct Linearizer {
     jac_h: Option<SparseJacobian<LANES>>,
     lu: BlockLu,
     /// The BLT blocks of `J` the sensitivity solve visits (see [`BlockLu::blocks_between`]).
-    sensitivity_blocks: Vec<u32>,
+    sensitivity_plan: PrunedSolve,
+    /// The entries of `F_v` in visited rows: (index into `jac`'s values, index into
+    /// `sensitivity`).
+    fv_scatter: Vec<(u32, u32)>,
+    /// Unknown → its row of `sensitivity` (its BLT position), u32::MAX where S is zero.
+    sensitivity_row: Vec<u32>,
     values: Vec<f64>,
     trial: Vec<f64>,
     trial_residual: Vec<f64>,
     residual_ws: TapeWorkspace<f64>,
     /// The Newton step (one entry per unknown).
     step: Vec<f64>,
-    /// S = ∂w/∂v, row-major (`nw × nv`): row i is unknown i.
+    /// S = ∂w/∂v, row-major (`nw × nv`) in BLT position order: only the rows of the visited
+    /// positions are meaningful (see `sensitivity_row`).
     sensitivity: Vec<f64>,
     model: LinearModel,
     newton_iterations: usize,
@@ -233,16 +243,15 @@ impl Linearizer {
             unknowns: Vec::new(),
         })?;
         // The sensitivity solve: from the rows where F_v has entries to the unknowns the model reads.
-        let sensitivity_blocks = lu.blocks_between(
-            p.row_idx()[nnz_w..].iter().map(|&r| r as usize),
-            read_unknowns(
-                &kept_derivative_pos,
-                outputs,
-                &unknown_pos,
-                jac_h.as_ref(),
-                nw,
-            ),
+        let read = read_unknowns(
+            &kept_derivative_pos,
+            outputs,
+            &unknown_pos,
+            jac_h.as_ref(),
+            nw,
         );
+        let (sensitivity_plan, fv_scatter, sensitivity_row) =
+            sensitivity_layout(&lu, p, nw, v_slots.len(), read);
         let (nx, nu, ny) = (subset.kept.len(), inputs.len(), outputs.len());
         Ok(Linearizer {
             residual_ws: residuals.workspace(),
@@ -269,7 +278,9 @@ impl Linearizer {
             nnz_w,
             jac_h,
             lu,
-            sensitivity_blocks,
+            sensitivity_plan,
+            fv_scatter,
+            sensitivity_row,
             newton_iterations: 0,
         })
     }
@@ -337,7 +348,7 @@ impl Linearizer {
                     });
                 }
                 self.newton_iterations += 1;
-                self.lu.solve(&mut self.step, 1, None);
+                self.lu.solve(&mut self.step, 1);
                 let within = |tol: f64| {
                     (0..self.unknowns.len()).all(|i| {
                         let w = self.values[self.unknowns[i].index()];
@@ -424,27 +435,34 @@ impl Linearizer {
 
     /// Solves for the sensitivities and writes A, B, C, D, xdot, y0, x, u.
     fn fill_model(&mut self) -> Result<(), LinearizeError> {
-        // S = −J⁻¹ F_v, with F_v from the evaluation that gave J (finite: checked there).
+        // S = −J⁻¹ F_v, with F_v from the evaluation that gave J (finite: checked there),
+        // solved in BLT position order over the visited blocks only.
         let nx = self.subset.kept.len();
         let nv = self.v_slots.len();
         let nw = self.unknowns.len();
         let sens = &mut self.sensitivity;
-        sens.fill(0.0);
-        let pattern = self.jac.pattern();
-        let values = self.jac.values();
-        for j in 0..nv {
-            for p in pattern.col_ptr()[nw + j]..pattern.col_ptr()[nw + j + 1] {
-                sens[pattern.row_idx()[p] as usize * nv + j] = -values[p];
-            }
+        for &b in self.sensitivity_plan.blocks() {
+            let (s, e) = self.lu.block_positions(b as usize);
+            sens[s * nv..e * nv].fill(0.0);
         }
-        self.lu.solve(sens, nv, Some(&self.sensitivity_blocks));
+        let values = self.jac.values();
+        for &(k, i) in &self.fv_scatter {
+            sens[i as usize] = -values[k as usize];
+        }
+        self.lu.solve_positions(&self.sensitivity_plan, sens, nv);
+        let rows = &self.sensitivity_row;
+        // S[w, j]: zero outside the visited blocks.
+        let s_at = |w: usize, j: usize| match rows[w] {
+            u32::MAX => 0.0,
+            r => sens[r as usize * nv + j],
+        };
         let m = &mut self.model;
         for (i, &wi) in self.kept_derivative_pos.iter().enumerate() {
             for j in 0..nx {
-                m.a[(i, j)] = sens[wi * nv + j];
+                m.a[(i, j)] = s_at(wi, j);
             }
             for j in nx..nv {
-                m.b[(i, j - nx)] = sens[wi * nv + j];
+                m.b[(i, j - nx)] = s_at(wi, j);
             }
             m.xdot[i] = self.values[self.unknowns[wi].index()];
             m.x[i] = self.values[self.subset.kept[i].index()];
@@ -467,7 +485,7 @@ impl Linearizer {
                 match *out {
                     Output::Slot(s) => match self.unknown_pos[s.index()] {
                         u32::MAX => f64::from(u8::from(self.v_slots[j] == s)),
-                        w => sens[w as usize * nv + j],
+                        w => s_at(w as usize, j),
                     },
                     Output::Expression(r) => {
                         // H_v[r, j] + Σ_i H_w[r, i] S[i, j] over the CSR row of H.
@@ -481,7 +499,7 @@ impl Linearizer {
                                 let h = jac.values()[p.csr_to_csc()[start + q]];
                                 let c = c as usize;
                                 if c < nw {
-                                    h * sens[c * nv + j]
+                                    h * s_at(c, j)
                                 } else if c - nw == j {
                                     h
                                 } else {
@@ -517,12 +535,16 @@ impl Linearizer {
 
     /// The unknown whose sensitivity row is the first non-finite one.
     fn lu_worst_hint(&self) -> SlotId {
+        let nv = self.v_slots.len();
         (0..self.unknowns.len())
-            .find(|&i| {
-                let nv = self.v_slots.len();
-                self.sensitivity[i * nv..(i + 1) * nv]
-                    .iter()
-                    .any(|v| !v.is_finite())
+            .find(|&i| match self.sensitivity_row[i] {
+                u32::MAX => false,
+                r => {
+                    let r = r as usize;
+                    self.sensitivity[r * nv..(r + 1) * nv]
+                        .iter()
+                        .any(|v| !v.is_finite())
+                }
             })
             .map_or(self.unknowns[0], |i| self.unknowns[i])
     }
@@ -635,6 +657,41 @@ fn read_unknowns(
         }
     }
     read
+}
+
+/// The pruned sensitivity solve of `S = −J⁻¹ F_v` (`p` = the pattern of `[F_w F_v]`, `nv`
+/// columns of `F_v`): its plan over the blocks between the rows of `F_v` and the `read`
+/// unknowns, where each entry of `F_v` in a visited row goes (index into `jac`'s values, index
+/// into the position-order `sensitivity`), and each unknown's row there (u32::MAX: S is zero).
+fn sensitivity_layout(
+    lu: &BlockLu,
+    p: &crate::ad::SparsityPattern,
+    nw: usize,
+    nv: usize,
+    read: Vec<usize>,
+) -> (PrunedSolve, Vec<(u32, u32)>, Vec<u32>) {
+    let nnz_w = p.col_ptr()[nw];
+    let sources = p.row_idx()[nnz_w..].iter().map(|&r| r as usize);
+    let plan = lu.plan(lu.blocks_between(sources, read));
+    let fv_scatter = (0..nv)
+        .flat_map(|j| (p.col_ptr()[nw + j]..p.col_ptr()[nw + j + 1]).map(move |k| (j, k)))
+        .filter_map(|(j, k)| {
+            let pos = lu.position_of_row(p.row_idx()[k] as usize);
+            plan.visits(pos)
+                .then_some((k as u32, (pos * nv + j) as u32))
+        })
+        .collect();
+    let rows = (0..nw)
+        .map(|c| {
+            let pos = lu.position_of_col(c);
+            if plan.visits(pos) {
+                pos as u32
+            } else {
+                u32::MAX
+            }
+        })
+        .collect();
+    (plan, fv_scatter, rows)
 }
 
 /// (row, value) of the largest |entry|; NaN wins so that it is reported.

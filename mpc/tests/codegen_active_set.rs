@@ -3,7 +3,8 @@
 //! CSTR linearised at its steady state (input, rate and temperature bounds active), a double
 //! integrator whose Δu, u and y bounds are all active, soft-bounded AFTI-16 (Relaxed samples),
 //! a move-blocked random system with an affine term and a linearisation point, the C moves
-//! equal the Rust moves and clarabel's to 1e-8 of the move scale, with the same statuses. An
+//! equal the Rust moves and clarabel's to 1e-8 of the move scale, with the same statuses (also
+//! with cold starts and without periodic factor rebuilds, and with a rebuild every 3 steps). An
 //! infeasible sample, a degenerate QP (coinciding rate and input bounds), an iteration budget of
 //! one and a non-finite input return the right status codes.
 //!
@@ -130,6 +131,34 @@ fn one_iteration_case() -> Case {
     }
 }
 
+/// Cold starts (no warm start) and no periodic rebuild of the factors; and a rebuild every
+/// 3 warm steps (the default is every 100).
+fn setting_cases() -> Vec<Case> {
+    let mut cold = Settings {
+        cold_start: true,
+        ..Settings::default()
+    };
+    cold.active_set.refactor_period = 0;
+    let mut frequent = Settings::default();
+    frequent.active_set.refactor_period = 3;
+    vec![
+        Case {
+            spec: cstr_spec_named("cstr_cold"),
+            settings: cold,
+        },
+        Case {
+            spec: cstr_spec_named("cstr_refactor3"),
+            settings: frequent,
+        },
+    ]
+}
+
+fn cstr_spec_named(name: &str) -> ControllerSpec {
+    let mut spec = cstr_spec();
+    spec.name = name.into();
+    spec
+}
+
 fn all_cases() -> Vec<Case> {
     vec![
         case(named("afti16", afti16(10))),
@@ -140,6 +169,9 @@ fn all_cases() -> Vec<Case> {
         case(degenerate_spec()),
         one_iteration_case(),
     ]
+    .into_iter()
+    .chain(setting_cases())
+    .collect()
 }
 
 fn find_case(name: &str) -> Case {
@@ -592,6 +624,15 @@ fn double_integrator_moves_match_with_all_bound_kinds_active() {
             (k.0 | a.0, k.1 | a.1, k.2 | a.2)
         });
     assert_eq!(kinds, (true, true, true), "(Δu, u, y) active somewhere");
+}
+
+#[test]
+fn cold_starts_and_factor_rebuilds_match() {
+    for name in ["cstr_cold", "cstr_refactor3"] {
+        if check_against_rust_and_clarabel(name, -12.0).is_none() {
+            return;
+        }
+    }
 }
 
 #[test]

@@ -5,8 +5,8 @@
 //! `condensed/active_set.rs`: working-set additions by Givens sweeps on `J'n`, removals by
 //! Givens on R's subdiagonal, the equality-constrained solve `x = −H⁻¹g + J₁v`, `λ = R⁻¹v`,
 //! the dependence test and pure dual steps, iterative refinement of the working set and the
-//! final accuracy check. Only the setting-dependent parts (refactorisation period, soft bounds,
-//! warm start) are switched at generation time, so no dead code reaches the target.
+//! final accuracy check. Only the soft-bound status test is switched at generation time; the
+//! settings are `#define`d constants.
 
 use super::ControllerSpec;
 use super::active_set::FixedQp;
@@ -281,11 +281,8 @@ pub(super) fn source(spec: &ControllerSpec, settings: &Settings, f: &FixedQp) ->
          #include \"{n}_mpc.h\"\n#include <float.h>\n#include <math.h>\n\n"
     );
     c.push_str(&data_section(spec, settings, f));
-    let refactor = if settings.active_set.refactor_period > 0 {
-        REFACTOR
-    } else {
-        "    warm_solves++;\n"
-    };
+    // REFACTOR_PERIOD = 0 (never) keeps the same code: `0 > 0 && …` is constant false.
+    let refactor = REFACTOR;
     let relaxed = if f.n > f.nz { RELAXED } else { "" };
     c.push_str(
         &ALGORITHM
@@ -296,7 +293,7 @@ pub(super) fn source(spec: &ControllerSpec, settings: &Settings, f: &FixedQp) ->
     c
 }
 
-const REFACTOR: &str = "    if (warm_solves >= REFACTOR_PERIOD) {
+const REFACTOR: &str = "    if (REFACTOR_PERIOD > 0 && warm_solves >= REFACTOR_PERIOD) {
         readd_working_set();
         warm_solves = 0;
     } else {

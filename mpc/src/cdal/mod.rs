@@ -59,9 +59,12 @@
 //! successive linearisation any ρ ≥ 0.3 stalls in the open-loop-unstable samples (where the
 //! scaled C_A weight drops to 0.011), while AFTI-16 and the mass–spring chains want ρ ≈ 1.
 //! The automatic ρ follows the model (CSTR 0.30 at the start → 0.015 in the unstable region;
-//! AFTI-16 ≈ 0.6; mass–spring ≈ 0.7) and every loop converges with the defaults
-//! (BENCHMARKS.md, "CDAL: automatic penalty"). It is a continuous function of the model and
-//! the weights only — for a fixed model a constant, which the generated C takes as its `RHO`.
+//! AFTI-16 ≈ 0.6; mass–spring ≈ 0.7; harness mass–spring 3.2) and the CSTR, AFTI-16 and
+//! mass–spring loops converge with the defaults, at up to 1.4× the sweeps of a hand-tuned ρ
+//! (BENCHMARKS.md, "CDAL automatic penalty"). Not covered: the ignition step of
+//! `examples/cstr_mpc.gpm`'s SL-MPC, where CDAL hits its iteration limit on 79 of 180 QPs
+//! (68 at ρ = 1). It is a continuous function of the model and the weights only — for a
+//! fixed model a constant, which the generated C takes as its `RHO`.
 //!
 //! **Dynamics-consistent moves** (`dynamics_moves`, off by default): after the sweeps, one
 //! pass over the inputs moving v_{k,j} together with the states it drives (the impulse

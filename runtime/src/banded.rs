@@ -210,10 +210,10 @@ impl General {
 
 /// Banded LU when the pattern is narrow enough, the general sparse LU otherwise.
 ///
-/// Clones share one factorisation (`Rc`): the simulator hands a clone to every diffsol solver
-/// it creates (one per advance, i.e. per MPC sample), so the symbolic analysis is done once per
-/// pattern rather than once per solver, and a Newton matrix equal to the one already factored
-/// (the same carried Jacobian and step size after a restart) is not factored again.
+/// Clones share one factorisation (`Rc`): the simulator keeps a clone of the one it hands to
+/// its diffsol solver (to count factorisations), the symbolic analysis is done once per
+/// pattern, and a Newton matrix equal to the one already factored (the same Jacobian and step
+/// size after a restart) is not factored again.
 ///
 /// "Equal" is to rounding ([`SAME_MATRIX_TOLERANCE`]): the step that ends exactly at a sample
 /// time is `t_stop - t`, whose rounding error is an ulp of `t` — relative to a 0.02 s step

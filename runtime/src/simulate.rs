@@ -251,8 +251,8 @@ fn absolute_tolerances(dae: &dyn SemiExplicitDae, n: usize, atol: f64) -> Vec<f6
         .collect()
 }
 
-/// The linear solver handed to each diffsol solver the engine creates: a fresh one, or one
-/// sharing the previous solvers' factorisation ([`BandedOrSparseLu`]).
+/// The engine's handle on the linear solver it hands to its diffsol solver: a clone sharing
+/// the factorisation ([`BandedOrSparseLu`]), which is how the engine counts factorisations.
 trait ShareLinearSolver {
     fn share(&self) -> Self;
     /// Numeric factorisations done, if the solver counts them (else diffsol's count of

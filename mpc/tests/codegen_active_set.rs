@@ -100,9 +100,10 @@ fn soft_afti_spec() -> ControllerSpec {
     named("afti_soft", p)
 }
 
-/// A random stable system with e ≠ 0, dense Cd, a linearisation point and move blocking.
+/// A random stable system with e ≠ 0, dense Cd, a linearisation point and move blocking (seed 7:
+/// its loop meets Givens entries of ~1e-165 whose squares underflow, `rotation_norm`).
 fn blocked_random_spec() -> ControllerSpec {
-    let mut p = random_system(4, 2, 2, 8, 0.95, 5);
+    let mut p = random_system(4, 2, 2, 8, 0.95, 7);
     p.control_horizon = Some(3);
     let mut spec = named("rnd_blocked", p);
     spec.x_lin = vec![350.0, 0.5, -2.0, 1e-3];
@@ -649,11 +650,15 @@ fn blocked_affine_model_with_linearisation_point_matches() {
     let Some((_, rust)) = check_against_rust_and_clarabel("rnd_blocked", -0.5) else {
         return;
     };
-    // The moves after the control horizon are exactly zero.
-    assert!(
-        rust.iter()
-            .all(|r| r.moves[3 * 2..].iter().all(|&m| m.abs() < 1e-12))
-    );
+    // The moves after the control horizon are fixed by equal bounds 0 <= dU <= 0, which the
+    // dual active set enforces to its primal tolerance (1e-9): exactly zero once such a bound
+    // is in the working set, within the tolerance when it was never violated by more.
+    let tol = Settings::default().active_set.primal_tolerance;
+    let worst = rust
+        .iter()
+        .flat_map(|r| r.moves[3 * 2..].iter())
+        .fold(0.0f64, |a, m| a.max(m.abs()));
+    assert!(worst <= tol, "blocked moves up to {worst:e}");
 }
 
 #[test]

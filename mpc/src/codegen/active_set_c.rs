@@ -383,6 +383,20 @@ static void compute_d(int c, double s)
     }
 }
 
+/* sqrt(a^2 + b^2) of a Givens rotation; scaled when the sum of squares leaves the normal range
+   (entries of ~1e-165 occur as rounding remnants of zeros: their squares flush to 0). */
+static double rotation_norm(double a, double b)
+{
+    double s = a * a + b * b, m, x, y;
+    if (s >= 2.2250738585072014e-308 && s <= 1.7976931348623157e308) {
+        return sqrt(s);
+    }
+    m = fabs(a) > fabs(b) ? fabs(a) : fabs(b);
+    x = a / m;
+    y = b / m;
+    return m * sqrt(x * x + y * y);
+}
+
 /* Columns (i, k) of J <- (c col_i + s col_k, -s col_i + c col_k). */
 static void rotate_columns(int i, int k, double cs, double sn)
 {
@@ -403,7 +417,7 @@ static void add_constraint(int c, double s, double lm)
         if (b == 0.0) {
             continue;
         }
-        h = sqrt(a * a + b * b);
+        h = rotation_norm(a, b);
         d[i - 1] = h;
         d[i] = 0.0;
         rotate_columns(i - 1, i, a / h, b / h);
@@ -436,7 +450,7 @@ static void drop_constraint(int l)
         if (b == 0.0) {
             continue;
         }
-        h = sqrt(a * a + b * b);
+        h = rotation_norm(a, b);
         cs = a / h;
         sn = b / h;
         R[k * N + k] = h;

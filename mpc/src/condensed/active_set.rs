@@ -619,8 +619,7 @@ impl ActiveSet {
             if b == 0.0 {
                 continue;
             }
-            // Plain sqrt, not hypot (several times slower); entries are far from overflow.
-            let h = (a * a + b * b).sqrt();
+            let h = rotation_norm(a, b);
             let (cs, sn) = (a / h, b / h);
             self.d[i - 1] = h;
             self.d[i] = 0.0;
@@ -655,8 +654,7 @@ impl ActiveSet {
             if b == 0.0 {
                 continue;
             }
-            // Plain sqrt, not hypot (several times slower); entries are far from overflow.
-            let h = (a * a + b * b).sqrt();
+            let h = rotation_norm(a, b);
             let (cs, sn) = (a / h, b / h);
             self.r[k * n + k] = h;
             self.r[k * n + k + 1] = 0.0;
@@ -991,6 +989,22 @@ pub(crate) fn gaxpy(y: &mut [f64], coef: &[f64], xs: &[f64], stride: usize) {
 }
 
 /// Columns (i, k) of the column-major n×n matrix m ← (c·col_i + s·col_k, −s·col_i + c·col_k).
+/// √(a² + b²) of a Givens rotation: the plain formula (several times faster than `hypot`), and
+/// the scaled one when the sum of squares leaves the normal range. Entries of ~1e-165 occur
+/// (rounding remnants of exact zeros): their squares flush to 0, and h = 0 would give 0/0
+/// rotations and NaN moves reported as solved.
+#[inline]
+fn rotation_norm(a: f64, b: f64) -> f64 {
+    let s = a * a + b * b;
+    if (f64::MIN_POSITIVE..=f64::MAX).contains(&s) {
+        s.sqrt()
+    } else {
+        let m = a.abs().max(b.abs());
+        let (x, y) = (a / m, b / m);
+        m * (x * x + y * y).sqrt()
+    }
+}
+
 fn rotate_columns(m: &mut [f64], n: usize, i: usize, k: usize, c: f64, s: f64) {
     debug_assert!(i < k);
     let (left, right) = m.split_at_mut(k * n);

@@ -477,7 +477,10 @@ impl ActiveSet {
                     continue;
                 }
                 self.compute_dual_residual(qp);
-                return if self.primal_residual <= self.settings.accuracy_tolerance {
+                // `violation.max(0.0)` reads a NaN violation as 0: a non-finite iterate is
+                // never reported solved.
+                let finite = self.x.iter().all(|v| v.is_finite());
+                return if finite && self.primal_residual <= self.settings.accuracy_tolerance {
                     QpStatus::Solved
                 } else {
                     QpStatus::NumericalError

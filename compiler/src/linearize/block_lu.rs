@@ -544,12 +544,15 @@ fn substitute_row(
     yp.iter().any(|&v| v != 0.0)
 }
 
-/// `dst.copy_from_slice(src)` element by element: the rows are short (one entry per
-/// right-hand side), and a `copy_from_slice` of unknown length is a `memcpy` call.
+/// `dst.copy_from_slice(src)`, with the one-entry rows of a Newton step as a plain move: the
+/// rows are short (one entry per right-hand side), and a copy of unknown length — LLVM turns
+/// an element loop into one too — is a `memcpy` call.
 #[inline]
 fn copy_row(dst: &mut [f64], src: &[f64]) {
-    for (d, &s) in dst.iter_mut().zip(src) {
-        *d = s;
+    if let ([d], [s]) = (&mut *dst, src) {
+        *d = *s;
+    } else {
+        dst.copy_from_slice(src);
     }
 }
 

@@ -93,8 +93,14 @@ pub(crate) struct PreparedLu {
     has_pivots: bool,
     /// Dense accumulator of one column (all zero between columns).
     work: Vec<f64>,
-    /// The solve's right-hand sides in groups of [`LANES`] (group `g`, row `i` at `g·n + i`).
+    /// One group of [`LANES`] right-hand sides of a solve, by rows.
     solve_work: Vec<[f64; LANES]>,
+    /// Per column of a solve's right-hand side, whether it has a non-zero entry, and the
+    /// indices of those that do.
+    active: Vec<bool>,
+    active_cols: Vec<usize>,
+    /// The single right-hand side of a one-column solve (the Newton step), in pivot order.
+    solve_single: Vec<f64>,
     sort_scratch: Vec<(usize, f64)>,
     /// Factorisations that had to re-pivot (faer's partial pivoting), including the first.
     repivots: usize,
@@ -157,7 +163,10 @@ impl PreparedLu {
             u_rows: TriangleRows::default(),
             has_pivots: false,
             work: vec![0.0; n],
-            solve_work: vec![[0.0; LANES]; n * max_rhs.div_ceil(LANES)],
+            solve_work: vec![[0.0; LANES]; n],
+            active: Vec::with_capacity(max_rhs),
+            active_cols: Vec::with_capacity(max_rhs),
+            solve_single: vec![0.0; n],
             sort_scratch: Vec::with_capacity(n),
             repivots: 0,
         };
@@ -377,40 +386,67 @@ impl PreparedLu {
         if !self.factored || rhs.len() != self.n * nc || nc > self.max_rhs {
             return false;
         }
-        // P J Q = L U: y = P b, L U w = y, x = Q w. The right-hand sides go four at a time
-        // (zero-padded), each group contiguous by rows, so that a row's accumulator stays in
-        // registers and each entry of L and U is read once per group.
-        let n = self.n;
-        let groups = nc.div_ceil(LANES);
-        let y = &mut self.solve_work[..n * groups];
-        for (i, &r) in self.row_perm.iter().enumerate() {
-            let b = &rhs[r * nc..(r + 1) * nc];
-            for (g, chunk) in b.chunks(LANES).enumerate() {
-                let mut row = [0.0; LANES];
-                // Element by element: a `copy_from_slice` of 1 to 4 entries is a `memcpy` call.
-                for (v, &x) in row.iter_mut().zip(chunk) {
-                    *v = x;
-                }
-                y[g * n + i] = row;
+        if nc == 0 {
+            return true;
+        }
+        // P J Q = L U: y = P b, L U w = y, x = Q w. Only the columns with a non-zero entry are
+        // solved (a zero column's solution is zero, and it is zero in place already: on the
+        // flash the two input columns of S never reach the 112-unknown block), packed four at a
+        // time (zero-padded), each group contiguous by rows, so that a row's accumulator stays
+        // in registers and each entry of L and U is read once per group; a lone last column
+        // takes the one-lane path. The lanes are independent, so the packing changes no bits.
+        let mut active = std::mem::take(&mut self.active);
+        active.clear();
+        active.resize(nc, false);
+        for b in rhs.chunks_exact(nc) {
+            for (a, &v) in active.iter_mut().zip(b) {
+                *a |= v != 0.0;
             }
         }
-        for g in 0..groups {
-            substitute(
-                &mut y[g * n..(g + 1) * n],
-                &self.l_rows,
-                &self.u_rows,
-                &self.diag,
-            );
-        }
-        for (j, &col) in self.col_fwd.iter().enumerate() {
-            let x = &mut rhs[col * nc..(col + 1) * nc];
-            for (g, chunk) in x.chunks_mut(LANES).enumerate() {
-                for (v, &s) in chunk.iter_mut().zip(&y[g * n + j]) {
-                    *v = s;
-                }
+        let mut cols = std::mem::take(&mut self.active_cols);
+        cols.clear();
+        cols.extend((0..nc).filter(|&c| active[c]));
+        for group in cols.chunks(LANES) {
+            match *group {
+                [c] => self.solve_single_rhs(rhs, nc, c),
+                _ => self.solve_group(rhs, nc, group),
             }
         }
+        self.active = active;
+        self.active_cols = cols;
         true
+    }
+
+    /// Columns `group` (at most [`LANES`]) of the `nc`-column `rhs`, solved as one group.
+    fn solve_group(&mut self, rhs: &mut [f64], nc: usize, group: &[usize]) {
+        let y = &mut self.solve_work;
+        for (v, &r) in y.iter_mut().zip(&self.row_perm) {
+            let b = &rhs[r * nc..(r + 1) * nc];
+            // Lane by lane: a `copy_from_slice` of 1 to 4 entries is a `memcpy` call.
+            *v = std::array::from_fn(|w| group.get(w).map_or(0.0, |&c| b[c]));
+        }
+        substitute(y, &self.l_rows, &self.u_rows, &self.diag);
+        for (v, &col) in y.iter().zip(&self.col_fwd) {
+            let x = &mut rhs[col * nc..(col + 1) * nc];
+            for (&c, &s) in group.iter().zip(v) {
+                x[c] = s;
+            }
+        }
+    }
+
+    /// Column `c` of the `nc`-column `rhs` alone: the row substitution of [`substitute`] on
+    /// plain `f64`s, so that a Newton step (one column) or a lone last column of a multi-column
+    /// solve does not carry three zero lanes of a group through `L` and `U` (on the flash's
+    /// 112-unknown block that is three quarters of the Newton step's solve).
+    fn solve_single_rhs(&mut self, rhs: &mut [f64], nc: usize, c: usize) {
+        let y = &mut self.solve_single;
+        for (v, &r) in y.iter_mut().zip(&self.row_perm) {
+            *v = rhs[r * nc + c];
+        }
+        substitute_single(y, &self.l_rows, &self.u_rows, &self.diag);
+        for (&v, &col) in y.iter().zip(&self.col_fwd) {
+            rhs[col * nc + c] = v;
+        }
     }
 }
 
@@ -495,6 +531,27 @@ fn substitute(y: &mut [[f64; LANES]], l: &TriangleRows, u: &TriangleRows, diag: 
             *a *= inv;
         }
         y[i] = acc;
+    }
+}
+
+/// [`substitute`] for a single right-hand side.
+fn substitute_single(y: &mut [f64], l: &TriangleRows, u: &TriangleRows, diag: &[f64]) {
+    for i in 0..y.len() {
+        let (a, b) = (l.ptr[i], l.ptr[i + 1]);
+        let mut acc = y[i];
+        for (&k, &v) in l.col[a..b].iter().zip(&l.val[a..b]) {
+            acc -= v * y[k as usize];
+        }
+        y[i] = acc;
+    }
+    for i in (0..y.len()).rev() {
+        let (a, b) = (u.ptr[i], u.ptr[i + 1]);
+        let mut acc = y[i];
+        for (&j, &v) in u.col[a..b].iter().zip(&u.val[a..b]) {
+            acc -= v * y[j as usize];
+        }
+        // The inverse times, as in the grouped solve: both give the same bits.
+        y[i] = acc * (1.0 / diag[i]);
     }
 }
 
@@ -606,5 +663,70 @@ mod tests {
             !lu.solve_rows(&mut too_many, 10),
             "more right-hand sides than prepared"
         );
+    }
+
+    #[test]
+    fn a_single_right_hand_side_gives_the_bits_of_its_column_in_a_group() {
+        let (ptr, idx, _, _) = sparse_case(0.0, false);
+        let mut lu = PreparedLu::new(12, &ptr, &idx, 5).unwrap();
+        for (seed, swap) in [(0.2, false), (0.7, true)] {
+            let (_, _, val, dense) = sparse_case(seed, swap);
+            lu.factorize(&val, 1e-13).unwrap();
+            let b = |i: usize, c: usize| (1.0 + i as f64 * 0.3 + c as f64).sin();
+            let mut grouped: Vec<f64> =
+                (0..12).flat_map(|i| (0..5).map(move |c| b(i, c))).collect();
+            assert!(lu.solve_rows(&mut grouped, 5));
+            let want = dense
+                .lu()
+                .solve(&nalgebra::DMatrix::from_fn(12, 1, |i, _| b(i, 2)));
+            let want = want.unwrap();
+            let mut single: Vec<f64> = (0..12).map(|i| b(i, 2)).collect();
+            assert!(lu.solve_rows(&mut single, 1));
+            for i in 0..12 {
+                assert_eq!(single[i].to_bits(), grouped[i * 5 + 2].to_bits(), "row {i}");
+                let d = (single[i] - want[i]).abs();
+                assert!(
+                    d <= 1e-12 * want.amax(),
+                    "seed {seed}: row {i} off by {d:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn zero_columns_are_skipped_and_the_rest_packed_without_changing_the_solution() {
+        let (ptr, idx, val, dense) = sparse_case(0.4, false);
+        let mut lu = PreparedLu::new(12, &ptr, &idx, 9).unwrap();
+        lu.factorize(&val, 1e-13).unwrap();
+        let dense_lu = dense.lu();
+        // 9 columns, 2 zero: groups of 4 and 3; 6 columns, 1 zero: a group of 4 and a lone one.
+        for (nc, zero) in [(9, vec![1, 6]), (6, vec![0]), (3, vec![0, 1, 2])] {
+            let b = nalgebra::DMatrix::from_fn(12, nc, |i, c| {
+                if zero.contains(&c) {
+                    0.0
+                } else {
+                    (0.7 * i as f64 + c as f64).sin()
+                }
+            });
+            let want = dense_lu.solve(&b).unwrap();
+            let mut rhs: Vec<f64> = (0..12)
+                .flat_map(|i| (0..nc).map(move |c| (i, c)))
+                .map(|(i, c)| b[(i, c)])
+                .collect();
+            assert!(lu.solve_rows(&mut rhs, nc));
+            for i in 0..12 {
+                for c in 0..nc {
+                    let got = rhs[i * nc + c];
+                    if zero.contains(&c) {
+                        assert_eq!(got, 0.0, "nc {nc}: zero column {c} stays zero");
+                    }
+                    let d = (got - want[(i, c)]).abs();
+                    assert!(
+                        d <= 1e-12 * want.amax().max(1.0),
+                        "nc {nc}: ({i}, {c}) off by {d:e}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -29,8 +29,9 @@
 //! at n = 1000; BENCHMARKS.md records where the crossover lies on this machine).
 
 use diffsol::{
-    Bdf, BdfState, FaerSparseMat, NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverMethod,
-    OdeSolverProblem, OdeSolverState, OdeSolverStopReason, RkState, Sdirk, Tableau, Vector,
+    Bdf, BdfState, FaerSparseMat, NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverConfig,
+    OdeSolverMethod, OdeSolverProblem, OdeSolverState, OdeSolverStopReason, RkState, Sdirk,
+    Tableau, Vector,
 };
 
 use crate::SimError;
@@ -506,10 +507,49 @@ diffsol_engine!(
 );
 
 /// Step `solver` to `d.t_end` exactly, recording the reporting grid and checking bounds.
+///
+/// A step that covers the whole advance (one step per MPC sample) does not grow the step size:
+/// the next advance would clamp a grown step back to its stop time anyway, and diffsol treats
+/// every accepted step whose size changed as a step-size change, forgetting its Newton
+/// convergence-rate estimate (and proposing a step its Newton matrix was not set up for). On the
+/// flash SL-MPC that spurious change cost 0.6 Newton iterations per sample (BENCHMARKS.md,
+/// "Integrator cost per controller sample"). The solver's own growth limit applies to every
+/// other step and is restored on return.
 fn drive<'a, 'd, M, S>(
     solver: &mut S,
     problem: &'a OdeSolverProblem<DaeEquations<'d, M>>,
+    d: Drive<'_>,
+) -> Result<(), SimError>
+where
+    M: Storage,
+    S: OdeSolverMethod<'a, DaeEquations<'d, M>>,
+    'd: 'a,
+{
+    let growth = *solver.config().as_base_ref().maximum_timestep_growth;
+    let r = drive_steps(solver, problem, d, growth);
+    *solver.config_mut().as_base_mut().maximum_timestep_growth = growth;
+    r
+}
+
+/// Set the growth limit of the step `solver` is about to take: none (1) if it spans the whole
+/// advance from `t_start` and ends at the stop time `stop`, else the solver's own `growth`.
+fn limit_growth<'a, Eqn, S>(solver: &mut S, t_start: f64, stop: f64, growth: f64)
+where
+    Eqn: diffsol::OdeEquationsImplicit<T = f64> + 'a,
+    S: OdeSolverMethod<'a, Eqn>,
+{
+    let st = solver.state();
+    let tol = 1e-12 * stop.abs().max(1.0);
+    let spans = (st.t - t_start).abs() <= tol && (st.t + st.h - stop).abs() <= tol;
+    *solver.config_mut().as_base_mut().maximum_timestep_growth = if spans { 1.0 } else { growth };
+}
+
+/// [`drive`]'s stepping loop; `growth` is the solver's own step-growth limit.
+fn drive_steps<'a, 'd, M, S>(
+    solver: &mut S,
+    problem: &'a OdeSolverProblem<DaeEquations<'d, M>>,
     mut d: Drive<'_>,
+    growth: f64,
 ) -> Result<(), SimError>
 where
     M: Storage,
@@ -531,7 +571,9 @@ where
     let mut interp = <M::V as Vector>::zeros(n, problem.context().clone());
     eqn.counters.non_finite.set(None);
     let mut t_prev = solver.state().t;
+    let t_start = t_prev;
     loop {
+        limit_growth(solver, t_start, stop, growth);
         let reason = match solver.step() {
             Ok(r) => r,
             Err(e) => return Err(step_error(solver, eqn, &d, e)),
@@ -966,4 +1008,146 @@ fn check_inputs(dae: &dyn SemiExplicitDae, u: &[f64], nu: usize) -> Result<(), S
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    //! The step-growth cap of [`drive`] on advances of one step each (MPC samples).
+
+    use super::*;
+
+    /// `x' = -k x + u`, `0 = z - (2 x + u)`; on a sample with input `u_i` from `x_i`:
+    /// `x(t) = u_i/k + (x_i - u_i/k) e^{-k (t - t_i)}`.
+    struct Lag;
+
+    const K: f64 = 3.0;
+    const SAMPLE: f64 = 0.02;
+
+    impl SemiExplicitDae for Lag {
+        fn n_differential(&self) -> usize {
+            1
+        }
+        fn n_algebraic(&self) -> usize {
+            1
+        }
+        fn n_inputs(&self) -> usize {
+            1
+        }
+        fn residual(&self, _t: f64, y: &[f64], u: &[f64], out: &mut [f64]) {
+            out[0] = -K * y[0] + u[0];
+            out[1] = y[1] - (2.0 * y[0] + u[0]);
+        }
+        fn jacobian_pattern(&self) -> Vec<(usize, usize)> {
+            vec![(0, 0), (1, 0), (1, 1)]
+        }
+        fn jacobian_values(&self, _t: f64, _y: &[f64], _u: &[f64], values: &mut [f64]) {
+            values.copy_from_slice(&[-K, -2.0, 1.0]);
+        }
+    }
+
+    fn input(i: usize) -> f64 {
+        1.0 + 0.5 * (0.3 * i as f64).sin()
+    }
+
+    /// Run `samples` samples with a move at each; the statistics after the first `warm_up` and
+    /// at the end, and the largest error against the analytic solution.
+    fn run(method: Method, samples: usize, warm_up: usize) -> (Statistics, Statistics, f64) {
+        let options = SimulationOptions {
+            method,
+            ..SimulationOptions::default()
+        };
+        let (x0, u0) = (0.2, input(0));
+        let mut sim = Simulator::new(
+            &Lag,
+            0.0,
+            &[x0, 2.0 * x0 + u0],
+            &[u0],
+            &InitSpec::fixed(1),
+            None,
+            options,
+        )
+        .expect("initialises");
+        let (mut x, mut worst, mut warm) = (x0, 0.0f64, Statistics::default());
+        for i in 0..samples {
+            if i > 0 {
+                sim.set_inputs(&[input(i)]).expect("moves");
+            }
+            let u = input(i);
+            sim.advance_to((i + 1) as f64 * SAMPLE).expect("advances");
+            x = u / K + (x - u / K) * (-K * SAMPLE).exp();
+            let y = sim.state();
+            worst = worst
+                .max((y[0] - x).abs())
+                .max((y[1] - (2.0 * x + u)).abs());
+            if i + 1 == warm_up {
+                warm = sim.statistics();
+            }
+        }
+        (warm, sim.statistics(), worst)
+    }
+
+    /// Once the step size has grown to the sample, ESDIRK3(4) takes one step per sample; the
+    /// step that ends at the sample keeps its size, so the convergence-rate estimate survives
+    /// from step to step and most of the three implicit stages converge in one Newton
+    /// iteration on this linear DAE. Without the cap every step "grows" to two samples, is
+    /// clamped back, and the reset estimate costs a second iteration on the first stage.
+    #[test]
+    fn esdirk_sample_steps_keep_their_newton_rate() {
+        let (warm, end, worst) = run(Method::Esdirk34, 200, 50);
+        let steps = end.steps - warm.steps;
+        let newton = end.newton_iterations - warm.newton_iterations;
+        assert_eq!(steps, 150, "one step per sample after the warm-up");
+        // 525 with the cap, 616 without (a second iteration on about 60 % of the steps).
+        assert!(
+            10 * newton <= 36 * steps,
+            "{newton} Newton iterations over {steps} steps"
+        );
+        assert!(
+            worst < 1e-5,
+            "error {worst:e} against the analytic solution"
+        );
+    }
+
+    /// The cap lasts for the step that spans the advance only: after 20 one-step samples a long
+    /// advance grows its step again, taking no more than a few steps beyond a run that went to
+    /// its end in one advance (the doublings back up from the sample-sized step).
+    #[test]
+    fn growth_resumes_after_sample_steps() {
+        for method in [Method::Esdirk34, Method::Bdf] {
+            let sim = || {
+                let options = SimulationOptions {
+                    method,
+                    ..SimulationOptions::default()
+                };
+                Simulator::new(
+                    &Lag,
+                    0.0,
+                    &[0.2, 1.4],
+                    &[1.0],
+                    &InitSpec::fixed(1),
+                    None,
+                    options,
+                )
+                .expect("initialises")
+            };
+            let mut reference = sim();
+            reference.advance_to(20.0).expect("advances");
+            let mut sampled = sim();
+            for i in 0..20 {
+                sampled
+                    .advance_to((i + 1) as f64 * SAMPLE)
+                    .expect("advances");
+            }
+            let short = sampled.statistics().steps;
+            sampled.advance_to(20.0).expect("advances");
+            let long = sampled.statistics().steps - short;
+            let whole = reference.statistics().steps;
+            assert!(
+                long <= whole + 12,
+                "{method:?}: {long} steps after the samples, {whole} in one advance"
+            );
+            let (a, b) = (sampled.state(), reference.state());
+            assert!((a[0] - b[0]).abs() < 1e-5, "{method:?}: {a:?} vs {b:?}");
+        }
+    }
 }

@@ -115,3 +115,50 @@ fn static_pivot_refactorisation_matches_a_freshly_pivoted_one() {
         "moderate moves keep the first pivots"
     );
 }
+
+/// The default `jacobian_reuse_tolerance` (1e-5) against the integrator's default rtol (1e-6):
+/// a start whose (x', z) are off by a few rtol, as an integrator state is, builds the model from
+/// the start's Jacobian (one evaluation) within 1e-4 relative of a fresh one; a start off by
+/// 1e-3 relative still refreshes and matches a fresh Jacobian to rounding.
+#[test]
+fn default_tolerance_covers_a_few_integrator_rtol() {
+    let (arena, residuals, layout, inputs, outputs, guess) = reactor_chain(4);
+    let tape = Tape::compile(&arena, &residuals, &layout).unwrap();
+    let mut default = Linearizer::new(LinearizerSpec {
+        residuals: &tape,
+        layout: &layout,
+        inputs: &inputs,
+        outputs: &outputs,
+        output_tape: None,
+        options: LinearizeOptions::default(),
+    })
+    .unwrap();
+    assert_eq!(LinearizeOptions::default().jacobian_reuse_tolerance, 1e-5);
+    let mut fresh = linearizer(&tape, &layout, 0.0);
+    default.at(&guess).unwrap();
+    let base = default.consistent_point().to_vec();
+    let off_by = |rel: f64| {
+        let mut p = base.clone();
+        for (s, v) in p.iter_mut().enumerate() {
+            let kind = layout.kind(gmpc_compiler::tape::SlotId(s as u32));
+            if matches!(kind, SlotKind::Derivative | SlotKind::Algebraic) {
+                *v += rel * (v.abs() + 1e-3);
+            }
+        }
+        p
+    };
+    let near = off_by(3e-6);
+    let a = default.at(&near).unwrap().clone();
+    assert_eq!(default.newton_iterations(), 1);
+    assert_eq!(default.jacobian_evaluations(), 1, "3e-6 off: J reused");
+    let b = fresh.at(&near).unwrap().clone();
+    assert!(fresh.jacobian_evaluations() >= 2, "tolerance 0 refreshes");
+    let d = max_rel_diff(&a, &b);
+    assert!(d < 1e-4, "reused-Jacobian model differs by {d:e}");
+    let far = off_by(1e-3);
+    let a = default.at(&far).unwrap().clone();
+    assert!(default.jacobian_evaluations() >= 2, "1e-3 off: J refreshed");
+    let b = fresh.at(&far).unwrap().clone();
+    let d = max_rel_diff(&a, &b);
+    assert!(d < 1e-12, "refreshed models differ by {d:e}");
+}

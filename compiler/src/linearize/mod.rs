@@ -82,16 +82,22 @@ pub struct LinearizeOptions {
     /// `jacobian_reuse_tolerance·(|w_i| + 1)` since `J` was last evaluated, the model is built
     /// from that `J`, its LU and the `F_v` of the same evaluation instead of a fresh set at the
     /// final point (x' in the model is still the converged one). The error this makes
-    /// in A, B, C, D is of the order of the move (relative) times the second derivatives — at
-    /// the default 1e-6, the size of the integrator's own consistency error, far below what a
-    /// model used for one sample ahead can resolve — and it halves the cost at a nearly
-    /// consistent point (the integrator's state in an SL-MPC loop, consistent to its own
+    /// in A, B, C, D is of the order of the move (relative) times the second derivatives, far
+    /// below what a model used for one sample ahead can resolve, and it halves the cost at a
+    /// nearly consistent point (the integrator's state in an SL-MPC loop, consistent to its own
     /// tolerance, not to `residual_tolerance`). 0 always refreshes.
+    ///
+    /// The default 1e-5 is ten times the integrator's default `rtol` (1e-6): its error test
+    /// bounds a weighted RMS norm of the local error, so single unknowns of its state sit at
+    /// up to a few `rtol` from consistency. At 1e-6 the flash SL-MPC's first Newton step
+    /// (largest relative move 0.7-1.3e-6, on one derivative) crossed the threshold in 55 of
+    /// 150 samples, each then paying a second Jacobian, factorisation and residual evaluation
+    /// for a change in A, B of about 1e-6 relative.
     ///
     /// Within the same tolerance, the first full Newton step from a freshly evaluated `J` is
     /// accepted without evaluating the residual after it (no line search): for the exact Newton
     /// step Δ = −J⁻¹F, Taylor's theorem gives F(w + Δ) = O(|F''|·|Δ|²), so x' and z are off by
-    /// O(|J⁻¹|·|F''|·|Δ|²) — smaller by a factor |Δ| (at most 1e-6 relative) than the error
+    /// O(|J⁻¹|·|F''|·|Δ|²) — smaller by a factor |Δ| (at most the tolerance, relative) than the error
     /// the reused `J` already makes in A, B, C, D, whose size is O(|F''|·|Δ|) — and the check
     /// would cost a full residual evaluation (≈ 10 % of an `at` on the flash). With 0 every
     /// step is checked against `residual_tolerance`.
@@ -106,7 +112,7 @@ impl Default for LinearizeOptions {
             step_tolerance: 1e-12,
             max_newton_iterations: 20,
             pivot_tolerance: 1e-13,
-            jacobian_reuse_tolerance: 1e-6,
+            jacobian_reuse_tolerance: 1e-5,
         }
     }
 }
@@ -175,6 +181,8 @@ pub struct Linearizer {
     sensitivity: Vec<f64>,
     model: LinearModel,
     newton_iterations: usize,
+    /// Evaluations of `[F_w F_v]` in the last `at`.
+    jacobian_evaluations: usize,
 }
 
 impl Linearizer {
@@ -252,7 +260,6 @@ impl Linearizer {
         );
         let (sensitivity_plan, fv_scatter, sensitivity_row) =
             sensitivity_layout(&lu, p, nw, v_slots.len(), read);
-        let (nx, nu, ny) = (subset.kept.len(), inputs.len(), outputs.len());
         Ok(Linearizer {
             residual_ws: residuals.workspace(),
             residuals: residuals.clone(),
@@ -263,7 +270,7 @@ impl Linearizer {
             trial_residual: vec![0.0; unknowns.len()],
             step: vec![0.0; unknowns.len()],
             sensitivity: vec![0.0; unknowns.len() * v_slots.len()],
-            model: LinearModel::zeros(nx, nu, ny),
+            model: LinearModel::zeros(subset.kept.len(), inputs.len(), outputs.len()),
             states,
             derivatives,
             unknowns,
@@ -282,6 +289,7 @@ impl Linearizer {
             fv_scatter,
             sensitivity_row,
             newton_iterations: 0,
+            jacobian_evaluations: 0,
         })
     }
 
@@ -317,11 +325,13 @@ impl Linearizer {
     fn make_consistent(&mut self) -> Result<(), LinearizeError> {
         let opts = self.options;
         self.newton_iterations = 0;
+        self.jacobian_evaluations = 0;
         let mut converged = false;
         loop {
             self.jac
                 .evaluate(&self.residuals, &self.values)
                 .expect("validated shapes");
+            self.jacobian_evaluations += 1;
             let (mut worst, mut norm) = max_abs(self.jac.residual());
             if !norm.is_finite() || self.jac.values().iter().any(|v| !v.is_finite()) {
                 let equation = first_non_finite_row(&self.jac).unwrap_or(worst);
@@ -592,6 +602,13 @@ impl Linearizer {
     /// Newton iterations the last [`Linearizer::at`] needed (0 for a consistent point).
     pub fn newton_iterations(&self) -> usize {
         self.newton_iterations
+    }
+
+    /// Evaluations of the residual Jacobian `[F_w F_v]` the last [`Linearizer::at`] made: 1 at
+    /// a consistent or nearly consistent point (within `jacobian_reuse_tolerance`), more when
+    /// Newton had to move (x', z) further and the model got a fresh Jacobian.
+    pub fn jacobian_evaluations(&self) -> usize {
+        self.jacobian_evaluations
     }
 
     /// Factorisations of `J` since [`Linearizer::new`] that chose new pivots (partial pivoting)

@@ -31,38 +31,13 @@ use gmpc_compiler::flat::ControllerRole;
 use gmpc_mpc::condensed::{CondensedSolver, Settings};
 use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
 use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
-use std::io::{BufRead, BufReader, Write};
-use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::path::Path;
 
-fn gmpc() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_gmpc"))
-}
-
-fn gcc_available() -> bool {
-    let ok = Command::new("gcc")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        eprintln!("SKIPPED: gcc not found; the generated C controller was not compiled or run");
-    }
-    ok
-}
-
-fn repo(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
-}
-
-/// `text` with every `from` replaced (each must occur).
-fn edited(text: &str, edits: &[(&str, &str)]) -> String {
-    let mut s = text.to_string();
-    for (from, to) in edits {
-        assert!(s.contains(from), "`{from}` not in the example");
-        s = s.replace(from, to);
-    }
-    s
-}
+mod codegen_common;
+use codegen_common::{
+    CController, Documented, documented, edited, gcc_available, generate_and_build, gmpc, read_csv,
+    repo, simulate,
+};
 
 /// `gmpc codegen --solver active-set --emit-test` into `dir`; returns its output.
 fn codegen(gpm: &Path, process: &str, controller: &str, dir: &Path) -> std::process::Output {
@@ -74,163 +49,6 @@ fn codegen(gpm: &Path, process: &str, controller: &str, dir: &Path) -> std::proc
         .arg(dir)
         .output()
         .unwrap()
-}
-
-/// Generates and builds `controller` in `dir`.
-fn generate_and_build(gpm: &Path, process: &str, controller: &str, dir: &Path) -> PathBuf {
-    let out = codegen(gpm, process, controller, dir);
-    assert!(
-        out.status.success(),
-        "codegen failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let exe = dir.join("controller");
-    let gcc = Command::new("gcc")
-        .args([
-            "-std=c99",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-pedantic",
-            "-O2",
-        ])
-        .arg(dir.join(format!("{controller}_mpc.c")))
-        .arg(dir.join("main.c"))
-        .arg("-o")
-        .arg(&exe)
-        .arg("-lm")
-        .output()
-        .unwrap();
-    assert!(
-        gcc.status.success(),
-        "gcc failed:\n{}",
-        String::from_utf8_lossy(&gcc.stderr)
-    );
-    exe
-}
-
-/// Names and linearisation point documented in the generated header.
-#[derive(Debug, Default)]
-struct Documented {
-    states: Vec<String>,
-    inputs: Vec<String>,
-    outputs: Vec<String>,
-    x_lin: Vec<f64>,
-    u_lin: Vec<f64>,
-    y_lin: Vec<f64>,
-}
-
-/// Reads the ` *   x[i] NAME [unit] lin VALUE …` lines of the header comment.
-fn documented(header: &str) -> Documented {
-    let mut d = Documented::default();
-    for line in header.lines() {
-        let Some(rest) = line.strip_prefix(" *   ") else {
-            continue;
-        };
-        let mut words = rest.split_whitespace();
-        let (Some(slot), Some(name)) = (words.next(), words.next()) else {
-            continue;
-        };
-        let words: Vec<&str> = words.collect();
-        let Some(k) = words.iter().position(|w| *w == "lin") else {
-            continue;
-        };
-        let value: f64 = words[k + 1].parse().unwrap();
-        let (names, lin) = match slot.as_bytes()[0] {
-            b'x' => (&mut d.states, &mut d.x_lin),
-            b'u' => (&mut d.inputs, &mut d.u_lin),
-            b'r' => (&mut d.outputs, &mut d.y_lin),
-            _ => continue,
-        };
-        names.push(name.to_string());
-        lin.push(value);
-    }
-    d
-}
-
-/// A results CSV: names (after `time`) and rows (time first).
-fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let names = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .skip(1)
-        .map(String::from)
-        .collect();
-    let rows = lines
-        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
-        .collect();
-    (names, rows)
-}
-
-/// `gmpc simulate` of `gpm` in `dir` with `--dump-qp 0`: the CSV and the sample-0 problem.
-fn simulate(gpm: &Path, process: &str, controller: &str, dir: &Path) -> (PathBuf, MpcProblem) {
-    let csv = dir.join("rust.csv");
-    let out = gmpc()
-        .current_dir(dir)
-        .arg("simulate")
-        .arg(gpm)
-        .args(["--process", process, "--dump-qp", "0", "--out"])
-        .arg(&csv)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "simulate failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let qp = std::fs::read_to_string(dir.join(format!("qp_{controller}_0.json"))).unwrap();
-    (csv, gmpc_mpc::file::parse_problem(&qp).unwrap())
-}
-
-/// The C controller process, one record per line over a pipe.
-struct CController {
-    child: Child,
-    stdin: ChildStdin,
-    stdout: BufReader<ChildStdout>,
-}
-
-impl CController {
-    fn spawn(exe: &Path) -> Self {
-        let mut child = Command::new(exe)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let stdin = child.stdin.take().unwrap();
-        let stdout = BufReader::new(child.stdout.take().unwrap());
-        Self {
-            child,
-            stdin,
-            stdout,
-        }
-    }
-
-    /// One step: (status, u).
-    fn step(&mut self, x: &[f64], u_prev: &[f64], r: &[f64]) -> (i32, Vec<f64>) {
-        let words: Vec<String> = x
-            .iter()
-            .chain(u_prev)
-            .chain(r)
-            .map(|v| format!("{v:e}"))
-            .collect();
-        writeln!(self.stdin, "{}", words.join(" ")).unwrap();
-        self.stdin.flush().unwrap();
-        let mut line = String::new();
-        self.stdout.read_line(&mut line).unwrap();
-        let mut it = line.split_whitespace();
-        let status = it.next().unwrap().parse().unwrap();
-        let _iterations: usize = it.next().unwrap().parse().unwrap();
-        let u = it.take(u_prev.len()).map(|s| s.parse().unwrap()).collect();
-        (status, u)
-    }
-
-    fn finish(mut self) {
-        drop(self.stdin);
-        assert!(self.child.wait().unwrap().success());
-    }
 }
 
 /// The runtime hook with the C controller in the loop and the Rust condensed solver beside it.
@@ -300,7 +118,7 @@ impl SampleHook for CInTheLoop {
                 );
             }
         }
-        let (status, u_c) = self.controller.step(&x, &u_prev, &self.targets);
+        let (status, _iterations, u_c) = self.controller.step(&x, &u_prev, &self.targets);
         let p = &mut self.problem;
         for (o, (a, l)) in p.x0.iter_mut().zip(x.iter().zip(&d.x_lin)) {
             *o = a - l;
@@ -337,7 +155,13 @@ impl SampleHook for CInTheLoop {
 /// simulates with the active set).
 fn check(gpm: &Path, process: &str, controller: &str, samples: usize, trajectory_tol: f64) {
     let dir = tempfile::tempdir().unwrap();
-    let exe = generate_and_build(gpm, process, controller, dir.path());
+    let exe = generate_and_build(
+        gpm,
+        process,
+        controller,
+        dir.path(),
+        &["--solver", "active-set"],
+    );
     let header = std::fs::read_to_string(dir.path().join(format!("{controller}_mpc.h"))).unwrap();
     assert!(header.contains("Goldfarb-Idnani"));
     let doc = documented(&header);

@@ -30,6 +30,7 @@ mod active_set;
 mod active_set_c;
 mod csource;
 mod emit;
+mod header_doc;
 
 pub use active_set::generate_active_set;
 

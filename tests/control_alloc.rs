@@ -10,61 +10,10 @@
 //! global; faer may allocate on worker threads, so a sample counts as allocating only when its
 //! count is non-zero in each of two runs.
 
-#[allow(dead_code, unused_imports)]
-#[path = "../src/control/bank.rs"]
-mod bank;
-#[allow(dead_code, unused_imports)]
-#[path = "../src/control/config.rs"]
-mod config;
+mod alloc_common;
 
-use bank::ControllerBank;
+use alloc_common::{ControllerBank, Counting, config};
 use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
-use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
-use std::alloc::System;
-
-#[global_allocator]
-static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
-
-/// Delegates to the bank and counts allocations inside and between its samples.
-struct Counting<'b> {
-    bank: &'b mut ControllerBank,
-    inside: Vec<usize>,
-    between: Vec<usize>,
-    since_sample: Option<Region<'static, System>>,
-}
-
-fn count(r: &Region<'static, System>) -> usize {
-    let s = r.change();
-    s.allocations + s.reallocations
-}
-
-impl SampleHook for Counting<'_> {
-    fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
-        self.bank.activate(index, t)
-    }
-    fn deactivate(&mut self, index: u32, t: f64) {
-        self.bank.deactivate(index, t);
-    }
-    fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
-        self.bank.set_target(controller, variable, value)
-    }
-    fn next_sample(&self) -> Option<f64> {
-        self.bank.next_sample()
-    }
-    fn linearised(&mut self, task: &str, t: f64, y: &[f64], u: &[f64]) -> Result<(), String> {
-        self.bank.linearised(task, t, y, u)
-    }
-    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
-        if let Some(r) = self.since_sample.take() {
-            self.between.push(count(&r));
-        }
-        let region = Region::new(GLOBAL);
-        let result = self.bank.sample(t, y, inputs);
-        self.inside.push(count(&region));
-        self.since_sample = Some(Region::new(GLOBAL));
-        result
-    }
-}
 
 /// A change to the example's text.
 type Edit = Box<dyn Fn(String) -> String>;

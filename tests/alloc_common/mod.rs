@@ -1,0 +1,63 @@
+//! Shared by the closed-loop allocation tests (`control_alloc.rs`: the CSTR cases,
+//! `flash_alloc.rs`: the flash SL-MPC): the controller bank compiled into the test crate, the
+//! instrumented global allocator and a `SampleHook` that delegates to the bank and counts
+//! allocations inside each sample and between two samples. Each including file holds a single
+//! test, so no other test thread allocates while counting.
+
+#[allow(dead_code, unused_imports)]
+#[path = "../../src/control/bank.rs"]
+pub mod bank;
+#[allow(dead_code, unused_imports)]
+#[path = "../../src/control/config.rs"]
+pub mod config;
+
+pub use bank::ControllerBank;
+use gmpc_runtime::SampleHook;
+use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
+use std::alloc::System;
+
+#[global_allocator]
+static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+
+/// Delegates to the bank and counts allocations inside and between its samples.
+pub struct Counting<'b> {
+    pub bank: &'b mut ControllerBank,
+    /// Allocations inside each sample.
+    pub inside: Vec<usize>,
+    /// Allocations between two samples (the runner).
+    pub between: Vec<usize>,
+    pub since_sample: Option<Region<'static, System>>,
+}
+
+fn count(r: &Region<'static, System>) -> usize {
+    let s = r.change();
+    s.allocations + s.reallocations
+}
+
+impl SampleHook for Counting<'_> {
+    fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
+        self.bank.activate(index, t)
+    }
+    fn deactivate(&mut self, index: u32, t: f64) {
+        self.bank.deactivate(index, t);
+    }
+    fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
+        self.bank.set_target(controller, variable, value)
+    }
+    fn next_sample(&self) -> Option<f64> {
+        self.bank.next_sample()
+    }
+    fn linearised(&mut self, task: &str, t: f64, y: &[f64], u: &[f64]) -> Result<(), String> {
+        self.bank.linearised(task, t, y, u)
+    }
+    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
+        if let Some(r) = self.since_sample.take() {
+            self.between.push(count(&r));
+        }
+        let region = Region::new(GLOBAL);
+        let result = self.bank.sample(t, y, inputs);
+        self.inside.push(count(&region));
+        self.since_sample = Some(Region::new(GLOBAL));
+        result
+    }
+}

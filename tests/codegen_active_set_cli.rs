@@ -27,16 +27,16 @@
 //! the Rust solver would switch to its pre-stabilised basis) with E431, the output is
 //! deterministic, and the default solver stays CDAL.
 
-use gmpc_compiler::flat::ControllerRole;
 use gmpc_mpc::condensed::{CondensedSolver, Settings};
-use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
-use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
+use gmpc_mpc::{MpcProblem, MpcSolver};
+use gmpc_runtime::SampleHook;
 use std::path::Path;
 
 mod codegen_common;
 use codegen_common::{
-    CController, Documented, documented, edited, gcc_available, generate_and_build, gmpc, read_csv,
-    repo, simulate,
+    CController, Documented, LoopClock, afti16_fixed, compare_trajectories, compile_process,
+    deviations, documented, gcc_available, generate_and_build, gmpc, repo, run_in_the_loop,
+    simulate, status_code,
 };
 
 /// `gmpc codegen --solver active-set --emit-test` into `dir`; returns its output.
@@ -54,17 +54,7 @@ fn codegen(gpm: &Path, process: &str, controller: &str, dir: &Path) -> std::proc
 /// The runtime hook with the C controller in the loop and the Rust condensed solver beside it.
 struct CInTheLoop {
     controller: CController,
-    flat_index: u32,
-    sample: f64,
-    active: bool,
-    activated_at: f64,
-    k: usize,
-    /// Set-points (CONTROLLED order) and the controller-variable index of each.
-    targets: Vec<f64>,
-    target_index: Vec<u32>,
-    /// Indices of the documented states in the runtime's `y`, of the inputs in `inputs`.
-    state_y: Vec<usize>,
-    input_of_mv: Vec<usize>,
+    clock: LoopClock,
     doc: Documented,
     problem: MpcProblem,
     rust: CondensedSolver,
@@ -76,41 +66,27 @@ struct CInTheLoop {
 
 impl SampleHook for CInTheLoop {
     fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
-        if index == self.flat_index && !self.active {
-            self.active = true;
-            self.activated_at = t;
-            self.k = 0;
-        }
+        self.clock.activate(index, t);
         Ok(())
     }
 
     fn deactivate(&mut self, index: u32, _t: f64) {
-        if index == self.flat_index {
-            self.active = false;
-        }
+        self.clock.deactivate(index);
     }
 
     fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
-        assert_eq!(controller, self.flat_index);
-        let i = self
-            .target_index
-            .iter()
-            .position(|&v| v == variable)
-            .unwrap();
-        self.targets[i] = value;
+        self.clock.set_target(controller, variable, value);
         Ok(())
     }
 
     fn next_sample(&self) -> Option<f64> {
-        self.active
-            .then_some(self.activated_at + self.k as f64 * self.sample)
+        self.clock.next_sample()
     }
 
     fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
-        let x: Vec<f64> = self.state_y.iter().map(|&i| y[i]).collect();
-        let u_prev: Vec<f64> = self.input_of_mv.iter().map(|&i| inputs[i]).collect();
+        let (x, u_prev) = self.clock.point(y, inputs);
         let d = &self.doc;
-        if self.k == 0 {
+        if self.clock.k == 0 {
             for (a, b) in x.iter().zip(&d.x_lin).chain(u_prev.iter().zip(&d.u_lin)) {
                 assert!(
                     (a - b).abs() <= 1e-12 * a.abs().max(1.0),
@@ -118,35 +94,23 @@ impl SampleHook for CInTheLoop {
                 );
             }
         }
-        let (status, _iterations, u_c) = self.controller.step(&x, &u_prev, &self.targets);
+        let targets = &self.clock.targets;
+        let (status, _iterations, u_c) = self.controller.step(&x, &u_prev, targets);
         let p = &mut self.problem;
-        for (o, (a, l)) in p.x0.iter_mut().zip(x.iter().zip(&d.x_lin)) {
-            *o = a - l;
-        }
-        for (o, (a, l)) in p.u_prev.iter_mut().zip(u_prev.iter().zip(&d.u_lin)) {
-            *o = a - l;
-        }
-        for (o, (a, l)) in p.dr.iter_mut().zip(self.targets.iter().zip(&d.y_lin)) {
-            *o = a - l;
-        }
+        deviations(&mut p.x0, &x, &d.x_lin);
+        deviations(&mut p.u_prev, &u_prev, &d.u_lin);
+        deviations(&mut p.dr, targets, &d.y_lin);
         let sol = self.rust.solve(p).clone();
-        let rust_status = match sol.status {
-            SolveStatus::Solved => 0,
-            SolveStatus::MaxIterations => 1,
-            SolveStatus::Infeasible => 2,
-            SolveStatus::NumericalError => 3,
-            SolveStatus::Relaxed => 4,
-        };
-        assert_eq!(status, rust_status, "status at t = {t}");
+        assert_eq!(status, status_code(sol.status), "status at t = {t}");
         self.constrained += usize::from(self.rust.active_set().working_set_size() > 0);
         for j in 0..u_prev.len() {
             let u_rust = d.u_lin[j] + (p.u_prev[j] + sol.du[j]);
             let err = (u_c[j] - u_rust).abs() / u_rust.abs().max(1.0);
             assert!(err <= 1e-10, "t = {t}: C input {} vs Rust {u_rust}", u_c[j]);
             self.worst = self.worst.max(err);
-            inputs[self.input_of_mv[j]] = u_c[j];
+            inputs[self.clock.input_of_mv[j]] = u_c[j];
         }
-        self.k += 1;
+        self.clock.k += 1;
         Ok(())
     }
 }
@@ -167,73 +131,26 @@ fn check(gpm: &Path, process: &str, controller: &str, samples: usize, trajectory
     let doc = documented(&header);
     let (csv, problem) = simulate(gpm, process, controller, dir.path());
 
-    let text = std::fs::read_to_string(gpm).unwrap();
-    let lib = gmpc_compiler::Library::single(gpm.display().to_string(), text);
-    let compiled = gmpc_compiler::compile(&lib, Some(process)).unwrap();
-    let dae = &compiled.dae;
-    let index_of = |names: &[String], among: &[gmpc_compiler::expr::VarId]| -> Vec<usize> {
-        names
-            .iter()
-            .map(|n| among.iter().position(|&v| dae.var(v).name == *n).unwrap())
-            .collect()
-    };
-    let flat_index = compiled
-        .procedure
-        .controllers
-        .iter()
-        .position(|c| c.name == controller)
-        .unwrap();
-    let flat = &compiled.procedure.controllers[flat_index];
-    let cvs: Vec<_> = flat
-        .variables
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| v.role == ControllerRole::Controlled)
-        .collect();
+    let compiled = compile_process(gpm, process);
     let mut hook = CInTheLoop {
         controller: CController::spawn(&exe),
-        flat_index: flat_index as u32,
-        sample: flat.sample.unwrap(),
-        active: false,
-        activated_at: 0.0,
-        k: 0,
-        targets: cvs
-            .iter()
-            .map(|(_, v)| v.target.as_ref().unwrap().value)
-            .collect(),
-        target_index: cvs.iter().map(|&(k, _)| k as u32).collect(),
-        state_y: index_of(&doc.states, &dae.states),
-        input_of_mv: index_of(&doc.inputs, &dae.inputs),
+        clock: LoopClock::new(&compiled, controller, &doc),
         rust: CondensedSolver::new(&problem, Settings::default()).unwrap(),
         problem,
         doc,
         worst: 0.0,
         constrained: 0,
     };
-    let model = CompiledDae::new(dae).unwrap();
-    let settings = RunSettings::from_procedure(&compiled.procedure).unwrap();
-    let outcome = gmpc_runtime::run_with_hook(
-        &model,
-        &compiled.procedure,
-        &settings,
-        &mut |_| {},
-        Some(&mut hook),
-    );
-    assert!(outcome.error.is_none(), "{:?}", outcome.error);
-    assert_eq!(hook.k, samples, "samples of the C loop");
+    let outcome = run_in_the_loop(&compiled, &mut hook);
+    assert_eq!(hook.clock.k, samples, "samples of the C loop");
     assert!(hook.constrained > 0, "no sample had an active constraint");
     eprintln!(
         "{controller}: {samples} samples ({} constrained), worst relative C/Rust input difference {:e}",
         hook.constrained, hook.worst
     );
+    let mv_cv = hook.clock.mv_cv(&compiled);
     let CInTheLoop { controller: c, .. } = hook;
     c.finish();
-
-    let mv_cv: Vec<String> = flat
-        .variables
-        .iter()
-        .map(|v| dae.var(v.var).name.clone())
-        .collect();
     compare_trajectories(
         &csv,
         &outcome.trajectory,
@@ -241,48 +158,6 @@ fn check(gpm: &Path, process: &str, controller: &str, samples: usize, trajectory
         controller,
         trajectory_tol,
     );
-}
-
-/// The C-in-the-loop trajectory `tr` against `gmpc simulate`'s CSV: every column (but the
-/// derivatives) relative to its scale within `tol`, the controller's variables `mv_cv` within
-/// 1e-4.
-fn compare_trajectories(
-    csv: &Path,
-    tr: &gmpc_runtime::Trajectory,
-    mv_cv: &[String],
-    controller: &str,
-    trajectory_tol: f64,
-) {
-    let (names, rows) = read_csv(csv);
-    assert_eq!(rows.len(), tr.len(), "rows of the two runs");
-    let scale: Vec<f64> = (0..names.len())
-        .map(|c| rows.iter().fold(1.0_f64, |m, r| m.max(r[c + 1].abs())))
-        .collect();
-    let (mut worst, mut worst_at, mut worst_mv_cv) = (0.0_f64, String::new(), 0.0_f64);
-    for (k, row) in rows.iter().enumerate() {
-        assert_eq!(row[0], tr.times()[k], "time of row {k}");
-        for (i, name) in tr.names().iter().enumerate() {
-            if name.starts_with('$') {
-                continue;
-            }
-            let col = names.iter().position(|n| n == name).unwrap();
-            let (a, b) = (tr.row(k)[i], row[col + 1]);
-            let err = (a - b).abs() / scale[col];
-            if mv_cv.iter().any(|n| n == name) {
-                worst_mv_cv = worst_mv_cv.max(err);
-            }
-            if err > worst {
-                worst = err;
-                worst_at = format!("{name} at t = {}: C loop {a}, Rust loop {b}", row[0]);
-            }
-        }
-    }
-    eprintln!("{controller}: worst relative difference of the trajectories {worst:e} ({worst_at})");
-    assert!(
-        worst_mv_cv <= 1e-4,
-        "manipulated/controlled variables differ by {worst_mv_cv:e}"
-    );
-    assert!(worst <= trajectory_tol, "{worst_at}");
 }
 
 #[test]
@@ -305,19 +180,7 @@ fn afti16_active_set_c_controller_matches_gmpc_simulate() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(repo("examples/afti16.gpm")).unwrap();
-    let fixed = edited(
-        &text,
-        &[
-            (
-                "OPTIONS Discretisation := \"zoh\" ;",
-                "OPTIONS Discretisation := \"zoh\" ;  Linearisation := \"at_start\" ;",
-            ),
-            ("CONTINUE FOR 2.5", "CONTINUE FOR 5"),
-        ],
-    );
-    let gpm = dir.path().join("afti16_fixed.gpm");
-    std::fs::write(&gpm, &fixed).unwrap();
+    let (gpm, _) = afti16_fixed(dir.path());
     check(&gpm, "AFTI16_MPC", "Pitch", 200, 1e-6);
 }
 

@@ -19,33 +19,22 @@
 //! used here says `Linearisation := "at_start"` (the same model) and runs each set-point for
 //! 5 s instead of 2.5 s, so that the loop has 200 samples.
 
-use gmpc_compiler::flat::ControllerRole;
 use gmpc_mpc::cdal::{Cdal, Settings};
-use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
-use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
+use gmpc_mpc::{MpcProblem, MpcSolver};
+use gmpc_runtime::SampleHook;
 use std::path::Path;
 
 mod codegen_common;
 use codegen_common::{
-    CController, Documented, documented, edited, gcc_available, generate_and_build, gmpc, read_csv,
-    repo, simulate,
+    CController, Documented, LoopClock, afti16_fixed, compare_trajectories, compile_process,
+    deviations, documented, edited, gcc_available, generate_and_build, gmpc, repo, run_in_the_loop,
+    simulate, status_code,
 };
 
 /// The runtime hook with the C controller in the loop and the Rust CDAL beside it.
 struct CInTheLoop {
     controller: CController,
-    /// The controller's index among the process's controllers.
-    flat_index: u32,
-    sample: f64,
-    active: bool,
-    activated_at: f64,
-    k: usize,
-    /// Set-points (CONTROLLED order) and the controller-variable index of each.
-    targets: Vec<f64>,
-    target_index: Vec<u32>,
-    /// Indices of the documented states in the runtime's `y`, of the inputs in `inputs`.
-    state_y: Vec<usize>,
-    input_of_mv: Vec<usize>,
+    clock: LoopClock,
     /// Index in `y` of each controlled variable (to check the documented y_lin).
     output_y: Vec<usize>,
     doc: Documented,
@@ -59,41 +48,27 @@ struct CInTheLoop {
 
 impl SampleHook for CInTheLoop {
     fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
-        if index == self.flat_index && !self.active {
-            self.active = true;
-            self.activated_at = t;
-            self.k = 0;
-        }
+        self.clock.activate(index, t);
         Ok(())
     }
 
     fn deactivate(&mut self, index: u32, _t: f64) {
-        if index == self.flat_index {
-            self.active = false;
-        }
+        self.clock.deactivate(index);
     }
 
     fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
-        assert_eq!(controller, self.flat_index);
-        let i = self
-            .target_index
-            .iter()
-            .position(|&v| v == variable)
-            .unwrap();
-        self.targets[i] = value;
+        self.clock.set_target(controller, variable, value);
         Ok(())
     }
 
     fn next_sample(&self) -> Option<f64> {
-        self.active
-            .then_some(self.activated_at + self.k as f64 * self.sample)
+        self.clock.next_sample()
     }
 
     fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
-        let x: Vec<f64> = self.state_y.iter().map(|&i| y[i]).collect();
-        let u_prev: Vec<f64> = self.input_of_mv.iter().map(|&i| inputs[i]).collect();
+        let (x, u_prev) = self.clock.point(y, inputs);
         let d = &self.doc;
-        if self.k == 0 {
+        if self.clock.k == 0 {
             // The generated controller is linearised at this very point.
             let outputs = self.output_y.iter().map(|&i| y[i]);
             for (what, plant, lin) in [
@@ -109,28 +84,16 @@ impl SampleHook for CInTheLoop {
                 }
             }
         }
-        let (status, iterations, u_c) = self.controller.step(&x, &u_prev, &self.targets);
+        let targets = &self.clock.targets;
+        let (status, iterations, u_c) = self.controller.step(&x, &u_prev, targets);
         let p = &mut self.problem;
-        // Deviations from the documented point, as the C step forms them.
-        let deviations = |out: &mut [f64], abs: &[f64], lin: &[f64]| {
-            for (o, (a, l)) in out.iter_mut().zip(abs.iter().zip(lin)) {
-                *o = a - l;
-            }
-        };
         deviations(&mut p.x0, &x, &d.x_lin);
         deviations(&mut p.u_prev, &u_prev, &d.u_lin);
-        deviations(&mut p.dr, &self.targets, &d.y_lin);
+        deviations(&mut p.dr, targets, &d.y_lin);
         let sol = self.rust.solve(p);
-        let rust_status = match sol.status {
-            SolveStatus::Solved => 0,
-            SolveStatus::MaxIterations => 1,
-            SolveStatus::Infeasible => 2,
-            SolveStatus::NumericalError => 3,
-            SolveStatus::Relaxed => 4,
-        };
         assert_eq!(
             (status, iterations),
-            (rust_status, sol.info.iterations),
+            (status_code(sol.status), sol.info.iterations),
             "status and iterations at t = {t}"
         );
         for j in 0..u_prev.len() {
@@ -138,10 +101,10 @@ impl SampleHook for CInTheLoop {
             let err = (u_c[j] - u_rust).abs() / u_rust.abs().max(1.0);
             assert!(err <= 1e-9, "t = {t}: C move {} vs Rust {u_rust}", u_c[j]);
             self.worst = self.worst.max(err);
-            inputs[self.input_of_mv[j]] = u_c[j];
+            inputs[self.clock.input_of_mv[j]] = u_c[j];
         }
         self.moves.push(u_c);
-        self.k += 1;
+        self.clock.k += 1;
         Ok(())
     }
 }
@@ -162,29 +125,9 @@ fn check(
     let doc = documented(&header);
     let (csv, problem) = simulate(cdal_gpm, process, controller, dir.path());
 
-    let text = std::fs::read_to_string(gpm).unwrap();
-    let lib = gmpc_compiler::Library::single(gpm.display().to_string(), text);
-    let compiled = gmpc_compiler::compile(&lib, Some(process)).unwrap();
+    let compiled = compile_process(gpm, process);
+    let clock = LoopClock::new(&compiled, controller, &doc);
     let dae = &compiled.dae;
-    let index_of = |names: &[String], among: &[gmpc_compiler::expr::VarId]| -> Vec<usize> {
-        names
-            .iter()
-            .map(|n| among.iter().position(|&v| dae.var(v).name == *n).unwrap())
-            .collect()
-    };
-    let flat_index = compiled
-        .procedure
-        .controllers
-        .iter()
-        .position(|c| c.name == controller)
-        .unwrap();
-    let flat = &compiled.procedure.controllers[flat_index];
-    let cvs: Vec<_> = flat
-        .variables
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| v.role == ControllerRole::Controlled)
-        .collect();
     let nx = dae.states.len();
     let output_y = doc
         .outputs
@@ -197,18 +140,7 @@ fn check(
         .collect();
     let mut hook = CInTheLoop {
         controller: CController::spawn(&exe),
-        flat_index: flat_index as u32,
-        sample: flat.sample.unwrap(),
-        active: false,
-        activated_at: 0.0,
-        k: 0,
-        targets: cvs
-            .iter()
-            .map(|(_, v)| v.target.as_ref().unwrap().value)
-            .collect(),
-        target_index: cvs.iter().map(|&(k, _)| k as u32).collect(),
-        state_y: index_of(&doc.states, &dae.states),
-        input_of_mv: index_of(&doc.inputs, &dae.inputs),
+        clock,
         output_y,
         rust: Cdal::new(&problem, Settings::default()),
         problem,
@@ -216,16 +148,7 @@ fn check(
         worst: 0.0,
         moves: Vec::new(),
     };
-    let model = CompiledDae::new(dae).unwrap();
-    let settings = RunSettings::from_procedure(&compiled.procedure).unwrap();
-    let outcome = gmpc_runtime::run_with_hook(
-        &model,
-        &compiled.procedure,
-        &settings,
-        &mut |_| {},
-        Some(&mut hook),
-    );
-    assert!(outcome.error.is_none(), "{:?}", outcome.error);
+    let outcome = run_in_the_loop(&compiled, &mut hook);
     assert_eq!(hook.moves.len(), samples, "samples of the C loop");
     eprintln!(
         "{controller}: {samples} samples, worst relative C/Rust move difference {:e}",
@@ -233,34 +156,8 @@ fn check(
     );
     let CInTheLoop { controller: c, .. } = hook;
     c.finish();
-
     // The C-in-the-loop trajectory against `gmpc simulate` with the Rust CDAL controller.
-    let (names, rows) = read_csv(&csv);
-    let tr = &outcome.trajectory;
-    assert_eq!(rows.len(), tr.len(), "rows of the two runs");
-    // Each column relative to its largest magnitude over the run (at least 1).
-    let scale: Vec<f64> = (0..names.len())
-        .map(|c| rows.iter().fold(1.0_f64, |m, r| m.max(r[c + 1].abs())))
-        .collect();
-    let (mut worst, mut worst_at) = (0.0_f64, String::new());
-    for (k, row) in rows.iter().enumerate() {
-        assert_eq!(row[0], tr.times()[k], "time of row {k}");
-        // Every column of the results file except the derivatives `$x`.
-        for (i, name) in tr.names().iter().enumerate() {
-            if name.starts_with('$') {
-                continue;
-            }
-            let col = names.iter().position(|n| n == name).unwrap();
-            let (a, b) = (tr.row(k)[i], row[col + 1]);
-            let err = (a - b).abs() / scale[col];
-            if err > worst {
-                worst = err;
-                worst_at = format!("{name} at t = {}: C loop {a}, Rust loop {b}", row[0]);
-            }
-        }
-    }
-    eprintln!("{controller}: worst relative difference of the trajectories {worst:e} ({worst_at})");
-    assert!(worst <= trajectory_tol, "{worst_at}");
+    compare_trajectories(&csv, &outcome.trajectory, &[], controller, trajectory_tol);
 }
 
 #[test]
@@ -315,19 +212,7 @@ fn afti16_c_controller_matches_rust_cdal_in_the_closed_loop() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(repo("examples/afti16.gpm")).unwrap();
-    let fixed = edited(
-        &text,
-        &[
-            (
-                "OPTIONS Discretisation := \"zoh\" ;",
-                "OPTIONS Discretisation := \"zoh\" ;  Linearisation := \"at_start\" ;",
-            ),
-            ("CONTINUE FOR 2.5", "CONTINUE FOR 5"),
-        ],
-    );
-    let gpm = dir.path().join("afti16_fixed.gpm");
-    std::fs::write(&gpm, &fixed).unwrap();
+    let (gpm, fixed) = afti16_fixed(dir.path());
     let cdal = dir.path().join("afti16_cdal.gpm");
     std::fs::write(
         &cdal,

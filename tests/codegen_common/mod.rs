@@ -1,11 +1,16 @@
 //! Shared by the generated-C closed-loop tests (`codegen_closed_loop.rs` for CDAL,
 //! `codegen_active_set_cli.rs` for the condensed active set): running `gmpc codegen` and gcc,
 //! reading the generated header's documentation and a results CSV, `gmpc simulate` with the
-//! dumped first QP, and the C controller driven over a pipe.
+//! dumped first QP, the C controller driven over a pipe, the plant side of the C-in-the-loop
+//! hook (compiled process, activation, sample clock, set-points, signal indices) and the
+//! comparison of the two loops' trajectories.
 
 #![allow(dead_code)]
 
-use gmpc_mpc::MpcProblem;
+use gmpc_compiler::CompiledProcess;
+use gmpc_compiler::flat::ControllerRole;
+use gmpc_mpc::{MpcProblem, SolveStatus};
+use gmpc_runtime::{CompiledDae, RunOutcome, RunSettings, SampleHook, Trajectory};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
@@ -215,4 +220,223 @@ impl CController {
         drop(self.stdin);
         assert!(self.child.wait().unwrap().success());
     }
+}
+
+/// The AFTI-16 example made fixed-model (`Linearisation := "at_start"`, which the code
+/// generator needs; the model is linear, so it is the same model) with each set-point held 5 s
+/// instead of 2.5 s (200 samples), written into `dir`.
+pub fn afti16_fixed(dir: &Path) -> (PathBuf, String) {
+    let text = std::fs::read_to_string(repo("examples/afti16.gpm")).unwrap();
+    let fixed = edited(
+        &text,
+        &[
+            (
+                "OPTIONS Discretisation := \"zoh\" ;",
+                "OPTIONS Discretisation := \"zoh\" ;  Linearisation := \"at_start\" ;",
+            ),
+            ("CONTINUE FOR 2.5", "CONTINUE FOR 5"),
+        ],
+    );
+    let gpm = dir.join("afti16_fixed.gpm");
+    std::fs::write(&gpm, &fixed).unwrap();
+    (gpm, fixed)
+}
+
+/// The C controller's status code of a Rust solve status.
+pub fn status_code(status: SolveStatus) -> i32 {
+    match status {
+        SolveStatus::Solved => 0,
+        SolveStatus::MaxIterations => 1,
+        SolveStatus::Infeasible => 2,
+        SolveStatus::NumericalError => 3,
+        SolveStatus::Relaxed => 4,
+    }
+}
+
+/// `out = abs − lin`, element-wise: deviations from the documented point, as the C step forms
+/// them.
+pub fn deviations(out: &mut [f64], abs: &[f64], lin: &[f64]) {
+    for (o, (a, l)) in out.iter_mut().zip(abs.iter().zip(lin)) {
+        *o = a - l;
+    }
+}
+
+/// Compiles PROCESS `process` of `gpm`.
+pub fn compile_process(gpm: &Path, process: &str) -> CompiledProcess {
+    let text = std::fs::read_to_string(gpm).unwrap();
+    let lib = gmpc_compiler::Library::single(gpm.display().to_string(), text);
+    gmpc_compiler::compile(&lib, Some(process)).unwrap()
+}
+
+/// The plant side of a C-in-the-loop hook: CONTROLLER `controller` of a compiled process,
+/// its activation and sample clock as the runner drives them, its set-points, and where the
+/// header's documented states and inputs sit in the runtime's `y` and `inputs`.
+pub struct LoopClock {
+    /// The controller's index among the process's controllers.
+    pub flat_index: usize,
+    sample: f64,
+    active: bool,
+    activated_at: f64,
+    /// Samples taken since the last activation.
+    pub k: usize,
+    /// Set-points (CONTROLLED order) and the controller-variable index of each.
+    pub targets: Vec<f64>,
+    target_index: Vec<u32>,
+    /// Indices of the documented states in `y`, of the documented inputs in `inputs`.
+    pub state_y: Vec<usize>,
+    pub input_of_mv: Vec<usize>,
+}
+
+impl LoopClock {
+    /// `controller` of `compiled`, with its documented signals `doc` placed.
+    pub fn new(compiled: &CompiledProcess, controller: &str, doc: &Documented) -> Self {
+        let flat_index = compiled
+            .procedure
+            .controllers
+            .iter()
+            .position(|c| c.name == controller)
+            .unwrap();
+        let flat = &compiled.procedure.controllers[flat_index];
+        let cvs: Vec<_> = flat
+            .variables
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.role == ControllerRole::Controlled)
+            .collect();
+        let targets = cvs
+            .iter()
+            .map(|(_, v)| v.target.as_ref().unwrap().value)
+            .collect();
+        let target_index = cvs.iter().map(|&(k, _)| k as u32).collect();
+        let sample = flat.sample.unwrap();
+        let dae = &compiled.dae;
+        let index_of = |names: &[String], among: &[gmpc_compiler::expr::VarId]| -> Vec<usize> {
+            names
+                .iter()
+                .map(|n| among.iter().position(|&v| dae.var(v).name == *n).unwrap())
+                .collect()
+        };
+        let state_y = index_of(&doc.states, &dae.states);
+        let input_of_mv = index_of(&doc.inputs, &dae.inputs);
+        Self {
+            flat_index,
+            sample,
+            active: false,
+            activated_at: 0.0,
+            k: 0,
+            targets,
+            target_index,
+            state_y,
+            input_of_mv,
+        }
+    }
+
+    /// Names of the controller's manipulated and controlled variables.
+    pub fn mv_cv(&self, compiled: &CompiledProcess) -> Vec<String> {
+        let dae = &compiled.dae;
+        compiled.procedure.controllers[self.flat_index]
+            .variables
+            .iter()
+            .map(|v| dae.var(v.var).name.clone())
+            .collect()
+    }
+
+    /// [`SampleHook::activate`].
+    pub fn activate(&mut self, index: u32, t: f64) {
+        if index as usize == self.flat_index && !self.active {
+            self.active = true;
+            self.activated_at = t;
+            self.k = 0;
+        }
+    }
+
+    /// [`SampleHook::deactivate`].
+    pub fn deactivate(&mut self, index: u32) {
+        if index as usize == self.flat_index {
+            self.active = false;
+        }
+    }
+
+    /// [`SampleHook::set_target`].
+    pub fn set_target(&mut self, controller: u32, variable: u32, value: f64) {
+        assert_eq!(controller as usize, self.flat_index);
+        let i = self
+            .target_index
+            .iter()
+            .position(|&v| v == variable)
+            .unwrap();
+        self.targets[i] = value;
+    }
+
+    /// [`SampleHook::next_sample`].
+    pub fn next_sample(&self) -> Option<f64> {
+        self.active
+            .then_some(self.activated_at + self.k as f64 * self.sample)
+    }
+
+    /// The documented states and the previous inputs, read from the runtime's vectors.
+    pub fn point(&self, y: &[f64], inputs: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        (
+            self.state_y.iter().map(|&i| y[i]).collect(),
+            self.input_of_mv.iter().map(|&i| inputs[i]).collect(),
+        )
+    }
+}
+
+/// Runs the compiled process with `hook` in the loop, as `gmpc simulate` does; the run must
+/// succeed.
+pub fn run_in_the_loop(compiled: &CompiledProcess, hook: &mut dyn SampleHook) -> RunOutcome {
+    let model = CompiledDae::new(&compiled.dae).unwrap();
+    let settings = RunSettings::from_procedure(&compiled.procedure).unwrap();
+    let outcome = gmpc_runtime::run_with_hook(
+        &model,
+        &compiled.procedure,
+        &settings,
+        &mut |_| {},
+        Some(hook),
+    );
+    assert!(outcome.error.is_none(), "{:?}", outcome.error);
+    outcome
+}
+
+/// The C-in-the-loop trajectory `tr` against `gmpc simulate`'s CSV: every column (but the
+/// derivatives) relative to its largest magnitude over the run (at least 1) within `tol`, the
+/// variables `mv_cv` within 1e-4.
+pub fn compare_trajectories(
+    csv: &Path,
+    tr: &Trajectory,
+    mv_cv: &[String],
+    controller: &str,
+    tol: f64,
+) {
+    let (names, rows) = read_csv(csv);
+    assert_eq!(rows.len(), tr.len(), "rows of the two runs");
+    let scale: Vec<f64> = (0..names.len())
+        .map(|c| rows.iter().fold(1.0_f64, |m, r| m.max(r[c + 1].abs())))
+        .collect();
+    let (mut worst, mut worst_at, mut worst_mv_cv) = (0.0_f64, String::new(), 0.0_f64);
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(row[0], tr.times()[k], "time of row {k}");
+        for (i, name) in tr.names().iter().enumerate() {
+            if name.starts_with('$') {
+                continue;
+            }
+            let col = names.iter().position(|n| n == name).unwrap();
+            let (a, b) = (tr.row(k)[i], row[col + 1]);
+            let err = (a - b).abs() / scale[col];
+            if mv_cv.iter().any(|n| n == name) {
+                worst_mv_cv = worst_mv_cv.max(err);
+            }
+            if err > worst {
+                worst = err;
+                worst_at = format!("{name} at t = {}: C loop {a}, Rust loop {b}", row[0]);
+            }
+        }
+    }
+    eprintln!("{controller}: worst relative difference of the trajectories {worst:e} ({worst_at})");
+    assert!(
+        worst_mv_cv <= 1e-4,
+        "manipulated/controlled variables differ by {worst_mv_cv:e}"
+    );
+    assert!(worst <= tol, "{worst_at}");
 }

@@ -8,7 +8,15 @@
 //! (attributes `DEFAULT`/`LOWER`/`UPPER`, controller attributes, `STEP`), or at the start of a
 //! statement where no name can start one (`INPUTS`/`OUTPUTS`/`FILE` in `LINEARISE`), so reading
 //! them as names elsewhere is unambiguous. (`x AS T` followed by `Default AS T` is a second
-//! declaration: an attribute keyword is one only when an expression follows it.)
+//! declaration: an attribute keyword is one only when an expression follows it.) `SAMPLE` and
+//! `CONTROL` start a CONTROLLER item, where no name can stand except inside `OPTIONS`, whose
+//! specifications are told apart by the `:=` after their path. `PRODUCT` is the reduction only
+//! when `(` follows it at the start of an operand; a name `Product` is never indexed there,
+//! because an *array* may not be named `PRODUCT` (`E005` at its declaration), so `Product(…)`
+//! can only be the reduction.
+//!
+//! `TIME` stays reserved: it is a value on its own, so a name `Time` in an expression would be
+//! the same text as the built-in time — no position tells them apart.
 //!
 //! The grammar (`parser/grammar.pest`) holds the same lists; tests check they agree.
 
@@ -143,6 +151,9 @@ pub const CONTEXTUAL: &[&str] = &[
     "INPUTS",
     "OUTPUTS",
     "FILE",
+    "SAMPLE",
+    "CONTROL",
+    "PRODUCT",
     "FLOW",
     "STREAM",
 ];
@@ -299,7 +310,8 @@ mod tests {
         assert!(is_keyword("equation") && is_keyword("Sigma"));
         assert!(is_deferred("when") && !is_keyword("when"));
         assert!(!is_reserved("Flowrate"));
-        assert!(is_reserved("Product") && is_reserved("when"));
+        assert!(is_reserved("Time") && is_reserved("when") && is_reserved("SIGMA"));
+        assert!(!is_reserved("Product") && !is_reserved("sample") && !is_reserved("Control"));
     }
 
     #[test]
@@ -311,7 +323,8 @@ mod tests {
                 "{w}"
             );
         }
-        assert!(is_contextual("Outlet") && is_contextual("flow") && !is_contextual("Product"));
+        assert!(is_contextual("Outlet") && is_contextual("flow") && is_contextual("Product"));
+        assert!(!is_contextual("time") && !is_contextual("Controller"));
     }
 
     #[test]

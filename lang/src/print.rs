@@ -224,7 +224,7 @@ impl Printer {
     }
 
     fn port_decl(&mut self, d: &PortDecl) {
-        let mut s = self.decl_head(&d.names, None);
+        let mut s = self.decl_head(&d.names, d.dims.as_ref());
         s.push_str(match d.direction {
             PortDirection::Inlet => "INLET ",
             PortDirection::Outlet => "OUTLET ",

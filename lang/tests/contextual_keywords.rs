@@ -130,11 +130,11 @@ fn rendered(text: &str) -> String {
 #[test]
 fn a_reserved_word_as_a_name_names_the_word_its_role_and_a_rename() {
     insta::assert_snapshot!(
-        rendered("MODEL M\n  VARIABLE\n    Product AS Flow\nEND\n"),
+        rendered("MODEL M\n  VARIABLE\n    Sigma AS Flow\nEND\n"),
         @r"
-    E005 at `Product`: `Product` is a keyword and cannot be used as a name
-      label: `PRODUCT` is a reduction (`SIGMA(e)`, `PRODUCT(e)`)
-      hint: `PRODUCT` is reserved in any letter case; rename it, e.g. `Product_1` (keywords that only follow another keyword or an expression, such as Inlet, Outlet, Default, Lower, Upper, Rate, Target or Flow, can be names)
+    E005 at `Sigma`: `Sigma` is a keyword and cannot be used as a name
+      label: `SIGMA` is a reduction (`SIGMA(e)`, `PRODUCT(e)`)
+      hint: `SIGMA` is reserved in any letter case; rename it, e.g. `Sigma_1` (the contextual keywords, such as Inlet, Outlet, Default, Lower, Rate, Target, Flow, Sample, Control or Product, can be names)
     "
     );
     insta::assert_snapshot!(
@@ -142,15 +142,15 @@ fn a_reserved_word_as_a_name_names_the_word_its_role_and_a_rename() {
         @r"
     E005 at `Time`: `Time` is a keyword and cannot be used as a name
       label: `TIME` is a value
-      hint: `TIME` is reserved in any letter case; rename it, e.g. `Time_1` (keywords that only follow another keyword or an expression, such as Inlet, Outlet, Default, Lower, Upper, Rate, Target or Flow, can be names)
+      hint: `TIME` is reserved in any letter case; rename it, e.g. `Time_1` (the contextual keywords, such as Inlet, Outlet, Default, Lower, Rate, Target, Flow, Sample, Control or Product, can be names)
     "
     );
     insta::assert_snapshot!(
-        rendered("MODEL M\n  PORT\n    Sample AS OUTLET S\nEND\n"),
+        rendered("MODEL M\n  PORT\n    Prediction AS OUTLET S\nEND\n"),
         @r"
-    E005 at `Sample`: `Sample` is a keyword and cannot be used as a name
-      label: `SAMPLE` starts a CONTROLLER item
-      hint: `SAMPLE` is reserved in any letter case; rename it, e.g. `Sample_1` (keywords that only follow another keyword or an expression, such as Inlet, Outlet, Default, Lower, Upper, Rate, Target or Flow, can be names)
+    E005 at `Prediction`: `Prediction` is a keyword and cannot be used as a name
+      label: `PREDICTION` starts a CONTROLLER item
+      hint: `PREDICTION` is reserved in any letter case; rename it, e.g. `Prediction_1` (the contextual keywords, such as Inlet, Outlet, Default, Lower, Rate, Target, Flow, Sample, Control or Product, can be names)
     "
     );
     insta::assert_snapshot!(
@@ -161,4 +161,78 @@ fn a_reserved_word_as_a_name_names_the_word_its_role_and_a_rename() {
       hint: deferred keywords cannot be used, not even as names; rename it, e.g. `Save_1`
     "
     );
+}
+
+#[test]
+fn an_array_named_product_is_refused_because_its_elements_would_read_as_the_reduction() {
+    insta::assert_snapshot!(
+        rendered("MODEL M\n  UNIT\n    Product AS ARRAY(2) OF Tank\n  PORT\n    In, product AS ARRAY(3) OF INLET S\nEND\n"),
+        @r"
+    E005 at `Product`: an array cannot be named `Product`
+      label: `Product(…)` in an expression is the PRODUCT reduction
+      hint: rename the array, e.g. `Products`; a scalar (a unit, port or variable) may be named `Product`
+    E005 at `product`: an array cannot be named `product`
+      label: `product(…)` in an expression is the PRODUCT reduction
+      hint: rename the array, e.g. `products`; a scalar (a unit, port or variable) may be named `product`
+    "
+    );
+}
+
+/// The controller items of the first controller: `S` a SAMPLE, `C` a CONTROL, `O<n>` OPTIONS
+/// with n specifications, `V` a variable.
+fn controller_items(file: &gmpc_lang::ast::File) -> String {
+    use gmpc_lang::ast::{ControllerItemKind, ProcessSection};
+    let process = file
+        .items
+        .iter()
+        .find_map(|i| match i {
+            Item::Process(p) => Some(p),
+            _ => None,
+        })
+        .expect("a process");
+    let controller = process
+        .sections
+        .iter()
+        .find_map(|s| match s {
+            ProcessSection::Controller(c) => Some(c),
+            _ => None,
+        })
+        .expect("a controller");
+    controller
+        .items
+        .iter()
+        .map(|item| match &item.kind {
+            ControllerItemKind::Sample(_) => "S".to_owned(),
+            ControllerItemKind::Control(_) => "C".to_owned(),
+            ControllerItemKind::Options(specs) => format!("O{}", specs.len()),
+            ControllerItemKind::Variable { .. } => "V".to_owned(),
+            ControllerItemKind::Prediction(_) => "P".to_owned(),
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[test]
+fn sample_control_and_product_are_keywords_only_in_their_place() {
+    // After OPTIONS, `Sample := 3 ;` is a specification (a path then `:=`), `SAMPLE 1 ;` the
+    // next item; the same for CONTROL, in any letter case.
+    let text = "PROCESS P\n  CONTROLLER C\n    OPTIONS Sample := 3 ; control(1) := 4 ;\n    \
+                SAMPLE 1 ;\n    CONTROL (2) ;\n    OPTIONS Sample.Rate := 5 ;\n    sample 0.5 ;\n    \
+                OPTIONS CONTROL := 1 ;\n    Control - 1 ;\n  END\nEND\n";
+    assert_eq!(controller_items(&parse_both(text)), "O2 S C O1 S O1 C");
+    // `PRODUCT` followed by `(` is the reduction, even with a comment between; elsewhere a name.
+    let text = "MODEL M\n  EQUATION\n    Product.F = PRODUCT(x) + product {c} (y) + Product ;\n    \
+                $Product = Product(z) * R.Product ;\nEND\n";
+    let file = parse_both(text);
+    let printed = gmpc_lang::print::print(&file);
+    for fragment in [
+        "Product.F = PRODUCT(x) + PRODUCT(y) + Product;",
+        "$Product = PRODUCT(z) * R.Product;",
+    ] {
+        assert!(printed.contains(fragment), "`{fragment}` not in\n{printed}");
+    }
+    // TIME stays reserved: `Time` alone would be the built-in time.
+    let parsed = parse(FileId(0), "MODEL M\n  VARIABLE\n    time AS T\nEND\n");
+    assert_eq!(parsed.diagnostics.len(), 1);
+    assert_eq!(parsed.diagnostics[0].code.0, "E005");
 }

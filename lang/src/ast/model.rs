@@ -161,11 +161,13 @@ pub enum AttrKind {
     Unit(StringLit),
 }
 
-/// `names AS INLET|OUTLET PortType`.
+/// `names AS [ARRAY(dims) OF] INLET|OUTLET PortType`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PortDecl {
     /// One or more port names.
     pub names: Vec<Ident>,
+    /// Array dimensions, if `ARRAY( … ) OF` is given (an array of ports: a mixer's inlets).
+    pub dims: Option<Vec<Expr>>,
     /// Inlet or outlet.
     pub direction: PortDirection,
     /// The `PORT_TYPE` name.

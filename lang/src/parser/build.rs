@@ -308,11 +308,37 @@ impl<'d> Builder<'d> {
         let mut rest: Vec<Pair<'i, Rule>> = it.filter(|p| p.as_rule() != Rule::semi).collect();
         let dims = if rest.first().is_some_and(|p| p.as_rule() == Rule::dims) {
             let d = rest.remove(0);
+            self.refuse_product_array(&names);
             Some(self.dims(d))
         } else {
             None
         };
         (names, dims, rest)
+    }
+
+    /// `E005` for an array named `PRODUCT` (any letter case): `Product(i)` in an expression is
+    /// the reduction (keywords.rs), so such an array could not be indexed.
+    fn refuse_product_array(&mut self, names: &[Ident]) {
+        for n in names
+            .iter()
+            .filter(|n| n.name.eq_ignore_ascii_case("PRODUCT"))
+        {
+            self.diags.push(
+                Diagnostic::error(
+                    codes::RESERVED_KEYWORD,
+                    n.span,
+                    format!("an array cannot be named `{}`", n.name),
+                )
+                .with_label(format!(
+                    "`{}(…)` in an expression is the PRODUCT reduction",
+                    n.name
+                ))
+                .with_hint(format!(
+                    "rename the array, e.g. `{}s`; a scalar (a unit, port or variable) may be named `{}`",
+                    n.name, n.name
+                )),
+            );
+        }
     }
 
     pub(crate) fn param_decl(&mut self, pair: Pair<'_, Rule>) -> ParamDecl {
@@ -352,7 +378,7 @@ impl<'d> Builder<'d> {
 
     pub(crate) fn port_decl(&mut self, pair: Pair<'_, Rule>) -> PortDecl {
         let span = self.span(&pair);
-        let (names, _, rest) = self.decl_head(pair);
+        let (names, dims, rest) = self.decl_head(pair);
         let mut rest = rest.into_iter();
         let dir = rest.next().expect("invariant: a port has a direction");
         let direction = if dir.as_str().eq_ignore_ascii_case("INLET") {
@@ -363,6 +389,7 @@ impl<'d> Builder<'d> {
         let port_type = self.ident(rest.next().expect("invariant: a port has a type"));
         PortDecl {
             names,
+            dims,
             direction,
             port_type,
             span,

@@ -216,9 +216,9 @@ fn keyword_as_name(at: Span, w: &str) -> Diagnostic {
     )
     .with_label(format!("`{upper}` {}", keywords::role(w)))
     .with_hint(format!(
-        "`{upper}` is reserved in any letter case; rename it, e.g. `{w}_1` (keywords that only \
-         follow another keyword or an expression, such as Inlet, Outlet, Default, Lower, Upper, \
-         Rate, Target or Flow, can be names)"
+        "`{upper}` is reserved in any letter case; rename it, e.g. `{w}_1` (the contextual \
+         keywords, such as Inlet, Outlet, Default, Lower, Rate, Target, Flow, Sample, Control or \
+         Product, can be names)"
     ))
 }
 

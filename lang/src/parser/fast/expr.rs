@@ -141,8 +141,8 @@ impl Parser<'_> {
         })
     }
 
-    /// `primary = _{ number | path | derivative | '(' ~ cond ~ ')' | builtin_call | string |
-    /// reduce | bool_lit | time }`
+    /// `primary = _{ number | reduce | path | derivative | '(' ~ cond ~ ')' | builtin_call |
+    /// string | bool_lit | time }`
     pub(super) fn primary(&mut self) -> Option<Expr> {
         let start = self.pos;
         let kind = match self.byte(start) {
@@ -165,6 +165,28 @@ impl Parser<'_> {
             }
             b'"' => ExprKind::String(self.string()?.value),
             _ => match self.word_at(start)? {
+                // reduce = { reduce_name ~ '(' ~ expr ~ ')' }, tried before `path`: `PRODUCT`
+                // is a name unless `(` follows it.
+                (word @ (Word::Sigma | Word::Product), name_end)
+                    if word == Word::Sigma || self.byte(self.trivia_end(name_end)) == b'(' =>
+                {
+                    self.pos = name_end;
+                    self.skip();
+                    self.punct(b"(")?;
+                    self.skip();
+                    let operand = self.expr()?;
+                    self.skip();
+                    self.punct(b")")?;
+                    ExprKind::Reduce {
+                        op: if word == Word::Sigma {
+                            Reduction::Sigma
+                        } else {
+                            Reduction::Product
+                        },
+                        name_span: self.span(start, name_end),
+                        operand: Box::new(operand),
+                    }
+                }
                 (word, _) if word.is_name() => {
                     let path = self.path()?;
                     return Some(Expr {
@@ -190,25 +212,6 @@ impl Parser<'_> {
                         function,
                         name_span: self.span(start, name_end),
                         args,
-                    }
-                }
-                // reduce = { reduce_name ~ '(' ~ expr ~ ')' }
-                (word @ (Word::Sigma | Word::Product), name_end) => {
-                    self.pos = name_end;
-                    self.skip();
-                    self.punct(b"(")?;
-                    self.skip();
-                    let operand = self.expr()?;
-                    self.skip();
-                    self.punct(b")")?;
-                    ExprKind::Reduce {
-                        op: if word == Word::Sigma {
-                            Reduction::Sigma
-                        } else {
-                            Reduction::Product
-                        },
-                        name_span: self.span(start, name_end),
-                        operand: Box::new(operand),
                     }
                 }
                 (word @ (Word::True | Word::False), end) => {

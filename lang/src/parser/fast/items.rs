@@ -210,15 +210,20 @@ impl Parser<'_> {
 
     // ------------------------------------------------------------ declarations
 
-    /// `ident_list ~ kw_as ~ dims?` (without dims for ports), then the `~` after it.
-    pub(super) fn decl_head(&mut self, with_dims: bool) -> Option<(Vec<Ident>, Option<Vec<Expr>>)> {
+    /// `ident_list ~ kw_as ~ dims?`, then the `~` after it.
+    pub(super) fn decl_head(&mut self) -> Option<(Vec<Ident>, Option<Vec<Expr>>)> {
         // ident_list = { ident ~ (',' ~ ident)* }
         let first = self.ident()?;
         let names = self.comma_list(first, Self::ident)?;
         self.skip();
         self.eat(Word::As)?;
         self.skip();
-        let dims = if with_dims && self.word() == Some(Word::Array) {
+        let dims = if self.word() == Some(Word::Array) {
+            // An array named `PRODUCT` is the builder's `E005` (its elements would read as the
+            // reduction): the pest path reports it.
+            if names.iter().any(|n| n.name.eq_ignore_ascii_case("PRODUCT")) {
+                return None;
+            }
             let dims = self.dims()?;
             self.skip();
             Some(dims)
@@ -254,7 +259,7 @@ impl Parser<'_> {
     /// `param_decl = { ident_list ~ kw_as ~ dims? ~ param_kind ~ attr* ~ semi? }`
     pub(super) fn param_decl(&mut self) -> Option<ParamDecl> {
         let start = self.pos;
-        let (names, dims) = self.decl_head(true)?;
+        let (names, dims) = self.decl_head()?;
         let kind = match self.word()? {
             Word::Real => ParamKind::Real,
             Word::Integer => ParamKind::Integer,
@@ -276,7 +281,7 @@ impl Parser<'_> {
     /// `var_decl = { ident_list ~ kw_as ~ dims? ~ ident ~ attr* ~ semi? }`
     pub(super) fn var_decl(&mut self) -> Option<VarDecl> {
         let start = self.pos;
-        let (names, dims) = self.decl_head(true)?;
+        let (names, dims) = self.decl_head()?;
         let type_name = self.ident()?;
         self.skip();
         let attrs = self.attrs_and_semi()?;
@@ -289,10 +294,10 @@ impl Parser<'_> {
         })
     }
 
-    /// `port_decl = { ident_list ~ kw_as ~ port_direction ~ ident ~ semi? }`
+    /// `port_decl = { ident_list ~ kw_as ~ dims? ~ port_direction ~ ident ~ semi? }`
     pub(super) fn port_decl(&mut self) -> Option<PortDecl> {
         let start = self.pos;
-        let (names, _) = self.decl_head(false)?;
+        let (names, dims) = self.decl_head()?;
         let direction = match self.word()? {
             Word::Inlet => PortDirection::Inlet,
             Word::Outlet => PortDirection::Outlet,
@@ -305,6 +310,7 @@ impl Parser<'_> {
         let _ = self.punct(b";");
         Some(PortDecl {
             names,
+            dims,
             direction,
             port_type,
             span: self.span_from(start),
@@ -314,7 +320,7 @@ impl Parser<'_> {
     /// `unit_decl = { ident_list ~ kw_as ~ dims? ~ ident ~ semi? }`
     pub(super) fn unit_decl(&mut self) -> Option<UnitDecl> {
         let start = self.pos;
-        let (names, dims) = self.decl_head(true)?;
+        let (names, dims) = self.decl_head()?;
         let model = self.ident()?;
         self.skip();
         let _ = self.punct(b";");
@@ -364,9 +370,21 @@ impl Parser<'_> {
 
     // ------------------------------------------------------------ statements
 
+    /// `spec` can start at `at`. `SAMPLE` and `CONTROL` are names here only as a path followed
+    /// by `:=` (in a controller's `OPTIONS` they may also start the next item, where pest's
+    /// `assign_spec` fails and it backtracks).
     pub(super) fn starts_spec(&self, at: usize) -> bool {
-        self.word_at(at)
-            .is_some_and(|(w, _)| w.is_name() || w == Word::Within)
+        match self.word_at(at) {
+            Some((Word::Sample | Word::Control, _)) => self.path_then_assign(at),
+            Some((w, _)) => w.is_name() || w == Word::Within,
+            None => false,
+        }
+    }
+
+    /// A path at `at` followed by `:=` (a lookahead: the position does not move).
+    fn path_then_assign(&self, at: usize) -> bool {
+        let mut probe = Parser { pos: at, ..*self };
+        probe.path().is_some() && probe.bytes[probe.next_token()..].starts_with(b":=")
     }
 
     /// `spec = { assign_spec | within_spec }`

@@ -112,6 +112,9 @@ impl Word {
                 | Word::Inputs
                 | Word::Outputs
                 | Word::File
+                | Word::Sample
+                | Word::Control
+                | Word::Product
         )
     }
 }

@@ -159,6 +159,8 @@ impl Recorder {
 struct Drive<'r> {
     t_end: f64,
     max_step: Option<f64>,
+    /// Step budget of this advance ([`SimulationOptions::max_steps`]).
+    max_steps: usize,
     check_bounds: bool,
     rtol: f64,
     atol: f64,
@@ -526,6 +528,10 @@ where
     'd: 'a,
 {
     let growth = *solver.config().as_base_ref().maximum_timestep_growth;
+    // diffsol counts its step budget over the solver's life (the whole run): the budget of
+    // this advance starts from the steps taken so far.
+    let taken = solver.get_statistics().number_of_steps;
+    *solver.config_mut().as_base_mut().maximum_number_timesteps = taken.saturating_add(d.max_steps);
     let r = drive_steps(solver, problem, d, growth);
     *solver.config_mut().as_base_mut().maximum_timestep_growth = growth;
     r
@@ -544,6 +550,11 @@ where
     *solver.config_mut().as_base_mut().maximum_timestep_growth = if spans { 1.0 } else { growth };
 }
 
+/// Relative distance below which a `max_step` segment end is merged with the advance's end
+/// (diffsol treats stop times within `100 ε (|t| + |h|)` of the state as reached; 1e-12 leaves
+/// a wide margin and lengthens the last segment by a negligible fraction of `max_step`).
+const SEGMENT_ROUNDOFF: f64 = 1e-12;
+
 /// [`drive`]'s stepping loop; `growth` is the solver's own step-growth limit.
 fn drive_steps<'a, 'd, M, S>(
     solver: &mut S,
@@ -558,9 +569,11 @@ where
 {
     let eqn = problem.eqn();
     let n = d.y.len();
+    // A segment that would end within rounding of `t_end` ends at it: the next stop would
+    // otherwise lie within diffsol's time roundoff of the state and be refused.
     let segment_end = |t: f64| match d.max_step {
-        Some(h) => (t + h).min(d.t_end),
-        None => d.t_end,
+        Some(h) if t + h < d.t_end - SEGMENT_ROUNDOFF * (d.t_end.abs() + h) => t + h,
+        _ => d.t_end,
     };
     let mut stop = segment_end(solver.state().t);
     solver
@@ -861,6 +874,7 @@ impl<'d> Simulator<'d> {
         let d = Drive {
             t_end,
             max_step: self.options.max_step,
+            max_steps: self.options.max_steps,
             check_bounds: self.options.check_bounds,
             rtol: self.options.rtol,
             atol: self.options.atol,
@@ -1106,6 +1120,79 @@ mod tests {
             worst < 1e-5,
             "error {worst:e} against the analytic solution"
         );
+    }
+
+    /// `MaxStep` segments that add up to the sample end within rounding of it (0.001 × 20
+    /// from t = 1.0 gives 1.0199999999999998 before the stop at 1.02) merge with the advance's
+    /// end instead of asking diffsol for a stop within its time roundoff (which it refuses).
+    #[test]
+    fn max_step_segments_meet_the_sample_end() {
+        for method in [Method::Esdirk34, Method::TrBdf2, Method::Bdf] {
+            let options = SimulationOptions {
+                method,
+                max_step: Some(0.001),
+                ..SimulationOptions::default()
+            };
+            let (x0, u) = (0.2, 1.0);
+            let mut sim = Simulator::new(
+                &Lag,
+                0.0,
+                &[x0, 2.0 * x0 + u],
+                &[u],
+                &InitSpec::fixed(1),
+                None,
+                options,
+            )
+            .expect("initialises");
+            for i in 0..100 {
+                let t = (i + 1) as f64 * SAMPLE;
+                sim.advance_to(t)
+                    .unwrap_or_else(|e| panic!("{method:?}: sample {i} to t = {t}: {e}"));
+            }
+            let t = 100.0 * SAMPLE;
+            let x = u / K + (x0 - u / K) * (-K * t).exp();
+            let y = sim.state();
+            assert!((y[0] - x).abs() < 1e-6, "{method:?}: {} vs {x}", y[0]);
+            // At least 20 steps per sample: the segments bound the step.
+            assert!(sim.statistics().steps >= 2000, "{method:?}");
+        }
+    }
+
+    /// `max_steps` is a budget per advance, not per simulator: 40 samples of 20 steps each
+    /// (800 in all) pass a budget of 50, one advance that needs 100 steps does not.
+    #[test]
+    fn step_budget_is_per_advance() {
+        for method in [Method::Esdirk34, Method::Bdf] {
+            let options = SimulationOptions {
+                method,
+                max_step: Some(0.001),
+                max_steps: 50,
+                ..SimulationOptions::default()
+            };
+            let mut sim = Simulator::new(
+                &Lag,
+                0.0,
+                &[0.2, 1.4],
+                &[1.0],
+                &InitSpec::fixed(1),
+                None,
+                options,
+            )
+            .expect("initialises");
+            for i in 0..40 {
+                sim.advance_to((i + 1) as f64 * SAMPLE)
+                    .unwrap_or_else(|e| panic!("{method:?}: sample {i}: {e}"));
+            }
+            assert!(sim.statistics().steps >= 800, "{method:?}");
+            let t = sim.time();
+            let e = sim
+                .advance_to(t + 0.1)
+                .expect_err("100 steps exceed the budget");
+            assert!(
+                matches!(e, SimError::StepFailed { .. }) && e.to_string().contains("50"),
+                "{method:?}: {e}"
+            );
+        }
     }
 
     /// The cap lasts for the step that spans the advance only: after 20 one-step samples a long

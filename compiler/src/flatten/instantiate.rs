@@ -5,13 +5,14 @@ use super::Flattener;
 use super::codes;
 use super::lower::{Ctx, Mode};
 use super::scope::{InstanceData, Member, Override, Shaped, element_name};
+use super::topology::InletArray;
 use crate::expr::{ParamId, VarId};
 use crate::flat::{FlatInstance, FlatParam, FlatVar, ValueTarget};
 use crate::resolve::{codes as rcodes, undefined};
 use gmpc_lang::Span;
 use gmpc_lang::ast::{
-    Attr, AttrKind, Expr, Model, ModelSection, ParamDecl, ParamKind, PortDirection, Spec, SpecKind,
-    UnitDecl, VarDecl,
+    Attr, AttrKind, Expr, Model, ModelSection, ParamDecl, ParamKind, PortDecl, PortDirection, Spec,
+    SpecKind, UnitDecl, VarDecl,
 };
 use indexmap::IndexMap;
 
@@ -60,7 +61,7 @@ impl<'a> Flattener<'a> {
                     ModelSection::Port(s) => {
                         for decl in &s.items {
                             for port_name in &decl.names {
-                                self.declare_port(id, port_name, decl.direction, &decl.port_type);
+                                self.declare_port(id, port_name, decl);
                             }
                         }
                     }
@@ -418,13 +419,10 @@ impl<'a> Flattener<'a> {
         Some(Shaped { dims, first })
     }
 
-    fn declare_port(
-        &mut self,
-        id: u32,
-        name: &'a gmpc_lang::ast::Ident,
-        direction: PortDirection,
-        port_type: &'a gmpc_lang::ast::Ident,
-    ) {
+    /// Declares port `name` of `decl` (one port, or an array of them) in instance `id`: the
+    /// members of every port become variables of the instance (`M.In(2).F`).
+    fn declare_port(&mut self, id: u32, name: &'a gmpc_lang::ast::Ident, decl: &'a PortDecl) {
+        let port_type = &decl.port_type;
         let Some(pt) = self.decls.port_types.get(port_type.name.as_str()).copied() else {
             let d = undefined(
                 "port type",
@@ -435,25 +433,44 @@ impl<'a> Flattener<'a> {
             self.push(d);
             return;
         };
+        let Some(dims) = self.dims(id, decl.dims.as_ref()) else {
+            return;
+        };
         let full = self.instances[id as usize].child_name(&name.name);
-        let mut members = IndexMap::new();
+        let n: usize = dims.iter().product();
+        let mut elements = Vec::with_capacity(n);
         let mut count = 0u32;
-        for decl in &pt.members {
-            for m in &decl.names {
-                let member_full = format!("{full}.{}", m.name);
-                if let Some(shaped) = self.new_vars(id, &member_full, decl, m.span) {
-                    count += shaped.dims.iter().product::<usize>() as u32;
-                    members.insert(m.name.clone(), shaped);
+        for k in 0..n {
+            let port = element_name(&full, &dims, k);
+            let mut members = IndexMap::new();
+            for member in &pt.members {
+                for m in &member.names {
+                    let member_full = format!("{port}.{}", m.name);
+                    if let Some(shaped) = self.new_vars(id, &member_full, member, m.span) {
+                        count += shaped.dims.iter().product::<usize>() as u32;
+                        members.insert(m.name.clone(), shaped);
+                    }
                 }
             }
+            elements.push(members);
         }
-        if direction == PortDirection::Inlet {
+        if decl.direction == PortDirection::Inlet {
             self.flat_instances[id as usize].inlet_members += count;
+            if !dims.is_empty() {
+                self.inlet_arrays.push(InletArray {
+                    name: full,
+                    member: name.name.clone(),
+                    dims: dims.clone(),
+                    instance: id,
+                    span: name.span,
+                });
+            }
         }
         let member = Member::Port {
-            direction,
+            direction: decl.direction,
             port_type: pt.name.name.clone(),
-            members: std::rc::Rc::new(members),
+            dims,
+            elements: elements.into(),
             span: name.span,
         };
         self.declare(id, &name.name, member, name.span);

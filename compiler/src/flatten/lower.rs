@@ -209,7 +209,7 @@ impl<'a> Flattener<'a> {
                 let elems = ids.iter().map(|&v| self.arena.var(v)).collect();
                 Some(shaped(dims, elems))
             }
-            Target::Port { .. } | Target::Instance(_) => {
+            Target::Port | Target::Instance(_) => {
                 self.error(
                     rcodes::WRONG_KIND,
                     e.span,

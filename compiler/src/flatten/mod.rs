@@ -9,13 +9,16 @@
 //!    PROCESS over enclosing model over own model — wins; values are evaluated when used);
 //! 2. PARAMETERs are bound (override, else DEFAULT), REAL ones become symbolic parameters,
 //!    INTEGER and LOGICAL ones constants (they are structural: array sizes, FOR ranges, IF);
-//! 3. VARIABLEs and PORT members become scalar flat variables (`P.R101.T`, `Drum.x(3)`);
+//! 3. VARIABLEs and PORT members become scalar flat variables (`P.R101.T`, `Drum.x(3)`, the
+//!    members of every port of a port array: `M.In(2).F`);
 //! 4. UNITs are instantiated recursively (arrays element by element);
 //! 5. EQUATIONs are lowered: FOR unrolled, SIGMA/PRODUCT reduced (also over the units of a
 //!    unit array, `SIGMA(T.q)`), WITHIN rescoped, IF kept as
 //!    switched residuals (`Select`) with equal branch counts;
 //! 6. TOPOLOGY connections become member-wise equalities after direction and type checks
-//!    (FOR loops unrolled, connections over whole unit arrays element by element, [`topology`]).
+//!    (FOR loops unrolled, connections over whole unit and port arrays element by element,
+//!    [`topology`]); at the end, every element of an INLET port array must be connected or
+//!    ASSIGNed (`E127`).
 //!
 //! Then the PROCESS sections (ASSIGN, PRESET, INITIAL, SOLUTIONPARAMETERS, CONTROLLER, SCHEDULE)
 //! are resolved to flat ids ([`process`]). Errors are collected (many per run) as `E1xx`
@@ -87,6 +90,8 @@ pub mod codes {
     pub const UNKNOWN_CONTROLLER: Code = Code("E125");
     /// An ASSIGNed value outside the LOWER/UPPER bounds of its variable's type.
     pub const ASSIGN_OUT_OF_BOUNDS: Code = Code("E126");
+    /// An element of an INLET port array neither connected nor ASSIGNed.
+    pub const OPEN_INLET_ELEMENT: Code = Code("E127");
 
     /// Every E1xx code with a one-line description, for documentation and tidy tests.
     pub const ALL: &[(Code, &str)] = &[
@@ -131,6 +136,10 @@ pub mod codes {
         (
             ASSIGN_OUT_OF_BOUNDS,
             "ASSIGNed value outside the variable's bounds",
+        ),
+        (
+            OPEN_INLET_ELEMENT,
+            "inlet of a port array neither connected nor ASSIGNed",
         ),
         (
             super::dimensions::BAD_UNIT,
@@ -209,6 +218,8 @@ pub(crate) struct Flattener<'a> {
     instances: Vec<InstanceData>,
     overrides: HashMap<String, Override<'a>>,
     connected: HashMap<String, gmpc_lang::Span>,
+    /// The INLET port arrays declared, for the unconnected-element check at the end.
+    inlet_arrays: Vec<topology::InletArray>,
     chains: HashMap<usize, Vec<&'a Model>>,
     initial: Initial,
     procedure: Procedure,
@@ -233,6 +244,7 @@ impl<'a> Flattener<'a> {
             instances: Vec::new(),
             overrides: HashMap::new(),
             connected: HashMap::new(),
+            inlet_arrays: Vec::new(),
             chains: HashMap::new(),
             initial: Initial::None,
             procedure: Procedure::default(),
@@ -299,6 +311,7 @@ impl<'a> Flattener<'a> {
     }
 
     fn finish(mut self, proc_ast: &Process) -> Result<FlatModel, Vec<Diagnostic>> {
+        self.check_inlet_arrays();
         self.report_unused_sets();
         if self.diags.iter().any(Diagnostic::is_error) {
             self.diags

@@ -1,5 +1,6 @@
 //! Paths through a unit array without an index (`T.q` for `T AS ARRAY(3) OF Tank`) inside a
-//! reduction: `SIGMA(T.q)` is `T(1).q + T(2).q + T(3).q`.
+//! reduction: `SIGMA(T.q)` is `T(1).q + T(2).q + T(3).q`; the same for a port array (`In.F` for
+//! `In AS ARRAY(3) OF INLET Stream`: `SIGMA(In.F)` is `In(1).F + In(2).F + In(3).F`).
 //!
 //! Why here, in path resolution: a path that fans out over the units of an array resolves to the
 //! same kind of target as an array member (variables, parameters, structural constants), with the
@@ -17,7 +18,7 @@
 
 use super::Flattener;
 use super::codes;
-use super::scope::Target;
+use super::scope::{PortMembers, Target};
 use crate::expr::{ParamId, VarId};
 use crate::resolve::codes as rcodes;
 use gmpc_lang::Diagnostic;
@@ -63,7 +64,7 @@ impl<'a> Flattener<'a> {
                 Target::Params { dims, ids, values } => (dims, Stack::Params(ids, values)),
                 Target::Consts { dims, values } => (dims, Stack::Consts(values)),
                 Target::Const(v) => (Vec::new(), Stack::Consts(vec![v])),
-                Target::Port { .. } | Target::Instance(_) => {
+                Target::Port | Target::Instance(_) => {
                     self.push(
                         Diagnostic::error(
                             rcodes::WRONG_KIND,
@@ -136,6 +137,49 @@ impl<'a> Flattener<'a> {
         })
     }
 
+    /// Resolves the member after segment `k` (a port array without an index, `In.F`) in every
+    /// port of the array and stacks the results, the port dimensions first (`E114` outside a
+    /// reduction, as for unit arrays).
+    pub(super) fn over_ports(
+        &mut self,
+        ctx: &super::lower::Ctx<'_>,
+        path: &Path,
+        k: usize,
+        dims: &[usize],
+        elements: &[PortMembers],
+    ) -> Option<Target> {
+        let seg = &path.segments[k];
+        let name = &seg.name.name;
+        if self.reductions == 0 {
+            self.push(
+                Diagnostic::error(
+                    codes::BAD_INDEX,
+                    seg.span,
+                    format!("port array `{name}` needs an index"),
+                )
+                .with_label(format!("`{name}` is an array of {} ports", units(dims)))
+                .with_hint(index_hint(path, k, dims, "port")),
+            );
+            return None;
+        }
+        let mut ids = Vec::new();
+        let mut member_dims = Vec::new();
+        for members in elements {
+            // The ports of one array share a PORT_TYPE: every member has one shape in all.
+            let Target::Vars { dims, ids: these } = self.port_member(ctx, path, k, members)? else {
+                return None;
+            };
+            member_dims = dims;
+            ids.extend(these);
+        }
+        let mut all_dims = dims.to_vec();
+        all_dims.extend(member_dims);
+        Some(Target::Vars {
+            dims: all_dims,
+            ids,
+        })
+    }
+
     /// Diagnoses a unit array without an index outside a reduction (`E114`) or as the value
     /// itself (`E105`); `true` when refused.
     fn refuse_over_units(&mut self, path: &Path, k: usize, dims: &[usize]) -> bool {
@@ -149,7 +193,7 @@ impl<'a> Flattener<'a> {
                     format!("unit array `{name}` needs an index"),
                 )
                 .with_label(format!("`{name}` is an array of {} units", units(dims)))
-                .with_hint(index_hint(path, k, dims)),
+                .with_hint(index_hint(path, k, dims, "unit")),
             );
             return true;
         }
@@ -239,15 +283,16 @@ pub(super) fn path_text(path: &Path, k: usize, k_indices: Option<&str>) -> Strin
     parts.join(".")
 }
 
-/// The hint of `E114` for `T.q`: index one unit, or reduce over all of them.
-fn index_hint(path: &Path, k: usize, dims: &[usize]) -> String {
+/// The hint of `E114` for `T.q` (`what` = "unit") or `In.F` ("port"): index one, or reduce
+/// over all of them.
+fn index_hint(path: &Path, k: usize, dims: &[usize], what: &str) -> String {
     let ones = vec!["1"; dims.len()].join(", ");
     let indexed = path_text(path, k, Some(&ones));
     if k + 1 == path.segments.len() {
-        return format!("index one unit, e.g. `{indexed}`");
+        return format!("index one {what}, e.g. `{indexed}`");
     }
     let whole = path_text(path, k, None);
     format!(
-        "index one unit, e.g. `{indexed}`, or reduce over all units: `SIGMA({whole})` or `PRODUCT({whole})`"
+        "index one {what}, e.g. `{indexed}`, or reduce over all {what}s: `SIGMA({whole})` or `PRODUCT({whole})`"
     )
 }

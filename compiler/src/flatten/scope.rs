@@ -18,6 +18,9 @@ use gmpc_lang::ast::{Expr, Path, PathSegment, PortDirection};
 use indexmap::IndexMap;
 use std::rc::Rc;
 
+/// The member variables of one port, by member name in declaration order.
+pub(crate) type PortMembers = IndexMap<String, Shaped<VarId>>;
+
 /// A block of consecutive ids with an array shape (empty `dims`: a scalar).
 #[derive(Clone, Debug)]
 pub(crate) struct Shaped<T> {
@@ -36,11 +39,14 @@ pub(crate) enum Member {
     },
     /// A variable (array elements have consecutive ids).
     Var(Shaped<VarId>),
-    /// A port: its members are variables of the owning instance.
+    /// A port, or an array of ports (`dims` not empty): the members of each port are variables
+    /// of the owning instance.
     Port {
         direction: PortDirection,
         port_type: String,
-        members: Rc<IndexMap<String, Shaped<VarId>>>,
+        dims: Vec<usize>,
+        /// The members of each port, row-major (one entry for a single port).
+        elements: Rc<[PortMembers]>,
         span: Span,
     },
     /// A unit: the child instances, row-major.
@@ -106,8 +112,8 @@ pub(crate) enum Target {
     Vars { dims: Vec<usize>, ids: Vec<VarId> },
     /// Structural parameter array (INTEGER/LOGICAL).
     Consts { dims: Vec<usize>, values: Vec<f64> },
-    /// A port of an instance.
-    Port { instance: u32, name: String },
+    /// A port of an instance (or all ports of a port array without an index): not a value.
+    Port,
     /// A unit instance.
     Instance(u32),
 }
@@ -183,33 +189,21 @@ impl<'a> Flattener<'a> {
                     instance = chosen;
                     k += 1;
                 }
-                Member::Port { members, .. } => {
-                    if !seg.indices.is_empty() {
-                        self.error(codes::BAD_INDEX, seg.span, "a port takes no index");
-                        return None;
-                    }
+                Member::Port {
+                    dims,
+                    elements,
+                    span,
+                    direction,
+                    ..
+                } => {
+                    let offset = self.port_element(ctx, seg, &dims, span, direction)?;
                     if last {
-                        return Some(Target::Port {
-                            instance,
-                            name: seg.name.name.clone(),
-                        });
+                        return Some(Target::Port);
                     }
-                    let mseg = &path.segments[k + 1];
-                    let Some(shaped) = members.get(&mseg.name.name) else {
-                        self.push(undefined(
-                            "port member",
-                            &mseg.name.name,
-                            mseg.name.span,
-                            members.keys().map(String::as_str),
-                        ));
-                        return None;
+                    return match offset {
+                        Some(o) => self.port_member(ctx, path, k, &elements[o]),
+                        None => self.over_ports(ctx, path, k, &dims, &elements),
                     };
-                    self.no_more_segments(path, k + 1, "port member")?;
-                    let (dims, ids) = self.elements(ctx, mseg, &shaped.dims, shaped.first.0)?;
-                    return Some(Target::Vars {
-                        dims,
-                        ids: ids.into_iter().map(VarId).collect(),
-                    });
                 }
                 Member::Var(shaped) => {
                     self.no_more_segments(path, k, "variable")?;
@@ -230,6 +224,69 @@ impl<'a> Flattener<'a> {
             }
         }
         None
+    }
+
+    /// The element of a port (array) that segment `seg` selects: `Some(offset)` (0 for a
+    /// single port), or `None` for a port array without an index. `E114` for an index on a
+    /// single port, a wrong number of indices or one out of range.
+    pub(super) fn port_element(
+        &mut self,
+        ctx: &Ctx<'_>,
+        seg: &PathSegment,
+        dims: &[usize],
+        declared: Span,
+        direction: PortDirection,
+    ) -> Option<Option<usize>> {
+        if dims.is_empty() && !seg.indices.is_empty() {
+            let direction = match direction {
+                PortDirection::Inlet => "INLET",
+                PortDirection::Outlet => "OUTLET",
+            };
+            let name = &seg.name.name;
+            self.push(
+                gmpc_lang::Diagnostic::error(
+                    codes::BAD_INDEX,
+                    seg.span,
+                    format!("port `{name}` is not an array and takes no index"),
+                )
+                .with_label("an index on a single port")
+                .with_secondary(declared, "declared as one port")
+                .with_hint(format!(
+                    "write `{name}.<member>`, or declare an array of ports: `{name} AS ARRAY(N) OF {direction} <PortType>`"
+                )),
+            );
+            return None;
+        }
+        match self.select(ctx, seg, dims)? {
+            None if dims.is_empty() => Some(Some(0)),
+            chosen => Some(chosen),
+        }
+    }
+
+    /// The member after segment `k` (a port) of `path`, in the port's `members`.
+    pub(super) fn port_member(
+        &mut self,
+        ctx: &Ctx<'_>,
+        path: &Path,
+        k: usize,
+        members: &PortMembers,
+    ) -> Option<Target> {
+        let mseg = &path.segments[k + 1];
+        let Some(shaped) = members.get(&mseg.name.name) else {
+            self.push(undefined(
+                "port member",
+                &mseg.name.name,
+                mseg.name.span,
+                members.keys().map(String::as_str),
+            ));
+            return None;
+        };
+        self.no_more_segments(path, k + 1, "port member")?;
+        let (dims, ids) = self.elements(ctx, mseg, &shaped.dims, shaped.first.0)?;
+        Some(Target::Vars {
+            dims,
+            ids: ids.into_iter().map(VarId).collect(),
+        })
     }
 
     fn param_target(

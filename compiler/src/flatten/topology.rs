@@ -15,7 +15,7 @@
 use super::Flattener;
 use super::codes;
 use super::lower::{Ctx, Mode};
-use super::scope::{Member, Target};
+use super::scope::{Member, PortMembers, element_name};
 use crate::expr::VarId;
 use crate::flat::{EqOrigin, FlatEq};
 use crate::resolve::codes as rcodes;
@@ -38,6 +38,20 @@ struct PortEnd {
 struct PortEnds {
     dims: Vec<usize>,
     ends: Vec<PortEnd>,
+}
+
+/// A declared array of INLET ports, checked for unconnected elements at the end.
+#[derive(Debug)]
+pub(crate) struct InletArray {
+    /// Full name of the array (`F.M.In`).
+    pub name: String,
+    /// Its name in the owning instance (`In`).
+    pub member: String,
+    pub dims: Vec<usize>,
+    /// The instance that owns it.
+    pub instance: u32,
+    /// The port's name in its declaration.
+    pub span: Span,
 }
 
 impl<'a> Flattener<'a> {
@@ -186,8 +200,8 @@ impl<'a> Flattener<'a> {
     /// `E108`: the two sides of a connection name different numbers (or shapes) of ports.
     fn shape_mismatch(&mut self, c: &Connection, from: &[usize], to: &[usize]) {
         let hint = if from.is_empty() || to.is_empty() {
-            "a connection joins one OUTLET to one INLET: index one unit (e.g. `T(1).Out`), or use \
-             a Mixer or Splitter model to join or split streams"
+            "a connection joins one OUTLET to one INLET: index one unit or port (e.g. `T(1).Out`, \
+             `M.In(1)`), or use a Mixer or Splitter model to join or split streams"
                 .to_owned()
         } else {
             "connect the matching parts in a FOR loop, e.g. `FOR i := 1 TO 3 DO A(i).Out -> \
@@ -206,7 +220,7 @@ impl<'a> Flattener<'a> {
                     ports(to)
                 ),
             )
-            .with_label("a connection over unit arrays joins the ports element by element")
+            .with_label("a connection over unit or port arrays joins the ports element by element")
             .with_secondary(c.from.span, ports(from))
             .with_secondary(c.to.span, ports(to))
             .with_hint(hint),
@@ -214,18 +228,10 @@ impl<'a> Flattener<'a> {
     }
 
     /// The ports `path` names in `ctx`: a unit array without an index stands for all of its
-    /// units; the last segment must be a port.
+    /// units, a port array without an index for all of its ports; the last segment must be a
+    /// port.
     fn port_ends(&mut self, ctx: &Ctx<'_>, path: &Path) -> Option<PortEnds> {
         let n = path.segments.len();
-        if n == 1 {
-            // A loop index or a member of this instance, as in any other path.
-            let target = self.resolve(ctx, path)?;
-            let end = self.port_end(path, target)?;
-            return Some(PortEnds {
-                dims: Vec::new(),
-                ends: vec![end],
-            });
-        }
         let mut frontier = vec![ctx.scope];
         let mut dims = Vec::new();
         for k in 0..n - 1 {
@@ -234,11 +240,66 @@ impl<'a> Flattener<'a> {
             frontier = next;
         }
         let mut ends = Vec::with_capacity(frontier.len());
+        let mut port_dims: Option<Vec<usize>> = None;
         for instance in frontier {
-            let target = self.resolve_from(ctx, path, n - 1, instance)?;
-            ends.push(self.port_end(path, target)?);
+            let (these_dims, these) = self.ports_at(ctx, path, instance)?;
+            if let Some(first) = port_dims.as_ref().filter(|d| **d != these_dims) {
+                let first = first.clone();
+                self.ragged_ports(path, n - 1, &first, &these_dims);
+                return None;
+            }
+            port_dims = Some(these_dims);
+            ends.extend(these);
         }
+        dims.extend(port_dims.unwrap_or_default());
         Some(PortEnds { dims, ends })
+    }
+
+    /// The port(s) the last segment of `path` names in `instance`: one port (no dimensions),
+    /// an element of a port array, or all elements of one without an index.
+    fn ports_at(
+        &mut self,
+        ctx: &Ctx<'_>,
+        path: &Path,
+        instance: u32,
+    ) -> Option<(Vec<usize>, Vec<PortEnd>)> {
+        let k = path.segments.len() - 1;
+        let seg = &path.segments[k];
+        let data = &self.instances[instance as usize];
+        let member = data.members.get(&seg.name.name).map(|(m, _)| m.clone());
+        let local_index = k == 0 && ctx.loops.iter().any(|(n, _)| *n == seg.name.name);
+        let Some(Member::Port {
+            direction,
+            port_type,
+            dims,
+            elements,
+            span,
+        }) = member.filter(|_| !local_index)
+        else {
+            // Not a port: the path resolution names the problem (undefined, a loop index, a
+            // variable, a unit, …).
+            let target = if k == 0 {
+                self.resolve(ctx, path)
+            } else {
+                self.resolve_from(ctx, path, k, instance)
+            };
+            if target.is_some() {
+                self.not_a_port(path);
+            }
+            return None;
+        };
+        let base = self.instances[instance as usize].child_name(&seg.name.name);
+        let end = |offset: usize| PortEnd {
+            key: element_name(&base, &dims, offset),
+            direction,
+            port_type: port_type.clone(),
+            vars: port_vars(&elements[offset]),
+            declared: span,
+        };
+        Some(match self.port_element(ctx, seg, &dims, span, direction)? {
+            Some(offset) => (Vec::new(), vec![end(offset)]),
+            None => (dims.clone(), (0..elements.len()).map(end).collect()),
+        })
     }
 
     /// The units that segment `k` of `path` names in each instance of `frontier` (all of an
@@ -261,8 +322,8 @@ impl<'a> Flattener<'a> {
             let Some(Member::Unit { dims, instances }) = member else {
                 // Not a unit: the path resolution names the problem (undefined, a variable
                 // with members, …); a port member is a value, not a port.
-                if let Some(target) = self.resolve_from(ctx, path, k, instance) {
-                    self.port_end(path, target);
+                if self.resolve_from(ctx, path, k, instance).is_some() {
+                    self.not_a_port(path);
                 }
                 return None;
             };
@@ -307,43 +368,93 @@ impl<'a> Flattener<'a> {
         );
     }
 
-    /// The port a resolved path names, or `E105` when it names something else.
-    fn port_end(&mut self, path: &Path, target: Target) -> Option<PortEnd> {
-        if let Target::Port { instance, name } = target {
-            let data = &self.instances[instance as usize];
-            if let Some((
-                Member::Port {
-                    direction,
-                    port_type,
-                    members,
-                    span,
-                },
-                _,
-            )) = data.members.get(&name)
-            {
-                let vars = members
-                    .values()
-                    .flat_map(|s| {
-                        let n: usize = s.dims.iter().product();
-                        (0..n as u32).map(move |k| VarId(s.first.0 + k))
-                    })
-                    .collect();
-                return Some(PortEnd {
-                    key: data.child_name(&name),
-                    direction: *direction,
-                    port_type: port_type.clone(),
-                    vars,
-                    declared: *span,
-                });
-            }
-        }
+    /// `E105`: a connection end that names something other than a port.
+    fn not_a_port(&mut self, path: &Path) {
         self.error(
             rcodes::WRONG_KIND,
             path.span,
             format!("`{}` is not a port", written(path)),
         );
-        None
     }
+
+    /// `E127` for every element of an INLET port array that is neither connected nor has all
+    /// of its members ASSIGNed (one diagnostic per array, naming the elements). Run after the
+    /// PROCESS sections, and only on a model without errors (a failed connection would leave
+    /// its ports unconnected).
+    pub(crate) fn check_inlet_arrays(&mut self) {
+        if self.diags.iter().any(gmpc_lang::Diagnostic::is_error) {
+            return;
+        }
+        let arrays = std::mem::take(&mut self.inlet_arrays);
+        let assigned: std::collections::HashSet<VarId> =
+            self.assigned.iter().map(|s| s.var).collect();
+        for array in &arrays {
+            let Some((Member::Port { elements, .. }, _)) = self.instances[array.instance as usize]
+                .members
+                .get(&array.member)
+            else {
+                continue;
+            };
+            let open: Vec<String> = elements
+                .iter()
+                .enumerate()
+                .filter_map(|(k, members)| {
+                    let key = element_name(&array.name, &array.dims, k);
+                    let specified = port_vars(members).iter().all(|v| assigned.contains(v));
+                    (!self.connected.contains_key(&key) && !specified).then_some(key)
+                })
+                .collect();
+            if let Some(first) = open.first() {
+                // As the TOPOLOGY of the enclosing model writes it (`M.In(3)`, not `F.M.In(3)`).
+                let parent = self.flat_instances[array.instance as usize].parent;
+                let prefix = parent.map_or(String::new(), |p| {
+                    format!("{}.", self.instances[p as usize].name)
+                });
+                let local = first.strip_prefix(&prefix).unwrap_or(first).to_owned();
+                let d = self.open_inlets(array, &open, &local);
+                self.push(d);
+            }
+        }
+        self.inlet_arrays = arrays;
+    }
+
+    fn open_inlets(&self, array: &InletArray, open: &[String], first: &str) -> Diagnostic {
+        let listed = if open.len() > 4 {
+            format!("{}, … ({} in all)", open[..3].join(", "), open.len())
+        } else {
+            open.join(", ")
+        };
+        let total: usize = array.dims.iter().product();
+        Diagnostic::error(
+            codes::OPEN_INLET_ELEMENT,
+            array.span,
+            format!(
+                "{} of {total} inlet(s) of `{}` not connected: {listed}",
+                open.len(),
+                array.name
+            ),
+        )
+        .with_label("an inlet of this port array is neither connected nor specified")
+        .with_secondary(
+            self.flat_instances[array.instance as usize].span,
+            "in this unit",
+        )
+        .with_hint(format!(
+            "connect it in the TOPOLOGY that uses the unit (e.g. `… .Out -> {first} ;`), ASSIGN \
+             all of its members in the PROCESS, or give the array fewer elements"
+        ))
+    }
+}
+
+/// The member variables of one port, in declaration order (array members element by element).
+fn port_vars(members: &PortMembers) -> Vec<VarId> {
+    members
+        .values()
+        .flat_map(|s| {
+            let n: usize = s.dims.iter().product();
+            (0..n as u32).map(move |k| VarId(s.first.0 + k))
+        })
+        .collect()
 }
 
 /// `path` as written, indices included (`T(i + 1).In`).

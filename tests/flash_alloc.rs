@@ -3,8 +3,11 @@
 //! hoisted as `gmpc simulate` hoists it, the 112-unknown drum block in the linearizer) is
 //! counted under an instrumented global allocator at every sample of a 3 s run (150 samples,
 //! both set-point changes). What the runner does between two samples (integration, the input
-//! restart, the trajectory rows) is counted and printed, not asserted: it is the integrator's
-//! business (`tests/control_alloc.rs` has the CSTR cases and the same split).
+//! restart, the trajectory rows) is asserted too, after a warm-up: one allocation per
+//! integrator step, diffsol's own (its SDIRK error norm clones the error vector to multiply it
+//! by the mass matrix, `sdirk.rs` of diffsol 0.19), plus the occasional growth of the row
+//! buffer, a task boundary or the first re-initialisation for a new set of moved inputs
+//! (`tests/control_alloc.rs` has the CSTR cases and the same split).
 //!
 //! One test in this file, so that no other test thread allocates while counting; a sample
 //! counts as allocating only when its count is non-zero in each of two runs (faer may allocate
@@ -72,6 +75,9 @@ fn run(text: &str) -> (Vec<usize>, Vec<usize>) {
     (inside, between)
 }
 
+/// Samples before the runner between samples is in its steady state.
+const WARM_UP: usize = 10;
+
 #[test]
 fn flash_slmpc_samples_after_the_first_do_not_allocate() {
     let text = source();
@@ -90,6 +96,24 @@ fn flash_slmpc_samples_after_the_first_do_not_allocate() {
     );
     assert!(runs[0].0[0] > 0, "the first sample builds the buffers");
     let between = &runs[0].1;
+    // After the warm-up (the step size grows to the sample, the partial re-initialisations are
+    // built): one step per sample and its one allocation in diffsol on most samples, a few
+    // samples of two steps or a row-buffer growth, the two set-point RESETs.
+    let warm = &between[WARM_UP..];
+    let one = warm.iter().filter(|&&b| b <= 1).count();
+    assert!(
+        10 * one >= 8 * warm.len(),
+        "{one} of {} samples after the warm-up allocate at most once between samples: {warm:?}",
+        warm.len()
+    );
+    let many: Vec<(usize, usize)> = (WARM_UP..between.len())
+        .filter(|&k| between[k] > 4)
+        .map(|k| (k, between[k]))
+        .collect();
+    assert!(
+        many.len() <= 2,
+        "samples (index, allocations) with more than 4 allocations between them and the one before: {many:?}"
+    );
     let per_sample = between.iter().sum::<usize>() as f64 / between.len() as f64;
     eprintln!(
         "flash SL-MPC: {n} samples; first sample {} allocations, later samples 0; the runner between samples (integration, input restart, rows): {per_sample:.1} allocations per sample on average (min {}, max {})",

@@ -301,19 +301,28 @@ fn add_statistics(stats: &mut Statistics, s: &diffsol::ode_solver::OdeSolverStat
 /// change writes the inputs through the problem's `RefCell` and the consistent `y`, `y'` into
 /// the live solver's state ([`LiveSolver::reset`]).
 macro_rules! diffsol_engine {
-    ($name:ident, $cell:ident, $mat:ty, $ls:ty) => {
+    ($name:ident, $cell:ident, $boxed:ident, $mat:ty, $ls:ty) => {
+        /// The solver kept in the engine's cell, borrowing its problem for `'q`.
+        type $boxed<'q> = Box<dyn LiveSolver<<$mat as diffsol::MatrixCommon>::V> + 'q>;
+
         self_cell::self_cell!(
             struct $cell<'d> {
                 owner: OdeSolverProblem<DaeEquations<'d, $mat>>,
                 #[covariant]
-                dependent: BoxedSolver,
+                dependent: $boxed,
             }
         );
 
-        impl<'a, 'd: 'a> LiveSolver for Bdf<'a, DaeEquations<'d, $mat>, $ls> {
-            fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError> {
+        impl<'a, 'd: 'a> LiveSolver<<$mat as diffsol::MatrixCommon>::V>
+            for Bdf<'a, DaeEquations<'d, $mat>, $ls>
+        {
+            fn advance(
+                &mut self,
+                d: Drive<'_>,
+                interp: &mut <$mat as diffsol::MatrixCommon>::V,
+            ) -> Result<(), SimError> {
                 let problem = self.problem();
-                drive(self, problem, d)
+                drive(self, problem, d, interp)
             }
             fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
                 let problem = self.problem();
@@ -342,10 +351,16 @@ macro_rules! diffsol_engine {
             }
         }
 
-        impl<'a, 'd: 'a> LiveSolver for Sdirk<'a, DaeEquations<'d, $mat>, $ls> {
-            fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError> {
+        impl<'a, 'd: 'a> LiveSolver<<$mat as diffsol::MatrixCommon>::V>
+            for Sdirk<'a, DaeEquations<'d, $mat>, $ls>
+        {
+            fn advance(
+                &mut self,
+                d: Drive<'_>,
+                interp: &mut <$mat as diffsol::MatrixCommon>::V,
+            ) -> Result<(), SimError> {
                 let problem = self.problem();
-                drive(self, problem, d)
+                drive(self, problem, d, interp)
             }
             fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
                 let problem = self.problem();
@@ -373,6 +388,9 @@ macro_rules! diffsol_engine {
             restarts: usize,
             /// A handle on the solver's linear solver (its factorisation count).
             linear_solver: $ls,
+            /// Scratch for the dense output (grid rows, step watches), kept for the run so
+            /// that an advance (an MPC sample) allocates nothing of its own.
+            interp: <$mat as diffsol::MatrixCommon>::V,
         }
 
         impl<'d> $name<'d> {
@@ -417,7 +435,7 @@ macro_rules! diffsol_engine {
                 let linear_solver = <$ls>::default();
                 let ls = linear_solver.share();
                 let method = options.method;
-                let cell = $cell::try_new(problem, |p| -> Result<BoxedSolver<'_>, SimError> {
+                let cell = $cell::try_new(problem, |p| -> Result<$boxed<'_>, SimError> {
                     Ok(match state {
                         SolverState::Bdf(st) => {
                             let s: Bdf<'_, _, $ls> = Bdf::new(p, st, ls).map_err(diffsol_error)?;
@@ -434,17 +452,26 @@ macro_rules! diffsol_engine {
                         }
                     })
                 })?;
+                let interp = {
+                    let problem = cell.borrow_owner();
+                    <<$mat as diffsol::MatrixCommon>::V as Vector>::zeros(
+                        problem.eqn.y0.len(),
+                        problem.context().clone(),
+                    )
+                };
                 Ok(Self {
                     cell,
                     restarts: 0,
                     linear_solver,
+                    interp,
                 })
             }
         }
 
         impl Engine for $name<'_> {
             fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError> {
-                self.cell.with_dependent_mut(|_, s| s.advance(d))
+                let interp = &mut self.interp;
+                self.cell.with_dependent_mut(|_, s| s.advance(d, interp))
             }
 
             fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
@@ -488,8 +515,9 @@ macro_rules! diffsol_engine {
 
 /// The face of one live diffsol solver that the engine drives (object-safe, so that the solver
 /// of either method can be kept in the same [`self_cell`]).
-trait LiveSolver {
-    fn advance(&mut self, d: Drive<'_>) -> Result<(), SimError>;
+trait LiveSolver<V> {
+    /// [`drive`] with `interp` as the dense-output scratch.
+    fn advance(&mut self, d: Drive<'_>, interp: &mut V) -> Result<(), SimError>;
     /// Replace inputs and state (consistent `y`, `y'`) at the current time.
     fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]);
     fn time(&self) -> f64;
@@ -497,13 +525,17 @@ trait LiveSolver {
     fn solver_statistics(&self) -> diffsol::ode_solver::OdeSolverStatistics;
 }
 
-/// The solver kept in an engine's cell, borrowing its problem for `'q`.
-type BoxedSolver<'q> = Box<dyn LiveSolver + 'q>;
-
-diffsol_engine!(DenseEngine, DenseCell, NalgebraMat<f64>, NalgebraLU<f64>);
+diffsol_engine!(
+    DenseEngine,
+    DenseCell,
+    DenseSolver,
+    NalgebraMat<f64>,
+    NalgebraLU<f64>
+);
 diffsol_engine!(
     SparseEngine,
     SparseCell,
+    SparseSolver,
     FaerSparseMat<f64>,
     BandedOrSparseLu
 );
@@ -521,6 +553,7 @@ fn drive<'a, 'd, M, S>(
     solver: &mut S,
     problem: &'a OdeSolverProblem<DaeEquations<'d, M>>,
     d: Drive<'_>,
+    interp: &mut M::V,
 ) -> Result<(), SimError>
 where
     M: Storage,
@@ -532,7 +565,7 @@ where
     // this advance starts from the steps taken so far.
     let taken = solver.get_statistics().number_of_steps;
     *solver.config_mut().as_base_mut().maximum_number_timesteps = taken.saturating_add(d.max_steps);
-    let r = drive_steps(solver, problem, d, growth);
+    let r = drive_steps(solver, problem, d, interp, growth);
     *solver.config_mut().as_base_mut().maximum_timestep_growth = growth;
     r
 }
@@ -560,6 +593,7 @@ fn drive_steps<'a, 'd, M, S>(
     solver: &mut S,
     problem: &'a OdeSolverProblem<DaeEquations<'d, M>>,
     mut d: Drive<'_>,
+    interp: &mut M::V,
     growth: f64,
 ) -> Result<(), SimError>
 where
@@ -581,7 +615,6 @@ where
         .map_err(|e| SimError::InvalidArgument {
             message: format!("cannot stop at t = {stop}: {e}"),
         })?;
-    let mut interp = <M::V as Vector>::zeros(n, problem.context().clone());
     eqn.counters.non_finite.set(None);
     let mut t_prev = solver.state().t;
     let t_start = t_prev;
@@ -599,11 +632,11 @@ where
                 break;
             }
             solver
-                .interpolate_inplace(tr, &mut interp)
+                .interpolate_inplace(tr, interp)
                 .map_err(|e| SimError::InvalidArgument {
                     message: format!("interpolation at t = {tr} failed: {e}"),
                 })?;
-            M::read(&interp, d.y);
+            M::read(interp, d.y);
             d.recorder.trajectory.push_parts(tr, &[d.y, d.inputs]);
             d.recorder.next_k += 1;
         }
@@ -635,11 +668,11 @@ where
         if let Some(watch) = &mut d.watch {
             let s = &*solver;
             let mut dense = |tau: f64, out: &mut [f64]| {
-                s.interpolate_inplace(tau, &mut interp)
+                s.interpolate_inplace(tau, interp)
                     .map_err(|e| SimError::InvalidArgument {
                         message: format!("interpolation at t = {tau} failed: {e}"),
                     })?;
-                M::read(&interp, out);
+                M::read(interp, out);
                 Ok(())
             };
             let mut step = AcceptedStep {

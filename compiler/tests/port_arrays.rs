@@ -267,15 +267,11 @@ fn an_inlet_left_open_is_e127_naming_the_elements_unless_assigned() {
 END";
     insta::assert_snapshot!(rendered(&source(MIXER, short, "")), @r"
     E127 at `In`: 2 of 5 inlet(s) of `F.M.In` not connected: F.M.In(1), F.M.In(5)
-      label: an inlet of this port array is neither connected nor specified
-      hint: connect it in the TOPOLOGY that uses the unit (e.g. `… .Out -> M.In(1) ;`), ASSIGN all of its members in the PROCESS, or give the array fewer elements
+      label: an inlet of this port array is neither connected nor ASSIGNed
+      hint: connect it in the TOPOLOGY that uses the unit (e.g. `… .Out -> M.In(1) ;`), ASSIGN its members in the PROCESS (a feed), or give the array fewer elements
     ");
-    // Its members ASSIGNed, an open inlet is a feed: only the other one is reported.
-    let text = source(
-        MIXER,
-        short,
-        "  ASSIGN F.M.In(1).F := 1 ; F.M.In(1).c(1) := 0.5 ; F.M.In(1).c(2) := 0.5 ;",
-    );
+    // A member ASSIGNed, an open inlet is a feed: only the other one is reported.
+    let text = source(MIXER, short, "  ASSIGN F.M.In(1).F := 1 ;");
     let found = errors(&text);
     assert_eq!(found.len(), 1, "{found:#?}");
     assert!(
@@ -381,4 +377,151 @@ END";
     ));
     assert_eq!(names(&whole), names(&by_loop));
     assert_same_residuals(&whole, &by_loop);
+}
+
+/// The stdlib Mixer (`stdlib/units.gpm`, a port array of `N` GasStream inlets) fed by a unit
+/// array of three feeds in one whole-array connection.
+const STDLIB_PLANT: &str = r#"
+USE "stdlib/units.gpm" ;
+MODEL Feed EXTENDS ComponentData
+  PORT Out AS OUTLET GasStream
+END
+MODEL Plant
+  UNIT
+    S AS ARRAY(3) OF Feed
+    M AS Mixer
+  SET M.N := 3 ;
+  TOPOLOGY
+    S.Out -> M.In ;
+END
+"#;
+
+/// The same flowsheet with the mixer written out for three scalar inlets.
+const STDLIB_PLANT_BY_HAND: &str = r#"
+USE "stdlib/units.gpm" ;
+MODEL Feed EXTENDS ComponentData
+  PORT Out AS OUTLET GasStream
+END
+MODEL Mixer3 EXTENDS ComponentData
+  PORT
+    In_1, In_2, In_3 AS INLET GasStream
+    Out AS OUTLET GasStream
+  EQUATION
+    Out.F = In_1.F + In_2.F + In_3.F ;
+    FOR i := 1 TO NC DO
+      Out.F * Out.z(i) = In_1.F * In_1.z(i) + In_2.F * In_2.z(i) + In_3.F * In_3.z(i) ;
+    END
+    Out.F * Out.h = In_1.F * In_1.h + In_2.F * In_2.h + In_3.F * In_3.h ;
+    Out.P = In_1.P ;
+    In_2.P = In_1.P ;
+    In_3.P = In_1.P ;
+END
+MODEL Plant
+  UNIT
+    S AS ARRAY(3) OF Feed
+    M AS Mixer3
+  TOPOLOGY
+    S(1).Out -> M.In_1 ; S(2).Out -> M.In_2 ; S(3).Out -> M.In_3 ;
+END
+"#;
+
+fn stdlib_flat(plant: &str, process: &str) -> FlatModel {
+    let text = format!("{plant}\nPROCESS P\n  UNIT F AS Plant\n{process}\nEND\n");
+    flatten(&Library::single("t.gpm", text), None).unwrap_or_else(|d| panic!("{d:#?}"))
+}
+
+#[test]
+fn the_stdlib_mixer_equals_a_mixer_written_out_and_closes_the_mass_balance() {
+    let mixer = stdlib_flat(STDLIB_PLANT, "");
+    let by_hand = stdlib_flat(STDLIB_PLANT_BY_HAND, "");
+    let expected: Vec<String> = names(&by_hand)
+        .iter()
+        .map(|n| {
+            (1..=3).fold(n.clone(), |n, k| {
+                n.replace(&format!("In_{k}"), &format!("In({k})"))
+            })
+        })
+        .collect();
+    assert_eq!(names(&mixer), expected);
+    assert_same_residuals(&mixer, &by_hand);
+
+    // Three feeds of 8 components: the outlet of the analytic balances.
+    let flows = [10.0, 25.0, 5.0];
+    let enthalpy = [-1200.0, -800.0, 300.0];
+    let mut z = [[0.0; 8]; 3];
+    for (k, zk) in z.iter_mut().enumerate() {
+        for (i, zi) in zk.iter_mut().enumerate() {
+            *zi = 1.0 + ((i * 7 + k * 3) % 5) as f64;
+        }
+        let sum: f64 = zk.iter().sum();
+        zk.iter_mut().for_each(|zi| *zi /= sum);
+    }
+    let total: f64 = flows.iter().sum();
+    let mut vars = vec![f64::NAN; mixer.vars.len()];
+    let mut set = |name: String, value: f64| {
+        let v = mixer
+            .var_by_name(&name)
+            .unwrap_or_else(|| panic!("no variable {name}"));
+        vars[v.0 as usize] = value;
+    };
+    for k in 0..3 {
+        for port in [format!("F.S({}).Out", k + 1), format!("F.M.In({})", k + 1)] {
+            set(format!("{port}.F"), flows[k]);
+            set(format!("{port}.h"), enthalpy[k]);
+            set(format!("{port}.P"), 68.0);
+            for i in 0..8 {
+                set(format!("{port}.z({})", i + 1), z[k][i]);
+            }
+        }
+    }
+    set("F.M.Out.F".into(), total);
+    set("F.M.Out.P".into(), 68.0);
+    let h_out = (0..3).map(|k| flows[k] * enthalpy[k]).sum::<f64>() / total;
+    set("F.M.Out.h".into(), h_out);
+    let mut z_out_sum = 0.0;
+    for i in 0..8 {
+        let zi = (0..3).map(|k| flows[k] * z[k][i]).sum::<f64>() / total;
+        z_out_sum += zi;
+        set(format!("F.M.Out.z({})", i + 1), zi);
+    }
+    assert!(
+        (z_out_sum - 1.0).abs() < 1e-14,
+        "the mixed composition sums to {z_out_sum}"
+    );
+    assert!(vars.iter().all(|v| v.is_finite()), "a variable was not set");
+    // Residuals are flows times enthalpies (~1e4): zero to 1e-12 relative.
+    for (i, r) in residuals(&mixer, &vars).iter().enumerate() {
+        assert!(r.abs() <= 1e-12 * 4e4, "equation {i}: residual {r}");
+    }
+    let j = mixer.var_by_name("F.M.Out.z(3)").expect("z(3)").0 as usize;
+    vars[j] *= 1.001;
+    assert!(residuals(&mixer, &vars).iter().any(|r| r.abs() > 1e-4));
+}
+
+#[test]
+fn the_stdlib_mixer_with_its_feeds_assigned_compiles_to_a_square_model() {
+    let mut assign = String::from("  ASSIGN\n    WITHIN F DO\n      S(1).Out.P := 68 ;\n");
+    for k in 1..=3 {
+        assign.push_str(&format!(
+            "      S({k}).Out.F := {k} ; S({k}).Out.h := -1000 ;\n"
+        ));
+        for i in 1..=8 {
+            assign.push_str(&format!("      S({k}).Out.z({i}) := 0.125 ;\n"));
+        }
+    }
+    assign.push_str("    END\n");
+    let text = format!("{STDLIB_PLANT}\nPROCESS P\n  UNIT F AS Plant\n{assign}END\n");
+    compile(&Library::single("t.gpm", text.clone()), None).unwrap_or_else(|d| panic!("{d:#?}"));
+    // The third feed left unconnected: the mixer's third inlet is open (E127).
+    let open = text.replace(
+        "S.Out -> M.In ;",
+        "S(1).Out -> M.In(1) ; S(2).Out -> M.In(2) ;",
+    );
+    let found = errors(&open);
+    assert!(
+        found
+            .iter()
+            .any(|d| d.code.0 == "E127" && d.message.contains("F.M.In(3)")),
+        "{found:#?}"
+    );
 }

@@ -18,7 +18,7 @@
 //! 6. TOPOLOGY connections become member-wise equalities after direction and type checks
 //!    (FOR loops unrolled, connections over whole unit and port arrays element by element,
 //!    [`topology`]); at the end, every element of an INLET port array must be connected or
-//!    ASSIGNed (`E127`).
+//!    have an ASSIGNed member (`E127`).
 //!
 //! Then the PROCESS sections (ASSIGN, PRESET, INITIAL, SOLUTIONPARAMETERS, CONTROLLER, SCHEDULE)
 //! are resolved to flat ids ([`process`]). Errors are collected (many per run) as `E1xx`
@@ -90,7 +90,7 @@ pub mod codes {
     pub const UNKNOWN_CONTROLLER: Code = Code("E125");
     /// An ASSIGNed value outside the LOWER/UPPER bounds of its variable's type.
     pub const ASSIGN_OUT_OF_BOUNDS: Code = Code("E126");
-    /// An element of an INLET port array neither connected nor ASSIGNed.
+    /// An element of an INLET port array neither connected nor with an ASSIGNed member.
     pub const OPEN_INLET_ELEMENT: Code = Code("E127");
 
     /// Every E1xx code with a one-line description, for documentation and tidy tests.

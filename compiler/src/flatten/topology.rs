@@ -377,8 +377,11 @@ impl<'a> Flattener<'a> {
         );
     }
 
-    /// `E127` for every element of an INLET port array that is neither connected nor has all
-    /// of its members ASSIGNed (one diagnostic per array, naming the elements). Run after the
+    /// `E127` for every element of an INLET port array that is neither connected nor has any
+    /// member ASSIGNed (one diagnostic per array, naming the elements): an element left out of
+    /// the wiring, typically by a FOR loop one short. An element with an ASSIGNed member is a
+    /// feed (its other members may be set by the model's own equations, e.g. a pressure shared
+    /// with another inlet), so it is left to the degree-of-freedom analysis. Run after the
     /// PROCESS sections, and only on a model without errors (a failed connection would leave
     /// its ports unconnected).
     pub(crate) fn check_inlet_arrays(&mut self) {
@@ -400,7 +403,7 @@ impl<'a> Flattener<'a> {
                 .enumerate()
                 .filter_map(|(k, members)| {
                     let key = element_name(&array.name, &array.dims, k);
-                    let specified = port_vars(members).iter().all(|v| assigned.contains(v));
+                    let specified = port_vars(members).iter().any(|v| assigned.contains(v));
                     (!self.connected.contains_key(&key) && !specified).then_some(key)
                 })
                 .collect();
@@ -434,14 +437,14 @@ impl<'a> Flattener<'a> {
                 array.name
             ),
         )
-        .with_label("an inlet of this port array is neither connected nor specified")
+        .with_label("an inlet of this port array is neither connected nor ASSIGNed")
         .with_secondary(
             self.flat_instances[array.instance as usize].span,
             "in this unit",
         )
         .with_hint(format!(
             "connect it in the TOPOLOGY that uses the unit (e.g. `… .Out -> {first} ;`), ASSIGN \
-             all of its members in the PROCESS, or give the array fewer elements"
+             its members in the PROCESS (a feed), or give the array fewer elements"
         ))
     }
 }

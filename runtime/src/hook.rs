@@ -22,6 +22,13 @@ pub trait SampleHook {
         let _ = (task, t, y, inputs);
         Ok(())
     }
+    /// Just before the sample at `t`: the rows recorded so far. They are never changed or
+    /// removed later, and no sample happens before `t` any more, so a row before `t` is final
+    /// with everything a hook records at its samples (a results file can be written as the run
+    /// goes on). The default does nothing.
+    fn recorded(&mut self, t: f64, rows: &crate::Trajectory) {
+        let _ = (t, rows);
+    }
     /// Sample instant `t` with plant variables `y` (`[x; x'; z]`, the simulator's layout): every
     /// controller due at `t` may change its entries of `inputs` (the move applied until its
     /// next sample).

@@ -35,4 +35,4 @@ pub use schedule::{
 pub use simulate::{
     AcceptedStep, LinearSolverKind, Method, SimulationOptions, Simulator, Statistics,
 };
-pub use trajectory::{Trajectory, TrajectoryView, write_atomic};
+pub use trajectory::{CsvFinish, CsvStream, Trajectory, TrajectoryView, write_atomic};

@@ -671,6 +671,7 @@ impl<'m, 'a> Runner<'m, 'a> {
         u.extend_from_slice(&self.inputs);
         let t = self.sim.time();
         if let Some(h) = self.hook.as_mut() {
+            h.recorded(t, &outcome.trajectory);
             h.sample(t, &y, &mut u)
                 .map_err(|message| RunError::Controller { message, span })?;
         }

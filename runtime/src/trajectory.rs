@@ -6,9 +6,14 @@
 //! Writing is a [`TrajectoryView`] (the columns to write, by index: no copy of the table):
 //! numbers are the shortest text that parses back bit-identical ([`text`]), formatted in parts
 //! on several threads and written in order straight into the temporary file ([`ordered`]).
+//! A closed-loop run can instead stream its CSV rows to a writer thread as they become final
+//! ([`CsvStream`]), so that little is left to do when the run ends.
 
 mod ordered;
+mod stream;
 mod text;
+
+pub use stream::{CsvFinish, CsvStream};
 
 use std::io::Write;
 use std::path::Path;
@@ -65,6 +70,37 @@ impl Trajectory {
             self.values.extend_from_slice(p);
         }
         debug_assert_eq!(self.values.len(), self.times.len() * self.names.len());
+    }
+
+    /// Add the columns `names` to every row: `fill(k, t, extra)` writes row `k`'s new values
+    /// (one per name, in order; `extra` holds NaN on entry), for `k` in increasing order. The
+    /// table is widened in place (no second copy of it).
+    pub fn append_columns(
+        &mut self,
+        names: Vec<String>,
+        mut fill: impl FnMut(usize, f64, &mut [f64]),
+    ) {
+        let (old, added) = (self.names.len(), names.len());
+        let new = old + added;
+        let rows = self.len();
+        self.names.extend(names);
+        if added == 0 {
+            for (k, &t) in self.times.iter().enumerate() {
+                fill(k, t, &mut []);
+            }
+            return;
+        }
+        self.values.reserve_exact(rows * added);
+        self.values.resize(rows * new, f64::NAN);
+        // From the last row down, each row moves to its wider place above the ones not yet
+        // moved (row k's new start k·new is at or past its old start k·old).
+        for k in (0..rows).rev() {
+            self.values.copy_within(k * old..(k + 1) * old, k * new);
+            self.values[k * new + old..(k + 1) * new].fill(f64::NAN);
+        }
+        for (k, &t) in self.times.iter().enumerate() {
+            fill(k, t, &mut self.values[k * new + old..(k + 1) * new]);
+        }
     }
 
     /// The row at index `k`.
@@ -210,13 +246,7 @@ impl<'t> TrajectoryView<'t> {
     }
 
     fn csv_into(&self, out: &mut dyn Write) -> std::io::Result<()> {
-        let mut header = b"time".to_vec();
-        for n in self.names() {
-            header.push(b',');
-            text::push_csv_field(&mut header, n);
-        }
-        header.push(b'\n');
-        out.write_all(&header)?;
+        out.write_all(&text::csv_header(self.names()))?;
         let rows = self.len();
         let per_part = (PART_BYTES / (BYTES_PER_NUMBER * (self.columns.len() + 1))).max(1);
         let table = self.table();
@@ -273,16 +303,39 @@ fn write_atomic_with(
     path: &Path,
     write: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), SimError> {
-    let io = |e: std::io::Error| SimError::Io {
+    let mut tmp = temporary_next_to(path)?;
+    write(tmp.as_file_mut()).map_err(|e| io_error(path, &e))?;
+    persist(tmp, path)
+}
+
+fn io_error(path: &Path, e: &std::io::Error) -> SimError {
+    SimError::Io {
         path: path.display().to_string(),
         message: e.to_string(),
-    };
+    }
+}
+
+/// A new temporary file in `path`'s directory, `.<name>.<random>.tmp` (hidden, and named after
+/// its target should a killed process leave it behind).
+fn temporary_next_to(path: &Path) -> Result<tempfile::NamedTempFile, SimError> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
-    write(tmp.as_file_mut()).map_err(io)?;
+    let name = path.file_name().map_or_else(
+        || "results".to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    tempfile::Builder::new()
+        .prefix(&format!(".{name}."))
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(|e| io_error(path, &e))
+}
+
+/// Make the written temporary file `tmp` an ordinary document, sync it and rename it to `path`.
+fn persist(tmp: tempfile::NamedTempFile, path: &Path) -> Result<(), SimError> {
+    let io = |e: std::io::Error| io_error(path, &e);
     // Temporary files are created owner-only (0600); a results file is an ordinary document.
     #[cfg(unix)]
     {

@@ -234,3 +234,46 @@ fn an_empty_table_writes_its_header_and_empty_columns() {
     assert_eq!(json["values"]["b"], serde_json::json!([]));
     assert_eq!(json["time"], serde_json::json!([]));
 }
+
+#[test]
+fn appended_columns_widen_every_row_in_place() {
+    let mut t = Trajectory::new(vec!["a".into(), "b".into()]);
+    for k in 0..1000 {
+        let k = f64::from(k);
+        t.push(0.5 * k, &[k, -k]);
+    }
+    let mut seen = Vec::new();
+    t.append_columns(
+        vec!["c".into(), "d".into(), "e".into()],
+        |k, time, extra| {
+            assert!(extra.iter().all(|v| v.is_nan()), "NaN on entry");
+            seen.push(k);
+            extra[0] = 2.0 * time;
+            extra[2] = k as f64 + 0.25;
+        },
+    );
+    assert_eq!(
+        seen,
+        (0..1000).collect::<Vec<_>>(),
+        "rows in increasing order"
+    );
+    assert_eq!(t.names(), ["a", "b", "c", "d", "e"]);
+    for k in 0..1000 {
+        let row = t.row(k);
+        let kf = k as f64;
+        assert_eq!(&row[..3], &[kf, -kf, kf], "row {k}");
+        assert!(row[3].is_nan());
+        assert_eq!(row[4], kf + 0.25);
+    }
+    // No new names: the table is unchanged, every row still visited.
+    let before = t.to_csv();
+    let mut visits = 0;
+    t.append_columns(Vec::new(), |_, _, extra| {
+        assert!(extra.is_empty());
+        visits += 1;
+    });
+    assert!(t.to_csv() == before && visits == 1000);
+    let mut empty = Trajectory::new(vec!["a".into()]);
+    empty.append_columns(vec!["b".into()], |_, _, _| panic!("no rows"));
+    assert_eq!(empty.to_csv(), "time,a,b\n");
+}

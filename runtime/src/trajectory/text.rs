@@ -24,6 +24,33 @@ pub(super) fn push_csv_number(out: &mut Vec<u8>, v: f64, digits: &mut zmij::Buff
     }
 }
 
+/// Append one CSV line: `t`, then `values`, comma-separated (the one spelling of a row, for
+/// the file written at the end and the one written while the run goes on).
+pub(super) fn push_csv_line(
+    out: &mut Vec<u8>,
+    t: f64,
+    values: impl IntoIterator<Item = f64>,
+    digits: &mut zmij::Buffer,
+) {
+    push_csv_number(out, t, digits);
+    for v in values {
+        out.push(b',');
+        push_csv_number(out, v, digits);
+    }
+    out.push(b'\n');
+}
+
+/// The CSV header line: `time`, then `names` (quoted where they must be).
+pub(super) fn csv_header<'n>(names: impl Iterator<Item = &'n str>) -> Vec<u8> {
+    let mut header = b"time".to_vec();
+    for n in names {
+        header.push(b',');
+        push_csv_field(&mut header, n);
+    }
+    header.push(b'\n');
+    header
+}
+
 /// Append the JSON text of `v` (`null` when it is not finite).
 pub(super) fn push_json_number(out: &mut Vec<u8>, v: f64, digits: &mut zmij::Buffer) {
     if v.is_finite() {
@@ -91,13 +118,9 @@ impl Table<'_> {
     pub(super) fn push_csv_rows(&self, out: &mut Vec<u8>, rows: Range<usize>) {
         let mut digits = zmij::Buffer::new();
         for k in rows {
-            push_csv_number(out, self.times[k], &mut digits);
             let row = &self.values[k * self.width..(k + 1) * self.width];
-            for &j in self.columns {
-                out.push(b',');
-                push_csv_number(out, row[j], &mut digits);
-            }
-            out.push(b'\n');
+            let values = self.columns.iter().map(|&j| row[j]);
+            push_csv_line(out, self.times[k], values, &mut digits);
         }
     }
 

@@ -8,7 +8,10 @@
 //! (rendered like every diagnostic, with the schedule statement it happened in) says when.
 //! Exit codes: 0 success, 1 diagnostics or a failed run (also an unwritable output), 2 usage
 //! or unreadable input. A progress bar is drawn only when stderr is a terminal; a one-line
-//! summary (steps, Jacobian evaluations, wall time) always goes to stderr.
+//! summary (steps, Jacobian evaluations, wall time) always goes to stderr. The CSV file of a
+//! closed loop is written while the run goes on ([`streaming`]), renamed into place at the end.
+
+mod streaming;
 
 use gmpc_lang::{Code, Diagnostic};
 use gmpc_runtime::{CompiledDae, RunEvent, RunSettings, Trajectory, TrajectoryView};
@@ -88,12 +91,12 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         }
     };
     let out = output_path(args, &settings);
-    let run = match execute(&lib, &compiled, &settings, args) {
+    let mut run = match execute(&lib, &compiled, &settings, args, Some(&out)) {
         Ok(run) => run,
         Err(code) => return code,
     };
     let writing = Instant::now();
-    let failed = write_results(args, &run.outcome, &out) || run.failed;
+    let failed = write_results(args, &run.outcome, run.results.take(), &out) || run.failed;
     if args.verbose > 0 {
         let account = Account {
             front,
@@ -239,18 +242,23 @@ pub struct Run {
     pub failed: bool,
     /// Where the time went.
     pub timing: RunTiming,
+    /// The CSV results file written during the run, every row in it, being renamed into place
+    /// (wait for it; dropping it leaves the rename to go on unchecked).
+    pub results: Option<streaming::Streamed>,
 }
 
 /// Runs `compiled` with `settings`: controllers prepared from `args` (`--dump-qp`), progress
 /// bar, the run, the rendered error of a failed run, and the closed-loop report (controller
-/// columns, metrics table, `--metrics`, `-v`). `Err` is the exit code when the run cannot
-/// start (the model cannot be compiled for the runtime, a CONTROLLER is invalid); its
+/// columns, metrics table, `--metrics`, `-v`). With `results_to`, a closed loop writes its CSV
+/// file (`args.vars`) during the run ([`Run::results`]). `Err` is the exit code when the run
+/// cannot start (the model cannot be compiled for the runtime, a CONTROLLER is invalid); its
 /// diagnostics are rendered.
 pub fn execute(
     lib: &gmpc_compiler::Library,
     compiled: &gmpc_compiler::CompiledProcess,
     settings: &RunSettings,
     args: &SimulateArgs,
+    results_to: Option<&Path>,
 ) -> Result<Run, ExitCode> {
     let emit = |diagnostics: &[Diagnostic]| super::compile::emit_human(lib, diagnostics);
     let mut timing = RunTiming::default();
@@ -279,9 +287,16 @@ pub fn execute(
     let started = Instant::now();
     let planned = gmpc_runtime::planned_end(&compiled.procedure, settings);
     let bar = progress_bar(planned);
-    let hook = bank
+    let target = results_to
+        .filter(|_| args.format == ResultFormat::Csv)
+        .map(|path| streaming::Target {
+            path: path.to_path_buf(),
+            vars: args.vars.clone(),
+        });
+    let mut hooked = bank.as_mut().map(|b| streaming::Streaming::new(b, target));
+    let hook = hooked
         .as_mut()
-        .map(|b| b as &mut dyn gmpc_runtime::SampleHook);
+        .map(|h| h as &mut dyn gmpc_runtime::SampleHook);
     let mut outcome = gmpc_runtime::run_with_hook(
         &model,
         &compiled.procedure,
@@ -305,6 +320,9 @@ pub fn execute(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    // The rows from the last sample on; the writer formats them, syncs and renames the file
+    // while the report is made.
+    let results = hooked.and_then(|h| h.finish(&outcome.trajectory));
     let wall = started.elapsed();
     if let Some(e) = &outcome.error {
         emit(&[run_diagnostic(e, compiled.dae.span)]);
@@ -328,6 +346,7 @@ pub fn execute(
         wall,
         failed,
         timing,
+        results,
     })
 }
 
@@ -364,23 +383,34 @@ pub fn summary(
     )
 }
 
-/// Write the rows (also those before a failure) unless there are none; true on an error.
-fn write_results(args: &SimulateArgs, outcome: &gmpc_runtime::RunOutcome, out: &Path) -> bool {
-    // A run refused or failed before its first row leaves any earlier results file alone.
-    if outcome.trajectory.is_empty() {
-        return false;
-    }
-    let table = match select(&outcome.trajectory, args.vars.as_deref()) {
-        Ok(t) => t,
-        Err(message) => {
-            eprintln!("error: {message}");
-            return true;
-        }
-    };
+/// Write the rows (also those before a failure) unless there are none: wait for `streamed`
+/// (the file written during the run) when given, else write the table now; true on an error.
+fn write_results(
+    args: &SimulateArgs,
+    outcome: &gmpc_runtime::RunOutcome,
+    streamed: Option<streaming::Streamed>,
+    out: &Path,
+) -> bool {
     let started = Instant::now();
-    let result = match args.format {
-        ResultFormat::Csv => table.write_csv(out),
-        ResultFormat::Json => table.write_json(out),
+    let (result, columns) = match streamed {
+        // Every row of a non-empty table.
+        Some(s) => (s.finish.wait(), s.columns),
+        // A run refused or failed before its first row leaves any earlier results file alone.
+        None if outcome.trajectory.is_empty() => return false,
+        None => {
+            let table = match select(&outcome.trajectory, args.vars.as_deref()) {
+                Ok(t) => t,
+                Err(message) => {
+                    eprintln!("error: {message}");
+                    return true;
+                }
+            };
+            let result = match args.format {
+                ResultFormat::Csv => table.write_csv(out),
+                ResultFormat::Json => table.write_json(out),
+            };
+            (result, table.names().count() + 1)
+        }
     };
     match result {
         Err(e) => {
@@ -391,8 +421,8 @@ fn write_results(args: &SimulateArgs, outcome: &gmpc_runtime::RunOutcome, out: &
             if args.verbose > 0 {
                 eprintln!(
                     "wrote {} rows x {} columns to {} in {:.3} s",
-                    table.len(),
-                    table.names().count() + 1,
+                    outcome.trajectory.len(),
+                    columns,
                     out.display(),
                     started.elapsed().as_secs_f64()
                 );
@@ -410,25 +440,38 @@ fn write_results(args: &SimulateArgs, outcome: &gmpc_runtime::RunOutcome, out: &
     }
 }
 
+/// The names of the columns to write: every variable and input of `names` except the
+/// derivatives, or `vars`.
+fn wanted<'n>(names: &'n [String], vars: Option<&'n [String]>) -> Vec<&'n str> {
+    match vars {
+        Some(v) => v
+            .iter()
+            .map(|s| s.trim())
+            .filter(|s| !s.is_empty())
+            .collect(),
+        None => names
+            .iter()
+            .map(String::as_str)
+            .filter(|n| !n.starts_with('$'))
+            .collect(),
+    }
+}
+
+/// [`select`]'s columns as indices into `names`; `None` when a wanted name is not there.
+fn column_indices(names: &[String], vars: Option<&[String]>) -> Option<Vec<usize>> {
+    wanted(names, vars)
+        .iter()
+        .map(|w| names.iter().position(|n| n == w))
+        .collect()
+}
+
 /// The columns to write (a view, no copy): every variable and input except the derivatives,
 /// or `vars`.
 pub fn select<'t>(
     trajectory: &'t Trajectory,
     vars: Option<&[String]>,
 ) -> Result<TrajectoryView<'t>, String> {
-    let names: Vec<&str> = match vars {
-        Some(v) => v
-            .iter()
-            .map(|s| s.trim())
-            .filter(|s| !s.is_empty())
-            .collect(),
-        None => trajectory
-            .names()
-            .iter()
-            .map(String::as_str)
-            .filter(|n| !n.starts_with('$'))
-            .collect(),
-    };
+    let names = wanted(trajectory.names(), vars);
     trajectory.view(&names).map_err(|e| {
         format!(
             "{e}; the variables are: {}",

@@ -533,7 +533,7 @@ fn run_scheme(
         dump_qp: None,
         verbose: 0,
     };
-    let Ok(run) = simulate::execute(&c.lib, &c.process, &settings, &sim_args) else {
+    let Ok(run) = simulate::execute(&c.lib, &c.process, &settings, &sim_args, None) else {
         s.error = Some("the run could not start (diagnostics above)".into());
         return;
     };

@@ -85,7 +85,7 @@ fn expected_samples(schedule: Option<&FlatTask>, ts: f64) -> usize {
 pub struct Finished {
     /// Writing the metrics failed.
     pub failed: bool,
-    /// Time taken to add the controller columns to the trajectory (a copy of the table).
+    /// Time taken to add the controller columns to the trajectory (widening it in place).
     pub columns: Duration,
 }
 
@@ -94,7 +94,7 @@ pub struct Finished {
 pub fn finish(bank: &ControllerBank, outcome: &mut RunOutcome, args: &SimulateArgs) -> Finished {
     let ctrls = &bank.controllers;
     let started = Instant::now();
-    outcome.trajectory = report::with_controller_columns(&outcome.trajectory, ctrls);
+    report::add_controller_columns(&mut outcome.trajectory, ctrls);
     let columns = started.elapsed();
     if args.verbose > 1 {
         eprint!("{}", report::time_split_per_sample(ctrls));

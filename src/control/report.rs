@@ -21,8 +21,17 @@ use serde_json::{Value, json};
 /// (NaN before the first sample; status `-1` there). Status codes: 0 solved, 1 max iterations,
 /// 2 infeasible, 3 numerical error, 4 relaxed. A `Linearisation := "named"` controller also has
 /// `<ctrl>.model`: the index (0-based, in `Models` order) of the model used at the sample.
-pub fn with_controller_columns(tr: &Trajectory, controllers: &[Controller]) -> Trajectory {
-    let mut names = tr.names().to_vec();
+/// The table is widened in place.
+pub fn add_controller_columns(tr: &mut Trajectory, controllers: &[Controller]) {
+    let mut cursor = ColumnCursor::new(controllers);
+    tr.append_columns(controller_column_names(controllers), |_, t, extra| {
+        cursor.fill(controllers, t, extra);
+    });
+}
+
+/// The names of the columns [`add_controller_columns`] adds, in order.
+pub fn controller_column_names(controllers: &[Controller]) -> Vec<String> {
+    let mut names = Vec::new();
     for c in controllers {
         let n = &c.config.name;
         for cv in &c.config.controlled {
@@ -35,40 +44,54 @@ pub fn with_controller_columns(tr: &Trajectory, controllers: &[Controller]) -> T
             names.push(format!("{n}.model"));
         }
     }
-    let mut out = Trajectory::new(names);
-    let mut cursor = vec![0usize; controllers.len()];
-    let mut row = Vec::new();
-    for k in 0..tr.len() {
-        let t = tr.times()[k];
-        row.clear();
-        row.extend_from_slice(tr.row(k));
-        for (ci, c) in controllers.iter().enumerate() {
+    names
+}
+
+/// The controller columns of rows taken in increasing time: per controller, the number of its
+/// records at or before the last row's time. Why a cursor: the same values are computed for
+/// the rows of a results file written during the run (records up to the row's time are all
+/// there by then) and for the table at the end.
+pub struct ColumnCursor {
+    passed: Vec<usize>,
+}
+
+impl ColumnCursor {
+    pub fn new(controllers: &[Controller]) -> Self {
+        Self {
+            passed: vec![0; controllers.len()],
+        }
+    }
+
+    /// Write the controller columns of the row at time `t` (at or after the previous row's)
+    /// into `out` (one value per name of [`controller_column_names`]).
+    pub fn fill(&mut self, controllers: &[Controller], t: f64, out: &mut [f64]) {
+        let mut at = 0;
+        for (c, passed) in controllers.iter().zip(&mut self.passed) {
             let recs = &c.records;
-            while cursor[ci] < recs.len() && recs[cursor[ci]].time <= t {
-                cursor[ci] += 1;
+            while *passed < recs.len() && recs[*passed].time <= t {
+                *passed += 1;
             }
-            match cursor[ci].checked_sub(1).map(|i| &recs[i]) {
+            let ny = c.config.controlled.len();
+            let width = ny + 3 + usize::from(named(c));
+            let cols = &mut out[at..at + width];
+            at += width;
+            match passed.checked_sub(1).map(|i| &recs[i]) {
                 Some(r) => {
-                    row.extend_from_slice(&r.targets);
-                    row.push(status_code(r.status));
-                    row.push(r.iterations as f64);
-                    row.push(r.solve_time);
+                    cols[..ny].copy_from_slice(&r.targets);
+                    cols[ny] = status_code(r.status);
+                    cols[ny + 1] = r.iterations as f64;
+                    cols[ny + 2] = r.solve_time;
                     if named(c) {
-                        row.push(r.model.map_or(f64::NAN, |m| m as f64));
+                        cols[ny + 3] = r.model.map_or(f64::NAN, |m| m as f64);
                     }
                 }
                 None => {
-                    row.extend(std::iter::repeat_n(f64::NAN, c.config.controlled.len()));
-                    row.extend([-1.0, f64::NAN, f64::NAN]);
-                    if named(c) {
-                        row.push(f64::NAN);
-                    }
+                    cols.fill(f64::NAN);
+                    cols[ny] = -1.0;
                 }
             }
         }
-        out.push(t, &row);
     }
-    out
 }
 
 fn named(c: &Controller) -> bool {
@@ -289,27 +312,33 @@ pub struct PartStats {
 }
 
 impl PartStats {
-    /// The statistics of `values` (sorted in place), `None` when empty. The median of an even
-    /// count is the mean of the two middle values.
+    /// The statistics of `values` (reordered in place), `None` when empty. The median of an
+    /// even count is the mean of the two middle values. Order statistics by selection, not a
+    /// sort: linear in the count (the report of a 15 000-sample run is on its critical path).
     pub fn of(values: &mut [f64]) -> Option<Self> {
         let n = values.len();
-        if n == 0 {
-            return None;
-        }
-        values.sort_unstable_by(f64::total_cmp);
-        let median = if n % 2 == 1 {
-            values[n / 2]
-        } else {
-            0.5 * (values[n / 2 - 1] + values[n / 2])
-        };
+        let max = values.iter().copied().max_by(f64::total_cmp)?;
         let total: f64 = values.iter().sum();
         // ceil(0.95 n) in integers: the rank of the 95th percentile, 1-based.
         let rank = (95 * n).div_ceil(100).max(1);
+        let p95 = *values.select_nth_unstable_by(rank - 1, f64::total_cmp).1;
+        let (below, &mut middle, _) = values.select_nth_unstable_by(n / 2, f64::total_cmp);
+        let median = if n % 2 == 1 {
+            middle
+        } else {
+            // The largest value below the upper middle one is the lower middle one.
+            let lower = below
+                .iter()
+                .copied()
+                .max_by(f64::total_cmp)
+                .unwrap_or(middle);
+            0.5 * (lower + middle)
+        };
         Some(Self {
             median,
             mean: total / n as f64,
-            p95: values[rank - 1],
-            max: values[n - 1],
+            p95,
+            max,
             total,
         })
     }
@@ -508,6 +537,41 @@ mod tests {
         assert_eq!((p.median, p.p95), (1.0, 1.0));
         assert!((p.mean - 11.0).abs() < 1e-12);
         assert_eq!(PartStats::of(&mut []), None);
+    }
+
+    #[test]
+    fn part_stats_by_selection_match_a_sort() {
+        // Pseudo-random values with ties, odd and even counts.
+        let mut state = 12345_u64;
+        for n in [1, 2, 3, 4, 19, 20, 21, 100, 1001, 15000] {
+            let mut v: Vec<f64> = (0..n)
+                .map(|_| {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    f64::from(u32::try_from(state >> 52).unwrap()) * 1e-6
+                })
+                .collect();
+            let mut sorted = v.clone();
+            sorted.sort_unstable_by(f64::total_cmp);
+            let p = PartStats::of(&mut v).unwrap();
+            let median = if n % 2 == 1 {
+                sorted[n / 2]
+            } else {
+                0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+            };
+            let rank = (95 * n).div_ceil(100).max(1);
+            assert_eq!(
+                (p.median, p.p95, p.max),
+                (median, sorted[rank - 1], sorted[n - 1]),
+                "{n} values"
+            );
+            let total: f64 = sorted.iter().sum();
+            assert!(
+                (p.total - total).abs() <= 1e-12 * total.abs().max(1.0),
+                "{n}"
+            );
+        }
     }
 
     #[test]

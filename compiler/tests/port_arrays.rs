@@ -203,9 +203,9 @@ fn the_residuals_vanish_at_the_analytic_mass_balance() {
         }
     }
     set("F.M.Out.F", total);
-    for j in 0..2 {
-        let mixed = (0..3).map(|i| flows[i] * conc[i][j]).sum::<f64>() / total;
-        set(&format!("F.M.Out.c({})", j + 1), mixed);
+    for (j, name) in ["F.M.Out.c(1)", "F.M.Out.c(2)"].into_iter().enumerate() {
+        let mixed = flows.iter().zip(&conc).map(|(f, c)| f * c[j]).sum::<f64>() / total;
+        set(name, mixed);
     }
     assert!(vars.iter().all(|v| v.is_finite()), "a variable was not set");
     for (i, r) in residuals(&model, &vars).iter().enumerate() {
@@ -469,8 +469,8 @@ fn the_stdlib_mixer_equals_a_mixer_written_out_and_closes_the_mass_balance() {
             set(format!("{port}.F"), flows[k]);
             set(format!("{port}.h"), enthalpy[k]);
             set(format!("{port}.P"), 68.0);
-            for i in 0..8 {
-                set(format!("{port}.z({})", i + 1), z[k][i]);
+            for (i, zi) in z[k].iter().enumerate() {
+                set(format!("{port}.z({})", i + 1), *zi);
             }
         }
     }
@@ -480,7 +480,7 @@ fn the_stdlib_mixer_equals_a_mixer_written_out_and_closes_the_mass_balance() {
     set("F.M.Out.h".into(), h_out);
     let mut z_out_sum = 0.0;
     for i in 0..8 {
-        let zi = (0..3).map(|k| flows[k] * z[k][i]).sum::<f64>() / total;
+        let zi = flows.iter().zip(&z).map(|(f, zk)| f * zk[i]).sum::<f64>() / total;
         z_out_sum += zi;
         set(format!("F.M.Out.z({})", i + 1), zi);
     }

@@ -231,6 +231,20 @@ fn sample_control_and_product_are_keywords_only_in_their_place() {
     ] {
         assert!(printed.contains(fragment), "`{fragment}` not in\n{printed}");
     }
+    // In a path that is no operand (a SET target, a connection) `Product(1)` is a path (the
+    // flattener reports the index on a scalar); a loop index may be named Product.
+    let text = "MODEL M\n  SET Product(1) := 2 ; product.k := PRODUCT(k) ;\n  EQUATION\n    \
+                FOR Product := 1 TO 2 DO x(Product) = 1 ; END\n  TOPOLOGY\n    \
+                Product.Out -> Product(2).In ;\nEND\n";
+    let printed = gmpc_lang::print::print(&parse_both(text));
+    for fragment in [
+        "Product(1) := 2;",
+        "product.k := PRODUCT(k);",
+        "FOR Product := 1 TO 2 DO",
+        "Product.Out -> Product(2).In;",
+    ] {
+        assert!(printed.contains(fragment), "`{fragment}` not in\n{printed}");
+    }
     // TIME stays reserved: `Time` alone would be the built-in time.
     let parsed = parse(FileId(0), "MODEL M\n  VARIABLE\n    time AS T\nEND\n");
     assert_eq!(parsed.diagnostics.len(), 1);

@@ -525,3 +525,42 @@ fn the_stdlib_mixer_with_its_feeds_assigned_compiles_to_a_square_model() {
         "{found:#?}"
     );
 }
+
+#[test]
+fn port_arrays_of_different_lengths_in_a_unit_array_are_e108() {
+    // Two mixers of 3 and 2 inlets: `S.Out -> M.In` over both cannot be rectangular.
+    let plant = "MODEL Bank
+  UNIT S AS ARRAY(3) OF Source
+END
+MODEL Plant
+  UNIT B AS ARRAY(2) OF Bank
+  UNIT M AS ARRAY(2) OF Mixer
+  SET M(2).N := 2 ;
+  TOPOLOGY
+    B.S.Out -> M.In ;
+END";
+    let text = source(MIXER, plant, "");
+    let found = errors(&text);
+    assert_eq!(found.len(), 1, "{found:#?}");
+    assert_eq!(found[0].code.0, "E108");
+    assert_eq!(spanned(&text, &found[0]), "In");
+    assert!(
+        found[0]
+            .message
+            .contains("port array `In` has shape [3] in one unit and [2] in another"),
+        "{}",
+        found[0].message
+    );
+    // The same reduction is E108 too, naming both units.
+    let plant = plant.replace(
+        "  TOPOLOGY\n    B.S.Out -> M.In ;",
+        "  VARIABLE y AS MassFlow\n  EQUATION\n    y = SIGMA(M.In.F) ;",
+    );
+    let found = errors(&source(MIXER, &plant, ""));
+    assert!(
+        found
+            .iter()
+            .any(|d| d.code.0 == "E108" && d.message.contains("`M(2)`")),
+        "{found:#?}"
+    );
+}

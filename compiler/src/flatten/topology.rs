@@ -352,18 +352,26 @@ impl<'a> Flattener<'a> {
         Some((next, fanned.unwrap_or_default()))
     }
 
-    /// `E108`: a nested unit array has different lengths in different units.
+    /// `E108`: a nested unit array (or the port array of segment `k`, the last) has different
+    /// lengths in different units.
     fn ragged_ports(&mut self, path: &Path, k: usize, first: &[usize], other: &[usize]) {
         let name = &path.segments[k].name.name;
+        let what = if k + 1 == path.segments.len() {
+            "port"
+        } else {
+            "unit"
+        };
         self.push(
             Diagnostic::error(
                 codes::SHAPE_MISMATCH,
                 path.segments[k].span,
                 format!(
-                    "unit array `{name}` has shape {first:?} in one unit and {other:?} in another"
+                    "{what} array `{name}` has shape {first:?} in one unit and {other:?} in another"
                 ),
             )
-            .with_label("a connection over nested unit arrays needs the same shape in every unit")
+            .with_label(format!(
+                "a connection over nested arrays needs the same {what} array shape in every unit"
+            ))
             .with_hint("connect unit by unit with an index, e.g. in a FOR loop"),
         );
     }

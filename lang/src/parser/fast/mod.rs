@@ -14,7 +14,9 @@
 //!   alternative from the next word or byte, and only where every earlier alternative cannot
 //!   match there (reserved words are never names; `CONTINUE FOR` vs `CONTINUE UNTIL`; a `UNIT`
 //!   attribute needs `=`; a contextual `DEFAULT`/`LOWER`/`UPPER` is an attribute only when an
-//!   expression follows, else the name of the next declaration, where pest backtracks).
+//!   expression follows, else the name of the next declaration, where pest backtracks; a
+//!   `SAMPLE`/`CONTROL` word starts a specification only when a path and `:=` follow, else the
+//!   next controller item; `PRODUCT` is the reduction only when `(` follows).
 //! * **Give up instead of guessing.** Anything the pest path would reject, recover from, or
 //!   report (a diagnostic of the tree builder: blocks nested too deeply, chained comparisons, a
 //!   number out of range) makes [`parse_file`] return `None`, and the caller runs the pest

@@ -686,6 +686,10 @@ impl<'m, 'a> Runner<'m, 'a> {
         } else {
             self.copied = self.sim.trajectory().len();
         }
+        // Every row of the simulator is in the outcome or dropped: it need not keep a second
+        // copy (30 000 rows, 68 MB, for the 300 s flash SL-MPC run; freed after the last sample).
+        self.sim.forget_rows();
+        self.copied = 0;
         self.sample_buffers = (y, u);
         Ok(())
     }

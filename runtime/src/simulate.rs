@@ -1010,6 +1010,12 @@ impl<'d> Simulator<'d> {
     pub fn into_trajectory(self) -> Trajectory {
         self.recorder.trajectory
     }
+
+    /// Drop the rows recorded so far (the caller took what it needs), keeping their memory
+    /// for the next ones.
+    pub fn forget_rows(&mut self) {
+        self.recorder.trajectory.clear();
+    }
 }
 
 fn check_options(o: &SimulationOptions, t0: f64) -> Result<(), SimError> {

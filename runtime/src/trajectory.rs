@@ -56,6 +56,12 @@ impl Trajectory {
         self.times.is_empty()
     }
 
+    /// Drop every row (the names stay; the memory is kept for new rows).
+    pub fn clear(&mut self) {
+        self.times.clear();
+        self.values.clear();
+    }
+
     /// Append a row; `row` has one value per name.
     pub fn push(&mut self, t: f64, row: &[f64]) {
         debug_assert_eq!(row.len(), self.names.len());

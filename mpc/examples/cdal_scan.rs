@@ -10,7 +10,8 @@
 //! Errors are against clarabel (AFTI, chains) or the active set (CSTR).
 //! Environment: `CDAL_DYN=1` (dynamics moves), `CDAL_BETA` (cost weight of the
 //! preconditioner), `CDAL_ETA` (restart factor), `CDAL_V` (sweeps per QP), `CDAL_AA` (Anderson
-//! memory, 0 = off), `CDAL_SG` (Anderson safeguard factor).
+//! memory, 0 = off), `CDAL_SG` (Anderson safeguard factor), `CDAL_STALL` (stall window of the
+//! symmetric-sweep guard, 0 = off).
 #![allow(non_snake_case)]
 use gmpc_mpc::cdal::{Cdal, Settings};
 use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
@@ -179,6 +180,15 @@ fn main() {
     let warm = a.get(5).is_none_or(|s| s != "cold");
     let name = std::env::var("CDAL_PROBLEM").unwrap_or_else(|_| "afti".into());
     let seq = sequence(&name, horizon);
+    // A file list prints as its first file and its length.
+    let name = match name.strip_prefix("files:") {
+        Some(f) => format!(
+            "{} … ({} files)",
+            f.split(',').next().unwrap_or(""),
+            seq.len()
+        ),
+        None => name,
+    };
     let defaults = Settings::default();
     let set = Settings {
         rho: if rho > 0.0 { rho } else { defaults.rho },
@@ -199,6 +209,7 @@ fn main() {
         cost_weight: env("CDAL_BETA", 1.0),
         anderson_memory: env("CDAL_AA", 0.0) as usize,
         anderson_safeguard: env("CDAL_SG", 1.0),
+        stall_window: env("CDAL_STALL", defaults.stall_window as f64) as usize,
         ..defaults
     };
     let mut s = Cdal::new(&seq[0].0, set);

@@ -594,3 +594,39 @@ fn cstr_successive_linearisation_sparse_and_condensed_paths_agree() {
     // The loop tracks the ramp: C_A well below its start after 30 samples.
     assert!(x[0] < 6.0, "C_A = {}", x[0]);
 }
+
+/// Sample 50 of `examples/cstr_mpc.gpm`'s SL-MPC run (`gmpc simulate … --dump-qp 50`, the
+/// active-set loop at T = 390 K): an oscillatory linearisation (Ad_21 = 135) on which the cyclic
+/// sweep with one multiplier step per sweep does not converge — the iteration settles into a
+/// bounded cycle (dynamics residual ≈ 0.4), as the direct multi-block extension of ADMM can.
+const CSTR_SAMPLE_50: &str = r#"{"Ad":[[0.30409189453731456,-0.0026786433006294854],[135.12721871604296,1.4057831172865032]],"Bd":[[0.0],[0.10460251046025104]],"Cd":[[0.0,1.0]],"Wdu":[[0.01]],"Wy":[[1.0]],"control_horizon":null,"dr":[0.09384975063693446],"du_max":[5.0],"du_min":[-5.0],"e":[-0.00014275175001529668,0.008358722517302259],"horizon":20,"soft":null,"u_max":[34.018934353113764],"u_min":[-65.98106564688624],"u_prev":[0.0],"x0":[0.0,0.0],"y_max":[null],"y_min":[null]}"#;
+
+#[test]
+fn stall_guard_turns_a_cycling_cstr_qp_into_a_converging_one() {
+    let p = gmpc_mpc::file::parse_problem(CSTR_SAMPLE_50).unwrap();
+    p.validate().unwrap();
+    let r = clarabel(&p);
+    assert_eq!(r.status, SolveStatus::Solved);
+    // Cyclic sweeps only (the guard off): the iteration limit, never a wrong "solved".
+    let cyclic = Settings {
+        stall_window: 0,
+        ..Settings::default()
+    };
+    let c = Cdal::new(&p, cyclic).solve(&p).clone();
+    assert_eq!(c.status, SolveStatus::MaxIterations, "{:?}", c.info);
+    assert!(c.info.primal_residual > 1e-2, "{:?}", c.info);
+    // The defaults: the guard switches to symmetric sweeps (two sweeps per outer iteration
+    // from then on) and the solve converges, to clarabel's moves within the tolerance.
+    let d = Cdal::new(&p, Settings::default()).solve(&p).clone();
+    assert_eq!(d.status, SolveStatus::Solved, "{:?}", d.info);
+    assert!(d.info.inner_iterations > d.info.iterations, "{:?}", d.info);
+    let e = rel_err(&d.du, &r.du);
+    assert!(e <= 1e-4, "defaults vs clarabel {e:.2e}");
+    // Tight tolerances: the same solution as clarabel and the active set to 1e-6.
+    let t = cdal(&p);
+    assert_eq!(t.status, SolveStatus::Solved, "{:?}", t.info);
+    let e = rel_err(&t.du, &r.du);
+    assert!(e <= 1e-6, "tight vs clarabel {e:.2e}");
+    let e = rel_err(&active_set(&p).du, &r.du);
+    assert!(e <= 1e-6, "active set vs clarabel {e:.2e}");
+}

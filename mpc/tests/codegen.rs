@@ -617,3 +617,43 @@ fn infeasible_qp_is_reported_identically() {
     }
     assert_eq!(text.lines().count(), 2);
 }
+
+/// The stall guard (`Settings::stall_window`) in C: a window of 5 outer iterations, so that
+/// most solves switch to symmetric sweeps, with the Nesterov step, the adaptive coupling and
+/// Anderson acceleration (whose memory the switch clears).
+#[test]
+fn stall_guard_symmetric_sweeps_match() {
+    let cases = [
+        ("afti_stall", Settings::default()),
+        (
+            "afti_stall_ad",
+            Settings {
+                max_inner_sweeps: 3,
+                ..Settings::default()
+            },
+        ),
+        ("afti_stall_aa", Settings::anderson()),
+    ];
+    for (name, settings) in cases {
+        let mut spec = afti_spec();
+        spec.name = name.into();
+        spec.settings = Settings {
+            stall_window: 5,
+            ..settings
+        };
+        // The switch happens in Rust: another iteration than with the guard off.
+        let p = &spec.problem;
+        let sol = Cdal::new(p, spec.settings).solve(p).clone();
+        let off = Settings {
+            stall_window: 0,
+            ..spec.settings
+        };
+        let plain = Cdal::new(p, off).solve(p).clone();
+        assert_ne!(
+            (sol.info.iterations, sol.info.inner_iterations),
+            (plain.info.iterations, plain.info.inner_iterations),
+            "{name}"
+        );
+        check_moves(&spec);
+    }
+}

@@ -28,8 +28,14 @@
 //! bounds leave), so the applied input always respects its bounds, even at `MaxIterations`.
 //!
 //! **Warm start**: the previous primal and dual solution (kept unscaled), shifted one stage
-//! (the last stage repeated) and clipped into the new bounds; the residuals are recomputed from
-//! scratch at the start of every solve.
+//! (the last stage repeated), moved by the offset s_0 − (previous prediction of s_1) and
+//! clipped into the new bounds; the residuals are recomputed from scratch at the start of every
+//! solve. The offset is why: a successive-linearisation controller poses every QP in deviation
+//! variables of the current point (s_0 = 0, δu_{−1} = 0), so the previous prediction is
+//! expressed about the previous point; without the offset the shifted iterate carries the whole
+//! step of the last sample as dynamics residual at stage 1 (`examples/cstr_mpc.gpm`: median
+//! sweeps 12 365 → 6 904). With absolute coordinates and a plant that follows the model the
+//! offset is ≈ 0 (the AFTI-16 and mass–spring loops are unchanged to the sweep).
 //!
 //! **Move blocking** (`problem.control_horizon = Some(Nc)`): the inputs v_k, k ≥ Nc, are
 //! coordinates fixed at 0 (box [0, 0], `StageData::input_box`); the sweeps, the KKT test and
@@ -62,9 +68,29 @@
 //! AFTI-16 ≈ 0.6; mass–spring ≈ 0.7; harness mass–spring 3.2) and the CSTR, AFTI-16 and
 //! mass–spring loops converge with the defaults, at up to 1.4× the sweeps of a hand-tuned ρ
 //! (BENCHMARKS.md, "CDAL automatic penalty"). Not covered: the ignition step of
-//! `examples/cstr_mpc.gpm`'s SL-MPC, where CDAL hits its iteration limit on 79 of 180 QPs
-//! (68 at ρ = 1). It is a continuous function of the model and the weights only — for a
-//! fixed model a constant, which the generated C takes as its `RHO`.
+//! `examples/cstr_mpc.gpm`'s SL-MPC (t = 1.0–1.6 min), where CDAL still hits its iteration
+//! limit on 11 of 180 QPs with the stall guard and the warm-start offset (79 before): there the
+//! linearisation grows ×2 per sample, the optimal multipliers of the early stages are ≈ 2^N
+//! times those of the last, and the multiplier iteration cannot build them up in 20 000 steps
+//! (two of those QPs are reported infeasible by clarabel as well). It is a continuous function
+//! of the model and the weights only — for a fixed model a constant, which the generated C
+//! takes as its `RHO`.
+//!
+//! **Stall guard** (`Settings::stall_window`, default 1 000): one exact coordinate sweep per
+//! multiplier step is the direct multi-block extension of ADMM, which need not converge (Chen,
+//! He, Ye & Yuan 2016), and on some linearisations of `examples/cstr_mpc.gpm` it does not: the
+//! linear iteration has a growing mode and settles into a bounded cycle at a dynamics residual
+//! ≈ 0.4 however long it runs (`mpc/tests/cdal.rs`, sample 50). A symmetric Gauss–Seidel sweep
+//! (the reverse sweep followed by its mirror) is, away from the bounds, the exact minimisation
+//! of the augmented Lagrangian plus the proximal term ½‖z − z_old‖²_{L D⁻¹ Lᵀ} (a positive
+//! semidefinite metric; Li, Sun & Toh's sGS decomposition), i.e. a proximal method of
+//! multipliers, which converges. It costs two sweeps and on
+//! AFTI-16 and the mass–spring chains takes about as many outer iterations as the cyclic sweep
+//! (2.1–2.6× the sweeps), so it is only the fallback: once `pres + dres` has not halved for
+//! `stall_window` outer iterations, every later sweep of the solve is symmetric and the
+//! Nesterov sequence (or the Anderson memory) restarts. The AFTI-16 and mass–spring loops never
+//! reach the window (their residual halves every ≈ 200 iterations); on the CSTR run it cuts the
+//! QPs at the iteration limit 79 → 11 (BENCHMARKS.md, "CDAL on the CSTR ignition step").
 //!
 //! **Dynamics-consistent moves** (`dynamics_moves`, off by default): after the sweeps, one
 //! pass over the inputs moving v_{k,j} together with the states it drives (the impulse
@@ -190,7 +216,16 @@ pub struct Settings {
     /// most this factor times the residual it came from (default 1.5; 1 = strictly
     /// non-increasing).
     pub anderson_safeguard: f64,
+    /// Stall guard: after this many outer iterations in which the combined residual
+    /// `pres + dres` has not halved, every later sweep of the solve is symmetric (the reverse
+    /// sweep followed by its mirror, `sweep::sweep_forward`; two sweeps per outer iteration);
+    /// 0 = never (default STALL_WINDOW).
+    pub stall_window: usize,
 }
+
+/// The default stall window (`Settings::stall_window`): long enough that the AFTI-16 and
+/// mass–spring loops never reach it (their residual halves every ≈ 200 iterations).
+pub const STALL_WINDOW: usize = 1000;
 
 /// The default multiple of the penalty scale (`Settings::auto_rho`).
 pub const AUTO_RHO: f64 = 5.0;
@@ -244,6 +279,7 @@ impl Default for Settings {
             dynamics_moves: false,
             anderson_memory: 0,
             anderson_safeguard: 1.5,
+            stall_window: STALL_WINDOW,
         }
     }
 }
@@ -406,11 +442,13 @@ impl Cdal {
         let d = &self.data;
         let warm = self.settings.warm_start && self.has_warm;
         for k in 1..=n {
-            // Shift: stage k takes the previous stage k+1 (the last is repeated).
+            // Shift: stage k takes the previous stage k+1 (the last is repeated), moved by the
+            // offset between the new s_0 and the previous prediction of it.
             let src = (k + 1).min(n);
             for j in 0..ns {
                 let x = if warm {
-                    self.warm_s[src * ns + j] * d.scale[j]
+                    let offset = d.s0[j] / d.scale[j] - self.warm_s[ns + j];
+                    (self.warm_s[src * ns + j] + offset) * d.scale[j]
                 } else {
                     0.0
                 };
@@ -479,6 +517,8 @@ impl Cdal {
         let mut iterations = 0;
         let mut use_best = true;
         let accelerate = set.anderson_memory > 0;
+        let mut symmetric = false;
+        let (mut mark_c, mut mark_at) = (f64::INFINITY, 0usize);
         self.anderson.reset();
         for ell in 1..=set.max_iter {
             iterations = ell;
@@ -489,7 +529,7 @@ impl Cdal {
                 self.lam_prev.copy_from_slice(&self.lam_hat);
                 Self::pack(&self.data, &self.s, &self.v, &self.lam_hat, &mut self.aa_x);
             }
-            sweeps += self.inner_sweeps(rho, pres);
+            sweeps += self.inner_sweeps(rho, pres, symmetric);
             if ell % 50 == 0 {
                 // Limit the drift of the incremental residuals.
                 sweep::residuals(&self.data, &self.s, &self.v, &mut self.r);
@@ -507,6 +547,17 @@ impl Cdal {
             if c < best_c {
                 best_c = c;
                 self.v_best.copy_from_slice(&self.v);
+            }
+            if c < 0.5 * mark_c {
+                mark_c = c;
+                mark_at = ell;
+            } else if !symmetric && set.stall_window > 0 && ell - mark_at > set.stall_window {
+                // The cyclic sweep is not converging (it can cycle, as multi-block ADMM can):
+                // switch to the symmetric sweep, whose multiplier iteration converges.
+                symmetric = true;
+                t = 1.0;
+                c_prev = f64::INFINITY;
+                self.anderson.reset();
             }
             if pres <= set.eps_primal && dres <= set.eps_dual && ell >= next_kkt {
                 sweep::residuals(&self.data, &self.s, &self.v, &mut self.r);
@@ -561,7 +612,7 @@ impl Cdal {
 
     /// The inner loop: `inner_sweeps` coordinate sweeps (more while the adaptive coupling asks
     /// for them), then the dynamics moves if on; returns the sweeps done.
-    fn inner_sweeps(&mut self, rho: f64, pres: f64) -> usize {
+    fn inner_sweeps(&mut self, rho: f64, pres: f64, symmetric: bool) -> usize {
         let set = &self.settings;
         let mut change = f64::INFINITY;
         let mut m = 0;
@@ -578,6 +629,17 @@ impl Cdal {
                 &self.lam_hat,
             );
             m += 1;
+            if symmetric {
+                change = change.max(sweep::sweep_forward(
+                    &self.data,
+                    rho,
+                    &mut self.s,
+                    &mut self.v,
+                    &mut self.r,
+                    &self.lam_hat,
+                ));
+                m += 1;
+            }
         }
         if set.dynamics_moves {
             sweep::dynamics_sweep(&self.data, &mut self.s, &mut self.v);

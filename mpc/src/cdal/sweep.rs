@@ -33,8 +33,9 @@ pub(super) fn residuals(d: &StageData, s: &[f64], v: &[f64], r: &mut [f64]) {
 
 /// One coordinate sweep on L_ρ(z, λ̂) in reverse cyclic order (`mpc.md` §2.2 step 3: stages
 /// N…1, for each the states then the inputs, each in reverse); returns the largest scaled
-/// coordinate change. (A symmetric variant alternating with the mirror order was tried: it
-/// diverges with one sweep per multiplier step and needs 2.5× the sweeps with two.)
+/// coordinate change. (Alternating it with the mirror order across multiplier steps was tried:
+/// it diverges with one sweep per multiplier step and needs 2.5× the sweeps with two. Both in
+/// one step, [`sweep_forward`] after this, is the symmetric sweep of the stall guard.)
 pub(super) fn sweep(
     d: &StageData,
     rho: f64,
@@ -54,6 +55,31 @@ pub(super) fn sweep(
             for j in (0..nv).rev() {
                 change = change.max(input_update(d, rho, k, j, v, r, lam_hat));
             }
+        }
+    }
+    change
+}
+
+/// The mirror of [`sweep`]: stages 1…N, for each the inputs then the states, each in order.
+/// A reverse sweep followed by this one is a symmetric Gauss–Seidel sweep.
+pub(super) fn sweep_forward(
+    d: &StageData,
+    rho: f64,
+    s: &mut [f64],
+    v: &mut [f64],
+    r: &mut [f64],
+    lam_hat: &[f64],
+) -> f64 {
+    let (ns, nv, n) = (d.ns, d.nv, d.horizon);
+    let mut change = 0.0f64;
+    for k in 1..=n {
+        if k <= d.free_stages {
+            for j in 0..nv {
+                change = change.max(input_update(d, rho, k, j, v, r, lam_hat));
+            }
+        }
+        for j in 0..ns {
+            change = change.max(state_update(d, rho, k, j, s, r, lam_hat));
         }
     }
     change

@@ -142,6 +142,7 @@ fn data_section(spec: &ControllerSpec, d: &StageData) -> String {
     let _ = writeln!(o, "#define KKT_INTERVAL {}L", s.kkt_interval);
     let _ = writeln!(o, "#define RHO_ADAPT_INTERVAL {}L", s.rho_adapt_interval);
     let _ = writeln!(o, "#define WARM_START {}", i32::from(s.warm_start));
+    let _ = writeln!(o, "#define STALL_WINDOW {}L", s.stall_window);
     // The automatic ρ depends only on the model and weights (`StageData::penalty_scale`),
     // fixed here: the Rust solver computes the same value at every solve.
     let _ = writeln!(
@@ -244,16 +245,91 @@ fn multiplier_settings(o: &mut String, s: &crate::cdal::Settings) {
 }
 
 /// The inner-sweep loop of `iterate`, specialised on whether the adaptive coupling is on.
+/// With the stall guard on, every sweep is followed by its mirror once `symmetric` is set
+/// (`cdal::Cdal::inner_sweeps`).
 fn inner_loop(spec: &ControllerSpec) -> &'static str {
-    if spec.settings.max_inner_sweeps > spec.settings.inner_sweeps {
-        "        {\n        double change = HUGE_VAL;\n        m = 0;\n\
-         \x20       while (m < INNER_SWEEPS ||\n\
-         \x20              (m < MAX_INNER_SWEEPS && change > dmax(EPS_DUAL, COUPLING * dmin(pres, 1e300)))) {\n\
-         \x20           change = sweep(rho);\n            m++;\n        }\n        }\n"
-    } else {
-        "        for (m = 0; m < INNER_SWEEPS; ++m) {\n            (void)sweep(rho);\n        }\n"
+    let guard = spec.settings.stall_window > 0;
+    match (
+        spec.settings.max_inner_sweeps > spec.settings.inner_sweeps,
+        guard,
+    ) {
+        (true, false) => {
+            "        {\n        double change = HUGE_VAL;\n        m = 0;\n\
+             \x20       while (m < INNER_SWEEPS ||\n\
+             \x20              (m < MAX_INNER_SWEEPS && change > dmax(EPS_DUAL, COUPLING * dmin(pres, 1e300)))) {\n\
+             \x20           change = sweep(rho);\n            m++;\n        }\n        }\n"
+        }
+        (true, true) => {
+            "        {\n        double change = HUGE_VAL;\n        m = 0;\n\
+             \x20       while (m < INNER_SWEEPS ||\n\
+             \x20              (m < MAX_INNER_SWEEPS && change > dmax(EPS_DUAL, COUPLING * dmin(pres, 1e300)))) {\n\
+             \x20           change = sweep(rho);\n            m++;\n\
+             \x20           if (symmetric) {\n                change = dmax(change, sweep_forward(rho));\n                m++;\n            }\n\
+             \x20       }\n        }\n"
+        }
+        (false, false) => {
+            "        for (m = 0; m < INNER_SWEEPS; ++m) {\n            (void)sweep(rho);\n        }\n"
+        }
+        (false, true) => {
+            "        for (m = 0; m < INNER_SWEEPS; ++m) {\n            (void)sweep(rho);\n\
+             \x20           if (symmetric) {\n                (void)sweep_forward(rho);\n                ++m;\n            }\n        }\n"
+        }
     }
 }
+
+/// The stall guard of `iterate` (`cdal::Cdal::iterate`): after STALL_WINDOW outer iterations
+/// without halving `pres + dres`, symmetric sweeps for the rest of the solve.
+const STALL_GUARD: &str = r"        if (c < 0.5 * mark_c) {
+            mark_c = c;
+            mark_at = ell;
+        } else if (!symmetric && ell - mark_at > STALL_WINDOW) {
+            symmetric = 1;
+@RESTART@        }
+";
+
+/// Fills the stall guard's placeholders of `algorithm`: the mirror sweep, the guard's state and
+/// its test, which restarts the multiplier step it finds (`aa`: Anderson, else Nesterov); all
+/// empty when the guard is off.
+fn stall_guard(algorithm: &str, guard: bool, aa: bool) -> String {
+    let test = if !guard {
+        String::new()
+    } else if aa {
+        STALL_GUARD.replace("@RESTART@", "            aa_clear();\n")
+    } else {
+        STALL_GUARD.replace(
+            "@RESTART@",
+            "            t = 1.0;\n            c_prev = HUGE_VAL;\n",
+        )
+    };
+    let vars = if guard {
+        ", mark_at = 0;\n    double mark_c = HUGE_VAL;\n    int symmetric = 0"
+    } else {
+        ""
+    };
+    algorithm
+        .replace("@FORWARD_FN@", if guard { FORWARD_FN } else { "" })
+        .replace("@GUARD_VARS@", vars)
+        .replace("@STALL_GUARD@", &test)
+}
+
+/// The mirror of `sweep` (`cdal/sweep.rs`, `sweep_forward`).
+const FORWARD_FN: &str = r"/* The mirror sweep: stages 1..NH, inputs then states, each in order. */
+static double sweep_forward(double rho)
+{
+    double change = 0.0;
+    int k, j;
+    for (k = 1; k <= NH; ++k) {
+        for (j = 0; j < (k <= NC ? NV : 0); ++j) {
+            change = dmax(change, input_update(rho, k, j));
+        }
+        for (j = 0; j < NS; ++j) {
+            change = dmax(change, state_update(rho, k, j));
+        }
+    }
+    return change;
+}
+
+";
 
 const RHO_ADAPT: &str = r"        if (ell % RHO_ADAPT_INTERVAL == 0) {
             double k = kkt_residual();
@@ -890,7 +966,7 @@ static double sweep(double rho)
     return change;
 }
 
-static double primal_residual(void)
+@FORWARD_FN@static double primal_residual(void)
 {
     double w = 0.0;
     int i;
@@ -962,14 +1038,15 @@ static double kkt_residual(void)
     return worst;
 }
 
-/* z and lam from the shifted warm start (or zero), clipped; s_0 already holds the scaled s0. */
+/* z and lam from the shifted warm start (or zero), moved by s0 minus its previous prediction,
+ * clipped; s_0 already holds the scaled s0. */
 static void initialise(void)
 {
     int warm = WARM_START && has_warm, k, j, i, p;
     for (k = 1; k <= NH; ++k) {
         int src = k + 1 < NH ? k + 1 : NH;
         for (j = 0; j < NS; ++j) {
-            double x = warm ? warm_s[src * NS + j] * SCALE[j] : 0.0;
+            double x = warm ? (warm_s[src * NS + j] + (s[j] / SCALE[j] - warm_s[NS + j])) * SCALE[j] : 0.0;
             s[k * NS + j] = admissible(j, x);
         }
     }
@@ -1019,7 +1096,7 @@ static int iterate(int *use_best)
 {
     double rho = RHO@NESTEROV_VARS@, best_c = HUGE_VAL;
     double pres = HUGE_VAL, dres = HUGE_VAL, kkt, c;
-    long ell, next_kkt = 0;
+    long ell, next_kkt = 0@GUARD_VARS@;
     int status = ST_MAX_ITER, m, i;
     *use_best = 1;
 @AA_INIT@    for (ell = 1; ell <= MAX_ITER; ++ell) {
@@ -1049,7 +1126,7 @@ static int iterate(int *use_best)
                 v_best[i] = v[i];
             }
         }
-        if (pres <= EPS_PRIMAL && dres <= EPS_DUAL && ell >= next_kkt) {
+@STALL_GUARD@        if (pres <= EPS_PRIMAL && dres <= EPS_DUAL && ell >= next_kkt) {
             residuals();
             pres = primal_residual();
             kkt = kkt_residual();
@@ -1198,7 +1275,7 @@ pub(super) fn source(spec: &ControllerSpec, d: &StageData) -> String {
     );
     c.push_str(&data_section(spec, d));
     let aa = s.anderson_memory > 0;
-    let algorithm = ALGORITHM
+    let algorithm = stall_guard(ALGORITHM, s.stall_window > 0, aa)
         .replace("@name@", n)
         .replace(
             "@INFEASIBLE_FN@",

@@ -54,6 +54,16 @@ pub struct SparseJacobian<const K: usize> {
     /// Colour of the column of each load register (`u32::MAX`: not differentiated).
     load_color: Vec<u32>,
     registers: Vec<Tangent<K>>,
+    /// Per load register, whether no op of the tape writes it (register reuse may give a dead
+    /// load's register to a later result): such a register keeps its seed between evaluations.
+    load_kept: Vec<bool>,
+    /// Whether the kept load registers hold the seeds of the single pass (set after the first
+    /// one-pass evaluation): later ones refresh only their values.
+    seeded: bool,
+    /// Per pass, the entries of `values` it fills: `scatter[scatter_ptr[p]..scatter_ptr[p + 1]]`
+    /// as (index into `values`, register of the residual row, lane).
+    scatter_ptr: Vec<usize>,
+    scatter: Vec<(u32, u32, u32)>,
     /// False when a slot the prefix reads is a column: then the prefix runs in every pass.
     prefix_cacheable: bool,
     /// Bits of the prefix's parameters when it last ran on `registers`.
@@ -96,6 +106,14 @@ impl<const K: usize> SparseJacobian<K> {
             .collect();
         let mut registers = vec![Tangent::constant(0.0); tape.n_registers()];
         let n_loads = tape.loads().len();
+        let mut load_kept = vec![true; n_loads];
+        let schedule = tape.schedule();
+        for op in schedule.prefix().iter().chain(schedule.body()) {
+            if let Some(k) = load_kept.get_mut(op.dst as usize) {
+                *k = false;
+            }
+        }
+        let (scatter_ptr, scatter) = scatter_plan::<K>(&pattern, &coloring, &schedule.outputs);
         for (r, &c) in registers[n_loads..].iter_mut().zip(tape.consts()) {
             *r = Tangent::constant(c);
         }
@@ -107,6 +125,10 @@ impl<const K: usize> SparseJacobian<K> {
             n_slots: tape.n_slots(),
             load_color,
             registers,
+            load_kept,
+            seeded: false,
+            scatter_ptr,
+            scatter,
             prefix_cacheable,
             prefix_key: vec![0; tape.prefix_slots().len()],
             prefix_valid: false,
@@ -164,21 +186,23 @@ impl<const K: usize> SparseJacobian<K> {
                 self.prefix_valid,
             );
         self.prefix_valid = self.prefix_cacheable;
+        let one_pass = self.n_passes() == 1;
         for pass in 0..self.n_passes() {
             let first = pass * K;
             let last = (first + K).min(n_colors);
-            for ((r, &slot), &color) in self
-                .registers
-                .iter_mut()
-                .zip(tape.loads())
-                .zip(&self.load_color)
-            {
+            let loads = self.registers.iter_mut().zip(tape.loads());
+            for (((r, &slot), &color), &kept) in loads.zip(&self.load_color).zip(&self.load_kept) {
+                if self.seeded && kept {
+                    r.re = values[slot as usize];
+                    continue;
+                }
                 *r = Tangent::constant(values[slot as usize]);
                 let c = color as usize;
                 if (first..last).contains(&c) {
                     r.eps[c - first] = 1.0;
                 }
             }
+            self.seeded = one_pass;
             let (imm, pairs) = (schedule.imm(), schedule.pairs());
             let regs = &mut self.registers;
             if run_prefix {
@@ -210,24 +234,16 @@ impl<const K: usize> SparseJacobian<K> {
                     *r = self.registers[o as usize].re;
                 }
             }
-            let col_ptr = self.pattern.col_ptr();
-            let row_idx = self.pattern.row_idx();
-            for c in first..last {
-                let k = c - first;
-                for &col in self.coloring.columns_of(c) {
-                    let col = col as usize;
-                    let range = col_ptr[col]..col_ptr[col + 1];
-                    for (v, &row) in self.values[range.clone()].iter_mut().zip(&row_idx[range]) {
-                        let out = schedule.outputs[row as usize];
-                        *v = self.registers[out as usize].eps[k];
-                    }
-                }
+            let range = self.scatter_ptr[pass]..self.scatter_ptr[pass + 1];
+            for &(v, reg, lane) in &self.scatter[range] {
+                self.values[v as usize] = self.registers[reg as usize].eps[lane as usize];
             }
         }
         Ok(())
     }
 
     /// Number of tape passes per evaluation: `ceil(colours / K)`, at least one.
+    #[inline]
     pub fn n_passes(&self) -> usize {
         self.coloring.n_colors().div_ceil(K).max(1)
     }
@@ -280,4 +296,34 @@ impl<const K: usize> SparseJacobian<K> {
             Err(_) => 0.0,
         }
     }
+}
+
+/// Where each pass of a K-lane sweep finds the entries it fills: for pass `p` (colours
+/// `p·K..(p + 1)·K`), `(index into the CSC values, register of the entry's residual row, lane of
+/// its colour)`, grouped by pass (`ptr[p]..ptr[p + 1]`) and in CSC order within a colour. One
+/// flat list instead of walking colours, columns and rows with their index arithmetic on every
+/// evaluation.
+fn scatter_plan<const K: usize>(
+    pattern: &SparsityPattern,
+    coloring: &Coloring,
+    outputs: &[u32],
+) -> (Vec<usize>, Vec<(u32, u32, u32)>) {
+    let n_colors = coloring.n_colors();
+    let n_passes = n_colors.div_ceil(K).max(1);
+    let (col_ptr, row_idx) = (pattern.col_ptr(), pattern.row_idx());
+    let mut ptr = vec![0];
+    let mut scatter = Vec::with_capacity(pattern.nnz());
+    for pass in 0..n_passes {
+        for c in pass * K..((pass + 1) * K).min(n_colors) {
+            for &col in coloring.columns_of(c) {
+                let col = col as usize;
+                for k in col_ptr[col]..col_ptr[col + 1] {
+                    let reg = outputs[row_idx[k] as usize];
+                    scatter.push((k as u32, reg, (c - pass * K) as u32));
+                }
+            }
+        }
+        ptr.push(scatter.len());
+    }
+    (ptr, scatter)
 }

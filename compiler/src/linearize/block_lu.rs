@@ -426,7 +426,56 @@ impl BlockLu {
             visited,
             off_ptr,
             off,
+            columns: None,
         }
+    }
+
+    /// [`BlockLu::plan`] for right-hand sides of `nc` columns whose non-zero entries can only be
+    /// at `sources` (row of `J`, column): each visited block also gets the columns that can be
+    /// non-zero in it (those of its own source entries and of the blocks it is coupled to,
+    /// closed forward in BLT order), and [`BlockLu::solve_positions`] solves its LU for those
+    /// columns only, without scanning the others (on the flash: the two input columns of `S`
+    /// never reach the 112-unknown block).
+    pub fn plan_columns(
+        &self,
+        blocks: Vec<u32>,
+        sources: impl IntoIterator<Item = (usize, usize)>,
+        nc: usize,
+    ) -> PrunedSolve {
+        let mut plan = self.plan(blocks);
+        // (position, column) may be non-zero.
+        let mut reach = vec![false; self.n * nc];
+        for (r, c) in sources {
+            reach[self.pos_of_row[r] as usize * nc + c] = true;
+        }
+        let mut ptr = vec![0];
+        let mut cols = Vec::new();
+        let mut row = 0;
+        let mut in_block = vec![false; nc];
+        for &b in &plan.blocks {
+            let (s, e) = self.block_positions(b as usize);
+            in_block.fill(false);
+            for p in s..e {
+                for &k in &plan.off[plan.off_ptr[row]..plan.off_ptr[row + 1]] {
+                    let q = self.off_pos[k as usize] as usize;
+                    for c in 0..nc {
+                        reach[p * nc + c] |= reach[q * nc + c];
+                    }
+                }
+                row += 1;
+                for (f, &r) in in_block.iter_mut().zip(&reach[p * nc..(p + 1) * nc]) {
+                    *f |= r;
+                }
+            }
+            // The block's own solve mixes its rows.
+            for p in s..e {
+                reach[p * nc..(p + 1) * nc].copy_from_slice(&in_block);
+            }
+            cols.extend((0..nc).filter(|&c| in_block[c]));
+            ptr.push(cols.len());
+        }
+        plan.columns = Some(BlockColumns { nc, ptr, cols });
+        plan
     }
 
     /// The BLT position of row (equation) `r` of `J`.
@@ -450,8 +499,9 @@ impl BlockLu {
         if !self.factored || nc > self.max_rhs || y.len() != self.n * nc {
             return false;
         }
+        let columns = plan.columns.as_ref().filter(|c| c.nc == nc);
         let mut row = 0;
-        for &b in &plan.blocks {
+        for (i, &b) in plan.blocks.iter().enumerate() {
             let (s, e) = self.block_positions(b as usize);
             let mut nonzero = false;
             for p in s..e {
@@ -461,8 +511,17 @@ impl BlockLu {
                 nonzero |= substitute_row(y, nc, p, off);
                 row += 1;
             }
-            if nonzero {
-                self.solve_diagonal(b as usize, &mut y[s * nc..e * nc], nc);
+            if !nonzero {
+                continue;
+            }
+            let rows = &mut y[s * nc..e * nc];
+            match (self.diagonal[b as usize], columns) {
+                (Diagonal::Lu(f), Some(c)) => {
+                    let cols = &c.cols[c.ptr[i]..c.ptr[i + 1]];
+                    let solved = self.lus[f].lu.solve_rows_columns(rows, nc, cols);
+                    debug_assert!(solved, "every block is factorised when J is");
+                }
+                _ => self.solve_diagonal(b as usize, rows, nc),
             }
         }
         true
@@ -503,6 +562,18 @@ pub(crate) struct PrunedSolve {
     /// `BlockLu::off_pos` / `off_val`.
     off_ptr: Vec<usize>,
     off: Vec<u32>,
+    /// The columns that can be non-zero in each visited block (see [`BlockLu::plan_columns`]);
+    /// None: every block's LU finds its non-zero columns by scanning.
+    columns: Option<BlockColumns>,
+}
+
+/// Per visited block of a [`PrunedSolve`] (in its order), the right-hand-side columns (of
+/// `nc`) that can be non-zero there: `cols[ptr[i]..ptr[i + 1]]`, ascending.
+#[derive(Debug, Clone)]
+struct BlockColumns {
+    nc: usize,
+    ptr: Vec<usize>,
+    cols: Vec<usize>,
 }
 
 impl PrunedSolve {
@@ -695,5 +766,44 @@ mod tests {
         assert!(err.row.is_some_and(|r| (1..3).contains(&r)), "{err:?}");
         // The matrix itself factorises again.
         lu.factorize(&values_of(A), 1e-13).unwrap();
+    }
+
+    #[test]
+    fn planned_columns_follow_the_couplings_and_the_solve_matches_the_full_one() {
+        let (ptr, idx, val) = csc(&A);
+        let mut lu = BlockLu::new(5, &ptr, &idx, 3).unwrap();
+        lu.factorize(&val, 1e-13).unwrap();
+        // Column 0 enters at row 1 (block {1, 2}), column 2 at row 3 (block {3, 4}), column 1
+        // nowhere: block {1, 2} sees column 0, block {3, 4} columns 0 (through the coupling
+        // of row 3 to unknown 2) and 2.
+        let sources = [(1, 0), (3, 2)];
+        let plan = lu.plan_columns(lu.blocks_between([1, 3], [2, 4]), sources, 3);
+        let c = plan.columns.as_ref().unwrap();
+        assert_eq!(plan.blocks(), [1, 2]);
+        assert_eq!(&c.cols[c.ptr[0]..c.ptr[1]], [0]);
+        assert_eq!(&c.cols[c.ptr[1]..c.ptr[2]], [0, 2]);
+        let mut b = [[0.0; 3]; 5];
+        b[1][0] = 1.5;
+        b[3][2] = -0.75;
+        let mut full: Vec<f64> = b.iter().flatten().copied().collect();
+        assert!(lu.solve(&mut full, 3));
+        let mut y = vec![0.0; 15];
+        for (r, row) in b.iter().enumerate() {
+            let p = lu.position_of_row(r);
+            if plan.visits(p) {
+                y[p * 3..p * 3 + 3].copy_from_slice(row);
+            }
+        }
+        assert!(lu.solve_positions(&plan, &mut y, 3));
+        for col in 1..5 {
+            let p = lu.position_of_col(col);
+            for j in 0..3 {
+                let (got, want) = (y[p * 3 + j], full[col * 3 + j]);
+                assert!(
+                    (got - want).abs() <= 1e-14 * want.abs().max(1.0),
+                    "{col},{j}"
+                );
+            }
+        }
     }
 }

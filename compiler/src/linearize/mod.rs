@@ -33,6 +33,7 @@ mod block_lu;
 mod dae;
 mod error;
 mod lu;
+mod markowitz;
 mod model;
 mod prepare;
 pub mod reach;
@@ -49,12 +50,15 @@ use crate::tape::{SlotId, SlotLayout, Tape, TapeWorkspace};
 use block_lu::{BlockLu, PrunedSolve};
 use prepare::{Roles, check_inputs, check_outputs, reachable_subset};
 
-/// Colour groups per tape pass in the Jacobians. 24: `[F_w F_v]` of the flash SL-MPC model (20
-/// colours) in one pass instead of three of 8; the value part, the dispatch and the
-/// transcendental functions of every op then run once, which outweighs the larger register file
-/// (`cargo bench -p gmpc-compiler --bench eval -- flash_jacobian_w`: 18.3 µs at K = 24 against
-/// 24.9 µs at 8 and 16; BENCHMARKS.md).
-const LANES: usize = 24;
+/// Colour groups per tape pass in the Jacobians. 20: `[F_w F_v]` of the flash SL-MPC model (20
+/// colours; its densest row has 18 entries, so no colouring needs fewer than 18) in one pass
+/// instead of three of 8; the value part, the dispatch and the transcendental functions of every
+/// op then run once, which outweighs the larger register file (`cargo bench -p gmpc-compiler
+/// --bench eval -- flash_jacobian_w`: 18.3 µs at K = 24 against 24.9 µs at 8 and 16;
+/// BENCHMARKS.md). 24 carried four idle lanes through every op: K = 20 costs 8.8 % fewer
+/// instructions in the sweep (callgrind, BENCHMARKS.md, issue 7 H1). A model with 21 to 24
+/// colours now takes two passes where 24 took one.
+const LANES: usize = 20;
 
 /// One output of the linear model.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -302,7 +306,8 @@ impl Linearizer {
                 got: point.len(),
             });
         }
-        if let Some(bad) = point.iter().position(|v| !v.is_finite()) {
+        if !all_finite(point) {
+            let bad = point.iter().position(|v| !v.is_finite()).unwrap_or(0);
             return Err(LinearizeError::NonFinitePoint {
                 slot: SlotId(bad as u32),
             });
@@ -333,7 +338,7 @@ impl Linearizer {
                 .expect("validated shapes");
             self.jacobian_evaluations += 1;
             let (mut worst, mut norm) = max_abs(self.jac.residual());
-            if !norm.is_finite() || self.jac.values().iter().any(|v| !v.is_finite()) {
+            if !norm.is_finite() || !all_finite(self.jac.values()) {
                 let equation = first_non_finite_row(&self.jac).unwrap_or(worst);
                 return Err(LinearizeError::NonFiniteEvaluation {
                     equation,
@@ -359,14 +364,14 @@ impl Linearizer {
                 }
                 self.newton_iterations += 1;
                 self.lu.solve(&mut self.step, 1);
-                let within = |tol: f64| {
-                    (0..self.unknowns.len()).all(|i| {
-                        let w = self.values[self.unknowns[i].index()];
-                        self.step[i].abs() <= tol * (w.abs() + 1.0)
-                    })
-                };
-                let small_step = within(opts.step_tolerance);
-                near_jacobian_point &= within(opts.jacobian_reuse_tolerance);
+                // Both tests in one pass over the step (no early exit: it vectorises better).
+                let (mut small_step, mut near) = (true, true);
+                for (s, w) in self.step.iter().zip(&self.unknowns) {
+                    let (s, scale) = (s.abs(), self.values[w.index()].abs() + 1.0);
+                    small_step &= s <= opts.step_tolerance * scale;
+                    near &= s <= opts.jacobian_reuse_tolerance * scale;
+                }
+                near_jacobian_point &= near;
                 if fresh && near_jacobian_point {
                     // The exact Newton step is this small: accepted unchecked (the accuracy
                     // argument is in the doc of `jacobian_reuse_tolerance`).
@@ -689,7 +694,10 @@ fn sensitivity_layout(
 ) -> (PrunedSolve, Vec<(u32, u32)>, Vec<u32>) {
     let nnz_w = p.col_ptr()[nw];
     let sources = p.row_idx()[nnz_w..].iter().map(|&r| r as usize);
-    let plan = lu.plan(lu.blocks_between(sources, read));
+    let entries = (0..nv).flat_map(|j| {
+        (p.col_ptr()[nw + j]..p.col_ptr()[nw + j + 1]).map(move |k| (p.row_idx()[k] as usize, j))
+    });
+    let plan = lu.plan_columns(lu.blocks_between(sources, read), entries, nv);
     let fv_scatter = (0..nv)
         .flat_map(|j| (p.col_ptr()[nw + j]..p.col_ptr()[nw + j + 1]).map(move |k| (j, k)))
         .filter_map(|(j, k)| {
@@ -709,6 +717,12 @@ fn sensitivity_layout(
         })
         .collect();
     (plan, fv_scatter, rows)
+}
+
+/// Whether every value is finite: one pass without early exit, which the compiler vectorises
+/// (the position of a bad value is looked for only when there is one).
+fn all_finite(values: &[f64]) -> bool {
+    values.iter().fold(true, |ok, v| ok & v.is_finite())
 }
 
 /// (row, value) of the largest |entry|; NaN wins so that it is reported.

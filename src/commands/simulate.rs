@@ -91,7 +91,7 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         }
     };
     let out = output_path(args, &settings);
-    let mut run = match execute(&lib, &compiled, &settings, args, Some(&out)) {
+    let mut run = match execute(&lib, &compiled, &settings, args, Some(&out), &|| {}) {
         Ok(run) => run,
         Err(code) => return code,
     };
@@ -250,15 +250,17 @@ pub struct Run {
 /// Runs `compiled` with `settings`: controllers prepared from `args` (`--dump-qp`), progress
 /// bar, the run, the rendered error of a failed run, and the closed-loop report (controller
 /// columns, metrics table, `--metrics`, `-v`). With `results_to`, a closed loop writes its CSV
-/// file (`args.vars`) during the run ([`Run::results`]). `Err` is the exit code when the run
-/// cannot start (the model cannot be compiled for the runtime, a CONTROLLER is invalid); its
-/// diagnostics are rendered.
+/// file (`args.vars`) during the run ([`Run::results`]). `report_turn` is called after the run,
+/// before anything about it is printed (`gmpc study` prints the reports of schemes run
+/// concurrently in order). `Err` is the exit code when the run cannot start (the model cannot
+/// be compiled for the runtime, a CONTROLLER is invalid); its diagnostics are rendered.
 pub fn execute(
     lib: &gmpc_compiler::Library,
     compiled: &gmpc_compiler::CompiledProcess,
     settings: &RunSettings,
     args: &SimulateArgs,
     results_to: Option<&Path>,
+    report_turn: &dyn Fn(),
 ) -> Result<Run, ExitCode> {
     let emit = |diagnostics: &[Diagnostic]| super::compile::emit_human(lib, diagnostics);
     let mut timing = RunTiming::default();
@@ -324,6 +326,7 @@ pub fn execute(
     // while the report is made.
     let results = hooked.and_then(|h| h.finish(&outcome.trajectory));
     let wall = started.elapsed();
+    report_turn();
     if let Some(e) = &outcome.error {
         emit(&[run_diagnostic(e, compiled.dae.span)]);
     }

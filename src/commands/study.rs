@@ -6,7 +6,9 @@
 //! the default of `gmpc simulate`) and then every PROCESS with a CONTROLLER section, in file
 //! order. Each runs in-process through `gmpc simulate`'s code path ([`simulate::execute`]), on
 //! one reporting grid for all (`--interval`, default the smallest controller SAMPLE), cut at
-//! `--until T` when given (every CONTINUE FOR clipped at T, the tasks after T dropped).
+//! `--until T` when given (every CONTINUE FOR clipped at T, the tasks after T dropped). The
+//! schemes run concurrently, one per core ([`run_concurrently`]); their reports (metrics table,
+//! errors, summary line) are printed in scheme order.
 //!
 //! Metrics are computed the same way for every scheme, from its trajectory: the controlled
 //! variables are those of the schemes' CONTROLLERs; each scheme's set point of a controlled
@@ -271,11 +273,17 @@ fn study(args: &StudyArgs) -> Result<ExitCode, String> {
                 .unwrap_or_else(|| "-".into())
         })
         .collect();
-    for (s, c) in schemes.iter_mut().zip(&mut compiled) {
-        if let Some(c) = c {
-            run_scheme(s, c, args, dt, &cvs, &plan);
-        }
-    }
+    let jobs: Vec<(usize, &mut Scheme, &mut Compiled)> = schemes
+        .iter_mut()
+        .zip(&mut compiled)
+        .enumerate()
+        .filter_map(|(i, (s, c))| c.as_mut().map(|c| (i, s, c)))
+        .collect();
+    let turns = Turns::new(jobs.len());
+    run_concurrently(jobs.into_iter().enumerate().collect(), |(k, (_, s, c))| {
+        run_scheme(s, c, args, dt, &cvs, &plan, &|| turns.wait_for_earlier(k));
+        turns.done(k);
+    });
 
     let table = table(args, dt, &cvs, &schemes);
     write(&args.out.join("study.md"), table.as_bytes())?;
@@ -298,6 +306,71 @@ fn study(args: &StudyArgs) -> Result<ExitCode, String> {
         Ok(()) if schemes.iter().any(|s| s.error.is_some()) => ExitCode::from(1),
         Ok(()) => ExitCode::SUCCESS,
     })
+}
+
+/// The order in which schemes run concurrently print their reports: job `k` waits until every
+/// earlier job is done. No deadlock: jobs are taken in order, so the earliest unfinished one
+/// never waits.
+struct Turns {
+    done: std::sync::Mutex<Vec<bool>>,
+    changed: std::sync::Condvar,
+}
+
+impl Turns {
+    fn new(jobs: usize) -> Self {
+        Self {
+            done: std::sync::Mutex::new(vec![false; jobs]),
+            changed: std::sync::Condvar::new(),
+        }
+    }
+
+    fn wait_for_earlier(&self, k: usize) {
+        let mut done = self
+            .done
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        while !done[..k].iter().all(|&d| d) {
+            done = self
+                .changed
+                .wait(done)
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+        }
+    }
+
+    fn done(&self, k: usize) {
+        let mut done = self
+            .done
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        done[k] = true;
+        self.changed.notify_all();
+    }
+}
+
+/// Run `job` on every item, on as many threads as the machine has cores (at most one per
+/// item), each taking the next item when done. Why: the schemes are independent single-threaded
+/// runs (their own compiled model and controllers), so on two cores the study takes about as
+/// long as its longest runs instead of their sum; each scheme's results are its own, whatever
+/// the order they finish in.
+fn run_concurrently<T: Send>(items: Vec<T>, job: impl Fn(T) + Sync) {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, std::num::NonZeroUsize::get)
+        .min(items.len());
+    if threads <= 1 {
+        items.into_iter().for_each(job);
+        return;
+    }
+    let queue = std::sync::Mutex::new(items.into_iter());
+    let next = || queue.lock().ok().and_then(|mut q| q.next());
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| {
+                while let Some(item) = next() {
+                    job(item);
+                }
+            });
+        }
+    });
 }
 
 /// One figure per (name, variable), the schemes that ran and have the variable overlaid;
@@ -515,6 +588,7 @@ fn run_scheme(
     dt: f64,
     cvs: &[String],
     plan: &Plan,
+    report_turn: &dyn Fn(),
 ) {
     let settings = match run_settings(c, args, dt) {
         Ok(settings) => settings,
@@ -533,7 +607,8 @@ fn run_scheme(
         dump_qp: None,
         verbose: 0,
     };
-    let Ok(run) = simulate::execute(&c.lib, &c.process, &settings, &sim_args, None) else {
+    let Ok(run) = simulate::execute(&c.lib, &c.process, &settings, &sim_args, None, report_turn)
+    else {
         s.error = Some("the run could not start (diagnostics above)".into());
         return;
     };
@@ -829,6 +904,25 @@ fn study_json(args: &StudyArgs, dt: f64, schemes: &[Scheme]) -> Value {
 mod tests {
     use super::*;
     use gmpc_lang::{FileId, Span};
+
+    #[test]
+    fn concurrent_jobs_all_run_and_report_in_order() {
+        // Earlier jobs take longer, so later ones reach their report first and must wait.
+        let jobs: Vec<usize> = (0..6).collect();
+        let turns = Turns::new(jobs.len());
+        let log = std::sync::Mutex::new(Vec::new());
+        let threads = std::sync::Mutex::new(std::collections::HashSet::new());
+        run_concurrently(jobs, |k| {
+            threads.lock().unwrap().insert(std::thread::current().id());
+            std::thread::sleep(std::time::Duration::from_millis(5 * (6 - k as u64)));
+            turns.wait_for_earlier(k);
+            log.lock().unwrap().push(k);
+            turns.done(k);
+        });
+        assert_eq!(log.into_inner().unwrap(), (0..6).collect::<Vec<_>>());
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        assert_eq!(threads.into_inner().unwrap().len() > 1, cores > 1);
+    }
 
     fn span() -> Span {
         Span::new(FileId(0), 0, 0)

@@ -212,7 +212,7 @@ END
                 .unwrap_or_else(|_| panic!("{} does not compile", args.file.display()));
         let settings = gmpc_runtime::RunSettings::from_procedure(&compiled.procedure).unwrap();
         let out = args.out.clone().unwrap();
-        let Ok(mut run) = execute(&lib, &compiled, &settings, args, Some(&out)) else {
+        let Ok(mut run) = execute(&lib, &compiled, &settings, args, Some(&out), &|| {}) else {
             panic!("the run does not start");
         };
         let streamed = run.results.is_some();

@@ -10,9 +10,11 @@
 //! iteration on the integrator's last Jacobian, `simulate/reinit.rs`, on only the unknowns
 //! downstream of the changed inputs when the DAE can evaluate rows on their own,
 //! `simulate/partial.rs`; else our own bounded Newton, [`crate::init`]), writes `y` and `y'`
-//! (its algebraic part from the differentiated algebraic equations) into the state and forces
-//! diffsol to restart its history (BDF at order 1) — without that, BDF would integrate across the discontinuity
-//! with stale differences (§9.3). ESDIRK keeps its last step size across the restart.
+//! (its algebraic part from the differentiated algebraic equations; for a one-step method only
+//! when the next advance interpolates, else the last `z'`, see [`Simulator::set_inputs`]) into
+//! the state and forces diffsol to restart its history (BDF at order 1) — without that, BDF
+//! would integrate across the discontinuity with stale differences (§9.3). ESDIRK keeps its last
+//! step size across the restart.
 //!
 //! Keeping the solver alive means an MPC sample pays for no solver setup (sparsity unions,
 //! matrix assembly, allocations) and ESDIRK keeps its Newton matrix across the move; a BDF
@@ -212,6 +214,11 @@ trait Engine {
     fn time(&self) -> f64;
     /// Copy the state out.
     fn read_state(&self, y: &mut [f64]);
+    /// Copy the integrator's current `y'` out (after a one-step method's step: its last
+    /// stage derivative).
+    fn read_derivative(&self, dy: &mut [f64]);
+    /// Replace the integrator's current `y'` (the state, inputs and history stay).
+    fn write_derivative(&mut self, dy: &[f64]);
     fn statistics(&self) -> Statistics;
     /// The integrator's last Jacobian values into `out`, and their evaluation count.
     fn carried_jacobian(&self, out: &mut [f64]) -> Option<usize>;
@@ -346,6 +353,12 @@ macro_rules! diffsol_engine {
             fn read_state(&self, y: &mut [f64]) {
                 <$mat as Storage>::read(self.state().y, y);
             }
+            fn read_derivative(&self, dy: &mut [f64]) {
+                <$mat as Storage>::read(self.state().dy, dy);
+            }
+            fn write_derivative(&mut self, dy: &[f64]) {
+                write_vec(self.state_mut().dy, dy);
+            }
             fn solver_statistics(&self) -> diffsol::ode_solver::OdeSolverStatistics {
                 self.get_statistics().clone()
             }
@@ -377,6 +390,12 @@ macro_rules! diffsol_engine {
             }
             fn read_state(&self, y: &mut [f64]) {
                 <$mat as Storage>::read(self.state().y, y);
+            }
+            fn read_derivative(&self, dy: &mut [f64]) {
+                <$mat as Storage>::read(self.state().dy, dy);
+            }
+            fn write_derivative(&mut self, dy: &[f64]) {
+                write_vec(self.state_mut().dy, dy);
             }
             fn solver_statistics(&self) -> diffsol::ode_solver::OdeSolverStatistics {
                 self.get_statistics().clone()
@@ -487,6 +506,14 @@ macro_rules! diffsol_engine {
                 self.cell.borrow_dependent().read_state(y);
             }
 
+            fn read_derivative(&self, dy: &mut [f64]) {
+                self.cell.borrow_dependent().read_derivative(dy);
+            }
+
+            fn write_derivative(&mut self, dy: &[f64]) {
+                self.cell.with_dependent_mut(|_, s| s.write_derivative(dy));
+            }
+
             fn carried_jacobian(&self, out: &mut [f64]) -> Option<usize> {
                 self.cell.borrow_owner().eqn().last_jacobian(out)
             }
@@ -522,6 +549,8 @@ trait LiveSolver<V> {
     fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]);
     fn time(&self) -> f64;
     fn read_state(&self, y: &mut [f64]);
+    fn read_derivative(&self, dy: &mut [f64]);
+    fn write_derivative(&mut self, dy: &[f64]);
     fn solver_statistics(&self) -> diffsol::ode_solver::OdeSolverStatistics;
 }
 
@@ -757,6 +786,11 @@ pub struct Simulator<'d> {
     /// Scratch: state, and derivative `[f; 0]` at a re-initialisation.
     y: Vec<f64>,
     dy: Vec<f64>,
+    /// Scratch: the integrator's `y'` before an input change.
+    rate: Vec<f64>,
+    /// A one-step restart started from the old `z'` (`y`, `dy` hold its point): the next
+    /// advance computes the linearised one if it interpolates.
+    rates_pending: bool,
     recorder: Recorder,
     failed: Option<SimError>,
     init_iterations: usize,
@@ -839,6 +873,8 @@ impl<'d> Simulator<'d> {
             inputs: inputs.to_vec(),
             y,
             dy: vec![0.0; n],
+            rate: vec![0.0; n],
+            rates_pending: false,
             recorder,
             failed: None,
             init_iterations: report.iterations,
@@ -903,6 +939,19 @@ impl<'d> Simulator<'d> {
         }
         if t_end - t <= 1e-14 * t.abs().max(1.0) {
             return Ok(());
+        }
+        if std::mem::take(&mut self.rates_pending) {
+            // The first step after a one-step restart interpolates (grid rows inside the
+            // advance, or a watch): it needs the linearised `z'` (`self.y`, `self.dy` still
+            // hold the restart point written by `set_inputs`).
+            let grid_inside = self
+                .recorder
+                .next_time()
+                .is_some_and(|tr| tr < t_end - 1e-12 * t_end.abs().max(1.0));
+            if grid_inside || watch.is_some() {
+                self.restart_algebraic_rates();
+                self.engine.write_derivative(&self.dy);
+            }
         }
         let d = Drive {
             t_end,
@@ -972,8 +1021,18 @@ impl<'d> Simulator<'d> {
             Some(k) => self.dy[..nx].copy_from_slice(&self.y[k..k + nx]),
             None => self.dae.residual(t, &self.y, inputs, &mut self.dy),
         }
-        if !self.chord.algebraic_derivative(&mut self.dy) {
-            self.dy[nx..].iter_mut().for_each(|v| *v = 0.0);
+        if self.options.method == Method::Bdf {
+            self.restart_algebraic_rates();
+        } else {
+            // A one-step method's step values do not depend on the algebraic part of its
+            // first stage (the algebraic equations fix every stage's `z`); only its error
+            // estimate and its dense output inside that step do. It starts from the last `z'`
+            // before the move; the linearised one ([`Self::restart_algebraic_rates`]) is
+            // computed only if the next advance interpolates ([`Self::advance`];
+            // BENCHMARKS.md, "The algebraic rates at a one-step restart").
+            self.engine.read_derivative(&mut self.rate);
+            self.dy[nx..].copy_from_slice(&self.rate[nx..]);
+            self.rates_pending = true;
         }
         self.inputs.copy_from_slice(inputs);
         self.engine.reset(inputs, &self.y, &self.dy);
@@ -981,6 +1040,15 @@ impl<'d> Simulator<'d> {
             .trajectory
             .push_parts(t, &[&self.y, &self.inputs]);
         Ok(())
+    }
+
+    /// `z' = −(∂g/∂z)⁻¹ (∂g/∂x) x'` into `self.dy[nx..]` ([`AlgebraicChord::algebraic_derivative`];
+    /// 0 when it is not available).
+    fn restart_algebraic_rates(&mut self) {
+        if !self.chord.algebraic_derivative(&mut self.dy) {
+            let nx = self.structure.nx;
+            self.dy[nx..].iter_mut().for_each(|v| *v = 0.0);
+        }
     }
 
     /// Re-solve, after an input change, only the algebraic unknowns downstream of the changed
@@ -1231,6 +1299,53 @@ mod tests {
                 matches!(e, SimError::StepFailed { .. }) && e.to_string().contains("50"),
                 "{method:?}: {e}"
             );
+        }
+    }
+
+    /// A one-step restart starts from the last `z'` before the move, which the step values
+    /// do not depend on but the dense output inside the first step does: with reporting rows
+    /// inside the samples the linearised `z'` is computed, and the interpolated rows match the
+    /// analytic solution (the old `z'` alone gave 8.8e-4 on `z` for ESDIRK3(4)).
+    #[test]
+    fn rows_inside_samples_after_moves_match_the_analytic_solution() {
+        for method in [Method::Esdirk34, Method::TrBdf2] {
+            let options = SimulationOptions {
+                method,
+                reporting_interval: Some(0.007),
+                ..SimulationOptions::default()
+            };
+            let (x0, u0) = (0.2, input(0));
+            let mut sim = Simulator::new(
+                &Lag,
+                0.0,
+                &[x0, 2.0 * x0 + u0],
+                &[u0],
+                &InitSpec::fixed(1),
+                None,
+                options,
+            )
+            .expect("initialises");
+            let (mut xs, mut worst_x, mut worst_z, mut inside) = (x0, 0.0f64, 0.0f64, 0);
+            for i in 0..200 {
+                if i > 0 {
+                    sim.set_inputs(&[input(i)]).expect("moves");
+                }
+                let (start, ts) = (sim.trajectory().len(), i as f64 * SAMPLE);
+                sim.advance_to(ts + SAMPLE).expect("advances");
+                let (u, tr) = (input(i), sim.trajectory());
+                for r in start..tr.len() {
+                    let (t, row) = (tr.times()[r], tr.row(r));
+                    let x = u / K + (xs - u / K) * (-K * (t - ts)).exp();
+                    worst_x = worst_x.max((row[0] - x).abs());
+                    worst_z = worst_z.max((row[1] - (2.0 * x + u)).abs());
+                    inside += usize::from(t < ts + SAMPLE - 1e-12);
+                }
+                xs = u / K + (xs - u / K) * (-K * SAMPLE).exp();
+            }
+            assert!(inside > 500, "{method:?}: {inside} rows inside samples");
+            // Measured: ESDIRK3(4) x 3.4e-7, z 6.7e-7; TR-BDF2 x 2.2e-6, z 4.4e-6.
+            assert!(worst_x < 1e-5, "{method:?}: x error {worst_x:e}");
+            assert!(worst_z < 2e-5, "{method:?}: z error {worst_z:e}");
         }
     }
 

@@ -138,7 +138,7 @@ fn default_controller_integrator_against_a_tight_reference() {
     eprintln!(
         "flash, {SAMPLES} moved samples: largest error in units of the tolerance: ESDIRK3(4) {esdirk:.3}, TR-BDF2 {trbdf2:.3}, BDF reference {check:.3}"
     );
-    // Measured 10.0 for ESDIRK3(4) (11.4 for TR-BDF2): the global error of one step per sample
+    // Measured 11.2 for ESDIRK3(4) (14.3 for TR-BDF2): the global error of one step per sample
     // over 50 restarts, largest on the valves' pressure drops (1e-5 relative), against a local
     // error test at 1e-6.
     assert!(esdirk < 20.0, "ESDIRK3(4) error {esdirk} tolerances");

@@ -103,6 +103,12 @@ impl RunSettings {
         // every sample the inputs jump and the integrator restarts; BDF restarts at order 1 and
         // needs ~24 steps per 0.02 s sample of the flash SL-MPC, ESDIRK (a one-step method that
         // keeps its step size) ~1 (BENCHMARKS.md, "Flash flowsheet: the 300 s MPC runs").
+        // TR-BDF2 (order 2, two implicit stages instead of three) costs ~20 % less per flash
+        // sample, but against tight references it is as accurate on the flash only (both
+        // within 2.5e-7 of the column scale there, about the references' own agreement) and
+        // less accurate on the CSTR and AFTI-16 loops (column-wise errors 2-10x larger, with
+        // 3-4x more steps at their tight tolerances; BENCHMARKS.md, "Integrator for runs with
+        // controllers: ESDIRK3(4) or TR-BDF2"): it stays an opt-in, `Solver := "trbdf2"`.
         let mut simulation = SimulationOptions {
             method: if procedure.controllers.is_empty() {
                 Method::Bdf

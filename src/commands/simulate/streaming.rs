@@ -69,6 +69,7 @@ impl<'b> Streaming<'b> {
     pub fn finish(mut self, rows: &Trajectory) -> Option<Streamed> {
         self.send(rows, f64::INFINITY);
         match self.state {
+            // Without rows there is no stream (an earlier file is left alone).
             State::Writing(w) if w.stream.rows() == rows.len() => Some(Streamed {
                 columns: w.stream.columns() + 1,
                 finish: w.stream.finish_in_background(),
@@ -79,6 +80,9 @@ impl<'b> Streaming<'b> {
 
     /// Push the rows of `rows` before time `before` not yet pushed (starting the stream first).
     fn send(&mut self, rows: &Trajectory, before: f64) {
+        if rows.is_empty() {
+            return;
+        }
         if let State::Waiting(target) = &self.state {
             self.state = match start(target, rows, self.bank) {
                 Some(w) => State::Writing(w),
@@ -155,6 +159,11 @@ mod tests {
     /// batches of the stream between the 0.5 s samples), a set-point step at t = 3, then
     /// `reset` at t = 4.
     fn process(dir: &Path, reset: &str) -> PathBuf {
+        process_from(dir, "INITIAL STEADY_STATE", reset)
+    }
+
+    /// [`process`] with the initial condition `initial`.
+    fn process_from(dir: &Path, initial: &str, reset: &str) -> PathBuf {
         let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/cstr.gpm");
         let file = dir.join("loop.gpm");
         let text = format!(
@@ -166,7 +175,7 @@ PROCESS Loop
       F := 0.1 ;  Caf := 1.0 ;  Tf := 350.0 ;  Tc := 300.0 ;
     END
   PRESET R1.T := 350.0 ;  R1.Ca := 0.5 ;
-  INITIAL STEADY_STATE
+  {initial}
   SOLUTIONPARAMETERS
     ReportingInterval := 0.002 ;  RelTol := 1E-6 ;  Solver := \"bdf\" ;
   CONTROLLER TempCtl
@@ -267,6 +276,24 @@ END
         let expected = select(&outcome.trajectory, None).unwrap().to_csv();
         assert_eq!(std::fs::read_to_string(&out).unwrap(), expected);
         assert!(expected.contains("TempCtl.status"));
+        assert_eq!(files_in(dir.path()), ["loop.gpm", "out.csv"]);
+    }
+
+    #[test]
+    fn a_run_failing_before_its_first_row_leaves_the_earlier_file_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        // 700 K is above the Temperature type's upper bound: the initialisation fails.
+        let file = process_from(
+            dir.path(),
+            "INITIAL R1.T = 700.0 ; R1.Ca = 0.5 ;",
+            "R1.Tf := 352.0",
+        );
+        let out = dir.path().join("out.csv");
+        std::fs::write(&out, "an earlier result").unwrap();
+        let (outcome, streamed, failed) = simulate(&args(&file, &out, None));
+        assert!(outcome.error.is_some() && outcome.trajectory.is_empty());
+        assert!(!streamed && !failed);
+        assert_eq!(std::fs::read_to_string(&out).unwrap(), "an earlier result");
         assert_eq!(files_in(dir.path()), ["loop.gpm", "out.csv"]);
     }
 

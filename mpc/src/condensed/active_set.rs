@@ -24,7 +24,7 @@
 //! is dual feasible, after which the usual iteration runs.
 //!
 //! Cost of a solve after a refactorisation (n = 20 in the flash and AFTI-16 SL-MPC loops): the
-//! Cholesky factor (left-looking, n³/6 by four-column [`gaxpy`]s), then either two triangular
+//! Cholesky factor (left-looking, n³/6 by register-blocked [`gaxpy`]s), then either two triangular
 //! solves and the constraint check (empty working set: J0 = L⁻ᵀ and the row norms are only
 //! formed when a constraint is added), or the range-space solve (≈ 2nq² + n²q/2; `L⁻¹N` and
 //! J0 by four-column forward substitution), plus J from its QR (≈ 4n²q) when the working set
@@ -322,7 +322,9 @@ impl ActiveSet {
     /// False if H is not positive definite.
     ///
     /// Left-looking, column by column: `L[k.., k] = (H[k.., k] − Σ_{p<k} L[k,p] L[k.., p]) / L[k,k]`,
-    /// the sum as one [`gaxpy`] over the finished columns (contiguous, four columns per pass).
+    /// the sum as one [`gaxpy`] over the finished columns (contiguous, eight rows in registers).
+    /// (Two columns per pass sharing the loads of the finished columns was tried: bit-identical
+    /// but slower at n = 20.)
     fn factorise(&mut self, qp: &QpData<'_>) -> bool {
         let n = self.n;
         let l = &mut self.l;
@@ -947,48 +949,52 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `y += Σ_l coef[l] · x_l` with `x_l = xs[l·stride..l·stride + y.len()]` (columns of a matrix
-/// with leading dimension `stride`), four columns per pass over y: a quarter of the loads and
-/// stores of y that one axpy per column costs, which is what dominates at the small sizes of
-/// condensed MPC (y of length 2–40). Each entry accumulates in the order l = 0, 1, …, so the
-/// result is bit-identical to one axpy per column.
+/// with leading dimension `stride`). Register-blocked: eight entries of y stay in registers
+/// while all the columns are added (one load and one store of y per entry, and one bounds
+/// check per column and block), which is what dominates at the small sizes of condensed MPC
+/// (y of length 2–40, 2–40 columns; at n = 20 it took the flash SL-MPC sample from 4.2 to
+/// 3.7 µs); the entries past the last full block go in blocks of 4, 2 and 1. Each entry
+/// accumulates in the order l = 0, 1, … from its old value, so the result is bit-identical to
+/// one axpy per column.
 pub(crate) fn gaxpy(y: &mut [f64], coef: &[f64], xs: &[f64], stride: usize) {
     let len = y.len();
-    let mut chunks = coef.chunks_exact(4);
-    let mut l = 0;
-    for c in &mut chunks {
-        let x0 = &xs[l * stride..l * stride + len];
-        let x1 = &xs[(l + 1) * stride..(l + 1) * stride + len];
-        let x2 = &xs[(l + 2) * stride..(l + 2) * stride + len];
-        let x3 = &xs[(l + 3) * stride..(l + 3) * stride + len];
-        for i in 0..len {
-            let mut acc = y[i];
-            acc += c[0] * x0[i];
-            acc += c[1] * x1[i];
-            acc += c[2] * x2[i];
-            acc += c[3] * x3[i];
-            y[i] = acc;
-        }
-        l += 4;
+    if coef.is_empty() || len == 0 {
+        return;
     }
-    let rest = chunks.remainder();
-    if rest.len() >= 2 {
-        let x0 = &xs[l * stride..l * stride + len];
-        let x1 = &xs[(l + 1) * stride..(l + 1) * stride + len];
-        for i in 0..len {
-            let mut acc = y[i];
-            acc += rest[0] * x0[i];
-            acc += rest[1] * x1[i];
-            y[i] = acc;
-        }
-        l += 2;
+    // Every column slice below ends at most here (checked once, so the blocks cannot fail).
+    assert!(xs.len() >= (coef.len() - 1) * stride + len);
+    let mut i0 = 0;
+    while len - i0 >= 8 {
+        gaxpy_block::<8>(&mut y[i0..i0 + 8], coef, xs, stride, i0);
+        i0 += 8;
     }
-    if rest.len() % 2 == 1 {
-        let c = rest[rest.len() - 1];
-        let x0 = &xs[l * stride..l * stride + len];
-        for (yi, xi) in y.iter_mut().zip(x0) {
-            *yi += c * xi;
+    // The rest in blocks of 4, 2, 1 (vector registers as far as they go).
+    if len - i0 >= 4 {
+        gaxpy_block::<4>(&mut y[i0..i0 + 4], coef, xs, stride, i0);
+        i0 += 4;
+    }
+    if len - i0 >= 2 {
+        gaxpy_block::<2>(&mut y[i0..i0 + 2], coef, xs, stride, i0);
+        i0 += 2;
+    }
+    if len > i0 {
+        gaxpy_block::<1>(&mut y[i0..], coef, xs, stride, i0);
+    }
+}
+
+/// Entries `i0..i0 + B` of [`gaxpy`] (`y` is that block), held in registers over all the
+/// columns.
+#[inline(always)]
+fn gaxpy_block<const B: usize>(y: &mut [f64], coef: &[f64], xs: &[f64], stride: usize, i0: usize) {
+    let mut acc = [0.0; B];
+    acc.copy_from_slice(&y[..B]);
+    for (l, &c) in coef.iter().enumerate() {
+        let x = &xs[l * stride + i0..l * stride + i0 + B];
+        for k in 0..B {
+            acc[k] += c * x[k];
         }
     }
+    y[..B].copy_from_slice(&acc);
 }
 
 /// Columns (i, k) of the column-major n×n matrix m ← (c·col_i + s·col_k, −s·col_i + c·col_k).
@@ -1017,5 +1023,113 @@ fn rotate_columns(m: &mut [f64], n: usize, i: usize, k: usize, c: f64, s: f64) {
         let (a, b) = (*u, *v);
         *u = c * a + s * b;
         *v = -s * a + c * b;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{ActiveSet, ActiveSetSettings, QpData, gaxpy};
+
+    /// A reproducible pseudo-random value in (−1, 1) with varied exponents (so that rounding
+    /// depends on the summation order).
+    fn value(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let unit = (*seed >> 11) as f64 / (1u64 << 53) as f64;
+        let scale = [1.0, 1e-3, 37.0, 1e5][(*seed >> 3) as usize % 4];
+        (2.0 * unit - 1.0) * scale
+    }
+
+    /// The register-blocked gaxpy is bit-identical to one axpy per column, for every length
+    /// (full blocks of 8 and each remainder 4/2/1), column count and a stride above the length.
+    #[test]
+    fn gaxpy_is_bit_identical_to_column_axpys() {
+        let mut seed = 7;
+        for len in 0..27 {
+            for cols in 0..12 {
+                let stride = len + 3;
+                let xs: Vec<f64> = (0..cols * stride).map(|_| value(&mut seed)).collect();
+                let coef: Vec<f64> = (0..cols).map(|_| value(&mut seed)).collect();
+                let y0: Vec<f64> = (0..len).map(|_| value(&mut seed)).collect();
+                let mut reference = y0.clone();
+                for (l, c) in coef.iter().enumerate() {
+                    for (i, r) in reference.iter_mut().enumerate() {
+                        *r += c * xs[l * stride + i];
+                    }
+                }
+                let mut y = y0.clone();
+                gaxpy(&mut y, &coef, &xs, stride);
+                let same = y
+                    .iter()
+                    .zip(&reference)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "len {len}, {cols} columns: {y:?} vs {reference:?}");
+            }
+        }
+    }
+
+    /// The factorisation (register-blocked gaxpy) gives bit for bit the plain left-looking
+    /// Cholesky factor of one multiply–add per entry and term, and reports an indefinite matrix.
+    #[test]
+    fn factorise_matches_column_by_column_cholesky() {
+        let mut seed = 3;
+        for n in [1, 2, 3, 7, 20, 21] {
+            // H = M'M + I, column-major.
+            let m: Vec<f64> = (0..n * n).map(|_| value(&mut seed)).collect();
+            let mut h = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    let s: f64 = (0..n).map(|k| m[i * n + k] * m[j * n + k]).sum();
+                    h[j * n + i] = s + if i == j { 1.0 } else { 0.0 };
+                }
+            }
+            let mut reference = vec![0.0; n * n];
+            for k in 0..n {
+                for i in k..n {
+                    let mut acc = h[k * n + i];
+                    for p in 0..k {
+                        acc += -reference[p * n + k] * reference[p * n + i];
+                    }
+                    reference[k * n + i] = acc;
+                }
+                let lkk = reference[k * n + k].sqrt();
+                reference[k * n + k] = lkk;
+                let inv = 1.0 / lkk;
+                for i in k + 1..n {
+                    reference[k * n + i] *= inv;
+                }
+            }
+            let zeros = vec![0.0; n];
+            let row_len: Vec<usize> = Vec::new();
+            let qp = QpData {
+                h: &h,
+                g: &zeros,
+                lb: &zeros,
+                ub: &zeros,
+                a: &[],
+                lba: &[],
+                uba: &[],
+                row_len: &row_len,
+            };
+            let mut solver = ActiveSet::new(n, 0, ActiveSetSettings::default());
+            assert!(solver.factorise(&qp), "n = {n}");
+            for k in 0..n {
+                for i in k..n {
+                    assert_eq!(
+                        solver.l[k * n + i].to_bits(),
+                        reference[k * n + i].to_bits(),
+                        "n = {n}: L[{i}][{k}]"
+                    );
+                }
+            }
+            let mut indefinite = h.clone();
+            indefinite[(n - 1) * n + n - 1] = -1.0;
+            let qp = QpData {
+                h: &indefinite,
+                ..qp
+            };
+            assert!(!solver.factorise(&qp), "n = {n}: indefinite");
+        }
     }
 }

@@ -160,4 +160,12 @@ fn flash_block_lu_matches_a_dense_lu() {
         assert_eq!(model.n_states(), 9);
         assert_matches(&model, &dense_reference(&tape, &layout, &lin, &consistent));
     }
+    // The drum block's pivot order (Markowitz with threshold): faer's COLAMD order with partial
+    // pivoting made 1 424 factor entries off the diagonal for its 380.
+    let sizes = lin.jacobian_factor_sizes();
+    let &(n, nnz, factors) = sizes.iter().find(|s| s.0 > 100).unwrap();
+    assert!(
+        factors < 2 * (nnz - n),
+        "{n} unknowns, {nnz} entries: {factors} in L and U"
+    );
 }

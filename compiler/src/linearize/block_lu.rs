@@ -254,6 +254,12 @@ impl BlockLu {
             .filter(|&m| m > 1)
     }
 
+    /// Per non-scalar block in BLT order: unknowns, entries of `J` in the block, and entries of
+    /// its `L` and `U` off the diagonal at the last factorisation.
+    pub fn factor_sizes(&self) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+        self.lus.iter().map(|f| f.lu.sizes())
+    }
+
     /// Factorisations of the non-scalar blocks that chose new pivots (summed over the blocks).
     pub fn repivots(&self) -> usize {
         self.lus.iter().map(|f| f.lu.repivots()).sum()

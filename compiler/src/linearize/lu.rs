@@ -291,6 +291,16 @@ impl PreparedLu {
         self.repivots = 0;
     }
 
+    /// Unknowns, entries of the pattern, and entries of `L` and `U` off the diagonal at the last
+    /// factorisation.
+    pub fn sizes(&self) -> (usize, usize, usize) {
+        (
+            self.n,
+            self.row_idx.len(),
+            self.l_idx.len() + self.u_idx.len(),
+        )
+    }
+
     /// Factorisations so far that chose their pivots (faer's partial pivoting) rather than
     /// refactorising over the kept ones.
     pub fn repivots(&self) -> usize {

@@ -17,13 +17,13 @@
 //! at this point, because the static refactorisation reuses the pattern at other points.
 
 /// Largest block (unknowns) whose pivots are chosen here; larger ones use faer's partial pivoting.
-pub(crate) const DENSE_PIVOTING_LIMIT: usize = 256;
+pub const DENSE_PIVOTING_LIMIT: usize = 256;
 
 /// A pivot candidate must be at least this fraction of the largest entry of its active column.
 /// Stricter than the 0.1 the static refactorisation accepts, so that the values may drift
 /// between linearisations before a kept pivot fails and the factorisation re-pivots; on the
 /// flash block the fill is 733 entries at 0.5 against 692 at 0.1 and 752 at 0.9.
-pub(crate) const MARKOWITZ_THRESHOLD: f64 = 0.5;
+pub const MARKOWITZ_THRESHOLD: f64 = 0.5;
 
 /// The dense working copy and the factors of one elimination, in the original row and column
 /// numbers: step `k` pivots on `(pivot_row[k], pivot_col[k])` with value `diag[k]`; its column
@@ -31,7 +31,7 @@ pub(crate) const MARKOWITZ_THRESHOLD: f64 = 0.5;
 /// its row of `U` (without the diagonal) `u_col`/`u_val[u_ptr[k]..u_ptr[k + 1]]`. Every row and
 /// column named there is pivoted at a later step.
 #[derive(Debug)]
-pub(crate) struct Markowitz {
+pub struct Markowitz {
     n: usize,
     /// Active values, column-major (`a[j·n + i]`).
     a: Vec<f64>,

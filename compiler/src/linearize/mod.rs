@@ -40,6 +40,8 @@ pub mod reach;
 
 pub use dae::{DaeOutput, guess_point};
 pub use error::{LinearizeError, codes};
+/// Also the integrator's pivot choice (the runtime's `StaticPivotLu`).
+pub use markowitz::{DENSE_PIVOTING_LIMIT, MARKOWITZ_THRESHOLD, Markowitz};
 pub use model::LinearModel;
 pub use reach::{DropReason, DroppedState, StateSelection, StateSubset};
 
@@ -629,6 +631,13 @@ impl Linearizer {
             self.jac.n_passes(),
             self.jac_h.as_ref().map_or(0, SparseJacobian::n_passes),
         )
+    }
+
+    /// Per non-scalar diagonal block of `J` (BLT order): its unknowns, the entries of `J` in it,
+    /// and the entries of its `L` and `U` off the diagonal at the last factorisation (the fill
+    /// its pivot order makes; every refactorisation and solve scales with it).
+    pub fn jacobian_factor_sizes(&self) -> Vec<(usize, usize, usize)> {
+        self.lu.factor_sizes().collect()
     }
 
     /// Sizes of the non-scalar diagonal blocks of `J` in its block-triangular (BLT) form, in

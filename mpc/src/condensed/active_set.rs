@@ -819,9 +819,9 @@ impl ActiveSet {
             return;
         }
         let n = self.n;
-        for i in 0..n {
-            self.w[i] = qp.g[i] + dot(&qp.h[i * n..(i + 1) * n], &self.x);
-        }
+        // g + Hx by columns of H (one register-blocked gaxpy).
+        self.w.copy_from_slice(qp.g);
+        gaxpy(&mut self.w, &self.x, qp.h, n);
         for i in 0..self.q {
             let (c, s, lam) = (self.active[i], self.side[i], self.lambda[i]);
             if c < n {

@@ -29,8 +29,9 @@ use crate::structure::{Incidence, Matching, VarIdx, block_triangular};
 /// How a diagonal block is solved.
 #[derive(Clone, Copy, Debug)]
 enum Diagonal {
-    /// A 1×1 block: the CSC index of its entry in `J`.
-    Scalar(usize),
+    /// A 1×1 block: the CSC index of its entry in `J`, and the range of CSC indices of its
+    /// column (whose largest entry scales the pivot check).
+    Scalar { entry: u32, column: (u32, u32) },
     /// A larger block: its index in `BlockLu::lus`.
     Lu(usize),
 }
@@ -67,8 +68,6 @@ pub(crate) struct BlockLu {
     off_entry: Vec<usize>,
     /// Their values at the last factorisation.
     off_val: Vec<f64>,
-    /// `J`'s column pointers (for the column scales of the scalar pivots).
-    col_ptr: Vec<usize>,
     /// The pivot of each position of a scalar block at the last factorisation.
     pivot: Vec<f64>,
     factored: bool,
@@ -205,7 +204,11 @@ impl BlockLu {
                     .iter()
                     .find(|&&(c, _)| c == pos_col[s])
                     .map(|&(_, k)| k)?;
-                diagonal.push(Diagonal::Scalar(k));
+                let c = pos_col[s] as usize;
+                diagonal.push(Diagonal::Scalar {
+                    entry: k as u32,
+                    column: (col_ptr[c] as u32, col_ptr[c + 1] as u32),
+                });
             } else {
                 diagonal.push(Diagonal::Lu(lus.len()));
                 let cols = &pos_col[s..e];
@@ -234,7 +237,6 @@ impl BlockLu {
             off_ptr,
             off_pos,
             off_entry,
-            col_ptr: col_ptr.to_vec(),
             pivot: vec![0.0; n],
             factored: false,
             work: vec![0.0; n * max_rhs],
@@ -326,12 +328,17 @@ impl BlockLu {
         for (b, diagonal) in self.diagonal.iter().enumerate() {
             let s = self.block_start[b] as usize;
             match *diagonal {
-                Diagonal::Scalar(k) => {
-                    let c = self.pos_col[s] as usize;
-                    let scale = values[self.col_ptr[c]..self.col_ptr[c + 1]]
+                Diagonal::Scalar { entry, column } => {
+                    let pivot = values[entry as usize];
+                    self.pivot[s] = pivot;
+                    let scale = values[column.0 as usize..column.1 as usize]
                         .iter()
                         .fold(0.0f64, |m, v| m.max(v.abs()));
-                    let pivot = values[k];
+                    // Twice the tolerance passes whatever the rounding of the quotient (and
+                    // fails NaN, zero and infinite pivots): the exact test only otherwise.
+                    if pivot.abs() > 2.0 * pivot_tolerance * scale {
+                        continue;
+                    }
                     let relative = if scale > 0.0 {
                         pivot.abs() / scale
                     } else {
@@ -340,11 +347,10 @@ impl BlockLu {
                     if !relative.is_finite() || relative <= pivot_tolerance {
                         note(FailedPivot {
                             row: Some(self.pos_row[s] as usize),
-                            col: c,
+                            col: self.pos_col[s] as usize,
                             relative_pivot: relative,
                         });
                     }
-                    self.pivot[s] = pivot;
                 }
                 Diagonal::Lu(i) => {
                     let f = &mut self.lus[i];
@@ -544,7 +550,7 @@ impl BlockLu {
     /// Solves diagonal block `b` in place on its rows `y` (`nc` entries each, position order).
     fn solve_diagonal(&mut self, b: usize, y: &mut [f64], nc: usize) {
         match self.diagonal[b] {
-            Diagonal::Scalar(_) => {
+            Diagonal::Scalar { .. } => {
                 let inv = 1.0 / self.pivot[self.block_start[b] as usize];
                 for v in y {
                     *v *= inv;

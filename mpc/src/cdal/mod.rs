@@ -69,7 +69,8 @@
 //! mass–spring loops converge with the defaults, at up to 1.4× the sweeps of a hand-tuned ρ
 //! (BENCHMARKS.md, "CDAL automatic penalty"). Not covered: the ignition step of
 //! `examples/cstr_mpc.gpm`'s SL-MPC (t = 1.0–1.6 min), where CDAL still hits its iteration
-//! limit on 11 of 180 QPs with the stall guard and the warm-start offset (79 before): there the
+//! limit on 11 of 180 QPs and reports 2 infeasible with the stall guard and the warm-start
+//! offset (77 and 2 before; the loop rejoins the active set's to 1e-3 K from t = 2.7): there the
 //! linearisation grows ×2 per sample, the optimal multipliers of the early stages are ≈ 2^N
 //! times those of the last, and the multiplier iteration cannot build them up in 20 000 steps
 //! (two of those QPs are reported infeasible by clarabel as well). It is a continuous function
@@ -88,9 +89,11 @@
 //! AFTI-16 and the mass–spring chains takes about as many outer iterations as the cyclic sweep
 //! (2.1–2.6× the sweeps), so it is only the fallback: once `pres + dres` has not halved for
 //! `stall_window` outer iterations, every later sweep of the solve is symmetric and the
-//! Nesterov sequence (or the Anderson memory) restarts. The AFTI-16 and mass–spring loops never
-//! reach the window (their residual halves every ≈ 200 iterations); on the CSTR run it cuts the
-//! QPs at the iteration limit 79 → 11 (BENCHMARKS.md, "CDAL on the CSTR ignition step").
+//! Nesterov sequence (or the Anderson memory) restarts. The AFTI-16 T = 10/20 and mass–spring
+//! loops never reach the window (their residual halves every ≈ 200 iterations); at T = 50 it
+//! fires on the slow solves (p95 sweeps −42 %, median +42 %); on the CSTR run, with the
+//! warm-start offset, the QPs at the iteration limit drop 77 → 11 (BENCHMARKS.md, "CDAL on the
+//! CSTR ignition step").
 //!
 //! **Dynamics-consistent moves** (`dynamics_moves`, off by default): after the sweeps, one
 //! pass over the inputs moving v_{k,j} together with the states it drives (the impulse
@@ -223,8 +226,11 @@ pub struct Settings {
     pub stall_window: usize,
 }
 
-/// The default stall window (`Settings::stall_window`): long enough that the AFTI-16 and
-/// mass–spring loops never reach it (their residual halves every ≈ 200 iterations).
+/// The default stall window (`Settings::stall_window`): long enough that the AFTI-16 T = 10/20
+/// and mass–spring loops never reach it (their residual halves every ≈ 200 iterations). At
+/// T = 50 it fires on slow solves: p95 sweeps 11 832 → 6 920, median 3 496 → 4 967 (2 000
+/// would give 2 769 / 4 927, but then `tests/codegen_closed_loop.rs`'s CSTR linear-MPC loop,
+/// where most CDAL solves end at the iteration limit, differs from the Rust loop by 9e-7).
 pub const STALL_WINDOW: usize = 1000;
 
 /// The default multiple of the penalty scale (`Settings::auto_rho`).

@@ -5,8 +5,9 @@
 //! sparse LU spent more than half the run in its solve (row permutations and triangular solves
 //! through index arrays); the band path removes most of that (BENCHMARKS.md).
 //!
-//! Matrices whose band would be too wide for their non-zeros use a general sparse LU: faer's
-//! fill-reducing column ordering and our [`static_lu::StaticPivotLu`], which refactors over the
+//! Matrices whose band would be too wide for their non-zeros use a general sparse LU: a
+//! Markowitz pivot order (faer's fill-reducing column ordering for large matrices) and our
+//! [`static_lu::StaticPivotLu`], which refactors over the
 //! pivots and pattern of its last pivoting factorisation (5–10× cheaper than faer's simplicial
 //! numeric LU on the flash flowsheet's Newton matrix; BENCHMARKS.md). Unlike diffsol's
 //! `FaerSparseLU`, which panics when a factorisation fails, a failed or singular
@@ -153,9 +154,10 @@ impl Band {
     }
 }
 
-/// The general sparse LU: faer's fill-reducing column ordering (its symbolic analysis, once
-/// per pattern), then [`StaticPivotLu`] — partial pivoting the first time, refactorisation
-/// over the same pattern and pivots afterwards — with failures reported instead of panicking.
+/// The general sparse LU: [`StaticPivotLu`] — pivots chosen the first time (Markowitz with
+/// threshold up to its dense limit, else partial pivoting in faer's fill-reducing column order,
+/// its symbolic analysis once per pattern), refactorisation over the same pattern and pivots
+/// afterwards — with failures reported instead of panicking.
 struct General {
     a: FaerSparseMat<f64>,
     /// `None` when the pattern is structurally singular.
@@ -165,9 +167,11 @@ struct General {
 impl General {
     fn new(a: FaerSparseMat<f64>) -> Self {
         let n = a.nrows();
-        let lu = factorize_symbolic_lu(a.inner()[0].symbolic(), Default::default())
-            .ok()
-            .map(|s| StaticPivotLu::new(n, s.col_perm().arrays().0.to_vec()));
+        let lu = StaticPivotLu::with_markowitz(n).or_else(|| {
+            factorize_symbolic_lu(a.inner()[0].symbolic(), Default::default())
+                .ok()
+                .map(|s| StaticPivotLu::new(n, s.col_perm().arrays().0.to_vec()))
+        });
         Self { a, lu }
     }
 

@@ -7,13 +7,31 @@
 //! the patterns of `L` and `U`, a refactorisation is a left-looking elimination over known
 //! index lists (the "refactor" of KLU). Each refactored pivot is checked against the largest
 //! entry of its column (threshold `PIVOT_THRESHOLD`); a pivot that has become too small makes
-//! the refactorisation fail, and the caller factors again with fresh partial pivoting.
+//! the refactorisation fail, and the caller factors again, choosing new pivots.
+//!
+//! Pivot choice (the first factorisation and every re-pivot): for matrices of at most
+//! [`MARKOWITZ_LIMIT`] unknowns the pivots, rows and columns together, come from the
+//! linearizer's [`Markowitz`] (Markowitz's criterion with threshold pivoting,
+//! [`MARKOWITZ_THRESHOLD`], on a dense working copy) instead of partial pivoting in faer's COLAMD
+//! column order, which fixes the columns from the pattern alone. On the flash's 291-unknown
+//! Newton matrix (789 entries) that gives 1 004 factor entries off the diagonal instead of
+//! 1 576, and every refactorisation and every Newton solve walks them (BENCHMARKS.md). Larger
+//! matrices keep COLAMD (the caller's `col_perm`) with partial pivoting: the dense working copy
+//! (17 n² bytes) is what limits Markowitz.
 //!
 //! Layout: step `k` eliminates column `col_perm[k]` of `A` with original row `pivot_row[k]`.
 //! `U` (by step columns) holds the entries above the diagonal by step index, ascending, and
 //! the diagonal separately; `L` (unit lower, by step columns) holds original row indices.
 
 use std::cell::RefCell;
+
+use gmpc_compiler::linearize::{MARKOWITZ_THRESHOLD, Markowitz};
+
+/// Largest matrix (unknowns) whose pivots [`Markowitz`] chooses; larger ones keep partial
+/// pivoting in faer's COLAMD order. Its dense working copy takes 17 n² bytes (4.5 MB here), once
+/// per simulation: the integrator factors one matrix, the whole DAE (291 unknowns on the flash),
+/// where the linearizer's blocks stop at 256.
+pub(crate) const MARKOWITZ_LIMIT: usize = 512;
 
 /// A refactored pivot must be at least this fraction of the largest entry below it.
 const PIVOT_THRESHOLD: f64 = 0.1;
@@ -50,6 +68,13 @@ pub(crate) struct StaticPivotLu {
     mark: Vec<bool>,
     touched: Vec<usize>,
     scratch: RefCell<Vec<f64>>,
+    /// The Markowitz pivot choice (matrices up to [`MARKOWITZ_LIMIT`] unknowns); `None`:
+    /// partial pivoting in the order `col_perm`.
+    markowitz: Option<Box<Markowitz>>,
+    /// Step of each original column (inverse of `col_perm`; Markowitz path).
+    col_step: Vec<usize>,
+    /// Fill cursor per step column while `U` is converted from Markowitz's rows.
+    u_next: Vec<usize>,
     /// Factorisations with pivoting (the first, and after a failed pivot check).
     pub pivoting_factorisations: usize,
 }
@@ -76,8 +101,39 @@ impl StaticPivotLu {
             mark: vec![false; n],
             touched: Vec::with_capacity(n),
             scratch: RefCell::new(vec![0.0; n]),
+            markowitz: None,
+            col_step: Vec::new(),
+            u_next: Vec::new(),
             pivoting_factorisations: 0,
         }
+    }
+
+    /// An LU for n×n matrices whose pivots are chosen by Markowitz with threshold (row and column
+    /// orders from the values at each pivoting factorisation); `None` when `n` exceeds
+    /// [`MARKOWITZ_LIMIT`]. Sized once: the factors can hold a full triangle each, so no
+    /// factorisation allocates.
+    pub fn with_markowitz(n: usize) -> Option<Self> {
+        if n > MARKOWITZ_LIMIT {
+            return None;
+        }
+        let triangle = n * n.saturating_sub(1) / 2;
+        let mut lu = Self::new(n, (0..n).collect());
+        lu.markowitz = Some(Box::new(Markowitz::new(n)));
+        lu.col_step = vec![0; n];
+        lu.u_next = vec![0; n];
+        for v in [&mut lu.u_step, &mut lu.l_row] {
+            v.reserve(triangle);
+        }
+        for v in [&mut lu.u_val, &mut lu.l_val] {
+            v.reserve(triangle);
+        }
+        Some(lu)
+    }
+
+    /// Entries of `L` and `U` off the diagonal (the fill of the pivot sequence).
+    #[cfg(test)]
+    pub fn factor_entries(&self) -> usize {
+        self.l_row.len() + self.u_step.len()
     }
 
     /// Factor `a`: refactor with the known pivots when possible, else with partial pivoting.
@@ -87,10 +143,78 @@ impl StaticPivotLu {
         self.factored
     }
 
-    /// Left-looking elimination with partial pivoting; records the pattern and the pivots.
+    /// A factorisation that chooses its pivots and records them with the pattern.
     fn factor_pivoting(&mut self, a: Csc<'_>) -> bool {
         self.pivoting_factorisations += 1;
         self.analysed = false;
+        match self.markowitz.take() {
+            Some(mut m) => {
+                let ok = self.factor_markowitz(&mut m, a);
+                self.markowitz = Some(m);
+                ok
+            }
+            None => self.factor_partial(a),
+        }
+    }
+
+    /// Markowitz with threshold, its pivot sequence and factors taken over. False for a
+    /// non-finite matrix, a structurally singular pattern, or a zero or non-finite pivot (what
+    /// Markowitz takes when no active entry is usable).
+    fn factor_markowitz(&mut self, m: &mut Markowitz, a: Csc<'_>) -> bool {
+        if !a.val.iter().all(|v| v.is_finite())
+            || m.factorize(a.col_ptr, a.row_idx, a.val, MARKOWITZ_THRESHOLD)
+                .is_err()
+            || !m.diag.iter().all(|d| d.is_finite() && *d != 0.0)
+            || !m.l_val.iter().all(|v| v.is_finite())
+        {
+            return false;
+        }
+        for k in 0..self.n {
+            let (r, c) = (m.pivot_row[k] as usize, m.pivot_col[k] as usize);
+            self.pivot_row[k] = r;
+            self.row_step[r] = k;
+            self.col_perm[k] = c;
+            self.col_step[c] = k;
+            self.diag[k] = m.diag[k];
+        }
+        self.l_ptr.copy_from_slice(&m.l_ptr);
+        self.l_row.clear();
+        self.l_row.extend(m.l_row.iter().map(|&r| r as usize));
+        self.l_val.clear();
+        self.l_val.extend_from_slice(&m.l_val);
+        self.adopt_u_rows(m);
+        self.analysed = true;
+        true
+    }
+
+    /// Markowitz's `U` by rows (step `i`: its original columns) into step columns, the steps of
+    /// each column ascending (the order the refactorisation's updates need).
+    fn adopt_u_rows(&mut self, m: &Markowitz) {
+        self.u_ptr.fill(0);
+        for &c in &m.u_col {
+            self.u_ptr[self.col_step[c as usize] + 1] += 1;
+        }
+        for k in 0..self.n {
+            self.u_ptr[k + 1] += self.u_ptr[k];
+        }
+        self.u_next.copy_from_slice(&self.u_ptr[..self.n]);
+        self.u_step.clear();
+        self.u_step.resize(m.u_col.len(), 0);
+        self.u_val.clear();
+        self.u_val.resize(m.u_col.len(), 0.0);
+        for i in 0..self.n {
+            for t in m.u_ptr[i]..m.u_ptr[i + 1] {
+                let slot = &mut self.u_next[self.col_step[m.u_col[t] as usize]];
+                self.u_step[*slot] = i;
+                self.u_val[*slot] = m.u_val[t];
+                *slot += 1;
+            }
+        }
+    }
+
+    /// Left-looking elimination with partial pivoting in the order `col_perm`; records the
+    /// pattern and the pivots.
+    fn factor_partial(&mut self, a: Csc<'_>) -> bool {
         let n = self.n;
         self.row_step.iter_mut().for_each(|s| *s = UNASSIGNED);
         self.u_step.clear();
@@ -336,15 +460,27 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// Both solves have a small normwise backward error `‖A x − b‖ / (‖A‖ ‖x‖ + ‖b‖)`
+    /// (max norms; `‖A‖` the largest row or column sum of magnitudes).
     fn check(lu: &StaticPivotLu, a: Csc<'_>) {
         let n = a.col_ptr.len() - 1;
+        let (mut row_sums, mut col_sums) = (vec![0.0; n], vec![0.0; n]);
+        for (j, sum) in col_sums.iter_mut().enumerate() {
+            for p in a.col_ptr[j]..a.col_ptr[j + 1] {
+                row_sums[a.row_idx[p]] += a.val[p].abs();
+                *sum += a.val[p].abs();
+            }
+        }
+        let max = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin() + 0.5).collect();
         let mut x = b.clone();
         lu.solve(&mut x);
-        assert!(residual(a, &x, &b, false) < 1e-10);
+        let backward = residual(a, &x, &b, false) / (max(&row_sums) * max(&x) + max(&b));
+        assert!(backward < 1e-13, "{backward:e}");
         let mut y = b.clone();
         lu.solve_transpose(&mut y);
-        assert!(residual(a, &y, &b, true) < 1e-10);
+        let backward = residual(a, &y, &b, true) / (max(&col_sums) * max(&y) + max(&b));
+        assert!(backward < 1e-13, "transposed: {backward:e}");
     }
 
     #[test]
@@ -428,6 +564,273 @@ mod tests {
                 false
             ) < 1e-10
         );
+    }
+
+    /// The dense `A` (by original rows and columns) that the recorded factors multiply out to,
+    /// checking on the way that `L` is below and `U` above the diagonal in step order.
+    fn factors_product(lu: &StaticPivotLu) -> Vec<Vec<f64>> {
+        let n = lu.n;
+        let mut l = vec![vec![0.0; n]; n];
+        let mut u = vec![vec![0.0; n]; n];
+        for k in 0..n {
+            l[k][k] = 1.0;
+            u[k][k] = lu.diag[k];
+            for q in lu.l_ptr[k]..lu.l_ptr[k + 1] {
+                let i = lu.row_step[lu.l_row[q]];
+                assert!(i > k && i < n, "L entry of step {k} at step {i}");
+                l[i][k] = lu.l_val[q];
+            }
+            for p in lu.u_ptr[k]..lu.u_ptr[k + 1] {
+                let i = lu.u_step[p];
+                assert!(i < k, "U entry of step {k} at step {i}");
+                u[i][k] = lu.u_val[p];
+            }
+        }
+        let mut a = vec![vec![0.0; n]; n];
+        for (r, &pr) in lu.pivot_row.iter().enumerate() {
+            for (c, &pc) in lu.col_perm.iter().enumerate() {
+                a[pr][pc] = (0..=r.min(c)).map(|k| l[r][k] * u[k][c]).sum();
+            }
+        }
+        a
+    }
+
+    /// Largest `|L U − A|` relative to the largest `|A|`.
+    fn reproduction_error(lu: &StaticPivotLu, a: Csc<'_>) -> f64 {
+        let n = lu.n;
+        let mut dense = vec![vec![0.0; n]; n];
+        for (j, w) in a.col_ptr.windows(2).enumerate() {
+            for p in w[0]..w[1] {
+                dense[a.row_idx[p]][j] += a.val[p];
+            }
+        }
+        let scale = a.val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let product = factors_product(lu);
+        let mut worst = 0.0f64;
+        for (pr, dr) in product.iter().zip(&dense) {
+            for (x, y) in pr.iter().zip(dr) {
+                worst = worst.max((x - y).abs());
+            }
+        }
+        worst / scale
+    }
+
+    /// A random sparse matrix: a diagonal of random size (small ones need pivoting) and about
+    /// `per_row` random off-diagonal entries per row, compressed columns, rows ascending.
+    fn random_sparse(n: usize, per_row: usize, seed: u64) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
+        let mut state = seed;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 33) as f64) / ((1u64 << 31) as f64)
+        };
+        let mut dense = vec![vec![0.0; n]; n];
+        for (i, row) in dense.iter_mut().enumerate() {
+            row[i] = 10f64.powf(4.0 * next() - 3.0);
+            for _ in 0..per_row {
+                let j = ((next() * n as f64) as usize).min(n - 1);
+                row[j] = 2.0 * next() - 1.0;
+            }
+        }
+        let mut col_ptr = vec![0];
+        let (mut row_idx, mut val) = (Vec::new(), Vec::new());
+        for j in 0..n {
+            for (i, row) in dense.iter().enumerate() {
+                if row[j] != 0.0 {
+                    row_idx.push(i);
+                    val.push(row[j]);
+                }
+            }
+            col_ptr.push(row_idx.len());
+        }
+        (col_ptr, row_idx, val)
+    }
+
+    /// Markowitz pivots on random sparse matrices: the factors multiply out to `A` (against
+    /// the dense matrix), solve both ways, and refactorise nearby values over the same pivots.
+    #[test]
+    fn markowitz_factors_reproduce_random_sparse_matrices() {
+        for (n, per_row, seed) in [(1, 0, 1), (7, 2, 2), (40, 3, 3), (120, 2, 4), (200, 4, 5)] {
+            let (col_ptr, row_idx, val) = random_sparse(n, per_row, seed);
+            let a = Csc {
+                col_ptr: &col_ptr,
+                row_idx: &row_idx,
+                val: &val,
+            };
+            let mut lu = StaticPivotLu::with_markowitz(n).unwrap();
+            assert!(lu.factor(a), "n {n}");
+            let error = reproduction_error(&lu, a);
+            assert!(error < 1e-12, "n {n}: {error:e}");
+            check(&lu, a);
+            let near: Vec<f64> = val
+                .iter()
+                .enumerate()
+                .map(|(p, v)| v * (1.0 + 1e-3 * ((p as f64) * 0.9).sin()))
+                .collect();
+            let a2 = Csc { val: &near, ..a };
+            assert!(lu.factor(a2));
+            assert_eq!(lu.pivoting_factorisations, 1, "n {n}: refactorised");
+            let error = reproduction_error(&lu, a2);
+            assert!(error < 1e-12, "n {n}: refactorised {error:e}");
+            check(&lu, a2);
+        }
+        assert!(StaticPivotLu::with_markowitz(super::MARKOWITZ_LIMIT + 1).is_none());
+    }
+
+    /// The first step whose pivot is an entry of `A` untouched by updates (no `U` entries) and
+    /// has entries below it: scaling that entry down fails the refactorisation's check.
+    fn drift_target(lu: &StaticPivotLu, a: Csc<'_>) -> usize {
+        let k = (0..lu.n)
+            .find(|&k| lu.u_ptr[k] == lu.u_ptr[k + 1] && lu.l_ptr[k] < lu.l_ptr[k + 1])
+            .expect("a step without updates and with multipliers");
+        let c = lu.col_perm[k];
+        (a.col_ptr[c]..a.col_ptr[c + 1])
+            .find(|&p| a.row_idx[p] == lu.pivot_row[k])
+            .unwrap()
+    }
+
+    /// A drifted value whose kept pivot fails the check makes the factorisation choose new
+    /// pivots, and those factors reproduce the new matrix.
+    #[test]
+    fn markowitz_repivots_after_a_drifted_value() {
+        let n = 60;
+        let (col_ptr, row_idx, val) = random_sparse(n, 3, 9);
+        let a = Csc {
+            col_ptr: &col_ptr,
+            row_idx: &row_idx,
+            val: &val,
+        };
+        let mut lu = StaticPivotLu::with_markowitz(n).unwrap();
+        assert!(lu.factor(a));
+        let p = drift_target(&lu, a);
+        let mut drifted = val.clone();
+        drifted[p] *= 1e-6;
+        let a2 = Csc { val: &drifted, ..a };
+        assert!(lu.factor(a2));
+        assert_eq!(lu.pivoting_factorisations, 2);
+        let error = reproduction_error(&lu, a2);
+        assert!(error < 1e-12, "{error:e}");
+        check(&lu, a2);
+        // The new pivots are kept: the drifted matrix again is a refactorisation.
+        assert!(lu.factor(a2));
+        assert_eq!(lu.pivoting_factorisations, 2);
+    }
+
+    /// Singular matrices are refused on the Markowitz path as on the other: equal columns
+    /// (a zero pivot), a column without entries (structurally singular), a NaN entry.
+    #[test]
+    fn markowitz_refuses_singular_and_non_finite_matrices() {
+        let col_ptr = [0, 2, 4, 5];
+        let row_idx = [0, 1, 0, 1, 2];
+        let val = [1.0, 2.0, 1.0, 2.0, 3.0];
+        let a = Csc {
+            col_ptr: &col_ptr,
+            row_idx: &row_idx,
+            val: &val,
+        };
+        let mut lu = StaticPivotLu::with_markowitz(3).unwrap();
+        assert!(!lu.factor(a));
+        assert!(!lu.is_factored());
+        let empty_column = Csc {
+            col_ptr: &[0, 2, 2, 3],
+            row_idx: &[0, 1, 2],
+            val: &[1.0, 2.0, 3.0],
+        };
+        assert!(!lu.factor(empty_column));
+        let nan = [1.0, 2.0, 3.0, f64::NAN, 3.0];
+        assert!(!lu.factor(Csc { val: &nan, ..a }));
+        // A regular matrix of the same pattern still factors afterwards.
+        let regular = [1.0, 2.0, 3.0, 1.0, 3.0];
+        assert!(lu.factor(Csc { val: &regular, ..a }));
+        check(&lu, Csc { val: &regular, ..a });
+    }
+
+    /// The flash SL-MPC plant's Newton matrix `M − hγ J` (ESDIRK3(4)'s γ, a 0.02 s step) at its
+    /// consistent steady state, as the integrator assembles it (hoisted DAE), in compressed
+    /// columns.
+    fn flash_newton_matrix() -> (Vec<usize>, Vec<usize>, Vec<f64>) {
+        use crate::{CompiledDae, InitOptions, InitSpec, InitialSystem, SemiExplicitDae};
+        use crate::{hoist_for_run, initialise};
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/flash.gpm");
+        let mut lib = gmpc_compiler::Library::new();
+        lib.add(path.to_string(), std::fs::read_to_string(path).unwrap());
+        let p = gmpc_compiler::compile(&lib, Some("FlashSLMPC")).expect("compiles");
+        let hoisted = hoist_for_run(&p.dae, &p.structure, &p.procedure).unwrap();
+        let dae = hoisted.as_ref().map_or(&p.dae, |(d, _)| d);
+        let model = CompiledDae::new(dae).unwrap();
+        let system = InitialSystem::new(&model).unwrap();
+        let mut y = model.default_guess();
+        let u = model.system().input_values.clone();
+        let blocks = system.blocks();
+        let spec = InitSpec::fixed(0);
+        let options = InitOptions::default();
+        initialise(&system, 0.0, &mut y, &u, &spec, blocks.as_deref(), &options).unwrap();
+        let pattern = model.jacobian_pattern();
+        let mut jac = vec![0.0; pattern.len()];
+        model.jacobian_values(0.0, &y, &u, &mut jac);
+        let (n, nx) = (y.len(), model.n_differential());
+        let h_gamma = 0.02 * 0.435_866_521_508_459;
+        let mut columns = vec![Vec::new(); n];
+        for (&(i, j), &v) in pattern.iter().zip(&jac) {
+            columns[j].push((i, -h_gamma * v + if i == j && i < nx { 1.0 } else { 0.0 }));
+        }
+        for (i, column) in columns.iter_mut().enumerate().take(nx) {
+            if !column.iter().any(|&(r, _)| r == i) {
+                column.push((i, 1.0));
+            }
+        }
+        let mut col_ptr = vec![0];
+        let (mut row_idx, mut val) = (Vec::new(), Vec::new());
+        for mut column in columns {
+            column.sort_by_key(|&(r, _)| r);
+            row_idx.extend(column.iter().map(|&(r, _)| r));
+            val.extend(column.iter().map(|&(_, v)| v));
+            col_ptr.push(row_idx.len());
+        }
+        (col_ptr, row_idx, val)
+    }
+
+    /// On the flash Newton matrix the Markowitz factors reproduce `A` and have less fill than
+    /// partial pivoting in faer's COLAMD order (the fill is printed: BENCHMARKS.md).
+    #[test]
+    fn markowitz_on_the_flash_newton_matrix_has_less_fill_than_colamd() {
+        use faer::sparse::SymbolicSparseColMatRef;
+        use faer::sparse::linalg::lu::factorize_symbolic_lu;
+        let (col_ptr, row_idx, val) = flash_newton_matrix();
+        let n = col_ptr.len() - 1;
+        let a = Csc {
+            col_ptr: &col_ptr,
+            row_idx: &row_idx,
+            val: &val,
+        };
+        let mut markowitz = StaticPivotLu::with_markowitz(n).unwrap();
+        assert!(markowitz.factor(a));
+        let error = reproduction_error(&markowitz, a);
+        assert!(error < 1e-12, "{error:e}");
+        check(&markowitz, a);
+        let structure = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+        let symbolic = factorize_symbolic_lu(structure, Default::default()).unwrap();
+        let mut colamd = StaticPivotLu::new(n, symbolic.col_perm().arrays().0.to_vec());
+        assert!(colamd.factor(a));
+        assert!(reproduction_error(&colamd, a) < 1e-12);
+        let (fill_m, fill_c) = (markowitz.factor_entries(), colamd.factor_entries());
+        println!(
+            "flash Newton matrix: n {n}, {} entries; L + U off the diagonal: Markowitz {} + {} = \
+             {fill_m}, COLAMD + partial pivoting {} + {} = {fill_c}",
+            row_idx.len(),
+            markowitz.l_row.len(),
+            markowitz.u_step.len(),
+            colamd.l_row.len(),
+            colamd.u_step.len()
+        );
+        assert!(fill_m < fill_c, "{fill_m} vs {fill_c}");
+        // Refactorised at a neighbouring step size: same pivots, still reproducing A.
+        let near: Vec<f64> = val.iter().map(|v| v * 1.001).collect();
+        let a2 = Csc { val: &near, ..a };
+        assert!(markowitz.factor(a2));
+        assert_eq!(markowitz.pivoting_factorisations, 1);
+        assert!(reproduction_error(&markowitz, a2) < 1e-12);
     }
 
     #[test]

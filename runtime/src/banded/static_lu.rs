@@ -71,6 +71,9 @@ pub(crate) struct StaticPivotLu {
     /// The Markowitz pivot choice (matrices up to [`MARKOWITZ_LIMIT`] unknowns); `None`:
     /// partial pivoting in the order `col_perm`.
     markowitz: Option<Box<Markowitz>>,
+    /// Whether `col_perm` and `pivot_row` hold a sequence Markowitz chose (a re-pivot starts
+    /// from it).
+    markowitz_sequence: bool,
     /// Step of each original column (inverse of `col_perm`; Markowitz path).
     col_step: Vec<usize>,
     /// Fill cursor per step column while `U` is converted from Markowitz's rows.
@@ -102,6 +105,7 @@ impl StaticPivotLu {
             touched: Vec::with_capacity(n),
             scratch: RefCell::new(vec![0.0; n]),
             markowitz: None,
+            markowitz_sequence: false,
             col_step: Vec::new(),
             u_next: Vec::new(),
             pivoting_factorisations: 0,
@@ -143,17 +147,23 @@ impl StaticPivotLu {
         self.factored
     }
 
-    /// A factorisation that chooses its pivots and records them with the pattern.
+    /// A factorisation that chooses its pivots and records them with the pattern: on the
+    /// Markowitz path, a re-pivot first keeps the Markowitz sequence's column order and its
+    /// pivot rows wherever they pass the threshold (threshold partial pivoting, see
+    /// [`Self::factor_partial`]); a full Markowitz choice costs about 6 M instructions on the
+    /// flash's 291 unknowns, 20 solves' worth, and re-pivots come every few factorisations there
+    /// (BENCHMARKS.md). Markowitz runs again only when that fails.
     fn factor_pivoting(&mut self, a: Csc<'_>) -> bool {
         self.pivoting_factorisations += 1;
         self.analysed = false;
         match self.markowitz.take() {
             Some(mut m) => {
-                let ok = self.factor_markowitz(&mut m, a);
+                let ok = (self.markowitz_sequence && self.factor_partial(a, true))
+                    || self.factor_markowitz(&mut m, a);
                 self.markowitz = Some(m);
                 ok
             }
-            None => self.factor_partial(a),
+            None => self.factor_partial(a, false),
         }
     }
 
@@ -184,6 +194,7 @@ impl StaticPivotLu {
         self.l_val.extend_from_slice(&m.l_val);
         self.adopt_u_rows(m);
         self.analysed = true;
+        self.markowitz_sequence = true;
         true
     }
 
@@ -213,8 +224,11 @@ impl StaticPivotLu {
     }
 
     /// Left-looking elimination with partial pivoting in the order `col_perm`; records the
-    /// pattern and the pivots.
-    fn factor_partial(&mut self, a: Csc<'_>) -> bool {
+    /// pattern and the pivots. With `keep_rows`, step `k` keeps its previous pivot row when that
+    /// entry is at least [`MARKOWITZ_THRESHOLD`] times the largest candidate (threshold partial
+    /// pivoting), so that a re-pivot changes only the pivots that drifted and the fill of the
+    /// previous sequence stays.
+    fn factor_partial(&mut self, a: Csc<'_>, keep_rows: bool) -> bool {
         let n = self.n;
         self.row_step.iter_mut().for_each(|s| *s = UNASSIGNED);
         self.u_step.clear();
@@ -250,10 +264,18 @@ impl StaticPivotLu {
                     best = (r, v);
                 }
             }
-            let (pr, size) = best;
+            let (mut pr, size) = best;
             if pr == UNASSIGNED || size == 0.0 || !size.is_finite() {
                 self.clear_work();
                 return false;
+            }
+            let kept = self.pivot_row[k];
+            if keep_rows
+                && self.mark[kept]
+                && self.row_step[kept] == UNASSIGNED
+                && self.work[kept].abs() >= MARKOWITZ_THRESHOLD * size
+            {
+                pr = kept;
             }
             let pivot = self.work[pr];
             self.pivot_row[k] = pr;
@@ -690,8 +712,14 @@ mod tests {
             .unwrap()
     }
 
+    /// The column of CSC entry `p`.
+    fn row_idx_col(col_ptr: &[usize], p: usize) -> usize {
+        col_ptr.partition_point(|&start| start <= p) - 1
+    }
+
     /// A drifted value whose kept pivot fails the check makes the factorisation choose new
-    /// pivots, and those factors reproduce the new matrix.
+    /// pivots (keeping the others where they pass the threshold), and those factors reproduce
+    /// the new matrix.
     #[test]
     fn markowitz_repivots_after_a_drifted_value() {
         let n = 60;
@@ -704,11 +732,19 @@ mod tests {
         let mut lu = StaticPivotLu::with_markowitz(n).unwrap();
         assert!(lu.factor(a));
         let p = drift_target(&lu, a);
+        let (columns, rows) = (lu.col_perm.clone(), lu.pivot_row.clone());
         let mut drifted = val.clone();
         drifted[p] *= 1e-6;
         let a2 = Csc { val: &drifted, ..a };
         assert!(lu.factor(a2));
         assert_eq!(lu.pivoting_factorisations, 2);
+        // The re-pivot kept Markowitz's column order and changed the drifted pivot's row.
+        assert_eq!(lu.col_perm, columns);
+        let k = columns
+            .iter()
+            .position(|&c| c == row_idx_col(&col_ptr, p))
+            .unwrap();
+        assert_ne!(lu.pivot_row[k], rows[k], "the drifted pivot was replaced");
         let error = reproduction_error(&lu, a2);
         assert!(error < 1e-12, "{error:e}");
         check(&lu, a2);

@@ -263,10 +263,18 @@ fn pi_scenario_conserves_mass_and_energy_and_behaves_as_spec_section_7() {
             hi - lo
         );
     }
-    // At times the level controller's output is clamped at 0 kg/s and V2 is nearly shut.
+    // At times the level controller's output is clamped at 0 kg/s (its raw output below 0, the
+    // output 0 to within the rounding of the algebraic solve of `u = MIN(MAX(u_raw, lo), hi)`)
+    // and V2 is nearly shut.
     let lc = run.col("F.LiquidControl.u");
+    let lc_raw = run.col("F.LiquidControl.u_raw");
+    let clamped = lc
+        .iter()
+        .zip(lc_raw)
+        .filter(|&(u, raw)| *raw < -1e-6 && u.abs() <= 1e-12)
+        .count();
+    assert!(clamped > 0, "LiquidControl never clamped at 0");
     let stem2 = run.col("F.V2.stem");
-    assert!(lc.contains(&0.0), "LiquidControl never clamped at 0");
     assert!(stem2.iter().cloned().fold(1.0, f64::min) < 0.01);
     // Both phases exist throughout, and the drum temperature stays near 278.0 K.
     assert!(level.iter().all(|&l| l > 0.0 && l < 1.0));

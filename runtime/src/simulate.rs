@@ -1144,6 +1144,13 @@ mod tests {
     const K: f64 = 3.0;
     const SAMPLE: f64 = 0.02;
 
+    /// The lag started at `x = x0` under input `u`, with its algebraic `z = 2 x0 + u`.
+    fn lag_at(x0: f64, u: f64, options: SimulationOptions) -> Simulator<'static> {
+        let y0 = [x0, 2.0 * x0 + u];
+        Simulator::new(&Lag, 0.0, &y0, &[u], &InitSpec::fixed(1), None, options)
+            .expect("initialises")
+    }
+
     impl SemiExplicitDae for Lag {
         fn n_differential(&self) -> usize {
             1
@@ -1178,16 +1185,7 @@ mod tests {
             ..SimulationOptions::default()
         };
         let (x0, u0) = (0.2, input(0));
-        let mut sim = Simulator::new(
-            &Lag,
-            0.0,
-            &[x0, 2.0 * x0 + u0],
-            &[u0],
-            &InitSpec::fixed(1),
-            None,
-            options,
-        )
-        .expect("initialises");
+        let mut sim = lag_at(x0, u0, options);
         let (mut x, mut worst, mut warm) = (x0, 0.0f64, Statistics::default());
         for i in 0..samples {
             if i > 0 {
@@ -1241,16 +1239,7 @@ mod tests {
                 ..SimulationOptions::default()
             };
             let (x0, u) = (0.2, 1.0);
-            let mut sim = Simulator::new(
-                &Lag,
-                0.0,
-                &[x0, 2.0 * x0 + u],
-                &[u],
-                &InitSpec::fixed(1),
-                None,
-                options,
-            )
-            .expect("initialises");
+            let mut sim = lag_at(x0, u, options);
             for i in 0..100 {
                 let t = (i + 1) as f64 * SAMPLE;
                 sim.advance_to(t)
@@ -1276,16 +1265,7 @@ mod tests {
                 max_steps: 50,
                 ..SimulationOptions::default()
             };
-            let mut sim = Simulator::new(
-                &Lag,
-                0.0,
-                &[0.2, 1.4],
-                &[1.0],
-                &InitSpec::fixed(1),
-                None,
-                options,
-            )
-            .expect("initialises");
+            let mut sim = lag_at(0.2, 1.0, options);
             for i in 0..40 {
                 sim.advance_to((i + 1) as f64 * SAMPLE)
                     .unwrap_or_else(|e| panic!("{method:?}: sample {i}: {e}"));
@@ -1315,16 +1295,7 @@ mod tests {
                 ..SimulationOptions::default()
             };
             let (x0, u0) = (0.2, input(0));
-            let mut sim = Simulator::new(
-                &Lag,
-                0.0,
-                &[x0, 2.0 * x0 + u0],
-                &[u0],
-                &InitSpec::fixed(1),
-                None,
-                options,
-            )
-            .expect("initialises");
+            let mut sim = lag_at(x0, u0, options);
             let (mut xs, mut worst_x, mut worst_z, mut inside) = (x0, 0.0f64, 0.0f64, 0);
             for i in 0..200 {
                 if i > 0 {
@@ -1360,16 +1331,7 @@ mod tests {
                     method,
                     ..SimulationOptions::default()
                 };
-                Simulator::new(
-                    &Lag,
-                    0.0,
-                    &[0.2, 1.4],
-                    &[1.0],
-                    &InitSpec::fixed(1),
-                    None,
-                    options,
-                )
-                .expect("initialises")
+                lag_at(0.2, 1.0, options)
             };
             let mut reference = sim();
             reference.advance_to(20.0).expect("advances");

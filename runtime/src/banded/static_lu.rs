@@ -449,9 +449,14 @@ mod tests {
                 row[(i + n - d) % n] = next();
             }
         }
+        to_csc(&dense)
+    }
+
+    /// The non-zeros of a dense row-major matrix as CSC arrays (column pointers, rows, values).
+    fn to_csc(dense: &[Vec<f64>]) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
         let mut col_ptr = vec![0];
         let (mut row_idx, mut val) = (Vec::new(), Vec::new());
-        for j in 0..n {
+        for j in 0..dense.len() {
             for (i, row) in dense.iter().enumerate() {
                 if row[j] != 0.0 {
                     row_idx.push(i);
@@ -655,18 +660,7 @@ mod tests {
                 row[j] = 2.0 * next() - 1.0;
             }
         }
-        let mut col_ptr = vec![0];
-        let (mut row_idx, mut val) = (Vec::new(), Vec::new());
-        for j in 0..n {
-            for (i, row) in dense.iter().enumerate() {
-                if row[j] != 0.0 {
-                    row_idx.push(i);
-                    val.push(row[j]);
-                }
-            }
-            col_ptr.push(row_idx.len());
-        }
-        (col_ptr, row_idx, val)
+        to_csc(&dense)
     }
 
     /// Markowitz pivots on random sparse matrices: the factors multiply out to `A` (against

@@ -148,18 +148,7 @@ impl<'a> Flattener<'a> {
         dims: &[usize],
         elements: &[PortMembers],
     ) -> Option<Target> {
-        let seg = &path.segments[k];
-        let name = &seg.name.name;
-        if self.reductions == 0 {
-            self.push(
-                Diagnostic::error(
-                    codes::BAD_INDEX,
-                    seg.span,
-                    format!("port array `{name}` needs an index"),
-                )
-                .with_label(format!("`{name}` is an array of {} ports", units(dims)))
-                .with_hint(index_hint(path, k, dims, "port")),
-            );
+        if self.refuse_outside_reduction(path, k, dims, "port") {
             return None;
         }
         let mut ids = Vec::new();
@@ -180,23 +169,40 @@ impl<'a> Flattener<'a> {
         })
     }
 
+    /// Diagnoses an array of `kind`s ("unit", "port") named without an index outside a
+    /// reduction (`E114`, with the indexed spelling as a hint); `true` when refused.
+    fn refuse_outside_reduction(
+        &mut self,
+        path: &Path,
+        k: usize,
+        dims: &[usize],
+        kind: &str,
+    ) -> bool {
+        if self.reductions > 0 {
+            return false;
+        }
+        let seg = &path.segments[k];
+        let name = &seg.name.name;
+        self.push(
+            Diagnostic::error(
+                codes::BAD_INDEX,
+                seg.span,
+                format!("{kind} array `{name}` needs an index"),
+            )
+            .with_label(format!("`{name}` is an array of {} {kind}s", units(dims)))
+            .with_hint(index_hint(path, k, dims, kind)),
+        );
+        true
+    }
+
     /// Diagnoses a unit array without an index outside a reduction (`E114`) or as the value
     /// itself (`E105`); `true` when refused.
     fn refuse_over_units(&mut self, path: &Path, k: usize, dims: &[usize]) -> bool {
-        let seg = &path.segments[k];
-        let name = &seg.name.name;
-        if self.reductions == 0 {
-            self.push(
-                Diagnostic::error(
-                    codes::BAD_INDEX,
-                    seg.span,
-                    format!("unit array `{name}` needs an index"),
-                )
-                .with_label(format!("`{name}` is an array of {} units", units(dims)))
-                .with_hint(index_hint(path, k, dims, "unit")),
-            );
+        if self.refuse_outside_reduction(path, k, dims, "unit") {
             return true;
         }
+        let seg = &path.segments[k];
+        let name = &seg.name.name;
         if k + 1 == path.segments.len() {
             self.push(
                 Diagnostic::error(

@@ -6,6 +6,8 @@
 
 use assert_cmd::Command;
 
+mod control_common;
+
 const PLANT: &str = r#"
 TYPE
   Level = 0.0 : -1E9 : 1E9 UNIT = "1"
@@ -62,66 +64,31 @@ fn gmpc() -> Command {
 
 #[test]
 fn the_mixer_outflow_is_the_sum_of_its_inlets_and_the_analytic_balance() {
-    let dir = tempfile::tempdir().unwrap();
-    let model = dir.path().join("mixer.gpm");
-    std::fs::write(&model, PLANT).unwrap();
-    let out = dir.path().join("mixer.csv");
-    let result = gmpc()
-        .arg("simulate")
-        .arg(&model)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    assert!(result.status.success(), "{stderr}");
-    let text = std::fs::read_to_string(&out).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let column = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
-    };
-    let (time, total) = (column("time"), column("F.M.Out.F"));
-    let inlets = [
-        column("F.M.In(1).F"),
-        column("F.M.In(2).F"),
-        column("F.M.In(3).F"),
-    ];
-    let outlets = [
-        column("F.T(1).Out.F"),
-        column("F.T(2).Out.F"),
-        column("F.T(3).Out.F"),
-    ];
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
-    assert!(rows.len() >= 21, "{} rows", rows.len());
-    for row in &rows {
-        let sum: f64 = outlets.iter().map(|&c| row[c]).sum();
+    let (ok, stderr, table, _dir) = control_common::run(PLANT, None, &[]);
+    assert!(ok, "{stderr}");
+    let (time, total) = (table.col("time"), table.col("F.M.Out.F"));
+    let inlets = ["F.M.In(1).F", "F.M.In(2).F", "F.M.In(3).F"].map(|n| table.col(n));
+    let outlets = ["F.T(1).Out.F", "F.T(2).Out.F", "F.T(3).Out.F"].map(|n| table.col(n));
+    assert!(time.len() >= 21, "{} rows", time.len());
+    for (r, (&t, &mixer)) in time.iter().zip(&total).enumerate() {
+        let sum: f64 = outlets.iter().map(|c| c[r]).sum();
         assert!(
-            (row[total] - sum).abs() <= 1e-12,
-            "t = {}: mixer {} vs tanks {sum}",
-            row[time],
-            row[total]
+            (mixer - sum).abs() <= 1e-12,
+            "t = {t}: mixer {mixer} vs tanks {sum}"
         );
-        for (&i, &o) in inlets.iter().zip(&outlets) {
-            assert_eq!(row[i], row[o], "an inlet differs from its tank's outlet");
+        for (i, o) in inlets.iter().zip(&outlets) {
+            assert_eq!(i[r], o[r], "an inlet differs from its tank's outlet");
         }
         let exact: f64 = [1.0_f64, 2.0, 0.5]
             .iter()
-            .map(|&k| 1.0 - (-k * row[time]).exp())
+            .map(|&k| 1.0 - (-k * t).exp())
             .sum();
         assert!(
-            (row[total] - exact).abs() <= 3e-3,
-            "t = {}: mixer {} vs analytic {exact}",
-            row[time],
-            row[total]
+            (mixer - exact).abs() <= 3e-3,
+            "t = {t}: mixer {mixer} vs analytic {exact}"
         );
     }
-    assert!(rows.last().unwrap()[total] > 2.0);
+    assert!(*total.last().unwrap() > 2.0);
 }
 
 #[test]

@@ -4,6 +4,8 @@
 
 use assert_cmd::Command;
 
+mod control_common;
+
 /// Three first-order tanks `$h = c - q`, `q = k h`, `h(0) = 0` (so `q = c (1 - exp(-k t))`),
 /// with different `k`, and their total outflow.
 const PLANT: &str = r#"
@@ -51,56 +53,30 @@ fn gmpc() -> Command {
 
 #[test]
 fn the_sum_over_a_unit_array_equals_the_sum_of_its_columns() {
-    let dir = tempfile::tempdir().unwrap();
-    let model = dir.path().join("tanks.gpm");
-    std::fs::write(&model, PLANT).unwrap();
-    let out = dir.path().join("tanks.csv");
-    let result = gmpc()
-        .arg("simulate")
-        .arg(&model)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    assert!(result.status.success(), "{stderr}");
-    let text = std::fs::read_to_string(&out).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let column = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
-    };
-    let (time, total) = (column("time"), column("F.total"));
-    let q = [column("F.T(1).q"), column("F.T(2).q"), column("F.T(3).q")];
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
-    assert!(rows.len() >= 21, "{} rows", rows.len());
-    assert_eq!(rows.last().unwrap()[time], 2.0);
-    for row in &rows {
-        let sum: f64 = q.iter().map(|&c| row[c]).sum();
+    let (ok, stderr, table, _dir) = control_common::run(PLANT, None, &[]);
+    assert!(ok, "{stderr}");
+    let (time, total) = (table.col("time"), table.col("F.total"));
+    let q = ["F.T(1).q", "F.T(2).q", "F.T(3).q"].map(|n| table.col(n));
+    assert!(time.len() >= 21, "{} rows", time.len());
+    assert_eq!(*time.last().unwrap(), 2.0);
+    for (r, (&t, &sum_column)) in time.iter().zip(&total).enumerate() {
+        let sum: f64 = q.iter().map(|c| c[r]).sum();
         assert!(
-            (row[total] - sum).abs() <= 1e-12,
-            "t = {}: total {} vs sum {sum}",
-            row[time],
-            row[total]
+            (sum_column - sum).abs() <= 1e-12,
+            "t = {t}: total {sum_column} vs sum {sum}"
         );
         // Independent reference: q_i = 1 - exp(-k_i t), to the integrator's tolerance.
-        for (&c, k) in q.iter().zip([1.0, 2.0, 0.5]) {
-            let exact = 1.0 - (-k * row[time]).exp();
+        for (c, k) in q.iter().zip([1.0, 2.0, 0.5]) {
+            let exact = 1.0 - (-k * t).exp();
             assert!(
-                (row[c] - exact).abs() <= 1e-3,
-                "t = {}: q {} vs {exact}",
-                row[time],
-                row[c]
+                (c[r] - exact).abs() <= 1e-3,
+                "t = {t}: q {} vs {exact}",
+                c[r]
             );
         }
     }
     // Not trivially zero: the tanks have filled.
-    assert!(rows.last().unwrap()[total] > 2.0);
+    assert!(*total.last().unwrap() > 2.0);
 }
 
 #[test]

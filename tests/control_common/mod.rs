@@ -1,5 +1,6 @@
-//! Helpers of the closed-loop CLI tests (`tests/control_*.rs`): run `gmpc simulate` on a source
-//! text in a temporary directory and read its results table.
+//! Helpers of the CLI tests that simulate a source text (`tests/control_*.rs`, `reporting_cli.rs`,
+//! `unit_array_cli.rs`, `port_array_cli.rs`): run `gmpc simulate` on it in a temporary directory
+//! and read its results table.
 
 #![allow(dead_code)] // each test file uses a different subset
 

@@ -9,40 +9,15 @@
 //! The error is measured in units of the run's tolerance, `|y - y_ref| / (atol + rtol |y_ref|)`
 //! over every variable in the error test, at every sample before its move.
 
-use gmpc_compiler::{CompiledProcess, Library, compile};
 use gmpc_runtime::{
-    CompiledDae, InitOptions, InitSpec, InitialSystem, Method, RunSettings, SemiExplicitDae,
-    SimulationOptions, Simulator, initialise,
+    CompiledDae, InitSpec, Method, RunSettings, SemiExplicitDae, SimulationOptions, Simulator,
 };
+
+mod flash_common;
+use flash_common::{flash, steady};
 
 const SAMPLE: f64 = 0.02;
 const SAMPLES: usize = 50;
-
-fn flash() -> CompiledProcess {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/flash.gpm");
-    let mut lib = Library::new();
-    lib.add(path.to_string(), std::fs::read_to_string(path).unwrap());
-    compile(&lib, Some("FlashSLMPC")).expect("compiles")
-}
-
-/// The consistent steady state of the FlashSLMPC plant and its inputs.
-fn steady(model: &CompiledDae<'_>) -> (Vec<f64>, Vec<f64>) {
-    let system = InitialSystem::new(model).unwrap();
-    let mut y = model.default_guess();
-    let u = model.system().input_values.clone();
-    let blocks = system.blocks();
-    initialise(
-        &system,
-        0.0,
-        &mut y,
-        &u,
-        &InitSpec::fixed(0),
-        blocks.as_deref(),
-        &InitOptions::default(),
-    )
-    .unwrap();
-    (y, u)
-}
 
 /// The move of sample `k`: a deterministic, irregular sequence of stem changes of up to 0.01
 /// around the operating point (both directions, both valves, different phases).

@@ -4,37 +4,14 @@
 //! over carried Jacobian and LU. References: the full bounded Newton of `initialise` at the
 //! same differential state, and the same samples integrated with the dense LU.
 
-use gmpc_compiler::{CompiledProcess, Library, compile};
+use gmpc_compiler::{Library, compile};
 use gmpc_runtime::{
-    CompiledDae, InitOptions, InitSpec, InitialSystem, LinearSolverKind, Method, RunSettings,
-    SemiExplicitDae, SimulationOptions, Simulator, initialise,
+    CompiledDae, InitOptions, InitSpec, LinearSolverKind, Method, RunSettings, SemiExplicitDae,
+    SimulationOptions, Simulator, initialise,
 };
 
-fn flash() -> CompiledProcess {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/flash.gpm");
-    let mut lib = Library::new();
-    lib.add(path.to_string(), std::fs::read_to_string(path).unwrap());
-    compile(&lib, Some("FlashSLMPC")).expect("compiles")
-}
-
-/// The consistent steady state of the FlashSLMPC plant and its inputs.
-fn steady(model: &CompiledDae<'_>) -> (Vec<f64>, Vec<f64>) {
-    let system = InitialSystem::new(model).unwrap();
-    let mut y = model.default_guess();
-    let u = model.system().input_values.clone();
-    let blocks = system.blocks();
-    initialise(
-        &system,
-        0.0,
-        &mut y,
-        &u,
-        &InitSpec::fixed(0),
-        blocks.as_deref(),
-        &InitOptions::default(),
-    )
-    .unwrap();
-    (y, u)
-}
+mod flash_common;
+use flash_common::{flash, steady};
 
 fn stems(model: &CompiledDae<'_>) -> Vec<usize> {
     (0..model.n_inputs())

@@ -12,8 +12,7 @@
 
 mod alloc_common;
 
-use alloc_common::{ControllerBank, Counting, config};
-use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
+use alloc_common::count_allocations;
 
 /// A change to the example's text.
 type Edit = Box<dyn Fn(String) -> String>;
@@ -28,34 +27,9 @@ fn source(edit: &dyn Fn(String) -> String) -> String {
 fn run(text: &str, process: &str) -> (Vec<usize>, Vec<usize>) {
     let lib = gmpc_compiler::Library::single("cstr_mpc.gpm", text);
     let compiled = gmpc_compiler::compile(&lib, Some(process)).expect("example compiles");
-    let settings = RunSettings::from_procedure(&compiled.procedure).unwrap();
-    let model = CompiledDae::new(&compiled.dae).unwrap();
-    let (configs, diags) = config::configure(&compiled.dae, &compiled.procedure.controllers);
-    assert!(diags.iter().all(|d| !d.is_error()), "{diags:?}");
-    let mut bank = ControllerBank::new(
-        &compiled.dae,
-        configs.into_iter().enumerate().collect(),
-        compiled.procedure.controllers.len(),
-    )
-    .unwrap();
     // 9 s at Ts = 0.05 plus task boundaries, as the CLI's driver reserves.
-    bank.reserve_samples(200);
-    let mut hook = Counting {
-        bank: &mut bank,
-        inside: Vec::with_capacity(1000),
-        between: Vec::with_capacity(1000),
-        since_sample: None,
-    };
-    let outcome = gmpc_runtime::run_with_hook(
-        &model,
-        &compiled.procedure,
-        &settings,
-        &mut |_| {},
-        Some(&mut hook as &mut dyn SampleHook),
-    );
-    assert!(outcome.error.is_none(), "{:?}", outcome.error);
-    let (inside, between) = (hook.inside, hook.between);
-    assert!(bank.controllers[0].records.len() >= 180);
+    let (inside, between, samples) = count_allocations(&compiled, 200);
+    assert!(samples >= 180);
     (inside, between)
 }
 

@@ -15,8 +15,7 @@
 
 mod alloc_common;
 
-use alloc_common::{ControllerBank, Counting, config};
-use gmpc_runtime::{CompiledDae, RunSettings, SampleHook};
+use alloc_common::count_allocations;
 
 /// The flash example with its SL-MPC scenario cut to 3 × 1 s.
 fn source() -> String {
@@ -44,34 +43,9 @@ fn run(text: &str) -> (Vec<usize>, Vec<usize>) {
     );
     compiled.structure = gmpc_compiler::dae::analyze(&dae).expect("analyses");
     compiled.dae = dae;
-    let settings = RunSettings::from_procedure(&compiled.procedure).unwrap();
-    let model = CompiledDae::new(&compiled.dae).unwrap();
-    let (configs, diags) = config::configure(&compiled.dae, &compiled.procedure.controllers);
-    assert!(diags.iter().all(|d| !d.is_error()), "{diags:?}");
-    let mut bank = ControllerBank::new(
-        &compiled.dae,
-        configs.into_iter().enumerate().collect(),
-        compiled.procedure.controllers.len(),
-    )
-    .unwrap();
     // 3 s at Ts = 0.02 plus task boundaries, as the CLI's driver reserves.
-    bank.reserve_samples(160);
-    let mut hook = Counting {
-        bank: &mut bank,
-        inside: Vec::with_capacity(1000),
-        between: Vec::with_capacity(1000),
-        since_sample: None,
-    };
-    let outcome = gmpc_runtime::run_with_hook(
-        &model,
-        &compiled.procedure,
-        &settings,
-        &mut |_| {},
-        Some(&mut hook as &mut dyn SampleHook),
-    );
-    assert!(outcome.error.is_none(), "{:?}", outcome.error);
-    let (inside, between) = (hook.inside, hook.between);
-    assert_eq!(bank.controllers[0].records.len(), 150);
+    let (inside, between, samples) = count_allocations(&compiled, 160);
+    assert_eq!(samples, 150);
     (inside, between)
 }
 

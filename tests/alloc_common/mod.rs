@@ -1,8 +1,10 @@
 //! Shared by the closed-loop allocation tests (`control_alloc.rs`: the CSTR cases,
 //! `flash_alloc.rs`: the flash SL-MPC): the controller bank compiled into the test crate, the
 //! instrumented global allocator and a `SampleHook` that delegates to the bank and counts
-//! allocations inside each sample and between two samples. Each including file holds a single
-//! test, so no other test thread allocates while counting.
+//! allocations inside each sample and between two samples, and the run that counts. The
+//! allocator's counts are global: each including file holds a single test of its own, and the
+//! two unit tests of the included `bank/models.rs` run in microseconds at start-up, while the
+//! counting test is still compiling its model (no CLI flag is needed to keep them apart).
 
 #[allow(dead_code, unused_imports)]
 #[path = "../../src/control/bank.rs"]
@@ -60,4 +62,40 @@ impl SampleHook for Counting<'_> {
         self.since_sample = Some(Region::new(GLOBAL));
         result
     }
+}
+
+/// Runs `compiled` with its controller bank under a [`Counting`] hook, the bank reserving
+/// `reserve_samples` samples as the CLI's driver does: the allocation counts inside each sample
+/// and between two samples, and the number of samples the first controller recorded.
+pub fn count_allocations(
+    compiled: &gmpc_compiler::CompiledProcess,
+    reserve_samples: usize,
+) -> (Vec<usize>, Vec<usize>, usize) {
+    let settings = gmpc_runtime::RunSettings::from_procedure(&compiled.procedure).unwrap();
+    let model = gmpc_runtime::CompiledDae::new(&compiled.dae).unwrap();
+    let (configs, diags) = config::configure(&compiled.dae, &compiled.procedure.controllers);
+    assert!(diags.iter().all(|d| !d.is_error()), "{diags:?}");
+    let mut bank = ControllerBank::new(
+        &compiled.dae,
+        configs.into_iter().enumerate().collect(),
+        compiled.procedure.controllers.len(),
+    )
+    .unwrap();
+    bank.reserve_samples(reserve_samples);
+    let mut hook = Counting {
+        bank: &mut bank,
+        inside: Vec::with_capacity(1000),
+        between: Vec::with_capacity(1000),
+        since_sample: None,
+    };
+    let outcome = gmpc_runtime::run_with_hook(
+        &model,
+        &compiled.procedure,
+        &settings,
+        &mut |_| {},
+        Some(&mut hook as &mut dyn SampleHook),
+    );
+    assert!(outcome.error.is_none(), "{:?}", outcome.error);
+    let (inside, between) = (hook.inside, hook.between);
+    (inside, between, bank.controllers[0].records.len())
 }

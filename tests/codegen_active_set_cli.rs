@@ -29,14 +29,13 @@
 
 use gmpc_mpc::condensed::{CondensedSolver, Settings};
 use gmpc_mpc::{MpcProblem, MpcSolver};
-use gmpc_runtime::SampleHook;
 use std::path::Path;
 
 mod codegen_common;
 use codegen_common::{
-    CController, Documented, LoopClock, afti16_fixed, compare_trajectories, compile_process,
-    deviations, documented, gcc_available, generate_and_build, gmpc, repo, run_in_the_loop,
-    simulate, status_code,
+    CController, Documented, InTheLoop, LoopClock, SampleCheck, afti16_fixed, compare_trajectories,
+    compile_process, deviations, documented, gcc_available, generate_and_build, gmpc, repo,
+    run_in_the_loop, simulate, status_code,
 };
 
 /// `gmpc codegen --solver active-set --emit-test` into `dir`; returns its output.
@@ -51,10 +50,9 @@ fn codegen(gpm: &Path, process: &str, controller: &str, dir: &Path) -> std::proc
         .unwrap()
 }
 
-/// The runtime hook with the C controller in the loop and the Rust condensed solver beside it.
+/// The check of each sample: the C controller in the loop and the Rust condensed solver beside it.
 struct CInTheLoop {
     controller: CController,
-    clock: LoopClock,
     doc: Documented,
     problem: MpcProblem,
     rust: CondensedSolver,
@@ -64,29 +62,11 @@ struct CInTheLoop {
     constrained: usize,
 }
 
-impl SampleHook for CInTheLoop {
-    fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
-        self.clock.activate(index, t);
-        Ok(())
-    }
-
-    fn deactivate(&mut self, index: u32, _t: f64) {
-        self.clock.deactivate(index);
-    }
-
-    fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
-        self.clock.set_target(controller, variable, value);
-        Ok(())
-    }
-
-    fn next_sample(&self) -> Option<f64> {
-        self.clock.next_sample()
-    }
-
-    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
-        let (x, u_prev) = self.clock.point(y, inputs);
+impl SampleCheck for CInTheLoop {
+    fn sample(&mut self, clock: &LoopClock, t: f64, y: &[f64], inputs: &mut [f64]) {
+        let (x, u_prev) = clock.point(y, inputs);
         let d = &self.doc;
-        if self.clock.k == 0 {
+        if clock.k == 0 {
             for (a, b) in x.iter().zip(&d.x_lin).chain(u_prev.iter().zip(&d.u_lin)) {
                 assert!(
                     (a - b).abs() <= 1e-12 * a.abs().max(1.0),
@@ -94,7 +74,7 @@ impl SampleHook for CInTheLoop {
                 );
             }
         }
-        let targets = &self.clock.targets;
+        let targets = &clock.targets;
         let (status, _iterations, u_c) = self.controller.step(&x, &u_prev, targets);
         let p = &mut self.problem;
         deviations(&mut p.x0, &x, &d.x_lin);
@@ -108,10 +88,8 @@ impl SampleHook for CInTheLoop {
             let err = (u_c[j] - u_rust).abs() / u_rust.abs().max(1.0);
             assert!(err <= 1e-10, "t = {t}: C input {} vs Rust {u_rust}", u_c[j]);
             self.worst = self.worst.max(err);
-            inputs[self.clock.input_of_mv[j]] = u_c[j];
+            inputs[clock.input_of_mv[j]] = u_c[j];
         }
-        self.clock.k += 1;
-        Ok(())
     }
 }
 
@@ -132,25 +110,27 @@ fn check(gpm: &Path, process: &str, controller: &str, samples: usize, trajectory
     let (csv, problem) = simulate(gpm, process, controller, dir.path());
 
     let compiled = compile_process(gpm, process);
-    let mut hook = CInTheLoop {
-        controller: CController::spawn(&exe),
+    let mut hook = InTheLoop {
         clock: LoopClock::new(&compiled, controller, &doc),
-        rust: CondensedSolver::new(&problem, Settings::default()).unwrap(),
-        problem,
-        doc,
-        worst: 0.0,
-        constrained: 0,
+        check: CInTheLoop {
+            controller: CController::spawn(&exe),
+            rust: CondensedSolver::new(&problem, Settings::default()).unwrap(),
+            problem,
+            doc,
+            worst: 0.0,
+            constrained: 0,
+        },
     };
     let outcome = run_in_the_loop(&compiled, &mut hook);
-    assert_eq!(hook.clock.k, samples, "samples of the C loop");
-    assert!(hook.constrained > 0, "no sample had an active constraint");
+    let InTheLoop { clock, check } = hook;
+    assert_eq!(clock.k, samples, "samples of the C loop");
+    assert!(check.constrained > 0, "no sample had an active constraint");
     eprintln!(
         "{controller}: {samples} samples ({} constrained), worst relative C/Rust input difference {:e}",
-        hook.constrained, hook.worst
+        check.constrained, check.worst
     );
-    let mv_cv = hook.clock.mv_cv(&compiled);
-    let CInTheLoop { controller: c, .. } = hook;
-    c.finish();
+    let mv_cv = clock.mv_cv(&compiled);
+    check.controller.finish();
     compare_trajectories(
         &csv,
         &outcome.trajectory,

@@ -21,20 +21,18 @@
 
 use gmpc_mpc::cdal::{Cdal, Settings};
 use gmpc_mpc::{MpcProblem, MpcSolver};
-use gmpc_runtime::SampleHook;
 use std::path::Path;
 
 mod codegen_common;
 use codegen_common::{
-    CController, Documented, LoopClock, afti16_fixed, compare_trajectories, compile_process,
-    deviations, documented, edited, gcc_available, generate_and_build, gmpc, repo, run_in_the_loop,
-    simulate, status_code,
+    CController, Documented, InTheLoop, LoopClock, SampleCheck, afti16_fixed, compare_trajectories,
+    compile_process, deviations, documented, edited, gcc_available, generate_and_build, gmpc, repo,
+    run_in_the_loop, simulate, status_code,
 };
 
-/// The runtime hook with the C controller in the loop and the Rust CDAL beside it.
+/// The check of each sample: the C controller in the loop and the Rust CDAL beside it.
 struct CInTheLoop {
     controller: CController,
-    clock: LoopClock,
     /// Index in `y` of each controlled variable (to check the documented y_lin).
     output_y: Vec<usize>,
     doc: Documented,
@@ -46,29 +44,11 @@ struct CInTheLoop {
     moves: Vec<Vec<f64>>,
 }
 
-impl SampleHook for CInTheLoop {
-    fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
-        self.clock.activate(index, t);
-        Ok(())
-    }
-
-    fn deactivate(&mut self, index: u32, _t: f64) {
-        self.clock.deactivate(index);
-    }
-
-    fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
-        self.clock.set_target(controller, variable, value);
-        Ok(())
-    }
-
-    fn next_sample(&self) -> Option<f64> {
-        self.clock.next_sample()
-    }
-
-    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
-        let (x, u_prev) = self.clock.point(y, inputs);
+impl SampleCheck for CInTheLoop {
+    fn sample(&mut self, clock: &LoopClock, t: f64, y: &[f64], inputs: &mut [f64]) {
+        let (x, u_prev) = clock.point(y, inputs);
         let d = &self.doc;
-        if self.clock.k == 0 {
+        if clock.k == 0 {
             // The generated controller is linearised at this very point.
             let outputs = self.output_y.iter().map(|&i| y[i]);
             for (what, plant, lin) in [
@@ -84,7 +64,7 @@ impl SampleHook for CInTheLoop {
                 }
             }
         }
-        let targets = &self.clock.targets;
+        let targets = &clock.targets;
         let (status, iterations, u_c) = self.controller.step(&x, &u_prev, targets);
         let p = &mut self.problem;
         deviations(&mut p.x0, &x, &d.x_lin);
@@ -101,11 +81,9 @@ impl SampleHook for CInTheLoop {
             let err = (u_c[j] - u_rust).abs() / u_rust.abs().max(1.0);
             assert!(err <= 1e-9, "t = {t}: C move {} vs Rust {u_rust}", u_c[j]);
             self.worst = self.worst.max(err);
-            inputs[self.clock.input_of_mv[j]] = u_c[j];
+            inputs[clock.input_of_mv[j]] = u_c[j];
         }
         self.moves.push(u_c);
-        self.clock.k += 1;
-        Ok(())
     }
 }
 
@@ -138,24 +116,26 @@ fn check(
             state.unwrap_or_else(|| 2 * nx + alg.unwrap())
         })
         .collect();
-    let mut hook = CInTheLoop {
-        controller: CController::spawn(&exe),
+    let mut hook = InTheLoop {
         clock,
-        output_y,
-        rust: Cdal::new(&problem, Settings::default()),
-        problem,
-        doc,
-        worst: 0.0,
-        moves: Vec::new(),
+        check: CInTheLoop {
+            controller: CController::spawn(&exe),
+            output_y,
+            rust: Cdal::new(&problem, Settings::default()),
+            problem,
+            doc,
+            worst: 0.0,
+            moves: Vec::new(),
+        },
     };
     let outcome = run_in_the_loop(&compiled, &mut hook);
-    assert_eq!(hook.moves.len(), samples, "samples of the C loop");
+    let check = hook.check;
+    assert_eq!(check.moves.len(), samples, "samples of the C loop");
     eprintln!(
         "{controller}: {samples} samples, worst relative C/Rust move difference {:e}",
-        hook.worst
+        check.worst
     );
-    let CInTheLoop { controller: c, .. } = hook;
-    c.finish();
+    check.controller.finish();
     // The C-in-the-loop trajectory against `gmpc simulate` with the Rust CDAL controller.
     compare_trajectories(&csv, &outcome.trajectory, &[], controller, trajectory_tol);
 }

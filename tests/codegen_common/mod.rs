@@ -383,6 +383,46 @@ impl LoopClock {
     }
 }
 
+/// What a C-in-the-loop test does at each sample, beside the controller's [`LoopClock`]: send
+/// the plant's point to the C controller, check its answer against a Rust solver, apply it.
+pub trait SampleCheck {
+    /// One sample at `t`; `clock.k` counts the samples before it.
+    fn sample(&mut self, clock: &LoopClock, t: f64, y: &[f64], inputs: &mut [f64]);
+}
+
+/// The runtime hook of a C-in-the-loop test: `clock` follows activation, set-points and the
+/// sample times as the runner drives them, `check` does each sample.
+pub struct InTheLoop<C> {
+    pub clock: LoopClock,
+    pub check: C,
+}
+
+impl<C: SampleCheck> SampleHook for InTheLoop<C> {
+    fn activate(&mut self, index: u32, t: f64) -> Result<(), String> {
+        self.clock.activate(index, t);
+        Ok(())
+    }
+
+    fn deactivate(&mut self, index: u32, _t: f64) {
+        self.clock.deactivate(index);
+    }
+
+    fn set_target(&mut self, controller: u32, variable: u32, value: f64) -> Result<(), String> {
+        self.clock.set_target(controller, variable, value);
+        Ok(())
+    }
+
+    fn next_sample(&self) -> Option<f64> {
+        self.clock.next_sample()
+    }
+
+    fn sample(&mut self, t: f64, y: &[f64], inputs: &mut [f64]) -> Result<(), String> {
+        self.check.sample(&self.clock, t, y, inputs);
+        self.clock.k += 1;
+        Ok(())
+    }
+}
+
 /// Runs the compiled process with `hook` in the loop, as `gmpc simulate` does; the run must
 /// succeed.
 pub fn run_in_the_loop(compiled: &CompiledProcess, hook: &mut dyn SampleHook) -> RunOutcome {

@@ -13,18 +13,12 @@ use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-const STEPS: usize = 200;
+mod codegen_common;
+use codegen_common::{
+    Record, Reply, gcc_available, gcc_build, lin_or_zero, parse_reply, record_line, run_piped,
+};
 
-fn gcc_available() -> bool {
-    let ok = Command::new("gcc")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        eprintln!("SKIPPED: gcc not found; the generated C code was not compiled or run");
-    }
-    ok
-}
+const STEPS: usize = 200;
 
 /// Writes the generated files and the test main into `dir` and builds them strictly.
 fn build(spec: &ControllerSpec, dir: &Path) -> PathBuf {
@@ -33,76 +27,8 @@ fn build(spec: &ControllerSpec, dir: &Path) -> PathBuf {
     std::fs::write(dir.join(&code.source_name), &code.source).unwrap();
     std::fs::write(dir.join("main.c"), &code.test_main).unwrap();
     let exe = dir.join("controller");
-    let out = Command::new("gcc")
-        .args([
-            "-std=c99",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            "-pedantic",
-            "-O2",
-        ])
-        .arg(dir.join(&code.source_name))
-        .arg(dir.join("main.c"))
-        .arg("-o")
-        .arg(&exe)
-        .arg("-lm")
-        .output()
-        .expect("gcc runs");
-    assert!(
-        out.status.success(),
-        "gcc failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    gcc_build(&[dir.join(&code.source_name)], &dir.join("main.c"), &exe);
     exe
-}
-
-/// One step's record: absolute state, previous input and reference.
-#[derive(Clone)]
-struct Record {
-    x: Vec<f64>,
-    u_prev: Vec<f64>,
-    r: Vec<f64>,
-}
-
-/// The C output line: status, iterations, u, moves.
-struct Reply {
-    status: i32,
-    iterations: usize,
-    u: Vec<f64>,
-    moves: Vec<f64>,
-}
-
-fn parse_reply(line: &str, nu: usize) -> Reply {
-    let mut it = line.split_whitespace();
-    let status = it.next().unwrap().parse().unwrap();
-    let iterations = it.next().unwrap().parse().unwrap();
-    let vals: Vec<f64> = it.map(|s| s.parse().unwrap()).collect();
-    Reply {
-        status,
-        iterations,
-        u: vals[..nu].to_vec(),
-        moves: vals[nu..].to_vec(),
-    }
-}
-
-fn record_line(rec: &Record) -> String {
-    let all: Vec<String> = rec
-        .x
-        .iter()
-        .chain(&rec.u_prev)
-        .chain(&rec.r)
-        .map(|v| format!("{v:e}"))
-        .collect();
-    all.join(" ") + "\n"
-}
-
-fn lin_or_zero(v: &[f64], n: usize) -> Vec<f64> {
-    if v.is_empty() {
-        vec![0.0; n]
-    } else {
-        v.to_vec()
-    }
 }
 
 /// The reference for step t: a set-point change halfway.
@@ -245,20 +171,7 @@ fn check_moves_solving(spec: &ControllerSpec, min_solved: usize) {
     let exe = build(spec, dir.path());
     let (recs, rust) = rust_loop(spec);
     let input: String = recs.iter().map(record_line).collect();
-    let mut child = Command::new(&exe)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(input.as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success());
-    let text = String::from_utf8(out.stdout).unwrap();
+    let text = run_piped(&exe, &[], &input);
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), STEPS);
     let nu = spec.problem.nu();
@@ -426,18 +339,7 @@ fn reset_drops_the_warm_start() {
         record_line(&recs[5]),
         record_line(&recs[6])
     );
-    let mut child = Command::new(&exe)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(input.as_bytes())
-        .unwrap();
-    let text = String::from_utf8(child.wait_with_output().unwrap().stdout).unwrap();
+    let text = run_piped(&exe, &[], &input);
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 3);
     assert_same("reset 1", &parse_reply(lines[1], 2), &cold[0], 5);
@@ -599,19 +501,8 @@ fn infeasible_qp_is_reported_identically() {
         "the Rust CDAL detects the infeasibility"
     );
     assert!(expected[0].moves.iter().all(|&m| m == 0.0));
-    let mut child = Command::new(&exe)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
     let input: String = recs.iter().map(record_line).collect();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(input.as_bytes())
-        .unwrap();
-    let text = String::from_utf8(child.wait_with_output().unwrap().stdout).unwrap();
+    let text = run_piped(&exe, &[], &input);
     for (t, (line, e)) in text.lines().zip(&expected).enumerate() {
         assert_same("infeasible", &parse_reply(line, 2), e, t);
     }

@@ -21,9 +21,12 @@ use gmpc_mpc::condensed::{CondensedSolver, Settings};
 use gmpc_mpc::problem::SoftOutputs;
 use gmpc_mpc::test_problems::{afti16, diag, double_integrator, random_system};
 use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+
+mod codegen_common;
+use codegen_common::{
+    Record, Reply, gcc_available, gcc_build, lin_or_zero, parse_reply, record_line, run_piped,
+};
 use std::sync::OnceLock;
 
 const STEPS: usize = 200;
@@ -255,12 +258,7 @@ fn dispatch_main(names: &[String]) -> String {
 fn executable() -> Option<&'static Path> {
     static EXE: OnceLock<Option<PathBuf>> = OnceLock::new();
     EXE.get_or_init(|| {
-        let ok = Command::new("gcc")
-            .arg("--version")
-            .output()
-            .is_ok_and(|o| o.status.success());
-        if !ok {
-            eprintln!("SKIPPED: gcc not found; the generated C code was not compiled or run");
+        if !gcc_available() {
             return None;
         }
         let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("codegen_active_set");
@@ -276,101 +274,19 @@ fn executable() -> Option<&'static Path> {
         }
         std::fs::write(dir.join("main.c"), dispatch_main(&names)).unwrap();
         let exe = dir.join("controllers");
-        let out = Command::new("gcc")
-            .args([
-                "-std=c99",
-                "-Wall",
-                "-Wextra",
-                "-Werror",
-                "-pedantic",
-                "-O2",
-            ])
-            .args(&sources)
-            .arg(dir.join("main.c"))
-            .arg("-o")
-            .arg(&exe)
-            .arg("-lm")
-            .output()
-            .expect("gcc runs");
-        assert!(
-            out.status.success(),
-            "gcc failed:\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        gcc_build(&sources, &dir.join("main.c"), &exe);
         Some(exe)
     })
     .as_deref()
 }
 
-/// A step's inputs in absolute values (or a `reset` before it).
-#[derive(Clone)]
-struct Record {
-    x: Vec<f64>,
-    u_prev: Vec<f64>,
-    r: Vec<f64>,
-}
-
-/// A reply: status (C numbering), iterations, absolute u, moves.
-#[derive(Clone, Debug)]
-struct Reply {
-    status: i32,
-    iterations: usize,
-    u: Vec<f64>,
-    moves: Vec<f64>,
-}
-
-fn record_line(rec: &Record) -> String {
-    let all: Vec<String> = rec
-        .x
-        .iter()
-        .chain(&rec.u_prev)
-        .chain(&rec.r)
-        .map(|v| format!("{v:e}"))
-        .collect();
-    all.join(" ") + "\n"
-}
-
 /// Runs controller `name` on `input` (record lines); one reply per record.
 fn run_c(name: &str, input: &str, nu: usize) -> Vec<Reply> {
     let exe = executable().expect("checked by the caller");
-    let mut child = Command::new(exe)
-        .arg(name)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(input.as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{name}: exit {:?}", out.status);
-    String::from_utf8(out.stdout)
-        .unwrap()
+    run_piped(exe, &[name], input)
         .lines()
-        .map(|line| {
-            let mut it = line.split_whitespace();
-            let status = it.next().unwrap().parse().unwrap();
-            let iterations = it.next().unwrap().parse().unwrap();
-            let vals: Vec<f64> = it.map(|s| s.parse().unwrap()).collect();
-            Reply {
-                status,
-                iterations,
-                u: vals[..nu].to_vec(),
-                moves: vals[nu..].to_vec(),
-            }
-        })
+        .map(|line| parse_reply(line, nu))
         .collect()
-}
-
-fn lin_or_zero(v: &[f64], n: usize) -> Vec<f64> {
-    if v.is_empty() {
-        vec![0.0; n]
-    } else {
-        v.to_vec()
-    }
 }
 
 /// The deviation problem of a record (as the C entry point defines it).

@@ -296,6 +296,36 @@ fn add_statistics(stats: &mut Statistics, s: &diffsol::ode_solver::OdeSolverStat
     stats.lu_factorisations += s.number_of_linear_solver_setups;
 }
 
+/// The [`LiveSolver`] methods BDF and SDIRK share (every one but `reset`): advancing by
+/// [`drive`] and reading or writing the solver's state, for the solver over matrices `$mat`.
+macro_rules! live_solver_common {
+    ($mat:ty) => {
+        fn advance(
+            &mut self,
+            d: Drive<'_>,
+            interp: &mut <$mat as diffsol::MatrixCommon>::V,
+        ) -> Result<(), SimError> {
+            let problem = self.problem();
+            drive(self, problem, d, interp)
+        }
+        fn time(&self) -> f64 {
+            self.state().t
+        }
+        fn read_state(&self, y: &mut [f64]) {
+            <$mat as Storage>::read(self.state().y, y);
+        }
+        fn read_derivative(&self, dy: &mut [f64]) {
+            <$mat as Storage>::read(self.state().dy, dy);
+        }
+        fn write_derivative(&mut self, dy: &[f64]) {
+            write_vec(self.state_mut().dy, dy);
+        }
+        fn solver_statistics(&self) -> diffsol::ode_solver::OdeSolverStatistics {
+            self.get_statistics().clone()
+        }
+    };
+}
+
 /// One concrete diffsol configuration (matrix type × linear solver). A macro rather than a
 /// generic type: diffsol's solver constructors carry long where-clauses that concrete types
 /// satisfy for free.
@@ -323,14 +353,7 @@ macro_rules! diffsol_engine {
         impl<'a, 'd: 'a> LiveSolver<<$mat as diffsol::MatrixCommon>::V>
             for Bdf<'a, DaeEquations<'d, $mat>, $ls>
         {
-            fn advance(
-                &mut self,
-                d: Drive<'_>,
-                interp: &mut <$mat as diffsol::MatrixCommon>::V,
-            ) -> Result<(), SimError> {
-                let problem = self.problem();
-                drive(self, problem, d, interp)
-            }
+            live_solver_common!($mat);
             fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
                 let problem = self.problem();
                 problem.eqn().inputs.borrow_mut().copy_from_slice(inputs);
@@ -347,34 +370,12 @@ macro_rules! diffsol_engine {
                 self.set_state(st);
                 let _ = self.state_mut();
             }
-            fn time(&self) -> f64 {
-                self.state().t
-            }
-            fn read_state(&self, y: &mut [f64]) {
-                <$mat as Storage>::read(self.state().y, y);
-            }
-            fn read_derivative(&self, dy: &mut [f64]) {
-                <$mat as Storage>::read(self.state().dy, dy);
-            }
-            fn write_derivative(&mut self, dy: &[f64]) {
-                write_vec(self.state_mut().dy, dy);
-            }
-            fn solver_statistics(&self) -> diffsol::ode_solver::OdeSolverStatistics {
-                self.get_statistics().clone()
-            }
         }
 
         impl<'a, 'd: 'a> LiveSolver<<$mat as diffsol::MatrixCommon>::V>
             for Sdirk<'a, DaeEquations<'d, $mat>, $ls>
         {
-            fn advance(
-                &mut self,
-                d: Drive<'_>,
-                interp: &mut <$mat as diffsol::MatrixCommon>::V,
-            ) -> Result<(), SimError> {
-                let problem = self.problem();
-                drive(self, problem, d, interp)
-            }
+            live_solver_common!($mat);
             fn reset(&mut self, inputs: &[f64], y: &[f64], dy: &[f64]) {
                 let problem = self.problem();
                 problem.eqn().inputs.borrow_mut().copy_from_slice(inputs);
@@ -384,21 +385,6 @@ macro_rules! diffsol_engine {
                 let m = self.state_mut();
                 write_vec(m.y, y);
                 write_vec(m.dy, dy);
-            }
-            fn time(&self) -> f64 {
-                self.state().t
-            }
-            fn read_state(&self, y: &mut [f64]) {
-                <$mat as Storage>::read(self.state().y, y);
-            }
-            fn read_derivative(&self, dy: &mut [f64]) {
-                <$mat as Storage>::read(self.state().dy, dy);
-            }
-            fn write_derivative(&mut self, dy: &[f64]) {
-                write_vec(self.state_mut().dy, dy);
-            }
-            fn solver_statistics(&self) -> diffsol::ode_solver::OdeSolverStatistics {
-                self.get_statistics().clone()
             }
         }
 

@@ -513,31 +513,25 @@ fn afti16_moves_match_rust_and_clarabel() {
 
 #[test]
 fn cstr_moves_match_with_input_rate_and_output_bounds_active() {
-    let Some((recs, rust)) = check_against_rust_and_clarabel("cstr", -12.0) else {
-        return;
-    };
-    let spec = cstr_spec();
-    let kinds = recs
-        .iter()
-        .zip(&rust)
-        .fold((false, false, false), |k, (rec, r)| {
-            let a = active_kinds(&spec, rec, &r.moves);
-            (k.0 | a.0, k.1 | a.1, k.2 | a.2)
-        });
-    assert_eq!(kinds, (true, true, true), "(Δu, u, y) active somewhere");
+    check_with_every_bound_kind_active("cstr", -12.0, &cstr_spec());
 }
 
 #[test]
 fn double_integrator_moves_match_with_all_bound_kinds_active() {
-    let Some((recs, rust)) = check_against_rust_and_clarabel("integ", -1.0) else {
+    check_with_every_bound_kind_active("integ", -1.0, &integrator_spec());
+}
+
+/// [`check_against_rust_and_clarabel`] of case `name`, and a Δu, a u and a y bound each active
+/// at some sample of the Rust loop.
+fn check_with_every_bound_kind_active(name: &str, r1_scale: f64, spec: &ControllerSpec) {
+    let Some((recs, rust)) = check_against_rust_and_clarabel(name, r1_scale) else {
         return;
     };
-    let spec = integrator_spec();
     let kinds = recs
         .iter()
         .zip(&rust)
         .fold((false, false, false), |k, (rec, r)| {
-            let a = active_kinds(&spec, rec, &r.moves);
+            let a = active_kinds(spec, rec, &r.moves);
             (k.0 | a.0, k.1 | a.1, k.2 | a.2)
         });
     assert_eq!(kinds, (true, true, true), "(Δu, u, y) active somewhere");

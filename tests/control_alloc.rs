@@ -33,7 +33,12 @@ fn run(text: &str, process: &str) -> (Vec<usize>, Vec<usize>) {
     (inside, between)
 }
 
-#[test]
+/// Without libtest's harness (Cargo.toml): the one check of this file, on the main thread.
+fn main() {
+    samples_after_the_first_do_not_allocate();
+    eprintln!("control_alloc.rs: samples_after_the_first_do_not_allocate ok");
+}
+
 fn samples_after_the_first_do_not_allocate() {
     let named = |s: String| {
         s.replace(

@@ -52,7 +52,12 @@ fn run(text: &str) -> (Vec<usize>, Vec<usize>) {
 /// Samples before the runner between samples is in its steady state.
 const WARM_UP: usize = 10;
 
-#[test]
+/// Without libtest's harness (Cargo.toml): the one check of this file, on the main thread.
+fn main() {
+    flash_slmpc_samples_after_the_first_do_not_allocate();
+    eprintln!("flash_alloc.rs: flash_slmpc_samples_after_the_first_do_not_allocate ok");
+}
+
 fn flash_slmpc_samples_after_the_first_do_not_allocate() {
     let text = source();
     let runs: Vec<_> = (0..2).map(|_| run(&text)).collect();

@@ -2,9 +2,9 @@
 //! `flash_alloc.rs`: the flash SL-MPC): the controller bank compiled into the test crate, the
 //! instrumented global allocator and a `SampleHook` that delegates to the bank and counts
 //! allocations inside each sample and between two samples, and the run that counts. The
-//! allocator's counts are global: each including file holds a single test of its own, and the
-//! two unit tests of the included `bank/models.rs` run in microseconds at start-up, while the
-//! counting test is still compiling its model (no CLI flag is needed to keep them apart).
+//! allocator's counts are global, so each including file is a test without libtest's harness
+//! (`harness = false` in Cargo.toml): its one check runs on the main thread and no other thread
+//! (the harness's reporting, the included bank modules' unit tests) allocates while it counts.
 
 #[allow(dead_code, unused_imports)]
 #[path = "../../src/control/bank.rs"]

@@ -356,12 +356,28 @@ proptest! {
 /// One random operation over earlier pool entries: (kind, operand picks, constant).
 type RandomOp = (u8, usize, usize, f64);
 
+/// What a random root computes, kept so the test can tell how well-conditioned it is: its
+/// operator (the unary one for kind 0), its two pool operands (the four variables are pool
+/// entries 0..4, root `r` is `4 + r`) and its constant.
+#[derive(Clone, Copy)]
+struct RandomStep {
+    kind: u8,
+    unary: UnaryOp,
+    x: usize,
+    y: usize,
+    c: f64,
+}
+
+/// Random residuals: the arena, one root per generated entry, the layout and each root's step.
+type RandomExpressions = (ExprArena, Vec<ExprId>, SlotLayout, Vec<RandomStep>);
+
 /// Builds residuals from a random operation sequence over four variables, covering every
 /// operator (so every derivative rule of the Jacobian sweep meets the generic num-dual path).
-fn random_expressions(ops: &[RandomOp]) -> (ExprArena, Vec<ExprId>, SlotLayout) {
+fn random_expressions(ops: &[RandomOp]) -> RandomExpressions {
     let mut a = ExprArena::new();
     let mut layout = SlotLayout::new();
     let mut pool: Vec<ExprId> = Vec::new();
+    let mut steps = Vec::with_capacity(ops.len());
     for j in 0..4 {
         layout
             .push(Leaf::Var(VarId(j)), SlotKind::Algebraic)
@@ -387,18 +403,25 @@ fn random_expressions(ops: &[RandomOp]) -> (ExprArena, Vec<ExprId>, SlotLayout) 
         UnaryOp::Cosh,
     ];
     for &(kind, i, j, c) in ops {
-        let x = pool[i % pool.len()];
-        let y = pool[j % pool.len()];
+        let step = RandomStep {
+            kind: kind % 12,
+            unary: unary[(i + j) % unary.len()],
+            x: i % pool.len(),
+            y: j % pool.len(),
+            c,
+        };
+        steps.push(step);
+        let (x, y) = (pool[step.x], pool[step.y]);
         let k = a.constant(c);
-        let e = match kind % 12 {
-            0 => a.unary(unary[(i + j) % unary.len()], x),
+        let e = match step.kind {
+            0 => a.unary(step.unary, x),
             1 => a.add(x, y),
             2 => a.sub(k, x),
             3 => a.mul(x, y),
             4 => a.div(x, y),
             5 => a.div(k, x),
             6 => a.pow(x, k),
-            7 => a.powi(x, (j % 5) as i32 - 2),
+            7 => a.powi(x, powi_exponent(j)),
             8 => a.pow(x, y),
             9 => a.min(x, y),
             10 => a.max(x, k),
@@ -411,7 +434,56 @@ fn random_expressions(ops: &[RandomOp]) -> (ExprArena, Vec<ExprId>, SlotLayout) 
         pool.push(e);
     }
     let roots = pool[4..].to_vec();
-    (a, roots, layout)
+    (a, roots, layout, steps)
+}
+
+/// The integer exponent of a kind-7 step whose second pick is `j`.
+fn powi_exponent(j: usize) -> i32 {
+    (j % 5) as i32 - 2
+}
+
+/// The largest magnitude of a step's partial derivatives with respect to its operands, at
+/// operand values `x`, `y` and result `v`.
+fn largest_partial(step: &RandomStep, x: f64, y: f64, v: f64) -> f64 {
+    let c = step.c;
+    let partial = match step.kind {
+        0 => match step.unary {
+            UnaryOp::Neg | UnaryOp::Abs | UnaryOp::Tanh | UnaryOp::Atan => 1.0,
+            UnaryOp::Sgn => 0.0,
+            UnaryOp::Exp => v,
+            UnaryOp::Ln | UnaryOp::Log10 => 1.0 / x,
+            UnaryOp::Sqrt => 0.5 / v,
+            UnaryOp::Sin | UnaryOp::Cos => 1.0,
+            UnaryOp::Tan => 1.0 + v * v,
+            UnaryOp::Asin | UnaryOp::Acos => 1.0 / (1.0 - x * x).sqrt(),
+            UnaryOp::Sinh => x.cosh(),
+            UnaryOp::Cosh => x.sinh(),
+        },
+        1 | 2 | 9..=11 => 1.0,
+        3 => x.abs().max(y.abs()),
+        4 => (1.0 / y).abs().max((x / (y * y)).abs()),
+        5 => c / (x * x),
+        6 => c * v / x,
+        7 => f64::from(powi_exponent(step.y)) * v / x,
+        _ => (y * v / x).abs().max((v * x.ln()).abs()),
+    };
+    partial.abs()
+}
+
+/// For each root, whether it and everything it is computed from are well-conditioned: every
+/// value finite and either exactly zero or of magnitude within [1e-100, 1e4], and every local
+/// partial derivative at most 1e4 in magnitude, given the f64 values of the point and the roots.
+fn well_conditioned(point: &[f64], values: &[f64], steps: &[RandomStep]) -> Vec<bool> {
+    let moderate = |v: f64| v == 0.0 || (1e-100..=1e4).contains(&v.abs());
+    let mut pool: Vec<f64> = point.to_vec();
+    let mut ok: Vec<bool> = point.iter().map(|&v| moderate(v)).collect();
+    for (&v, step) in values.iter().zip(steps) {
+        let (x, y) = (pool[step.x], pool[step.y]);
+        let partial = largest_partial(step, x, y, v);
+        ok.push(moderate(v) && partial <= 1e4 && ok[step.x] && ok[step.y]);
+        pool.push(v);
+    }
+    ok.split_off(point.len())
 }
 
 proptest! {
@@ -420,7 +492,7 @@ proptest! {
         ops in proptest::collection::vec((0u8..12, 0usize..64, 0usize..64, 0.2f64..1.8), 1..40),
         point in proptest::collection::vec(0.1f64..0.9, 4),
     ) {
-        let (a, roots, layout) = random_expressions(&ops);
+        let (a, roots, layout, steps) = random_expressions(&ops);
         let tape = Tape::compile(&a, &roots, &layout).unwrap();
         let wrt = layout.slots_of_kind(&[SlotKind::Algebraic]);
         let mut jac = SparseJacobian::<2>::new(&tape, &wrt).unwrap();
@@ -433,6 +505,7 @@ proptest! {
         for (r, p) in jac.residual().iter().zip(&plain) {
             prop_assert!(r.to_bits() == p.to_bits() || (r.is_nan() && p.is_nan()));
         }
+        let well_conditioned = well_conditioned(&point, &plain, &steps);
         for j in 0..4 {
             let x: Vec<num_dual::Dual64> = point
                 .iter()
@@ -450,6 +523,18 @@ proptest! {
                 // paths; the values then differ by more than rounding, and the derivatives are
                 // of different branches. Compare derivatives only where both took the same one.
                 if (o.re - plain[i]).abs() > 1e-9 * plain[i].abs().max(1.0) {
+                    continue;
+                }
+                // Both paths round differently inside an operation (num-dual's dual `x^y` is
+                // `exp(y ln x)`, the tape's f64 `powf`), and extreme intermediates amplify that:
+                // `sin(v)` with `v = 7.97^7.97 ≈ 1.5e7` turns a few ulps of `v` into `|v·tan v|`
+                // ulps of `cos v` (sweep -66351140.8 vs num-dual -66351099.2), and num-dual's
+                // quotient rule divides by `b²`, which is subnormal for `b = 2.9e-161` (num-dual
+                // 0.99726 where the exact derivative, and the sweep, give 1), and `asin(v)` at
+                // `v = 1 - 1e-16` multiplies the rounding left in `v' = d(x·x⁻¹) = 0` by 6.7e7
+                // (sweep -1.49e-8 vs num-dual 0). Such rows test rounding, not the derivative
+                // rules: compare only rows computed from well-conditioned steps.
+                if !well_conditioned[i] {
                     continue;
                 }
                 // Rounding in the chain rule scales with the value as well as with the derivative:

@@ -657,6 +657,10 @@ fn step<D: DualNum<Primitive = f64> + Copy>(
         Code::Abs => {
             if x.re() < 0.0 {
                 -x
+            } else if x.re() == 0.0 {
+                // `-0.0 + 0.0` is `+0.0`: the value of `f64::abs`, which the Jacobian sweep uses
+                // (the derivative stays the `x ≥ 0` branch's, as in the sweep).
+                x + D::from(0.0)
             } else {
                 x
             }

@@ -1,6 +1,9 @@
 //! `Linearizer::at` allocates nothing: after preparation, re-linearisations at several points,
 //! including ones that need Newton iterations for (x', z), run under a counting global allocator.
 //! This file holds a single test so no other test thread allocates while the count is taken.
+//! It runs without libtest's harness (`harness = false` in Cargo.toml), on the main thread
+//! with faer sequential, so neither libtest's runner thread nor rayon's idle workers can
+//! allocate while the count is taken.
 
 use std::alloc::System;
 
@@ -15,7 +18,6 @@ static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 mod reactor_chain;
 use reactor_chain::reactor_chain;
 
-#[test]
 fn relinearisation_does_not_allocate() {
     let (arena, residuals, layout, inputs, outputs, guess) = reactor_chain(10);
     let tape = Tape::compile(&arena, &residuals, &layout).unwrap();
@@ -81,4 +83,11 @@ fn relinearisation_does_not_allocate() {
         "{a00:?}"
     );
     assert!(a00.iter().all(|v| v.is_finite() && *v < 0.0));
+}
+
+/// Without libtest's harness: the one check of this file, on the main thread.
+fn main() {
+    faer::set_global_parallelism(faer::Par::Seq);
+    relinearisation_does_not_allocate();
+    println!("linearize_no_alloc.rs: relinearisation_does_not_allocate ok");
 }

@@ -2,6 +2,9 @@
 //! sparse Jacobians (DualSVec64<K>) are run under a counting global allocator after the
 //! workspaces are prepared. This file holds a single test so no other test thread allocates
 //! while the count is taken.
+//! It runs without libtest's harness (`harness = false` in Cargo.toml), on the main thread
+//! with faer sequential, so neither libtest's runner thread nor rayon's idle workers can
+//! allocate while the count is taken.
 
 use std::alloc::System;
 
@@ -14,7 +17,6 @@ use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 #[global_allocator]
 static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
-#[test]
 fn evaluation_and_jacobians_do_not_allocate() {
     // $x_i = x_{i-1} - 2 x_i + x_{i+1} + IF x_i > 1 THEN EXP(-1/x_i) ELSE x_i^2
     let n = 200u32;
@@ -83,4 +85,11 @@ fn evaluation_and_jacobians_do_not_allocate() {
     assert!(out.iter().all(|r| r.is_finite()) && dual_out.iter().all(|r| r.eps.is_finite()));
     assert_eq!(modes.len(), n as usize);
     assert!(modes.iter().all(|&m| m), "every state value exceeds 1 here");
+}
+
+/// Without libtest's harness: the one check of this file, on the main thread.
+fn main() {
+    faer::set_global_parallelism(faer::Par::Seq);
+    evaluation_and_jacobians_do_not_allocate();
+    println!("no_alloc.rs: evaluation_and_jacobians_do_not_allocate ok");
 }

@@ -5,6 +5,9 @@
 //! (started by the problem generators) may allocate at any moment, so each measurement is
 //! repeated and the least count must be zero — an allocation inside `solve` shows in every
 //! repetition.
+//! It runs without libtest's harness (`harness = false` in Cargo.toml), on the main thread
+//! with faer sequential, so neither libtest's runner thread nor rayon's idle workers can
+//! allocate while the count is taken.
 
 use gmpc_mpc::MpcSolver;
 use gmpc_mpc::cdal::{Cdal, Settings, StageProblem};
@@ -15,7 +18,6 @@ use std::alloc::System;
 #[global_allocator]
 static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
-#[test]
 fn solves_do_not_allocate() {
     for dynamics_moves in [false, true] {
         let settings = Settings {
@@ -94,4 +96,11 @@ fn solves_do_not_allocate_with(settings: Settings) {
         })
         .collect();
     assert_eq!(counts.iter().min(), Some(&0), "{counts:?}");
+}
+
+/// Without libtest's harness: the one check of this file, on the main thread.
+fn main() {
+    faer::set_global_parallelism(faer::Par::Seq);
+    solves_do_not_allocate();
+    println!("cdal_no_alloc.rs: solves_do_not_allocate ok");
 }

@@ -4,6 +4,9 @@
 //! its next closed-loop samples, warm started. One test in this file, and — as in `cdal_no_alloc.rs` —
 //! each measurement is repeated and the least count must be zero, because faer's worker
 //! threads may allocate at any moment; an allocation inside `solve` shows in every repetition.
+//! It runs without libtest's harness (`harness = false` in Cargo.toml), on the main thread
+//! with faer sequential, so neither libtest's runner thread nor rayon's idle workers can
+//! allocate while the count is taken.
 
 use gmpc_mpc::cdal::{Cdal, Settings as CdalSettings};
 use gmpc_mpc::condensed::{CondensedSolver, Settings};
@@ -38,7 +41,6 @@ fn least_allocations(solver: &mut dyn MpcSolver, problems: &[MpcProblem]) -> usi
         .unwrap()
 }
 
-#[test]
 fn soft_solves_do_not_allocate() {
     let mut first = afti16(10);
     first.x0 = vec![0.0, 5.0, 0.0, 0.0];
@@ -59,4 +61,11 @@ fn soft_solves_do_not_allocate() {
     };
     let mut cdal = Cdal::new(&first, settings);
     assert_eq!(least_allocations(&mut cdal, &problems), 0, "cdal");
+}
+
+/// Without libtest's harness: the one check of this file, on the main thread.
+fn main() {
+    faer::set_global_parallelism(faer::Par::Seq);
+    soft_solves_do_not_allocate();
+    println!("soft_no_alloc.rs: soft_solves_do_not_allocate ok");
 }

@@ -1,6 +1,9 @@
 //! The compiled-DAE adapter evaluates residuals and Jacobians without allocating, for the model
 //! equations and for the initial system (counting global allocator; one test in this file so
 //! no other test thread allocates while the count is taken).
+//! It runs without libtest's harness (`harness = false` in Cargo.toml), on the main thread
+//! with faer sequential, so neither libtest's runner thread nor rayon's idle workers can
+//! allocate while the count is taken.
 
 use std::alloc::System;
 
@@ -19,7 +22,6 @@ fn evaluate_many(dae: &dyn SemiExplicitDae, y: &[f64], u: &[f64], r: &mut [f64],
     }
 }
 
-#[test]
 fn residuals_and_jacobians_do_not_allocate() {
     for case in ["cstr_open_loop.gpm", "robertson.gpm"] {
         let path = format!("{}/../tests/cases/{case}", env!("CARGO_MANIFEST_DIR"));
@@ -42,4 +44,11 @@ fn residuals_and_jacobians_do_not_allocate() {
             assert!(r.iter().all(|v| v.is_finite()), "{case}: {r:?}");
         }
     }
+}
+
+/// Without libtest's harness: the one check of this file, on the main thread.
+fn main() {
+    faer::set_global_parallelism(faer::Par::Seq);
+    residuals_and_jacobians_do_not_allocate();
+    println!("compiled_no_alloc.rs: residuals_and_jacobians_do_not_allocate ok");
 }

@@ -5,6 +5,9 @@
 //! allocate the same (counting global allocator; one test in this file, each count the least
 //! of three solves). The solution is checked against the published value of Bratu's problem
 //! at λ = 1.
+//! It runs without libtest's harness (`harness = false` in Cargo.toml), on the main thread
+//! with faer sequential, so neither libtest's runner thread nor rayon's idle workers can
+//! allocate while the count is taken.
 
 use std::alloc::System;
 
@@ -43,7 +46,6 @@ fn counted_solve(dae: &Bratu, rtol: f64) -> (u64, usize, Vec<f64>) {
     )
 }
 
-#[test]
 fn newton_iterations_on_a_large_sparse_block_do_not_allocate() {
     let dae = Bratu {
         n: 1000,
@@ -75,4 +77,11 @@ fn newton_iterations_on_a_large_sparse_block_do_not_allocate() {
     for (a, b) in y.iter().zip(&y_loose) {
         assert!((a - b).abs() <= 0.3 * b.abs(), "{a} vs {b}");
     }
+}
+
+/// Without libtest's harness: the one check of this file, on the main thread.
+fn main() {
+    faer::set_global_parallelism(faer::Par::Seq);
+    newton_iterations_on_a_large_sparse_block_do_not_allocate();
+    println!("init_no_alloc.rs: newton_iterations_on_a_large_sparse_block_do_not_allocate ok");
 }

@@ -141,6 +141,8 @@ pub enum SimError {
     },
     /// Writing results failed.
     Io { path: String, message: String },
+    /// The caller asked the run to stop ([`crate::Interrupt`]); `time` is the last step's end.
+    Interrupted { time: f64 },
 }
 
 impl fmt::Display for SimError {
@@ -183,6 +185,7 @@ impl fmt::Display for SimError {
                  Hint: check the model near this time, or widen the bounds if the value is physical"
             ),
             SimError::Io { path, message } => write!(f, "cannot write {path}: {message}"),
+            SimError::Interrupted { time } => write!(f, "interrupted at t = {time}"),
         }
     }
 }

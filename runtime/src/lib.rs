@@ -16,6 +16,7 @@ mod events;
 mod hoist;
 mod hook;
 mod init;
+mod interrupt;
 pub mod linearise;
 mod linsolve;
 mod schedule;
@@ -28,6 +29,7 @@ pub use error::{InitError, InitFailure, SimError};
 pub use hoist::{HOIST_KEY, HoistReport, hoist_for_run, hoist_parameter_blocks, hoisting_enabled};
 pub use hook::SampleHook;
 pub use init::{BltBlock, InitOptions, InitReport, InitSpec, StateInit, initialise};
+pub use interrupt::Interrupt;
 pub use schedule::{
     DEFAULT_END_TIME, DEFAULT_REPORTS_PER_END_TIME, RunError, RunEvent, RunOutcome, RunSettings,
     planned_end, run, run_with_hook,
@@ -35,4 +37,6 @@ pub use schedule::{
 pub use simulate::{
     AcceptedStep, LinearSolverKind, Method, SimulationOptions, Simulator, Statistics,
 };
-pub use trajectory::{CsvFinish, CsvStream, Trajectory, TrajectoryView, write_atomic};
+pub use trajectory::{
+    CsvFinish, CsvStream, Trajectory, TrajectoryView, discard_unfinished_files, write_atomic,
+};

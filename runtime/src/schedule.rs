@@ -243,6 +243,17 @@ impl RunError {
         }
     }
 
+    /// The time the run stopped at when it was interrupted ([`crate::Interrupt`]).
+    pub fn interrupted_at(&self) -> Option<f64> {
+        match self {
+            RunError::Simulation { error, .. } => match **error {
+                SimError::Interrupted { time } => Some(time),
+                _ => None,
+            },
+            _ => None,
+        }
+    }
+
     /// A hint for the user, if there is one beyond the message.
     pub fn hint(&self) -> Option<&'static str> {
         match self {

@@ -92,6 +92,9 @@ pub struct SimulationOptions {
     /// Fail when a variable leaves its bounds by more than its tolerance.
     pub check_bounds: bool,
     pub init: InitOptions,
+    /// Checked after every accepted step: once requested, the advance records that step's end
+    /// and fails with [`SimError::Interrupted`] (the caller's Ctrl-C; [`crate::Interrupt`]).
+    pub interrupt: Option<crate::Interrupt>,
 }
 
 impl Default for SimulationOptions {
@@ -108,6 +111,7 @@ impl Default for SimulationOptions {
             dense_limit: 20,
             check_bounds: true,
             init: InitOptions::default(),
+            interrupt: None,
         }
     }
 }
@@ -177,6 +181,8 @@ struct Drive<'r> {
     /// Asked after every accepted step; `true` stops the advance there
     /// ([`Simulator::advance_watched`]).
     watch: Option<&'r mut StepWatch<'r>>,
+    /// [`SimulationOptions::interrupt`].
+    interrupt: Option<&'r crate::Interrupt>,
 }
 
 /// Asked after every accepted step of [`Simulator::advance_watched`].
@@ -603,6 +609,24 @@ where
 /// a wide margin and lengthens the last segment by a negligible fraction of `max_step`).
 const SEGMENT_ROUNDOFF: f64 = 1e-12;
 
+/// After the accepted step to `t` (its row: `parts`, state and inputs): once
+/// [`SimulationOptions::interrupt`] is requested, record the step's end in `rows` (unless a
+/// grid row holds it) and end the advance.
+fn stop_if_interrupted(
+    interrupt: Option<&crate::Interrupt>,
+    rows: &mut Trajectory,
+    t: f64,
+    parts: &[&[f64]],
+) -> Result<(), SimError> {
+    if !interrupt.is_some_and(crate::Interrupt::is_requested) {
+        return Ok(());
+    }
+    if rows.times().last() != Some(&t) {
+        rows.push_parts(t, parts);
+    }
+    Err(SimError::Interrupted { time: t })
+}
+
 /// [`drive`]'s stepping loop; `growth` is the solver's own step-growth limit.
 fn drive_steps<'a, 'd, M, S>(
     solver: &mut S,
@@ -680,6 +704,7 @@ where
                 }
             }
         }
+        stop_if_interrupted(d.interrupt, &mut d.recorder.trajectory, t, &[d.y, d.inputs])?;
         if let Some(watch) = &mut d.watch {
             let s = &*solver;
             let mut dense = |tau: f64, out: &mut [f64]| {
@@ -953,6 +978,7 @@ impl<'d> Simulator<'d> {
             y: &mut self.y,
             nx: self.structure.nx,
             watch: watch.map(|w| w as &mut StepWatch<'_>),
+            interrupt: self.options.interrupt.as_ref(),
         };
         let r = self.engine.advance(d);
         if let Err(e) = &r {

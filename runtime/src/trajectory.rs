@@ -16,7 +16,8 @@ mod text;
 pub use stream::{CsvFinish, CsvStream};
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, PoisonError};
 
 use serde::Serialize;
 
@@ -310,7 +311,7 @@ fn write_atomic_with(
     write: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), SimError> {
     let mut tmp = temporary_next_to(path)?;
-    write(tmp.as_file_mut()).map_err(|e| io_error(path, &e))?;
+    write(tmp.file.as_file_mut()).map_err(|e| io_error(path, &e))?;
     persist(tmp, path)
 }
 
@@ -321,9 +322,61 @@ fn io_error(path: &Path, e: &std::io::Error) -> SimError {
     }
 }
 
+/// The temporary files being written, by path: what [`discard_unfinished_files`] removes.
+static UNFINISHED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// A results file being written: deleted when dropped unpersisted, listed in [`UNFINISHED`]
+/// while it exists.
+struct Temporary {
+    file: tempfile::NamedTempFile,
+    /// Dropped after `file` (field order): the path leaves the list once the file is gone or
+    /// renamed.
+    listed: Listed,
+}
+
+/// A path in [`UNFINISHED`] until dropped.
+struct Listed(PathBuf);
+
+impl Listed {
+    fn new(path: &Path) -> Self {
+        let path = path.to_path_buf();
+        unfinished().push(path.clone());
+        Self(path)
+    }
+}
+
+impl Drop for Listed {
+    fn drop(&mut self) {
+        let mut list = unfinished();
+        if let Some(i) = list.iter().position(|p| *p == self.0) {
+            list.swap_remove(i);
+        }
+    }
+}
+
+fn unfinished() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    // A panic while the list was held leaves it valid (pushes and removals are whole).
+    UNFINISHED.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Delete every results file still being written (their temporary files) and return how many
+/// were deleted. For a process about to exit without unwinding (a second Ctrl-C): the files'
+/// own clean-up would not run. The list stays locked until the process ends, so that no file
+/// is added (or renamed out of the list) in between; call it only right before exiting.
+pub fn discard_unfinished_files() -> usize {
+    let list = unfinished();
+    let removed = list
+        .iter()
+        .filter(|p| std::fs::remove_file(p).is_ok())
+        .count();
+    // Held until the exit: a writer finishing now waits instead of renaming a deleted file.
+    std::mem::forget(list);
+    removed
+}
+
 /// A new temporary file in `path`'s directory, `.<name>.<random>.tmp` (hidden, and named after
 /// its target should a killed process leave it behind).
-fn temporary_next_to(path: &Path) -> Result<tempfile::NamedTempFile, SimError> {
+fn temporary_next_to(path: &Path) -> Result<Temporary, SimError> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -332,15 +385,18 @@ fn temporary_next_to(path: &Path) -> Result<tempfile::NamedTempFile, SimError> {
         || "results".to_string(),
         |n| n.to_string_lossy().into_owned(),
     );
-    tempfile::Builder::new()
+    let file = tempfile::Builder::new()
         .prefix(&format!(".{name}."))
         .suffix(".tmp")
         .tempfile_in(dir)
-        .map_err(|e| io_error(path, &e))
+        .map_err(|e| io_error(path, &e))?;
+    let listed = Listed::new(file.path());
+    Ok(Temporary { file, listed })
 }
 
 /// Make the written temporary file `tmp` an ordinary document, sync it and rename it to `path`.
-fn persist(tmp: tempfile::NamedTempFile, path: &Path) -> Result<(), SimError> {
+fn persist(tmp: Temporary, path: &Path) -> Result<(), SimError> {
+    let Temporary { file: tmp, listed } = tmp;
     let io = |e: std::io::Error| io_error(path, &e);
     // Temporary files are created owner-only (0600); a results file is an ordinary document.
     #[cfg(unix)]
@@ -351,5 +407,6 @@ fn persist(tmp: tempfile::NamedTempFile, path: &Path) -> Result<(), SimError> {
     }
     tmp.as_file().sync_all().map_err(io)?;
     tmp.persist(path).map_err(|e| io(e.error))?;
+    drop(listed);
     Ok(())
 }

@@ -4,6 +4,7 @@
 pub mod check;
 pub mod codegen;
 pub mod compile;
+pub mod interrupt;
 pub mod linearize;
 pub mod plot;
 pub mod qp;

@@ -10,6 +10,12 @@
 //! or unreadable input. A progress bar is drawn only when stderr is a terminal; a one-line
 //! summary (steps, Jacobian evaluations, wall time) always goes to stderr. The CSV file of a
 //! closed loop is written while the run goes on ([`streaming`]), renamed into place at the end.
+//!
+//! Ctrl-C (SIGINT) or SIGTERM stops the run at its next integrator step
+//! ([`super::interrupt`]): the rows so far are written as after a failure (the last one at the
+//! step the run stopped at), the report of a closed loop is printed, a line says where the run
+//! stopped and where its rows are, and the exit code is 128 + the signal (130 for Ctrl-C). A
+//! second signal aborts at once without results, deleting the unfinished file.
 
 mod streaming;
 
@@ -83,13 +89,14 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
     if args.verbose > 0 {
         eprintln!("{}", front.hoisting);
     }
-    let settings = match RunSettings::from_procedure(&compiled.procedure) {
+    let mut settings = match RunSettings::from_procedure(&compiled.procedure) {
         Ok(s) => s,
         Err(e) => {
             super::compile::emit_human(&lib, &[run_diagnostic(&e, compiled.dae.span)]);
             return ExitCode::from(1);
         }
     };
+    settings.simulation.interrupt = super::interrupt::flag();
     let out = output_path(args, &settings);
     let mut run = match execute(&lib, &compiled, &settings, args, Some(&out), &|| {}) {
         Ok(run) => run,
@@ -110,7 +117,9 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         eprint!("{account}");
     }
     eprintln!("{}", summary(&compiled.dae.name, &run.outcome, run.wall));
-    if failed {
+    if let Some(signal) = super::interrupt::received() {
+        super::interrupt::exit_code(signal)
+    } else if failed {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
@@ -327,7 +336,12 @@ pub fn execute(
     let results = hooked.and_then(|h| h.finish(&outcome.trajectory));
     let wall = started.elapsed();
     report_turn();
-    if let Some(e) = &outcome.error {
+    // An interrupted run is said so with its results ([`write_results`]), not as a diagnostic.
+    if let Some(e) = outcome
+        .error
+        .as_ref()
+        .filter(|e| e.interrupted_at().is_none())
+    {
         emit(&[run_diagnostic(e, compiled.dae.span)]);
     }
     timing.run = wall;
@@ -430,16 +444,38 @@ fn write_results(
                     started.elapsed().as_secs_f64()
                 );
             }
-            if outcome.error.is_some() {
-                eprintln!(
-                    "note: the {} rows up to t = {} are in {}",
-                    outcome.trajectory.len(),
-                    outcome.time,
-                    out.display()
-                );
+            if let Some(e) = &outcome.error {
+                eprintln!("{}", partial_results_note(e, outcome, out));
             }
             false
         }
+    }
+}
+
+/// Where the rows of a failed or interrupted run are.
+fn partial_results_note(
+    error: &gmpc_runtime::RunError,
+    outcome: &gmpc_runtime::RunOutcome,
+    out: &Path,
+) -> String {
+    let rows = outcome.trajectory.len();
+    let last = outcome
+        .trajectory
+        .times()
+        .last()
+        .copied()
+        .unwrap_or(outcome.time);
+    match error.interrupted_at() {
+        Some(_) => format!(
+            "interrupted by {} at t = {}: the {rows} rows up to t = {last} are in {}",
+            super::interrupt::received().map_or_else(|| "a request".into(), super::interrupt::name),
+            outcome.time,
+            out.display()
+        ),
+        None => format!(
+            "note: the {rows} rows up to t = {last} are in {}",
+            out.display()
+        ),
     }
 }
 

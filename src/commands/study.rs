@@ -301,6 +301,9 @@ fn study(args: &StudyArgs) -> Result<ExitCode, String> {
         );
     }
     Ok(match figures {
+        _ if super::interrupt::received().is_some() => {
+            super::interrupt::received().map_or(ExitCode::from(1), super::interrupt::exit_code)
+        }
         Err(2) => ExitCode::from(2),
         Err(_) => ExitCode::from(1),
         Ok(()) if schemes.iter().any(|s| s.error.is_some()) => ExitCode::from(1),
@@ -570,6 +573,7 @@ fn run_settings(c: &mut Compiled, args: &StudyArgs, dt: f64) -> Result<RunSettin
     let procedure = &mut c.process.procedure;
     let mut settings = RunSettings::from_procedure(procedure).map_err(|e| e.to_string())?;
     settings.reporting_interval = dt;
+    settings.simulation.interrupt = super::interrupt::flag();
     if let Some(until) = args.until {
         settings.end_time = settings.end_time.min(until);
         if let Some(schedule) = &procedure.schedule {

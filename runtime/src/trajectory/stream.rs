@@ -12,9 +12,10 @@
 //! target (`.<name>.<random>.tmp`), which the writer renames over it once told that every row
 //! is there ([`CsvStream::finish_in_background`]: the last rows, the sync and the rename — which
 //! frees the blocks of the file it replaces, ~10 ms for 33 MB — overlap what the caller does
-//! next). Dropping the stream unfinished deletes the temporary file (a process killed outright
-//! leaves it behind, hidden and named after the target). An IO error stops the writer; the
-//! finish returns it.
+//! next). Dropping the stream unfinished deletes the temporary file; so does
+//! [`super::discard_unfinished_files`] before an exit without unwinding (a process killed
+//! outright, SIGKILL, leaves it behind, hidden and named after the target). An IO error stops
+//! the writer; the finish returns it.
 
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
@@ -187,7 +188,7 @@ impl Drop for CsvStream {
 /// behind `header`, sync every [`SYNC_BYTES`], give each batch back; at [`Message::Finish`]
 /// rename the file to `target`, else (the channel closed first) discard it.
 fn write_batches(
-    mut file: tempfile::NamedTempFile,
+    mut file: super::Temporary,
     target: &Path,
     header: Vec<u8>,
     width: usize,
@@ -203,7 +204,7 @@ fn write_batches(
         let batch = match message {
             Message::Rows(batch) => batch,
             Message::Finish => {
-                file.write_all(&out).map_err(io)?;
+                file.file.write_all(&out).map_err(io)?;
                 return super::persist(file, target);
             }
         };
@@ -213,11 +214,11 @@ fn write_batches(
         // The caller may be gone (finished): the batch is dropped then.
         give_back.send(batch).ok();
         if out.len() >= WRITE_BYTES {
-            file.write_all(&out).map_err(io)?;
+            file.file.write_all(&out).map_err(io)?;
             unsynced += out.len();
             out.clear();
             if unsynced >= SYNC_BYTES {
-                file.as_file().sync_data().map_err(io)?;
+                file.file.as_file().sync_data().map_err(io)?;
                 unsynced = 0;
             }
         }

@@ -47,8 +47,8 @@ pub fn name(signal: i32) -> String {
     }
 }
 
-/// What to do with the `n`-th signal `signal` (1-based): the first asks the runs to stop, the
-/// next abort the process.
+/// What to do with `signal`: the first one asks the runs to stop, any later one aborts the
+/// process.
 fn on_signal(flag: &Interrupt, signal: i32) {
     if RECEIVED
         .compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst)

@@ -6,12 +6,15 @@
 //! 50 steps, then 0, 100 QPs), `afti100` (the same with the harness's weights Wy = 100·I and
 //! |Δu| ≤ 5), `cstr` (the successive linearisation of `mpc/tests/cdal.rs`, 30 QPs, T fixed by
 //! the argument, plant driven by the active set), `chainM` (the Δu-formulated mass–spring chain
-//! of M masses, 100 QPs), `files:A.json,B.json,…` (problems of `gmpc simulate --dump-qp`).
+//! of M masses, nx = 2M, 100 QPs; every 20 QPs from the 10th a velocity kick of `CDAL_KICK`,
+//! default 0.5, on every mass: at M = 16 it makes QPs 12–99 infeasible, by all three solvers),
+//! `files:A.json,B.json,…` (problems of `gmpc simulate --dump-qp`).
 //! Errors are against clarabel (AFTI, chains) or the active set (CSTR).
 //! Environment: `CDAL_DYN=1` (dynamics moves), `CDAL_BETA` (cost weight of the
 //! preconditioner), `CDAL_ETA` (restart factor), `CDAL_V` (sweeps per QP), `CDAL_AA` (Anderson
 //! memory, 0 = off), `CDAL_SG` (Anderson safeguard factor), `CDAL_STALL` (stall window of the
-//! symmetric-sweep guard, 0 = off).
+//! symmetric-sweep guard, 0 = off), `CDAL_XCHECK=1` (each QP also solved cold by the active
+//! set and clarabel: the three statuses and objectives).
 #![allow(non_snake_case)]
 use gmpc_mpc::cdal::{Cdal, Settings};
 use gmpc_mpc::clarabel::{ClarabelMpc, ClarabelSettings};
@@ -146,12 +149,13 @@ fn sequence(name: &str, horizon: usize) -> Vec<(MpcProblem, Solution)> {
     }
     if let Some(m) = name.strip_prefix("chain") {
         let m: usize = m.parse().expect("chainM: M masses");
+        let kick = env("CDAL_KICK", 0.5);
         return model_sequence(mass_spring_chain(m, horizon, 1), 100, |k, p| {
             if k % 20 == 10 {
                 // A velocity kick: the chain's second half of the state.
                 let nx = p.nx();
                 for v in &mut p.x0[nx / 2..] {
-                    *v += 0.5;
+                    *v += kick;
                 }
             }
         });
@@ -167,6 +171,21 @@ fn sequence(name: &str, horizon: usize) -> Vec<(MpcProblem, Solution)> {
             p.dr = vec![0.0, 0.0];
         }
     })
+}
+
+/// Prints the verdicts of CDAL (`r`), the active set and clarabel (both cold) on QP `k`.
+fn cross_check(k: usize, p: &MpcProblem, r: &Solution) {
+    let a = CondensedSolver::new(p, Default::default())
+        .unwrap()
+        .solve(p)
+        .clone();
+    let c = ClarabelMpc::new(p, ClarabelSettings::default())
+        .solve(p)
+        .clone();
+    eprintln!(
+        "qp {k} cdal {:?} active set {:?} clarabel {:?} J {:.6e} {:.6e} {:.6e}",
+        r.status, a.status, c.status, r.objective, a.objective, c.objective
+    );
 }
 
 fn main() {
@@ -233,11 +252,15 @@ fn main() {
                 eprintln!("k {k} {:?} {:?}", r.status, r.info);
             }
         }
+        if std::env::var("CDAL_XCHECK").is_ok() {
+            cross_check(k, p, &r);
+        }
         if std::env::var("CDAL_V").is_ok() {
             eprintln!(
-                "qp {k} sweeps {} status {:?} rho {:.3e} du0 {:?}",
+                "qp {k} sweeps {} status {:?} reference {:?} rho {:.3e} du0 {:?}",
                 r.info.inner_iterations,
                 r.status,
+                reference.status,
                 s.penalty(),
                 &r.du[..nu]
             );

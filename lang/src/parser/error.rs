@@ -138,9 +138,7 @@ pub(crate) fn convert(
             ),
         )
         .with_label("not supported in v1")
-        .with_hint(format!(
-            "deferred keywords cannot be used, not even as names; rename it, e.g. `{w}_1`"
-        ));
+        .with_hint(deferred_hint(w));
         return (d, pos);
     }
     if found_token.is_some_and(|t| matches!(t.text(text), "." | "->"))
@@ -207,6 +205,27 @@ pub(crate) fn convert(
 
 /// `E005` for the reserved word `w` written where a name stands (at `at`): it names the word
 /// and what it does, and says which keywords can be names.
+/// The hint of `E015` for the deferred keyword `w`: what v1 offers instead, where it offers
+/// something, and that the word cannot be a name either.
+fn deferred_hint(w: &str) -> String {
+    let rename = format!("rename it, e.g. `{w}_1`");
+    let instead = match w.to_ascii_uppercase().as_str() {
+        "CASE" | "WHEN" | "SWITCH" | "SELECTOR" => {
+            "switch equations with `IF cond THEN … ELSE … END` (nest IFs for more than two cases)"
+        }
+        "REINITIAL" | "REASSIGN" => "change a value during a run with a RESET task in the SCHEDULE",
+        "WHILE" => "wait for a condition with `CONTINUE UNTIL cond` in the SCHEDULE",
+        "DISTRIBUTION_DOMAIN" | "DISTRIBUTION" | "PARTIAL" | "INTEGRAL" | "BOUNDARY" => {
+            "discretise by hand: an ARRAY over the grid points and FOR equations"
+        }
+        _ => return format!("deferred keywords cannot be used, not even as names; {rename}"),
+    };
+    format!(
+        "`{}` is not in v1: {instead}; as a name, {rename}",
+        w.to_ascii_uppercase()
+    )
+}
+
 fn keyword_as_name(at: Span, w: &str) -> Diagnostic {
     let upper = w.to_ascii_uppercase();
     Diagnostic::error(

@@ -132,9 +132,32 @@ impl<'a> Declarations<'a> {
     }
 }
 
-/// An `E101` "undefined name" diagnostic with a did-you-mean hint from `candidates`.
+/// An `E101` "undefined name" diagnostic with a did-you-mean hint from `candidates`. `what` is
+/// the kind looked for (`model`, `PORT_TYPE`, …); `name` alone, for a name in an expression,
+/// which may be any member or loop index.
 pub fn undefined<'c>(
     what: &str,
+    name: &str,
+    span: Span,
+    candidates: impl IntoIterator<Item = &'c str>,
+) -> Diagnostic {
+    let label = if what == "name" {
+        "not a variable, parameter, port, unit or loop index declared here".to_string()
+    } else {
+        format!("no {what} `{name}` is declared")
+    };
+    let d = Diagnostic::error(
+        codes::UNDEFINED_NAME,
+        span,
+        format!("undefined {what} `{name}`"),
+    )
+    .with_label(label);
+    with_did_you_mean(d, name, candidates)
+}
+
+/// An `E101` for a member path: `owner` (a unit or port, as written) has no member `name`.
+pub fn undefined_member<'c>(
+    owner: &str,
     name: &str,
     span: Span,
     candidates: impl IntoIterator<Item = &'c str>,
@@ -142,9 +165,17 @@ pub fn undefined<'c>(
     let d = Diagnostic::error(
         codes::UNDEFINED_NAME,
         span,
-        format!("undefined {what} `{name}`"),
+        format!("`{owner}` has no member `{name}`"),
     )
-    .with_label(format!("no {what} of this name is declared"));
+    .with_label(format!("not declared in `{owner}`"));
+    with_did_you_mean(d, name, candidates)
+}
+
+fn with_did_you_mean<'c>(
+    d: Diagnostic,
+    name: &str,
+    candidates: impl IntoIterator<Item = &'c str>,
+) -> Diagnostic {
     match did_you_mean(name, candidates) {
         Some(best) => d.with_hint(format!("did you mean `{best}`?")),
         None => d,

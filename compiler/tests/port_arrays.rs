@@ -329,8 +329,8 @@ END";
 END";
     insta::assert_snapshot!(rendered(&source(MIXER, plant, "")), @r"
     E114 at `i + 1`: index 4 is out of range 1..3 of `In`
-      label: -
-      hint: -
+      label: `i + 1` is 4 when i = 3
+      hint: the FOR loop runs past the array: valid indices are 1..3; adjust its bounds (e.g. `TO N - 1` for an index `i + 1`) or the index
     E108 at `S(1).Out -> M.In ;`: `S(1).Out` names one port but `M.In` names 3 ports
       label: a connection over unit or port arrays joins the ports element by element
       hint: a connection joins one OUTLET to one INLET: index one unit or port (e.g. `T(1).Out`, `M.In(1)`), or use a Mixer or Splitter model to join or split streams

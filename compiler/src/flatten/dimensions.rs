@@ -105,6 +105,26 @@ fn function(op: UnaryOp) -> Function {
     }
 }
 
+/// Which variables and parameters have an invalid unit string.
+struct Invalid {
+    vars: Vec<bool>,
+    params: Vec<bool>,
+}
+
+impl Invalid {
+    /// Whether the expression `id` reads a quantity with an invalid unit.
+    fn used_in(&self, arena: &ExprArena, id: ExprId) -> bool {
+        if !self.vars.iter().chain(&self.params).any(|&b| b) {
+            return false;
+        }
+        arena.leaves(&[id]).iter().any(|l| match l {
+            Leaf::Var(v) | Leaf::Der(v) => self.vars[v.0 as usize],
+            Leaf::Param(p) => self.params[p.0 as usize],
+            Leaf::Time => false,
+        })
+    }
+}
+
 /// Parses unit strings once each; a bad string is diagnosed at the first declaration using it.
 struct UnitTable {
     cache: HashMap<String, Option<Dimension>>,
@@ -112,6 +132,11 @@ struct UnitTable {
 }
 
 impl UnitTable {
+    /// Whether `unit` was parsed and rejected.
+    fn is_invalid(&self, unit: Option<&String>) -> bool {
+        unit.is_some_and(|u| matches!(self.cache.get(u), Some(None)))
+    }
+
     fn dimension(&mut self, unit: Option<&String>, span: Span) -> Dimension {
         let Some(text) = unit else {
             return Dimension::DIMENSIONLESS;
@@ -167,6 +192,20 @@ pub fn check_units(flat: &mut FlatModel) -> Vec<Diagnostic> {
         .map(|p| table.dimension(p.unit.as_ref(), p.span))
         .collect();
     let param_values: Vec<f64> = flat.params.iter().map(|p| p.value).collect();
+    // Quantities whose unit string is invalid (`E130`) have no dimension: equations and values
+    // that use them are not checked, so the bad string is reported once, not as mismatches.
+    let invalid = Invalid {
+        vars: flat
+            .vars
+            .iter()
+            .map(|v| table.is_invalid(v.unit.as_ref()))
+            .collect(),
+        params: flat
+            .params
+            .iter()
+            .map(|p| table.is_invalid(p.unit.as_ref()))
+            .collect(),
+    };
     let (exponents, pairs) = side_tables(&mut flat.arena);
     let mut diags = table.diags;
     let view = View {
@@ -184,7 +223,7 @@ pub fn check_units(flat: &mut FlatModel) -> Vec<Diagnostic> {
         _ => &[],
     };
     for eq in flat.eqs.iter().chain(initial) {
-        if constant_side(&flat.arena, eq.residual) {
+        if constant_side(&flat.arena, eq.residual) || invalid.used_in(&flat.arena, eq.residual) {
             continue;
         }
         if let Err(e) = crate::units::analysis::infer(&view, eq.residual) {
@@ -196,13 +235,16 @@ pub fn check_units(flat: &mut FlatModel) -> Vec<Diagnostic> {
         ..view
     };
     if let Some(task) = &flat.procedure.schedule {
-        check_resets(&reset_view, task, &var_dims, &mut diags);
+        check_resets(&reset_view, task, &var_dims, &invalid, &mut diags);
     }
     for c in &flat.value_checks {
-        let target = match c.target {
-            ValueTarget::Var(v) => var_dims[v.0 as usize],
-            ValueTarget::Param(p) => param_dims[p.0 as usize],
+        let (target, bad) = match c.target {
+            ValueTarget::Var(v) => (var_dims[v.0 as usize], invalid.vars[v.0 as usize]),
+            ValueTarget::Param(p) => (param_dims[p.0 as usize], invalid.params[p.0 as usize]),
         };
+        if bad || invalid.used_in(&flat.arena, c.value) {
+            continue;
+        }
         check_value(
             &reset_view,
             c.value,
@@ -257,29 +299,51 @@ fn equation_error(
     e: &DimensionError<ExprId>,
     span: Span,
 ) -> Diagnostic {
+    let mut hint = None;
     let message = match e {
         DimensionError::Mismatch {
             at, left, right, ..
         } if *at == residual
             && matches!(view.arena.node(residual), Node::Binary(BinaryOp::Sub, ..)) =>
         {
+            hint = dimensionless_hint(left, right);
             format!("unit mismatch: the left side is {left}, the right side is {right}")
         }
         other => format!("unit mismatch: {other}"),
     };
-    Diagnostic::error(UNIT_MISMATCH, span, message).with_label("in this equation")
+    let d = Diagnostic::error(UNIT_MISMATCH, span, message).with_label("in this equation");
+    match hint {
+        Some(h) => d.with_hint(h),
+        None => d,
+    }
+}
+
+/// When one side of an equation is dimensionless and the other is not (a signal, such as the
+/// stdlib PI's `PV`, `SP` and `u`, set to a physical quantity): how to scale it.
+fn dimensionless_hint(left: &Dimension, right: &Dimension) -> Option<String> {
+    let unit = match (left.is_dimensionless(), right.is_dimensionless()) {
+        (true, false) => right,
+        (false, true) => left,
+        _ => return None,
+    };
+    Some(format!(
+        "one side is dimensionless: scale the other by a parameter carrying its unit, e.g. \
+         `PARAMETER ref AS REAL DEFAULT 1.0 UNIT = \"{unit}\"` and `x / ref` (or declare the \
+         dimensionless variable with a UNIT)"
+    ))
 }
 
 fn check_resets(
     view: &View<'_>,
     task: &FlatTask,
     var_dims: &[Dimension],
+    invalid: &Invalid,
     diags: &mut Vec<Diagnostic>,
 ) {
     match task {
         FlatTask::Sequence(tasks) => {
             for t in tasks {
-                check_resets(view, t, var_dims, diags);
+                check_resets(view, t, var_dims, invalid, diags);
             }
         }
         FlatTask::Reset(specs, _) => {
@@ -287,6 +351,9 @@ fn check_resets(
                 let ResetTarget::Var(v) = s.target else {
                     continue;
                 };
+                if invalid.vars[v.0 as usize] || invalid.used_in(view.arena, s.value) {
+                    continue;
+                }
                 let target = var_dims[v.0 as usize];
                 check_value(view, s.value, target, s.span, "in this RESET", diags);
             }

@@ -212,7 +212,14 @@ impl<'a> Flattener<'a> {
                     ),
                 )
                 .with_label("both branches must have the same number of equations")
-                .with_secondary(condition.span, "this condition switches between them"),
+                .with_secondary(condition.span, "this condition switches between them")
+                .with_hint(if else_body.is_none() {
+                    "an IF swaps equations, it cannot remove them: add an ELSE branch with \
+                     as many equations (e.g. `ELSE F = 0 ;`)"
+                } else {
+                    "the model must stay square in either branch: give the shorter branch the \
+                     missing equation, or move an equation both need out of the IF"
+                }),
             );
             return;
         }

@@ -362,6 +362,7 @@ impl<'a> Flattener<'a> {
                 )
             };
             self.push(d);
+            self.broken.insert(full.to_string());
             return None;
         };
         let ctx = Ctx {
@@ -431,6 +432,8 @@ impl<'a> Flattener<'a> {
                 self.decls.port_types.keys().copied(),
             );
             self.push(d);
+            let full = self.instances[id as usize].child_name(&name.name);
+            self.broken.insert(full);
             return;
         };
         let Some(dims) = self.dims(id, decl.dims.as_ref()) else {
@@ -491,6 +494,10 @@ impl<'a> Flattener<'a> {
                 self.decls.models.keys().copied(),
             );
             self.push(d);
+            for name in &decl.names {
+                let full = self.instances[id as usize].child_name(&name.name);
+                self.broken.insert(full);
+            }
             return;
         };
         let Some(dims) = self.dims(id, decl.dims.as_ref()) else {

@@ -229,6 +229,9 @@ pub(crate) struct Flattener<'a> {
     /// How many SIGMA/PRODUCT operands are being lowered: inside one, a unit array without an
     /// index stands for all of its units ([`over_units`]).
     reductions: u32,
+    /// Full names of members whose declaration failed (an undefined model, TYPE or PORT_TYPE):
+    /// already diagnosed, so uses of them and SETs below them report nothing more.
+    broken: std::collections::HashSet<String>,
 }
 
 impl<'a> Flattener<'a> {
@@ -252,6 +255,7 @@ impl<'a> Flattener<'a> {
             presets: Vec::new(),
             value_checks: Vec::new(),
             reductions: 0,
+            broken: std::collections::HashSet::new(),
         }
     }
 
@@ -334,21 +338,57 @@ impl<'a> Flattener<'a> {
         })
     }
 
+    /// Whether `name` (a full dotted name) is, or lies below, a member whose declaration failed.
+    fn below_broken(&self, name: &str) -> bool {
+        self.broken.iter().any(|b| {
+            name.strip_prefix(b.as_str())
+                .is_some_and(|rest| rest.is_empty() || rest.starts_with(['.', '(']))
+        })
+    }
+
     fn report_unused_sets(&mut self) {
         let mut unused: Vec<(&String, &Override<'a>)> =
             self.overrides.iter().filter(|(_, o)| !o.used).collect();
         unused.sort_by_key(|(_, o)| (o.span.file, o.span.start));
         let found: Vec<Diagnostic> = unused
             .into_iter()
+            .filter(|(name, _)| !self.below_broken(name))
             .map(|(name, o)| {
-                Diagnostic::error(
+                let d = Diagnostic::error(
                     codes::UNUSED_SET,
                     o.target_span,
                     format!("SET target `{name}` is not a parameter"),
-                )
-                .with_label("no parameter of this name")
+                );
+                self.unused_set_help(d, name)
             })
             .collect();
         self.diags.extend(found);
+    }
+
+    /// Label and hint of `E123` for SET target `name` (a full dotted name): a variable is to be
+    /// ASSIGNed; otherwise the closest parameter of the same unit.
+    fn unused_set_help(&self, d: Diagnostic, name: &str) -> Diagnostic {
+        let (owner, last) = name.rsplit_once('.').unwrap_or(("", name));
+        let last = last.split('(').next().unwrap_or(last);
+        let Some(data) = self.instances.iter().find(|i| i.name == owner) else {
+            return d.with_label("no parameter of this name");
+        };
+        match data.members.get(last) {
+            Some((scope::Member::Var(_), _)) => d.with_label("a variable").with_hint(format!(
+                "SET gives parameters their values; fix `{name}` as an input with \
+                 ASSIGN, or give it a starting guess with PRESET"
+            )),
+            Some((m, _)) => d.with_label(format!("a {}", m.kind_name())),
+            None => {
+                let params = data.members.iter().filter_map(|(n, (m, _))| {
+                    matches!(m, scope::Member::Param { .. }).then_some(n.as_str())
+                });
+                let d = d.with_label("no parameter of this name");
+                match crate::resolve::did_you_mean(last, params) {
+                    Some(best) => d.with_hint(format!("did you mean `{best}`?")),
+                    None => d,
+                }
+            }
+        }
     }
 }

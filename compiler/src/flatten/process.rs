@@ -113,17 +113,28 @@ impl<'a> Flattener<'a> {
 
     /// The variables a path names (all elements of an array), or a diagnostic.
     fn vars_of(&mut self, ctx: &Ctx<'_>, path: &Path, what: &str) -> Option<Vec<VarId>> {
-        match self.resolve(ctx, path)? {
-            Target::Vars { ids, .. } => Some(ids),
-            _ => {
-                self.error(
-                    crate::resolve::codes::WRONG_KIND,
-                    path.span,
-                    format!("{what} needs a variable, `{}` is not one", path.dotted()),
-                );
-                None
-            }
-        }
+        let (label, hint) = match self.resolve(ctx, path)? {
+            Target::Vars { ids, .. } => return Some(ids),
+            Target::Params { .. } | Target::Const(_) | Target::Consts { .. } => (
+                "a PARAMETER",
+                format!(
+                    "give `{}` its value in a SET section; ASSIGN fixes a variable (an input), \
+                     PRESET guesses one",
+                    path.dotted()
+                ),
+            ),
+            Target::Port => ("a port", "name one of its members".to_string()),
+            Target::Instance(_) => ("a unit", "name one of its variables".to_string()),
+        };
+        let d = gmpc_lang::Diagnostic::error(
+            crate::resolve::codes::WRONG_KIND,
+            path.span,
+            format!("{what} needs a variable, `{}` is not one", path.dotted()),
+        )
+        .with_label(label)
+        .with_hint(hint);
+        self.push(d);
+        None
     }
 
     /// ASSIGN (`assign = true`) or PRESET spec, with WITHIN scoping.

@@ -13,8 +13,8 @@ use super::codes;
 use super::lower::Ctx;
 use crate::expr::{ParamId, VarId};
 use crate::resolve::{codes as rcodes, undefined};
-use gmpc_lang::Span;
 use gmpc_lang::ast::{Expr, Path, PathSegment, PortDirection};
+use gmpc_lang::{Diagnostic, Span};
 use indexmap::IndexMap;
 use std::rc::Rc;
 
@@ -57,7 +57,7 @@ pub(crate) enum Member {
 }
 
 impl Member {
-    fn kind_name(&self) -> &'static str {
+    pub(crate) fn kind_name(&self) -> &'static str {
         match self {
             Member::Param { .. } => "parameter",
             Member::Var(_) => "variable",
@@ -118,6 +118,48 @@ pub(crate) enum Target {
     Instance(u32),
 }
 
+/// `E114` for index value `i` (of expression `e`) outside `1..=d` of `seg`: inside FOR loops
+/// the label gives the loop indices' values and the hint points at the loop bounds.
+fn out_of_range(ctx: &Ctx<'_>, seg: &PathSegment, e: &Expr, i: i64, d: usize) -> Diagnostic {
+    let d_err = Diagnostic::error(
+        codes::BAD_INDEX,
+        e.span,
+        format!("index {i} is out of range 1..{d} of `{}`", seg.name.name),
+    );
+    let text = gmpc_lang::print::print_expr(e);
+    let used: Vec<String> = ctx
+        .loops
+        .iter()
+        .filter(|(n, _)| mentions(&text, n))
+        .map(|(n, v)| format!("{n} = {v}"))
+        .collect();
+    if used.is_empty() {
+        return d_err.with_label(format!("`{}` has {d} element(s) here", seg.name.name));
+    }
+    let example = if i < 1 {
+        "`FOR i := 2 TO N` for an index `i - 1`"
+    } else {
+        "`TO N - 1` for an index `i + 1`"
+    };
+    d_err
+        .with_label(format!("`{text}` is {i} when {}", used.join(", ")))
+        .with_hint(format!(
+            "the FOR loop runs past the array: valid indices are 1..{d}; \
+             adjust its bounds (e.g. {example}) or the index"
+        ))
+}
+
+/// Whether the printed expression `text` uses the name `name` (as a whole identifier).
+fn mentions(text: &str, name: &str) -> bool {
+    text.match_indices(name).any(|(at, _)| {
+        let before = text[..at].chars().next_back();
+        let after = text[at + name.len()..].chars().next();
+        let ident =
+            |c: Option<char>| c.is_some_and(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.');
+        !ident(before) && !ident(after)
+    })
+}
+
 /// `name(i, j)` for element `offset` of an array of shape `dims` (row-major, 1-based).
 pub(crate) fn element_name(name: &str, dims: &[usize], offset: usize) -> String {
     if dims.is_empty() {
@@ -162,7 +204,7 @@ impl<'a> Flattener<'a> {
                 .get(&seg.name.name)
                 .cloned()
             else {
-                self.undefined_member(ctx, instance, k, seg);
+                self.undefined_member(ctx, instance, path, k);
                 return None;
             };
             match member {
@@ -328,18 +370,31 @@ impl<'a> Flattener<'a> {
         Some(())
     }
 
-    fn undefined_member(&mut self, ctx: &Ctx<'_>, instance: u32, k: usize, seg: &PathSegment) {
+    /// `E101` for `path.segments[k]`, not a member of `instance` (at `k = 0`: nor a loop index).
+    fn undefined_member(&mut self, ctx: &Ctx<'_>, instance: u32, path: &Path, k: usize) {
+        let seg = &path.segments[k];
         let data = &self.instances[instance as usize];
+        if self.broken.contains(&data.child_name(&seg.name.name)) {
+            return;
+        }
         let mut candidates: Vec<&str> = data.members.keys().map(String::as_str).collect();
         if k == 0 {
             candidates.extend(ctx.loops.iter().map(|(n, _)| *n));
         }
-        let what = if k == 0 {
-            "name".to_string()
+        let d = if k == 0 {
+            undefined("name", &seg.name.name, seg.name.span, candidates)
         } else {
-            format!("member of `{}`", data.name)
+            let owner = Path {
+                segments: path.segments[..k].to_vec(),
+                span: path.span,
+            };
+            crate::resolve::undefined_member(
+                &super::over_units::path_text(&owner, usize::MAX, None),
+                &seg.name.name,
+                seg.name.span,
+                candidates,
+            )
         };
-        let d = undefined(&what, &seg.name.name, seg.name.span, candidates);
         self.push(d);
     }
 
@@ -370,11 +425,7 @@ impl<'a> Flattener<'a> {
         for (e, &d) in seg.indices.iter().zip(dims) {
             let i = self.eval_int(ctx, e, "an array index")?;
             if i < 1 || i as usize > d {
-                self.error(
-                    codes::BAD_INDEX,
-                    e.span,
-                    format!("index {i} is out of range 1..{d} of `{}`", seg.name.name),
-                );
+                self.push(out_of_range(ctx, seg, e, i, d));
                 return None;
             }
             offset = offset * d + (i as usize - 1);

@@ -138,6 +138,21 @@ impl<'a> Flattener<'a> {
             } else {
                 (b, &c.to)
             };
+            let (from, to) = (shown(a, &c.from), shown(b, &c.to));
+            let hint =
+                if a.direction == PortDirection::Inlet && b.direction == PortDirection::Outlet {
+                    format!("write it the other way round: `{to} -> {from}`")
+                } else {
+                    let kind = if a.direction == PortDirection::Inlet {
+                        "INLET"
+                    } else {
+                        "OUTLET"
+                    };
+                    format!(
+                        "`{from}` and `{to}` are both {kind}s: connect an OUTLET (left of `->`) to \
+                     an INLET (right)"
+                    )
+                };
             self.push(
                 Diagnostic::error(
                     codes::CONNECTION_DIRECTION,
@@ -145,7 +160,8 @@ impl<'a> Flattener<'a> {
                     format!("`{}` is connected against its direction", shown(bad, path)),
                 )
                 .with_label("a connection goes from an OUTLET to an INLET")
-                .with_secondary(bad.declared, "port declared here"),
+                .with_secondary(bad.declared, "port declared here")
+                .with_hint(hint),
             );
             return false;
         }

@@ -21,7 +21,8 @@
 //! R of that working set are formed from the same QR (re-added by Givens only when the QR
 //! cannot take it: an infinite bound or a dependent normal). Constraints of the guessed working
 //! set with negative multipliers are dropped one by one (most negative first) until the point
-//! is dual feasible, after which the usual iteration runs.
+//! is dual feasible — only the multipliers are formed between drops (O(nq); x, which needs
+//! H⁻¹g, once at the end) — after which the usual iteration runs.
 //!
 //! Cost of a solve after a refactorisation (n = 20 in the flash and AFTI-16 SL-MPC loops): the
 //! Cholesky factor (left-looking, n³/6 by register-blocked [`gaxpy`]s), then either two triangular
@@ -432,7 +433,12 @@ impl ActiveSet {
     }
 
     /// Drops constraints whose bound became infinite, then the most negative multiplier until
-    /// the equality-constrained minimiser on the working set is dual feasible.
+    /// the equality-constrained minimiser on the working set is dual feasible. Only the
+    /// multipliers are formed while dropping ([`eqp_multipliers`]: J₁'g and two triangular
+    /// solves with R, O(nq)); x once at the end ([`eqp_solve`]: H⁻¹g, O(n²)). The multipliers
+    /// are bit for bit those of `eqp_solve`, so the drops and the final point are the ones of
+    /// solving the whole subproblem after every drop (as this did before, and as the generated C
+    /// does).
     fn make_dual_feasible(&mut self, qp: &QpData<'_>) {
         let mut i = 0;
         while i < self.q {
@@ -444,7 +450,7 @@ impl ActiveSet {
             }
         }
         loop {
-            self.solve_working_set(qp);
+            self.working_set_multipliers(qp);
             let mut worst = None;
             let mut most_negative = 0.0;
             for i in 0..self.q {
@@ -461,6 +467,7 @@ impl ActiveSet {
                 None => break,
             }
         }
+        self.solve_working_set(qp);
     }
 
     /// The GI iteration from a dual feasible (x, λ).
@@ -693,6 +700,28 @@ impl ActiveSet {
             y: &mut self.y,
         };
         eqp_solve(&factors, qp.g, &self.bvec[..self.q], out);
+    }
+
+    /// The multipliers of the working set's equality-constrained minimiser, without x
+    /// (see [`eqp_multipliers`]).
+    fn working_set_multipliers(&mut self, qp: &QpData<'_>) {
+        for i in 0..self.q {
+            self.bvec[i] = self.bound_of(qp, self.active[i], self.side[i]);
+        }
+        let factors = Factors {
+            n: self.n,
+            q: self.q,
+            l: &self.l,
+            j: &self.j,
+            r: &self.r,
+        };
+        let out = EqpOut {
+            x: &mut self.x,
+            lam: &mut self.lambda,
+            w: &mut self.w,
+            y: &mut self.y,
+        };
+        eqp_multipliers(&factors, qp.g, &self.bvec[..self.q], out);
     }
 
     /// One step of iterative refinement on the working set: with the residuals
@@ -928,6 +957,31 @@ fn eqp_solve(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
     }
 }
 
+/// The multipliers `λ = R⁻¹(R⁻ᵀb + J₁'g)` of [`eqp_solve`] alone, with the same operations in
+/// the same order (bit-identical `λ`); `x` is not touched. O(nq + q²) where `eqp_solve` also
+/// pays H⁻¹g (n²).
+fn eqp_multipliers(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
+    let (n, q) = (f.n, f.q);
+    let EqpOut { lam, w, y, .. } = out;
+    for i in 0..q {
+        w[i] = dot(&f.j[i * n..(i + 1) * n], g);
+    }
+    for i in 0..q {
+        let s = b[i] - dot(&f.r[i * n..i * n + i], &y[..i]);
+        y[i] = s / f.r[i * n + i];
+    }
+    for i in 0..q {
+        y[i] += w[i];
+    }
+    for i in (0..q).rev() {
+        let mut s = y[i];
+        for k in i + 1..q {
+            s -= f.r[k * n + i] * lam[k];
+        }
+        lam[i] = s / f.r[i * n + i];
+    }
+}
+
 /// Dot product with eight independent partial sums (a fixed summation order the compiler can
 /// keep in vector registers; a single running sum serialises on the add latency).
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -1028,7 +1082,90 @@ fn rotate_columns(m: &mut [f64], n: usize, i: usize, k: usize, c: f64, s: f64) {
 
 #[cfg(test)]
 mod tests {
-    use super::{ActiveSet, ActiveSetSettings, QpData, gaxpy};
+    use super::{
+        ActiveSet, ActiveSetSettings, EqpOut, Factors, QpData, eqp_multipliers, eqp_solve, gaxpy,
+    };
+
+    /// The multipliers formed alone while dropping are bit for bit those of the full
+    /// equality-constrained solve, for working sets of every size (both branches of
+    /// `eqp_solve`: 2q ≤ n and 2q > n), bounds and general rows mixed.
+    #[test]
+    fn multipliers_alone_are_bit_identical_to_the_full_solve() {
+        let (n, m) = (9, 7);
+        let mut seed = 17;
+        // H = M'M + I (column-major), A dense.
+        let f: Vec<f64> = (0..n * n).map(|_| value(&mut seed)).collect();
+        let mut h = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                let s: f64 = (0..n).map(|k| f[i * n + k] * f[j * n + k]).sum();
+                h[j * n + i] = s + if i == j { 1.0 } else { 0.0 };
+            }
+        }
+        let g: Vec<f64> = (0..n).map(|_| value(&mut seed)).collect();
+        let a: Vec<f64> = (0..m * n).map(|_| value(&mut seed)).collect();
+        let row_len = vec![n; m];
+        let (lb, ub) = (vec![-1.0; n], vec![1.0; n]);
+        let (lba, uba) = (vec![-2.0; m], vec![2.0; m]);
+        let qp = QpData {
+            h: &h,
+            g: &g,
+            lb: &lb,
+            ub: &ub,
+            a: &a,
+            lba: &lba,
+            uba: &uba,
+            row_len: &row_len,
+        };
+        // Constraints added in this order: rows and bounds alternating, both sides.
+        let order = [
+            (n, 1.0),
+            (3, -1.0),
+            (n + 2, -1.0),
+            (0, 1.0),
+            (n + 5, 1.0),
+            (7, 1.0),
+        ];
+        let mut s = ActiveSet::new(n, m, ActiveSetSettings::default());
+        assert!(s.factorise(&qp));
+        for (q, &(c, side)) in order.iter().enumerate() {
+            s.compute_d(&qp, c, side);
+            s.add_constraint(c, side, 0.0);
+            let b: Vec<f64> = (0..=q).map(|_| value(&mut seed)).collect();
+            let factors = Factors {
+                n,
+                q: q + 1,
+                l: &s.l,
+                j: &s.j,
+                r: &s.r,
+            };
+            let (mut x, mut lam_full) = (vec![0.0; n], vec![0.0; n]);
+            let (mut w, mut y) = (vec![0.0; n], vec![0.0; n]);
+            let out = EqpOut {
+                x: &mut x,
+                lam: &mut lam_full,
+                w: &mut w,
+                y: &mut y,
+            };
+            eqp_solve(&factors, &g, &b, out);
+            let (mut x2, mut lam) = (vec![0.0; n], vec![0.0; n]);
+            let out = EqpOut {
+                x: &mut x2,
+                lam: &mut lam,
+                w: &mut w,
+                y: &mut y,
+            };
+            eqp_multipliers(&factors, &g, &b, out);
+            for i in 0..=q {
+                assert_eq!(
+                    lam[i].to_bits(),
+                    lam_full[i].to_bits(),
+                    "q = {}, λ{i}",
+                    q + 1
+                );
+            }
+        }
+    }
 
     /// A reproducible pseudo-random value in (−1, 1) with varied exponents (so that rounding
     /// depends on the summation order).

@@ -642,3 +642,16 @@ fn a_unit_of_an_undefined_model_does_not_cascade_into_its_members() {
     assert_eq!(text(&d, "message"), "undefined model `PID`");
     assert_eq!(text(&d, "hint"), "did you mean `PI`?");
 }
+
+#[test]
+fn a_reset_of_a_state_says_it_is_a_state_not_an_input() {
+    let src = edit(
+        &model("reactor_train.gpm"),
+        "SCHEDULE CONTINUE FOR 20",
+        "SCHEDULE SEQUENCE CONTINUE FOR 1 RESET R.C(2) := 0 ; END END",
+    );
+    let d = only_error(&src, "E121", 32, 42);
+    assert_eq!(text(&d, "message"), "RESET target `R.C(2)` is not ASSIGNed");
+    assert!(text(&d, "label").contains("state"), "{d:#}");
+    assert!(text(&d, "hint").contains("REINITIAL"), "{d:#}");
+}

@@ -284,13 +284,33 @@ impl<'a> Flattener<'a> {
     fn require_assigned(&mut self, v: VarId, span: Span, role: &str) {
         if !self.is_assigned(v) {
             let name = self.vars[v.0 as usize].name.clone();
+            let state = self.eqs.iter().any(|e| {
+                self.arena
+                    .leaves(&[e.residual])
+                    .contains(&crate::expr::Leaf::Der(v))
+            });
+            let (label, hint) = if state {
+                (
+                    "a differential state, not an input",
+                    format!(
+                        "only ASSIGNed variables (inputs) may be moved; re-initialising a state \
+                         (REINITIAL) is not in v1: move an input that drives `{name}` instead"
+                    ),
+                )
+            } else {
+                (
+                    "not an input",
+                    "only ASSIGNed variables may be moved; ASSIGN it in the PROCESS".to_string(),
+                )
+            };
             self.push(
                 Diagnostic::error(
                     codes::NOT_ASSIGNED,
                     span,
                     format!("{role} `{name}` is not ASSIGNed"),
                 )
-                .with_hint("only ASSIGNed variables may be moved; ASSIGN it in the PROCESS"),
+                .with_label(label)
+                .with_hint(hint),
             );
         }
     }

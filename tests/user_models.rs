@@ -655,3 +655,16 @@ fn a_reset_of_a_state_says_it_is_a_state_not_an_input() {
     assert!(text(&d, "label").contains("state"), "{d:#}");
     assert!(text(&d, "hint").contains("REINITIAL"), "{d:#}");
 }
+
+#[test]
+fn an_unknown_process_name_lists_the_processes_of_the_file() {
+    let (ok, err, _, _) = run(&model("weir_tank.gpm"), Some("Nope"), &[]);
+    assert!(!ok);
+    assert!(
+        err.contains("E104") && err.contains("the file declares `Fill`"),
+        "{err}"
+    );
+    let (ok, err, _, _) = run(&model("weir_tank.gpm"), Some("fill"), &[]);
+    assert!(!ok);
+    assert!(err.contains("did you mean `Fill`?"), "{err}");
+}

@@ -185,6 +185,15 @@ fn select_process<'a>(
                     decls.processes.keys().copied(),
                 );
                 d.code = rcodes::NO_PROCESS;
+                if d.hint.is_none() {
+                    let names: Vec<String> =
+                        decls.processes.keys().map(|n| format!("`{n}`")).collect();
+                    d = d.with_hint(if names.is_empty() {
+                        "the file declares no PROCESS".to_string()
+                    } else {
+                        format!("the file declares {}", names.join(", "))
+                    });
+                }
                 diags.push(d);
                 None
             }

@@ -668,3 +668,20 @@ fn an_unknown_process_name_lists_the_processes_of_the_file() {
     assert!(!ok);
     assert!(err.contains("did you mean `Fill`?"), "{err}");
 }
+
+#[test]
+fn weir_tank_steady_state_from_a_guess_in_the_overflow_branch() {
+    // STEADY_STATE keeps the IF branch the guess selects, so the guess must lie above the weir
+    // (from the TYPE default h = 0 the no-outflow branch has no steady state).
+    let src = edit(
+        &model("weir_tank.gpm"),
+        "  INITIAL T.h = 0.2 ;",
+        "  PRESET T.h := 1.5 ;\n  INITIAL STEADY_STATE",
+    );
+    let (ok, err, _, dir) = run(&src, None, &[]);
+    assert!(ok, "{err}");
+    let table = parse_table(&std::fs::read_to_string(dir.path().join("out.csv")).unwrap());
+    // Fout = Fin: h = hw + Fin / kw = 1 + 0.4 / 0.5.
+    assert_column(&table, "T.h", 1e-9, |_| 1.8);
+    assert_column(&table, "T.Fout", 1e-9, |_| 0.4);
+}

@@ -565,8 +565,29 @@ static void readd_working_set(void)
     }
 }
 
+/* The multipliers of eqp_solve alone, by the same operations (bit-identical lambda); x is
+ * not touched. O(N q), where eqp_solve also pays H^-1 g (N^2). */
+static void working_set_multipliers(void)
+{
+    int i, k;
+    for (i = 0; i < q; ++i) {
+        bvec[i] = bound_of(active[i], sgn[i]);
+        w[i] = dotn(J + i * N, g, N);
+    }
+    for (i = 0; i < q; ++i) {
+        yv[i] = (bvec[i] - dotn(R + i * N, yv, i)) / R[i * N + i];
+    }
+    for (i = q - 1; i >= 0; --i) {
+        double s = yv[i] + w[i];
+        for (k = i + 1; k < q; ++k) {
+            s -= R[k * N + i] * lam[k];
+        }
+        lam[i] = s / R[i * N + i];
+    }
+}
+
 /* Drops entries whose bound is infinite, then the most negative multiplier until the
- * working-set minimiser is dual feasible. */
+ * working-set minimiser is dual feasible: multipliers only between drops, x at the end. */
 static void make_dual_feasible(void)
 {
     int i = 0;
@@ -581,7 +602,7 @@ static void make_dual_feasible(void)
     for (;;) {
         int worst = -1;
         double most_negative = 0.0;
-        solve_working_set();
+        working_set_multipliers();
         for (i = 0; i < q; ++i) {
             if (lam[i] < most_negative) {
                 most_negative = lam[i];
@@ -589,6 +610,7 @@ static void make_dual_feasible(void)
             }
         }
         if (worst < 0) {
+            solve_working_set();
             return;
         }
         drop_constraint(worst);

@@ -685,3 +685,26 @@ fn weir_tank_steady_state_from_a_guess_in_the_overflow_branch() {
     assert_column(&table, "T.h", 1e-9, |_| 1.8);
     assert_column(&table, "T.Fout", 1e-9, |_| 0.4);
 }
+
+#[test]
+fn a_for_loop_in_a_specification_section_says_how_to_give_array_values() {
+    let src = edit(
+        &model("reactor_train.gpm"),
+        "  ASSIGN R.Cin := 1.0 ;",
+        "  ASSIGN R.Cin := 1.0 ;\n  PRESET\n    FOR i := 1 TO 3 DO R.C(i) := 0 ; END",
+    );
+    let d = &check(&src)[0];
+    assert_eq!(d["code"], "E001", "{d:#}");
+    assert_eq!(
+        (d["line"].as_u64(), d["column"].as_u64()),
+        (Some(30), Some(5))
+    );
+    assert!(text(d, "hint").contains("whole array one value"), "{d:#}");
+    // What the hint says works: one value for the whole array.
+    let src = edit(
+        &model("reactor_train.gpm"),
+        "  ASSIGN R.Cin := 1.0 ;",
+        "  ASSIGN R.Cin := 1.0 ;\n  PRESET R.C := 0 ;",
+    );
+    assert_eq!(check(&src), Vec::<Value>::new());
+}

@@ -197,14 +197,20 @@ pub(crate) fn convert(
         d.with_hint("the declaration before this one may be incomplete (a value after DEFAULT, LOWER or UPPER, or a type after AS)")
     } else if let Some(hint) = kind_hint {
         d.with_hint(hint)
+    } else if word.is_some_and(|w| w.eq_ignore_ascii_case("FOR"))
+        && expected.contains(&"a specification")
+    {
+        d.with_hint(
+            "FOR loops repeat equations and connections, not specifications: give a whole \
+             array one value (`x := 0 ;`), each element its own (`x(1) := 0.5 ;`), or use \
+             `WITHIN unit DO … END` for several members of one unit",
+        )
     } else {
         d
     };
     (d, pos)
 }
 
-/// `E005` for the reserved word `w` written where a name stands (at `at`): it names the word
-/// and what it does, and says which keywords can be names.
 /// The hint of `E015` for the deferred keyword `w`: what v1 offers instead, where it offers
 /// something, and that the word cannot be a name either.
 fn deferred_hint(w: &str) -> String {
@@ -226,6 +232,8 @@ fn deferred_hint(w: &str) -> String {
     )
 }
 
+/// `E005` for the reserved word `w` written where a name stands (at `at`): it names the word
+/// and what it does, and says which keywords can be names.
 fn keyword_as_name(at: Span, w: &str) -> Diagnostic {
     let upper = w.to_ascii_uppercase();
     Diagnostic::error(

@@ -28,10 +28,24 @@
 //!   the last factorisation, estimated from the contraction of the last two full steps:
 //!   `ρ/(1−ρ)·‖Δ_k‖_w ≤ 1` with `ρ = ‖Δ_k‖_w / ‖Δ_{k−1}‖_w < 1`.
 //!
-//! At the round-off floor the step of an ill-conditioned block may stay above `w` while no
+//! # The rounding floor
+//!
+//! A row cannot be evaluated more accurately than the rounding of its terms: an enthalpy
+//! balance `h − (h_ig + h_dep)` with values ~1e4 J/mol has residuals of one unit in the last
+//! place, 1.8e-12, at the exact solution. That noise propagates through the Newton step into
+//! unknowns whose value is far below the size of the terms that fix them — a drum's `dN/dt`
+//! of 1e-5 mol/s, determined to ~5e-13 by flows and enthalpies — so with a tight tolerance
+//! (`w` = 1e-15 there) the step test can never be met. So a point is also converged when its
+//! residual test holds and **every row is at its rounding floor**,
+//! `|r_i| ≤ ROW_ROUNDING·Σ_j |∂r_i/∂y_j|·|y_j|` (each row measured by the size of its own terms,
+//! not by a fixed absolute number): no Newton step can improve it, the step is rounding noise.
+//! For the same reason the residual test uses `max(rtol, ROW_ROUNDING)` as the relative
+//! tolerance: a tolerance below the floor asks for what floating point cannot give.
+//!
+//! At the round-off floor the step of an ill-conditioned block may also stay above `w` while no
 //! trial point reduces the residual any more; a point whose residual test holds is then
 //! accepted (the step test cannot be met in floating point). A point failing the residual test
-//! is never accepted.
+//! is never accepted; the error then lists the rows furthest above what the tolerance allows.
 //!
 //! # Workspace
 //!
@@ -129,6 +143,23 @@ struct Block {
     row_start: Vec<usize>,
     row_terms: Vec<usize>,
     matrix: BlockMatrix,
+}
+
+/// Relative rounding of a residual row's evaluation, as a multiple of the size of its terms
+/// `Σ_j |∂r_i/∂y_j|·|y_j|` (module docs, "The rounding floor"). A row of a few operations
+/// rounds to about one unit in the last place of its largest term (the flash drum's rows sit at
+/// 0.6-1.0 ε at a converged point); 16 ε leaves room for rows whose intermediate terms exceed
+/// the linearised ones.
+pub(crate) const ROW_ROUNDING: f64 = 16.0 * f64::EPSILON;
+
+/// The residual test of one row (module docs): the row's residual against what steps of the
+/// tolerance would change it and against its rounding floor.
+#[derive(Clone, Copy)]
+struct RowTest {
+    /// `|r_i| ≤ Σ_j |∂r_i/∂y_j|·(max(rtol, ROW_ROUNDING)·|y_j| + atol)` for every row.
+    within: bool,
+    /// `|r_i| ≤ ROW_ROUNDING·Σ_j |∂r_i/∂y_j|·|y_j|` for every row.
+    at_floor: bool,
 }
 
 /// Fraction-to-the-boundary rule of the Newton step: a component of the unknowns never moves
@@ -296,24 +327,37 @@ impl Initialiser {
             .fold(0.0, |m, v| if v.is_nan() { f64::NAN } else { m.max(v) })
     }
 
+    /// The error for block `b`. Its worst equations are those furthest above what the
+    /// tolerance allows them when `at` is the point the residual and Jacobian values belong
+    /// to (rows of different scales compared fairly; a row at its rounding floor is never
+    /// named before one that truly stalls), else the largest residuals.
     fn fail(
         &self,
         dae: &dyn SemiExplicitDae,
         b: usize,
         failure: InitFailure,
         iterations: usize,
-        t: f64,
+        (t, at): (f64, Option<&[f64]>),
     ) -> InitError {
         let block = &self.blocks[b];
-        let mut worst: Vec<(usize, f64)> = block
-            .equations
-            .iter()
-            .map(|&r| (r, self.residual[r]))
+        let mut worst: Vec<(usize, f64, f64)> = (0..block.equations.len())
+            .map(|l| {
+                let r = block.equations[l];
+                let key = match at {
+                    Some(y) => {
+                        let (residual, allowed, _) = self.row_scales(b, l, y);
+                        residual / allowed
+                    }
+                    None => self.residual[r].abs(),
+                };
+                (
+                    r,
+                    self.residual[r],
+                    if key.is_nan() { f64::INFINITY } else { key },
+                )
+            })
             .collect();
-        worst.sort_by(|a, c| {
-            let key = |v: f64| if v.is_nan() { f64::INFINITY } else { v.abs() };
-            key(c.1).total_cmp(&key(a.1))
-        });
+        worst.sort_by(|a, c| c.2.total_cmp(&a.2));
         InitError {
             failure,
             block: b as u32,
@@ -326,7 +370,7 @@ impl Initialiser {
             worst_equations: worst
                 .into_iter()
                 .take(5)
-                .map(|(r, v)| (dae.equation_name(r), v))
+                .map(|(r, v, _)| (dae.equation_name(r), v))
                 .collect(),
             residual_norm: self.block_norm(b),
             iterations: iterations as u32,
@@ -406,7 +450,7 @@ impl Initialiser {
         for iteration in 0..self.options.max_iterations {
             let norm = self.block_norm(b);
             if norm.is_nan() || norm.is_infinite() {
-                return Err(self.fail(dae, b, InitFailure::NonFinite, iteration, t));
+                return Err(self.fail(dae, b, InitFailure::NonFinite, iteration, (t, None)));
             }
             if !jacobian_current {
                 dae.jacobian_values(t, y, u, &mut self.jac_values);
@@ -414,9 +458,10 @@ impl Initialiser {
             let block = &self.blocks[b];
             let jac = &self.jac_values;
             if block.entries.iter().any(|&k| !jac[k].is_finite()) {
-                return Err(self.fail(dae, b, InitFailure::NonFinite, iteration, t));
+                return Err(self.fail(dae, b, InitFailure::NonFinite, iteration, (t, None)));
             }
-            let residual_ok = self.residual_within_tolerance(b, y);
+            let rows = self.residual_test(b, y);
+            let residual_ok = rows.within;
             if residual_ok && contracted_below_tolerance(full_steps) {
                 // The contraction of the last two full steps bounds the remaining error.
                 report.iterations += iteration;
@@ -436,7 +481,7 @@ impl Initialiser {
                     report.iterations += iteration;
                     return Ok(());
                 }
-                return Err(self.fail(dae, b, InitFailure::SingularJacobian, iteration, t));
+                return Err(self.fail(dae, b, InitFailure::SingularJacobian, iteration, (t, None)));
             }
             let (rtol, atol) = (self.options.rtol, self.options.atol);
             let step_norm = block
@@ -454,12 +499,17 @@ impl Initialiser {
                 report.iterations += iteration + 1;
                 return Ok(());
             }
+            if rows.at_floor {
+                // Every row at its rounding floor: the step is rounding noise (module docs).
+                report.iterations += iteration;
+                return Ok(());
+            }
             let outcome = self.line_search(dae, b, t, y, u, report);
             let Some(full) = outcome else {
                 // Name the offending equations of the last (non-finite) trial when no trial
                 // point was finite; otherwise report the residual at the last iterate.
                 let non_finite = (!self.finite_trial)
-                    .then(|| self.fail(dae, b, InitFailure::NonFinite, iteration + 1, t));
+                    .then(|| self.fail(dae, b, InitFailure::NonFinite, iteration + 1, (t, None)));
                 let block = &self.blocks[b];
                 for (l, &c) in block.unknowns.iter().enumerate() {
                     y[c] = self.saved[l];
@@ -473,7 +523,7 @@ impl Initialiser {
                     return Ok(());
                 }
                 return Err(non_finite.unwrap_or_else(|| {
-                    self.fail(dae, b, InitFailure::LineSearch, iteration + 1, t)
+                    self.fail(dae, b, InitFailure::LineSearch, iteration + 1, (t, Some(y)))
                 }));
             };
             jacobian_current = true;
@@ -487,7 +537,7 @@ impl Initialiser {
         // last two full steps bounds its error; otherwise the iteration limit is the failure.
         let norm = self.block_norm(b);
         if norm.is_finite()
-            && self.residual_within_tolerance(b, y)
+            && self.residual_test(b, y).within
             && contracted_below_tolerance(full_steps)
         {
             report.iterations += self.options.max_iterations;
@@ -498,7 +548,7 @@ impl Initialiser {
             b,
             InitFailure::MaxIterations,
             self.options.max_iterations,
-            t,
+            (t, Some(y)),
         ))
     }
 
@@ -557,22 +607,38 @@ impl Initialiser {
         unclamped
     }
 
-    /// The residual test of the module docs at the current point (residual and Jacobian
-    /// values current): `|r_i| ≤ Σ_j |∂r_i/∂y_j|·(rtol·|y_j| + atol)` for every row of block `b`.
-    fn residual_within_tolerance(&self, b: usize, y: &[f64]) -> bool {
+    /// The residual tests of the module docs at the current point (residual and Jacobian
+    /// values current) for every row of block `b` ([`RowTest`]).
+    fn residual_test(&self, b: usize, y: &[f64]) -> RowTest {
+        let mut test = RowTest {
+            within: true,
+            at_floor: true,
+        };
+        for l in 0..self.blocks[b].equations.len() {
+            let (residual, allowed, floor) = self.row_scales(b, l, y);
+            test.within &= residual <= allowed;
+            test.at_floor &= residual <= floor;
+        }
+        test
+    }
+
+    /// Row `l` of block `b`: `|r_i|`, what the tolerance allows (`Σ_j |∂r_i/∂y_j|·w_j` with
+    /// the relative tolerance at least [`ROW_ROUNDING`]) and its rounding floor.
+    fn row_scales(&self, b: usize, l: usize, y: &[f64]) -> (f64, f64, f64) {
         let block = &self.blocks[b];
-        let (rtol, atol) = (self.options.rtol, self.options.atol);
-        block.equations.iter().enumerate().all(|(l, &r)| {
-            let terms = &block.row_terms[block.row_start[l]..block.row_start[l + 1]];
-            let scale: f64 = terms
-                .iter()
-                .map(|&k| {
-                    let c = self.structure.pattern[k].1;
-                    self.jac_values[k].abs() * (rtol * y[c].abs() + atol)
-                })
-                .sum();
-            self.residual[r].abs() <= scale
-        })
+        let rtol = self.options.rtol.max(ROW_ROUNDING);
+        let atol = self.options.atol;
+        let (mut allowed, mut size) = (0.0, 0.0);
+        for &k in &block.row_terms[block.row_start[l]..block.row_start[l + 1]] {
+            let (d, v) = (
+                self.jac_values[k].abs(),
+                y[self.structure.pattern[k].1].abs(),
+            );
+            allowed += d * (rtol * v + atol);
+            size += d * v;
+        }
+        let residual = self.residual[block.equations[l]].abs();
+        (residual, allowed, ROW_ROUNDING * size)
     }
 
     fn half_squared(&self, b: usize) -> f64 {

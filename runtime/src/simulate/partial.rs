@@ -135,6 +135,11 @@ pub(super) struct SubBlock {
     factored_for: Option<usize>,
     /// The rows' residuals, then the chord step (one entry per row / unknown).
     pub residual: Vec<f64>,
+    /// `(pattern position, local row, column)` of every entry of the sub-block's rows (all
+    /// columns): the rows' sizes for the rounding-floor test ([`super::reinit`]).
+    pub row_entries: Vec<(usize, usize, usize)>,
+    /// Scratch: one entry per row.
+    pub row_size: Vec<f64>,
 }
 
 impl SubBlock {
@@ -157,8 +162,13 @@ impl SubBlock {
         }
         let mut entries = Vec::new();
         let mut local = Vec::new();
+        let mut row_entries = Vec::new();
         for (k, &(i, j)) in structure.pattern.iter().enumerate() {
-            if local_row[i] != usize::MAX && local_col[j] != usize::MAX {
+            if local_row[i] == usize::MAX {
+                continue;
+            }
+            row_entries.push((k, local_row[i], j));
+            if local_col[j] != usize::MAX {
                 entries.push(k);
                 local.push((local_row[i], local_col[j]));
             }
@@ -167,6 +177,8 @@ impl SubBlock {
             rows_id,
             matrix: BlockMatrix::new(unknowns.len(), &local),
             residual: vec![0.0; unknowns.len()],
+            row_entries,
+            row_size: vec![0.0; rows.len()],
             unknowns,
             entries,
             factored_for: None,

@@ -10,6 +10,13 @@
 //! Convergence: a chord step below `10⁻³ (rtol·|y_j| + atol)` in every unknown, with the
 //! integrator's tolerances — the integrator's own Newton iterations stop three orders of
 //! magnitude earlier, so the re-initialised point is as good as the integration can use.
+//! With tight tolerances that target can lie below what floating point resolves: the drum's
+//! `dN/dt` (~1e-5 mol/s) is fixed by flows and enthalpies (~1e4 J/mol) whose rows round to
+//! 1.8e-12, so its step stays at ~5e-13 against a target of 1e-15 (RelTol 1e-10, AbsTol
+//! 1e-12). When the iteration stops contracting (or reaches its limit), the residual is
+//! evaluated once more at the last iterate and the point is accepted if every row is at its
+//! rounding floor, `|g_i| ≤ ROW_ROUNDING·Σ_j |∂g_i/∂y_j|·|y_j|` (the carried Jacobian's
+//! values; [`crate::init`], "The rounding floor"): no iteration can improve it.
 //!
 //! Only what the move touches: when the DAE can evaluate residual rows on their own, the
 //! chord iteration runs on the subsystem downstream of the changed inputs
@@ -22,6 +29,7 @@
 
 use super::partial::{Downstream, SubBlock};
 use crate::dae::{SemiExplicitDae, Structure};
+use crate::init::ROW_ROUNDING;
 use crate::linsolve::BlockMatrix;
 
 /// Most chord iterations before falling back.
@@ -36,6 +44,10 @@ pub(super) struct AlgebraicChord {
     block_entries: Vec<usize>,
     /// `(pattern position, algebraic row − nx, state column)` of the entries of `∂g/∂x`.
     coupling_entries: Vec<(usize, usize, usize)>,
+    /// `(pattern position, algebraic row − nx, column)` of every entry of the algebraic rows.
+    row_entries: Vec<(usize, usize, usize)>,
+    /// Scratch: one entry per algebraic row (the rows' sizes).
+    row_size: Vec<f64>,
     matrix: BlockMatrix,
     /// Jacobian evaluation count the factorisation belongs to.
     factored_for: Option<usize>,
@@ -60,7 +72,7 @@ enum Plan {
     /// Nothing: the changed inputs reach no algebraic equation.
     Nothing,
     /// The subsystem downstream of the changed inputs.
-    Subsystem(SubBlock),
+    Subsystem(Box<SubBlock>),
 }
 
 /// What one successful chord solve cost.
@@ -76,6 +88,10 @@ impl AlgebraicChord {
         let mut block_entries = Vec::new();
         let mut coupling_entries = Vec::new();
         let mut local = Vec::new();
+        let row_entries = (structure.pattern.iter().enumerate())
+            .filter(|&(_, &(i, _))| i >= nx)
+            .map(|(k, &(i, j))| (k, i - nx, j))
+            .collect();
         for (k, &(i, j)) in structure.pattern.iter().enumerate() {
             if i >= nx && j >= nx {
                 block_entries.push(k);
@@ -88,6 +104,8 @@ impl AlgebraicChord {
             nx,
             block_entries,
             coupling_entries,
+            row_entries,
+            row_size: vec![0.0; nz],
             matrix: BlockMatrix::new(nz, &local),
             factored_for: None,
             jacobian: vec![0.0; structure.pattern.len()],
@@ -179,7 +197,7 @@ impl AlgebraicChord {
                     Plan::Nothing
                 } else if d.worth_it(unknowns.len()) {
                     SubBlock::new(dae, structure, &rows, unknowns)
-                        .map_or(Plan::Everything, Plan::Subsystem)
+                        .map_or(Plan::Everything, |sub| Plan::Subsystem(Box::new(sub)))
                 } else {
                     Plan::Everything
                 }
@@ -207,9 +225,6 @@ impl AlgebraicChord {
         self.trial.copy_from_slice(y);
         let mut last = f64::INFINITY;
         loop {
-            if report.iterations == MAX_ITERATIONS {
-                return None;
-            }
             dae.residual(t, &self.trial, u, &mut self.residual);
             report.residual_evaluations += 1;
             let step = &mut self.residual[nx..];
@@ -222,8 +237,21 @@ impl AlgebraicChord {
                 norm = norm.max(d.abs() / (rtol * v.abs() + atol));
             }
             report.iterations += 1;
-            if !norm.is_finite() || norm > MIN_CONTRACTION * last {
+            if !norm.is_finite() {
                 return None;
+            }
+            if stalled(norm, last, report.iterations) {
+                // The step may be rounding noise: accept the point if every row is at its
+                // rounding floor (module docs), else fall back.
+                dae.residual(t, &self.trial, u, &mut self.residual);
+                report.residual_evaluations += 1;
+                let rows = (&self.row_entries[..], &self.jacobian[..]);
+                let at_floor =
+                    rows_at_floor(rows, &self.trial, &self.residual[nx..], &mut self.row_size);
+                if !at_floor {
+                    return None;
+                }
+                break;
             }
             if norm <= 1.0 {
                 break;
@@ -300,9 +328,6 @@ fn partial_chord(
     };
     let mut last = f64::INFINITY;
     loop {
-        if report.iterations == MAX_ITERATIONS {
-            return None;
-        }
         dae.residual_rows(sub.rows_id, t, trial, u, &mut sub.residual);
         report.residual_evaluations += 1;
         if !sub.solve() {
@@ -315,8 +340,18 @@ fn partial_chord(
             norm = norm.max(d.abs() / (rtol * v.abs() + atol));
         }
         report.iterations += 1;
-        if !norm.is_finite() || norm > MIN_CONTRACTION * last {
+        if !norm.is_finite() {
             return None;
+        }
+        if stalled(norm, last, report.iterations) {
+            // As in the whole-system iteration: accept only at the rounding floor.
+            dae.residual_rows(sub.rows_id, t, trial, u, &mut sub.residual);
+            report.residual_evaluations += 1;
+            let rows = (&sub.row_entries[..], jacobian);
+            if !rows_at_floor(rows, trial, &sub.residual, &mut sub.row_size) {
+                return None;
+            }
+            break;
         }
         if norm <= 1.0 {
             break;
@@ -334,4 +369,120 @@ fn partial_chord(
         y[j] = trial[j];
     }
     Some(report)
+}
+
+/// Whether the chord iteration has stopped converging after a step of weighted norm `norm`
+/// (the previous one `last`): it contracted by less than [`MIN_CONTRACTION`], or it is still
+/// above the tolerance after [`MAX_ITERATIONS`].
+fn stalled(norm: f64, last: f64, iterations: usize) -> bool {
+    norm > MIN_CONTRACTION * last || (norm > 1.0 && iterations == MAX_ITERATIONS)
+}
+
+/// Whether every row is at its rounding floor at `y`: `|r_l| ≤ ROW_ROUNDING·Σ_k |J_k|·|y_j|`
+/// over the row's entries `(pattern position k, local row l, column j)` of `rows`, with the
+/// Jacobian values `rows.1`; `residual` holds the rows' residuals, `size` is scratch of the
+/// same length.
+fn rows_at_floor(
+    rows: (&[(usize, usize, usize)], &[f64]),
+    y: &[f64],
+    residual: &[f64],
+    size: &mut [f64],
+) -> bool {
+    let (entries, jacobian) = rows;
+    size.iter_mut().for_each(|s| *s = 0.0);
+    for &(k, l, j) in entries {
+        size[l] += jacobian[k].abs() * y[j].abs();
+    }
+    residual
+        .iter()
+        .zip(size.iter())
+        .all(|(r, s)| r.abs() <= ROW_ROUNDING * s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{CompiledDae, InitOptions, InitSpec, hoist_for_run, initialise};
+
+    /// `(t, y, u_old, u)` of `tests/data/flash_floor_state.txt` (see there).
+    fn stalled_state() -> (f64, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/flash_floor_state.txt"
+        );
+        let text = std::fs::read_to_string(path).unwrap();
+        let (mut t, mut y, mut u_old, mut u) = (f64::NAN, vec![], vec![], vec![]);
+        for line in text.lines().filter(|l| !l.starts_with('#')) {
+            let (key, bits) = line.split_once(' ').unwrap();
+            let v = f64::from_bits(u64::from_str_radix(bits, 16).unwrap());
+            match key {
+                "t" => t = v,
+                "y" => y.push(v),
+                "u_old" => u_old.push(v),
+                "u" => u.push(v),
+                _ => panic!("unknown key {key}"),
+            }
+        }
+        (t, y, u_old, u)
+    }
+
+    /// The flash SL-MPC run at RelTol 1e-10 / AbsTol 1e-12 (MaxStep 0.001) before a move at
+    /// t = 60.18: the chord iteration's target, 10⁻³ of those tolerances, lies below what the
+    /// drum's `dN/dt` can be resolved to (module docs). Before the rounding-floor test the
+    /// iteration stopped contracting and gave up (and the bounded Newton it fell back to ran
+    /// into its iteration limit: `tests/rounding_floor.rs`). Now it accepts the point, which
+    /// equals the bounded Newton's solution at a reachable tolerance (1e-10 relative, 1e-9
+    /// absolute) within that tolerance — on the whole system and on the part the move reaches.
+    #[test]
+    fn the_chord_iteration_accepts_the_rounding_floor_of_the_flash_rows() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/flash.gpm");
+        let mut lib = gmpc_compiler::Library::new();
+        lib.add(path.to_string(), std::fs::read_to_string(path).unwrap());
+        let p = gmpc_compiler::compile(&lib, Some("FlashSLMPC")).expect("compiles");
+        let hoisted = hoist_for_run(&p.dae, &p.structure, &p.procedure).unwrap();
+        let model = CompiledDae::new(hoisted.as_ref().map_or(&p.dae, |(d, _)| d)).unwrap();
+        let structure = Structure::of(&model).unwrap();
+        let (t, y0, u_old, u) = stalled_state();
+        assert_eq!(y0.len(), structure.n, "the stored state fits the model");
+        let nx = structure.nx;
+        let mut reference = y0.clone();
+        let options = InitOptions {
+            atol: 1e-9,
+            ..InitOptions::default()
+        };
+        let spec = InitSpec::fixed(nx);
+        initialise(&model, t, &mut reference, &u, &spec, None, &options).unwrap();
+        for partial in [false, true] {
+            let mut chord = AlgebraicChord::new(&structure);
+            chord.partial = partial;
+            let mut y = y0.clone();
+            let carried = |out: &mut [f64]| {
+                model.jacobian_values(t, &y0, &u_old, out);
+                Some(0)
+            };
+            let tolerances = (1e-3 * 1e-10, 1e-3 * 1e-12);
+            let report = chord.solve(
+                &model,
+                &structure,
+                t,
+                &mut y,
+                (&u, &u_old),
+                tolerances,
+                carried,
+            );
+            let report = report.unwrap_or_else(|| panic!("partial {partial}: no solution"));
+            assert!(report.iterations <= MAX_ITERATIONS);
+            assert_eq!(&y[..nx], &y0[..nx], "the states are held");
+            for j in nx..y.len() {
+                let allowed = 2.0 * (1e-10 * reference[j].abs() + 1e-9);
+                assert!(
+                    (y[j] - reference[j]).abs() <= allowed,
+                    "partial {partial}: {} = {:e}, reference {:e}",
+                    model.variable_name(j),
+                    y[j],
+                    reference[j]
+                );
+            }
+        }
+    }
 }

@@ -69,11 +69,12 @@ PROCESS Loop
   CONTROLLER TempCtl
     SAMPLE 0.5 ;  PREDICTION 20 ;  CONTROL 4 ;
     MANIPULATED  R1.Tc  LOWER 250.0  UPPER 350.0  RATE 5.0  MOVE_WEIGHT 0.1 ;
-    CONTROLLED   R1.T   TARGET Tsp := 352.0  WEIGHT 1.0 ;
+    CONTROLLED   R1.T   TARGET Tsp := 350.0  WEIGHT 1.0 ;
   END
   SCHEDULE
     SEQUENCE
       ACTIVATE TempCtl
+      MESSAGE \"running\"
       CONTINUE FOR 1E9
     END
 END
@@ -92,13 +93,22 @@ struct Running {
 }
 
 impl Running {
+    /// `gmpc simulate ARGS --out OUT FILE`.
     fn start(args: &[&str], file: &Path, out: &Path) -> Self {
+        let mut all: Vec<&std::ffi::OsStr> = vec!["simulate".as_ref()];
+        all.extend(args.iter().map(std::ffi::OsStr::new));
+        all.extend([
+            std::ffi::OsStr::new("--out"),
+            out.as_os_str(),
+            file.as_os_str(),
+        ]);
+        Self::spawn(&all)
+    }
+
+    /// `gmpc ARGS`.
+    fn spawn(args: &[&std::ffi::OsStr]) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_gmpc"))
-            .arg("simulate")
             .args(args)
-            .arg("--out")
-            .arg(out)
-            .arg(file)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -146,8 +156,9 @@ impl Running {
         assert!(status.success(), "kill -{name} failed");
     }
 
-    /// The exit status and the whole stderr, once the process has ended and its stderr closed.
-    fn finish(mut self) -> (ExitStatus, String) {
+    /// The exit status and the whole stderr (up to a line containing `ended`), once the
+    /// process has ended.
+    fn finish(mut self, ended: &str) -> (ExitStatus, String) {
         let started = Instant::now();
         let status = loop {
             if let Some(s) = self.child.try_wait().unwrap() {
@@ -159,9 +170,9 @@ impl Running {
             }
             std::thread::sleep(POLL);
         };
-        // The summary is the last line: wait for the reader thread to have it.
+        // The summary (or a study's scheme errors) comes last: wait for the reader to have it.
         let started = Instant::now();
-        while !self.stderr().contains(" reached") && started.elapsed() < TIMEOUT {
+        while !self.stderr().contains(ended) && started.elapsed() < TIMEOUT {
             std::thread::sleep(POLL);
         }
         (status, self.stderr())
@@ -247,7 +258,7 @@ fn sigint_stops_an_open_loop_run_and_keeps_its_rows_in_the_csv() {
     let mut run = Running::start(&[], &file, &out);
     run.wait_until("'running'", |r| r.stderr().contains("t = 0: running"));
     run.signal("INT");
-    let (status, stderr) = run.finish();
+    let (status, stderr) = run.finish(" reached");
     assert_eq!(status.code(), Some(130), "{stderr}");
     assert!(stderr.contains("SIGINT: stopping the run"), "{stderr}");
     assert!(
@@ -285,7 +296,7 @@ fn sigterm_stops_a_json_run_and_keeps_its_rows() {
     let mut run = Running::start(&["--format", "json"], &file, &out);
     run.wait_until("'running'", |r| r.stderr().contains("t = 0: running"));
     run.signal("TERM");
-    let (status, stderr) = run.finish();
+    let (status, stderr) = run.finish(" reached");
     assert_eq!(status.code(), Some(143), "{stderr}");
     let (t, n, last) = interrupted_line(&stderr, "SIGTERM", &out);
     assert_eq!(t, last);
@@ -320,7 +331,7 @@ fn sigint_stops_a_streamed_closed_loop_with_its_report_and_rows() {
         temporary_has_rows(dir.path())
     });
     run.signal("INT");
-    let (status, stderr) = run.finish();
+    let (status, stderr) = run.finish(" reached");
     assert_eq!(status.code(), Some(130), "{stderr}");
     // The metrics so far.
     assert!(stderr.contains("controller TempCtl ("), "{stderr}");
@@ -337,4 +348,45 @@ fn sigint_stops_a_streamed_closed_loop_with_its_report_and_rows() {
     // At least one sample's rows were streamed before the signal (the file had bytes).
     assert!(last > 0.5, "stopped at t = {last}");
     assert_eq!(files_in(dir.path()), ["loop.gpm", "out.csv"]);
+}
+
+#[test]
+fn sigint_stops_a_study_which_keeps_the_partial_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = closed_loop(dir.path());
+    let out = dir.path().join("study");
+    let mut run = Running::spawn(&[
+        "study".as_ref(),
+        file.as_os_str(),
+        "--processes".as_ref(),
+        "Loop".as_ref(),
+        "--figure".as_ref(),
+        "temperature=R1.T".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    run.wait_until("'running'", |r| r.stderr().contains("t = 0: running"));
+    run.signal("INT");
+    let (status, stderr) = run.finish("failed: interrupted");
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    let prefix = "error: scheme Loop (PROCESS Loop) failed: interrupted by SIGINT at t = ";
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with(prefix))
+        .unwrap_or_else(|| panic!("{stderr}"));
+    let t: f64 = line[prefix.len()..].parse().unwrap();
+    // The scheme's rows up to the interrupt and the table naming it (a failed scheme has no
+    // figure line).
+    let rows = csv_rows(&out.join("Loop.csv"), &["R1.T"]);
+    assert_eq!(rows.last().unwrap()[0], t);
+    let table = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(
+        table.contains(&format!("FAILED: interrupted by SIGINT at t = {t}")),
+        "{table}"
+    );
+    assert!(
+        !std::fs::read_dir(&out)
+            .unwrap()
+            .any(|e| { e.unwrap().file_name().to_string_lossy().ends_with(".tmp") })
+    );
 }

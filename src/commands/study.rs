@@ -623,7 +623,15 @@ fn run_scheme(
     s.t_end = run.outcome.time;
     s.wall = run.wall.as_secs_f64();
     if let Some(e) = &run.outcome.error {
-        s.error = Some(format!("t = {}: {e}", run.outcome.time));
+        s.error = Some(match (e.interrupted_at(), super::interrupt::received()) {
+            (Some(t), Some(signal)) => {
+                format!(
+                    "interrupted by {} at t = {t}",
+                    super::interrupt::name(signal)
+                )
+            }
+            _ => format!("t = {}: {e}", run.outcome.time),
+        });
     }
     let tr = &run.outcome.trajectory;
     let sources: Result<Vec<Setpoint>, String> = cvs

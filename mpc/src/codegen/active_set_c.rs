@@ -441,15 +441,6 @@ static void eqp_solve(const double *gv, const double *b, double *xo, double *lo)
     }
 }
 
-static void solve_working_set(void)
-{
-    int i;
-    for (i = 0; i < q; ++i) {
-        bvec[i] = bound_of(active[i], sgn[i]);
-    }
-    eqp_solve(g, bvec, x, lam);
-}
-
 /* One step of iterative refinement: the correction solves the working-set problem with
  * (g, b) = (Hx + g - N lambda, b - N'x). */
 static void refine(void)
@@ -586,8 +577,55 @@ static void working_set_multipliers(void)
     }
 }
 
+/* x of the working-set minimiser from w and yv left by working_set_multipliers (the
+ * operations of eqp_solve's x, so bit-identical to it). */
+static void working_set_primal(void)
+{
+    int i, k;
+    if (2 * q <= N) {
+        for (k = 0; k < N; ++k) {
+            x[k] = g[k];
+        }
+        for (k = 0; k < N; ++k) {
+            double uk = x[k] / LF[k * N + k];
+            x[k] = uk;
+            for (i = k + 1; i < N; ++i) {
+                x[i] -= LF[k * N + i] * uk;
+            }
+        }
+        for (k = N - 1; k >= 0; --k) {
+            x[k] = (x[k] - dotn(LF + k * N + k + 1, x + k + 1, N - k - 1)) / LF[k * N + k];
+        }
+        for (k = 0; k < N; ++k) {
+            x[k] = -x[k];
+        }
+        for (i = 0; i < q; ++i) {
+            double vi = yv[i] + w[i];
+            for (k = 0; k < N; ++k) {
+                x[k] += vi * J[i * N + k];
+            }
+        }
+    } else {
+        for (i = q; i < N; ++i) {
+            w[i] = dotn(J + i * N, g, N);
+            yv[i] = -w[i];
+        }
+        for (k = 0; k < N; ++k) {
+            x[k] = 0.0;
+        }
+        for (i = 0; i < N; ++i) {
+            if (yv[i] != 0.0) {
+                for (k = 0; k < N; ++k) {
+                    x[k] += yv[i] * J[i * N + k];
+                }
+            }
+        }
+    }
+}
+
 /* Drops entries whose bound is infinite, then the most negative multiplier until the
- * working-set minimiser is dual feasible: multipliers only between drops, x at the end. */
+ * working-set minimiser is dual feasible: multipliers only between drops, x once at the end
+ * (together the operations of eqp_solve on the working set). */
 static void make_dual_feasible(void)
 {
     int i = 0;
@@ -610,7 +648,7 @@ static void make_dual_feasible(void)
             }
         }
         if (worst < 0) {
-            solve_working_set();
+            working_set_primal();
             return;
         }
         drop_constraint(worst);

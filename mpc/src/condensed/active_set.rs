@@ -435,10 +435,10 @@ impl ActiveSet {
     /// Drops constraints whose bound became infinite, then the most negative multiplier until
     /// the equality-constrained minimiser on the working set is dual feasible. Only the
     /// multipliers are formed while dropping ([`eqp_multipliers`]: J₁'g and two triangular
-    /// solves with R, O(nq)); x once at the end ([`eqp_solve`]: H⁻¹g, O(n²)). The multipliers
-    /// are bit for bit those of `eqp_solve`, so the drops and the final point are the ones of
-    /// solving the whole subproblem after every drop (as this did before, and as the generated C
-    /// does).
+    /// solves with R, O(nq)), x once at the end from the same intermediates ([`eqp_primal`]:
+    /// H⁻¹g, O(n²)) — together the operations of [`eqp_solve`], so the multipliers, the drops
+    /// and the point are bit for bit those of solving the whole subproblem after every drop (as
+    /// this did before, and as the generated C does).
     fn make_dual_feasible(&mut self, qp: &QpData<'_>) {
         let mut i = 0;
         while i < self.q {
@@ -467,7 +467,7 @@ impl ActiveSet {
                 None => break,
             }
         }
-        self.solve_working_set(qp);
+        self.working_set_primal(qp);
     }
 
     /// The GI iteration from a dual feasible (x, λ).
@@ -680,26 +680,11 @@ impl ActiveSet {
         self.q = q - 1;
     }
 
-    /// The minimiser on the working set and its multipliers (see [`eqp_solve`]).
+    /// The minimiser on the working set and its multipliers (the two parts of [`eqp_solve`]).
+    #[cfg(test)]
     fn solve_working_set(&mut self, qp: &QpData<'_>) {
-        for i in 0..self.q {
-            let b = self.bound_of(qp, self.active[i], self.side[i]);
-            self.bvec[i] = b;
-        }
-        let factors = Factors {
-            n: self.n,
-            q: self.q,
-            l: &self.l,
-            j: &self.j,
-            r: &self.r,
-        };
-        let out = EqpOut {
-            x: &mut self.x,
-            lam: &mut self.lambda,
-            w: &mut self.w,
-            y: &mut self.y,
-        };
-        eqp_solve(&factors, qp.g, &self.bvec[..self.q], out);
+        self.working_set_multipliers(qp);
+        self.working_set_primal(qp);
     }
 
     /// The multipliers of the working set's equality-constrained minimiser, without x
@@ -722,6 +707,25 @@ impl ActiveSet {
             y: &mut self.y,
         };
         eqp_multipliers(&factors, qp.g, &self.bvec[..self.q], out);
+    }
+
+    /// x of the working set's equality-constrained minimiser, from the intermediates of the
+    /// last [`Self::working_set_multipliers`] (same working set; see [`eqp_primal`]).
+    fn working_set_primal(&mut self, qp: &QpData<'_>) {
+        let factors = Factors {
+            n: self.n,
+            q: self.q,
+            l: &self.l,
+            j: &self.j,
+            r: &self.r,
+        };
+        let out = EqpOut {
+            x: &mut self.x,
+            lam: &mut self.lambda,
+            w: &mut self.w,
+            y: &mut self.y,
+        };
+        eqp_primal(&factors, qp.g, out);
     }
 
     /// One step of iterative refinement on the working set: with the residuals
@@ -889,11 +893,17 @@ struct EqpOut<'a> {
 /// triangular solves with L (n² flops), J₁'g and J₁v 2nq; for a large working set the
 /// equivalent `x = J₁R⁻ᵀb − J₂J₂'g` (2n²) is cheaper and used instead.
 fn eqp_solve(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
-    let (n, q) = (f.n, f.q);
     let EqpOut { x, lam, w, y } = out;
-    let small = 2 * q <= n;
-    let w_len = if small { q } else { n };
-    for i in 0..w_len {
+    eqp_multipliers(f, g, b, EqpOut { x, lam, w, y });
+    eqp_primal(f, g, EqpOut { x, lam, w, y });
+}
+
+/// The multipliers of [`eqp_solve`]: `w₁ = J₁'g`, `y₁ = R⁻ᵀb` (both kept for
+/// [`eqp_primal`]) and `λ = R⁻¹(y₁ + w₁)`; x is not touched. O(nq + q²).
+fn eqp_multipliers(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
+    let (n, q) = (f.n, f.q);
+    let EqpOut { lam, w, y, .. } = out;
+    for i in 0..q {
         w[i] = dot(&f.j[i * n..(i + 1) * n], g);
     }
     // y₁ = R⁻ᵀb (forward substitution; column i of R holds R[0..i, i]).
@@ -901,7 +911,23 @@ fn eqp_solve(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
         let s = b[i] - dot(&f.r[i * n..i * n + i], &y[..i]);
         y[i] = s / f.r[i * n + i];
     }
-    if small {
+    // R λ = v = y₁ + w₁ (back substitution).
+    for i in (0..q).rev() {
+        let mut s = y[i] + w[i];
+        for k in i + 1..q {
+            s -= f.r[k * n + i] * lam[k];
+        }
+        lam[i] = s / f.r[i * n + i];
+    }
+}
+
+/// x of [`eqp_solve`] from `w₁`, `y₁` left by [`eqp_multipliers`] (same g and factors):
+/// `x = −H⁻¹g + J₁v` with `v = y₁ + w₁` (H⁻¹g by two triangular solves with L, n²; J₁v 2nq),
+/// or, for a large working set (2q > n), the equivalent `x = J₁y₁ − J₂J₂'g` (2n²).
+fn eqp_primal(f: &Factors<'_>, g: &[f64], out: EqpOut<'_>) {
+    let (n, q) = (f.n, f.q);
+    let EqpOut { x, w, y, .. } = out;
+    if 2 * q <= n {
         // x = −H⁻¹g: L u = g (column axpys), then L' x = u (column dots).
         x.copy_from_slice(g);
         for k in 0..n {
@@ -920,10 +946,9 @@ fn eqp_solve(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
         for xi in x.iter_mut() {
             *xi = -*xi;
         }
-        // v = y₁ + w₁ (kept in y), x += J₁v.
+        // x += J₁v.
         for i in 0..q {
-            y[i] += w[i];
-            let vi = y[i];
+            let vi = y[i] + w[i];
             let col = &f.j[i * n..(i + 1) * n];
             for (xk, jv) in x.iter_mut().zip(col) {
                 *xk += vi * jv;
@@ -931,6 +956,7 @@ fn eqp_solve(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
         }
     } else {
         for i in q..n {
+            w[i] = dot(&f.j[i * n..(i + 1) * n], g);
             y[i] = -w[i];
         }
         x.fill(0.0);
@@ -943,42 +969,6 @@ fn eqp_solve(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
                 }
             }
         }
-        for i in 0..q {
-            y[i] += w[i];
-        }
-    }
-    // R λ = v (back substitution).
-    for i in (0..q).rev() {
-        let mut s = y[i];
-        for k in i + 1..q {
-            s -= f.r[k * n + i] * lam[k];
-        }
-        lam[i] = s / f.r[i * n + i];
-    }
-}
-
-/// The multipliers `λ = R⁻¹(R⁻ᵀb + J₁'g)` of [`eqp_solve`] alone, with the same operations in
-/// the same order (bit-identical `λ`); `x` is not touched. O(nq + q²) where `eqp_solve` also
-/// pays H⁻¹g (n²).
-fn eqp_multipliers(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
-    let (n, q) = (f.n, f.q);
-    let EqpOut { lam, w, y, .. } = out;
-    for i in 0..q {
-        w[i] = dot(&f.j[i * n..(i + 1) * n], g);
-    }
-    for i in 0..q {
-        let s = b[i] - dot(&f.r[i * n..i * n + i], &y[..i]);
-        y[i] = s / f.r[i * n + i];
-    }
-    for i in 0..q {
-        y[i] += w[i];
-    }
-    for i in (0..q).rev() {
-        let mut s = y[i];
-        for k in i + 1..q {
-            s -= f.r[k * n + i] * lam[k];
-        }
-        lam[i] = s / f.r[i * n + i];
     }
 }
 
@@ -1083,14 +1073,16 @@ fn rotate_columns(m: &mut [f64], n: usize, i: usize, k: usize, c: f64, s: f64) {
 #[cfg(test)]
 mod tests {
     use super::{
-        ActiveSet, ActiveSetSettings, EqpOut, Factors, QpData, eqp_multipliers, eqp_solve, gaxpy,
+        ActiveSet, ActiveSetSettings, EqpOut, Factors, QpData, dot, eqp_multipliers, eqp_primal,
+        gaxpy,
     };
 
-    /// The multipliers formed alone while dropping are bit for bit those of the full
-    /// equality-constrained solve, for working sets of every size (both branches of
-    /// `eqp_solve`: 2q ≤ n and 2q > n), bounds and general rows mixed.
+    /// The equality-constrained solve split into multipliers (formed alone while dropping) and
+    /// x (once at the end) gives bit for bit the point and multipliers of the one-piece solve
+    /// it replaced (`eqp_reference`, the earlier `eqp_solve`), for working sets of every size
+    /// (both branches: 2q ≤ n and 2q > n), bounds and general rows mixed.
     #[test]
-    fn multipliers_alone_are_bit_identical_to_the_full_solve() {
+    fn split_solve_is_bit_identical_to_the_one_piece_solve() {
         let (n, m) = (9, 7);
         let mut seed = 17;
         // H = M'M + I (column-major), A dense.
@@ -1147,23 +1139,90 @@ mod tests {
                 w: &mut w,
                 y: &mut y,
             };
-            eqp_solve(&factors, &g, &b, out);
+            eqp_reference(&factors, &g, &b, out);
             let (mut x2, mut lam) = (vec![0.0; n], vec![0.0; n]);
+            let (mut w2, mut y2) = (vec![0.0; n], vec![0.0; n]);
             let out = EqpOut {
                 x: &mut x2,
                 lam: &mut lam,
-                w: &mut w,
-                y: &mut y,
+                w: &mut w2,
+                y: &mut y2,
             };
             eqp_multipliers(&factors, &g, &b, out);
             for i in 0..=q {
-                assert_eq!(
-                    lam[i].to_bits(),
-                    lam_full[i].to_bits(),
-                    "q = {}, λ{i}",
-                    q + 1
-                );
+                let (a, b) = (lam[i].to_bits(), lam_full[i].to_bits());
+                assert_eq!(a, b, "q = {}, λ{i}", q + 1);
             }
+            let out = EqpOut {
+                x: &mut x2,
+                lam: &mut lam,
+                w: &mut w2,
+                y: &mut y2,
+            };
+            eqp_primal(&factors, &g, out);
+            for k in 0..n {
+                assert_eq!(x2[k].to_bits(), x[k].to_bits(), "q = {}, x{k}", q + 1);
+            }
+        }
+    }
+
+    /// The equality-constrained solve in one piece, as it was before the split.
+    fn eqp_reference(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
+        let (n, q) = (f.n, f.q);
+        let EqpOut { x, lam, w, y } = out;
+        let small = 2 * q <= n;
+        let w_len = if small { q } else { n };
+        for i in 0..w_len {
+            w[i] = dot(&f.j[i * n..(i + 1) * n], g);
+        }
+        for i in 0..q {
+            let s = b[i] - dot(&f.r[i * n..i * n + i], &y[..i]);
+            y[i] = s / f.r[i * n + i];
+        }
+        if small {
+            x.copy_from_slice(g);
+            for k in 0..n {
+                let uk = x[k] / f.l[k * n + k];
+                x[k] = uk;
+                for i in k + 1..n {
+                    x[i] -= f.l[k * n + i] * uk;
+                }
+            }
+            for k in (0..n).rev() {
+                let s = x[k] - dot(&f.l[k * n + k + 1..(k + 1) * n], &x[k + 1..]);
+                x[k] = s / f.l[k * n + k];
+            }
+            for xi in x.iter_mut() {
+                *xi = -*xi;
+            }
+            for i in 0..q {
+                y[i] += w[i];
+                for k in 0..n {
+                    x[k] += y[i] * f.j[i * n + k];
+                }
+            }
+        } else {
+            for i in q..n {
+                y[i] = -w[i];
+            }
+            x.fill(0.0);
+            for i in 0..n {
+                if y[i] != 0.0 {
+                    for k in 0..n {
+                        x[k] += y[i] * f.j[i * n + k];
+                    }
+                }
+            }
+            for i in 0..q {
+                y[i] += w[i];
+            }
+        }
+        for i in (0..q).rev() {
+            let mut s = y[i];
+            for k in i + 1..q {
+                s -= f.r[k * n + i] * lam[k];
+            }
+            lam[i] = s / f.r[i * n + i];
         }
     }
 

@@ -229,6 +229,7 @@ fn main() {
         anderson_memory: env("CDAL_AA", 0.0) as usize,
         anderson_safeguard: env("CDAL_SG", 1.0),
         stall_window: env("CDAL_STALL", defaults.stall_window as f64) as usize,
+        stall_penalty: env("CDAL_SP", defaults.stall_penalty),
         ..defaults
     };
     let mut s = Cdal::new(&seq[0].0, set);

@@ -630,3 +630,47 @@ fn stall_guard_turns_a_cycling_cstr_qp_into_a_converging_one() {
     let e = rel_err(&active_set(&p).du, &r.du);
     assert!(e <= 1e-6, "active set vs clarabel {e:.2e}");
 }
+
+/// Sample 42 of `examples/cstr_mpc.gpm` PROCESS CSTR_LMPC (`gmpc simulate … --dump-qp 42`,
+/// the active-set loop): the fixed model linearised at 350 K (unstable, eigenvalues 1.14 and
+/// 0.98 per sample) just after the 40 K set-point step; the optimal moves sit on their bounds.
+/// The automatic ρ (0.197, one value for the fixed model) is ≈ 100× too small for it: after the
+/// switch to symmetric sweeps the dynamics residual still falls by less than half per
+/// 1 000 iterations.
+const CSTR_LMPC_SAMPLE_42: &str = r#"{"Ad":[[0.8999836545204201,-0.0017859496984870772],[10.463670602422571,1.2190271335747023]],"Bd":[[0.0],[0.10460251046025104]],"Cd":[[0.0,1.0]],"Wdu":[[0.01]],"Wy":[[1.0]],"control_horizon":null,"dr":[39.994471309787116],"du_max":[5.0],"du_min":[-5.0],"e":[-1.3877787807814457e-16,2.4735211554493866e-14],"horizon":20,"soft":null,"u_max":[50.0],"u_min":[-50.0],"u_prev":[1.981836191869661],"x0":[-0.27956271538446886,2.127293831112013],"y_max":[null],"y_min":[null]}"#;
+
+#[test]
+fn stall_guard_raises_the_penalty_on_a_cstr_linear_mpc_qp() {
+    let p = gmpc_mpc::file::parse_problem(CSTR_LMPC_SAMPLE_42).unwrap();
+    p.validate().unwrap();
+    let r = clarabel(&p);
+    assert_eq!(r.status, SolveStatus::Solved);
+    // The guard's first stage only (symmetric sweeps, ρ fixed): the iteration limit.
+    let fixed_rho = Settings {
+        stall_penalty: 1.0,
+        ..Settings::default()
+    };
+    let c = Cdal::new(&p, fixed_rho).solve(&p).clone();
+    assert_eq!(c.status, SolveStatus::MaxIterations, "{:?}", c.info);
+    assert!(c.info.primal_residual > 1e-3, "{:?}", c.info);
+    // The defaults: ρ × 100 at the second stalled window, and the solve converges to
+    // clarabel's moves within the tolerance.
+    let mut solver = Cdal::new(&p, Settings::default());
+    let d = solver.solve(&p).clone();
+    assert_eq!(d.status, SolveStatus::Solved, "{:?}", d.info);
+    assert!(
+        d.info.iterations > 2 * gmpc_mpc::cdal::STALL_WINDOW,
+        "{:?}",
+        d.info
+    );
+    let e = rel_err(&d.du, &r.du);
+    assert!(e <= 1e-4, "defaults vs clarabel {e:.2e}");
+    assert!((d.objective - r.objective).abs() <= 1e-6 * (1.0 + r.objective.abs()));
+    // Tight tolerances: clarabel's and the active set's solution to 1e-6.
+    let t = cdal(&p);
+    assert_eq!(t.status, SolveStatus::Solved, "{:?}", t.info);
+    let e = rel_err(&t.du, &r.du);
+    assert!(e <= 1e-6, "tight vs clarabel {e:.2e}");
+    let e = rel_err(&active_set(&p).du, &r.du);
+    assert!(e <= 1e-6, "active set vs clarabel {e:.2e}");
+}

@@ -509,6 +509,43 @@ fn infeasible_qp_is_reported_identically() {
     assert_eq!(text.lines().count(), 2);
 }
 
+/// Sample 42 of `examples/cstr_mpc.gpm` PROCESS CSTR_LMPC (as in `tests/cdal.rs`): the model
+/// linearised once at 350 K (unstable) just after the set-point step.
+const CSTR_LMPC_SAMPLE_42: &str = r#"{"Ad":[[0.8999836545204201,-0.0017859496984870772],[10.463670602422571,1.2190271335747023]],"Bd":[[0.0],[0.10460251046025104]],"Cd":[[0.0,1.0]],"Wdu":[[0.01]],"Wy":[[1.0]],"control_horizon":null,"dr":[39.994471309787116],"du_max":[5.0],"du_min":[-5.0],"e":[-1.3877787807814457e-16,2.4735211554493866e-14],"horizon":20,"soft":null,"u_max":[50.0],"u_min":[-50.0],"u_prev":[1.981836191869661],"x0":[-0.27956271538446886,2.127293831112013],"y_max":[null],"y_min":[null]}"#;
+
+/// The stall guard's second stage (`Settings::stall_penalty`) in C, on the CSTR's linear MPC:
+/// a window of 5 outer iterations, so that the penalty is raised in many solves (× 3 each time,
+/// so that it stays usable), with the Nesterov step and with Anderson acceleration (whose
+/// memory the raise clears).
+#[test]
+fn stall_guard_penalty_raise_matches() {
+    let p = gmpc_mpc::file::parse_problem(CSTR_LMPC_SAMPLE_42).unwrap();
+    for (name, settings) in [
+        ("cstr_raise", Settings::default()),
+        ("cstr_raise_aa", Settings::anderson()),
+    ] {
+        let mut spec = ControllerSpec::new(name, p.clone(), settings);
+        spec.settings = Settings {
+            stall_window: 5,
+            stall_penalty: 3.0,
+            ..settings
+        };
+        // The raise happens in Rust: another iteration than with the second stage off.
+        let sol = Cdal::new(&p, spec.settings).solve(&p).clone();
+        let off = Settings {
+            stall_penalty: 1.0,
+            ..spec.settings
+        };
+        let plain = Cdal::new(&p, off).solve(&p).clone();
+        assert_ne!(
+            (sol.info.iterations, sol.info.inner_iterations),
+            (plain.info.iterations, plain.info.inner_iterations),
+            "{name}"
+        );
+        check_moves_solving(&spec, STEPS * 3 / 4);
+    }
+}
+
 /// The stall guard (`Settings::stall_window`) in C: a window of 5 outer iterations, so that
 /// most solves switch to symmetric sweeps, with the Nesterov step, the adaptive coupling and
 /// Anderson acceleration (whose memory the switch clears).

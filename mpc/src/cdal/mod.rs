@@ -95,6 +95,20 @@
 //! warm-start offset, the QPs at the iteration limit drop 77 → 11 (BENCHMARKS.md, "CDAL on the
 //! CSTR ignition step").
 //!
+//! **Second stage of the guard** (`Settings::stall_penalty`, default 100): at every further
+//! `stall_window` iterations without halving once the sweeps are symmetric, ρ × 100 if the
+//! dynamics residual is above 10× the KKT residual (then the multiplier step restarts). Why:
+//! the automatic ρ is one number per model, but on `examples/cstr_mpc.gpm`'s linear MPC (one
+//! unstable model, eigenvalue 1.14, the plant up to 100 K away from it) the QPs whose moves and
+//! u bound are active over most of the horizon want ≈ 100× that ρ (QP 30 cold: pres 0.31 after
+//! 20 000 iterations at ρ = 0.2, solved in 10 000 at ρ = 100) while the small ones solve at the
+//! automatic ρ and not at 100. It only acts on a solve already 2 000 iterations without
+//! progress, so the AFTI-16, mass–spring and §2.3 CSTR loops are unchanged to the sweep
+//! (`cdal_scan`); the example's replayed QPs at the iteration limit drop 143 → 83 (linear MPC)
+//! and 13 → 10 (SL-MPC). Raising and lowering by residual balancing was measured and not
+//! kept (factor 30: AFTI-16 T = 50 then leaves 6 of 100 unsolved; BENCHMARKS.md, "CDAL on the
+//! CSTR's linear MPC").
+//!
 //! **Dynamics-consistent moves** (`dynamics_moves`, off by default): after the sweeps, one
 //! pass over the inputs moving v_{k,j} together with the states it drives (the impulse
 //! response Ã^m b̃_j, precomputed per load: N·nv·ns numbers, no factorisation), so no dynamics
@@ -152,6 +166,15 @@ use crate::problem::soft::RELAXED_TOLERANCE;
 use crate::{MpcProblem, MpcSolver, Solution, SolveStatus};
 use stage::StageData;
 pub use stage::StageProblem;
+
+/// The stall guard's state within one solve (`Cdal::stall_guard`).
+struct StallGuard {
+    /// Symmetric sweeps from now on.
+    symmetric: bool,
+    /// The combined residual at the last halving, and its iteration.
+    mark_c: f64,
+    mark_at: usize,
+}
 
 /// How the iterations of one solve ended.
 struct Outcome {
@@ -224,6 +247,11 @@ pub struct Settings {
     /// sweep followed by its mirror, `sweep::sweep_forward`; two sweeps per outer iteration);
     /// 0 = never (default STALL_WINDOW).
     pub stall_window: usize,
+    /// Stall guard, second stage: at every further `stall_window` outer iterations without
+    /// halving `pres + dres` once the sweeps are symmetric, ρ × this factor if the dynamics
+    /// residual exceeds 10× the KKT residual (ρ at most 1e8; the multiplier step restarts);
+    /// ≤ 1 = never (default STALL_PENALTY).
+    pub stall_penalty: f64,
 }
 
 /// The default stall window (`Settings::stall_window`): long enough that the AFTI-16 T = 10/20
@@ -232,6 +260,13 @@ pub struct Settings {
 /// would give 2 769 / 4 927, but then `tests/codegen_closed_loop.rs`'s CSTR linear-MPC loop,
 /// where most CDAL solves end at the iteration limit, differs from the Rust loop by 9e-7).
 pub const STALL_WINDOW: usize = 1000;
+
+/// The default penalty factor of the stall guard's second stage (`Settings::stall_penalty`):
+/// raises ρ only in solves that have already run 2 × `STALL_WINDOW` outer iterations without
+/// converging, so the AFTI-16, mass–spring and §2.3 CSTR loops are unchanged to the sweep, and
+/// cuts the QPs of `examples/cstr_mpc.gpm` at the iteration limit (BENCHMARKS.md, "CDAL on the
+/// CSTR's linear MPC").
+pub const STALL_PENALTY: f64 = 100.0;
 
 /// The default multiple of the penalty scale (`Settings::auto_rho`).
 pub const AUTO_RHO: f64 = 5.0;
@@ -286,6 +321,7 @@ impl Default for Settings {
             anderson_memory: 0,
             anderson_safeguard: 1.5,
             stall_window: STALL_WINDOW,
+            stall_penalty: STALL_PENALTY,
         }
     }
 }
@@ -426,7 +462,7 @@ impl Cdal {
     }
 
     /// The penalty ρ the last solve started from (the fixed `rho`, or the automatic one of the
-    /// loaded data; penalty adaptation may have changed it during the solve).
+    /// loaded data; penalty adaptation or the stall guard may have changed it during the solve).
     pub fn penalty(&self) -> f64 {
         self.settings.penalty(self.data.penalty_scale)
     }
@@ -523,8 +559,11 @@ impl Cdal {
         let mut iterations = 0;
         let mut use_best = true;
         let accelerate = set.anderson_memory > 0;
-        let mut symmetric = false;
-        let (mut mark_c, mut mark_at) = (f64::INFINITY, 0usize);
+        let mut guard = StallGuard {
+            symmetric: false,
+            mark_c: f64::INFINITY,
+            mark_at: 0,
+        };
         self.anderson.reset();
         for ell in 1..=set.max_iter {
             iterations = ell;
@@ -535,7 +574,7 @@ impl Cdal {
                 self.lam_prev.copy_from_slice(&self.lam_hat);
                 Self::pack(&self.data, &self.s, &self.v, &self.lam_hat, &mut self.aa_x);
             }
-            sweeps += self.inner_sweeps(rho, pres, symmetric);
+            sweeps += self.inner_sweeps(rho, pres, guard.symmetric);
             if ell % 50 == 0 {
                 // Limit the drift of the incremental residuals.
                 sweep::residuals(&self.data, &self.s, &self.v, &mut self.r);
@@ -554,13 +593,7 @@ impl Cdal {
                 best_c = c;
                 self.v_best.copy_from_slice(&self.v);
             }
-            if c < 0.5 * mark_c {
-                mark_c = c;
-                mark_at = ell;
-            } else if !symmetric && set.stall_window > 0 && ell - mark_at > set.stall_window {
-                // The cyclic sweep is not converging (it can cycle, as multi-block ADMM can):
-                // switch to the symmetric sweep, whose multiplier iteration converges.
-                symmetric = true;
+            if self.stall_guard(&mut guard, ell, c, pres, &mut rho) {
                 t = 1.0;
                 c_prev = f64::INFINITY;
                 self.anderson.reset();
@@ -667,6 +700,48 @@ impl Cdal {
         *rho *= factor;
         self.anderson.reset();
         true
+    }
+
+    /// The stall guard after outer iteration `ell` with combined residual `c`: the first
+    /// window of `stall_window` iterations without halving `c` switches to symmetric sweeps,
+    /// every later one may raise ρ; true if either happened (the multiplier step restarts).
+    fn stall_guard(
+        &mut self,
+        g: &mut StallGuard,
+        ell: usize,
+        c: f64,
+        pres: f64,
+        rho: &mut f64,
+    ) -> bool {
+        let window = self.settings.stall_window;
+        if c < 0.5 * g.mark_c {
+            g.mark_c = c;
+            g.mark_at = ell;
+            return false;
+        }
+        if window == 0 || ell - g.mark_at <= window {
+            return false;
+        }
+        g.mark_at = ell;
+        if g.symmetric {
+            self.settings.stall_penalty > 1.0 && self.raise_penalty(pres, rho)
+        } else {
+            // The cyclic sweep is not converging (it can cycle, as multi-block ADMM can):
+            // switch to the symmetric sweep, whose multiplier iteration converges.
+            g.symmetric = true;
+            true
+        }
+    }
+
+    /// The stall guard's penalty step: ρ × `stall_penalty` (at most 1e8) when the dynamics
+    /// residual exceeds 10× the KKT residual; true if ρ changed.
+    fn raise_penalty(&mut self, pres: f64, rho: &mut f64) -> bool {
+        let kkt = sweep::kkt_residual(&self.data, &self.s, &self.v, &self.lam);
+        let old = *rho;
+        if pres > 10.0 * kkt {
+            *rho = (*rho * self.settings.stall_penalty).min(1e8);
+        }
+        *rho != old
     }
 
     /// The Anderson step on the outer map: from x (packed before the sweeps) and T(x) = the

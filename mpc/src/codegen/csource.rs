@@ -278,28 +278,56 @@ fn inner_loop(spec: &ControllerSpec) -> &'static str {
 }
 
 /// The stall guard of `iterate` (`cdal::Cdal::iterate`): after STALL_WINDOW outer iterations
-/// without halving `pres + dres`, symmetric sweeps for the rest of the solve.
+/// without halving `pres + dres`, symmetric sweeps for the rest of the solve; at every further
+/// window, with `@RAISE@` filled, ρ × STALL_PENALTY if the dynamics residual dominates.
 const STALL_GUARD: &str = r"        if (c < 0.5 * mark_c) {
             mark_c = c;
             mark_at = ell;
-        } else if (!symmetric && ell - mark_at > STALL_WINDOW) {
-            symmetric = 1;
-@RESTART@        }
+        } else if (ell - mark_at > STALL_WINDOW) {
+            if (!symmetric) {
+                symmetric = 1;
+@RESTART@            }@RAISE@
+            mark_at = ell;
+        }
+";
+
+/// The second stage of the stall guard (`cdal::Cdal::raise_penalty`).
+const RAISE_PENALTY_FN: &str = r"static const double STALL_PENALTY = @STALL_PENALTY@;
+
+/* The stall guard's penalty step: rho x STALL_PENALTY (at most 1e8) when the dynamics
+   residual exceeds 10x the KKT residual; 1 if rho changed. */
+static int raise_penalty(double pres, double *rho)
+{
+    double kkt = kkt_residual();
+    double old = *rho;
+    if (pres > 10.0 * kkt) {
+        *rho = dmin(*rho * STALL_PENALTY, 1e8);
+    }
+    return *rho != old;
+}
+
 ";
 
 /// Fills the stall guard's placeholders of `algorithm`: the mirror sweep, the guard's state and
-/// its test, which restarts the multiplier step it finds (`aa`: Anderson, else Nesterov); all
-/// empty when the guard is off.
-fn stall_guard(algorithm: &str, guard: bool, aa: bool) -> String {
-    let test = if !guard {
-        String::new()
-    } else if aa {
-        STALL_GUARD.replace("@RESTART@", "            aa_clear();\n")
+/// its test, which restarts the multiplier step it finds (`aa`: Anderson, else Nesterov), and
+/// with `raise` = Some(factor) its penalty step; all empty when the guard is off.
+fn stall_guard(algorithm: &str, guard: bool, raise: Option<f64>, aa: bool) -> String {
+    let restart = if aa {
+        "                aa_clear();\n"
     } else {
-        STALL_GUARD.replace(
-            "@RESTART@",
-            "            t = 1.0;\n            c_prev = HUGE_VAL;\n",
-        )
+        "                t = 1.0;\n                c_prev = HUGE_VAL;\n"
+    };
+    let test = if guard {
+        let raise_test = if raise.is_some() {
+            format!(" else if (raise_penalty(pres, &rho)) {{\n{restart}            }}")
+        } else {
+            String::new()
+        };
+        STALL_GUARD
+            .replace("@RESTART@", restart)
+            .replace("@RAISE@", &raise_test)
+    } else {
+        String::new()
     };
     let vars = if guard {
         ", mark_at = 0;\n    double mark_c = HUGE_VAL;\n    int symmetric = 0"
@@ -308,6 +336,12 @@ fn stall_guard(algorithm: &str, guard: bool, aa: bool) -> String {
     };
     algorithm
         .replace("@FORWARD_FN@", if guard { FORWARD_FN } else { "" })
+        .replace(
+            "@RAISE_FN@",
+            &raise.map_or(String::new(), |f| {
+                RAISE_PENALTY_FN.replace("@STALL_PENALTY@", &double(f))
+            }),
+        )
         .replace("@GUARD_VARS@", vars)
         .replace("@STALL_GUARD@", &test)
 }
@@ -1091,7 +1125,7 @@ static void initialise(void)
     residuals();
 }
 
-@MULTIPLIER_FN@/* The outer loop; sets *use_best. */
+@RAISE_FN@@MULTIPLIER_FN@/* The outer loop; sets *use_best. */
 static int iterate(int *use_best)
 {
     double rho = RHO@NESTEROV_VARS@, best_c = HUGE_VAL;
@@ -1275,7 +1309,8 @@ pub(super) fn source(spec: &ControllerSpec, d: &StageData) -> String {
     );
     c.push_str(&data_section(spec, d));
     let aa = s.anderson_memory > 0;
-    let algorithm = stall_guard(ALGORITHM, s.stall_window > 0, aa)
+    let raise = (s.stall_window > 0 && s.stall_penalty > 1.0).then_some(s.stall_penalty);
+    let algorithm = stall_guard(ALGORITHM, s.stall_window > 0, raise, aa)
         .replace("@name@", n)
         .replace(
             "@INFEASIBLE_FN@",

@@ -530,6 +530,15 @@ fn a_typo_in_a_name_suggests_the_declared_one() {
 }
 
 #[test]
+fn a_one_letter_typo_gets_no_arbitrary_suggestion() {
+    // `W` is one edit from `A`, `h`, `hw` and `kw`: no guess is better than a wrong one.
+    let src = edit(&model("weir_tank.gpm"), "      Fout = 0 ;", "      W = 0 ;");
+    let d = only_error(&src, "E101", 21, 7);
+    assert_eq!(text(&d, "message"), "undefined name `W`");
+    assert_eq!(d["hint"], Value::Null, "{d:#}");
+}
+
+#[test]
 fn a_unit_mismatch_names_both_sides() {
     let src = edit(&model("mpc_tank.gpm"), "Fout = k * h ;", "Fout = A * h ;");
     let d = only_error(&src, "E131", 16, 5);

@@ -188,20 +188,27 @@ pub fn error(code: Code, span: Span, message: impl Into<String>) -> Diagnostic {
 }
 
 /// The candidate closest to `name` by edit distance (case-insensitive), if close enough: at most
-/// one edit for short names, a third of the length for longer ones.
+/// one edit for short names, a third of the length for longer ones. A one-letter name is one
+/// edit from every other short name, so an edit is only suggested when a single candidate is
+/// that close (`N` with only a model `M`; not `W` among `A`, `h` and `kw`).
 pub fn did_you_mean<'c>(
     name: &str,
     candidates: impl IntoIterator<Item = &'c str>,
 ) -> Option<String> {
     let limit = (name.chars().count() / 3).max(1);
     let lower = name.to_lowercase();
-    candidates
+    let close: Vec<(usize, &str)> = candidates
         .into_iter()
         .filter(|c| *c != name)
         .map(|c| (edit_distance(&lower, &c.to_lowercase()), c))
         .filter(|(d, _)| *d <= limit)
-        .min_by_key(|(d, c)| (*d, c.len()))
-        .map(|(_, c)| c.to_string())
+        .collect();
+    let &(best, choice) = close.iter().min_by_key(|(d, c)| (*d, c.len()))?;
+    let ties = close.iter().filter(|(d, _)| *d == best).count();
+    if name.chars().count() == 1 && best > 0 && ties > 1 {
+        return None;
+    }
+    Some(choice.to_string())
 }
 
 /// Levenshtein distance in characters.
@@ -240,5 +247,13 @@ mod tests {
         );
         assert_eq!(did_you_mean("Tx", names), Some("T".into()));
         assert_eq!(did_you_mean("Pressure", names), None);
+    }
+
+    #[test]
+    fn a_one_letter_name_gets_an_edit_suggested_only_when_it_is_unambiguous() {
+        assert_eq!(did_you_mean("W", ["A", "k", "hw", "Fout"]), None);
+        assert_eq!(did_you_mean("N", ["M"]), Some("M".into()));
+        assert_eq!(did_you_mean("h", ["A", "H", "k"]), Some("H".into()));
+        assert_eq!(did_you_mean("hh", ["h", "A"]), Some("h".into()));
     }
 }

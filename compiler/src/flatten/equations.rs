@@ -196,9 +196,14 @@ impl<'a> Flattener<'a> {
         }
         let mut then_eqs = Vec::new();
         let mut else_eqs = Vec::new();
+        let before = self.diags.len();
         self.lower_equations(ctx, then_body, &mut then_eqs);
         if let Some(e) = else_body {
             self.lower_equations(ctx, e, &mut else_eqs);
+        }
+        // An equation that failed to lower is already reported; the branches cannot be counted.
+        if self.diags[before..].iter().any(Diagnostic::is_error) {
+            return;
         }
         if then_eqs.len() != else_eqs.len() {
             self.push(

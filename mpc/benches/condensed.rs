@@ -10,7 +10,9 @@
 //!   (`/work/shared/bench/README.md`, `mpc-qp-sequence/1`): solves the exported condensed QPs in
 //!   order with our active-set solver, timing each solve in-process, so that DAQP and qpOASES
 //!   are measured on identical QPs in the same run. `--no-dual-residual` skips the final
-//!   residual certificate (`ActiveSetSettings::compute_dual_residual`).
+//!   residual certificate (`ActiveSetSettings::compute_dual_residual`). DAQP's reported time
+//!   leaves out its per-QP update (`daqp_update_ldp`); `benches/daqp_split/` times update and
+//!   solve of the same sequences in C, as two more `--ext-qp` tools of the same run.
 //! - `<binary> slmpc` — the SL-MPC case (a new model every sample): per-sample median / p95 of
 //!   the full `MpcSolver::solve`, and of its parts (`CondensedQp::update` with the matrices
 //!   rebuilt, `ActiveSet::solve` with a refactorisation), on a flash-drum sequence (two real

@@ -69,8 +69,9 @@
 //! mass–spring loops converge with the defaults, at up to 1.4× the sweeps of a hand-tuned ρ
 //! (BENCHMARKS.md, "CDAL automatic penalty"). Not covered: the ignition step of
 //! `examples/cstr_mpc.gpm`'s SL-MPC (t = 1.0–1.6 min), where CDAL still hits its iteration
-//! limit on 11 of 180 QPs and reports 2 infeasible with the stall guard and the warm-start
-//! offset (77 and 2 before; the loop rejoins the active set's to 1e-3 K from t = 2.7): there the
+//! limit on 8 of 180 QPs and reports 2 infeasible with the stall guard (both stages) and the
+//! warm-start offset (77 and 2 before; the loop rejoins the active set's to 1e-3 K from t = 2.7),
+//! and its linear MPC, 81 of 180 at the limit (see the stall guard below): there the
 //! linearisation grows ×2 per sample, the optimal multipliers of the early stages are ≈ 2^N
 //! times those of the last, and the multiplier iteration cannot build them up in 20 000 steps
 //! (two of those QPs are reported infeasible by clarabel as well). It is a continuous function

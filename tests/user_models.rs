@@ -29,26 +29,42 @@ fn simulate(name: &str) -> (Table, String, tempfile::TempDir) {
     (parse_table(&text), err, dir)
 }
 
-/// The results table; the header is split at commas outside parentheses, since the element
-/// names of 2-D arrays (`G.n(1,2)`) are written unquoted.
+/// The results table, read as any CSV reader would (RFC 4180: a field in double quotes may
+/// hold commas, `""` is one quote): the writers quote the names of 2-D array elements
+/// (`"G.n(1,2)"`). Every row must have as many fields as the header.
 fn parse_table(text: &str) -> Table {
     let mut lines = text.lines();
-    let mut names = vec![String::new()];
-    let mut depth = 0;
-    for c in lines.next().unwrap().chars() {
-        match c {
-            ',' if depth == 0 => names.push(String::new()),
-            _ => {
-                depth += i32::from(c == '(') - i32::from(c == ')');
-                names.last_mut().unwrap().push(c);
-            }
-        }
-    }
+    let names = csv_fields(lines.next().unwrap());
     let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .map(|l| csv_fields(l).iter().map(|v| v.parse().unwrap()).collect())
         .collect();
     assert!(rows.iter().all(|r| r.len() == names.len()), "{names:?}");
     Table { names, rows }
+}
+
+/// The fields of one CSV line (RFC 4180); panics on a malformed quote.
+fn csv_fields(line: &str) -> Vec<String> {
+    let mut fields = vec![String::new()];
+    let mut quoted = false;
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        let field = fields.last_mut().unwrap();
+        match c {
+            '"' if quoted && chars.peek() == Some(&'"') => {
+                chars.next();
+                field.push('"');
+            }
+            '"' if quoted => {
+                quoted = false;
+                assert!(matches!(chars.peek(), None | Some(',')), "{line}");
+            }
+            '"' if field.is_empty() => quoted = true,
+            ',' if !quoted => fields.push(String::new()),
+            c => field.push(c),
+        }
+    }
+    assert!(!quoted, "unclosed quote: {line}");
+    fields
 }
 
 /// `src` with the first `from` replaced by `to` (which must occur).
@@ -397,6 +413,9 @@ fn decay_grid_2d_sigma_product_and_step_loops_follow_the_exponentials() {
         let want = p0 * (-0.1 * t * sum_ij).exp();
         assert!((p - want).abs() <= 1e-7 * want, "P at {t}: {p} vs {want}");
     }
+    for (i, j) in cells() {
+        assert_column(&table, &format!("G.n({i},{j})"), 1e-8, |t| n(i, j, t));
+    }
     assert_column(&table, "G.Row(2)", 1e-8, |t| -n(1.0, 2.0, t));
     assert_column(&table, "G.Row(3)", 1e-8, |t| n(1.0, 3.0, t));
     assert_column(&table, "G.Odd", 1e-7, |t| {
@@ -716,4 +735,78 @@ fn a_for_loop_in_a_specification_section_says_how_to_give_array_values() {
         "  ASSIGN R.Cin := 1.0 ;\n  PRESET R.C := 0 ;",
     );
     assert_eq!(check(&src), Vec::<Value>::new());
+}
+
+/// `gmpc` with `args` in `dir`: (success, exit code, stderr).
+fn gmpc(dir: &Path, args: &[&str]) -> (bool, Option<i32>, String) {
+    let out = Command::cargo_bin("gmpc")
+        .unwrap()
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out.status.success(), out.status.code(), err)
+}
+
+#[test]
+fn two_d_element_names_are_quoted_in_the_csv_and_read_back_by_plot_and_vars() {
+    let (_, _, dir) = simulate("decay_grid.gpm");
+    let text = std::fs::read_to_string(dir.path().join("out.csv")).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(
+        header.starts_with(r#"time,"G.n(1,1)","G.n(1,2)","#),
+        "{header}"
+    );
+    assert!(header.ends_with(",G.Total,G.Odd,G.P,G.Row(1),G.Row(2),G.Row(3),G.Row(4)"));
+    // `gmpc plot` finds a quoted column, named as it is in the model, in a --vars list.
+    let (ok, _, err) = gmpc(
+        dir.path(),
+        &[
+            "plot",
+            "out.csv",
+            "--vars",
+            "G.n(3,4), G.Total",
+            "--out",
+            "f.svg",
+        ],
+    );
+    assert!(ok, "{err}");
+    let svg = std::fs::read_to_string(dir.path().join("f.svg")).unwrap();
+    assert!(svg.contains("G.n(3,4)") && svg.contains("G.Total"));
+    // --vars keeps `G.n(3,4)` whole, in the order given.
+    let (ok, err, _, dir) = run(
+        &model("decay_grid.gpm"),
+        None,
+        &["--vars", "G.n(3,4),G.Total", "--vars", "G.n(1,2)"],
+    );
+    assert!(ok, "{err}");
+    let table = parse_table(&std::fs::read_to_string(dir.path().join("out.csv")).unwrap());
+    assert_eq!(table.names, ["time", "G.n(3,4)", "G.Total", "G.n(1,2)"]);
+    assert_column(&table, "G.n(3,4)", 1e-8, |t| 7.0 * (-1.2 * t).exp());
+}
+
+#[test]
+fn an_unknown_vars_name_is_refused_before_the_run() {
+    let src = model("decay_grid.gpm");
+    for (vars, says) in [
+        ("G.n(3,5)", "the variables are: G.n(1,1), G.n(1,2)"),
+        ("G.n", "`G.n` is an array: name its elements, e.g. G.n(1,1)"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("m.gpm"), &src).unwrap();
+        let (ok, code, err) = gmpc(
+            dir.path(),
+            &["simulate", "m.gpm", "--out", "out.csv", "--vars", vars],
+        );
+        assert!(!ok && code == Some(1), "{vars}: {err}");
+        assert!(
+            err.contains(&format!("no variable called {vars};")),
+            "{err}"
+        );
+        assert!(err.contains(says), "{err}");
+        // Refused before the run: no run summary, no results file.
+        assert!(!err.contains("t = 5 reached"), "{err}");
+        assert!(!dir.path().join("out.csv").exists());
+    }
 }

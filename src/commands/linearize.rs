@@ -41,11 +41,13 @@ pub const LINEARIZE_FAILED: Code = gmpc_runtime::linearise::WRITE_FAILED;
 pub struct LinearizeArgs {
     /// The `.gpm` file.
     pub file: PathBuf,
-    /// Inputs U: ASSIGNed variables (full dotted names, comma-separated), the columns of B and D.
-    #[arg(long, value_delimiter = ',', required = true)]
+    /// Inputs U: ASSIGNed variables (full dotted names, comma-separated, `G.n(1,2)` one name),
+    /// the columns of B and D.
+    #[arg(long, required = true)]
     pub inputs: Vec<String>,
-    /// Outputs Y: any variables (full dotted names, comma-separated), the rows of C and D.
-    #[arg(long, value_delimiter = ',', required = true)]
+    /// Outputs Y: any variables (full dotted names, comma-separated, `G.n(1,2)` one name), the
+    /// rows of C and D.
+    #[arg(long, required = true)]
     pub outputs: Vec<String>,
     /// The PROCESS (default: the last one in the file).
     #[arg(long)]
@@ -114,11 +116,7 @@ pub fn run(args: &LinearizeArgs) -> ExitCode {
 
 /// Full dotted names → variable ids; unknown names are `E302` with a did-you-mean hint.
 fn resolve_names(dae: &DaeSystem, names: &[String], role: &str) -> Result<Vec<VarId>, Diagnostic> {
-    let names: Vec<&str> = names
-        .iter()
-        .map(|s| s.trim())
-        .filter(|s| !s.is_empty())
-        .collect();
+    let names = super::split_names(names);
     if names.is_empty() {
         return Err(Diagnostic::error(
             codes::UNKNOWN_SLOT,

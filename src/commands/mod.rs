@@ -35,6 +35,34 @@ pub enum Command {
     Study(study::StudyArgs),
 }
 
+/// The names of a name-list option (`--vars a,b --vars c`): each value split at the commas
+/// outside parentheses, so that the element of a 2-D array (`G.n(1,2)`) stays one name;
+/// trimmed, empty names dropped. (clap's `value_delimiter` would split `G.n(1,2)` in two.)
+pub fn split_names(values: &[String]) -> Vec<&str> {
+    let mut names = Vec::new();
+    for value in values {
+        let mut depth = 0usize;
+        let mut start = 0;
+        for (i, c) in value.char_indices() {
+            match c {
+                '(' => depth += 1,
+                ')' => depth = depth.saturating_sub(1),
+                ',' if depth == 0 => {
+                    names.push(&value[start..i]);
+                    start = i + 1;
+                }
+                _ => {}
+            }
+        }
+        names.push(&value[start..]);
+    }
+    names
+        .into_iter()
+        .map(str::trim)
+        .filter(|n| !n.is_empty())
+        .collect()
+}
+
 /// Runs one subcommand and maps its outcome to the process exit code.
 pub fn run(command: Command) -> ExitCode {
     match command {
@@ -46,5 +74,27 @@ pub fn run(command: Command) -> ExitCode {
         Command::Simulate(args) => simulate::run(&args),
         Command::Plot(args) => plot::run(&args),
         Command::Study(args) => study::run(&args),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::split_names;
+
+    fn split(values: &[&str]) -> Vec<String> {
+        let owned: Vec<String> = values.iter().map(|v| v.to_string()).collect();
+        split_names(&owned).into_iter().map(String::from).collect()
+    }
+
+    #[test]
+    fn name_lists_split_only_at_commas_outside_parentheses() {
+        assert_eq!(
+            split(&["G.n(3,4), G.Total,,G.Row(1)", "T(1,2).h"]),
+            ["G.n(3,4)", "G.Total", "G.Row(1)", "T(1,2).h"]
+        );
+        assert_eq!(split(&["a,b"]), ["a", "b"]);
+        // An unbalanced `)` does not swallow the commas after it.
+        assert_eq!(split(&["a),b"]), ["a)", "b"]);
+        assert!(split(&[" , "]).is_empty());
     }
 }

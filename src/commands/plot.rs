@@ -17,8 +17,9 @@ pub struct PlotArgs {
     /// Results files (CSV from `gmpc simulate`, `time` first)
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
-    /// Variables to plot (full dotted names, comma-separated), one panel each
-    #[arg(long, value_delimiter = ',', required = true)]
+    /// Variables to plot (full dotted names, comma-separated, `G.n(1,2)` one name), one panel
+    /// each
+    #[arg(long, required = true)]
     pub vars: Vec<String>,
     /// Units for the y-axis labels, in the order of --vars (comma-separated; `-` for none)
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
@@ -44,7 +45,11 @@ pub fn run(args: &PlotArgs) -> ExitCode {
         .iter()
         .map(|f| (file_label(f), f.clone()))
         .collect();
-    match overlay(&files, &args.vars, &args.units, &args.out) {
+    let vars: Vec<String> = super::split_names(&args.vars)
+        .into_iter()
+        .map(String::from)
+        .collect();
+    match overlay(&files, &vars, &args.units, &args.out) {
         Ok(()) => ExitCode::SUCCESS,
         Err((code, msg)) => {
             eprintln!("error: {msg}");
@@ -110,12 +115,11 @@ fn read(label: &str, file: &Path, vars: &[String]) -> Result<Series, (u8, String
     let text = std::fs::read_to_string(file)
         .map_err(|e| (2, format!("cannot read {}: {e}", file.display())))?;
     let mut lines = text.lines();
-    let header: Vec<&str> = lines
+    let header = lines
         .next()
-        .ok_or((1, format!("{}: empty file", file.display())))?
-        .split(',')
-        .collect();
-    if header.first() != Some(&"time") {
+        .ok_or((1, format!("{}: empty file", file.display())))?;
+    let header = csv_fields(header).map_err(|e| (1, format!("{}: header: {e}", file.display())))?;
+    if header.first().map(String::as_str) != Some("time") {
         return Err((
             1,
             format!("{}: the first column is not `time`", file.display()),
@@ -154,6 +158,49 @@ fn read(label: &str, file: &Path, vars: &[String]) -> Result<Series, (u8, String
         time,
         columns,
     })
+}
+
+/// The fields of one CSV line (RFC 4180: a field in double quotes may hold commas, and a
+/// doubled quote stands for one), as the results writers quote the names of 2-D array
+/// elements (`"G.n(1,2)"`).
+fn csv_fields(line: &str) -> Result<Vec<String>, String> {
+    let mut fields = Vec::new();
+    let mut chars = line.chars().peekable();
+    loop {
+        let mut field = String::new();
+        if chars.peek() == Some(&'"') {
+            chars.next();
+            loop {
+                match chars.next() {
+                    Some('"') if chars.peek() == Some(&'"') => {
+                        chars.next();
+                        field.push('"');
+                    }
+                    Some('"') => break,
+                    Some(c) => field.push(c),
+                    None => return Err(format!("unclosed quote in field {}", fields.len() + 1)),
+                }
+            }
+            if !matches!(chars.peek(), None | Some(',')) {
+                return Err(format!(
+                    "text after the quotes of field {}",
+                    fields.len() + 1
+                ));
+            }
+        } else {
+            while let Some(&c) = chars.peek() {
+                if c == ',' {
+                    break;
+                }
+                field.push(c);
+                chars.next();
+            }
+        }
+        fields.push(field);
+        if chars.next().is_none() {
+            return Ok(fields);
+        }
+    }
 }
 
 /// (min, max) of the finite values, widened when flat so the axis has a span.
@@ -232,4 +279,22 @@ fn draw<DB: DrawingBackend>(
     }
     root.present().map_err(err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::csv_fields;
+
+    #[test]
+    fn csv_header_fields_follow_rfc_4180_quoting() {
+        let fields = csv_fields(r#"time,"G.n(1,2)",x,"say ""hi""",,"""#).unwrap();
+        assert_eq!(fields, ["time", "G.n(1,2)", "x", r#"say "hi""#, "", ""]);
+        assert_eq!(csv_fields("time").unwrap(), ["time"]);
+        assert!(csv_fields(r#"time,"a,b"#).unwrap_err().contains("unclosed"));
+        assert!(
+            csv_fields(r#"time,"a"b"#)
+                .unwrap_err()
+                .contains("after the quotes")
+        );
+    }
 }

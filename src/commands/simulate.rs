@@ -58,8 +58,9 @@ pub struct SimulateArgs {
     /// Results format.
     #[arg(long, value_enum, default_value_t = ResultFormat::Csv)]
     pub format: ResultFormat,
-    /// Only these variables (full dotted names, comma-separated), in this order.
-    #[arg(long, value_delimiter = ',')]
+    /// Only these variables (full dotted names, comma-separated, `G.n(1,2)` one name; the
+    /// option may be repeated), in this order.
+    #[arg(long)]
     pub vars: Option<Vec<String>>,
     /// Closed loop: write control metrics (IAE, ISE, overshoot, settling time per set-point
     /// window; solver statistics) to this JSON file.
@@ -295,6 +296,10 @@ pub fn execute(
         }
     };
     timing.controllers = stage.elapsed();
+    if let Err(message) = check_vars(&model, bank.as_ref(), args.vars.as_deref()) {
+        eprintln!("error: {message}");
+        return Err(ExitCode::from(1));
+    }
     let started = Instant::now();
     let planned = gmpc_runtime::planned_end(&compiled.procedure, settings);
     let bar = progress_bar(planned);
@@ -483,17 +488,52 @@ fn partial_results_note(
 /// derivatives, or `vars`.
 fn wanted<'n>(names: &'n [String], vars: Option<&'n [String]>) -> Vec<&'n str> {
     match vars {
-        Some(v) => v
-            .iter()
-            .map(|s| s.trim())
-            .filter(|s| !s.is_empty())
-            .collect(),
+        Some(v) => super::split_names(v),
         None => names
             .iter()
             .map(String::as_str)
             .filter(|n| !n.starts_with('$'))
             .collect(),
     }
+}
+
+/// `--vars` checked before the run (it would otherwise fail only when the results are
+/// written): every name must be a column of the results, a variable or input of `model` or a
+/// column of the controllers of `bank`.
+fn check_vars(
+    model: &CompiledDae<'_>,
+    bank: Option<&crate::control::bank::ControllerBank>,
+    vars: Option<&[String]>,
+) -> Result<(), String> {
+    use gmpc_runtime::SemiExplicitDae;
+    let Some(vars) = vars else { return Ok(()) };
+    let mut names: Vec<String> = (0..model.n_differential() + model.n_algebraic())
+        .map(|i| model.variable_name(i))
+        .collect();
+    names.extend((0..model.n_inputs()).map(|i| model.input_name(i)));
+    if let Some(b) = bank {
+        names.extend(crate::control::report::controller_column_names(
+            &b.controllers,
+        ));
+    }
+    let wanted = wanted(&names, Some(vars));
+    let Some(missing) = wanted.iter().find(|w| !names.iter().any(|n| n == *w)) else {
+        return Ok(());
+    };
+    let element = format!("{missing}(");
+    let hint = match names.iter().find(|n| n.starts_with(&element)) {
+        Some(first) => format!("`{missing}` is an array: name its elements, e.g. {first}"),
+        None => format!(
+            "the variables are: {}",
+            names
+                .iter()
+                .filter(|n| !n.starts_with('$'))
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    };
+    Err(format!("--vars: no variable called {missing}; {hint}"))
 }
 
 /// [`select`]'s columns as indices into `names`; `None` when a wanted name is not there.

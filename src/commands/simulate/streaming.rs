@@ -298,13 +298,16 @@ END
     }
 
     #[test]
-    fn an_unknown_column_streams_nothing_and_is_reported_at_the_end() {
+    fn an_unknown_column_is_refused_before_the_run_and_nothing_is_written() {
         let dir = tempfile::tempdir().unwrap();
         let file = process(dir.path(), "R1.Tf := 352.0");
         let out = dir.path().join("out.csv");
-        let (outcome, streamed, failed) = simulate(&args(&file, &out, Some("R1.T,R1.nope")));
-        assert!(outcome.error.is_none());
-        assert!(!streamed && failed);
+        let a = args(&file, &out, Some("R1.T,R1.nope"));
+        let (lib, compiled) =
+            crate::commands::compile::compile_file(&a.file, a.process.as_deref()).unwrap();
+        let settings = gmpc_runtime::RunSettings::from_procedure(&compiled.procedure).unwrap();
+        let refused = execute(&lib, &compiled, &settings, &a, Some(&out), &|| {});
+        assert!(refused.is_err());
         assert_eq!(files_in(dir.path()), ["loop.gpm"]);
     }
 }

@@ -49,6 +49,19 @@ fn display_range(span: Span, text: &str) -> Range<usize> {
     }
 }
 
+/// The labels of `d` (primary first) with the order ariadne should draw them in: grouped by
+/// file, the primary's file first, and by position within a file. Ariadne starts a new source
+/// section whenever a label lies above the one drawn before it, and heads every section of the
+/// primary's file with the primary's line:col, so a secondary label above the primary, drawn
+/// after it, got a section headed with the primary's position over its own line.
+fn label_order(d: &Diagnostic) -> Vec<(usize, (Span, &str))> {
+    let labels = std::iter::once(&d.primary).chain(&d.secondary);
+    let mut labels: Vec<(Span, &str)> = labels.map(|l| (l.span, l.message.as_str())).collect();
+    let first_file = d.primary.span.file;
+    labels.sort_by_key(|(span, _)| (span.file != first_file, span.file, span.start, span.end));
+    labels.into_iter().enumerate().collect()
+}
+
 /// Writes `diagnostics` for people. `color` enables ANSI colours.
 pub fn human(
     map: &SourceMap,
@@ -76,20 +89,16 @@ pub fn human(
                     .with_color(color),
             )
             .with_code(d.code)
-            .with_message(&d.message)
-            .with_label(
-                Label::new(primary)
-                    .with_message(&d.primary.message)
-                    .with_order(0),
-            );
-        for (i, s) in d.secondary.iter().enumerate() {
-            let f = map.get(s.span.file);
-            let range = display_range(s.span, &f.text);
-            report = report.with_label(
-                Label::new((f.name.clone(), range))
-                    .with_message(&s.message)
-                    .with_order(i32::try_from(i + 1).unwrap_or(i32::MAX)),
-            );
+            .with_message(&d.message);
+        for (order, (span, message)) in label_order(d) {
+            let f = map.get(span.file);
+            let mut label = Label::new((f.name.clone(), display_range(span, &f.text)))
+                .with_order(i32::try_from(order).unwrap_or(i32::MAX));
+            // An empty message would be drawn as an arrow pointing at nothing.
+            if !message.is_empty() {
+                label = label.with_message(message);
+            }
+            report = report.with_label(label);
         }
         if let Some(hint) = &d.hint {
             report = report.with_help(hint);
@@ -186,5 +195,69 @@ pub fn emit(map: &SourceMap, diagnostics: &[Diagnostic], format: Format) -> io::
             serde_json::to_writer_pretty(&mut out, &json(map, diagnostics))?;
             writeln!(out)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::human;
+    use gmpc_lang::{Code, Diagnostic, SourceMap, Span};
+
+    const SRC: &str =
+        "MODEL M\n  PORT In AS INLET P\n  X\n  Y\nEND\nPROCESS Run\n  T(1).In -> S.Out ;\nEND\n";
+
+    /// The human rendering of `d` on `SRC` (file `m.gpm`), without colours.
+    fn render(d: impl FnOnce(gmpc_lang::FileId) -> Diagnostic) -> String {
+        let mut map = SourceMap::new();
+        let file = map.add("m.gpm", SRC);
+        let mut out = Vec::new();
+        human(&map, &[d(file)], false, &mut out).unwrap();
+        String::from_utf8(out).unwrap()
+    }
+
+    fn at(file: gmpc_lang::FileId, text: &str) -> Span {
+        let start = SRC.find(text).unwrap();
+        Span::new(file, start, start + text.len())
+    }
+
+    #[test]
+    fn a_secondary_label_above_the_primary_shares_its_section_without_a_wrong_header() {
+        let out = render(|f| {
+            Diagnostic::error(Code("E117"), at(f, "T(1).In"), "against its direction")
+                .with_label("from an OUTLET to an INLET")
+                .with_secondary(at(f, "In AS"), "port declared here")
+        });
+        // One section, headed with the primary's position (line 7, column 3); the port's line
+        // 2 is drawn above it (before: a second section headed `m.gpm:7:3` over line 2).
+        assert_eq!(out.matches("m.gpm:").count(), 1, "{out}");
+        assert!(out.contains("╭─[ m.gpm:7:3 ]"), "{out}");
+        assert!(!out.contains("├─["), "{out}");
+        let (port, conn) = (out.find("port declared here"), out.find("from an OUTLET"));
+        assert!(port.unwrap() < conn.unwrap(), "{out}");
+    }
+
+    #[test]
+    fn labels_in_order_of_position_keep_one_section() {
+        let out = render(|f| {
+            Diagnostic::error(Code("E117"), at(f, "In AS"), "m")
+                .with_label("first")
+                .with_secondary(at(f, "T(1).In"), "second")
+        });
+        assert!(
+            out.contains("╭─[ m.gpm:2:8 ]") && !out.contains("├─["),
+            "{out}"
+        );
+    }
+
+    #[test]
+    fn an_empty_label_draws_no_bare_arrow() {
+        let out = render(|f| Diagnostic::error(Code("E401"), at(f, "Run"), "init failed"));
+        assert!(
+            out.contains("╭─[ m.gpm:6:9 ]") && out.contains("PROCESS Run"),
+            "{out}"
+        );
+        // An arrow ends in `╰──` followed by its message; with none there is no arrow.
+        assert!(!out.contains('╰'), "{out}");
+        assert!(!out.contains('┬'), "{out}");
     }
 }

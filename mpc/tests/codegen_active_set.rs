@@ -163,9 +163,23 @@ fn cstr_spec_named(name: &str) -> ControllerSpec {
     spec
 }
 
+/// A soft-bounded CSTR sample whose optimum pins every move (`tests/condensed_ill_posed.rs`),
+/// in the open-loop basis (the C has no other; its conditioning bound is 1.8e14).
+fn pinned_runaway_case() -> Case {
+    let text = r#"{"Ad":[[0.6991657792900312,-0.004963533089375808],[42.01552734518176,1.729191022881968]],"Bd":[[0.0],[0.20920502092050208]],"Cd":[[0.0,1.0]],"Wdu":[[0.1]],"Wy":[[1.0]],"control_horizon":8,"dr":[-5.0434506805037245],"du_max":[1.0],"du_min":[-1.0],"e":[-0.010149420451877798,-0.11970505197243997],"horizon":40,"soft":{"l1":[1000.0],"quadratic":[1.0]},"u_max":[59.262733397521345],"u_min":[-40.737266602478655],"u_prev":[0.0],"x0":[0.0,0.0],"y_max":[39.956549319496276],"y_min":[null]}"#;
+    Case {
+        spec: named("pinned", gmpc_mpc::file::parse_problem(text).unwrap()),
+        settings: Settings {
+            stabilise_above: f64::INFINITY,
+            ..Settings::default()
+        },
+    }
+}
+
 fn all_cases() -> Vec<Case> {
     vec![
         case(named("afti16", afti16(10))),
+        pinned_runaway_case(),
         case(cstr_spec()),
         case(integrator_spec()),
         case(soft_afti_spec()),
@@ -624,6 +638,35 @@ fn infeasible_sample_is_reported_and_recovered() {
         assert_eq!(r.status, 0);
         assert!(move_error(&r.moves, &rust[1].moves) <= TOL);
     }
+}
+
+/// The pinned-runaway sample: Solved in C as in Rust (it was Infeasible in both: the last
+/// rate bound's null-space part, 3e-7 of J'n, fell under the relative dependence test), every
+/// free move at +1, the same moves to 1e-8.
+#[test]
+fn a_soft_sample_with_every_move_pinned_is_solved_like_rust() {
+    if executable().is_none() {
+        return;
+    }
+    let c = find_case("pinned");
+    let p = &c.spec.problem;
+    let rec = Record {
+        x: p.x0.clone(),
+        u_prev: p.u_prev.clone(),
+        r: p.dr.clone(),
+    };
+    let mut solver = CondensedSolver::new(p, c.settings).unwrap();
+    let rust = rust_reply(&c.spec, &mut solver, &rec);
+    assert_eq!(rust.status, 0);
+    let replies = run_c("pinned", &record_line(&rec), 1);
+    assert_eq!(replies.len(), 1);
+    assert_eq!(replies[0].status, 0);
+    assert!(move_error(&replies[0].moves, &rust.moves) <= TOL);
+    assert!(
+        replies[0].moves[..8]
+            .iter()
+            .all(|m| (m - 1.0).abs() <= 1e-9)
+    );
 }
 
 /// A budget of one working-set change on a sample that needs several: MaxIterations, moves

@@ -143,24 +143,32 @@ fn solved_like_clarabel(solver: &mut CondensedSolver, p: &MpcProblem, what: &str
     ours.du
 }
 
-/// Inputs (cumulative and moves) and the simulated outputs within their bounds (to 1e-6).
-fn assert_feasible(p: &MpcProblem, du: &[f64], what: &str) {
-    let (nu, ny) = (p.nu(), p.ny());
+/// Moves and cumulative inputs within their bounds (to `tol`).
+fn assert_inputs_feasible(p: &MpcProblem, du: &[f64], tol: f64, what: &str) {
+    let nu = p.nu();
     let mut u = p.u_prev.clone();
     for t in 0..p.horizon {
         for c in 0..nu {
             let d = du[t * nu + c];
             u[c] += d;
             assert!(
-                d >= p.du_min[c] - 1e-9 && d <= p.du_max[c] + 1e-9,
-                "{what}: move {t}"
+                d >= p.du_min[c] - tol && d <= p.du_max[c] + tol,
+                "{what}: move {t} = {d:e} in [{}, {}]",
+                p.du_min[c],
+                p.du_max[c]
             );
             assert!(
-                u[c] >= p.u_min[c] - 1e-9 && u[c] <= p.u_max[c] + 1e-9,
+                u[c] >= p.u_min[c] - tol && u[c] <= p.u_max[c] + tol,
                 "{what}: input {t}"
             );
         }
     }
+}
+
+/// Inputs (cumulative and moves) and the simulated outputs within their bounds (to 1e-6).
+fn assert_feasible(p: &MpcProblem, du: &[f64], what: &str) {
+    assert_inputs_feasible(p, du, 1e-9, what);
+    let ny = p.ny();
     let y = condensed_common::simulate_outputs(p, du);
     for (i, v) in y.iter().enumerate() {
         let r = i % ny;
@@ -360,14 +368,31 @@ fn extended_like_clarabel(p: &MpcProblem, what: &str) -> Option<(bool, SolveStat
     let ours = solver.solve(p).clone();
     let reference = clarabel(p);
     if reference.status == SolveStatus::Infeasible {
-        assert!(
-            matches!(
-                ours.status,
-                SolveStatus::Infeasible | SolveStatus::NumericalError
-            ),
-            "{what}: {:?}",
-            ours.status
-        );
+        // clarabel gives up on some of these (costs of 1e17 and more), though holding the
+        // inputs (ΔU = 0) is feasible when no output bound is hard. Ours may then either fail
+        // or solve: a claimed solution must keep the input bounds and cost no more than that
+        // feasible point (blocked seed 4: 1.4e17 against 5.6e18).
+        if matches!(ours.status, SolveStatus::Solved | SolveStatus::Relaxed) {
+            assert!(solver.stabilised(), "{what}: not stabilised");
+            // To the solver's accuracy tolerance: ΔU = K X̂ + v cancels v of 1e8 and more
+            // (soft seed 4: a move 2.6e-9 above its bound).
+            assert_inputs_feasible(p, &ours.du, 1e-6, what);
+            let hold = p.objective(&vec![0.0; ours.du.len()]);
+            assert!(
+                ours.objective <= hold,
+                "{what}: {:e} > {hold:e}",
+                ours.objective
+            );
+        } else {
+            assert!(
+                matches!(
+                    ours.status,
+                    SolveStatus::Infeasible | SolveStatus::NumericalError
+                ),
+                "{what}: {:?}",
+                ours.status
+            );
+        }
         return None;
     }
     assert!(

@@ -13,6 +13,7 @@ use super::active_set::FixedQp;
 use super::emit::{double, doubles, ints};
 use super::status;
 use crate::condensed::Settings;
+use crate::condensed::active_set::RESOLVABLE;
 use crate::problem::soft::RELAXED_TOLERANCE;
 use std::fmt::Write;
 
@@ -126,6 +127,7 @@ fn data_section(spec: &ControllerSpec, settings: &Settings, f: &FixedQp) -> Stri
     for (k, v) in [
         ("PRIMAL_TOL", a.primal_tolerance),
         ("DEP_TOL", a.dependence_tolerance),
+        ("RESOLVABLE", RESOLVABLE),
         ("ACCURACY_TOL", a.accuracy_tolerance),
         ("RELAXED_TOL", RELAXED_TOLERANCE),
     ] {
@@ -657,6 +659,16 @@ static void make_dual_feasible(void)
 }
 
 /* The dual iteration from a dual feasible (x, lambda). */
+/* Whether the null-space part of a violated normal that the relative test calls dependent is
+   above the rounding of J'n, |d2| > RESOLVABLE * N * eps * |n_p| * |J|_F (ActiveSet::resolvable:
+   pinned moves of an unstable model shrink it in the H^-1 metric without dependence). */
+static int resolvable(int p, double d2)
+{
+    double norm_p = p < N ? 1.0 : ROW_NORM[p - N];
+    double noise = RESOLVABLE * N * DBL_EPSILON * norm_p * sqrt(dotn(J, J, N * N));
+    return d2 > 0.0 && sqrt(d2) > noise;
+}
+
 static int iterate(void)
 {
     int refinements = 0, i;
@@ -713,7 +725,11 @@ static int iterate(void)
                     }
                 }
             }
-            t2 = d2 <= DEP_TOL * dn ? HUGE_VAL : dmax(-slack(p, sigma) / d2, 0.0);
+            /* Dependent: only the dual step; without a blocking constraint only when d2 is
+               down to rounding (resolvable). */
+            t2 = d2 <= DEP_TOL * dn && (blocking >= 0 || !resolvable(p, d2))
+                ? HUGE_VAL
+                : dmax(-slack(p, sigma) / d2, 0.0);
             t = dmin(t1, t2);
             if (!is_finite(t)) {
                 return ST_INFEASIBLE;

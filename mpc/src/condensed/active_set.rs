@@ -46,6 +46,11 @@
 
 mod range_space;
 
+/// Safety factor of [`ActiveSet::resolvable`] over the rounding of `J'n` (the accumulated
+/// Givens rotations make J's own error grow with the iterations, which the first-order bound
+/// `n · ε · ‖n_p‖ · ‖J‖_F` does not count).
+pub(crate) const RESOLVABLE: f64 = 1e3;
+
 use range_space::RangeSpace;
 
 /// Settings of the dense active-set solver (defaults in [`Default`]).
@@ -544,7 +549,11 @@ impl ActiveSet {
                         }
                     }
                 }
-                let dependent = d2 <= self.settings.dependence_tolerance * dn;
+                // Dependent: no primal step, only the dual step that drops `blocking`. Without
+                // a blocking constraint, a normal that is dependent only by the relative test
+                // (not down to rounding) still gets its primal step — see `resolvable`.
+                let dependent = d2 <= self.settings.dependence_tolerance * dn
+                    && (blocking.is_some() || !self.resolvable(qp, p, d2));
                 let t2 = if dependent {
                     f64::INFINITY
                 } else {
@@ -577,6 +586,32 @@ impl ActiveSet {
                 self.drop_constraint(b);
             }
         }
+    }
+
+    /// Whether the null-space part `d₂ = J₂'n_p` of a violated constraint that the relative test
+    /// (`‖d₂‖² ≤ dependence_tolerance · ‖d‖²`) calls dependent is still above the rounding of
+    /// its computation, `‖d₂‖ > RESOLVABLE · n · ε · ‖n_p‖ · ‖J‖_F` (each entry of `J'n_p` is a
+    /// dot product of a column of J with n_p; `‖J‖_F² = trace H⁻¹`).
+    ///
+    /// Why: the relative test measures d₂ in the H⁻¹ metric, which shrinks it by the curvature
+    /// along the null-space direction as well as by dependence. When the working set pins the
+    /// moves of an open-loop unstable model (rate bounds active, move blocking), the one
+    /// direction left in the null space drives the predicted runaway: its curvature is
+    /// ρ^{2T} and ‖d₂‖²/‖d‖² of 1e-13 to 1e-14 is the geometry, not rounding (the CSTR at
+    /// SAMPLE 0.1, `tests/condensed_ill_posed.rs`). Treated as dependent with no constraint to
+    /// drop, such a constraint was a certificate of infeasibility — on soft-bounded QPs, which
+    /// are feasible by construction. Only called when no blocking constraint exists (the dual
+    /// step is taken otherwise, as before), so it costs O(n²) on that path alone.
+    fn resolvable(&mut self, qp: &QpData<'_>, p: usize, d2: f64) -> bool {
+        let n = self.n;
+        let norm_p = if p < n {
+            1.0
+        } else {
+            self.row_norm_of(qp, p - n)
+        };
+        let j_frob = dot(&self.j, &self.j).sqrt();
+        let noise = RESOLVABLE * n as f64 * f64::EPSILON * norm_p * j_frob;
+        d2 > 0.0 && d2.sqrt() > noise
     }
 
     /// The bound value b of constraint c on side s, in the form n'z ≥ b (n = s·a).

@@ -1,0 +1,84 @@
+//! The condensed active set on QPs whose working set pins the moves of an open-loop unstable
+//! model: a soft-bounded QP of the CSTR (`examples/cstr.gpm` at SAMPLE 0.1 min, Euler, horizon
+//! 40, control horizon 8; the linearisation at T ≈ 360 K grows by 1.455 per sample), whose
+//! optimum has every free move at its rate bound and the predicted runaway of the 32 blocked
+//! stages in the cost (2.5e11). The last rate bound to enter is independent of the active ones,
+//! but its null-space part in the H⁻¹ metric is 3e-7 of the whole (the one free direction
+//! drives the runaway), below the relative dependence test; with no constraint to drop, the
+//! solver used to report the QP infeasible — a soft-bounded QP, feasible by construction
+//! (clarabel: optimal). It must be solved, in either basis, to clarabel's moves and cost.
+
+mod reference;
+
+use gmpc_mpc::condensed::{CondensedSolver, Settings};
+use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
+use reference::{clarabel, rel_err};
+
+/// Sample 114 of that loop (`gmpc simulate --dump-qp 114`): T 39.96 K below its soft upper
+/// bound, |ΔTc| ≤ 1 K per sample.
+const CSTR_PINNED_RUNAWAY: &str = r#"{"Ad":[[0.6991657792900312,-0.004963533089375808],[42.01552734518176,1.729191022881968]],"Bd":[[0.0],[0.20920502092050208]],"Cd":[[0.0,1.0]],"Wdu":[[0.1]],"Wy":[[1.0]],"control_horizon":8,"dr":[-5.0434506805037245],"du_max":[1.0],"du_min":[-1.0],"e":[-0.010149420451877798,-0.11970505197243997],"horizon":40,"soft":{"l1":[1000.0],"quadratic":[1.0]},"u_max":[59.262733397521345],"u_min":[-40.737266602478655],"u_prev":[0.0],"x0":[0.0,0.0],"y_max":[39.956549319496276],"y_min":[null]}"#;
+
+fn problem() -> MpcProblem {
+    gmpc_mpc::file::parse_problem(CSTR_PINNED_RUNAWAY).unwrap()
+}
+
+#[test]
+fn a_soft_qp_with_pinned_moves_of_a_runaway_is_solved_not_infeasible() {
+    let p = problem();
+    let reference = clarabel(&p);
+    // clarabel: optimal, its slack at interior-point noise (7.5e-7 K against a 40 K margin).
+    assert!(matches!(
+        reference.status,
+        SolveStatus::Solved | SolveStatus::Relaxed
+    ));
+    assert!(reference.info.output_violation < 1e-5);
+    for (what, stabilise_above) in [
+        ("default", Settings::default().stabilise_above),
+        ("open-loop basis", f64::INFINITY),
+        ("pre-stabilised basis", 0.0),
+    ] {
+        let settings = Settings {
+            stabilise_above,
+            ..Default::default()
+        };
+        let mut solver = CondensedSolver::new(&p, settings).unwrap();
+        let ours = solver.solve(&p).clone();
+        assert_eq!(ours.status, SolveStatus::Solved, "{what}");
+        assert_eq!(
+            ours.info.output_violation, 0.0,
+            "{what}: the T bound is inactive"
+        );
+        let err = rel_err(&ours.du, &reference.du);
+        assert!(err <= 1e-6, "{what}: relative move error {err:e}");
+        // Every free move at the rate bound +1 K, the blocked ones zero.
+        for (t, du) in ours.du.iter().enumerate() {
+            let expected = if t < 8 { 1.0 } else { 0.0 };
+            assert!((du - expected).abs() <= 1e-9, "{what}: ΔU_{t} = {du}");
+        }
+        let cost = (ours.objective - reference.objective).abs() / reference.objective;
+        assert!(
+            cost <= 1e-9,
+            "{what}: cost {:e} vs {:e}",
+            ours.objective,
+            reference.objective
+        );
+        // All 80 variables fixed: 40 slack bounds, 8 rate bounds, 32 blocked moves.
+        assert_eq!(solver.active_set().working_set_size(), 80, "{what}");
+    }
+}
+
+/// The same QP warm-started from its own optimum (the next sample of a loop whose state did
+/// not move), and after a reset: the same answer, so a warm start is not what decides it.
+#[test]
+fn the_warm_start_from_that_optimum_gives_the_same_answer() {
+    let p = problem();
+    let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
+    let first = solver.solve(&p).clone();
+    let warm = solver.solve(&p).clone();
+    solver.reset_warm_start();
+    let cold = solver.solve(&p).clone();
+    for s in [&first, &warm, &cold] {
+        assert_eq!(s.status, SolveStatus::Solved);
+        assert!(rel_err(&s.du, &first.du) <= 1e-12);
+    }
+}

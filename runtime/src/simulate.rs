@@ -13,8 +13,10 @@
 //! (its algebraic part from the differentiated algebraic equations; for a one-step method only
 //! when the next advance interpolates, else the last `z'`, see [`Simulator::set_inputs`]) into
 //! the state and forces diffsol to restart its history (BDF at order 1) — without that, BDF
-//! would integrate across the discontinuity with stale differences (§9.3). ESDIRK keeps its last
-//! step size across the restart.
+//! would integrate across the discontinuity with stale differences (§9.3). A BDF restart needs
+//! the whole algebraic state consistent, not only the re-solved part (its first step's error
+//! estimate counts any inconsistency at every step size; [`RESTART_CONSISTENCY`]). ESDIRK keeps
+//! its last step size across the restart.
 //!
 //! Keeping the solver alive means an MPC sample pays for no solver setup (sparsity unions,
 //! matrix assembly, allocations) and ESDIRK keeps its Newton matrix across the move; a BDF
@@ -45,7 +47,7 @@ use crate::trajectory::Trajectory;
 
 mod partial;
 mod reinit;
-use reinit::AlgebraicChord;
+use reinit::{AlgebraicChord, RestartCheck};
 
 /// Integration method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -253,6 +255,14 @@ const EXCLUDED_ATOL: f64 = 1e100;
 /// The chord re-initialisation after an input change converges to this fraction of the
 /// integrator's tolerances ([`reinit`]).
 const REINIT_TOLERANCE_FACTOR: f64 = 1e-3;
+
+/// Before a BDF restart, the unknowns a partial re-initialisation left as they were must be
+/// consistent to this fraction of the integrator's tolerances, else the whole algebraic system
+/// is re-solved ([`reinit`], `RestartCheck`): the restart's first step counts an inconsistency
+/// `δ` as `0.315·δ` in its error estimate at any step size, so 0.1 keeps it a few per cent of
+/// the error test. The integrator's own iterate was measured at up to 9.5e-3 of the tolerances
+/// at the default RelTol and 67 at RelTol 1e-8 (flash PI scenario).
+const RESTART_CONSISTENCY: f64 = 0.1;
 
 /// The per-variable absolute tolerances.
 fn absolute_tolerances(dae: &dyn SemiExplicitDae, n: usize, atol: f64) -> Vec<f64> {
@@ -874,9 +884,16 @@ impl<'d> Simulator<'d> {
         engine.read_state(&mut y);
         recorder.trajectory.push_parts(t0, &[&y, inputs]);
         recorder.skip_through(t0);
+        let mut chord = AlgebraicChord::new(&structure);
+        if options.method == Method::Bdf {
+            chord.restart_check = Some(RestartCheck {
+                unknowns: (nx..n).filter(|&i| dae.in_error_test(i)).collect(),
+                limit: RESTART_CONSISTENCY / REINIT_TOLERANCE_FACTOR,
+            });
+        }
         Ok(Self {
             dae,
-            chord: AlgebraicChord::new(&structure),
+            chord,
             structure,
             engine,
             reinit,
@@ -1065,8 +1082,11 @@ impl<'d> Simulator<'d> {
 
     /// Re-solve, after an input change, only the algebraic unknowns downstream of the changed
     /// inputs (when the DAE can evaluate rows on their own, [`SemiExplicitDae::prepare_rows`]);
-    /// the others keep the integrator's values bit for bit, i.e. its Newton consistency (about
-    /// 0.2·rtol) instead of 10⁻³ of the tolerances. Off by default for a bare simulator; the
+    /// the others keep the integrator's values bit for bit, i.e. its Newton consistency instead
+    /// of 10⁻³ of the tolerances. That consistency is diffsol's root-mean-square convergence
+    /// test, which leaves a few unknowns far off at tight tolerances: with BDF, whose restart
+    /// cannot absorb that, the whole system is re-solved when one of them is off by more than
+    /// [`RESTART_CONSISTENCY`] of the tolerances. Off by default for a bare simulator; the
     /// schedule runner turns it on. Results then differ from whole-system re-solves by up to the
     /// integrator's tolerance (2e-8 relative on a short flash SL-MPC run).
     pub fn set_partial_reinitialisation(&mut self, on: bool) {

@@ -23,6 +23,18 @@
 //! ([`super::partial`]); the other unknowns are left exactly as they were. Otherwise, or when
 //! that iteration fails, on the whole algebraic system.
 //!
+//! A BDF restart cannot take the other unknowns as they were ([`RestartCheck`]): they hold the
+//! integrator's last Newton iterate, whose consistency is that of diffsol's convergence test
+//! (a root-mean-square over all unknowns, so a few can be far off: on the flash PI scenario
+//! at RelTol 1e-8 the pressure loop's `Drum.Fv`, `V1.W` and valve stem were 67 tolerances off
+//! at t = 200), and the restart's first step corrects that inconsistency whatever its size:
+//! an order-1 step's error estimate is `0.315·(y_new − y_pred)` with `y_pred = y + h·y'`, so an
+//! inconsistency `δ` counts `0.315·δ` for every step size and the step size collapses
+//! (E401 "step size too small" at the RESET). With a check configured, a partial solve is
+//! followed by one chord step's worth of evaluation on the whole system (a residual and a
+//! solve with the factorisation already at hand); if some unknown in the error test moves by
+//! more than the check's limit, the whole-system iteration continues from there.
+//!
 //! When the chord iteration does not converge quickly (the carried matrix too far from the
 //! current one), produces a non-finite value or leaves a variable's bounds, the caller falls
 //! back to the full bounded Newton, so robustness is that of [`crate::init`].
@@ -63,6 +75,18 @@ pub(super) struct AlgebraicChord {
     changed: Vec<usize>,
     /// Whether to re-solve only the unknowns downstream of a move (off: the whole system).
     pub partial: bool,
+    /// The whole-system check after a partial solve (module docs); `None`: no check.
+    pub restart_check: Option<RestartCheck>,
+}
+
+/// What a BDF restart asks of the unknowns a partial solve leaves as they were (module docs):
+/// a chord step from the solved point below `limit·(rtol·|y_j| + atol)` (the solve's
+/// tolerances) in every algebraic unknown `j` of `unknowns`.
+pub(super) struct RestartCheck {
+    /// The algebraic unknowns in the integrator's error test (global indices, ascending).
+    pub unknowns: Vec<usize>,
+    /// Largest accepted step, in units of the solve's tolerances.
+    pub limit: f64,
 }
 
 /// What to re-solve after a change of one set of inputs.
@@ -115,6 +139,7 @@ impl AlgebraicChord {
             plans: Vec::new(),
             changed: Vec::with_capacity(structure.nu),
             partial: false,
+            restart_check: None,
         }
     }
 
@@ -122,7 +147,8 @@ impl AlgebraicChord {
     /// inputs `u_old`), until a chord step is below `rtol·|y_j| + atol` in every unknown.
     /// `carried` copies the integrator's last Jacobian values into its argument and returns
     /// their evaluation count (`None`: no Jacobian yet). On success `y` holds the solution; on
-    /// `None` it is unchanged.
+    /// `None` it is unchanged, or holds the subsystem's solution when the whole-system iteration
+    /// after a failed [`RestartCheck`] did not converge.
     #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &mut self,
@@ -157,11 +183,11 @@ impl AlgebraicChord {
             iterations: 0,
             residual_evaluations: 0,
         };
-        match &mut self.plans[plan].1 {
-            Plan::Nothing => return Some(none),
+        let solved = match &mut self.plans[plan].1 {
+            Plan::Nothing => Some(none),
             Plan::Subsystem(sub) => {
                 self.trial.copy_from_slice(y);
-                let report = partial_chord(
+                partial_chord(
                     dae,
                     structure,
                     t,
@@ -170,14 +196,54 @@ impl AlgebraicChord {
                     tolerances,
                     sub,
                     (&self.jacobian, count),
-                );
-                if report.is_some() {
-                    return report;
-                }
+                )
             }
-            Plan::Everything => {}
+            Plan::Everything => None,
+        };
+        let Some(mut report) = solved else {
+            return self.full_chord(dae, structure, t, y, u, tolerances);
+        };
+        if self.restart_check.is_none() {
+            return Some(report);
         }
-        self.full_chord(dae, structure, t, y, u, tolerances)
+        report.residual_evaluations += 1;
+        if self.consistent_for_restart(dae, t, y, u, tolerances) {
+            return Some(report);
+        }
+        // The unknowns outside the subsystem are too far off for a restart: iterate on the
+        // whole system from the subsystem's solution.
+        let rest = self.full_chord(dae, structure, t, y, u, tolerances)?;
+        Some(ChordReport {
+            iterations: report.iterations + rest.iterations,
+            residual_evaluations: report.residual_evaluations + rest.residual_evaluations,
+        })
+    }
+
+    /// Whether a chord step on the whole algebraic system from `y` stays within the
+    /// [`RestartCheck`] (true without one); one residual evaluation and one solve with the
+    /// block factored for the carried Jacobian.
+    fn consistent_for_restart(
+        &mut self,
+        dae: &dyn SemiExplicitDae,
+        t: f64,
+        y: &[f64],
+        u: &[f64],
+        (rtol, atol): (f64, f64),
+    ) -> bool {
+        let Some(check) = &self.restart_check else {
+            return true;
+        };
+        let nx = self.nx;
+        dae.residual(t, y, u, &mut self.residual);
+        let step = &mut self.residual[nx..];
+        if !self.matrix.solve_factored(step) {
+            return false;
+        }
+        // A NaN step fails the comparison: the whole-system iteration then reports it.
+        check
+            .unknowns
+            .iter()
+            .all(|&j| step[j - nx].abs() <= check.limit * (rtol * y[j].abs() + atol))
     }
 
     /// The index in `self.plans` of the plan for `self.changed`, made the first time.

@@ -109,7 +109,7 @@ fn an_open_inlet_of_the_mixer_is_e127_with_a_hint() {
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(stderr.contains("[E127]"), "{stderr}");
     assert!(
-        stderr.contains("1 of 3 inlet(s) of `F.M.In` not connected: F.M.In(3)"),
+        stderr.contains("1 of 3 inlets of `F.M.In` not connected: F.M.In(3)"),
         "{stderr}"
     );
     assert!(stderr.contains("`… .Out -> M.In(3) ;`"), "{stderr}");

@@ -810,3 +810,32 @@ fn an_unknown_vars_name_is_refused_before_the_run() {
         assert!(!dir.path().join("out.csv").exists());
     }
 }
+
+#[test]
+fn an_over_specifying_assign_is_named_at_its_statement_in_singular_counts() {
+    let src = edit(
+        &model("weir_tank.gpm"),
+        "ASSIGN T.Fin := 0.4 ;",
+        "ASSIGN T.Fin := 0.4 ; T.Fout := 0.1 ;",
+    );
+    // At `T.Fout := 0.1` (line 26, column 25), not at the balance: ASSIGNing T.Fout leaves
+    // both the balance and the weir law for $T.h alone. T.Fin, also in the balance, is not the
+    // cause (freeing it leaves the weir law without an unknown).
+    let d = only_error(&src, "E201", 26, 25);
+    let message = text(&d, "message");
+    assert_eq!(
+        message,
+        "over-determined: the ASSIGN of `T.Fout` leaves 2 equations for 1 unknown ($T.h)"
+    );
+    assert!(!message.contains("T.Fin"), "{message}");
+    let hint = text(&d, "hint");
+    assert!(hint.contains("for 1 unknown (3 variables"), "{hint}");
+    assert!(hint.contains("stop ASSIGNing `T.Fout`"), "{hint}");
+    let lines: Vec<u64> = d["secondary"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["line"].as_u64().unwrap())
+        .collect();
+    assert_eq!(lines, [17, 19], "the balance and the weir law");
+}

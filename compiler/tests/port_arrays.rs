@@ -266,7 +266,7 @@ fn an_inlet_left_open_is_e127_naming_the_elements_unless_assigned() {
     FOR i := 1 TO 3 DO S(i).Out -> M.In(i + 1) ; END
 END";
     insta::assert_snapshot!(rendered(&source(MIXER, short, "")), @r"
-    E127 at `In`: 2 of 5 inlet(s) of `F.M.In` not connected: F.M.In(1), F.M.In(5)
+    E127 at `In`: 2 of 5 inlets of `F.M.In` not connected: F.M.In(1), F.M.In(5)
       label: an inlet of this port array is neither connected nor ASSIGNed
       hint: connect it in the TOPOLOGY that uses the unit (e.g. `… .Out -> M.In(1) ;`), ASSIGN its members in the PROCESS (a feed), or give the array fewer elements
     ");
@@ -277,7 +277,7 @@ END";
     assert!(
         found[0]
             .message
-            .contains("1 of 5 inlet(s) of `F.M.In` not connected: F.M.In(5)")
+            .contains("1 of 5 inlets of `F.M.In` not connected: F.M.In(5)")
     );
     // An OUTLET array may stay open (its values are computed).
     let splitter = "MODEL Splitter
@@ -313,7 +313,7 @@ END";
     E114 at `Out(1)`: port `Out` is not an array and takes no index
       label: an index on a single port
       hint: write `Out.<member>`, or declare an array of ports: `Out AS ARRAY(N) OF OUTLET <PortType>`
-    E114 at `F(2)`: `F` has 0 dimension(s) but 1 index(es) are given
+    E114 at `F(2)`: `F` has 0 dimensions but 1 index is given
       label: -
       hint: -
     E108 at `S.Out -> M.In ;`: `S.Out` names 2 ports but `M.In` names 3 ports

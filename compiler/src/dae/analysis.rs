@@ -7,12 +7,12 @@
 //! merged with its derivative; [`crate::structure::DaeStructure`] carries both (columns `x'`, `z`,
 //! then `x`, with the pairs `x → x'`).
 
-use super::{DaeSystem, VarKind, codes};
+use super::{DaeSystem, VarKind, codes, count};
 use crate::expr::{Leaf, VarId};
 use crate::structure::index::reduce_index;
 use crate::structure::{
-    DaeStructure, EqIdx, Incidence, IncidenceBuilder, IndexError, StructuralReport, VarIdx,
-    analyze as structural_analyze, check_index_one,
+    DaeStructure, EqIdx, Incidence, IncidenceBuilder, IndexError, Matching, StructuralReport,
+    VarIdx, analyze as structural_analyze, check_index_one,
 };
 use gmpc_lang::{Code, Diagnostic, Span};
 
@@ -126,9 +126,9 @@ pub fn analyze_or_reduce(
         codes::INDEX_REDUCED,
         errors[0].primary.span,
         format!(
-            "index-{index} DAE reduced to index 1: {} equation(s) differentiated; dummy \
-             derivatives {}; states {}",
-            plan.new_equations.len(),
+            "index-{index} DAE reduced to index 1: {} differentiated; dummy derivatives {}; \
+             states {}",
+            count(plan.new_equations.len(), "equation", "equations"),
             reduced.dummies.join(", "),
             reduced.states.join(", ")
         ),
@@ -278,10 +278,10 @@ impl<'d> Columns<'d> {
 
     fn counts(&self) -> String {
         format!(
-            "the PROCESS has {} equations for {} unknowns ({} variables, {} ASSIGNed)",
-            self.dae.equations.len(),
-            self.unknowns.len(),
-            self.dae.vars.len(),
+            "the PROCESS has {} for {} ({}, {} ASSIGNed)",
+            equations(self.dae.equations.len()),
+            unknowns(self.unknowns.len()),
+            count(self.dae.vars.len(), "variable", "variables"),
             self.dae.inputs.len()
         )
     }
@@ -301,13 +301,13 @@ impl<'d> Columns<'d> {
                 codes::STRUCTURALLY_SINGULAR,
                 primary,
                 format!(
-                    "structurally singular: {} equations determine only {} unknowns ({}), while {} \
-                     unknowns ({}) are left free",
-                    over_eqs.len(),
-                    over_vars.len(),
+                    "structurally singular: {} determine only {} ({}), while {} ({}) {} left free",
+                    equations(over_eqs.len()),
+                    unknowns(over_vars.len()),
                     self.names(over_vars),
-                    under_vars.len(),
-                    self.names(under_vars)
+                    unknowns(under_vars.len()),
+                    self.names(under_vars),
+                    if under_vars.len() == 1 { "is" } else { "are" }
                 ),
             )
             .with_label("over-determined equations")
@@ -325,22 +325,118 @@ impl<'d> Columns<'d> {
     }
 
     fn overdetermined(&self, eqs: &[EqIdx], vars: &[VarIdx]) -> Diagnostic {
-        let d = Diagnostic::error(
-            codes::OVERDETERMINED,
-            self.eq_span(eqs[0]),
-            format!(
-                "over-determined: {} equations for {} unknowns ({})",
-                eqs.len(),
-                vars.len(),
-                self.names(vars)
+        let what = format!(
+            "{} for {} ({})",
+            equations(eqs.len()),
+            unknowns(vars.len()),
+            self.names(vars)
+        );
+        let culprits = self.over_assigning(eqs, vars);
+        let Some(&first) = culprits.first() else {
+            let d = Diagnostic::error(
+                codes::OVERDETERMINED,
+                self.eq_span(eqs[0]),
+                format!("over-determined: {what}"),
+            )
+            .with_label("one of these equations is redundant or conflicting")
+            .with_hint(format!(
+                "{}; remove an equation or stop ASSIGNing one of these variables",
+                self.counts()
+            ));
+            return self.with_equations(d, eqs, "over-determined");
+        };
+        let names: Vec<String> = culprits
+            .iter()
+            .map(|&k| format!("`{}`", self.dae.var(self.dae.inputs[k]).name))
+            .collect();
+        let (message, fix) = match names.as_slice() {
+            [one] => (
+                format!("over-determined: the ASSIGN of {one} leaves {what}"),
+                format!("stop ASSIGNing {one} (these equations determine it)"),
             ),
-        )
-        .with_label("one of these equations is redundant or conflicting")
-        .with_hint(format!(
-            "{}; remove an equation or stop ASSIGNing one of these variables",
-            self.counts()
-        ));
+            _ => (
+                format!(
+                    "over-determined: the ASSIGNs of {} leave {what}",
+                    names.join(", ")
+                ),
+                format!(
+                    "stop ASSIGNing {} of {} (these equations determine them)",
+                    eqs.len() - vars.len(),
+                    names.join(", ")
+                ),
+            ),
+        };
+        let mut d = Diagnostic::error(codes::OVERDETERMINED, self.dae.input_spans[first], message)
+            .with_label("this ASSIGN fixes a variable the equations determine")
+            .with_hint(format!("{}; {fix}, or remove an equation", self.counts()));
+        for &k in &culprits[1..] {
+            d = d.with_secondary(self.dae.input_spans[k], "or this ASSIGN");
+        }
         self.with_equations(d, eqs, "over-determined")
+    }
+
+    /// The inputs (indices into `inputs`) whose ASSIGN over-determines the equations `eqs` of
+    /// the unknowns `vars` (the over-determined part: every unknown matched, some equations
+    /// not): those that, made an unknown again, would let one more of `eqs` be matched — the
+    /// inputs of an equation reached from an unmatched one by an alternating path. An input the
+    /// equations use but cannot determine (it appears only beside unknowns they already take)
+    /// is not one.
+    fn over_assigning(&self, eqs: &[EqIdx], vars: &[VarIdx]) -> Vec<usize> {
+        let mut local = vec![NO_COLUMN; self.n_columns()];
+        for (i, v) in vars.iter().enumerate() {
+            local[v.index()] = i as u32;
+        }
+        let mut input_of = vec![NO_COLUMN; self.dae.vars.len()];
+        for (k, u) in self.dae.inputs.iter().enumerate() {
+            input_of[u.0 as usize] = k as u32;
+        }
+        let mut graph = IncidenceBuilder::new(vars.len());
+        let mut used: Vec<Vec<usize>> = Vec::with_capacity(eqs.len());
+        for &e in eqs {
+            let leaves = self
+                .dae
+                .arena
+                .leaves(&[self.dae.equations[e.index()].residual]);
+            let cols = leaves
+                .iter()
+                .filter_map(|&l| self.column(l))
+                .map(|c| local[c.index()]);
+            graph.add_equation(cols.filter(|&c| c != NO_COLUMN).map(VarIdx::new));
+            used.push(
+                leaves
+                    .iter()
+                    .filter_map(|&l| match l {
+                        Leaf::Var(v) if input_of[v.0 as usize] != NO_COLUMN => {
+                            Some(input_of[v.0 as usize] as usize)
+                        }
+                        _ => None,
+                    })
+                    .collect(),
+            );
+        }
+        let graph = graph.build().expect("invariant: columns are in range");
+        let matching = Matching::maximum(&graph);
+        let mut reached = vec![false; eqs.len()];
+        let mut queue = matching.unmatched_equations();
+        for e in &queue {
+            reached[e.index()] = true;
+        }
+        while let Some(e) = queue.pop() {
+            for &c in graph.vars_of(e) {
+                if let Some(next) = matching.eq_of(c)
+                    && !std::mem::replace(&mut reached[next.index()], true)
+                {
+                    queue.push(next);
+                }
+            }
+        }
+        let mut culprits: Vec<usize> = (0..eqs.len())
+            .filter(|&e| reached[e])
+            .flat_map(|e| used[e].iter().copied())
+            .collect();
+        culprits.sort_unstable();
+        culprits.dedup();
+        culprits
     }
 
     fn underdetermined(&self, eqs: &[EqIdx], vars: &[VarIdx]) -> Diagnostic {
@@ -349,10 +445,11 @@ impl<'d> Columns<'d> {
             codes::UNDERDETERMINED,
             self.dae.var(first).span,
             format!(
-                "under-determined: {} unknowns ({}) but only {} equations for them",
-                vars.len(),
+                "under-determined: {} ({}) but only {} for {}",
+                unknowns(vars.len()),
                 self.names(vars),
-                eqs.len()
+                equations(eqs.len()),
+                if vars.len() == 1 { "it" } else { "them" }
             ),
         )
         .with_label("no equation is left to determine this variable")
@@ -385,9 +482,9 @@ impl<'d> Columns<'d> {
                     self.eq_span(worst),
                     format!(
                         "the DAE has index {index}: this constraint on {} must be differentiated \
-                         {} time(s){}",
+                         {}{}",
                         self.names(&constrained),
-                        plan.differentiations[worst.index()],
+                        times(plan.differentiations[worst.index()]),
                         if variables.is_empty() {
                             String::new()
                         } else {
@@ -406,10 +503,7 @@ impl<'d> Columns<'d> {
                     }
                     d = d.with_secondary(
                         self.eq_span(e),
-                        format!(
-                            "differentiated {} time(s)",
-                            plan.differentiations[e.index()]
-                        ),
+                        format!("differentiated {}", times(plan.differentiations[e.index()])),
                     );
                 }
                 d
@@ -429,6 +523,25 @@ impl<'d> Columns<'d> {
                 self.with_equations(d, constraints, "constraint")
             }
         }
+    }
+}
+
+/// `1 equation`, `2 equations`.
+fn equations(n: usize) -> String {
+    count(n, "equation", "equations")
+}
+
+/// `1 unknown`, `2 unknowns`.
+fn unknowns(n: usize) -> String {
+    count(n, "unknown", "unknowns")
+}
+
+/// `once`, `twice`, `3 times`.
+fn times(n: impl Into<u64>) -> String {
+    match n.into() {
+        1 => "once".into(),
+        2 => "twice".into(),
+        n => format!("{n} times"),
     }
 }
 

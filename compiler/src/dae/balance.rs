@@ -44,8 +44,10 @@ pub(crate) fn model_balance(flat: &FlatModel) -> Vec<Diagnostic> {
                     codes::MODEL_OVERDETERMINED,
                     inst.span,
                     format!(
-                        "model `{}` is over-determined: {eqs} equations for {vars} variables",
-                        inst.model
+                        "model `{}` is over-determined: {} for {}",
+                        inst.model,
+                        super::count(eqs, "equation", "equations"),
+                        super::count(vars, "variable", "variables")
                     ),
                 )
                 .with_label(format!("instance `{}`", inst.name)),

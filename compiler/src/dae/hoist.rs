@@ -175,6 +175,7 @@ impl DaeSystem {
             algebraics,
             inputs: self.inputs.clone(),
             input_values: self.input_values.clone(),
+            input_spans: self.input_spans.clone(),
             params: self.params.clone(),
             equations: equations
                 .iter()

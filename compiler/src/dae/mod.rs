@@ -106,6 +106,8 @@ pub struct DaeSystem {
     pub inputs: Vec<VarId>,
     /// The ASSIGNed value of each input (parallel to `inputs`).
     pub input_values: Vec<f64>,
+    /// The ASSIGN statement of each input (parallel to `inputs`), for diagnostics.
+    pub input_spans: Vec<Span>,
     /// Parameters p with values, indexed by [`crate::expr::ParamId`].
     pub params: Vec<FlatParam>,
     /// The residuals `F`, one per flat equation.
@@ -164,6 +166,11 @@ impl DaeSystem {
     }
 }
 
+/// `n` and the noun in agreement: `1 equation`, `2 equations`, `0 equations`.
+pub(crate) fn count(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
 /// `E206` when explicit INITIAL equations are not exactly one per differential state (the
 /// index-1 count of language item 10), naming the states that need an initial condition.
 fn initial_count(flat: &FlatModel, kinds: &[VarKind]) -> Option<Diagnostic> {
@@ -189,9 +196,9 @@ fn initial_count(flat: &FlatModel, kinds: &[VarKind]) -> Option<Diagnostic> {
             codes::INITIAL_COUNT,
             span,
             format!(
-                "INITIAL has {} equations but the DAE has {} states ({}{more})",
-                eqs.len(),
-                states.len(),
+                "INITIAL has {} but the DAE has {} ({}{more})",
+                count(eqs.len(), "equation", "equations"),
+                count(states.len(), "state", "states"),
                 shown.join(", ")
             ),
         )
@@ -271,6 +278,7 @@ pub fn lower(flat: FlatModel) -> Result<(DaeSystem, Procedure, Vec<Diagnostic>),
         algebraics: ids(VarKind::Algebraic),
         inputs: flat.assigned.iter().map(|s| s.var).collect(),
         input_values: flat.assigned.iter().map(|s| s.value).collect(),
+        input_spans: flat.assigned.iter().map(|s| s.span).collect(),
         arena: flat.arena,
         vars: flat.vars,
         kinds,

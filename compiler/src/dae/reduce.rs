@@ -314,6 +314,7 @@ fn rebuild(dae: &DaeSystem, arena: ExprArena, vars: Vec<FlatVar>, eqs: Vec<FlatE
         algebraics: ids(VarKind::Algebraic),
         inputs: dae.inputs.clone(),
         input_values: dae.input_values.clone(),
+        input_spans: dae.input_spans.clone(),
         vars,
         kinds,
         params: dae.params.clone(),

@@ -134,7 +134,8 @@ fn out_of_range(ctx: &Ctx<'_>, seg: &PathSegment, e: &Expr, i: i64, d: usize) ->
         .map(|(n, v)| format!("{n} = {v}"))
         .collect();
     if used.is_empty() {
-        return d_err.with_label(format!("`{}` has {d} element(s) here", seg.name.name));
+        let elements = crate::dae::count(d, "element", "elements");
+        return d_err.with_label(format!("`{}` has {elements} here", seg.name.name));
     }
     let example = if i < 1 {
         "`FOR i := 2 TO N` for an index `i - 1`"
@@ -413,10 +414,13 @@ impl<'a> Flattener<'a> {
                 codes::BAD_INDEX,
                 seg.span,
                 format!(
-                    "`{}` has {} dimension(s) but {} index(es) are given",
+                    "`{}` has {} but {} given",
                     seg.name.name,
-                    dims.len(),
-                    seg.indices.len()
+                    crate::dae::count(dims.len(), "dimension", "dimensions"),
+                    match seg.indices.len() {
+                        1 => "1 index is".to_owned(),
+                        n => format!("{n} indices are"),
+                    }
                 ),
             );
             return None;

@@ -456,8 +456,9 @@ impl<'a> Flattener<'a> {
             codes::OPEN_INLET_ELEMENT,
             array.span,
             format!(
-                "{} of {total} inlet(s) of `{}` not connected: {listed}",
+                "{} of {total} {} of `{}` not connected: {listed}",
                 open.len(),
+                if total == 1 { "inlet" } else { "inlets" },
                 array.name
             ),
         )

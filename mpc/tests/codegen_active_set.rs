@@ -176,10 +176,24 @@ fn pinned_runaway_case() -> Case {
     }
 }
 
+/// AFTI-16 solved unconstrained (no violated constraint is ever added: primal tolerance 1e300)
+/// and reported `NumericalError` when that optimum violates a bound by more than 0.5 — a
+/// deterministic way to a numerical error after a solved sample, in C and Rust alike.
+fn unconstrained_afti_case() -> Case {
+    let mut settings = Settings::default();
+    settings.active_set.primal_tolerance = 1e300;
+    settings.active_set.accuracy_tolerance = 0.5;
+    Case {
+        spec: named("afti_unc", afti16(10)),
+        settings,
+    }
+}
+
 fn all_cases() -> Vec<Case> {
     vec![
         case(named("afti16", afti16(10))),
         pinned_runaway_case(),
+        unconstrained_afti_case(),
         case(cstr_spec()),
         case(integrator_spec()),
         case(soft_afti_spec()),
@@ -667,6 +681,65 @@ fn a_soft_sample_with_every_move_pinned_is_solved_like_rust() {
             .iter()
             .all(|m| (m - 1.0).abs() <= 1e-9)
     );
+}
+
+/// A solved sample, then two that end in a numerical error: C and Rust both apply the solved
+/// plan one stage on, then two stages on (projected into the bounds), not the iterate; after a
+/// reset (no plan) the projected iterate.
+#[test]
+fn after_a_numerical_error_the_last_plan_is_followed_like_rust() {
+    if executable().is_none() {
+        return;
+    }
+    let c = find_case("afti_unc");
+    let small = Record {
+        x: vec![0.0; 4],
+        u_prev: vec![0.0; 2],
+        r: vec![0.0, 0.5],
+    };
+    let large = Record {
+        r: vec![0.0, 10.0],
+        ..small.clone()
+    };
+    let recs = [&small, &large, &large];
+    let mut solver = CondensedSolver::new(&c.spec.problem, c.settings).unwrap();
+    let rust: Vec<Reply> = recs
+        .iter()
+        .map(|r| rust_reply(&c.spec, &mut solver, r))
+        .collect();
+    solver.reset_warm_start();
+    let after_reset = rust_reply(&c.spec, &mut solver, &large);
+    let statuses: Vec<i32> = rust.iter().map(|r| r.status).collect();
+    assert_eq!(statuses, [0, 3, 3]);
+    let nu = 2;
+    for (k, r) in rust[1..].iter().enumerate() {
+        let shift = (k + 1) * nu;
+        let plan = &rust[0].moves;
+        for (t, m) in r.moves.iter().enumerate() {
+            let expected = plan.get(t + shift).copied().unwrap_or(0.0);
+            assert!(
+                (m - expected).abs() <= 1e-12,
+                "{k}: move {t} = {m} vs {expected}"
+            );
+        }
+    }
+    assert!(
+        move_error(&after_reset.moves, &rust[1].moves) > 1e-3,
+        "the iterate after a reset"
+    );
+    let input = format!(
+        "{}{}{}reset {}",
+        record_line(&small),
+        record_line(&large),
+        record_line(&large),
+        record_line(&large)
+    );
+    let replies = run_c("afti_unc", &input, nu);
+    assert_eq!(replies.len(), 4);
+    for (c_reply, r) in replies.iter().zip(rust.iter().chain([&after_reset])) {
+        assert_eq!(c_reply.status, r.status);
+        assert!(move_error(&c_reply.moves, &r.moves) <= TOL);
+    }
 }
 
 /// A budget of one working-set change on a sample that needs several: MaxIterations, moves

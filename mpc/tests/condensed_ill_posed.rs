@@ -82,3 +82,58 @@ fn the_warm_start_from_that_optimum_gives_the_same_answer() {
         assert!(rel_err(&s.du, &first.du) <= 1e-12);
     }
 }
+
+/// Sample 142 of the same loop, 0.6 min later: the reactor igniting (T 2.7 K above the target
+/// and rising by 5.4 K per sample, growth 1.94 per sample); holding the input after the eight
+/// free moves predicts a runaway of 1e9 K (cost 3e20). Meaningless in double precision:
+/// clarabel reports it infeasible, ours a numerical error in both bases.
+const CSTR_IGNITING: &str = r#"{"Ad":[[0.7290368679518544,-0.005956666680308129],[35.76634561676685,1.9369595565498177]],"Bd":[[0.0],[0.20920502092050208]],"Cd":[[0.0,1.0]],"Wdu":[[0.1]],"Wy":[[1.0]],"control_horizon":8,"dr":[-2.673466417933696],"du_max":[1.0],"du_min":[-1.0],"e":[-0.03803093507834143,5.4265549144113745],"horizon":40,"soft":{"l1":[1000.0],"quadratic":[1.0]},"u_max":[49.80976488815878],"u_min":[-50.19023511184122],"u_prev":[0.0],"x0":[0.0,0.0],"y_max":[42.326533582066304],"y_min":[null]}"#;
+
+/// After a numerical error the solver applies its last successful plan shifted by a stage
+/// (here: keep cooling at the rate limit), not the meaningless iterate; a second failure shifts
+/// once more; without a plan (fresh solver, or after a reset) the projected iterate stays.
+#[test]
+fn after_a_numerical_error_the_last_plan_is_followed_one_stage_on() {
+    let igniting = gmpc_mpc::file::parse_problem(CSTR_IGNITING).unwrap();
+    let fresh = CondensedSolver::new(&igniting, Settings::default())
+        .unwrap()
+        .solve(&igniting)
+        .clone();
+    assert_eq!(fresh.status, SolveStatus::NumericalError);
+    assert_ne!(clarabel(&igniting).status, SolveStatus::Solved);
+
+    // The plan of the earlier sample, mirrored: cool at the rate limit for 8 samples.
+    let mut earlier = problem();
+    earlier.dr = vec![5.0434506805037245];
+    earlier.e = earlier.e.iter().map(|v| -v).collect();
+    earlier.y_max = vec![f64::INFINITY];
+    earlier.y_min = vec![-39.956549319496276];
+    let mut solver = CondensedSolver::new(&earlier, Settings::default()).unwrap();
+    let plan = solver.solve(&earlier).clone();
+    assert_eq!(plan.status, SolveStatus::Solved);
+    assert!(plan.du[..8].iter().all(|&d| (d + 1.0).abs() <= 1e-9));
+
+    let first = solver.solve(&igniting).clone();
+    assert_eq!(first.status, SolveStatus::NumericalError);
+    let mut expected = plan.du[1..].to_vec();
+    expected.push(0.0);
+    assert_close_in_bounds(&first.du, &expected, "one stage on");
+    let second = solver.solve(&igniting).clone();
+    assert_eq!(second.status, SolveStatus::NumericalError);
+    let mut expected2 = expected[1..].to_vec();
+    expected2.push(0.0);
+    assert_close_in_bounds(&second.du, &expected2, "two stages on");
+    // The applied move keeps cooling (−1 K), where the fresh solver holds or guesses.
+    assert!((second.du[0] + 1.0).abs() <= 1e-9);
+    solver.reset_warm_start();
+    let reset = solver.solve(&igniting).clone();
+    assert_eq!(reset.du, fresh.du, "no plan after a reset");
+}
+
+/// `du` equals `expected` to 1e-9 (the plan projected into |ΔU| ≤ 1) and keeps |ΔU| ≤ 1 exactly.
+fn assert_close_in_bounds(du: &[f64], expected: &[f64], what: &str) {
+    for (t, (a, b)) in du.iter().zip(expected).enumerate() {
+        assert!((a - b).abs() <= 1e-9, "{what}: ΔU_{t} = {a} vs {b}");
+        assert!(a.abs() <= 1.0, "{what}: ΔU_{t} = {a}");
+    }
+}

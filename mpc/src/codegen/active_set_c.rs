@@ -74,7 +74,7 @@ pub(super) fn header(spec: &ControllerSpec, settings: &Settings, f: &FixedQp) ->
          #define {up}_MPC_SOLVED {}\n\
          #define {up}_MPC_MAX_ITERATIONS {} /* budget exhausted: last iterate applied (clipped) */\n\
          #define {up}_MPC_INFEASIBLE {} /* inconsistent constraints: last iterate applied (clipped) */\n\
-         #define {up}_MPC_NUMERICAL_ERROR {} /* inaccurate working set: last iterate applied (clipped) */\n\
+         #define {up}_MPC_NUMERICAL_ERROR {} /* inaccurate working set: the last plan one stage on applied (clipped; the iterate without a plan) */\n\
          #define {up}_MPC_RELAXED {} /* solved, a soft output bound violated (moves applied) */\n\
          #define {up}_MPC_BAD_INPUT ({}) /* non-finite input: u = u_prev, nothing else changed */\n\n\
          /* One controller step: x = measured/estimated state, u_prev = input applied in the last\n\
@@ -233,7 +233,7 @@ static double J[N * N], R[N * N];
 static double g[N], lba[M], uba[M], freev[NF];
 static double x[N], d[N], zs[N], rv[N], w[N], yv[N], bvec[N], corr[N], corr_lam[N];
 static double lam[N], sgn[N], moves[NZ];
-static int active[N], q = 0, ready = 0;
+static int active[N], q = 0, ready = 0, plan_ok = 0;
 static signed char state[N + M];
 static long warm_solves = 0, last_iterations = 0, iterations = 0;
 
@@ -771,6 +771,7 @@ static int solve(void)
 void @name@_mpc_reset(void)
 {
     ready = 0;
+    plan_ok = 0;
 }
 
 const double *@name@_mpc_moves(void)
@@ -815,7 +816,7 @@ static void load_sample(const double dx[NX], const double dup[NU], const double 
 int @name@_mpc_step(const double xm[NX], const double u_prev[NU], const double ref[NY], double u[NU])
 {
     double dx[NX], dup[NU], dr[NY];
-    int i, j, k, status;
+    int i, j, k, status, follow;
     for (i = 0; i < NX + NU + NY; ++i) {
         double v = i < NX ? xm[i] : (i < NX + NU ? u_prev[i - NX] : ref[i - NX - NU]);
         if (!is_finite(v)) {
@@ -837,11 +838,17 @@ int @name@_mpc_step(const double xm[NX], const double u_prev[NU], const double r
     load_sample(dx, dup, dr);
     status = solve();
     last_iterations = iterations;
-@RELAXED@    /* Moves: blocked ones at 0; unless solved, projected into the move and input bounds. */
+@RELAXED@    /* Moves: blocked ones at 0; unless solved, projected into the move and input bounds. After
+       a numerical error the iterate means nothing: the last plan (the moves of the last solved
+       sample, shifted by a stage per failure since) one stage on, in place. */
+    follow = status == ST_NUMERICAL_ERROR && plan_ok;
     for (j = 0; j < NU; ++j) {
         double uu = dup[j];
         for (k = 0; k < NH; ++k) {
             double mv = k < NC ? x[k * NU + j] : 0.0;
+            if (k < NC && follow) {
+                mv = k + 1 < NH ? moves[(k + 1) * NU + j] : 0.0;
+            }
             if (k < NC && status != ST_SOLVED && status != ST_RELAXED) {
                 double lo = dmax(DU_MIN[j], U_MIN[j] - uu);
                 double hi = dmin(DU_MAX[j], U_MAX[j] - uu);
@@ -851,6 +858,7 @@ int @name@_mpc_step(const double xm[NX], const double u_prev[NU], const double r
             uu += mv;
         }
     }
+    plan_ok = status == ST_SOLVED || status == ST_RELAXED || follow;
     for (j = 0; j < NU; ++j) {
         u[j] = U_LIN[j] + (dup[j] + moves[j]);
     }

@@ -6,7 +6,16 @@
 //! problem whose dimensions differ from the workspace's, is `NumericalError`. Whenever the status
 //! is not `Solved`, the returned moves are the last iterate projected into the input bounds
 //! (ΔU box, then the cumulative-input box stage by stage; blocked moves at zero), so they can be
-//! applied. Move blocking (`problem.control_horizon`) fixes each blocked move by equal bounds
+//! applied — except after `NumericalError`, where that iterate means nothing (a QP whose
+//! prediction of an open-loop runaway is beyond double precision, cost 1e20 and more; a
+//! non-definite Hessian: no iterate at all). Then the plan of the last solve that succeeded,
+//! shifted by one stage per sample since (`ΔU_t ← ΔU_{t+1}`, zero at the end), is projected
+//! the same way: the controller keeps doing what it last decided (a CSTR igniting under a
+//! controller that was cooling at the rate limit keeps cooling, where holding the coolant
+//! temperature lets it run away). Without such a plan (the first solve, after a sample that
+//! ended `Infeasible` or `MaxIterations`, whose projected iterate was applied instead, or after
+//! [`MpcSolver::reset_warm_start`]) the projected iterate is returned. The generated C does the
+//! same. Move blocking (`problem.control_horizon`) fixes each blocked move by equal bounds
 //! `0 ≤ ΔU_t ≤ 0` in the condensed QP, and by the equality rows `K X̂_t + v_t = 0` in the
 //! pre-stabilised basis below.
 //!
@@ -89,6 +98,10 @@ pub struct CondensedSolver {
     nu: usize,
     /// The conditioning bound of the last matrix build.
     condition_bound: f64,
+    /// The moves of the last solve that succeeded (Solved or Relaxed), shifted by one stage at
+    /// each `NumericalError` since; valid when `plan_valid` (see the module doc).
+    plan: Vec<f64>,
+    plan_valid: bool,
 }
 
 impl CondensedSolver {
@@ -128,6 +141,8 @@ impl CondensedSolver {
             solution: Solution::zeros(problem.horizon, problem.nu()),
             nu: problem.nu(),
             condition_bound: f64::NAN,
+            plan: vec![0.0; problem.horizon * problem.nu()],
+            plan_valid: false,
         })
     }
 
@@ -229,6 +244,15 @@ impl CondensedSolver {
         (status, violation)
     }
 
+    /// The moves of the stored plan one stage on: `ΔU_t = plan_{t+1}`, the last stage zero.
+    fn follow_shifted_plan(&mut self) {
+        let nu = self.nu;
+        let du = &mut self.solution.du;
+        let len = du.len();
+        du[..len - nu].copy_from_slice(&self.plan[nu..]);
+        du[len - nu..].fill(0.0);
+    }
+
     /// Clips the moves into the ΔU box and, stage by stage, into the cumulative-input box
     /// (where both can hold), so that a non-converged answer is still applicable.
     fn project_into_input_bounds(&mut self, p: &MpcProblem) {
@@ -295,8 +319,18 @@ impl MpcSolver for CondensedSolver {
             QpStatus::Infeasible => SolveStatus::Infeasible,
             QpStatus::NumericalError => SolveStatus::NumericalError,
         };
-        if !matches!(status, SolveStatus::Solved | SolveStatus::Relaxed) {
+        let success = matches!(status, SolveStatus::Solved | SolveStatus::Relaxed);
+        let follow = status == SolveStatus::NumericalError && self.plan_valid;
+        if !success {
+            if follow {
+                self.follow_shifted_plan();
+            }
             self.project_into_input_bounds(problem);
+        }
+        // The moves returned are the plan when they are a solution or the plan followed.
+        self.plan_valid = success || follow;
+        if self.plan_valid {
+            self.plan.copy_from_slice(&self.solution.du);
         }
         self.solution.objective = self.qp.cost(problem, &self.solution.du);
         self.solution.status = status;
@@ -318,6 +352,7 @@ impl MpcSolver for CondensedSolver {
     fn reset_warm_start(&mut self) {
         self.qp_solver.reset();
         self.stabiliser.solver.reset();
+        self.plan_valid = false;
     }
 }
 

@@ -839,3 +839,27 @@ fn an_over_specifying_assign_is_named_at_its_statement_in_singular_counts() {
         .collect();
     assert_eq!(lines, [17, 19], "the balance and the weir law");
 }
+
+#[test]
+fn a_process_without_initial_warns_naming_the_states_and_how_to_write_it() {
+    let src = edit(&model("weir_tank.gpm"), "  INITIAL T.h = 0.2 ;\n", "");
+    // A warning at the PROCESS name (line 24, column 9): the run still starts h at its TYPE
+    // default, 0, as before.
+    let d = only_error(&src, "E208", 24, 9);
+    assert_eq!(d["severity"], "warning");
+    assert_eq!(
+        text(&d, "message"),
+        "no INITIAL section: the state starts at its default (T.h = 0)"
+    );
+    assert!(text(&d, "hint").contains("`INITIAL T.h = 0 ;`, or `INITIAL STEADY_STATE`"));
+    assert_eq!(d["secondary"][0]["line"], 14, "h's declaration");
+    // Every model with an INITIAL section or without states has none.
+    for name in [
+        "weir_tank.gpm",
+        "gas_header.gpm",
+        "cstr_steady.gpm",
+        "decay_grid.gpm",
+    ] {
+        assert!(check(&model(name)).is_empty(), "{name}");
+    }
+}

@@ -77,9 +77,10 @@ fn pendulum_is_reduced_to_index_one() {
     let text = std::fs::read_to_string(&path).expect("corpus file");
     let lib = Library::single("pendulum.gpm", text.clone());
     let c = compile(&lib, None).unwrap_or_else(|d| panic!("{d:#?}"));
-    assert_eq!(c.warnings.len(), 1, "{:#?}", c.warnings);
-    let w = &c.warnings[0];
-    assert_eq!(w.code.as_str(), "E207");
+    // E207, and E208 for the missing INITIAL section.
+    let codes: Vec<&str> = c.warnings.iter().map(|w| w.code.as_str()).collect();
+    assert_eq!(codes, ["E208", "E207"], "{:#?}", c.warnings);
+    let w = &c.warnings[1];
     assert!(w.message.contains("index-3"), "{}", w.message);
     assert_eq!(&text[w.primary.span.range()], "x^2 + y^2 = L^2 ;");
     // 5 original equations + 2 derivatives of the constraint + 2 of the velocity equations,

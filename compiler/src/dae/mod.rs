@@ -46,6 +46,9 @@ pub mod codes {
     pub const INITIAL_COUNT: Code = Code("E206");
     /// A high-index DAE was reduced to index 1 (warning: states and dummy derivatives listed).
     pub const INDEX_REDUCED: Code = Code("E207");
+    /// A PROCESS with differential states has no INITIAL section (warning: the states start at
+    /// their TYPE defaults; the states and how to write INITIAL are given).
+    pub const NO_INITIAL: Code = Code("E208");
     /// A MODEL holds more equations than variables (warning: local balance).
     pub const MODEL_OVERDETERMINED: Code = Code("E210");
 
@@ -66,6 +69,10 @@ pub mod codes {
         (
             INDEX_REDUCED,
             "high index reduced by dummy derivatives (warning)",
+        ),
+        (
+            NO_INITIAL,
+            "states without an INITIAL section start at their defaults (warning)",
         ),
         (
             MODEL_OVERDETERMINED,
@@ -171,6 +178,55 @@ pub(crate) fn count(n: usize, one: &str, many: &str) -> String {
     format!("{n} {}", if n == 1 { one } else { many })
 }
 
+/// `E208` (a warning) when the PROCESS has differential states but no INITIAL section: the
+/// run would start them silently at their TYPE defaults (or PRESETs), where gPROMS asks for
+/// initial conditions (language item 10: one INITIAL equation per state, or STEADY_STATE).
+fn no_initial(flat: &FlatModel, kinds: &[VarKind]) -> Option<Diagnostic> {
+    if !matches!(flat.initial, Initial::None) {
+        return None;
+    }
+    let states: Vec<&FlatVar> = (0..kinds.len())
+        .filter(|&v| kinds[v] == VarKind::State)
+        .map(|v| &flat.vars[v])
+        .collect();
+    let first = states.first()?;
+    let shown: Vec<String> = states
+        .iter()
+        .take(12)
+        .map(|x| format!("{} = {}", x.name, x.default))
+        .collect();
+    let more = if states.len() > shown.len() {
+        format!(", … ({} in all)", states.len())
+    } else {
+        String::new()
+    };
+    Some(
+        Diagnostic::warning(
+            codes::NO_INITIAL,
+            flat.span,
+            format!(
+                "no INITIAL section: {} ({}{more})",
+                if states.len() == 1 {
+                    "the state starts at its default"
+                } else {
+                    "the states start at their defaults"
+                },
+                shown.join(", ")
+            ),
+        )
+        .with_label("this PROCESS has no INITIAL section")
+        .with_secondary(
+            first.span,
+            format!("`{}` is a differential state", first.name),
+        )
+        .with_hint(format!(
+            "give one initial condition per state in the PROCESS, e.g. `INITIAL {} = {} ;`, or \
+             `INITIAL STEADY_STATE` to start at rest",
+            first.name, first.default
+        )),
+    )
+}
+
 /// `E206` when explicit INITIAL equations are not exactly one per differential state (the
 /// index-1 count of language item 10), naming the states that need an initial condition.
 fn initial_count(flat: &FlatModel, kinds: &[VarKind]) -> Option<Diagnostic> {
@@ -260,7 +316,8 @@ pub fn lower(flat: FlatModel) -> Result<(DaeSystem, Procedure, Vec<Diagnostic>),
     if !errors.is_empty() {
         return Err(errors);
     }
-    let warnings = balance::model_balance(&flat);
+    let mut warnings = balance::model_balance(&flat);
+    warnings.extend(no_initial(&flat, &kinds));
     let mut flat = flat;
     for s in &flat.assigned {
         flat.vars[s.var.0 as usize].default = s.value;

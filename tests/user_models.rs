@@ -863,3 +863,25 @@ fn a_process_without_initial_warns_naming_the_states_and_how_to_write_it() {
         assert!(check(&model(name)).is_empty(), "{name}");
     }
 }
+
+#[test]
+fn a_misspelt_stdlib_use_suggests_the_embedded_file() {
+    let src = edit(
+        &model("pi_tank.gpm"),
+        "USE \"stdlib/control.gpm\"",
+        "USE \"stdlib/contrl.gpm\"",
+    );
+    let with_process = check(&src);
+    // Also in a file of MODELs only (check compiled nothing there, so it said nothing).
+    let models_only = src[..src.find("PROCESS").unwrap()].to_string();
+    for diags in [with_process, check(&models_only)] {
+        let e100: Vec<&Value> = diags.iter().filter(|d| d["code"] == "E100").collect();
+        assert_eq!(e100.len(), 1, "{diags:#?}");
+        let hint = text(e100[0], "hint");
+        assert!(
+            hint.starts_with("did you mean `stdlib/control.gpm`?"),
+            "{hint}"
+        );
+        assert!(!hint.contains("relative to the importing file"), "{hint}");
+    }
+}

@@ -28,6 +28,32 @@ pub fn stdlib_file(path: &str) -> Option<&'static (&'static str, &'static str)> 
     STDLIB.iter().find(|(name, _)| *name == wanted)
 }
 
+/// The hint of an `E100` for `path`: a `stdlib/…` path (or the bare name of a stdlib file)
+/// gets the closest embedded stdlib names, since those are not read from the disk; any other
+/// path is looked for next to the importing file.
+fn use_hint(path: &str) -> String {
+    let wanted = path.trim_start_matches("./");
+    let names = || STDLIB.iter().map(|(name, _)| *name);
+    let listed = || names().collect::<Vec<_>>().join(", ");
+    if let Some(name) = wanted.strip_prefix("stdlib/") {
+        let short = names().map(|n| n.trim_start_matches("stdlib/"));
+        return match crate::resolve::did_you_mean(name, short) {
+            Some(best) => format!(
+                "did you mean `stdlib/{best}`? The standard library is built in: {}",
+                listed()
+            ),
+            None => format!("the standard library is built in and has {}", listed()),
+        };
+    }
+    match names().find(|n| n.strip_prefix("stdlib/") == Some(wanted)) {
+        Some(name) => format!(
+            "USE paths are relative to the importing file; the built-in standard library file is \
+             `{name}`"
+        ),
+        None => "USE paths are relative to the importing file".into(),
+    }
+}
+
 /// A `USE` names a file that was not added to the library.
 pub const UNKNOWN_USE: Code = Code("E100");
 
@@ -112,7 +138,7 @@ impl Library {
             .map(|(_, u)| {
                 Diagnostic::error(UNKNOWN_USE, u.path.span, "imported file not found")
                     .with_label(format!("no file `{}` was loaded", u.path.value))
-                    .with_hint("USE paths are relative to the importing file")
+                    .with_hint(use_hint(&u.path.value))
             })
             .collect()
     }
@@ -178,6 +204,37 @@ mod tests {
         assert!(lib.missing_uses().is_empty());
         assert!(lib.parse_diagnostics().is_empty());
         assert!(lib.use_diagnostics().is_empty());
+    }
+
+    /// The hint of the single E100 of a file that USEs `path`.
+    fn hint_of(path: &str) -> String {
+        let lib = Library::single("dir/main.gpm", format!("USE \"{path}\" ;\n"));
+        let d = lib.use_diagnostics();
+        assert_eq!(d.len(), 1, "{d:?}");
+        d[0].hint.clone().unwrap()
+    }
+
+    #[test]
+    fn an_unknown_stdlib_use_suggests_the_closest_embedded_files() {
+        let all = "stdlib/types.gpm, stdlib/thermo.gpm, stdlib/units.gpm, stdlib/control.gpm, \
+                   stdlib/cstr.gpm";
+        assert_eq!(
+            hint_of("stdlib/contrl.gpm"),
+            format!("did you mean `stdlib/control.gpm`? The standard library is built in: {all}")
+        );
+        assert!(hint_of("./stdlib/unit.gpm").starts_with("did you mean `stdlib/units.gpm`?"));
+        assert_eq!(
+            hint_of("stdlib/valves.gpm"),
+            format!("the standard library is built in and has {all}")
+        );
+        assert!(
+            hint_of("control.gpm")
+                .ends_with("the built-in standard library file is `stdlib/control.gpm`")
+        );
+        assert_eq!(
+            hint_of("mine/valves.gpm"),
+            "USE paths are relative to the importing file"
+        );
     }
 
     #[test]

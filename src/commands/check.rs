@@ -52,7 +52,8 @@ pub fn load(map: &mut SourceMap, path: &Path) -> Result<Loaded, String> {
     }
 }
 
-/// Compiles every PROCESS of the file at `path` and returns the compiler's diagnostics (parse
+/// Compiles every PROCESS of the file at `path` (a file without one: resolves its USEs only)
+/// and returns the compiler's diagnostics (parse
 /// diagnostics excluded: they are already reported), with spans rewritten to `map`'s file ids.
 fn compile_processes(
     map: &mut SourceMap,
@@ -67,13 +68,15 @@ fn compile_processes(
             _ => None,
         })
         .collect();
-    if processes.is_empty() {
-        return Vec::new();
-    }
     let Ok(lib) = super::compile::load_library(path) else {
         return Vec::new();
     };
-    let mut out: Vec<Diagnostic> = Vec::new();
+    // Without a PROCESS nothing is compiled, but a USE that names no file is still an error.
+    let mut out: Vec<Diagnostic> = if processes.is_empty() {
+        lib.use_diagnostics()
+    } else {
+        Vec::new()
+    };
     for name in processes {
         let found = match gmpc_compiler::compile(&lib, Some(name)) {
             Ok(compiled) => compiled.warnings,

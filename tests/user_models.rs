@@ -885,3 +885,29 @@ fn a_misspelt_stdlib_use_suggests_the_embedded_file() {
         assert!(!hint.contains("relative to the importing file"), "{hint}");
     }
 }
+
+#[test]
+fn an_initial_solution_beyond_a_type_bound_names_the_variable_and_the_bound() {
+    // P(0) = prod(i + j) = 36288000 > 100: the bounded Newton holds G.P inside its bound and
+    // the line search stalls; the message must say which variable and which bound.
+    let src = edit(
+        &model("decay_grid.gpm"),
+        "Amount = 1.0 : -1E9 : 1E9",
+        "Amount = 1.0 : -1E9 : 100",
+    );
+    let (ok, err, _, _) = run(&src, None, &[]);
+    assert!(!ok, "{err}");
+    assert!(err.contains("E401"), "{err}");
+    assert!(
+        err.contains("the Newton step would take G.P to 3.6288e7, past its upper bound 100"),
+        "{err}"
+    );
+    assert!(
+        err.contains("the solution may lie outside the bound"),
+        "{err}"
+    );
+    assert!(
+        err.contains("widen the bound in the variable's TYPE"),
+        "{err}"
+    );
+}

@@ -36,11 +36,24 @@ pub struct InitError {
     pub residual_norm: f64,
     pub iterations: u32,
     pub time: f64,
+    /// What the failing iterate says about bounds (boxed: the error stays small enough to
+    /// return by value).
+    pub bounds: Box<BoundNotes>,
+}
+
+/// The bounds a failed initialisation ran into.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct BoundNotes {
     /// Results of later one-variable blocks, evaluated at the failing iterate, that lie
     /// outside their bounds: (variable, value, lower, upper). A model states a physical limit
     /// this way (e.g. the flash drum's `Zgap`, whose lower bound excludes the trivial VLE
     /// solution), so this names the quantity the iterate went wrong in.
-    pub results_out_of_bounds: Box<[(String, f64, f64, f64)]>,
+    pub results_out_of_bounds: Vec<(String, f64, f64, f64)>,
+    /// Unknowns of the failing block that the last Newton step would have taken past a bound
+    /// (the bounded Newton holds them inside, so a solution beyond a TYPE bound shows as a
+    /// stalled line search): (variable, value at the last iterate, the bound, the step's
+    /// target).
+    pub held_at_bounds: Vec<(String, f64, f64, f64)>,
 }
 
 impl fmt::Display for InitError {
@@ -77,8 +90,9 @@ impl fmt::Display for InitError {
                 .collect();
             write!(f, "; worst equations: {}", eqs.join(", "))?;
         }
-        if !self.results_out_of_bounds.is_empty() {
+        if !self.bounds.results_out_of_bounds.is_empty() {
             let out: Vec<String> = self
+                .bounds
                 .results_out_of_bounds
                 .iter()
                 .map(|(v, x, lo, hi)| format!("{v} = {x:.4e} outside its bounds [{lo}, {hi}]"))
@@ -89,6 +103,27 @@ impl fmt::Display for InitError {
                  non-physical solution)",
                 out.join(", ")
             )?;
+        }
+        if !self.bounds.held_at_bounds.is_empty() {
+            let held: Vec<String> = self
+                .bounds
+                .held_at_bounds
+                .iter()
+                .map(|(v, x, bound, target)| {
+                    let side = if target > bound { "upper" } else { "lower" };
+                    format!("{v} to {target:.4e}, past its {side} bound {bound} (held at {x:.6e})")
+                })
+                .collect();
+            write!(
+                f,
+                "; the Newton step would take {}: the solution may lie outside the bound",
+                held.join(", ")
+            )?;
+            return write!(
+                f,
+                ". Hint: if that value is physical, widen the bound in the variable's TYPE \
+                 (`default : lower : upper`); otherwise check the equations and guesses"
+            );
         }
         let hint = match self.failure {
             InitFailure::SingularJacobian => {

@@ -199,7 +199,7 @@ impl Initialiser {
             residual_norm: f64::NAN,
             iterations: 0,
             time: f64::NAN,
-            results_out_of_bounds: Box::default(),
+            bounds: Box::default(),
         };
         if spec.states.len() != nx {
             return Err(invalid(format!(
@@ -304,7 +304,13 @@ impl Initialiser {
         };
         for b in 0..n_blocks {
             if let Err(mut e) = self.solve_block(dae, b, t, y, u, &mut report) {
-                e.results_out_of_bounds = self.results_out_of_bounds(dae, b, t, y, u).into();
+                e.bounds.results_out_of_bounds = self.results_out_of_bounds(dae, b, t, y, u);
+                if matches!(
+                    e.failure,
+                    InitFailure::LineSearch | InitFailure::MaxIterations
+                ) {
+                    e.bounds.held_at_bounds = self.held_at_bounds(dae, b, y);
+                }
                 return Err(e);
             }
         }
@@ -375,13 +381,35 @@ impl Initialiser {
             residual_norm: self.block_norm(b),
             iterations: iterations as u32,
             time: t,
-            results_out_of_bounds: Box::default(),
+            bounds: Box::default(),
         }
+    }
+
+    /// After block `b` failed at `y` in its line search or at the iteration limit: its unknowns
+    /// whose last Newton step (from `saved`, the point it was computed at) ends past a bound,
+    /// as [`crate::BoundNotes::held_at_bounds`]. Runs only on failure, so it may allocate.
+    fn held_at_bounds(
+        &self,
+        dae: &dyn SemiExplicitDae,
+        b: usize,
+        y: &[f64],
+    ) -> Vec<(String, f64, f64, f64)> {
+        let block = &self.blocks[b];
+        let mut out = Vec::new();
+        for (l, &c) in block.unknowns.iter().enumerate() {
+            let target = self.saved[l] + self.step[l];
+            let (lo, hi) = (self.structure.lower[c], self.structure.upper[c]);
+            let bound = if target > hi { hi } else { lo };
+            if target.is_finite() && (target > hi || target < lo) {
+                out.push((dae.variable_name(c), y[c], bound, target));
+            }
+        }
+        out
     }
 
     /// After block `failed` failed at `y`: solve every later one-variable block at that
     /// iterate by plain Newton (no bounds) and list those results outside their bounds
-    /// ([`InitError::results_out_of_bounds`]). Runs only on failure, so it may allocate.
+    /// ([`crate::BoundNotes::results_out_of_bounds`]). Runs only on failure, so it may allocate.
     fn results_out_of_bounds(
         &self,
         dae: &dyn SemiExplicitDae,

@@ -25,7 +25,7 @@ mod trajectory;
 
 pub use compiled::{CompiledDae, InitialSystem};
 pub use dae::SemiExplicitDae;
-pub use error::{InitError, InitFailure, SimError};
+pub use error::{BoundNotes, InitError, InitFailure, SimError};
 pub use hoist::{HOIST_KEY, HoistReport, hoist_for_run, hoist_parameter_blocks, hoisting_enabled};
 pub use hook::SampleHook;
 pub use init::{BltBlock, InitOptions, InitReport, InitSpec, StateInit, initialise};

@@ -467,88 +467,161 @@ fn rows_at_floor(
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-    use crate::{CompiledDae, InitOptions, InitSpec, hoist_for_run, initialise};
+    //! Both tests start from the state of the flash SL-MPC run at RelTol 1e-10 / AbsTol 1e-12
+    //! (MaxStep 0.001) before a move at t = 60.18, stored bit for bit in
+    //! `tests/data/flash_floor_state.txt`: the drum's `dN/dt` (~1e-5 mol/s) is fixed by enthalpy
+    //! rows of ~1e4 J/mol that round to 1.8e-12, so the Newton step on it stays at ~5e-13, above
+    //! the 1e-15 the tight tolerances ask (module docs of `init.rs`, "The rounding floor").
+    //! Reference: the same solve with an absolute tolerance above the floor (1e-9).
 
-    /// `(t, y, u_old, u)` of `tests/data/flash_floor_state.txt` (see there).
-    fn stalled_state() -> (f64, Vec<f64>, Vec<f64>, Vec<f64>) {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/data/flash_floor_state.txt"
-        );
-        let text = std::fs::read_to_string(path).unwrap();
-        let (mut t, mut y, mut u_old, mut u) = (f64::NAN, vec![], vec![], vec![]);
-        for line in text.lines().filter(|l| !l.starts_with('#')) {
-            let (key, bits) = line.split_once(' ').unwrap();
-            let v = f64::from_bits(u64::from_str_radix(bits, 16).unwrap());
-            match key {
-                "t" => t = v,
-                "y" => y.push(v),
-                "u_old" => u_old.push(v),
-                "u" => u.push(v),
-                _ => panic!("unknown key {key}"),
-            }
-        }
-        (t, y, u_old, u)
+    use super::*;
+    use crate::{CompiledDae, InitOptions, InitReport, InitSpec, hoist_for_run, initialise};
+    use gmpc_compiler::dae::DaeSystem;
+
+    /// The stored state before the move.
+    struct Stalled {
+        t: f64,
+        y: Vec<f64>,
+        u_old: Vec<f64>,
+        u: Vec<f64>,
     }
 
-    /// The flash SL-MPC run at RelTol 1e-10 / AbsTol 1e-12 (MaxStep 0.001) before a move at
-    /// t = 60.18: the chord iteration's target, 10⁻³ of those tolerances, lies below what the
-    /// drum's `dN/dt` can be resolved to (module docs). Before the rounding-floor test the
-    /// iteration stopped contracting and gave up (and the bounded Newton it fell back to ran
-    /// into its iteration limit: `tests/rounding_floor.rs`). Now it accepts the point, which
-    /// equals the bounded Newton's solution at a reachable tolerance (1e-10 relative, 1e-9
-    /// absolute) within that tolerance — on the whole system and on the part the move reaches.
-    #[test]
-    fn the_chord_iteration_accepts_the_rounding_floor_of_the_flash_rows() {
+    /// The DAE the flash SL-MPC run integrates (the feed's parameter-only blocks fixed) and
+    /// the stored state.
+    fn flash_floor() -> (DaeSystem, Stalled) {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples/flash.gpm");
         let mut lib = gmpc_compiler::Library::new();
         lib.add(path.to_string(), std::fs::read_to_string(path).unwrap());
         let p = gmpc_compiler::compile(&lib, Some("FlashSLMPC")).expect("compiles");
         let hoisted = hoist_for_run(&p.dae, &p.structure, &p.procedure).unwrap();
-        let model = CompiledDae::new(hoisted.as_ref().map_or(&p.dae, |(d, _)| d)).unwrap();
-        let structure = Structure::of(&model).unwrap();
-        let (t, y0, u_old, u) = stalled_state();
-        assert_eq!(y0.len(), structure.n, "the stored state fits the model");
-        let nx = structure.nx;
-        let mut reference = y0.clone();
+        let dae = hoisted.map_or(p.dae, |(d, _)| d);
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/flash_floor_state.txt"
+        );
+        let text = std::fs::read_to_string(path).unwrap();
+        let mut state = Stalled {
+            t: f64::NAN,
+            y: vec![],
+            u_old: vec![],
+            u: vec![],
+        };
+        for line in text.lines().filter(|l| !l.starts_with('#')) {
+            let (key, bits) = line.split_once(' ').unwrap();
+            let v = f64::from_bits(u64::from_str_radix(bits, 16).unwrap());
+            match key {
+                "t" => state.t = v,
+                "y" => state.y.push(v),
+                "u_old" => state.u_old.push(v),
+                "u" => state.u.push(v),
+                _ => panic!("unknown key {key}"),
+            }
+        }
+        (dae, state)
+    }
+
+    /// The initialisation's bounded Newton from the stored state with absolute tolerance
+    /// `atol`, the states held.
+    fn bounded_newton(model: &CompiledDae, s: &Stalled, atol: f64) -> (Vec<f64>, InitReport) {
+        let mut y = s.y.clone();
         let options = InitOptions {
-            atol: 1e-9,
+            atol,
             ..InitOptions::default()
         };
-        let spec = InitSpec::fixed(nx);
-        initialise(&model, t, &mut reference, &u, &spec, None, &options).unwrap();
+        let spec = InitSpec::fixed(model.n_differential());
+        let report = initialise(model, s.t, &mut y, &s.u, &spec, None, &options)
+            .unwrap_or_else(|e| panic!("atol {atol:e}: {e}"));
+        (y, report)
+    }
+
+    /// Asserts that `y` holds the stored states and that its algebraic unknowns are within
+    /// the looser tolerance (1e-10 relative, 1e-9 absolute) of the reference's: both are
+    /// within their own tolerances of the exact solution.
+    fn assert_near_reference(model: &CompiledDae, s: &Stalled, y: &[f64], reference: &[f64]) {
+        let nx = model.n_differential();
+        assert_eq!(&y[..nx], &s.y[..nx], "the states are held");
+        for j in nx..y.len() {
+            let allowed = 2.0 * (1e-10 * reference[j].abs() + 1e-9);
+            assert!(
+                (y[j] - reference[j]).abs() <= allowed,
+                "{} = {:e}, reference {:e}",
+                model.variable_name(j),
+                y[j],
+                reference[j]
+            );
+        }
+    }
+
+    /// Before the rounding-floor test the chord iteration, aiming at 10⁻³ of the run's
+    /// tolerances, stopped contracting and gave up. Now it accepts the point, which equals the
+    /// reference within tolerance — on the whole system and on the part the move reaches.
+    #[test]
+    fn the_chord_iteration_accepts_the_rounding_floor_of_the_flash_rows() {
+        let (dae, s) = flash_floor();
+        let model = CompiledDae::new(&dae).unwrap();
+        let structure = Structure::of(&model).unwrap();
+        assert_eq!(s.y.len(), structure.n, "the stored state fits the model");
+        let (reference, _) = bounded_newton(&model, &s, 1e-9);
         for partial in [false, true] {
             let mut chord = AlgebraicChord::new(&structure);
             chord.partial = partial;
-            let mut y = y0.clone();
+            let mut y = s.y.clone();
             let carried = |out: &mut [f64]| {
-                model.jacobian_values(t, &y0, &u_old, out);
+                model.jacobian_values(s.t, &s.y, &s.u_old, out);
                 Some(0)
             };
             let tolerances = (1e-3 * 1e-10, 1e-3 * 1e-12);
             let report = chord.solve(
                 &model,
                 &structure,
-                t,
+                s.t,
                 &mut y,
-                (&u, &u_old),
+                (&s.u, &s.u_old),
                 tolerances,
                 carried,
             );
             let report = report.unwrap_or_else(|| panic!("partial {partial}: no solution"));
             assert!(report.iterations <= MAX_ITERATIONS);
-            assert_eq!(&y[..nx], &y0[..nx], "the states are held");
-            for j in nx..y.len() {
-                let allowed = 2.0 * (1e-10 * reference[j].abs() + 1e-9);
-                assert!(
-                    (y[j] - reference[j]).abs() <= allowed,
-                    "partial {partial}: {} = {:e}, reference {:e}",
-                    model.variable_name(j),
-                    y[j],
-                    reference[j]
-                );
-            }
+            assert_near_reference(&model, &s, &y, &reference);
+        }
+    }
+
+    /// The bounded Newton the chord falls back to ran into its iteration limit there (E401 at
+    /// t = 60.18 of the SL-MPC run). Now it stops at the floor, equals the reference within
+    /// tolerance, and its point is consistent to the rounding of each row's terms.
+    #[test]
+    fn bounded_newton_stops_at_the_rounding_floor_of_the_flash_enthalpy_rows() {
+        let (dae, s) = flash_floor();
+        let model = CompiledDae::new(&dae).unwrap();
+        let nx = model.n_differential();
+        assert_eq!(s.y.len(), nx + model.n_algebraic(), "the stored state fits");
+        assert_eq!(s.u.len(), model.n_inputs());
+        assert_ne!(s.u, s.u_old, "a move");
+        let (tight, report) = bounded_newton(&model, &s, InitOptions::default().atol);
+        let (reference, _) = bounded_newton(&model, &s, 1e-9);
+        assert!(
+            report.iterations <= 8,
+            "stops at the floor instead of iterating on: {} iterations",
+            report.iterations
+        );
+        assert_near_reference(&model, &s, &tight, &reference);
+        let mut r = vec![0.0; tight.len()];
+        model.residual(s.t, &tight, &s.u, &mut r);
+        let pattern = model.jacobian_pattern();
+        let mut jac = vec![0.0; pattern.len()];
+        model.jacobian_values(s.t, &tight, &s.u, &mut jac);
+        let mut size = vec![0.0; tight.len()];
+        for (&(i, j), v) in pattern.iter().zip(&jac) {
+            size[i] += v.abs() * tight[j].abs();
+        }
+        for i in nx..tight.len() {
+            assert!(
+                r[i].abs() <= 64.0 * f64::EPSILON * size[i],
+                "{}: residual {:e}, terms {:e}",
+                model.equation_name(i),
+                r[i],
+                size[i]
+            );
         }
     }
 }

@@ -728,25 +728,20 @@ impl ActiveSet {
         for i in 0..self.q {
             self.bvec[i] = self.bound_of(qp, self.active[i], self.side[i]);
         }
-        let factors = Factors {
-            n: self.n,
-            q: self.q,
-            l: &self.l,
-            j: &self.j,
-            r: &self.r,
-        };
-        let out = EqpOut {
-            x: &mut self.x,
-            lam: &mut self.lambda,
-            w: &mut self.w,
-            y: &mut self.y,
-        };
-        eqp_multipliers(&factors, qp.g, &self.bvec[..self.q], out);
+        let (factors, out, b) = self.working_set_eqp();
+        eqp_multipliers(&factors, qp.g, b, out);
     }
 
     /// x of the working set's equality-constrained minimiser, from the intermediates of the
     /// last [`Self::working_set_multipliers`] (same working set; see [`eqp_primal`]).
     fn working_set_primal(&mut self, qp: &QpData<'_>) {
+        let (factors, out, _) = self.working_set_eqp();
+        eqp_primal(&factors, qp.g, out);
+    }
+
+    /// The factors, the working-set solve's outputs (x, λ and the intermediates w, y) and the
+    /// working set's bound values, borrowed together.
+    fn working_set_eqp(&mut self) -> (Factors<'_>, EqpOut<'_>, &[f64]) {
         let factors = Factors {
             n: self.n,
             q: self.q,
@@ -760,7 +755,7 @@ impl ActiveSet {
             w: &mut self.w,
             y: &mut self.y,
         };
-        eqp_primal(&factors, qp.g, out);
+        (factors, out, &self.bvec[..self.q])
     }
 
     /// One step of iterative refinement on the working set: with the residuals

@@ -8,6 +8,8 @@
 //! timeout instead of assuming a speed.
 #![cfg(unix)]
 
+mod control_common;
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -51,39 +53,14 @@ PROCESS Forever
 END
 "#;
 
-/// The CSTR of `examples/cstr.gpm` under its MPC for ever (its CSV is streamed at the samples).
+/// The CSTR loop of `control_common::cstr_loop` for ever (its CSV is streamed at the samples).
 fn closed_loop(dir: &Path) -> PathBuf {
-    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/cstr.gpm");
-    let text = format!(
-        "USE \"{}\" ;
-PROCESS Loop
-  UNIT   R1 AS CSTR
-  ASSIGN
-    WITHIN R1 DO
-      F := 0.1 ;  Caf := 1.0 ;  Tf := 350.0 ;  Tc := 300.0 ;
-    END
-  PRESET R1.T := 350.0 ;  R1.Ca := 0.5 ;
-  INITIAL STEADY_STATE
-  SOLUTIONPARAMETERS
-    ReportingInterval := 0.01 ;  Solver := \"bdf\" ;  EndTime := 1E9 ;
-  CONTROLLER TempCtl
-    SAMPLE 0.5 ;  PREDICTION 20 ;  CONTROL 4 ;
-    MANIPULATED  R1.Tc  LOWER 250.0  UPPER 350.0  RATE 5.0  MOVE_WEIGHT 0.1 ;
-    CONTROLLED   R1.T   TARGET Tsp := 350.0  WEIGHT 1.0 ;
-  END
-  SCHEDULE
-    SEQUENCE
-      ACTIVATE TempCtl
-      MESSAGE \"running\"
-      CONTINUE FOR 1E9
-    END
-END
-",
-        example.display()
-    );
-    let file = dir.join("loop.gpm");
-    std::fs::write(&file, text).unwrap();
-    file
+    control_common::cstr_loop(
+        dir,
+        "ReportingInterval := 0.01 ;  Solver := \"bdf\" ;  EndTime := 1E9 ;",
+        "MESSAGE \"running\"
+      CONTINUE FOR 1E9",
+    )
 }
 
 /// A running `gmpc simulate` whose stderr is collected by a thread.

@@ -5,41 +5,18 @@
 use assert_cmd::Command;
 use std::path::Path;
 
-/// The CSTR of `examples/cstr.gpm` under its MPC; a RESET of the feed temperature to 1000 K
+mod control_common;
+
+/// The CSTR loop of `control_common::cstr_loop`; a RESET of the feed temperature to 1000 K
 /// (above its type's 600 K) at t = 4 ends the run.
 fn failing_loop(dir: &Path) -> std::path::PathBuf {
-    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/cstr.gpm");
-    let file = dir.join("loop.gpm");
-    let text = format!(
-        "USE \"{}\" ;
-PROCESS Loop
-  UNIT   R1 AS CSTR
-  ASSIGN
-    WITHIN R1 DO
-      F := 0.1 ;  Caf := 1.0 ;  Tf := 350.0 ;  Tc := 300.0 ;
-    END
-  PRESET R1.T := 350.0 ;  R1.Ca := 0.5 ;
-  INITIAL STEADY_STATE
-  SOLUTIONPARAMETERS
-    ReportingInterval := 0.002 ;  Solver := \"bdf\" ;
-  CONTROLLER TempCtl
-    SAMPLE 0.5 ;  PREDICTION 20 ;  CONTROL 4 ;
-    MANIPULATED  R1.Tc  LOWER 250.0  UPPER 350.0  RATE 5.0  MOVE_WEIGHT 0.1 ;
-    CONTROLLED   R1.T   TARGET Tsp := 350.0  WEIGHT 1.0 ;
-  END
-  SCHEDULE
-    SEQUENCE
-      ACTIVATE TempCtl
-      CONTINUE FOR 4
+    control_common::cstr_loop(
+        dir,
+        "ReportingInterval := 0.002 ;  Solver := \"bdf\" ;",
+        "CONTINUE FOR 4
       RESET R1.Tf := 1000.0 ; END
-      CONTINUE FOR 2
-    END
-END
-",
-        example.display()
-    );
-    std::fs::write(&file, text).unwrap();
-    file
+      CONTINUE FOR 2",
+    )
 }
 
 #[test]

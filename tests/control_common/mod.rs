@@ -1,11 +1,49 @@
 //! Helpers of the CLI tests that simulate a source text (`tests/control_*.rs`, `reporting_cli.rs`,
 //! `unit_array_cli.rs`, `port_array_cli.rs`): run `gmpc simulate` on it in a temporary directory
-//! and read its results table.
+//! and read its results table; `cstr_loop` writes the CSTR loop of `streamed_results_cli.rs` and
+//! `interrupt_cli.rs`.
 
 #![allow(dead_code)] // each test file uses a different subset
 
 use assert_cmd::Command;
 use std::path::Path;
+
+/// Writes `loop.gpm` into `dir`: PROCESS `Loop`, the CSTR of `examples/cstr.gpm` (used by
+/// path) from its steady state at Tc = 300 K under a short-horizon temperature MPC
+/// (SAMPLE 0.5, P20 C4, RATE 5, T target 350 K), with `solution` as its SOLUTIONPARAMETERS
+/// and `sequence` inside its SCHEDULE's SEQUENCE (which first activates `TempCtl`).
+pub fn cstr_loop(dir: &Path, solution: &str, sequence: &str) -> std::path::PathBuf {
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/cstr.gpm");
+    let text = format!(
+        "USE \"{}\" ;
+PROCESS Loop
+  UNIT   R1 AS CSTR
+  ASSIGN
+    WITHIN R1 DO
+      F := 0.1 ;  Caf := 1.0 ;  Tf := 350.0 ;  Tc := 300.0 ;
+    END
+  PRESET R1.T := 350.0 ;  R1.Ca := 0.5 ;
+  INITIAL STEADY_STATE
+  SOLUTIONPARAMETERS
+    {solution}
+  CONTROLLER TempCtl
+    SAMPLE 0.5 ;  PREDICTION 20 ;  CONTROL 4 ;
+    MANIPULATED  R1.Tc  LOWER 250.0  UPPER 350.0  RATE 5.0  MOVE_WEIGHT 0.1 ;
+    CONTROLLED   R1.T   TARGET Tsp := 350.0  WEIGHT 1.0 ;
+  END
+  SCHEDULE
+    SEQUENCE
+      ACTIVATE TempCtl
+      {sequence}
+    END
+END
+",
+        example.display()
+    );
+    let file = dir.join("loop.gpm");
+    std::fs::write(&file, text).unwrap();
+    file
+}
 
 pub fn example(name: &str) -> String {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))

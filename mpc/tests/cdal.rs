@@ -622,12 +622,16 @@ fn stall_guard_turns_a_cycling_cstr_qp_into_a_converging_one() {
     assert!(d.info.inner_iterations > d.info.iterations, "{:?}", d.info);
     let e = rel_err(&d.du, &r.du);
     assert!(e <= 1e-4, "defaults vs clarabel {e:.2e}");
-    // Tight tolerances: the same solution as clarabel and the active set to 1e-6.
-    let t = cdal(&p);
+    assert_tight_solutions_agree(&p, &r);
+}
+
+/// At tight tolerances CDAL and the active set give clarabel's moves `r` to 1e-6.
+fn assert_tight_solutions_agree(p: &MpcProblem, r: &Solution) {
+    let t = cdal(p);
     assert_eq!(t.status, SolveStatus::Solved, "{:?}", t.info);
     let e = rel_err(&t.du, &r.du);
     assert!(e <= 1e-6, "tight vs clarabel {e:.2e}");
-    let e = rel_err(&active_set(&p).du, &r.du);
+    let e = rel_err(&active_set(p).du, &r.du);
     assert!(e <= 1e-6, "active set vs clarabel {e:.2e}");
 }
 
@@ -666,11 +670,5 @@ fn stall_guard_raises_the_penalty_on_a_cstr_linear_mpc_qp() {
     let e = rel_err(&d.du, &r.du);
     assert!(e <= 1e-4, "defaults vs clarabel {e:.2e}");
     assert!((d.objective - r.objective).abs() <= 1e-6 * (1.0 + r.objective.abs()));
-    // Tight tolerances: clarabel's and the active set's solution to 1e-6.
-    let t = cdal(&p);
-    assert_eq!(t.status, SolveStatus::Solved, "{:?}", t.info);
-    let e = rel_err(&t.du, &r.du);
-    assert!(e <= 1e-6, "tight vs clarabel {e:.2e}");
-    let e = rel_err(&active_set(&p).du, &r.du);
-    assert!(e <= 1e-6, "active set vs clarabel {e:.2e}");
+    assert_tight_solutions_agree(&p, &r);
 }

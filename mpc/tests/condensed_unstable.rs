@@ -373,6 +373,9 @@ fn extended_like_clarabel(p: &MpcProblem, what: &str) -> Option<(bool, SolveStat
         // or solve: a claimed solution must keep the input bounds and cost no more than that
         // feasible point (blocked seed 4: 1.4e17 against 5.6e18).
         if matches!(ours.status, SolveStatus::Solved | SolveStatus::Relaxed) {
+            let hard_output_bound =
+                p.soft.is_none() && p.y_min.iter().chain(&p.y_max).any(|b| b.is_finite());
+            assert!(!hard_output_bound, "{what}: ΔU = 0 need not be feasible");
             assert!(solver.stabilised(), "{what}: not stabilised");
             // To the solver's accuracy tolerance: ΔU = K X̂ + v cancels v of 1e8 and more
             // (soft seed 4: a move 2.6e-9 above its bound).

@@ -26,45 +26,7 @@ fn simulate(name: &str) -> (Table, String, tempfile::TempDir) {
     let (ok, err, _, dir) = run(&model(name), None, &[]);
     assert!(ok, "{name}: {err}");
     let text = std::fs::read_to_string(dir.path().join("out.csv")).unwrap();
-    (parse_table(&text), err, dir)
-}
-
-/// The results table, read as any CSV reader would (RFC 4180: a field in double quotes may
-/// hold commas, `""` is one quote): the writers quote the names of 2-D array elements
-/// (`"G.n(1,2)"`). Every row must have as many fields as the header.
-fn parse_table(text: &str) -> Table {
-    let mut lines = text.lines();
-    let names = csv_fields(lines.next().unwrap());
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| csv_fields(l).iter().map(|v| v.parse().unwrap()).collect())
-        .collect();
-    assert!(rows.iter().all(|r| r.len() == names.len()), "{names:?}");
-    Table { names, rows }
-}
-
-/// The fields of one CSV line (RFC 4180); panics on a malformed quote.
-fn csv_fields(line: &str) -> Vec<String> {
-    let mut fields = vec![String::new()];
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        let field = fields.last_mut().unwrap();
-        match c {
-            '"' if quoted && chars.peek() == Some(&'"') => {
-                chars.next();
-                field.push('"');
-            }
-            '"' if quoted => {
-                quoted = false;
-                assert!(matches!(chars.peek(), None | Some(',')), "{line}");
-            }
-            '"' if field.is_empty() => quoted = true,
-            ',' if !quoted => fields.push(String::new()),
-            c => field.push(c),
-        }
-    }
-    assert!(!quoted, "unclosed quote: {line}");
-    fields
+    (Table::parse(&text), err, dir)
 }
 
 /// `src` with the first `from` replaced by `to` (which must occur).
@@ -708,7 +670,7 @@ fn weir_tank_steady_state_from_a_guess_in_the_overflow_branch() {
     );
     let (ok, err, _, dir) = run(&src, None, &[]);
     assert!(ok, "{err}");
-    let table = parse_table(&std::fs::read_to_string(dir.path().join("out.csv")).unwrap());
+    let table = Table::parse(&std::fs::read_to_string(dir.path().join("out.csv")).unwrap());
     // Fout = Fin: h = hw + Fin / kw = 1 + 0.4 / 0.5.
     assert_column(&table, "T.h", 1e-9, |_| 1.8);
     assert_column(&table, "T.Fout", 1e-9, |_| 0.4);
@@ -781,7 +743,7 @@ fn two_d_element_names_are_quoted_in_the_csv_and_read_back_by_plot_and_vars() {
         &["--vars", "G.n(3,4),G.Total", "--vars", "G.n(1,2)"],
     );
     assert!(ok, "{err}");
-    let table = parse_table(&std::fs::read_to_string(dir.path().join("out.csv")).unwrap());
+    let table = Table::parse(&std::fs::read_to_string(dir.path().join("out.csv")).unwrap());
     assert_eq!(table.names, ["time", "G.n(3,4)", "G.Total", "G.n(1,2)"]);
     assert_column(&table, "G.n(3,4)", 1e-8, |t| 7.0 * (-1.2 * t).exp());
 }

@@ -87,12 +87,16 @@ pub struct Table {
 }
 
 impl Table {
+    /// The results table, read as any CSV reader would (RFC 4180: a field in double quotes
+    /// may hold commas, `""` is one quote): the writers quote the names of 2-D array elements
+    /// (`"G.n(1,2)"`). Every row must have as many fields as the header.
     pub fn parse(text: &str) -> Self {
         let mut lines = text.lines();
-        let names = lines.next().unwrap().split(',').map(String::from).collect();
-        let rows = lines
-            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        let names = csv_fields(lines.next().unwrap());
+        let rows: Vec<Vec<f64>> = lines
+            .map(|l| csv_fields(l).iter().map(|v| v.parse().unwrap()).collect())
             .collect();
+        assert!(rows.iter().all(|r| r.len() == names.len()), "{names:?}");
         Table { names, rows }
     }
     /// The last row at each distinct time (a sample whose move is exactly zero adds no row).
@@ -112,6 +116,31 @@ impl Table {
             .unwrap_or_else(|| panic!("no column {name} in {:?}", self.names));
         self.rows.iter().map(|r| r[i]).collect()
     }
+}
+
+/// The fields of one CSV line (RFC 4180); panics on a malformed quote.
+fn csv_fields(line: &str) -> Vec<String> {
+    let mut fields = vec![String::new()];
+    let mut quoted = false;
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        let field = fields.last_mut().unwrap();
+        match c {
+            '"' if quoted && chars.peek() == Some(&'"') => {
+                chars.next();
+                field.push('"');
+            }
+            '"' if quoted => {
+                quoted = false;
+                assert!(matches!(chars.peek(), None | Some(',')), "{line}");
+            }
+            '"' if field.is_empty() => quoted = true,
+            ',' if !quoted => fields.push(String::new()),
+            c => field.push(c),
+        }
+    }
+    assert!(!quoted, "unclosed quote: {line}");
+    fields
 }
 
 pub fn max_diff(a: &[f64], b: &[f64]) -> f64 {

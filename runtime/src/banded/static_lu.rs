@@ -747,18 +747,20 @@ mod tests {
         assert_eq!(lu.pivoting_factorisations, 2);
     }
 
+    /// A 3×3 matrix whose first two columns are equal (singular), as CSC.
+    fn equal_columns() -> Csc<'static> {
+        Csc {
+            col_ptr: &[0, 2, 4, 5],
+            row_idx: &[0, 1, 0, 1, 2],
+            val: &[1.0, 2.0, 1.0, 2.0, 3.0],
+        }
+    }
+
     /// Singular matrices are refused on the Markowitz path as on the other: equal columns
     /// (a zero pivot), a column without entries (structurally singular), a NaN entry.
     #[test]
     fn markowitz_refuses_singular_and_non_finite_matrices() {
-        let col_ptr = [0, 2, 4, 5];
-        let row_idx = [0, 1, 0, 1, 2];
-        let val = [1.0, 2.0, 1.0, 2.0, 3.0];
-        let a = Csc {
-            col_ptr: &col_ptr,
-            row_idx: &row_idx,
-            val: &val,
-        };
+        let a = equal_columns();
         let mut lu = StaticPivotLu::with_markowitz(3).unwrap();
         assert!(!lu.factor(a));
         assert!(!lu.is_factored());
@@ -865,15 +867,7 @@ mod tests {
 
     #[test]
     fn singular_matrix_is_refused() {
-        // Two equal columns.
-        let col_ptr = [0, 2, 4, 5];
-        let row_idx = [0, 1, 0, 1, 2];
-        let val = [1.0, 2.0, 1.0, 2.0, 3.0];
-        let a = Csc {
-            col_ptr: &col_ptr,
-            row_idx: &row_idx,
-            val: &val,
-        };
+        let a = equal_columns();
         let mut lu = StaticPivotLu::new(3, vec![0, 1, 2]);
         assert!(!lu.factor(a));
         assert!(!lu.is_factored());

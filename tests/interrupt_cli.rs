@@ -176,22 +176,19 @@ fn interrupted_line(stderr: &str, signal: &str, out: &Path) -> (f64, usize, f64)
     )
 }
 
-/// The rows of a CSV file (header checked against `header`).
+/// The rows of a CSV file (header checked against `header`; every row as long as the header,
+/// `control_common::Table::parse`).
 fn csv_rows(out: &Path, header: &[&str]) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(out).unwrap();
-    let mut lines = text.lines();
-    let names: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let table = control_common::Table::parse(&std::fs::read_to_string(out).unwrap());
     for h in header {
-        assert!(names.contains(h), "{h} not in {names:?}");
+        assert!(
+            table.names.iter().any(|n| n == h),
+            "{h} not in {:?}",
+            table.names
+        );
     }
-    assert_eq!(names[0], "time");
-    lines
-        .map(|l| {
-            let row: Vec<f64> = l.split(',').map(|v| v.parse().unwrap()).collect();
-            assert_eq!(row.len(), names.len(), "{l}");
-            row
-        })
-        .collect()
+    assert_eq!(table.names[0], "time");
+    table.rows
 }
 
 fn files_in(dir: &Path) -> Vec<String> {

@@ -145,7 +145,19 @@ fn setting_cases() -> Vec<Case> {
     cold.active_set.refactor_period = 0;
     let mut frequent = Settings::default();
     frequent.active_set.refactor_period = 3;
+    // The generated C factors the working set in the dense J form at every size; the Rust
+    // reference of these two cases runs the range-space form (the default from 64 variables).
+    let mut range_form = Settings::default();
+    range_form.active_set.range_form_from = 0;
     vec![
+        Case {
+            spec: named("afti16_range", afti16(10)),
+            settings: range_form,
+        },
+        Case {
+            spec: cstr_spec_named("cstr_range"),
+            settings: range_form,
+        },
         Case {
             spec: cstr_spec_named("cstr_cold"),
             settings: cold,
@@ -569,6 +581,17 @@ fn check_with_every_bound_kind_active(name: &str, r1_scale: f64, spec: &Controll
 fn cold_starts_and_factor_rebuilds_match() {
     for name in ["cstr_cold", "cstr_refactor3"] {
         if check_against_rust_and_clarabel(name, -12.0).is_none() {
+            return;
+        }
+    }
+}
+
+/// The C (dense J form) against the Rust solver in the range-space form, `L⁻¹N = Q₁R`: the same
+/// statuses and moves to 1e-8 along the AFTI-16 and CSTR closed loops.
+#[test]
+fn the_dense_c_matches_the_range_space_rust_solver() {
+    for (name, r1_scale) in [("afti16_range", 0.0), ("cstr_range", -12.0)] {
+        if check_against_rust_and_clarabel(name, r1_scale).is_none() {
             return;
         }
     }

@@ -10,7 +10,7 @@ mod condensed_common;
 
 use std::alloc::System;
 
-use condensed_common::{afti16, next_sample, random_problem};
+use condensed_common::{afti16, in_form, next_sample, random_problem};
 use gmpc_mpc::condensed::{CondensedSolver, Settings};
 use gmpc_mpc::problem::SoftOutputs;
 use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
@@ -80,6 +80,9 @@ fn solve_does_not_allocate() {
 
     let mut solver = CondensedSolver::new(&loop_problems[0], Settings::default()).unwrap();
     let mut varying_solver = CondensedSolver::new(&varying[0], Settings::default()).unwrap();
+    // The AFTI-16 loop again with the working set in the range-space form (n = 20 is below the
+    // default `range_form_from`; the T = 50 problems, n = 100, use it by default).
+    let mut range_solver = CondensedSolver::new(&loop_problems[0], in_form(0)).unwrap();
     let mut iterations = 0;
     let region = Region::new(GLOBAL);
     for q in &loop_problems {
@@ -89,6 +92,9 @@ fn solve_does_not_allocate() {
     }
     for q in &varying {
         assert_eq!(varying_solver.solve(q).status, SolveStatus::Solved);
+    }
+    for q in &loop_problems {
+        assert_eq!(range_solver.solve(q).status, SolveStatus::Solved);
     }
     for q in &long_problems {
         assert_eq!(long_solver.solve(q).status, SolveStatus::Solved);

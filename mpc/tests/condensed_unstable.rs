@@ -13,23 +13,23 @@
 mod condensed_common;
 mod reference;
 
-use condensed_common::{INF, Rng, afti16, diag, next_sample, random_problem};
+use condensed_common::{FORMS, INF, Rng, afti16, diag, in_form, next_sample, random_problem};
 use faer::Mat;
 use gmpc_mpc::condensed::{CondensedSolver, Settings};
 use gmpc_mpc::{MpcProblem, MpcSolver, SolveStatus};
 use reference::{clarabel, rel_err};
 
-fn open_loop_only() -> Settings {
+fn open_loop_only(form: usize) -> Settings {
     Settings {
         stabilise_above: INF,
-        ..Default::default()
+        ..in_form(form)
     }
 }
 
-fn always_stabilised() -> Settings {
+fn always_stabilised(form: usize) -> Settings {
     Settings {
         stabilise_above: 0.0,
-        ..Default::default()
+        ..in_form(form)
     }
 }
 
@@ -183,8 +183,8 @@ fn assert_feasible(p: &MpcProblem, du: &[f64], what: &str) {
 
 /// Whether the open-loop basis fails on `p`: not the reference's status (Solved, or Relaxed
 /// with soft bounds), or moves off clarabel's by > 1e-6.
-fn open_loop_fails(p: &MpcProblem) -> bool {
-    let mut solver = CondensedSolver::new(p, open_loop_only()).unwrap();
+fn open_loop_fails(p: &MpcProblem, form: usize) -> bool {
+    let mut solver = CondensedSolver::new(p, open_loop_only(form)).unwrap();
     let sol = solver.solve(p).clone();
     let reference = clarabel(p);
     assert!(
@@ -197,125 +197,137 @@ fn open_loop_fails(p: &MpcProblem) -> bool {
 
 #[test]
 fn the_stabilised_basis_is_the_same_qp_on_well_conditioned_problems() {
-    let mut compared = 0;
-    for seed in 0..20u64 {
-        let p = random_problem(
-            2 + seed as usize % 4,
-            1 + seed as usize % 3,
-            1 + seed as usize % 2,
-            6 + seed as usize % 9,
-            900 + seed,
-        );
-        let mut open = CondensedSolver::new(&p, open_loop_only()).unwrap();
-        let mut stab = CondensedSolver::new(&p, always_stabilised()).unwrap();
-        let a = open.solve(&p).clone();
-        let b = stab.solve(&p).clone();
-        assert!(stab.stabilised() && !open.stabilised());
-        assert_eq!(a.status, b.status, "seed {seed}");
-        if a.status != SolveStatus::Solved {
-            continue;
+    for form in FORMS {
+        let mut compared = 0;
+        for seed in 0..20u64 {
+            let p = random_problem(
+                2 + seed as usize % 4,
+                1 + seed as usize % 3,
+                1 + seed as usize % 2,
+                6 + seed as usize % 9,
+                900 + seed,
+            );
+            let mut open = CondensedSolver::new(&p, open_loop_only(form)).unwrap();
+            let mut stab = CondensedSolver::new(&p, always_stabilised(form)).unwrap();
+            let a = open.solve(&p).clone();
+            let b = stab.solve(&p).clone();
+            assert!(stab.stabilised() && !open.stabilised());
+            assert_eq!(a.status, b.status, "seed {seed}");
+            if a.status != SolveStatus::Solved {
+                continue;
+            }
+            compared += 1;
+            let err = rel_err(&b.du, &a.du);
+            assert!(err <= 1e-8, "seed {seed}: moves differ by {err:e}");
+            assert!(
+                (a.objective - b.objective).abs() <= 1e-9 * a.objective.abs().max(1.0),
+                "seed {seed}: cost {} vs {}",
+                a.objective,
+                b.objective
+            );
+            // The QP's own constant + quadratic form gives the same cost as the simulation.
+            let sqp = stab.stabilised_qp();
+            let mut v = vec![0.0; sqp.n];
+            sqp.decision(&b.du, &mut v);
+            let mut back = vec![0.0; sqp.n];
+            sqp.moves(&v, &mut back);
+            assert!(
+                rel_err(&back, &b.du) <= 1e-12,
+                "seed {seed}: moves ↔ decision"
+            );
+            let n = sqp.n;
+            let quad: f64 = (0..n)
+                .map(|i| v[i] * (0..n).map(|j| sqp.h[j * n + i] * v[j]).sum::<f64>())
+                .sum();
+            let j =
+                0.5 * quad + sqp.g.iter().zip(&v).map(|(g, x)| g * x).sum::<f64>() + sqp.constant;
+            assert!(
+                (j - b.objective).abs() <= 1e-9 * j.abs().max(1.0),
+                "seed {seed}: QP cost {j} vs {}",
+                b.objective
+            );
         }
-        compared += 1;
-        let err = rel_err(&b.du, &a.du);
-        assert!(err <= 1e-8, "seed {seed}: moves differ by {err:e}");
-        assert!(
-            (a.objective - b.objective).abs() <= 1e-9 * a.objective.abs().max(1.0),
-            "seed {seed}: cost {} vs {}",
-            a.objective,
-            b.objective
-        );
-        // The QP's own constant + quadratic form gives the same cost as the simulation.
-        let sqp = stab.stabilised_qp();
-        let mut v = vec![0.0; sqp.n];
-        sqp.decision(&b.du, &mut v);
-        let mut back = vec![0.0; sqp.n];
-        sqp.moves(&v, &mut back);
-        assert!(
-            rel_err(&back, &b.du) <= 1e-12,
-            "seed {seed}: moves ↔ decision"
-        );
-        let n = sqp.n;
-        let quad: f64 = (0..n)
-            .map(|i| v[i] * (0..n).map(|j| sqp.h[j * n + i] * v[j]).sum::<f64>())
-            .sum();
-        let j = 0.5 * quad + sqp.g.iter().zip(&v).map(|(g, x)| g * x).sum::<f64>() + sqp.constant;
-        assert!(
-            (j - b.objective).abs() <= 1e-9 * j.abs().max(1.0),
-            "seed {seed}: QP cost {j} vs {}",
-            b.objective
-        );
+        assert!(compared >= 15, "only {compared} solved");
     }
-    assert!(compared >= 15, "only {compared} solved");
 }
 
 #[test]
 fn afti16_at_t50_is_solved_in_the_stabilised_basis_along_a_closed_loop() {
-    let mut p = afti16(50);
-    assert!(
-        open_loop_fails(&p),
-        "the open-loop basis handles T = 50 now"
-    );
-    let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
-    for k in 0..20 {
-        p.dr = if k < 10 {
-            vec![0.0, 10.0]
-        } else {
-            vec![0.0, 0.0]
-        };
-        let du = solved_like_clarabel(&mut solver, &p, &format!("AFTI-16 sample {k}"));
-        let du0 = du[..2].to_vec();
-        next_sample(&mut p, &du0);
+    for form in FORMS {
+        let mut p = afti16(50);
+        assert!(
+            open_loop_fails(&p, form),
+            "the open-loop basis handles T = 50 now"
+        );
+        let mut solver = CondensedSolver::new(&p, in_form(form)).unwrap();
+        for k in 0..20 {
+            p.dr = if k < 10 {
+                vec![0.0, 10.0]
+            } else {
+                vec![0.0, 0.0]
+            };
+            let du = solved_like_clarabel(&mut solver, &p, &format!("AFTI-16 sample {k}"));
+            let du0 = du[..2].to_vec();
+            next_sample(&mut p, &du0);
+        }
+        let sqp = solver.stabilised_qp();
+        assert!(sqp.closed_loop_growth() < 1.0, "K stabilises Â");
     }
-    let sqp = solver.stabilised_qp();
-    assert!(sqp.closed_loop_growth() < 1.0, "K stabilises Â");
 }
 
 #[test]
 fn a_random_unstable_system_at_t50_is_solved() {
-    let (mut solved, mut failed_open) = (0, 0);
-    for seed in 0..8u64 {
-        let p = unstable_random(1.3, 50, 70 + seed);
-        let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
-        if clarabel(&p).status == SolveStatus::Infeasible {
-            // The bounds cannot hold a growth of 5e5: ours must not claim a solution either
-            // (the stabilised basis finds it infeasible; the solver then falls back to the
-            // open-loop basis, whose status it reports).
-            let status = solver.solve(&p).status;
-            assert!(
-                matches!(
-                    status,
-                    SolveStatus::Infeasible | SolveStatus::NumericalError
-                ),
-                "seed {seed}: {status:?}"
-            );
-            continue;
+    for form in FORMS {
+        let (mut solved, mut failed_open) = (0, 0);
+        for seed in 0..8u64 {
+            let p = unstable_random(1.3, 50, 70 + seed);
+            let mut solver = CondensedSolver::new(&p, in_form(form)).unwrap();
+            if clarabel(&p).status == SolveStatus::Infeasible {
+                // The bounds cannot hold a growth of 5e5: ours must not claim a solution either
+                // (the stabilised basis finds it infeasible; the solver then falls back to the
+                // open-loop basis, whose status it reports).
+                let status = solver.solve(&p).status;
+                assert!(
+                    matches!(
+                        status,
+                        SolveStatus::Infeasible | SolveStatus::NumericalError
+                    ),
+                    "seed {seed}: {status:?}"
+                );
+                continue;
+            }
+            solved += 1;
+            failed_open += usize::from(open_loop_fails(&p, form));
+            solved_like_clarabel(&mut solver, &p, &format!("seed {seed}"));
         }
-        solved += 1;
-        failed_open += usize::from(open_loop_fails(&p));
-        solved_like_clarabel(&mut solver, &p, &format!("seed {seed}"));
+        assert!(solved >= 5, "clarabel solved only {solved} of 8");
+        assert!(
+            failed_open >= 2,
+            "only {failed_open} of {solved} fail open-loop"
+        );
     }
-    assert!(solved >= 5, "clarabel solved only {solved} of 8");
-    assert!(
-        failed_open >= 2,
-        "only {failed_open} of {solved} fail open-loop"
-    );
 }
 
 #[test]
 fn the_cstr_linearised_at_its_unstable_steady_states_is_solved_over_t100() {
-    // The middle (open-loop unstable) steady-state branch between ignition and extinction:
-    // Euler growth ≈ 1.17 per sample, 1e6–1e7 over the 100 samples (5 min) of the horizon,
-    // so cond(Hc) reaches 1e15 and more. Set point 390 K with T ≤ 386 K (active), and 370 K
-    // with T ≤ 371 K (active from 356 K).
-    for t in [356.0, 360.0] {
-        let (ca, tc) = cstr_steady_state(t);
-        for (sp, t_max) in [(390.0, 386.0), (370.0, 371.0)] {
-            let p = cstr_linearised(ca, t, tc, sp, t_max, 100);
-            let what = format!("CSTR at T = {t} K, set point {sp} K");
-            assert!(open_loop_fails(&p), "{what}: the open-loop basis works");
-            let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
-            solved_like_clarabel(&mut solver, &p, &what);
-            assert!(solver.stabilised_qp().closed_loop_growth() < 1.0);
+    for form in FORMS {
+        // The middle (open-loop unstable) steady-state branch between ignition and extinction:
+        // Euler growth ≈ 1.17 per sample, 1e6–1e7 over the 100 samples (5 min) of the horizon,
+        // so cond(Hc) reaches 1e15 and more. Set point 390 K with T ≤ 386 K (active), and 370 K
+        // with T ≤ 371 K (active from 356 K).
+        for t in [356.0, 360.0] {
+            let (ca, tc) = cstr_steady_state(t);
+            for (sp, t_max) in [(390.0, 386.0), (370.0, 371.0)] {
+                let p = cstr_linearised(ca, t, tc, sp, t_max, 100);
+                let what = format!("CSTR at T = {t} K, set point {sp} K");
+                assert!(
+                    open_loop_fails(&p, form),
+                    "{what}: the open-loop basis works"
+                );
+                let mut solver = CondensedSolver::new(&p, in_form(form)).unwrap();
+                solved_like_clarabel(&mut solver, &p, &what);
+                assert!(solver.stabilised_qp().closed_loop_growth() < 1.0);
+            }
         }
     }
 }
@@ -327,35 +339,37 @@ fn the_cstr_linearised_at_its_unstable_steady_states_is_solved_over_t100() {
 /// the solver must then give the open-loop basis's answer, exactly as without stabilisation.
 #[test]
 fn a_qp_ill_posed_in_both_bases_gets_the_open_loop_answer() {
-    let mut p = random_problem(2, 1, 1, 20, 0);
-    p.Ad = Mat::from_fn(2, 2, |i, j| {
-        [
-            [-5.496779008399343, -0.0024281099729686327],
-            [1348.6985373220382, 1.3533702872319315],
-        ][i][j]
-    });
-    p.Bd = Mat::from_fn(2, 1, |i, _| [0.0, 0.10460251046025104][i]);
-    p.Cd = Mat::from_fn(1, 2, |_, j| if j == 1 { 1.0 } else { 0.0 });
-    p.e = vec![-0.0027820296767310107, -9.154623263484448];
-    p.Wy = diag(&[1.0]);
-    p.Wdu = diag(&[0.01]);
-    p.x0 = vec![0.0; 2];
-    p.u_prev = vec![0.0];
-    p.dr = vec![-44.44543467904407];
-    (p.du_min, p.du_max) = (vec![-5.0], vec![5.0]);
-    (p.u_min, p.u_max) = (vec![-32.540528520203566], vec![67.45947147979643]);
-    (p.y_min, p.y_max) = (vec![-INF], vec![INF]);
-    let open = CondensedSolver::new(&p, open_loop_only())
-        .unwrap()
-        .solve(&p)
-        .clone();
-    let mut solver = CondensedSolver::new(&p, Settings::default()).unwrap();
-    let ours = solver.solve(&p).clone();
-    assert!(solver.condition_bound() > 1e20);
-    assert_ne!(ours.status, SolveStatus::Solved);
-    assert_eq!(ours.status, open.status);
-    assert_eq!(ours.du, open.du);
-    assert_feasible(&p, &ours.du, "projected moves");
+    for form in FORMS {
+        let mut p = random_problem(2, 1, 1, 20, 0);
+        p.Ad = Mat::from_fn(2, 2, |i, j| {
+            [
+                [-5.496779008399343, -0.0024281099729686327],
+                [1348.6985373220382, 1.3533702872319315],
+            ][i][j]
+        });
+        p.Bd = Mat::from_fn(2, 1, |i, _| [0.0, 0.10460251046025104][i]);
+        p.Cd = Mat::from_fn(1, 2, |_, j| if j == 1 { 1.0 } else { 0.0 });
+        p.e = vec![-0.0027820296767310107, -9.154623263484448];
+        p.Wy = diag(&[1.0]);
+        p.Wdu = diag(&[0.01]);
+        p.x0 = vec![0.0; 2];
+        p.u_prev = vec![0.0];
+        p.dr = vec![-44.44543467904407];
+        (p.du_min, p.du_max) = (vec![-5.0], vec![5.0]);
+        (p.u_min, p.u_max) = (vec![-32.540528520203566], vec![67.45947147979643]);
+        (p.y_min, p.y_max) = (vec![-INF], vec![INF]);
+        let open = CondensedSolver::new(&p, open_loop_only(form))
+            .unwrap()
+            .solve(&p)
+            .clone();
+        let mut solver = CondensedSolver::new(&p, in_form(form)).unwrap();
+        let ours = solver.solve(&p).clone();
+        assert!(solver.condition_bound() > 1e20);
+        assert_ne!(ours.status, SolveStatus::Solved);
+        assert_eq!(ours.status, open.status);
+        assert_eq!(ours.du, open.du);
+        assert_feasible(&p, &ours.du, "projected moves");
+    }
 }
 
 /// Solves `p` (soft-bounded or blocked) with the default settings; asserts Solved or Relaxed
@@ -363,8 +377,8 @@ fn a_qp_ill_posed_in_both_bases_gets_the_open_loop_answer() {
 /// (relative). None when clarabel finds `p` infeasible (a runaway the input bounds cannot
 /// stop; ours must not claim a solution then), else whether the open-loop basis fails it and
 /// the status.
-fn extended_like_clarabel(p: &MpcProblem, what: &str) -> Option<(bool, SolveStatus)> {
-    let mut solver = CondensedSolver::new(p, Settings::default()).unwrap();
+fn extended_like_clarabel(p: &MpcProblem, what: &str, form: usize) -> Option<(bool, SolveStatus)> {
+    let mut solver = CondensedSolver::new(p, in_form(form)).unwrap();
     let ours = solver.solve(p).clone();
     let reference = clarabel(p);
     if reference.status == SolveStatus::Infeasible {
@@ -409,48 +423,56 @@ fn extended_like_clarabel(p: &MpcProblem, what: &str) -> Option<(bool, SolveStat
     assert!(err <= 1e-6, "{what}: relative move error {err:e}");
     let free = p.free_moves() * p.nu();
     assert!(ours.du[free..].iter().all(|&d| d == 0.0), "{what}: blocked");
-    Some((open_loop_fails(p), ours.status))
+    Some((open_loop_fails(p, form), ours.status))
 }
 
 #[test]
 fn soft_bounded_random_unstable_systems_at_t50_are_solved_in_the_stabilised_basis() {
-    let (mut solved, mut failed_open, mut relaxed) = (0, 0, 0);
-    for seed in 0..6u64 {
-        let mut p = unstable_random(1.3, 50, 70 + seed);
-        // Tight output bounds, softened: the reference is often Relaxed.
-        p.y_min = vec![-0.5; 2];
-        p.y_max = vec![0.5; 2];
-        p.soft = Some(gmpc_mpc::problem::SoftOutputs::uniform(2, 0.1, 0.1));
-        if let Some((failed, status)) = extended_like_clarabel(&p, &format!("soft seed {seed}")) {
-            solved += 1;
-            failed_open += usize::from(failed);
-            relaxed += usize::from(status == SolveStatus::Relaxed);
+    for form in FORMS {
+        let (mut solved, mut failed_open, mut relaxed) = (0, 0, 0);
+        for seed in 0..6u64 {
+            let mut p = unstable_random(1.3, 50, 70 + seed);
+            // Tight output bounds, softened: the reference is often Relaxed.
+            p.y_min = vec![-0.5; 2];
+            p.y_max = vec![0.5; 2];
+            p.soft = Some(gmpc_mpc::problem::SoftOutputs::uniform(2, 0.1, 0.1));
+            if let Some((failed, status)) =
+                extended_like_clarabel(&p, &format!("soft seed {seed}"), form)
+            {
+                solved += 1;
+                failed_open += usize::from(failed);
+                relaxed += usize::from(status == SolveStatus::Relaxed);
+            }
         }
+        assert!(solved >= 4, "clarabel solved only {solved} of 6");
+        assert!(
+            failed_open >= 2,
+            "only {failed_open} of {solved} fail open-loop"
+        );
+        assert!(relaxed >= 1, "no QP needed its slacks");
     }
-    assert!(solved >= 4, "clarabel solved only {solved} of 6");
-    assert!(
-        failed_open >= 2,
-        "only {failed_open} of {solved} fail open-loop"
-    );
-    assert!(relaxed >= 1, "no QP needed its slacks");
 }
 
 #[test]
 fn blocked_random_unstable_systems_at_t50_are_solved_in_the_stabilised_basis() {
-    let (mut solved, mut failed_open) = (0, 0);
-    for seed in 0..6u64 {
-        let mut p = unstable_random(1.3, 50, 70 + seed);
-        p.control_horizon = Some(10);
-        p.y_min = vec![-INF; 2];
-        p.y_max = vec![INF; 2];
-        if let Some((failed, _)) = extended_like_clarabel(&p, &format!("blocked seed {seed}")) {
-            solved += 1;
-            failed_open += usize::from(failed);
+    for form in FORMS {
+        let (mut solved, mut failed_open) = (0, 0);
+        for seed in 0..6u64 {
+            let mut p = unstable_random(1.3, 50, 70 + seed);
+            p.control_horizon = Some(10);
+            p.y_min = vec![-INF; 2];
+            p.y_max = vec![INF; 2];
+            if let Some((failed, _)) =
+                extended_like_clarabel(&p, &format!("blocked seed {seed}"), form)
+            {
+                solved += 1;
+                failed_open += usize::from(failed);
+            }
         }
+        assert!(solved >= 4, "clarabel solved only {solved} of 6");
+        assert!(
+            failed_open >= 2,
+            "only {failed_open} of {solved} fail open-loop"
+        );
     }
-    assert!(solved >= 4, "clarabel solved only {solved} of 6");
-    assert!(
-        failed_open >= 2,
-        "only {failed_open} of {solved} fail open-loop"
-    );
 }

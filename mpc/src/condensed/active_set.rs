@@ -13,6 +13,13 @@
 //! adjacent rows (O(n(q−l))). Bounds on z are handled as constraints whose normal is a unit
 //! vector: `J'e_k` is a row of J (O(n) instead of O(n²)).
 //!
+//! Two forms of these factors ([`ActiveSetSettings::range_form_from`]): below 64 variables the
+//! dense J above ([`dense_j`]); from 64 on the range-space form ([`range_q1`]), which keeps only
+//! `Q₁` (n×q) with `L⁻¹N = Q₁R`: an addition is two triangular solves with L and a Gram–Schmidt
+//! step against Q₁ (≈ n² + 2nq) instead of the sweep over all of J (≈ 8n(n − q)), which set the
+//! p95 of the mass–spring chains at n ≥ 80. Same iterates in exact arithmetic; the choice is
+//! fixed per workspace.
+//!
 //! Warm start: the final working set and its `J`, `R` stay in the workspace. When H and A have
 //! not changed (linear MPC: only g and the bounds change), the next solve reuses them directly and
 //! costs one equality-constrained solve (O(n²)) before the first check; when H changes (SL-MPC),
@@ -44,6 +51,8 @@
 //!
 //! Nothing is allocated after [`ActiveSet::new`].
 
+mod dense_j;
+mod range_q1;
 mod range_space;
 
 /// Safety factor of [`ActiveSet::resolvable`] over the rounding of `J'n` (the accumulated
@@ -80,6 +89,13 @@ pub struct ActiveSetSettings {
     /// A final iterate whose largest normalised violation (working set included) still exceeds
     /// this is reported as `NumericalError` instead of `Solved`. Default 1e-6.
     pub accuracy_tolerance: f64,
+    /// From this many variables on, the working set is factored in the range-space form
+    /// (`L⁻¹N = Q₁R`, n×q; an addition costs two triangular solves and O(nq)) instead of the
+    /// dense Goldfarb–Idnani `J = L⁻ᵀQ` (n×n; a Givens sweep of O(n(n − q)) per addition).
+    /// Both find the same iterates in exact arithmetic; 0 = always the range-space form,
+    /// `usize::MAX` = never. Default 64 (the crossover measured in BENCHMARKS.md: AFTI-16 at
+    /// n = 20–40 is faster dense, the mass–spring chains at n ≥ 80 in the range-space form).
+    pub range_form_from: usize,
 }
 
 impl Default for ActiveSetSettings {
@@ -92,6 +108,7 @@ impl Default for ActiveSetSettings {
             compute_dual_residual: true,
             max_refinements: 3,
             accuracy_tolerance: 1e-6,
+            range_form_from: 64,
         }
     }
 }
@@ -139,10 +156,15 @@ pub struct ActiveSet {
     settings: ActiveSetSettings,
     /// Cholesky factor L (column-major, lower).
     l: Vec<f64>,
-    /// L⁻ᵀ (column-major), the J of an empty working set.
+    /// The working set is factored in the range-space form ([`range_q1`]), else the dense one
+    /// ([`dense_j`]); fixed at construction from `range_form_from`.
+    range_form: bool,
+    /// The factor of the working set besides R (column-major, leading dimension n): the dense
+    /// `J = L⁻ᵀQ` (all n columns), or, in the range-space form, Q₁ (the first q columns,
+    /// orthonormal, `L⁻¹N = Q₁R`).
+    basis: Vec<f64>,
+    /// L⁻ᵀ (column-major), the J of an empty working set (dense form only; empty otherwise).
     j0: Vec<f64>,
-    /// J = L⁻ᵀQ (column-major).
-    j: Vec<f64>,
     /// R (column-major, leading dimension n; the leading q×q upper triangle is used).
     r: Vec<f64>,
     /// Working set: constraint ids (0..n bounds, n..n+m rows), sides (+1 lower, −1 upper) and
@@ -162,16 +184,32 @@ pub struct ActiveSet {
     y: Vec<f64>,
     /// Working-set right-hand sides (b, or the primal residual during refinement).
     bvec: Vec<f64>,
+    /// Range-space form: `L⁻¹n_p` of the constraint `wp_of` (id, side) for the current factor
+    /// (kept while the same constraint is retried after a blocking drop). Both forms: the
+    /// squared norm `‖J'n_p‖²` of the last [`Self::compute_d`] in `wp_norm2`.
+    wp: Vec<f64>,
+    wp_norm2: f64,
+    wp_of: Option<(usize, f64)>,
+    /// The part of `wp` orthogonal to Q₁ (its squared norm `d2 = ‖J₂'n_p‖²`): the new column of
+    /// Q₁ when p is added, and `L'z` for the primal step z.
+    u: Vec<f64>,
+    d2: f64,
+    /// `L⁻¹g` (range-space form) or g (dense form) of the current QP and factor, set at the
+    /// start of [`Self::make_dual_feasible`]: what the multipliers are formed from.
+    gt: Vec<f64>,
+    /// ‖L⁻¹‖_F = ‖J‖_F (NaN until needed after a factorisation; see `resolvable`).
+    inv_frobenius: f64,
+    scratch: Vec<f64>,
     /// Refinement corrections of x and λ.
     corr: Vec<f64>,
     corr_lam: Vec<f64>,
     factorised: bool,
-    /// `j0` holds L⁻ᵀ of the current factor.
+    /// Dense form: `j0` holds L⁻ᵀ of the current factor.
     j0_ready: bool,
-    /// `j` holds J = L⁻ᵀQ of the current factor and working set (always so when q > 0, unless
-    /// `factors_stale`).
+    /// Dense form: `basis` holds J = L⁻ᵀQ of the current factor and working set (always so
+    /// when q > 0, unless `factors_stale`).
     j_current: bool,
-    /// The working set was solved by [`range_space`] after the last factorisation: J and R do
+    /// The working set was solved by [`range_space`] after the last factorisation: the factors do
     /// not belong to it and are rebuilt (re-added) before a solve that reuses the factorisation.
     factors_stale: bool,
     /// Householder QR of `L⁻¹N` from the range-space solve (n×n, column-major, see
@@ -191,13 +229,19 @@ pub struct ActiveSet {
 impl ActiveSet {
     /// A workspace for QPs with n variables and m general rows.
     pub fn new(n: usize, m: usize, settings: ActiveSetSettings) -> Self {
+        let range_form = n >= settings.range_form_from;
         Self {
             n,
             m,
             settings,
             l: vec![0.0; n * n],
-            j0: vec![0.0; n * n],
-            j: vec![0.0; n * n],
+            range_form,
+            basis: vec![0.0; n * n],
+            j0: if range_form {
+                Vec::new()
+            } else {
+                vec![0.0; n * n]
+            },
             r: vec![0.0; n * n],
             active: vec![0; n],
             side: vec![0.0; n],
@@ -212,6 +256,14 @@ impl ActiveSet {
             w: vec![0.0; n],
             y: vec![0.0; n],
             bvec: vec![0.0; n],
+            wp: vec![0.0; n],
+            wp_norm2: 0.0,
+            wp_of: None,
+            u: vec![0.0; n],
+            d2: 0.0,
+            gt: vec![0.0; n],
+            inv_frobenius: f64::NAN,
+            scratch: vec![0.0; n],
             corr: vec![0.0; n],
             corr_lam: vec![0.0; n],
             factorised: false,
@@ -266,7 +318,7 @@ impl ActiveSet {
             self.state[self.active[i]] = 0;
         }
         self.q = 0;
-        // J of the empty working set is J0, restored lazily by `ensure_j`.
+        // Dense form: J of the empty working set is J0, restored lazily by `ensure_j`.
         self.j_current = false;
         self.factors_stale = false;
     }
@@ -356,47 +408,12 @@ impl ActiveSet {
             }
         }
         self.row_norm.fill(0.0);
+        self.wp_of = None;
+        self.inv_frobenius = f64::NAN;
         self.j0_ready = false;
         self.j_current = false;
         self.factorised = true;
         true
-    }
-
-    /// Makes J the factor of the (empty) working set, J = J0 = L⁻ᵀ, unless it is current.
-    /// J is current whenever the working set is not empty, so this only acts when q = 0.
-    fn ensure_j(&mut self) {
-        if self.j_current {
-            return;
-        }
-        debug_assert_eq!(self.q, 0);
-        self.ensure_j0();
-        self.j.copy_from_slice(&self.j0);
-        self.j_current = true;
-    }
-
-    /// J0 = L⁻ᵀ of the current factor, unless already formed.
-    fn ensure_j0(&mut self) {
-        if !self.j0_ready {
-            // J0 = L⁻ᵀ: the columns of L⁻¹ by forward substitution (L y = e_c, contiguous axpys
-            // down the columns of L, y[..c] = 0), then transposed in place (upper triangular
-            // J0; the strict lower triangle ends zero). n³/6 multiply–adds in long loops, where
-            // back substitution per entry is n²/2 short dot products.
-            let (n, l, j0) = (self.n, &self.l, &mut self.j0);
-            j0.fill(0.0);
-            for c in 0..n {
-                j0[c * n + c] = 1.0;
-            }
-            // Four columns at a time from the first of them (the others' leading zeros stay).
-            for (b, block) in j0.chunks_mut(4 * n).enumerate() {
-                range_space::forward_solve_columns(l, n, 4 * b, block);
-            }
-            for c in 0..n {
-                for r in c + 1..n {
-                    j0.swap(c * n + r, r * n + c);
-                }
-            }
-            self.j0_ready = true;
-        }
     }
 
     /// ‖a_row‖ (1 for a zero row), computed on first use after each factorisation.
@@ -413,8 +430,8 @@ impl ActiveSet {
         norm
     }
 
-    /// After a refactorisation: J = J0 and the previous working set added back in order,
-    /// skipping constraints that have become dependent or unbounded.
+    /// After a refactorisation: the previous working set added back in order (from J = J0 or
+    /// an empty Q₁), skipping constraints that have become dependent or unbounded.
     fn readd_working_set(&mut self, qp: &QpData<'_>) {
         let old_q = self.q;
         self.q = 0;
@@ -428,8 +445,12 @@ impl ActiveSet {
                 continue;
             }
             self.compute_d(qp, c, s);
-            let dn: f64 = self.d.iter().map(|v| v * v).sum();
-            let d2: f64 = self.d[self.q..].iter().map(|v| v * v).sum();
+            let (dn, d2) = if self.range_form {
+                (self.wp_norm2, self.d2)
+            } else {
+                let dn: f64 = self.d.iter().map(|v| v * v).sum();
+                (dn, self.d[self.q..].iter().map(|v| v * v).sum())
+            };
             if d2 <= self.settings.dependence_tolerance * dn || dn == 0.0 {
                 continue;
             }
@@ -441,10 +462,11 @@ impl ActiveSet {
     /// the equality-constrained minimiser on the working set is dual feasible. Only the
     /// multipliers are formed while dropping ([`eqp_multipliers`]: J₁'g and two triangular
     /// solves with R, O(nq)), x once at the end from the same intermediates ([`eqp_primal`]:
-    /// H⁻¹g, O(n²)) — together the operations of [`eqp_solve`], so the multipliers, the drops
-    /// and the point are bit for bit those of solving the whole subproblem after every drop (as
-    /// this did before, and as the generated C does).
+    /// O(n²)) — together the operations of [`eqp_solve`], so the multipliers, the drops and the
+    /// point are bit for bit those of solving the whole subproblem after every drop (as the
+    /// generated C does). `L⁻¹g` (range-space form) is formed once, first.
     fn make_dual_feasible(&mut self, qp: &QpData<'_>) {
+        self.prepare_gt(qp.g);
         let mut i = 0;
         while i < self.q {
             if self.bound_of(qp, self.active[i], self.side[i]).is_finite() {
@@ -472,7 +494,7 @@ impl ActiveSet {
                 None => break,
             }
         }
-        self.working_set_primal(qp);
+        self.working_set_primal();
     }
 
     /// The GI iteration from a dual feasible (x, λ).
@@ -509,20 +531,13 @@ impl ActiveSet {
                 self.iterations += 1;
                 self.compute_d(qp, p, sigma);
                 let q = self.q;
-                // Primal step direction z = J₂ d₂ and its curvature ‖d₂‖².
-                self.step.fill(0.0);
-                let mut d2 = 0.0;
-                for i in q..n {
-                    let di = self.d[i];
-                    if di != 0.0 {
-                        d2 += di * di;
-                        let col = &self.j[i * n..(i + 1) * n];
-                        for (s, jv) in self.step.iter_mut().zip(col) {
-                            *s += di * jv;
-                        }
-                    }
+                // Primal step direction z = J₂J₂'n_p and its curvature ‖J₂'n_p‖².
+                if self.range_form {
+                    self.step_range();
+                } else {
+                    self.step_dense();
                 }
-                let dn: f64 = d2 + self.d[..q].iter().map(|v| v * v).sum::<f64>();
+                let (d2, dn) = (self.d2, self.wp_norm2);
                 // Dual step direction r = R⁻¹ d₁.
                 for i in (0..q).rev() {
                     let mut s = self.d[i];
@@ -609,7 +624,11 @@ impl ActiveSet {
         } else {
             self.row_norm_of(qp, p - n)
         };
-        let j_frob = dot(&self.j, &self.j).sqrt();
+        let j_frob = if self.range_form {
+            self.inverse_frobenius()
+        } else {
+            dot(&self.basis, &self.basis).sqrt()
+        };
         let noise = RESOLVABLE * n as f64 * f64::EPSILON * norm_p * j_frob;
         d2 > 0.0 && d2.sqrt() > noise
     }
@@ -638,43 +657,25 @@ impl ActiveSet {
         s * ax - self.bound_of(qp, c, s)
     }
 
-    /// d = J'n for constraint c on side s.
+    /// The Goldfarb–Idnani `d = J'n` for constraint c on side s (in the range-space form only
+    /// `d₁ = J₁'n` and the remainder u), `d2 = ‖J₂'n‖²` and `wp_norm2 = ‖J'n‖²`.
     fn compute_d(&mut self, qp: &QpData<'_>, c: usize, s: f64) {
-        self.ensure_j();
-        let n = self.n;
-        if c < n {
-            for i in 0..n {
-                self.d[i] = s * self.j[i * n + c];
-            }
+        if self.range_form {
+            self.compute_d_range(qp, c, s);
         } else {
-            let row = c - n;
-            let len = qp.row_len[row];
-            let a = &qp.a[row * n..row * n + len];
-            for i in 0..n {
-                self.d[i] = s * dot(&self.j[i * n..i * n + len], a);
-            }
+            self.compute_d_dense(qp, c, s);
         }
     }
 
-    /// Adds c (side s, multiplier lam) using d = J'n_c: Givens rotations zero d[q+1..], applied
-    /// to the columns of J; R gains the column d[0..=q].
+    /// Adds c (side s, multiplier lam) using [`Self::compute_d`] of the same constraint and
+    /// working set.
     fn add_constraint(&mut self, c: usize, s: f64, lam: f64) {
-        let n = self.n;
+        if self.range_form {
+            self.add_constraint_range(c, s);
+        } else {
+            self.add_constraint_dense();
+        }
         let q = self.q;
-        for i in (q + 1..n).rev() {
-            let (a, b) = (self.d[i - 1], self.d[i]);
-            if b == 0.0 {
-                continue;
-            }
-            let h = rotation_norm(a, b);
-            let (cs, sn) = (a / h, b / h);
-            self.d[i - 1] = h;
-            self.d[i] = 0.0;
-            rotate_columns(&mut self.j, n, i - 1, i, cs, sn);
-        }
-        for k in 0..=q {
-            self.r[q * n + k] = self.d[k];
-        }
         self.active[q] = c;
         self.side[q] = s;
         self.lambda[q] = lam;
@@ -682,8 +683,16 @@ impl ActiveSet {
         self.q = q + 1;
     }
 
+    /// `gt` = L⁻¹g (range-space form) or g (dense form).
+    fn prepare_gt(&mut self, g: &[f64]) {
+        self.gt.copy_from_slice(g);
+        if self.range_form {
+            range_space::forward_solve(&self.l, self.n, 0, &mut self.gt);
+        }
+    }
+
     /// Removes working-set entry l: shift R's columns, restore the triangle by Givens on rows
-    /// (k, k+1), applied to the columns of J as well.
+    /// (k, k+1), applied to the columns of J (Q₁) as well.
     fn drop_constraint(&mut self, l: usize) {
         let n = self.n;
         let q = self.q;
@@ -710,7 +719,7 @@ impl ActiveSet {
                 self.r[col * n + k] = cs * u + sn * v;
                 self.r[col * n + k + 1] = -sn * u + cs * v;
             }
-            rotate_columns(&mut self.j, n, k, k + 1, cs, sn);
+            rotate_columns(&mut self.basis, n, k, k + 1, cs, sn);
         }
         self.q = q - 1;
     }
@@ -718,36 +727,38 @@ impl ActiveSet {
     /// The minimiser on the working set and its multipliers (the two parts of [`eqp_solve`]).
     #[cfg(test)]
     fn solve_working_set(&mut self, qp: &QpData<'_>) {
+        self.prepare_gt(qp.g);
         self.working_set_multipliers(qp);
-        self.working_set_primal(qp);
+        self.working_set_primal();
     }
 
     /// The multipliers of the working set's equality-constrained minimiser, without x
-    /// (see [`eqp_multipliers`]).
+    /// (see [`eqp_multipliers`]; from `gt`, [`Self::prepare_gt`] of this QP).
     fn working_set_multipliers(&mut self, qp: &QpData<'_>) {
         for i in 0..self.q {
             self.bvec[i] = self.bound_of(qp, self.active[i], self.side[i]);
         }
-        let (factors, out, b) = self.working_set_eqp();
-        eqp_multipliers(&factors, qp.g, b, out);
+        let (factors, out, b, gt) = self.working_set_eqp();
+        eqp_multipliers(&factors, gt, b, out);
     }
 
     /// x of the working set's equality-constrained minimiser, from the intermediates of the
     /// last [`Self::working_set_multipliers`] (same working set; see [`eqp_primal`]).
-    fn working_set_primal(&mut self, qp: &QpData<'_>) {
-        let (factors, out, _) = self.working_set_eqp();
-        eqp_primal(&factors, qp.g, out);
+    fn working_set_primal(&mut self) {
+        let (factors, out, _, gt) = self.working_set_eqp();
+        eqp_primal(&factors, gt, out);
     }
 
-    /// The factors, the working-set solve's outputs (x, λ and the intermediates w, y) and the
-    /// working set's bound values, borrowed together.
-    fn working_set_eqp(&mut self) -> (Factors<'_>, EqpOut<'_>, &[f64]) {
+    /// The factors, the working-set solve's outputs (x, λ and the intermediates w, y), the
+    /// working set's bound values and `gt`, borrowed together.
+    fn working_set_eqp(&mut self) -> (Factors<'_>, EqpOut<'_>, &[f64], &[f64]) {
         let factors = Factors {
             n: self.n,
             q: self.q,
             l: &self.l,
-            j: &self.j,
+            basis: &self.basis,
             r: &self.r,
+            range_form: self.range_form,
         };
         let out = EqpOut {
             x: &mut self.x,
@@ -755,7 +766,7 @@ impl ActiveSet {
             w: &mut self.w,
             y: &mut self.y,
         };
-        (factors, out, &self.bvec[..self.q])
+        (factors, out, &self.bvec[..self.q], &self.gt)
     }
 
     /// One step of iterative refinement on the working set: with the residuals
@@ -784,12 +795,16 @@ impl ActiveSet {
             let residual = -self.slack(qp, c, s);
             self.bvec[i] = residual;
         }
+        if self.range_form {
+            range_space::forward_solve(&self.l, n, 0, &mut self.step);
+        }
         let factors = Factors {
             n,
             q,
             l: &self.l,
-            j: &self.j,
+            basis: &self.basis,
             r: &self.r,
+            range_form: self.range_form,
         };
         let out = EqpOut {
             x: &mut self.corr,
@@ -901,13 +916,15 @@ impl ActiveSet {
     }
 }
 
-/// The factors of the current working set: L (H = LL'), J = L⁻ᵀQ, R (q×q used).
+/// The factors of the current working set: L (H = LL'), R (q×q used) and the basis: the dense
+/// `J = L⁻ᵀQ`, or Q₁ (n×q used) with `L⁻¹N = Q₁R` in the range-space form (`J₁ = L⁻ᵀQ₁`).
 struct Factors<'a> {
     n: usize,
     q: usize,
     l: &'a [f64],
-    j: &'a [f64],
+    basis: &'a [f64],
     r: &'a [f64],
+    range_form: bool,
 }
 
 /// Outputs and scratch of [`eqp_solve`].
@@ -918,23 +935,25 @@ struct EqpOut<'a> {
     y: &'a mut [f64],
 }
 
-/// `min ½x'Hx + g'x  s.t.  N'x = b` on the working set, and its multipliers. With
-/// `v = R⁻ᵀb + J₁'g`: `x = −H⁻¹g + J₁v`, `λ = R⁻¹v` (as `J₂J₂' = H⁻¹ − J₁J₁'`). H⁻¹g costs two
-/// triangular solves with L (n² flops), J₁'g and J₁v 2nq; for a large working set the
-/// equivalent `x = J₁R⁻ᵀb − J₂J₂'g` (2n²) is cheaper and used instead.
-fn eqp_solve(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
+/// `min ½x'Hx + g'x  s.t.  N'x = b` on the working set, and its multipliers, given `gt` (g in
+/// the dense form, `L⁻¹g` in the range-space form). With `v = R⁻ᵀb + J₁'g` (`J₁'g = Q₁'gt`):
+/// `x = −H⁻¹g + J₁v`, `λ = R⁻¹v` (as `J₂J₂' = H⁻¹ − J₁J₁'`). The dense form pays H⁻¹g by two
+/// triangular solves with L (n²) and J₁'g, J₁v 2nq, or `x = J₁R⁻ᵀb − J₂J₂'g` (2n²) for a large
+/// working set; the range-space form `x = L⁻ᵀ(Q₁v − gt)` (n²/2 + 2nq, gt formed once per solve).
+fn eqp_solve(f: &Factors<'_>, gt: &[f64], b: &[f64], out: EqpOut<'_>) {
     let EqpOut { x, lam, w, y } = out;
-    eqp_multipliers(f, g, b, EqpOut { x, lam, w, y });
-    eqp_primal(f, g, EqpOut { x, lam, w, y });
+    eqp_multipliers(f, gt, b, EqpOut { x, lam, w, y });
+    eqp_primal(f, gt, EqpOut { x, lam, w, y });
 }
 
-/// The multipliers of [`eqp_solve`]: `w₁ = J₁'g`, `y₁ = R⁻ᵀb` (both kept for
-/// [`eqp_primal`]) and `λ = R⁻¹(y₁ + w₁)`; x is not touched. O(nq + q²).
-fn eqp_multipliers(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
+/// The multipliers of [`eqp_solve`]: `w₁ = J₁'g` (the first q basis columns times gt),
+/// `y₁ = R⁻ᵀb` (both kept for [`eqp_primal`]) and `λ = R⁻¹(y₁ + w₁)`; x is not touched.
+/// O(nq + q²).
+fn eqp_multipliers(f: &Factors<'_>, gt: &[f64], b: &[f64], out: EqpOut<'_>) {
     let (n, q) = (f.n, f.q);
     let EqpOut { lam, w, y, .. } = out;
     for i in 0..q {
-        w[i] = dot(&f.j[i * n..(i + 1) * n], g);
+        w[i] = dot(&f.basis[i * n..(i + 1) * n], gt);
     }
     // y₁ = R⁻ᵀb (forward substitution; column i of R holds R[0..i, i]).
     for i in 0..q {
@@ -951,54 +970,13 @@ fn eqp_multipliers(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
     }
 }
 
-/// x of [`eqp_solve`] from `w₁`, `y₁` left by [`eqp_multipliers`] (same g and factors):
-/// `x = −H⁻¹g + J₁v` with `v = y₁ + w₁` (H⁻¹g by two triangular solves with L, n²; J₁v 2nq),
-/// or, for a large working set (2q > n), the equivalent `x = J₁y₁ − J₂J₂'g` (2n²).
-fn eqp_primal(f: &Factors<'_>, g: &[f64], out: EqpOut<'_>) {
-    let (n, q) = (f.n, f.q);
+/// x of [`eqp_solve`] from `w₁`, `y₁` left by [`eqp_multipliers`] (same gt and factors).
+fn eqp_primal(f: &Factors<'_>, gt: &[f64], out: EqpOut<'_>) {
     let EqpOut { x, w, y, .. } = out;
-    if 2 * q <= n {
-        // x = −H⁻¹g: L u = g (column axpys), then L' x = u (column dots).
-        x.copy_from_slice(g);
-        for k in 0..n {
-            let uk = x[k] / f.l[k * n + k];
-            x[k] = uk;
-            let col = &f.l[k * n + k + 1..(k + 1) * n];
-            for (xi, li) in x[k + 1..].iter_mut().zip(col) {
-                *xi -= li * uk;
-            }
-        }
-        for k in (0..n).rev() {
-            let col = &f.l[k * n + k + 1..(k + 1) * n];
-            let s = x[k] - dot(col, &x[k + 1..]);
-            x[k] = s / f.l[k * n + k];
-        }
-        for xi in x.iter_mut() {
-            *xi = -*xi;
-        }
-        // x += J₁v.
-        for i in 0..q {
-            let vi = y[i] + w[i];
-            let col = &f.j[i * n..(i + 1) * n];
-            for (xk, jv) in x.iter_mut().zip(col) {
-                *xk += vi * jv;
-            }
-        }
+    if f.range_form {
+        range_q1::eqp_primal_range(f, gt, x, w, y);
     } else {
-        for i in q..n {
-            w[i] = dot(&f.j[i * n..(i + 1) * n], g);
-            y[i] = -w[i];
-        }
-        x.fill(0.0);
-        for i in 0..n {
-            let yi = y[i];
-            if yi != 0.0 {
-                let col = &f.j[i * n..(i + 1) * n];
-                for (xk, jv) in x.iter_mut().zip(col) {
-                    *xk += yi * jv;
-                }
-            }
-        }
+        dense_j::eqp_primal_dense(f, gt, x, w, y);
     }
 }
 
@@ -1101,22 +1079,31 @@ fn rotate_columns(m: &mut [f64], n: usize, i: usize, k: usize, c: f64, s: f64) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::{
-        ActiveSet, ActiveSetSettings, EqpOut, Factors, QpData, dot, eqp_multipliers, eqp_primal,
-        gaxpy,
-    };
+pub(super) mod tests {
+    use super::{ActiveSet, ActiveSetSettings, QpData, gaxpy};
 
-    /// The equality-constrained solve split into multipliers (formed alone while dropping) and
-    /// x (once at the end) gives bit for bit the point and multipliers of the one-piece solve
-    /// it replaced (`eqp_reference`, the earlier `eqp_solve`), for working sets of every size
-    /// (both branches: 2q ≤ n and 2q > n), bounds and general rows mixed.
+    /// The factors after every addition and after drops, in both forms (range-space:
+    /// `Q₁'Q₁ = I` and `L⁻¹N = Q₁R`; dense: `J'HJ = I` and `J'N = [R; 0]`), and the working-set
+    /// minimiser from them (the split solve, multipliers then x) against a dense KKT solve, for
+    /// bounds and general rows mixed, both sides, and a row that is a 1e-5 perturbation of an
+    /// active one (most of `L⁻¹n` cancels: the repeated Gram–Schmidt pass must keep Q₁
+    /// orthonormal; without it Q₁'Q₁ is off by 4e-11).
     #[test]
-    fn split_solve_is_bit_identical_to_the_one_piece_solve() {
+    fn factors_and_working_set_solve_match_a_dense_kkt_solve_in_both_forms() {
+        for range_form_from in [0, usize::MAX] {
+            factors_and_working_set_solve(range_form_from);
+        }
+    }
+
+    fn factors_and_working_set_solve(range_form_from: usize) {
         let (n, m) = (9, 7);
         let mut seed = 17;
-        // H = M'M + I (column-major), A dense.
-        let f: Vec<f64> = (0..n * n).map(|_| value(&mut seed)).collect();
+        let mut uniform = || {
+            seed = seed * 6364136223846793005u64 % 0x7fff_ffff_ffff_ffff + 1442695040888963407;
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        // H = M'M + I (column-major), A dense; row 6 = row 0 + 1e-7 · noise.
+        let f: Vec<f64> = (0..n * n).map(|_| uniform()).collect();
         let mut h = vec![0.0; n * n];
         for i in 0..n {
             for j in 0..n {
@@ -1124,8 +1111,11 @@ mod tests {
                 h[j * n + i] = s + if i == j { 1.0 } else { 0.0 };
             }
         }
-        let g: Vec<f64> = (0..n).map(|_| value(&mut seed)).collect();
-        let a: Vec<f64> = (0..m * n).map(|_| value(&mut seed)).collect();
+        let g: Vec<f64> = (0..n).map(|_| uniform()).collect();
+        let mut a: Vec<f64> = (0..m * n).map(|_| uniform()).collect();
+        for k in 0..n {
+            a[6 * n + k] = a[k] + 1e-5 * uniform();
+        }
         let row_len = vec![n; m];
         let (lb, ub) = (vec![-1.0; n], vec![1.0; n]);
         let (lba, uba) = (vec![-2.0; m], vec![2.0; m]);
@@ -1139,121 +1129,191 @@ mod tests {
             uba: &uba,
             row_len: &row_len,
         };
-        // Constraints added in this order: rows and bounds alternating, both sides.
+        let normal = |c: usize, side: f64| -> Vec<f64> {
+            let mut v = vec![0.0; n];
+            if c < n {
+                v[c] = side;
+            } else {
+                for k in 0..n {
+                    v[k] = side * a[(c - n) * n + k];
+                }
+            }
+            v
+        };
         let order = [
             (n, 1.0),
             (3, -1.0),
             (n + 2, -1.0),
             (0, 1.0),
+            (n + 6, 1.0),
             (n + 5, 1.0),
             (7, 1.0),
         ];
-        let mut s = ActiveSet::new(n, m, ActiveSetSettings::default());
+        let settings = ActiveSetSettings {
+            range_form_from,
+            ..Default::default()
+        };
+        let mut s = ActiveSet::new(n, m, settings);
+        assert_eq!(s.range_form, range_form_from == 0);
         assert!(s.factorise(&qp));
-        for (q, &(c, side)) in order.iter().enumerate() {
+        let mut ws: Vec<(usize, f64)> = Vec::new();
+        for &(c, side) in &order {
             s.compute_d(&qp, c, side);
+            assert!(s.d2 > 1e-20 * s.wp_norm2, "{c}: dependent");
             s.add_constraint(c, side, 0.0);
-            let b: Vec<f64> = (0..=q).map(|_| value(&mut seed)).collect();
-            let factors = Factors {
-                n,
-                q: q + 1,
-                l: &s.l,
-                j: &s.j,
-                r: &s.r,
-            };
-            let (mut x, mut lam_full) = (vec![0.0; n], vec![0.0; n]);
-            let (mut w, mut y) = (vec![0.0; n], vec![0.0; n]);
-            let out = EqpOut {
-                x: &mut x,
-                lam: &mut lam_full,
-                w: &mut w,
-                y: &mut y,
-            };
-            eqp_reference(&factors, &g, &b, out);
-            let (mut x2, mut lam) = (vec![0.0; n], vec![0.0; n]);
-            let (mut w2, mut y2) = (vec![0.0; n], vec![0.0; n]);
-            let out = EqpOut {
-                x: &mut x2,
-                lam: &mut lam,
-                w: &mut w2,
-                y: &mut y2,
-            };
-            eqp_multipliers(&factors, &g, &b, out);
-            for i in 0..=q {
-                let (a, b) = (lam[i].to_bits(), lam_full[i].to_bits());
-                assert_eq!(a, b, "q = {}, λ{i}", q + 1);
+            ws.push((c, side));
+            let normals: Vec<Vec<f64>> = ws.iter().map(|&(c, sd)| normal(c, sd)).collect();
+            assert_factors(&s, &h, &normals, 1e-11);
+            // With rows 0 and 6 both active the KKT matrix has cond ≈ 1e10: forward errors of
+            // 1e-6 in either solve, so only the residual is compared there.
+            let conditioned = !(ws.contains(&(n, 1.0)) && ws.contains(&(n + 6, 1.0)));
+            assert_kkt(&mut s, &qp, &h, &normals, 1e-9, conditioned);
+        }
+        // Drop the second entry, then the first (row 0, so that the conditioned forward check
+        // applies again): Givens on R and the columns of Q₁.
+        for (l, conditioned) in [(1, false), (0, true)] {
+            s.drop_constraint(l);
+            ws.remove(l);
+            let normals: Vec<Vec<f64>> = ws.iter().map(|&(c, sd)| normal(c, sd)).collect();
+            assert_factors(&s, &h, &normals, 1e-11);
+            assert_kkt(&mut s, &qp, &h, &normals, 1e-9, conditioned);
+        }
+    }
+
+    /// The factors of the working-set normals, to `tol` relative to the normals' size: in the
+    /// range-space form `Q₁'Q₁ = I` and `L Q₁ R = N`, in the dense form `J'HJ = I` and
+    /// `J'N = [R; 0]` (R upper triangular as stored).
+    pub(super) fn assert_factors(s: &ActiveSet, h: &[f64], normals: &[Vec<f64>], tol: f64) {
+        let (n, q) = (s.n, s.q);
+        assert_eq!(q, normals.len());
+        let col = |k: usize| &s.basis[k * n..(k + 1) * n];
+        let cols = if s.range_form { q } else { n };
+        let metric = |u: &[f64], v: &[f64]| -> f64 {
+            if s.range_form {
+                u.iter().zip(v).map(|(x, y)| x * y).sum()
+            } else {
+                (0..n)
+                    .map(|i| u[i] * (0..n).map(|k| h[k * n + i] * v[k]).sum::<f64>())
+                    .sum()
             }
-            let out = EqpOut {
-                x: &mut x2,
-                lam: &mut lam,
-                w: &mut w2,
-                y: &mut y2,
-            };
-            eqp_primal(&factors, &g, out);
-            for k in 0..n {
-                assert_eq!(x2[k].to_bits(), x[k].to_bits(), "q = {}, x{k}", q + 1);
+        };
+        for p in 0..cols {
+            for r in 0..cols {
+                let v = metric(col(p), col(r));
+                let want = if p == r { 1.0 } else { 0.0 };
+                assert!((v - want).abs() < tol, "basis'basis[{p}][{r}] = {v}");
+            }
+        }
+        for (i, nv) in normals.iter().enumerate() {
+            let scale = nv.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            if s.range_form {
+                // Q₁ R[:, i], then L times it.
+                let mut qr = vec![0.0; n];
+                for p in 0..=i {
+                    for k in 0..n {
+                        qr[k] += col(p)[k] * s.r[i * n + p];
+                    }
+                }
+                for row in 0..n {
+                    let lq: f64 = (0..=row).map(|k| s.l[k * n + row] * qr[k]).sum();
+                    let err = (lq - nv[row]).abs() / scale;
+                    assert!(err < tol, "(LQR)[{row}][{i}] = {lq} vs {}", nv[row]);
+                }
+            } else {
+                for p in 0..n {
+                    let v: f64 = col(p).iter().zip(nv).map(|(x, y)| x * y).sum();
+                    let want = if p <= i { s.r[i * n + p] } else { 0.0 };
+                    let err = (v - want).abs() / scale;
+                    assert!(err < tol, "(J'N)[{p}][{i}] = {v} vs {want}");
+                }
             }
         }
     }
 
-    /// The equality-constrained solve in one piece, as it was before the split.
-    fn eqp_reference(f: &Factors<'_>, g: &[f64], b: &[f64], out: EqpOut<'_>) {
-        let (n, q) = (f.n, f.q);
-        let EqpOut { x, lam, w, y } = out;
-        let small = 2 * q <= n;
-        let w_len = if small { q } else { n };
-        for i in 0..w_len {
-            w[i] = dot(&f.j[i * n..(i + 1) * n], g);
-        }
-        for i in 0..q {
-            let s = b[i] - dot(&f.r[i * n..i * n + i], &y[..i]);
-            y[i] = s / f.r[i * n + i];
-        }
-        if small {
-            x.copy_from_slice(g);
+    /// The working-set minimiser and multipliers of `s` against Gaussian elimination on the
+    /// KKT system `[H −N; N' 0] [x; λ] = [−g; b]`.
+    fn assert_kkt(
+        s: &mut ActiveSet,
+        qp: &QpData<'_>,
+        h: &[f64],
+        normals: &[Vec<f64>],
+        tol: f64,
+        forward: bool,
+    ) {
+        let (n, q) = (s.n, s.q);
+        s.solve_working_set(qp);
+        let dim = n + q;
+        let mut kkt = vec![vec![0.0; dim + 1]; dim];
+        for i in 0..n {
             for k in 0..n {
-                let uk = x[k] / f.l[k * n + k];
-                x[k] = uk;
-                for i in k + 1..n {
-                    x[i] -= f.l[k * n + i] * uk;
-                }
+                kkt[i][k] = h[k * n + i];
             }
-            for k in (0..n).rev() {
-                let s = x[k] - dot(&f.l[k * n + k + 1..(k + 1) * n], &x[k + 1..]);
-                x[k] = s / f.l[k * n + k];
-            }
-            for xi in x.iter_mut() {
-                *xi = -*xi;
-            }
-            for i in 0..q {
-                y[i] += w[i];
-                for k in 0..n {
-                    x[k] += y[i] * f.j[i * n + k];
-                }
-            }
-        } else {
-            for i in q..n {
-                y[i] = -w[i];
-            }
-            x.fill(0.0);
+            kkt[i][dim] = -qp.g[i];
+        }
+        for (j, nv) in normals.iter().enumerate() {
             for i in 0..n {
-                if y[i] != 0.0 {
-                    for k in 0..n {
-                        x[k] += y[i] * f.j[i * n + k];
-                    }
+                kkt[i][n + j] = -nv[i];
+                kkt[n + j][i] = nv[i];
+            }
+            kkt[n + j][dim] = s.bound_of(qp, s.active[j], s.side[j]);
+        }
+        let sol = gauss(kkt.clone());
+        // Backward: the KKT residual of ours at rounding level (always); forward: x and λ
+        // against the dense solve (only where the KKT system is well conditioned).
+        let mut ours = s.x.clone();
+        ours.extend_from_slice(&s.lambda[..q]);
+        let entry = kkt.iter().flatten().fold(1.0f64, |m, v| m.max(v.abs()));
+        let size = ours.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        for (r, row) in kkt.iter().enumerate() {
+            let lhs: f64 = row[..dim].iter().zip(&ours).map(|(a, v)| a * v).sum();
+            let res = (lhs - row[dim]).abs();
+            assert!(
+                res < 1e-13 * entry * size,
+                "q = {q}: KKT residual {res:e} in row {r}"
+            );
+        }
+        if !forward {
+            return;
+        }
+        for i in 0..n {
+            assert!(
+                (s.x[i] - sol[i]).abs() < tol,
+                "q = {q}: x[{i}] {} vs {}",
+                s.x[i],
+                sol[i]
+            );
+        }
+        for j in 0..q {
+            let (got, want) = (s.lambda[j], sol[n + j]);
+            let err = (got - want).abs();
+            assert!(
+                err < tol * want.abs().max(1.0),
+                "q = {q}: λ[{j}] {got} vs {want}"
+            );
+        }
+    }
+
+    /// Gaussian elimination with partial pivoting on an augmented matrix.
+    pub(super) fn gauss(mut m: Vec<Vec<f64>>) -> Vec<f64> {
+        let dim = m.len();
+        for k in 0..dim {
+            let p = (k..dim)
+                .max_by(|&a, &b| m[a][k].abs().total_cmp(&m[b][k].abs()))
+                .unwrap();
+            m.swap(k, p);
+            for r in k + 1..dim {
+                let f = m[r][k] / m[k][k];
+                for c in k..=dim {
+                    m[r][c] -= f * m[k][c];
                 }
             }
-            for i in 0..q {
-                y[i] += w[i];
-            }
         }
-        for i in (0..q).rev() {
-            let mut s = y[i];
-            for k in i + 1..q {
-                s -= f.r[k * n + i] * lam[k];
-            }
-            lam[i] = s / f.r[i * n + i];
+        let mut x = vec![0.0; dim];
+        for k in (0..dim).rev() {
+            let s: f64 = (k + 1..dim).map(|c| m[k][c] * x[c]).sum();
+            x[k] = (m[k][dim] - s) / m[k][k];
         }
+        x
     }
 
     /// A reproducible pseudo-random value in (−1, 1) with varied exponents (so that rounding

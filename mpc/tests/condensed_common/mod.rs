@@ -8,9 +8,27 @@
 #![allow(non_snake_case, dead_code, clippy::needless_range_loop)]
 
 use faer::Mat;
+use gmpc_mpc::condensed::{ActiveSetSettings, Settings};
 use gmpc_mpc::{MpcProblem, test_problems};
 
 pub const INF: f64 = f64::INFINITY;
+
+/// The two factorisations of the active-set solver's working set, as `range_form_from`: the
+/// dense `J = L⁻ᵀQ` (the default below 64 variables) and the range-space `L⁻¹N = Q₁R`. The
+/// robustness tests run in both.
+pub const FORMS: [usize; 2] = [usize::MAX, 0];
+
+/// The default condensed-solver settings with the working set factored in `form` (see
+/// [`FORMS`]).
+pub fn in_form(form: usize) -> Settings {
+    Settings {
+        active_set: ActiveSetSettings {
+            range_form_from: form,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
 
 /// SplitMix64, for deterministic random data.
 pub struct Rng(u64);

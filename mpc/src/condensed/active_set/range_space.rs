@@ -29,7 +29,7 @@
 //! not belong to the working set (`factors_stale`); a later solve that reuses the factorisation
 //! builds them from the same QR.
 
-use super::{ActiveSet, QpData, dot, gaxpy};
+use super::{ActiveSet, QpData, dot};
 
 /// How the range-space attempt ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -109,36 +109,21 @@ impl ActiveSet {
         RangeSpace::Optimal
     }
 
-    /// The Goldfarb–Idnani factors of the working set from its QR in `hh` (valid for the
-    /// current factor L and working set): `J = L⁻ᵀQ` with `Q = H₀H₁⋯H_{q−1}`, applied to the
-    /// columns of J0 reflector by reflector (`J[:, k..] −= τ (J[:, k..]v)v'`, a [`gaxpy`] for
-    /// the product and one axpy per column), and R from the QR. Then `J'HJ = I` and
-    /// `J'N = [R; 0]`, as after re-adding the working set by Givens.
+    /// The solver's factors of the working set from its QR in `hh` (valid for the current
+    /// factor L and working set): the basis (dense `J = L⁻ᵀQ` or range-space Q₁, see
+    /// [`ActiveSet::factors_from_qr_dense`] and [`ActiveSet::factors_from_qr_range`]) and R as
+    /// computed, the same factors as re-adding the working set one constraint at a time.
     pub(super) fn factors_from_qr(&mut self) {
         let (n, q) = (self.n, self.q);
-        self.ensure_j0();
-        self.j.copy_from_slice(&self.j0);
-        let w = &mut self.w;
-        for k in 0..q {
-            let v = &self.hh[k * n + k..(k + 1) * n];
-            w.fill(0.0);
-            gaxpy(w, v, &self.j[k * n..], n);
-            let tau = self.tau[k];
-            for (c, &vc) in v.iter().enumerate() {
-                let s = tau * vc;
-                if s != 0.0 {
-                    let col = &mut self.j[(k + c) * n..(k + c + 1) * n];
-                    for (jv, wv) in col.iter_mut().zip(w.iter()) {
-                        *jv -= s * wv;
-                    }
-                }
-            }
+        if self.range_form {
+            self.factors_from_qr_range();
+        } else {
+            self.factors_from_qr_dense();
         }
         for j in 0..q {
             self.r[j * n..j * n + j].copy_from_slice(&self.hh[j * n..j * n + j]);
             self.r[j * n + j] = self.hh_diag[j];
         }
-        self.j_current = true;
         self.factors_stale = false;
     }
 
@@ -227,7 +212,7 @@ pub(super) fn forward_solve_columns(l: &[f64], n: usize, first: usize, x: &mut [
 }
 
 /// `x ← (I − τvv')x`.
-fn reflect(v: &[f64], tau: f64, x: &mut [f64]) {
+pub(super) fn reflect(v: &[f64], tau: f64, x: &mut [f64]) {
     let s = tau * dot(v, x);
     for (xi, vi) in x.iter_mut().zip(v) {
         *xi -= s * vi;
@@ -248,7 +233,7 @@ pub(super) fn forward_solve(l: &[f64], n: usize, first: usize, x: &mut [f64]) {
 }
 
 /// `x ← L⁻ᵀx` (back substitution with the columns of L as rows of L').
-fn back_solve_transposed(l: &[f64], n: usize, x: &mut [f64]) {
+pub(super) fn back_solve_transposed(l: &[f64], n: usize, x: &mut [f64]) {
     for k in (0..n).rev() {
         let s = x[k] - dot(&l[k * n + k + 1..(k + 1) * n], &x[k + 1..]);
         x[k] = s / l[k * n + k];
@@ -257,6 +242,7 @@ fn back_solve_transposed(l: &[f64], n: usize, x: &mut [f64]) {
 
 #[cfg(test)]
 mod tests {
+    use super::super::tests::gauss;
     use super::super::{ActiveSet, ActiveSetSettings, QpData};
     use super::{forward_solve, forward_solve_columns};
 
@@ -314,8 +300,15 @@ mod tests {
         }
     }
 
+    /// In both forms (dense J, range-space Q₁).
     #[test]
-    fn factors_from_the_qr_are_goldfarb_idnani_factors_of_the_working_set() {
+    fn factors_from_the_qr_are_the_factors_of_the_working_set() {
+        for range_form_from in [0, usize::MAX] {
+            factors_from_the_qr(range_form_from);
+        }
+    }
+
+    fn factors_from_the_qr(range_form_from: usize) {
         let (n, m) = (9, 6);
         let mut rng = Lcg(42);
         let h = spd(n, &mut rng);
@@ -341,7 +334,11 @@ mod tests {
         // Working set: bounds 2 (lower) and 5 (upper), rows 0 (upper), 3 and 4 (lower).
         let ws = [(2, 1.0), (5, -1.0), (n, -1.0), (n + 3, 1.0), (n + 4, 1.0)];
         let q = ws.len();
-        let mut s = ActiveSet::new(n, m, ActiveSetSettings::default());
+        let settings = ActiveSetSettings {
+            range_form_from,
+            ..Default::default()
+        };
+        let mut s = ActiveSet::new(n, m, settings);
         assert!(s.factorise(&qp));
         for (i, &(c, side)) in ws.iter().enumerate() {
             s.active[i] = c;
@@ -362,27 +359,8 @@ mod tests {
             }
             v
         };
-        let col = |k: usize| &s.j[k * n..(k + 1) * n];
-        // J'HJ = I.
-        for p in 0..n {
-            for r in 0..n {
-                let hj: Vec<f64> = (0..n)
-                    .map(|i| (0..n).map(|k| h[k * n + i] * col(r)[k]).sum())
-                    .collect();
-                let v: f64 = col(p).iter().zip(&hj).map(|(x, y)| x * y).sum();
-                let want = if p == r { 1.0 } else { 0.0 };
-                assert!((v - want).abs() < 1e-12, "J'HJ[{p}][{r}] = {v}");
-            }
-        }
-        // J'N = [R; 0] with R upper triangular as stored.
-        for (i, &(c, side)) in ws.iter().enumerate() {
-            let nv = normal(c, side);
-            for p in 0..n {
-                let v: f64 = col(p).iter().zip(&nv).map(|(x, y)| x * y).sum();
-                let want = if p <= i { s.r[i * n + p] } else { 0.0 };
-                assert!((v - want).abs() < 1e-12, "(J'N)[{p}][{i}] = {v} vs {want}");
-            }
-        }
+        let normals: Vec<Vec<f64>> = ws.iter().map(|&(c, side)| normal(c, side)).collect();
+        super::super::tests::assert_factors(&s, &h, &normals, 1e-12);
         // The working-set minimiser from these factors against a dense KKT solve.
         s.solve_working_set(&qp);
         let dim = n + q;
@@ -408,28 +386,5 @@ mod tests {
         for j in 0..q {
             assert!((s.lambda[j] - sol[n + j]).abs() < 1e-10, "λ[{j}]");
         }
-    }
-
-    /// Gaussian elimination with partial pivoting on an augmented matrix.
-    fn gauss(mut m: Vec<Vec<f64>>) -> Vec<f64> {
-        let dim = m.len();
-        for k in 0..dim {
-            let p = (k..dim)
-                .max_by(|&a, &b| m[a][k].abs().total_cmp(&m[b][k].abs()))
-                .unwrap();
-            m.swap(k, p);
-            for r in k + 1..dim {
-                let f = m[r][k] / m[k][k];
-                for c in k..=dim {
-                    m[r][c] -= f * m[k][c];
-                }
-            }
-        }
-        let mut x = vec![0.0; dim];
-        for k in (0..dim).rev() {
-            let s: f64 = (k + 1..dim).map(|c| m[k][c] * x[c]).sum();
-            x[k] = (m[k][dim] - s) / m[k][k];
-        }
-        x
     }
 }

@@ -95,7 +95,10 @@ pub fn analyze_or_reduce(
     dae: DaeSystem,
 ) -> Result<(DaeSystem, Analysis, Vec<Diagnostic>), Vec<Diagnostic>> {
     let errors = match analyze(&dae) {
-        Ok(a) => return Ok((dae, a, Vec::new())),
+        Ok(a) => {
+            let notes = super::no_initial(&dae).into_iter().collect();
+            return Ok((dae, a, notes));
+        }
         Err(errors) => errors,
     };
     if errors.len() != 1 || errors[0].code != codes::HIGH_INDEX {
@@ -134,7 +137,9 @@ pub fn analyze_or_reduce(
         ),
     )
     .with_label("constraint differentiated");
-    Ok((reduced.dae, analysis, vec![note]))
+    let mut notes: Vec<Diagnostic> = super::no_initial(&reduced.dae).into_iter().collect();
+    notes.push(note);
+    Ok((reduced.dae, analysis, notes))
 }
 
 /// Builds the incidence graphs and checks that `dae` is square, structurally nonsingular and of

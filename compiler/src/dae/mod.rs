@@ -181,14 +181,16 @@ pub(crate) fn count(n: usize, one: &str, many: &str) -> String {
 /// `E208` (a warning) when the PROCESS has differential states but no INITIAL section: the
 /// run would start them silently at their TYPE defaults (or PRESETs), where gPROMS asks for
 /// initial conditions (language item 10: one INITIAL equation per state, or STEADY_STATE).
-fn no_initial(flat: &FlatModel, kinds: &[VarKind]) -> Option<Diagnostic> {
-    if !matches!(flat.initial, Initial::None) {
+///
+/// Called on the index-1 DAE ([`analysis::analyze_or_reduce`]), so that the states listed are
+/// those that need an initial condition: after an index reduction, the states that became
+/// dummy derivatives' algebraics are fixed by the differentiated constraints, not by the user
+/// (an index-3 pendulum written with x, y, u, v under `$` has two states left).
+pub(crate) fn no_initial(dae: &DaeSystem) -> Option<Diagnostic> {
+    if !matches!(dae.initial, Initial::None) {
         return None;
     }
-    let states: Vec<&FlatVar> = (0..kinds.len())
-        .filter(|&v| kinds[v] == VarKind::State)
-        .map(|v| &flat.vars[v])
-        .collect();
+    let states: Vec<&FlatVar> = dae.states.iter().map(|&x| dae.var(x)).collect();
     let first = states.first()?;
     let shown: Vec<String> = states
         .iter()
@@ -203,7 +205,7 @@ fn no_initial(flat: &FlatModel, kinds: &[VarKind]) -> Option<Diagnostic> {
     Some(
         Diagnostic::warning(
             codes::NO_INITIAL,
-            flat.span,
+            dae.span,
             format!(
                 "no INITIAL section: {} ({}{more})",
                 if states.len() == 1 {
@@ -316,8 +318,8 @@ pub fn lower(flat: FlatModel) -> Result<(DaeSystem, Procedure, Vec<Diagnostic>),
     if !errors.is_empty() {
         return Err(errors);
     }
-    let mut warnings = balance::model_balance(&flat);
-    warnings.extend(no_initial(&flat, &kinds));
+    // `E208` comes from the structure analysis, which knows the states after index reduction.
+    let warnings = balance::model_balance(&flat);
     let mut flat = flat;
     for s in &flat.assigned {
         flat.vars[s.var.0 as usize].default = s.value;

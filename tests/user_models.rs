@@ -584,16 +584,16 @@ fn an_unbalanced_if_shows_the_branches_and_the_condition() {
 }
 
 #[test]
-fn case_is_deferred_with_a_pointer_to_if() {
+fn a_case_over_a_variable_asks_for_a_selector_and_points_at_if() {
     let src = edit(
         &model("weir_tank.gpm"),
-        "    IF h > hw THEN",
-        "    CASE h > hw THEN",
+        "    IF h > hw THEN\n      Fout = kw * (h - hw) ;\n    ELSE\n      Fout = 0 ;\n    END",
+        "    CASE h OF\n      WHEN Over :\n        Fout = kw * (h - hw) ;\n    END",
     );
-    let diags = check(&src);
-    let d = &diags[0];
-    assert_eq!(d["code"], "E015", "{diags:#?}");
-    assert!(text(d, "hint").contains("IF"), "{d:#}");
+    let d = only_error(&src, "E134", 18, 10);
+    assert_eq!(text(&d, "message"), "CASE needs a SELECTOR, `h` is not one");
+    assert!(text(&d, "hint").contains("SELECTOR section"), "{d:#}");
+    assert!(text(&d, "hint").contains("IF"), "{d:#}");
 }
 
 #[test]

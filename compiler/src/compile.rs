@@ -49,6 +49,10 @@ pub fn compile(
     warnings.extend(balance);
     match dae::analyze_or_reduce(dae) {
         Ok((dae, structure, notes)) => {
+            if let Err(mut errors) = dae::analyze_branches(&dae) {
+                errors.extend(warnings);
+                return Err(errors);
+            }
             warnings.extend(notes);
             Ok(CompiledProcess {
                 dae,

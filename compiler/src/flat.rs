@@ -87,6 +87,35 @@ pub struct FlatInstance {
     pub inlet_members: u32,
 }
 
+/// A `SELECTOR`: a discrete state of a model instance. It is a flat variable (`var`, an
+/// input: ASSIGNed its initial state, changed only by `SWITCH TO` and RESET) whose value is
+/// the 1-based index of the current state in `states`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlatSelector {
+    /// The selector's variable (full dotted name in [`FlatVar::name`]).
+    pub var: VarId,
+    /// The state names, in declaration order (state `k` has the value `k + 1`).
+    pub states: Vec<String>,
+    /// The declaration.
+    pub span: Span,
+}
+
+/// A `SWITCH TO` transition: while selector `selector` has the value `from`, the runtime
+/// watches `condition`; when it becomes true the selector takes the value `to`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlatTransition {
+    /// The selector's variable.
+    pub selector: VarId,
+    /// The source state's value (1-based).
+    pub from: f64,
+    /// The target state's value (1-based).
+    pub to: f64,
+    /// The condition, in the arena.
+    pub condition: CondId,
+    /// The `SWITCH TO` statement.
+    pub span: Span,
+}
+
 /// A value fixed by ASSIGN or given by PRESET.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FlatSpec {
@@ -311,6 +340,10 @@ pub struct FlatModel {
     pub procedure: Procedure,
     /// SET/DEFAULT/ASSIGN/PRESET values that involve parameters, for the unit check.
     pub value_checks: Vec<ValueCheck>,
+    /// The selectors of every instance (their variables are among `assigned`).
+    pub selectors: Vec<FlatSelector>,
+    /// The `SWITCH TO` transitions of every CASE, in source (instantiation) order.
+    pub transitions: Vec<FlatTransition>,
 }
 
 impl FlatModel {

@@ -107,14 +107,15 @@ pub const KEYWORDS: &[&str] = &[
     "MOVE_WEIGHT",
     "SOFT",
     "OPTIONS",
-];
-
-/// Keywords reserved for later versions, upper case.
-pub const DEFERRED: &[&str] = &[
     "SELECTOR",
     "CASE",
     "WHEN",
     "SWITCH",
+    "INITIALSELECTOR",
+];
+
+/// Keywords reserved for later versions, upper case.
+pub const DEFERRED: &[&str] = &[
     "DISTRIBUTION_DOMAIN",
     "DISTRIBUTION",
     "PARTIAL",
@@ -170,6 +171,7 @@ pub const MODEL_SECTIONS: &[&str] = &[
     "SET",
     "EQUATION",
     "TOPOLOGY",
+    "SELECTOR",
 ];
 
 /// Section keywords of a `PROCESS`.
@@ -179,6 +181,7 @@ pub const PROCESS_SECTIONS: &[&str] = &[
     "ASSIGN",
     "PRESET",
     "INITIAL",
+    "INITIALSELECTOR",
     "SOLUTIONPARAMETERS",
     "CONTROLLER",
     "SCHEDULE",
@@ -219,6 +222,8 @@ pub fn role(word: &str) -> &'static str {
         "is a built-in function"
     } else if is(&["SIGMA", "PRODUCT"]) {
         "is a reduction (`SIGMA(e)`, `PRODUCT(e)`)"
+    } else if is(&["CASE", "WHEN", "SWITCH"]) {
+        "is part of the CASE syntax"
     } else if is(&["AND", "OR", "NOT"]) {
         "is an operator"
     } else if is(&["TRUE", "FALSE", "TIME"]) {
@@ -308,7 +313,8 @@ mod tests {
     #[test]
     fn reserved_words_are_case_insensitive() {
         assert!(is_keyword("equation") && is_keyword("Sigma"));
-        assert!(is_deferred("when") && !is_keyword("when"));
+        assert!(is_deferred("while") && !is_keyword("while"));
+        assert!(is_keyword("when") && !is_deferred("Case"));
         assert!(!is_reserved("Flowrate"));
         assert!(is_reserved("Time") && is_reserved("when") && is_reserved("SIGMA"));
         assert!(!is_reserved("Product") && !is_reserved("sample") && !is_reserved("Control"));
@@ -335,9 +341,12 @@ mod tests {
         assert_eq!(role("Sample"), "starts a CONTROLLER item");
         assert_eq!(role("exp"), "is a built-in function");
         assert_eq!(
-            role("When"),
+            role("While"),
             "is reserved for a later version of the language"
         );
+        assert_eq!(role("Selector"), "starts a section");
+        assert_eq!(role("InitialSelector"), "starts a section");
+        assert_eq!(role("When"), "is part of the CASE syntax");
         assert_eq!(role("AS"), "is part of the statement syntax");
     }
 }

@@ -160,6 +160,7 @@ impl Printer {
             ModelSection::Set(s) => self.section("SET", s, Self::spec),
             ModelSection::Equation(s) => self.section("EQUATION", s, Self::equation),
             ModelSection::Topology(s) => self.section("TOPOLOGY", s, Self::topology_item),
+            ModelSection::Selector(s) => self.section("SELECTOR", s, Self::selector_decl),
         }
     }
 
@@ -169,6 +170,7 @@ impl Printer {
             ProcessSection::Set(s) => self.section("SET", s, Self::spec),
             ProcessSection::Assign(s) => self.section("ASSIGN", s, Self::spec),
             ProcessSection::Preset(s) => self.section("PRESET", s, Self::spec),
+            ProcessSection::InitialSelector(s) => self.section("INITIALSELECTOR", s, Self::spec),
             ProcessSection::SolutionParameters(s) => {
                 self.section("SOLUTIONPARAMETERS", s, Self::spec)
             }
@@ -230,6 +232,16 @@ impl Printer {
             PortDirection::Outlet => "OUTLET ",
         });
         s.push_str(&d.port_type.name);
+        self.line(&s);
+    }
+
+    fn selector_decl(&mut self, d: &SelectorDecl) {
+        let names: Vec<&str> = d.names.iter().map(|n| n.name.as_str()).collect();
+        let states: Vec<&str> = d.states.iter().map(|n| n.name.as_str()).collect();
+        let mut s = format!("{} AS ({})", names.join(", "), states.join(", "));
+        if let Some(default) = &d.default {
+            let _ = write!(s, " DEFAULT {}", default.name);
+        }
         self.line(&s);
     }
 
@@ -324,7 +336,24 @@ impl Printer {
                 self.nested(|p| body.iter().for_each(|e| p.equation(e)));
                 self.line("END");
             }
+            EquationKind::Case { selector, branches } => {
+                let text = format!("CASE {} OF", self.path_text(selector));
+                self.line(&text);
+                self.nested(|p| branches.iter().for_each(|b| p.when_branch(b)));
+                self.line("END");
+            }
         }
+    }
+
+    fn when_branch(&mut self, b: &WhenBranch) {
+        self.line(&format!("WHEN {} :", b.state.name));
+        self.nested(|p| {
+            b.equations.iter().for_each(|e| p.equation(e));
+            for s in &b.switches {
+                let text = format!("SWITCH TO {} IF {};", s.to.name, p.cond_text(&s.condition));
+                p.line(&text);
+            }
+        });
     }
 
     // ------------------------------------------------------------ controller and schedule

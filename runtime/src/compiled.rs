@@ -28,6 +28,12 @@
 //! comparisons' operands, allocation-free) to locate the crossing and flip the modes there
 //! ([`crate::events`]).
 //!
+//! The comparisons inside the `SWITCH TO` conditions of CASE equations are *watched* modes
+//! after the residual ones (indices [`CompiledDae::n_modes`] ..
+//! [`CompiledDae::n_watched`]): evaluated and located like IF comparisons, but they select no
+//! branch (the CASE branch is chosen by the selector, an input); [`crate::transitions`] says
+//! when one fires.
+//!
 //! [`InitialSystem`] is the square system solved at the start: `[G; F] = 0` in all of `y`,
 //! where `G` are the INITIAL equations, `x' = 0` (STEADY_STATE) or `x = DEFAULT` (no INITIAL
 //! section). It is a purely algebraic [`SemiExplicitDae`] (no differential states), solved by
@@ -38,7 +44,7 @@ use std::cell::{Cell, RefCell};
 
 use gmpc_compiler::ad::SparseJacobian;
 use gmpc_compiler::dae::DaeSystem;
-use gmpc_compiler::expr::{CmpOp, ExprId, Leaf, Node};
+use gmpc_compiler::expr::{CmpOp, CondId, ExprId, Leaf, Node};
 use gmpc_compiler::flat::Initial;
 use gmpc_compiler::structure::{self, Incidence, VarIdx};
 use gmpc_compiler::tape::{SlotId, SlotKind, SlotLayout, Tape, TapeWorkspace};
@@ -105,9 +111,13 @@ struct RowSet {
     outputs: Vec<f64>,
 }
 
-/// The comparisons of the residual tape (its modes) and their locked values; see the module
-/// docs.
+/// The comparisons of the residual tape (its modes), then those of the SWITCH TO conditions
+/// (watched only), and the locked values of the residual modes; see the module docs.
 struct ModeTable {
+    /// Every comparison, residual modes first.
+    conditions: Vec<CondId>,
+    /// Number of residual modes (the tape's conditions).
+    n_residual: usize,
     /// `op` of each mode's comparison `a op b`.
     ops: Vec<CmpOp>,
     /// Whether mode `k` reads a variable, an input or time (else it never changes).
@@ -210,9 +220,21 @@ impl<'a> CompiledDae<'a> {
         self.switched_conditions
     }
 
-    /// Number of modes: the comparisons inside the equations' IF conditions.
+    /// Number of modes: the comparisons inside the equations' IF conditions (CASE branches
+    /// included).
     pub fn n_modes(&self) -> usize {
+        self.modes.n_residual
+    }
+
+    /// Number of watched comparisons: the [modes](Self::n_modes), then every comparison of the
+    /// `SWITCH TO` conditions (module docs).
+    pub fn n_watched(&self) -> usize {
         self.modes.ops.len()
+    }
+
+    /// The comparison of watched mode `k` (`k < n_watched`).
+    pub fn mode_condition(&self, k: usize) -> CondId {
+        self.modes.conditions[k]
     }
 
     /// Whether mode `k` can change during a run (it reads a variable, an input or time).
@@ -255,9 +277,9 @@ impl<'a> CompiledDae<'a> {
             .then(|| self.modes.values.borrow().clone())
     }
 
-    /// The live outcome `truth[k]` of every mode's comparison `a op b` at `(t, y, u)` and its
+    /// The live outcome `truth[k]` of every watched comparison `a op b` at `(t, y, u)` and its
     /// switching function `switch[k] = a - b` (whose sign change is the crossing), whatever the
-    /// locked modes. Allocation-free.
+    /// locked modes; both slices have [`Self::n_watched`] entries. Allocation-free.
     pub fn evaluate_modes(
         &self,
         t: f64,
@@ -758,12 +780,17 @@ fn switched_conditions(dae: &DaeSystem, roots: &[ExprId]) -> usize {
 impl ModeTable {
     /// The modes of `tape` (compiled from `dae`'s residuals on `layout`).
     fn new(dae: &DaeSystem, tape: &Tape, layout: &SlotLayout) -> Result<Self, SimError> {
-        let n = tape.conditions().len();
+        let n_residual = tape.conditions().len();
+        let mut conditions = tape.conditions().to_vec();
+        for tr in &dae.transitions {
+            transition_comparisons(dae, tr.condition, &mut conditions);
+        }
+        let n = conditions.len();
         let mut ops = Vec::with_capacity(n);
         let mut roots = Vec::with_capacity(2 * n);
         let mut switched = Vec::with_capacity(n);
         let mut text = Vec::with_capacity(n);
-        for &c in tape.conditions() {
+        for &c in &conditions {
             let Node::Compare(op, a, b) = dae.arena.cond_node(c) else {
                 return Err(invalid(format!("mode {c:?} is not a comparison")));
             };
@@ -781,14 +808,30 @@ impl ModeTable {
             .map_err(|e| invalid(format!("cannot compile the IF conditions: {e}")))?;
         let ws = operands.workspace::<f64>();
         Ok(Self {
+            conditions,
+            n_residual,
             ops,
             switched,
             text,
             operands,
             work: RefCell::new((ws, vec![0.0; 2 * n])),
             locked: Cell::new(false),
-            values: RefCell::new(vec![false; n]),
+            values: RefCell::new(vec![false; n_residual]),
         })
+    }
+}
+
+/// The comparisons of the condition `c` (of a SWITCH TO), appended to `out` in evaluation
+/// order. Recursion is bounded by the source's nesting (the parser's pre-scan limits it).
+fn transition_comparisons(dae: &DaeSystem, c: CondId, out: &mut Vec<CondId>) {
+    match dae.arena.cond_node(c) {
+        Node::Compare(..) => out.push(c),
+        Node::And(p, q) | Node::Or(p, q) => {
+            transition_comparisons(dae, p, out);
+            transition_comparisons(dae, q, out);
+        }
+        Node::Not(p) => transition_comparisons(dae, p, out),
+        _ => {}
     }
 }
 

@@ -20,12 +20,22 @@
 //! the live outcomes agree with the locked ones). Chattering — a mode set recurring within one
 //! instant, or [`CHATTER_SWITCHES`] switches within a tiny time window — is an error naming the
 //! time and the condition, not an endless loop of events.
+//!
+//! CASE equations use the same watch: their branches are modes over the selector (an input),
+//! and the comparisons of the active `SWITCH TO` conditions are watched alongside the IF
+//! comparisons ([`Transitions`]). A crossing of one is located like an IF switch; the event
+//! iteration then also fires the transitions whose condition holds (the selector input takes
+//! the target state, so the CASE modes flip and the new branch is re-initialised with the
+//! states held), and is settled only when no active transition holds any more. A cycle of
+//! selector states at one instant, or too many switches in the chattering window, is
+//! chattering as for IF.
 
 use std::collections::VecDeque;
 
 use crate::SimError;
 use crate::compiled::CompiledDae;
 use crate::simulate::{AcceptedStep, SimulationOptions, Simulator, Statistics};
+use crate::transitions::Transitions;
 
 /// Most trial integrations spent locating one crossing.
 pub(crate) const MAX_ROOT_ITERATIONS: usize = 100;
@@ -179,6 +189,11 @@ impl From<SimError> for SwitchFailure {
 pub(crate) struct ModeWatch {
     /// Modes that can change during a run.
     switched: Vec<usize>,
+    /// The SWITCH TO comparisons (watched modes past the residual ones) and their transitions.
+    extra: Vec<usize>,
+    transitions: Transitions,
+    /// Number of residual modes (the prefix of `locked` the model is locked with).
+    n_residual: usize,
     locked: Vec<bool>,
     /// Scratch of [`CompiledDae::evaluate_modes`].
     truth: Vec<bool>,
@@ -191,20 +206,29 @@ pub(crate) struct ModeWatch {
 
 impl ModeWatch {
     /// The watch over `model`'s modes, locked at their live outcome at `(t, y, u)`; `None` when
-    /// no IF condition can change during a run (then nothing is locked).
+    /// no IF condition can change during a run and there is no SWITCH TO (then nothing is
+    /// locked).
     pub(crate) fn lock_at(
         model: &CompiledDae<'_>,
         t: f64,
         y: &[f64],
         u: &[f64],
     ) -> Result<Option<Self>, SimError> {
-        let n = model.n_modes();
-        let switched: Vec<usize> = (0..n).filter(|&k| model.mode_is_switched(k)).collect();
-        if switched.is_empty() {
+        let n_residual = model.n_modes();
+        let n = model.n_watched();
+        let switched: Vec<usize> = (0..n_residual)
+            .filter(|&k| model.mode_is_switched(k))
+            .collect();
+        let mut transitions = Transitions::new(model)?;
+        if switched.is_empty() && transitions.is_empty() {
             return Ok(None);
         }
+        transitions.refresh(u);
         let mut watch = Self {
             switched,
+            extra: (n_residual..n).collect(),
+            transitions,
+            n_residual,
             locked: vec![false; n],
             truth: vec![false; n],
             switch: vec![0.0; n],
@@ -213,11 +237,12 @@ impl ModeWatch {
         };
         model.evaluate_modes(t, y, u, &mut watch.truth, &mut watch.switch);
         watch.locked.copy_from_slice(&watch.truth);
-        model.lock_modes(&watch.locked)?;
+        model.lock_modes(&watch.locked[..n_residual])?;
         Ok(Some(watch))
     }
 
-    /// Whether a switched mode's live outcome at `(t, y, u)` differs from its locked value.
+    /// Whether a switched mode's live outcome at `(t, y, u)` differs from its locked value, or
+    /// an active SWITCH TO condition holds there.
     pub(crate) fn differs(
         &mut self,
         model: &CompiledDae<'_>,
@@ -226,18 +251,19 @@ impl ModeWatch {
         u: &[f64],
     ) -> bool {
         model.evaluate_modes(t, y, u, &mut self.truth, &mut self.switch);
-        self.switched
-            .iter()
-            .any(|&k| self.truth[k] != self.locked[k])
+        self.transitions.refresh(u);
+        self.last_differs()
     }
 
-    /// Number of modes that can change during a run.
+    /// Number of switching functions watched during a run: the switched modes, then the
+    /// SWITCH TO comparisons.
     pub(crate) fn n_switched(&self) -> usize {
-        self.switched.len()
+        self.switched.len() + self.extra.len()
     }
 
-    /// The switching functions of the switched modes at `(t, y, u)` into `out` (one each, in
-    /// order); [`Self::last_differs`] then reads their outcomes.
+    /// The switching functions of the switched modes and of the SWITCH TO comparisons at
+    /// `(t, y, u)` into `out` (one each, in order; a comparison of an inactive transition reads
+    /// a constant 1, which never crosses); [`Self::last_differs`] then reads their outcomes.
     pub(crate) fn switched_values(
         &mut self,
         model: &CompiledDae<'_>,
@@ -247,17 +273,37 @@ impl ModeWatch {
         out: &mut [f64],
     ) {
         model.evaluate_modes(t, y, u, &mut self.truth, &mut self.switch);
-        for (o, &k) in out.iter_mut().zip(&self.switched) {
+        self.transitions.refresh(u);
+        let (modes, extra) = out.split_at_mut(self.switched.len());
+        for (o, &k) in modes.iter_mut().zip(&self.switched) {
             *o = self.switch[k];
+        }
+        for (o, &k) in extra.iter_mut().zip(&self.extra) {
+            *o = if self.transitions.watches(k) {
+                self.switch[k]
+            } else {
+                1.0
+            };
         }
     }
 
     /// Whether a switched mode's outcome at the last evaluated point differs from its locked
-    /// value.
-    pub(crate) fn last_differs(&self) -> bool {
+    /// value, or an active SWITCH TO condition holds there.
+    pub(crate) fn last_differs(&mut self) -> bool {
         self.switched
             .iter()
             .any(|&k| self.truth[k] != self.locked[k])
+            || self.transitions.any_holds(&self.truth)
+    }
+
+    /// Whether watched mode `k` is watched now: a switched residual mode, or a comparison of an
+    /// active transition.
+    fn is_watched(&self, k: usize) -> bool {
+        if k < self.n_residual {
+            self.switched.binary_search(&k).is_ok()
+        } else {
+            self.transitions.watches(k)
+        }
     }
 
     /// The switching function values of every mode at `(t, y, u)`.
@@ -283,12 +329,13 @@ impl ModeWatch {
         u: &[f64],
     ) -> Option<(usize, f64)> {
         model.evaluate_modes(t_hi, y_hi, u, &mut self.truth, &mut self.switch);
+        self.transitions.refresh(u);
         let mut best: Option<(usize, f64)> = None;
-        for &k in &self.switched {
-            if self.truth[k] == self.locked[k] {
+        for (k, &a) in g_lo.iter().enumerate().take(self.locked.len()) {
+            if !self.is_watched(k) || self.truth[k] == self.locked[k] {
                 continue;
             }
-            let (a, b) = (g_lo[k], self.switch[k]);
+            let b = self.switch[k];
             let estimate = if a * b < 0.0 {
                 (t_lo * b - t_hi * a) / (b - a)
             } else {
@@ -314,7 +361,8 @@ impl ModeWatch {
         (past, k.map_or(0.0, |k| self.switch[k]))
     }
 
-    /// Flip the modes at the crossing `(t, y)` (just past it) and re-initialise: the event
+    /// Flip the modes at the crossing `(t, y)` (just past it), fire the SWITCH TO transitions
+    /// whose condition holds (their selectors in `u` change) and re-initialise: the event
     /// iteration of the module docs. Returns the simulator from the consistent point in the new
     /// branches (its first row is that point). `window` is [`chatter_window`].
     pub(crate) fn settle<'m>(
@@ -323,43 +371,60 @@ impl ModeWatch {
         options: &SimulationOptions,
         t: f64,
         y: &[f64],
-        u: &[f64],
+        u: &mut [f64],
         window: f64,
     ) -> Result<Simulator<'m>, SwitchFailure> {
+        let n = self.n_residual;
         let before = self.locked.clone();
-        let mut seen: Vec<Vec<bool>> = vec![before.clone()];
+        let u_before = u.to_vec();
+        let mut seen: Vec<(Vec<bool>, Vec<f64>)> = vec![(before[..n].to_vec(), u_before.clone())];
         let mut guess = y.to_vec();
         model.evaluate_modes(t, y, u, &mut self.truth, &mut self.switch);
+        self.transitions.refresh(u);
         for iteration in 0..MAX_EVENT_ITERATIONS {
+            let fired = self.transitions.fire(&self.truth, u);
+            if !fired.is_empty() {
+                // The selectors changed: the CASE modes follow the new inputs.
+                model.evaluate_modes(t, &guess, u, &mut self.truth, &mut self.switch);
+            }
             let mut next = self.locked.clone();
-            for &k in &self.switched {
+            for &k in self.switched.iter().chain(&self.extra) {
                 next[k] = self.truth[k];
             }
-            if iteration == 0 && next == before {
+            if iteration == 0 && fired.is_empty() && next[..n] == before[..n] {
                 // Nothing to flip (the crossing was undone by rounding): continue as is.
+                self.locked.copy_from_slice(&next);
                 return Ok(probe_simulator(model, options, t, &guess, u)?);
             }
-            if seen.contains(&next) {
-                // The modes that would flip back to a set already tried.
+            let key = (next[..n].to_vec(), u.to_vec());
+            if seen.contains(&key) {
+                // The modes or selectors would return to a set already tried.
                 let which: Vec<bool> = next.iter().zip(&self.locked).map(|(a, b)| a != b).collect();
-                return Err(self.chattering(model, &which, t, seen.len(), 0.0));
+                let selectors = u.iter().zip(&u_before).any(|(a, b)| a != b);
+                return Err(self.chattering(model, &which, t, seen.len(), 0.0, selectors));
             }
             self.locked.copy_from_slice(&next);
-            model.lock_modes(&self.locked)?;
+            model.lock_modes(&self.locked[..n])?;
             let sim = probe_simulator(model, options, t, &guess, u)?;
             guess = sim.state();
             model.evaluate_modes(t, &guess, u, &mut self.truth, &mut self.switch);
             let settled = self
                 .switched
                 .iter()
-                .all(|&k| self.truth[k] == self.locked[k]);
+                .all(|&k| self.truth[k] == self.locked[k])
+                && !self.transitions.any_holds(&self.truth);
             if settled {
-                if self.locked != before {
-                    self.note_switch(model, &before, t, window)?;
+                // The watched comparisons of the (new) active transitions start from here.
+                for &k in &self.extra {
+                    self.locked[k] = self.truth[k];
+                }
+                let selectors = u[..] != u_before[..];
+                if self.locked[..n] != before[..n] || selectors {
+                    self.note_switch(model, &before, t, window, selectors)?;
                 }
                 return Ok(sim);
             }
-            seen.push(next);
+            seen.push(key);
         }
         let which: Vec<bool> = self
             .locked
@@ -367,7 +432,8 @@ impl ModeWatch {
             .zip(&before)
             .map(|(a, b)| a != b)
             .collect();
-        Err(self.chattering(model, &which, t, MAX_EVENT_ITERATIONS, 0.0))
+        let selectors = u[..] != u_before[..];
+        Err(self.chattering(model, &which, t, MAX_EVENT_ITERATIONS, 0.0, selectors))
     }
 
     /// Record a switch at `t`; chattering when [`CHATTER_SWITCHES`] fall within `window`.
@@ -377,6 +443,7 @@ impl ModeWatch {
         before: &[bool],
         t: f64,
         window: f64,
+        selectors: bool,
     ) -> Result<(), SwitchFailure> {
         self.events += 1;
         if self.recent.len() == CHATTER_SWITCHES {
@@ -391,14 +458,14 @@ impl ModeWatch {
                     .zip(before)
                     .map(|(a, b)| a != b)
                     .collect();
-                Err(self.chattering(model, &changed, t, CHATTER_SWITCHES, window))
+                Err(self.chattering(model, &changed, t, CHATTER_SWITCHES, window, selectors))
             }
             _ => Ok(()),
         }
     }
 
     /// A chattering failure at `t` naming the switched modes marked in `which` (all of them
-    /// when none is marked).
+    /// when none is marked), or the SWITCH TO transitions when `selectors` changed.
     fn chattering(
         &self,
         model: &CompiledDae<'_>,
@@ -406,17 +473,22 @@ impl ModeWatch {
         t: f64,
         switches: usize,
         window: f64,
+        selectors: bool,
     ) -> SwitchFailure {
-        let marked: Vec<&str> = self
-            .switched
-            .iter()
-            .filter(|&&k| which[k])
-            .map(|&k| model.mode_text(k))
-            .collect();
-        let names = if marked.is_empty() {
-            self.switched.iter().map(|&k| model.mode_text(k)).collect()
+        let names: Vec<&str> = if selectors {
+            self.transitions.texts().collect()
         } else {
-            marked
+            let marked: Vec<&str> = self
+                .switched
+                .iter()
+                .filter(|&&k| which[k])
+                .map(|&k| model.mode_text(k))
+                .collect();
+            if marked.is_empty() {
+                self.switched.iter().map(|&k| model.mode_text(k)).collect()
+            } else {
+                marked
+            }
         };
         SwitchFailure::Chattering {
             condition: names.join(", "),

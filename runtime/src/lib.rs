@@ -22,6 +22,7 @@ mod linsolve;
 mod schedule;
 mod simulate;
 mod trajectory;
+mod transitions;
 
 pub use compiled::{CompiledDae, InitialSystem};
 pub use dae::SemiExplicitDae;

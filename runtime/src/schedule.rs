@@ -563,6 +563,8 @@ impl<'m, 'a> Runner<'m, 'a> {
             scan: StepScan::new(),
         };
         runner.collect(outcome, f64::INFINITY);
+        // A SWITCH TO whose condition holds at the start fires there.
+        runner.switch_after_input_change(model.system().span, outcome)?;
         Ok(runner)
     }
 

@@ -104,7 +104,7 @@ impl Switching for Monitored<'_, '_, '_> {
 
     fn past(&mut self, t: f64, y: &[f64], start: &[f64], now: &[f64]) -> bool {
         let m = self.n_modes();
-        let modes = self.modes.as_ref().is_some_and(|w| w.last_differs());
+        let modes = self.modes.as_mut().is_some_and(|w| w.last_differs());
         // `=` is a top-level comparison: the first of the condition's functions.
         let until = self.until.is_some_and(|c| {
             c.holds(t, y, self.inputs) || (c.is_equality() && start[m] * now[m] <= 0.0)
@@ -271,7 +271,7 @@ impl<'m, 'a> Runner<'m, 'a> {
         outcome: &mut RunOutcome,
     ) -> Result<bool, RunError> {
         let model = self.model;
-        let inputs = self.inputs.clone();
+        let mut inputs = self.inputs.clone();
         let mut watch = self.watch.take();
         let located = locate_first(
             model,
@@ -298,11 +298,20 @@ impl<'m, 'a> Runner<'m, 'a> {
             // The point before the switch, then (first row of the new simulator) after it.
             outcome.trajectory.push_parts(t_r, &[&y_r, &inputs]);
             let window = chatter_window(self.settings.reporting_interval, t_r);
-            let w = watch
-                .as_mut()
-                .map(|w| w.settle(model, &self.settings.simulation, t_r, &y_r, &inputs, window));
+            let w = watch.as_mut().map(|w| {
+                w.settle(
+                    model,
+                    &self.settings.simulation,
+                    t_r,
+                    &y_r,
+                    &mut inputs,
+                    window,
+                )
+            });
             match w {
                 Some(Ok(sim)) => {
+                    // A SWITCH TO changed a selector (an input).
+                    self.inputs = inputs;
                     self.install(outcome, sim, false, true);
                     Ok(reached)
                 }
@@ -339,7 +348,7 @@ impl<'m, 'a> Runner<'m, 'a> {
                 &self.settings.simulation,
                 t,
                 &y,
-                &self.inputs,
+                &mut self.inputs,
                 window,
             ) {
                 Ok(sim) => {

@@ -183,6 +183,8 @@ impl DaeSystem {
                 .collect(),
             initial: Initial::None,
             instances: self.instances.clone(),
+            selectors: Vec::new(),
+            transitions: Vec::new(),
         }
     }
 

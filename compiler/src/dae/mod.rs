@@ -18,14 +18,19 @@
 
 pub mod analysis;
 mod balance;
+mod branches;
 pub mod hoist;
 mod reduce;
 
 pub use analysis::{Analysis, Unknown, analyze, analyze_or_reduce};
+pub use branches::analyze_branches;
 pub use hoist::{FixError, FixedUnknown, ParameterBlock, ParameterBlocks, parameter_blocks};
 
 use crate::expr::{ExprArena, Leaf, VarId};
-use crate::flat::{FlatEq, FlatInstance, FlatModel, FlatParam, FlatVar, Initial, Procedure};
+use crate::flat::{
+    FlatEq, FlatInstance, FlatModel, FlatParam, FlatSelector, FlatTransition, FlatVar, Initial,
+    Procedure,
+};
 use crate::tape::{SlotKind, SlotLayout};
 use gmpc_lang::{Diagnostic, Span};
 
@@ -123,6 +128,10 @@ pub struct DaeSystem {
     pub initial: Initial,
     /// The instance hierarchy (for names and per-model reports).
     pub instances: Vec<FlatInstance>,
+    /// The selectors (each an input whose value is its state's 1-based index).
+    pub selectors: Vec<FlatSelector>,
+    /// The `SWITCH TO` transitions the runtime watches.
+    pub transitions: Vec<FlatTransition>,
 }
 
 impl DaeSystem {
@@ -345,6 +354,8 @@ pub fn lower(flat: FlatModel) -> Result<(DaeSystem, Procedure, Vec<Diagnostic>),
         equations: flat.eqs,
         initial: flat.initial,
         instances: flat.instances,
+        selectors: flat.selectors,
+        transitions: flat.transitions,
     };
     Ok((dae, flat.procedure, warnings))
 }

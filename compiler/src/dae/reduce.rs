@@ -321,6 +321,8 @@ fn rebuild(dae: &DaeSystem, arena: ExprArena, vars: Vec<FlatVar>, eqs: Vec<FlatE
         equations: eqs,
         initial: dae.initial.clone(),
         instances: dae.instances.clone(),
+        selectors: dae.selectors.clone(),
+        transitions: dae.transitions.clone(),
     }
 }
 

@@ -1,5 +1,5 @@
 //! Equations: FOR unrolling, IF as switched residuals, WITHIN rescoping, array equations element
-//! by element (TOPOLOGY connections are in [`super::topology`]).
+//! by element (TOPOLOGY connections are in [`super::topology`], CASE in [`super::selectors`]).
 
 use super::Flattener;
 use super::codes;
@@ -89,6 +89,9 @@ impl<'a> Flattener<'a> {
                     eq.span,
                     out,
                 ),
+                EquationKind::Case { selector, branches } => {
+                    self.lower_case(ctx, selector, branches, eq.span, out);
+                }
                 EquationKind::Within { scope, body } => match self.resolve(ctx, scope) {
                     Some(Target::Instance(inner)) => {
                         let inner_ctx = Ctx {
@@ -197,10 +200,12 @@ impl<'a> Flattener<'a> {
         let mut then_eqs = Vec::new();
         let mut else_eqs = Vec::new();
         let before = self.diags.len();
+        self.switched_depth += 1;
         self.lower_equations(ctx, then_body, &mut then_eqs);
         if let Some(e) = else_body {
             self.lower_equations(ctx, e, &mut else_eqs);
         }
+        self.switched_depth -= 1;
         // An equation that failed to lower is already reported; the branches cannot be counted.
         if self.diags[before..].iter().any(Diagnostic::is_error) {
             return;

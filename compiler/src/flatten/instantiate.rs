@@ -65,6 +65,11 @@ impl<'a> Flattener<'a> {
                             }
                         }
                     }
+                    ModelSection::Selector(s) => {
+                        for decl in &s.items {
+                            self.declare_selectors(id, decl);
+                        }
+                    }
                     _ => {}
                 }
             }

@@ -206,6 +206,14 @@ impl<'a> Flattener<'a> {
                     );
                     return None;
                 }
+                if let Some(&v) = ids.iter().find(|&&v| self.selector_of(v).is_some()) {
+                    self.refuse_selector(
+                        v,
+                        e.span,
+                        "used as a value (switch equations on it with CASE)",
+                    );
+                    return None;
+                }
                 let elems = ids.iter().map(|&v| self.arena.var(v)).collect();
                 Some(shaped(dims, elems))
             }

@@ -31,6 +31,7 @@ mod lower;
 mod over_units;
 mod process;
 mod scope;
+mod selectors;
 mod topology;
 
 pub use dimensions::check_units;
@@ -92,6 +93,16 @@ pub mod codes {
     pub const ASSIGN_OUT_OF_BOUNDS: Code = Code("E126");
     /// An element of an INLET port array neither connected nor with an ASSIGNed member.
     pub const OPEN_INLET_ELEMENT: Code = Code("E127");
+    /// The WHEN branches of a CASE hold different numbers of scalar equations.
+    pub const CASE_BRANCH_COUNT: Code = Code("E132");
+    /// A name that is not a state of the selector (WHEN, SWITCH TO, DEFAULT, INITIALSELECTOR,
+    /// RESET).
+    pub const UNKNOWN_STATE: Code = Code("E133");
+    /// CASE or INITIALSELECTOR over something that is not a SELECTOR.
+    pub const NOT_A_SELECTOR: Code = Code("E134");
+    /// A selector used where it cannot be: as a value, ASSIGNed, PRESET, manipulated; a CASE
+    /// with a state missing or twice; a SWITCH TO inside an IF or a nested CASE.
+    pub const SELECTOR_MISUSE: Code = Code("E135");
 
     /// Every E1xx code with a one-line description, for documentation and tidy tests.
     pub const ALL: &[(Code, &str)] = &[
@@ -141,6 +152,16 @@ pub mod codes {
             OPEN_INLET_ELEMENT,
             "inlet of a port array neither connected nor ASSIGNed",
         ),
+        (
+            CASE_BRANCH_COUNT,
+            "CASE branches with different equation counts",
+        ),
+        (UNKNOWN_STATE, "not a state of the selector"),
+        (
+            NOT_A_SELECTOR,
+            "CASE or INITIALSELECTOR over a non-selector",
+        ),
+        (SELECTOR_MISUSE, "selector used where it cannot be"),
         (
             super::dimensions::BAD_UNIT,
             "unit string that does not parse",
@@ -238,6 +259,13 @@ pub(crate) struct Flattener<'a> {
     /// How many SIGMA/PRODUCT operands are being lowered: inside one, a unit array without an
     /// index stands for all of its units ([`over_units`]).
     reductions: u32,
+    /// The selectors declared, their INITIALSELECTOR values, and the SWITCH TO transitions
+    /// ([`selectors`]).
+    selectors: Vec<crate::flat::FlatSelector>,
+    initial_selectors: HashMap<crate::expr::VarId, gmpc_lang::Span>,
+    transitions: Vec<crate::flat::FlatTransition>,
+    /// How many IF and CASE bodies are being lowered (a SWITCH TO is refused inside them).
+    switched_depth: u32,
     /// Full names of members whose declaration failed (an undefined model, TYPE or PORT_TYPE):
     /// already diagnosed, so uses of them and SETs below them report nothing more.
     broken: std::collections::HashSet<String>,
@@ -264,6 +292,10 @@ impl<'a> Flattener<'a> {
             presets: Vec::new(),
             value_checks: Vec::new(),
             reductions: 0,
+            selectors: Vec::new(),
+            initial_selectors: HashMap::new(),
+            transitions: Vec::new(),
+            switched_depth: 0,
             broken: std::collections::HashSet::new(),
         }
     }
@@ -344,6 +376,8 @@ impl<'a> Flattener<'a> {
             initial: self.initial,
             procedure: self.procedure,
             value_checks: self.value_checks,
+            selectors: self.selectors,
+            transitions: self.transitions,
         })
     }
 

@@ -67,9 +67,15 @@ impl<'a> Flattener<'a> {
                         self.value_spec(&ROOT, spec, false);
                     }
                 }
+                ProcessSection::InitialSelector(s) => {
+                    for spec in &s.items {
+                        self.initial_selector(&ROOT, spec);
+                    }
+                }
                 _ => {}
             }
         }
+        self.assign_selectors();
         for section in &p.sections {
             match section {
                 ProcessSection::Initial(init) => self.initial_section(init),
@@ -160,6 +166,13 @@ impl<'a> Flattener<'a> {
             SpecKind::Assign { target, value } => {
                 let what = if assign { "ASSIGN" } else { "PRESET" };
                 let ids = self.vars_of(ctx, target, what);
+                if let Some(ids) = &ids
+                    && ids
+                        .iter()
+                        .any(|&v| self.refuse_selector(v, spec.span, &format!("{what}ed")))
+                {
+                    return;
+                }
                 let v = self.eval_const(ctx, value, "an ASSIGN or PRESET value");
                 let (Some(ids), Some(v)) = (ids, v) else {
                     return;
@@ -389,7 +402,13 @@ impl<'a> Flattener<'a> {
             return None;
         }
         let var = ids[0];
-        if role != ControllerRole::Controlled {
+        if role != ControllerRole::Controlled
+            && !self.refuse_selector(
+                var,
+                path.span,
+                &format!("{} in a CONTROLLER", role.keyword()),
+            )
+        {
             self.require_assigned(var, path.span, role.keyword());
         }
         let mut cv = ControlVariable {
@@ -492,7 +511,9 @@ impl<'a> Flattener<'a> {
                             .vars_of(&ROOT, p, "LINEARISE INPUTS")
                             .unwrap_or_default()
                         {
-                            self.require_assigned(v, p.span, "LINEARISE input");
+                            if !self.refuse_selector(v, p.span, "a LINEARISE input") {
+                                self.require_assigned(v, p.span, "LINEARISE input");
+                            }
                             flat.inputs.push(v);
                         }
                     }
@@ -534,6 +555,23 @@ impl<'a> Flattener<'a> {
                 let Some(targets) = self.reset_targets(ctx, target) else {
                     return;
                 };
+                let selector = match targets.as_slice() {
+                    [ResetTarget::Var(v)] => self.selector_of(*v),
+                    _ => None,
+                };
+                if let Some(sel) = selector {
+                    // `RESET T.Mode := Draining ; END`: the value is a state.
+                    let Some(v) = self.state_expr_value(sel, value) else {
+                        return;
+                    };
+                    let v = self.arena.constant(v);
+                    out.extend(targets.into_iter().map(|target| ResetSpec {
+                        target,
+                        value: v,
+                        span: spec.span,
+                    }));
+                    return;
+                }
                 let Some(v) = self.lower_scalar(&ctx.with_mode(Mode::Reset), value) else {
                     return;
                 };

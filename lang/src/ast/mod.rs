@@ -17,8 +17,8 @@ pub mod process;
 pub use expr::{BinaryOp, Builtin, Expr, ExprKind, Path, PathSegment, Reduction, UnaryOp};
 pub use model::{
     Attr, AttrKind, Connection, ConnectionLoop, Equation, EquationKind, Model, ModelSection,
-    ParamDecl, ParamKind, PortDecl, PortDirection, PortType, Section, Spec, SpecKind, TopologyItem,
-    TypeBlock, TypeDef, UnitDecl, VarDecl,
+    ParamDecl, ParamKind, PortDecl, PortDirection, PortType, Section, SelectorDecl, Spec, SpecKind,
+    SwitchTo, TopologyItem, TypeBlock, TypeDef, UnitDecl, VarDecl, WhenBranch,
 };
 pub use process::{
     ControlAttr, ControlAttrKind, Controller, ControllerItem, ControllerItemKind, ControllerRole,

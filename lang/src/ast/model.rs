@@ -85,6 +85,22 @@ pub enum ModelSection {
     Equation(Section<Equation>),
     /// `TOPOLOGY (path -> path ; | FOR … DO … END)*`
     Topology(Section<TopologyItem>),
+    /// `SELECTOR sdecl*`: discrete states switched by `CASE … SWITCH TO`.
+    Selector(Section<SelectorDecl>),
+}
+
+/// `names AS (State1, State2, …) [DEFAULT State]` (a trailing `;` is optional): a discrete
+/// state of the model, one of the listed states at any time.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SelectorDecl {
+    /// One or more selector names sharing the declaration.
+    pub names: Vec<Ident>,
+    /// The states, in order (the selector's value in results is the 1-based position).
+    pub states: Vec<Ident>,
+    /// The initial state unless the PROCESS gives one (`None`: the first state).
+    pub default: Option<Ident>,
+    /// The whole declaration.
+    pub span: Span,
 }
 
 /// `names AS [ARRAY(dims) OF] REAL|INTEGER|LOGICAL attr*` (a trailing `;` is optional).
@@ -274,6 +290,40 @@ pub enum EquationKind {
         /// Nested equations.
         body: Vec<Equation>,
     },
+    /// `CASE selector OF WHEN state : … END`: the equations of the selector's current state.
+    Case {
+        /// The selector switched on.
+        selector: Path,
+        /// One branch per state, in source order.
+        branches: Vec<WhenBranch>,
+    },
+}
+
+/// `WHEN state : item*` in a `CASE`: the equations that hold in `state` and the transitions
+/// out of it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WhenBranch {
+    /// The state.
+    pub state: Ident,
+    /// The equations of the state, in source order.
+    pub equations: Vec<Equation>,
+    /// `SWITCH TO` transitions, in source order (the canonical printer writes them after the
+    /// equations).
+    pub switches: Vec<SwitchTo>,
+    /// From `WHEN` to the branch's last item.
+    pub span: Span,
+}
+
+/// `SWITCH TO state IF condition ;`: leave the enclosing `WHEN`'s state for `state` when the
+/// condition becomes true.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SwitchTo {
+    /// The state switched to.
+    pub to: Ident,
+    /// The condition (watched while the branch's state is active).
+    pub condition: Expr,
+    /// The whole statement.
+    pub span: Span,
 }
 
 /// `from -> to ;` in `TOPOLOGY`: connects an OUTLET port to an INLET port.

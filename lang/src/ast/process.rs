@@ -31,6 +31,8 @@ pub enum ProcessSection {
     Preset(Section<Spec>),
     /// `INITIAL (STEADY_STATE | eqn*)`
     Initial(Initial),
+    /// `INITIALSELECTOR spec*`: the initial states of selectors (`R.Regime := Turbulent ;`).
+    InitialSelector(Section<Spec>),
     /// `SOLUTIONPARAMETERS spec*`
     SolutionParameters(Section<Spec>),
     /// `CONTROLLER name … END`

@@ -241,6 +241,9 @@ impl<'d> Builder<'d> {
             Rule::topology_section => {
                 ModelSection::Topology(self.section(pair, Self::topology_item))
             }
+            Rule::selector_section => {
+                ModelSection::Selector(self.section(pair, Self::selector_decl))
+            }
             other => panic!("invariant: {other:?} is not a model section"),
         }
     }
@@ -255,6 +258,9 @@ impl<'d> Builder<'d> {
                 ProcessSection::SolutionParameters(self.section(pair, Self::spec))
             }
             Rule::initial_section => ProcessSection::Initial(self.initial(pair)),
+            Rule::initialselector_section => {
+                ProcessSection::InitialSelector(self.section(pair, Self::spec))
+            }
             Rule::controller => ProcessSection::Controller(self.controller(pair)),
             Rule::schedule_section => {
                 let span = self.span(&pair);
@@ -392,6 +398,60 @@ impl<'d> Builder<'d> {
             dims,
             direction,
             port_type,
+            span,
+        }
+    }
+
+    /// Builds a `selector_decl` pair: `names AS (states) [DEFAULT state]`.
+    pub(crate) fn selector_decl(&mut self, pair: Pair<'_, Rule>) -> SelectorDecl {
+        let span = self.span(&pair);
+        let mut it = pair.into_inner();
+        let names = self.names(next(&mut it, "a selector declaration has names"));
+        it.next(); // AS
+        let states = self.names(next(&mut it, "a selector declaration has states"));
+        let default = it
+            .find(|p| p.as_rule() == Rule::ident)
+            .map(|p| self.ident(p));
+        SelectorDecl {
+            names,
+            states,
+            default,
+            span,
+        }
+    }
+
+    /// Builds a `when_branch` pair (inside a block already entered by its CASE).
+    fn when_branch(&mut self, pair: Pair<'_, Rule>) -> WhenBranch {
+        let span = self.span(&pair);
+        let mut it = pair.into_inner();
+        it.next(); // WHEN
+        let state = self.ident(next(&mut it, "WHEN has a state"));
+        let mut equations = Vec::new();
+        let mut switches = Vec::new();
+        for p in it {
+            match p.as_rule() {
+                Rule::equation => equations.push(self.equation(p)),
+                Rule::switch_to => {
+                    let span = self.span(&p);
+                    let mut s = p.into_inner();
+                    s.next(); // SWITCH
+                    s.next(); // TO
+                    let to = self.ident(next(&mut s, "SWITCH TO has a state"));
+                    s.next(); // IF
+                    let condition = self.expr(next(&mut s, "SWITCH TO has a condition"));
+                    switches.push(SwitchTo {
+                        to,
+                        condition,
+                        span,
+                    });
+                }
+                _ => {}
+            }
+        }
+        WhenBranch {
+            state,
+            equations,
+            switches,
             span,
         }
     }
@@ -539,6 +599,14 @@ impl<'d> Builder<'d> {
                 let scope = self.path(next(&mut it, "WITHIN has a path"));
                 let body = self.block(span, it, Rule::equation, Self::equation);
                 EquationKind::Within { scope, body }
+            }
+            Rule::case_eqn => {
+                let mut it = inner.into_inner();
+                it.next(); // CASE
+                let selector = self.path(next(&mut it, "CASE has a selector"));
+                it.next(); // OF
+                let branches = self.block(span, it, Rule::when_branch, Self::when_branch);
+                EquationKind::Case { selector, branches }
             }
             other => panic!("invariant: {other:?} is not an equation"),
         };

@@ -167,7 +167,7 @@ pub(crate) fn convert(
     if found_token.is_none() && expected.contains(&"END") {
         let d = Diagnostic::error(codes::MISSING_END, at, "unexpected end of file: a block is not closed")
             .with_label(format!("expected {list}"))
-            .with_hint("every MODEL, PROCESS, TYPE, PORT_TYPE, CONTROLLER, FOR, IF, WITHIN, SEQUENCE, RESET and LINEARISE ends with END");
+            .with_hint("every MODEL, PROCESS, TYPE, PORT_TYPE, CONTROLLER, FOR, IF, CASE, WITHIN, SEQUENCE, RESET and LINEARISE ends with END");
         return (d, pos);
     }
     if expected.contains(&"';'")
@@ -216,9 +216,6 @@ pub(crate) fn convert(
 fn deferred_hint(w: &str) -> String {
     let rename = format!("rename it, e.g. `{w}_1`");
     let instead = match w.to_ascii_uppercase().as_str() {
-        "CASE" | "WHEN" | "SWITCH" | "SELECTOR" => {
-            "switch equations with `IF cond THEN … ELSE … END` (nest IFs for more than two cases)"
-        }
         "REINITIAL" | "REASSIGN" => "change a value during a run with a RESET task in the SCHEDULE",
         "WHILE" => "wait for a condition with `CONTINUE UNTIL cond` in the SCHEDULE",
         "DISTRIBUTION_DOMAIN" | "DISTRIBUTION" | "PARTIAL" | "INTEGRAL" | "BOUNDARY" => {

@@ -50,6 +50,7 @@ enum Body {
     Spec,
     Equation,
     Connection,
+    Selector,
 }
 
 impl Body {
@@ -62,11 +63,12 @@ impl Body {
             Body::Spec => Rule::spec,
             Body::Equation => Rule::equation,
             Body::Connection => Rule::topology_item,
+            Body::Selector => Rule::selector_decl,
         }
     }
     fn context(self) -> Context {
         match self {
-            Body::Param | Body::Port => Context::Declaration,
+            Body::Param | Body::Port | Body::Selector => Context::Declaration,
             Body::Var => Context::VariableDeclaration,
             Body::Unit => Context::UnitDeclaration,
             Body::Spec => Context::Specification,
@@ -75,7 +77,10 @@ impl Body {
         }
     }
     fn is_declaration(self) -> bool {
-        matches!(self, Body::Param | Body::Var | Body::Port | Body::Unit)
+        matches!(
+            self,
+            Body::Param | Body::Var | Body::Port | Body::Unit | Body::Selector
+        )
     }
 }
 
@@ -88,6 +93,7 @@ enum Built {
     Spec(Vec<Spec>),
     Equation(Vec<Equation>),
     Connection(Vec<TopologyItem>),
+    Selector(Vec<SelectorDecl>),
 }
 
 struct Driver<'t, 'd> {
@@ -121,14 +127,18 @@ const ALL_SECTIONS: &[&str] = &[
     "SET",
     "EQUATION",
     "TOPOLOGY",
+    "SELECTOR",
     "ASSIGN",
     "PRESET",
     "INITIAL",
+    "INITIALSELECTOR",
     "SOLUTIONPARAMETERS",
     "CONTROLLER",
     "SCHEDULE",
 ];
-/// Keywords that open a block closed by `END` inside a section (v1 and deferred).
+/// Keywords that open a block closed by `END` inside a section (v1 and deferred). `WHEN`
+/// branches end at the next `WHEN` or the CASE's `END`, and the `IF` of `SWITCH TO s IF c ;`
+/// opens nothing ([`Driver::skip_block`]).
 const BLOCK_OPENERS: &[&str] = &[
     "FOR",
     "IF",
@@ -136,12 +146,9 @@ const BLOCK_OPENERS: &[&str] = &[
     "SEQUENCE",
     "RESET",
     "LINEARISE",
-    "WHEN",
     "CASE",
-    "SWITCH",
     "WHILE",
     "PARALLEL",
-    "SELECTOR",
 ];
 const TASKS: &[&str] = &[
     "SEQUENCE",
@@ -341,6 +348,7 @@ impl<'t> Driver<'t, '_> {
                 "UNIT" => Body::Unit,
                 "SET" => Body::Spec,
                 "EQUATION" => Body::Equation,
+                "SELECTOR" => Body::Selector,
                 _ => Body::Connection,
             };
             let (built, section_span, end) = self.section_body(&s, body, MODEL_SECTIONS);
@@ -377,6 +385,11 @@ impl<'t> Driver<'t, '_> {
                     span: section_span,
                 }),
                 Built::Connection(items) => ModelSection::Topology(Section {
+                    items,
+                    keyword_span,
+                    span: section_span,
+                }),
+                Built::Selector(items) => ModelSection::Selector(Section {
                     items,
                     keyword_span,
                     span: section_span,
@@ -484,6 +497,7 @@ impl<'t> Driver<'t, '_> {
             Body::Spec => Built::Spec(Vec::new()),
             Body::Equation => Built::Equation(Vec::new()),
             Body::Connection => Built::Connection(Vec::new()),
+            Body::Selector => Built::Selector(Vec::new()),
         };
         let mut pos = s.end;
         let mut last_end = s.end;
@@ -507,6 +521,7 @@ impl<'t> Driver<'t, '_> {
                         Built::Spec(v) => v.push(b.spec(pair)),
                         Built::Equation(v) => v.push(b.equation(pair)),
                         Built::Connection(v) => v.push(b.topology_item(pair)),
+                        Built::Selector(v) => v.push(b.selector_decl(pair)),
                     }
                 }
                 Err(err) => {
@@ -548,14 +563,22 @@ impl<'t> Driver<'t, '_> {
     fn skip_block(&self, t: &Token, sections: &[&'static str]) -> usize {
         let mut depth = 0u32;
         let mut previous_continue = false;
+        // Inside `SWITCH TO s IF c ;` (its IF closes nothing).
+        let mut in_switch = false;
         for x in Tokens::new(self.text, t.start) {
             if x.start > t.start
                 && (self.is_item_keyword(&x) || self.is_section_keyword(&x, sections))
             {
                 return x.start;
             }
+            if upper_is(&x, self.text, "SWITCH") {
+                in_switch = true;
+            } else if x.text(self.text) == ";" {
+                in_switch = false;
+            }
             let opener = BLOCK_OPENERS.iter().any(|k| upper_is(&x, self.text, k))
-                && !(previous_continue && upper_is(&x, self.text, "FOR"));
+                && !(previous_continue && upper_is(&x, self.text, "FOR"))
+                && !(in_switch && upper_is(&x, self.text, "IF"));
             if opener {
                 depth += 1;
             } else if upper_is(&x, self.text, "END") {
@@ -691,6 +714,7 @@ impl<'t> Driver<'t, '_> {
                                 "SET" => ProcessSection::Set(sec),
                                 "ASSIGN" => ProcessSection::Assign(sec),
                                 "PRESET" => ProcessSection::Preset(sec),
+                                "INITIALSELECTOR" => ProcessSection::InitialSelector(sec),
                                 _ => ProcessSection::SolutionParameters(sec),
                             }
                         }

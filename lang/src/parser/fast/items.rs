@@ -157,6 +157,9 @@ impl Parser<'_> {
                 Word::Topology => ModelSection::Topology(
                     self.section(Self::starts_topology, Self::topology_item)?,
                 ),
+                Word::Selector => {
+                    ModelSection::Selector(self.section(Self::starts_name, Self::selector_decl)?)
+                }
                 _ => break,
             };
             sections.push(section);
@@ -422,8 +425,108 @@ impl Parser<'_> {
     pub(super) fn starts_equation(&self, at: usize) -> bool {
         matches!(
             self.word_at(at),
-            Some((Word::For | Word::If | Word::Within, _))
+            Some((Word::For | Word::If | Word::Case | Word::Within, _))
         ) || self.starts_expr(at)
+    }
+
+    /// `selector_decl = { ident_list ~ kw_as ~ '(' ~ ident_list ~ ')' ~ (kw_default ~ ident)?
+    /// ~ semi? }`
+    pub(super) fn selector_decl(&mut self) -> Option<SelectorDecl> {
+        let start = self.pos;
+        let first = self.ident()?;
+        let names = self.comma_list(first, Self::ident)?;
+        self.skip();
+        self.eat(Word::As)?;
+        self.skip();
+        self.punct(b"(")?;
+        self.skip();
+        let first = self.ident()?;
+        let states = self.comma_list(first, Self::ident)?;
+        self.skip();
+        self.punct(b")")?;
+        self.skip();
+        let default = if self.word() == Some(Word::Default) {
+            self.eat(Word::Default)?;
+            self.skip();
+            Some(self.ident()?)
+        } else {
+            None
+        };
+        self.skip();
+        let _ = self.punct(b";");
+        Some(SelectorDecl {
+            names,
+            states,
+            default,
+            span: self.span_from(start),
+        })
+    }
+
+    /// `case_eqn = { kw_case ~ path ~ kw_of ~ when_branch+ ~ kw_end }`
+    fn case_eqn(&mut self) -> Option<EquationKind> {
+        self.eat(Word::Case)?;
+        self.skip();
+        let selector = self.path()?;
+        self.skip();
+        self.eat(Word::Of)?;
+        self.skip();
+        let branches = self.block(
+            |p, at| matches!(p.word_at(at), Some((Word::When, _))),
+            Self::when_branch,
+        )?;
+        if branches.is_empty() {
+            return None;
+        }
+        self.skip();
+        self.eat(Word::End)?;
+        Some(EquationKind::Case { selector, branches })
+    }
+
+    /// `when_branch = { kw_when ~ ident ~ ':' ~ (switch_to | equation)* }`,
+    /// `switch_to = { kw_switch ~ kw_to ~ ident ~ kw_if ~ cond ~ semi }`
+    fn when_branch(&mut self) -> Option<WhenBranch> {
+        let start = self.pos;
+        self.eat(Word::When)?;
+        self.skip();
+        let state = self.ident()?;
+        self.skip();
+        self.punct(b":")?;
+        self.skip();
+        let mut equations = Vec::new();
+        let mut switches = Vec::new();
+        let starts = |p: &Self, at: usize| {
+            matches!(p.word_at(at), Some((Word::Switch, _))) || p.starts_equation(at)
+        };
+        self.rep(starts, |p| {
+            if p.word() == Some(Word::Switch) {
+                let at = p.pos;
+                p.eat(Word::Switch)?;
+                p.skip();
+                p.eat(Word::To)?;
+                p.skip();
+                let to = p.ident()?;
+                p.skip();
+                p.eat(Word::If)?;
+                p.skip();
+                let condition = p.cond()?;
+                p.skip();
+                p.punct(b";")?;
+                switches.push(SwitchTo {
+                    to,
+                    condition,
+                    span: p.span_from(at),
+                });
+            } else {
+                equations.push(p.equation()?);
+            }
+            Some(())
+        })?;
+        Some(WhenBranch {
+            state,
+            equations,
+            switches,
+            span: self.span_from(start),
+        })
     }
 
     /// `equation = { simple_eqn | for_eqn | if_eqn | within_eqn }` (`simple_eqn` cannot start
@@ -433,6 +536,7 @@ impl Parser<'_> {
         let kind = match self.word() {
             Some(Word::For) => self.for_eqn()?,
             Some(Word::If) => self.if_eqn()?,
+            Some(Word::Case) => self.case_eqn()?,
             Some(Word::Within) => {
                 // within_eqn = { kw_within ~ path ~ kw_do ~ equation* ~ kw_end }
                 self.eat(Word::Within)?;

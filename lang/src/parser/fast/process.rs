@@ -33,6 +33,9 @@ impl Parser<'_> {
                     ProcessSection::SolutionParameters(self.section(Self::starts_spec, Self::spec)?)
                 }
                 Word::Initial => ProcessSection::Initial(self.initial()?),
+                Word::InitialSelector => {
+                    ProcessSection::InitialSelector(self.section(Self::starts_spec, Self::spec)?)
+                }
                 Word::Controller => ProcessSection::Controller(self.controller()?),
                 Word::Schedule => {
                     // schedule_section = { kw_schedule ~ task }

@@ -13,7 +13,7 @@ use crate::ast;
 pub(super) enum Word {
     /// Not reserved: an identifier.
     Name,
-    /// A reserved word of a later version (`SELECTOR`, `WHEN`, …).
+    /// A reserved word of a later version (`WHILE`, `PARTIAL`, …).
     Deferred,
     /// A keyword function (`EXP`, `MIN`, `OLD`, …).
     Builtin(ast::Builtin),
@@ -77,6 +77,11 @@ pub(super) enum Word {
     Deactivate,
     Message,
     Stop,
+    Selector,
+    Case,
+    When,
+    Switch,
+    InitialSelector,
     Sample,
     Prediction,
     Controlled,
@@ -154,7 +159,7 @@ const RESERVED: &[(&[u8], Word)] = &[
     (b"AS", Word::As),
     (b"ASSIGN", Word::Assign),
     (b"BOUNDARY", Word::Deferred),
-    (b"CASE", Word::Deferred),
+    (b"CASE", Word::Case),
     (b"CONTINUE", Word::Continue),
     (b"CONTROL", Word::Control),
     (b"CONTROLLED", Word::Controlled),
@@ -178,6 +183,7 @@ const RESERVED: &[(&[u8], Word)] = &[
     (b"FOREIGN_OBJECT", Word::Deferred),
     (b"IF", Word::If),
     (b"INITIAL", Word::Initial),
+    (b"INITIALSELECTOR", Word::InitialSelector),
     (b"INLET", Word::Inlet),
     (b"INPUTS", Word::Inputs),
     (b"INTEGER", Word::Integer),
@@ -220,7 +226,7 @@ const RESERVED: &[(&[u8], Word)] = &[
     (b"SAMPLE", Word::Sample),
     (b"SAVE", Word::Deferred),
     (b"SCHEDULE", Word::Schedule),
-    (b"SELECTOR", Word::Deferred),
+    (b"SELECTOR", Word::Selector),
     (b"SEQUENCE", Word::Sequence),
     (b"SET", Word::Set),
     (b"SGN", Word::Builtin(ast::Builtin::Sgn)),
@@ -232,7 +238,7 @@ const RESERVED: &[(&[u8], Word)] = &[
     (b"STEADY_STATE", Word::SteadyState),
     (b"STEP", Word::Step),
     (b"STOP", Word::Stop),
-    (b"SWITCH", Word::Deferred),
+    (b"SWITCH", Word::Switch),
     (b"TAN", Word::Builtin(ast::Builtin::Tan)),
     (b"TANH", Word::Builtin(ast::Builtin::Tanh)),
     (b"TARGET", Word::Target),
@@ -249,7 +255,7 @@ const RESERVED: &[(&[u8], Word)] = &[
     (b"USE", Word::Use),
     (b"VARIABLE", Word::Variable),
     (b"WEIGHT", Word::Weight),
-    (b"WHEN", Word::Deferred),
+    (b"WHEN", Word::When),
     (b"WHILE", Word::Deferred),
     (b"WITHIN", Word::Within),
 ];

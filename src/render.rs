@@ -8,6 +8,15 @@ use serde::Serialize;
 use std::io::{self, Write};
 use std::ops::Range;
 
+/// `n` and the noun for it: `1 file`, `0 files`, `3 errors` (`many` is the plural).
+pub fn plural(n: usize, one: &str, many: &str) -> String {
+    if n == 1 {
+        format!("1 {one}")
+    } else {
+        format!("{n} {many}")
+    }
+}
+
 /// Output format of diagnostics.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {

@@ -100,7 +100,7 @@ fn bad_input_gives_clear_errors() {
         .arg(dir.path())
         .output()
         .unwrap();
-    assert_eq!(bad_name.status.code(), Some(1));
+    assert_eq!(bad_name.status.code(), Some(2), "a usage error");
     assert!(String::from_utf8_lossy(&bad_name.stderr).contains("not a C identifier"));
 
     let missing = gmpc()
@@ -222,7 +222,7 @@ fn gpm_controller_is_documented_and_deterministic() {
         &["--name", "9lives"],
         &dir.path().join("d"),
     );
-    assert_eq!(bad.status.code(), Some(1));
+    assert_eq!(bad.status.code(), Some(2), "a usage error");
     assert!(
         stderr(&bad).contains("not a C identifier"),
         "{}",
@@ -313,7 +313,7 @@ fn gpm_bad_input_gives_clear_errors() {
     assert!(!out.exists(), "nothing is written on an error");
 
     let unknown = codegen_gpm(CSTR.as_ref(), "Nope", &[], &out);
-    assert_eq!(unknown.status.code(), Some(1));
+    assert_eq!(unknown.status.code(), Some(2), "a usage error");
     let msg = stderr(&unknown);
     assert!(
         msg.contains("no CONTROLLER `Nope`") && msg.contains("the controllers are: TempCtl"),
@@ -321,7 +321,7 @@ fn gpm_bad_input_gives_clear_errors() {
     );
 
     let process = codegen_gpm(CSTR.as_ref(), "TempCtl", &["--process", "Nope"], &out);
-    assert_eq!(process.status.code(), Some(1));
+    assert_eq!(process.status.code(), Some(2), "a usage error");
     let msg = stderr(&process);
     assert!(
         msg.contains("no PROCESS `Nope`") && msg.contains("CSTR_SLMPC, CSTR_LMPC"),

@@ -65,7 +65,11 @@ fn a_missing_column_or_extension_is_a_clear_error() {
     let one = dir.path().join("r.csv");
     write_csv(&one, 1.0);
     let out = plot(&["--vars", "a.z"], &[&one], &dir.path().join("f.svg"));
-    assert_eq!(out.status.code(), Some(1));
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "a --vars name not in the file: usage"
+    );
     assert!(String::from_utf8_lossy(&out.stderr).contains("no column `a.z`"));
     let out = plot(&["--vars", "a.x"], &[&one], &dir.path().join("f.pdf"));
     assert_eq!(out.status.code(), Some(2));

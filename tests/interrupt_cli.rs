@@ -156,6 +156,65 @@ impl Running {
     }
 }
 
+/// Opens the FIFO `path` for writing once a reader has it open (non-blocking: polled, so that
+/// a reader that never comes fails the test instead of hanging it).
+#[cfg(target_os = "linux")]
+fn open_fifo_when_read(path: &Path, run: &mut Running) -> std::fs::File {
+    use std::os::unix::fs::OpenOptionsExt;
+    const O_NONBLOCK: i32 = 0o4000;
+    let file = std::cell::RefCell::new(None);
+    run.wait_until("the model file opened", |_| {
+        let opened = std::fs::OpenOptions::new()
+            .write(true)
+            .custom_flags(O_NONBLOCK)
+            .open(path);
+        *file.borrow_mut() = opened.ok();
+        file.borrow().is_some()
+    });
+    file.into_inner().unwrap()
+}
+
+/// A signal while the command reads its model (the model file is a FIFO that never delivers:
+/// the command is known to be past its start and inside `load`, deterministically) ends it at
+/// once: the exit code, one line naming the signal, no results or temporary file.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_signal_before_the_run_ends_the_command_at_once_without_files() {
+    for (command, signal, code) in [("simulate", "INT", 130), ("check", "TERM", 143)] {
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("model.gpm");
+        let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+        assert!(made.success(), "mkfifo");
+        let out = dir.path().join("out.csv");
+        let mut run = Running::spawn(&[
+            command.as_ref(),
+            fifo.as_os_str(),
+            if command == "simulate" {
+                "--out"
+            } else {
+                "--format"
+            }
+            .as_ref(),
+            if command == "simulate" {
+                out.as_os_str()
+            } else {
+                "human".as_ref()
+            },
+        ]);
+        let writer = open_fifo_when_read(&fifo, &mut run);
+        run.signal(signal);
+        let (status, stderr) = run.finish("interrupted");
+        drop(writer);
+        assert_eq!(status.code(), Some(code), "{command}: {stderr}");
+        assert_eq!(
+            stderr.trim(),
+            format!("SIG{signal}: interrupted"),
+            "{command}"
+        );
+        assert_eq!(files_in(dir.path()), ["model.gpm"], "{command}");
+    }
+}
+
 /// `(t stopped, rows, last row time)` from "interrupted by SIG at t = T: the N rows up to
 /// t = L are in …".
 fn interrupted_line(stderr: &str, signal: &str, out: &Path) -> (f64, usize, f64) {

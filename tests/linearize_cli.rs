@@ -307,8 +307,9 @@ fn flowsheet_kept_states_follow_the_choice_of_outputs() {
     assert_eq!(matrix(&lin["A"]).len(), 5);
 }
 
-/// Runs a failing `gmpc linearize` and returns its stderr (exit code 1 asserted).
-fn failure(file: &str, args: &[&str]) -> String {
+/// Runs a failing `gmpc linearize` and returns its stderr (exit code `code` asserted: 2 for an
+/// argument the model refuses, 1 for the model's own errors).
+fn failure(file: &str, args: &[&str], code: i32) -> String {
     let out = gmpc()
         .arg("linearize")
         .arg(root(file))
@@ -316,7 +317,7 @@ fn failure(file: &str, args: &[&str]) -> String {
         .output()
         .unwrap();
     let err = stderr(&out);
-    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(out.status.code(), Some(code), "{err}");
     assert!(!err.contains("panicked"), "{err}");
     err
 }
@@ -326,6 +327,7 @@ fn an_input_that_is_not_assigned_is_e301() {
     let err = failure(
         "examples/cstr.gpm",
         &["--inputs", "R1.T", "--outputs", "R1.Ca"],
+        2,
     );
     assert!(
         err.contains("E301") && err.contains("`R1.T` is not ASSIGNed"),
@@ -339,6 +341,7 @@ fn unknown_names_are_e302_with_a_suggestion() {
     let err = failure(
         "examples/cstr.gpm",
         &["--inputs", "R1.Tcc", "--outputs", "R1.T"],
+        2,
     );
     assert!(
         err.contains("E302") && err.contains("did you mean `R1.Tc`?"),
@@ -347,6 +350,7 @@ fn unknown_names_are_e302_with_a_suggestion() {
     let err = failure(
         "examples/cstr.gpm",
         &["--inputs", "R1.Tc", "--outputs", "R1.Tx"],
+        2,
     );
     assert!(
         err.contains("E302") && err.contains("output `R1.Tx`"),
@@ -359,6 +363,7 @@ fn an_output_without_a_state_is_e304() {
     let err = failure(
         "examples/cstr.gpm",
         &["--inputs", "R1.Tc", "--outputs", "R1.Tf"],
+        1,
     );
     assert!(err.contains("E304") && err.contains("`R1.Tf`"), "{err}");
 }
@@ -368,6 +373,7 @@ fn a_singular_gz_at_the_point_is_e308() {
     let err = failure(
         "tests/cases/linearize/singular_gz.gpm",
         &["--inputs", "M.u", "--outputs", "M.x"],
+        1,
     );
     assert!(err.contains("E308") && err.contains("`M.z`"), "{err}");
 }
@@ -378,6 +384,7 @@ fn a_realisation_needing_the_input_derivative_is_refused() {
     let err = failure(
         "tests/cases/linearize/input_derivative.gpm",
         &["--inputs", "M.u", "--outputs", "M.x"],
+        1,
     );
     assert!(
         err.contains("E204") && err.contains("derivative of the input `M.u`"),
@@ -390,6 +397,7 @@ fn at_time_past_a_continue_until_is_e420() {
     let err = failure(
         "examples/cstr.gpm",
         &["--inputs", "R1.Tc", "--outputs", "R1.T", "--at-time", "25"],
+        2,
     );
     assert!(
         err.contains("E420") && err.contains("CONTINUE UNTIL"),

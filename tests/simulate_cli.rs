@@ -1,5 +1,5 @@
 //! `gmpc simulate` end to end: the results file (header, shape, formats, `--vars`), the summary
-//! line, and exit code 1 with partial results for bad input.
+//! line, exit code 1 with partial results for bad input, 2 for usage and IO errors.
 
 use assert_cmd::Command;
 use std::path::{Path, PathBuf};
@@ -84,7 +84,7 @@ fn unknown_variable_in_vars_is_an_error_listing_the_variables() {
         .arg(dir.path().join("x.csv"))
         .output()
         .unwrap();
-    assert_eq!(result.status.code(), Some(1));
+    assert_eq!(result.status.code(), Some(2), "a usage error");
     let err = stderr(&result);
     assert!(
         err.contains("T.nope") && err.contains("T.h, T.Fout, T.Fin"),
@@ -152,14 +152,14 @@ fn failed_initialisation_and_never_triggering_until_exit_1() {
 }
 
 #[test]
-fn unwritable_output_exits_1() {
+fn unwritable_output_exits_2() {
     let result = gmpc()
         .arg("simulate")
         .arg(case("tank_reset.gpm"))
         .args(["--out", "/nonexistent-dir/results.csv"])
         .output()
         .unwrap();
-    assert_eq!(result.status.code(), Some(1));
+    assert_eq!(result.status.code(), Some(2), "an IO error");
     assert!(stderr(&result).contains("cannot write /nonexistent-dir/results.csv"));
 }
 

@@ -761,7 +761,7 @@ fn an_unknown_vars_name_is_refused_before_the_run() {
             dir.path(),
             &["simulate", "m.gpm", "--out", "out.csv", "--vars", vars],
         );
-        assert!(!ok && code == Some(1), "{vars}: {err}");
+        assert!(!ok && code == Some(2), "a usage error: {vars}: {err}");
         assert!(
             err.contains(&format!("no variable called {vars};")),
             "{err}"

@@ -136,7 +136,12 @@ pub fn run(args: &CheckArgs) -> ExitCode {
     if args.format == Format::Human {
         let files = map.files().len();
         let warnings = diagnostics.len() - errors;
-        eprintln!("checked {files} file(s): {errors} error(s), {warnings} warning(s)");
+        eprintln!(
+            "checked {}: {}, {}",
+            render::plural(files, "file", "files"),
+            render::plural(errors, "error", "errors"),
+            render::plural(warnings, "warning", "warnings")
+        );
     }
     if io_failed {
         ExitCode::from(2)

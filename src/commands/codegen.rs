@@ -23,8 +23,9 @@
 //! iterations, primal and dual tolerance; active set: working-set changes, primal tolerance).
 //! Exit codes: 0 written, 1 model errors, a controller the C cannot express (E430: not a fixed
 //! model; E431: a problem the active-set C cannot solve, e.g. a condensed Hessian conditioned
-//! beyond the open-loop basis) or an invalid problem or name, 2 unreadable file, unwritable
-//! directory or bad usage.
+//! beyond the open-loop basis) or an invalid problem, 2 unreadable file, unwritable directory
+//! or bad usage (an unknown `--process` or `--controller`, a `--name` that is not a C
+//! identifier, options that do not fit the input).
 
 use crate::control::config::{ControllerConfig, Linearisation, SolverKind};
 use crate::control::design::{FixedController, design};
@@ -102,6 +103,11 @@ pub fn run(args: &CodegenArgs) -> ExitCode {
     };
     match generated {
         Ok(code) => write_all(args, &code),
+        // `--name` is the user's; a CONTROLLER's own name is always an identifier.
+        Err(e @ CodegenError::Name(_)) => {
+            eprintln!("error: --name: {e}");
+            ExitCode::from(2)
+        }
         Err(e @ CodegenError::Invalid(_)) if args.solver == CodegenSolver::ActiveSet => {
             eprintln!(
                 "error[{}]: {}: cannot generate the active-set C: {e}",
@@ -206,7 +212,7 @@ fn from_gpm(args: &CodegenArgs) -> Result<Job, ExitCode> {
             args.file.display(),
             list(&processes)
         );
-        return Err(ExitCode::from(1));
+        return Err(ExitCode::from(2));
     }
     let compiled = match gmpc_compiler::compile(&lib, args.process.as_deref()) {
         Ok(c) => {
@@ -232,6 +238,14 @@ fn from_gpm(args: &CodegenArgs) -> Result<Job, ExitCode> {
         );
         return Err(ExitCode::from(2));
     };
+    if !controllers.contains(controller) {
+        eprintln!(
+            "error: PROCESS {} has no CONTROLLER `{controller}`; the controllers are: {}",
+            compiled.dae.name,
+            list(&controllers)
+        );
+        return Err(ExitCode::from(2));
+    }
     let fixed = design(&compiled, controller).map_err(|diagnostics| {
         super::compile::emit_human(&lib, &diagnostics);
         ExitCode::from(1)
@@ -361,7 +375,9 @@ fn write_all(args: &CodegenArgs, code: &GeneratedCode) -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// Writes `dir/name` atomically (a Ctrl-C while writing deletes the temporary file, see
+/// `commands::interrupt`; no half-written C file is left).
 fn write(dir: &Path, name: &str, text: &str) -> Result<(), String> {
     let path: PathBuf = dir.join(name);
-    std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+    gmpc_runtime::write_atomic(&path, text.as_bytes()).map_err(|e| e.to_string())
 }

@@ -181,8 +181,18 @@ fn emit_compiled(args: &CompileArgs, stage: Emit) -> ExitCode {
             print!("{text}");
             ExitCode::SUCCESS
         }
-        None => ExitCode::from(1),
+        None => failure_code(&diagnostics, process),
     }
+}
+
+/// The exit code of a model that does not compile: 2 (usage) when the `--process` asked for is
+/// not in the file, else 1 (the model's errors).
+pub fn failure_code(diagnostics: &[gmpc_lang::Diagnostic], process: Option<&str>) -> ExitCode {
+    let unknown_process = process.is_some()
+        && diagnostics
+            .iter()
+            .any(|d| d.code == gmpc_compiler::resolve::codes::NO_PROCESS);
+    ExitCode::from(if unknown_process { 2 } else { 1 })
 }
 
 /// `-v` for `--emit dae`: the lowered DAE is analysed (index reduction included) only to count
@@ -225,7 +235,7 @@ fn emit_hoisted(args: &CompileArgs, lib: &gmpc_compiler::Library) -> ExitCode {
         Ok(c) => c,
         Err(diagnostics) => {
             return if emit(&diagnostics) {
-                ExitCode::from(1)
+                failure_code(&diagnostics, args.process.as_deref())
             } else {
                 ExitCode::from(2)
             };
@@ -255,7 +265,7 @@ fn emit_hoisted(args: &CompileArgs, lib: &gmpc_compiler::Library) -> ExitCode {
 /// The shared front of every command that runs a model: loads `file` with its `USE`d files,
 /// compiles `process`, hoists its parameter-only equations ([`hoist_parameter_equations`]) and
 /// renders the diagnostics (warnings included). `Err` is the exit code to return: 2 when the
-/// file cannot be read, 1 when the model has errors.
+/// file cannot be read or `process` is not in it, 1 when the model has errors.
 pub fn compile_file(
     file: &std::path::Path,
     process: Option<&str>,
@@ -294,7 +304,7 @@ pub fn compile_file_timed(
         }
         Err(diagnostics) => {
             emit_human(&lib, &diagnostics);
-            Err(ExitCode::from(1))
+            Err(failure_code(&diagnostics, process))
         }
     }
 }

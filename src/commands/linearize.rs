@@ -13,8 +13,9 @@
 //! ASSIGNed variables (also those exactly at `t`) and its CONTINUE FOR durations cut at `t`;
 //! LINEARISE, ACTIVATE/DEACTIVATE, controller-target RESETs and MESSAGEs are skipped, a
 //! CONTINUE UNTIL or STOP before `t` is an error (`E420`), and past the schedule's end the run
-//! continues with the last inputs. Errors are coded diagnostics (exit 1): `E301` input not
-//! ASSIGNed, `E302` unknown name (with a did-you-mean), `E304` output without state, `E306`
+//! continues with the last inputs. Errors are coded diagnostics: usage errors (exit 2) `E301`
+//! input not ASSIGNed, `E302` unknown name (with a did-you-mean), `E420` `--at-time` not
+//! reachable, an unwritable `--out`; model errors (exit 1) `E304` output without state, `E306`
 //! input derivative, `E308` singular `[F_x' F_z]`, and the compiler's and runtime's own codes.
 
 // Diagnostics travel by value: each error path runs at most once per invocation.
@@ -88,15 +89,16 @@ pub fn run(args: &LinearizeArgs) -> ExitCode {
     let named = match result {
         Ok(m) => m,
         Err(d) => {
+            let code = failure_code(&d);
             emit(&[d]);
-            return ExitCode::from(1);
+            return code;
         }
     };
     match &args.out {
         Some(path) => {
             if let Err(e) = write_json(&named, path) {
                 emit(&[Diagnostic::error(LINEARIZE_FAILED, dae.span, e)]);
-                return ExitCode::from(1);
+                return ExitCode::from(2);
             }
             eprintln!(
                 "{}: {} states ({} dropped), {} inputs, {} outputs at t = {} written to {}",
@@ -112,6 +114,18 @@ pub fn run(args: &LinearizeArgs) -> ExitCode {
         None => print!("{}", summary(&named)),
     }
     ExitCode::SUCCESS
+}
+
+/// The exit code of a failed linearisation: 2 (usage) for an argument the model refuses (an
+/// unknown name, an input that is not ASSIGNed, an `--at-time` outside the open-loop run), 1
+/// for the model's and the run's own errors.
+fn failure_code(d: &Diagnostic) -> ExitCode {
+    let usage = [
+        codes::UNKNOWN_SLOT,
+        codes::NOT_AN_INPUT,
+        AT_TIME_UNREACHABLE,
+    ];
+    ExitCode::from(if usage.contains(&d.code) { 2 } else { 1 })
 }
 
 /// Full dotted names → variable ids; unknown names are `E302` with a did-you-mean hint.

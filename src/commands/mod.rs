@@ -1,5 +1,17 @@
-//! Subcommands of `gmpc`, one module each. Exit codes: 0 success, 1 user errors (diagnostics,
-//! failed solves), 2 usage or IO errors.
+//! Subcommands of `gmpc`, one module each. Exit codes, the same for every command (README,
+//! "Exit codes"):
+//!
+//! - 0: success (warnings allowed);
+//! - 1: the model or the run: diagnostics with errors, a failed initialisation, integration or
+//!   solve, an invalid CONTROLLER or problem file, a failed study scheme, bad data in a results
+//!   file;
+//! - 2: usage or IO: a bad command line (clap's own errors, an option that does not fit the
+//!   input, a name that is not in the model or file: `--process`, `--vars`, `--inputs`,
+//!   `--outputs`, `--controller`, an `--at-time` outside the run), an unreadable input, an
+//!   unwritable output;
+//! - 130 / 143: stopped by SIGINT (Ctrl-C) / SIGTERM ([`interrupt`]).
+//!
+//! When several apply, the later in this list wins (an interrupted run that also failed is 130).
 
 pub mod check;
 pub mod codegen;
@@ -63,8 +75,10 @@ pub fn split_names(values: &[String]) -> Vec<&str> {
         .collect()
 }
 
-/// Runs one subcommand and maps its outcome to the process exit code.
+/// Runs one subcommand and maps its outcome to the process exit code. Ctrl-C and SIGTERM are
+/// handled from the start ([`interrupt`]).
 pub fn run(command: Command) -> ExitCode {
+    interrupt::install();
     match command {
         Command::Check(args) => check::run(&args),
         Command::Compile(args) => compile::run(&args),

@@ -6,8 +6,9 @@
 //! asks for them), at the reporting grid and at every schedule event. The file is written
 //! atomically; after a failure the rows up to the failure are written all the same and the error
 //! (rendered like every diagnostic, with the schedule statement it happened in) says when.
-//! Exit codes: 0 success, 1 diagnostics or a failed run (also an unwritable output), 2 usage
-//! or unreadable input. A progress bar is drawn only when stderr is a terminal; a one-line
+//! Exit codes ([`super`]'s table): 0 success, 1 diagnostics or a failed run, 2 usage (an unknown
+//! `--process` or `--vars` name) or IO (unreadable input, unwritable results or `--metrics`
+//! file), 130/143 interrupted. A progress bar is drawn only when stderr is a terminal; a one-line
 //! summary (steps, Jacobian evaluations, wall time) always goes to stderr. The CSV file of a
 //! closed loop is written while the run goes on ([`streaming`]), renamed into place at the end.
 //!
@@ -104,7 +105,7 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
         Err(code) => return code,
     };
     let writing = Instant::now();
-    let failed = write_results(args, &run.outcome, run.results.take(), &out) || run.failed;
+    let unwritten = write_results(args, &run.outcome, run.results.take(), &out) || run.unwritten;
     if args.verbose > 0 {
         let account = Account {
             front,
@@ -120,7 +121,9 @@ pub fn run(args: &SimulateArgs) -> ExitCode {
     eprintln!("{}", summary(&compiled.dae.name, &run.outcome, run.wall));
     if let Some(signal) = super::interrupt::received() {
         super::interrupt::exit_code(signal)
-    } else if failed {
+    } else if unwritten {
+        ExitCode::from(2)
+    } else if run.failed {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
@@ -248,8 +251,10 @@ pub struct Run {
     pub outcome: gmpc_runtime::RunOutcome,
     /// Wall time of the integration and the controllers.
     pub wall: std::time::Duration,
-    /// The run failed (its error is already rendered) or the `--metrics` file was not written.
+    /// The run failed (its error is already rendered).
     pub failed: bool,
+    /// The `--metrics` file was not written (an IO error, exit code 2).
+    pub unwritten: bool,
     /// Where the time went.
     pub timing: RunTiming,
     /// The CSV results file written during the run, every row in it, being renamed into place
@@ -298,7 +303,7 @@ pub fn execute(
     timing.controllers = stage.elapsed();
     if let Err(message) = check_vars(&model, bank.as_ref(), args.vars.as_deref()) {
         eprintln!("error: {message}");
-        return Err(ExitCode::from(1));
+        return Err(ExitCode::from(2));
     }
     let started = Instant::now();
     let planned = gmpc_runtime::planned_end(&compiled.procedure, settings);
@@ -350,7 +355,8 @@ pub fn execute(
         emit(&[run_diagnostic(e, compiled.dae.span)]);
     }
     timing.run = wall;
-    let mut failed = outcome.error.is_some();
+    let failed = outcome.error.is_some();
+    let mut unwritten = false;
     if let Some(bank) = &bank {
         if let Some((first, last)) = bank.sample_span() {
             timing.before_samples = Some(first.saturating_duration_since(started));
@@ -359,7 +365,7 @@ pub fn execute(
         }
         stage = Instant::now();
         let finished = crate::control::driver::finish(bank, &mut outcome, args);
-        failed |= finished.failed;
+        unwritten = finished.metrics_unwritten;
         timing.columns = finished.columns;
         timing.report = stage.elapsed().saturating_sub(finished.columns);
     }
@@ -367,6 +373,7 @@ pub fn execute(
         outcome,
         wall,
         failed,
+        unwritten,
         timing,
         results,
     })
@@ -406,7 +413,8 @@ pub fn summary(
 }
 
 /// Write the rows (also those before a failure) unless there are none: wait for `streamed`
-/// (the file written during the run) when given, else write the table now; true on an error.
+/// (the file written during the run) when given, else write the table now; true when they
+/// could not be written (an IO error; or a `--vars` name, already refused before the run).
 fn write_results(
     args: &SimulateArgs,
     outcome: &gmpc_runtime::RunOutcome,

@@ -22,10 +22,11 @@
 //! Writes `DIR/<process>.csv` (time, the controlled variables, their set points, the figure
 //! variables and the manipulated variables), `DIR/study.md` (the table, also printed),
 //! `DIR/study.json` and one figure per `--figure NAME=VAR` (default: the paper's four, for
-//! `examples/flash.gpm`), `DIR/NAME.svg` (`.png` with `--png`), the schemes overlaid.
+//! `examples/flash.gpm`; a default figure whose variable no scheme has is skipped with a note),
+//! `DIR/NAME.svg` (`.png` with `--png`), the schemes overlaid.
 //! Exit codes: 0 success; 1 a scheme failed (compile, run, missing variable: the others'
-//! results are kept and the failed ones named); 2 usage or IO errors (unknown PROCESS,
-//! unwritable DIR).
+//! results are kept and the failed ones named); 2 usage or IO errors (unknown PROCESS, a
+//! `--figure` variable no scheme has, unwritable DIR); 130/143 interrupted.
 
 use super::simulate::{self, ResultFormat, SimulateArgs};
 use crate::control::{config, report};
@@ -393,11 +394,14 @@ fn draw_figures(
             .map(|s| (s.label.clone(), s.csv.clone()))
             .collect();
         if files.is_empty() {
-            if schemes.iter().any(|s| s.error.is_none()) {
+            if args.figures.is_empty() {
+                // The default figures are `examples/flash.gpm`'s: not an error elsewhere.
+                eprintln!("note: figure {name} skipped: no scheme has a variable {var}");
+            } else if schemes.iter().any(|s| s.error.is_none()) {
                 eprintln!(
                     "error: figure {name}: no scheme has a variable {var} (--figure NAME=VAR)"
                 );
-                worst = worst.max(1);
+                worst = worst.max(2);
             }
             continue;
         }

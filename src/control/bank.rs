@@ -19,6 +19,8 @@
 
 // Explicit paths: the benches and tests include this file by path, where the default child
 // module location would differ.
+#[path = "bank/euler_check.rs"]
+pub mod euler_check;
 #[path = "bank/models.rs"]
 pub mod models;
 
@@ -141,6 +143,11 @@ pub struct Controller {
     pub switches: Vec<(f64, bool)>,
     /// Write the problem of this (global) sample number to this file.
     dump: Option<(usize, PathBuf)>,
+    /// Whether the first design's discretisation was checked ([`euler_check`]; once).
+    euler_checked: bool,
+    /// The first design's Euler discretisation mis-predicts a mode of the plant
+    /// ([`euler_check::warning`]); the caller prints it with the run's report.
+    pub discretisation_warning: Option<String>,
 }
 
 /// Every controller of a PROCESS.
@@ -276,6 +283,8 @@ impl Controller {
             spare: Vec::new(),
             switches: Vec::new(),
             dump: None,
+            euler_checked: false,
+            discretisation_warning: None,
         })
     }
 
@@ -492,6 +501,14 @@ impl Controller {
                         cfg.name
                     ));
                 }
+            }
+        }
+        if !self.euler_checked {
+            // The first design only: SL-MPC's later models are not checked (no cost per sample).
+            self.euler_checked = true;
+            if matches!(cfg.discretisation, Discretization::Euler) {
+                self.discretisation_warning =
+                    euler_check::warning(&cfg.name, t, fr.A.as_ref(), ts, cfg.horizon);
             }
         }
         problem.Cd.copy_from(&fr.C);

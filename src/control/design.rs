@@ -126,6 +126,9 @@ pub fn design(compiled: &CompiledProcess, name: &str) -> Result<FixedController,
     let captured = hook.captured.take();
     match captured {
         Some(Ok(mut fixed)) => {
+            if let Some(w) = &bank.controllers[target].discretisation_warning {
+                eprintln!("warning: {w}");
+            }
             name_states(dae, &bank.controllers[target].kept_y, &mut fixed);
             Ok(fixed)
         }
@@ -216,10 +219,14 @@ fn fixed_model_policy(cfg: &ControllerConfig) -> Result<(), Vec<Diagnostic>> {
                 NOT_FIXED,
                 cfg.span,
                 format!(
-                    "CONTROLLER {} has {} measured DISTURBANCE(s); the generated step has no \
-                     disturbance input, so their effect on the prediction cannot be expressed",
+                    "CONTROLLER {} has {}; the generated step has no disturbance input, so \
+                     the effect of a measured disturbance on the prediction cannot be expressed",
                     cfg.name,
-                    cfg.disturbances.len()
+                    crate::render::plural(
+                        cfg.disturbances.len(),
+                        "measured DISTURBANCE",
+                        "measured DISTURBANCEs"
+                    )
                 ),
             )
             .with_hint("remove the DISTURBANCE entries to generate a controller for a fixed model"),

@@ -1,7 +1,8 @@
 //! The glue `gmpc simulate` calls for a PROCESS with CONTROLLERs: configure and prepare the
 //! bank before the run, then add the controller columns, print the metrics table (and the `-v`
 //! time split, `-vv` per sample), write `--metrics` and warn about solves that hit their
-//! iteration limit.
+//! iteration limit and about a first design whose Euler discretisation mis-predicts the plant
+//! (`bank::euler_check`).
 
 use super::bank::ControllerBank;
 use super::config;
@@ -31,6 +32,9 @@ pub fn prepare(
     if diags.iter().any(Diagnostic::is_error) || configs.len() != flat.len() {
         return Err(diags);
     }
+    if let Some(d) = too_many_samples(compiled) {
+        return Err(vec![d]);
+    }
     if !diags.is_empty() {
         for d in &diags {
             eprintln!("warning[{}]: {}", d.code.0, d.message);
@@ -54,6 +58,36 @@ pub fn prepare(
         bank.dump_qp(k, PathBuf::from("."));
     }
     Ok(Some(bank))
+}
+
+/// An `E410` for the first controller whose SAMPLE makes more than
+/// [`gmpc_runtime::MAX_RUN_ROWS`] samples over the schedule's planned end: `SAMPLE 1E-300` ran
+/// for ever, one QP per sample, instead of being refused.
+fn too_many_samples(compiled: &CompiledProcess) -> Option<Diagnostic> {
+    let settings = gmpc_runtime::RunSettings::from_procedure(&compiled.procedure).ok()?;
+    let end = gmpc_runtime::planned_end(&compiled.procedure, &settings);
+    let until = if end < 1e7 {
+        format!("{end}")
+    } else {
+        format!("{end:e}")
+    };
+    compiled.procedure.controllers.iter().find_map(|c| {
+        let samples = end / c.sample?;
+        (samples > gmpc_runtime::MAX_RUN_ROWS).then(|| {
+            Diagnostic::error(
+                config::BAD_CONTROLLER,
+                c.span,
+                format!(
+                    "CONTROLLER {}: SAMPLE {:e} makes {samples:.3e} samples up to t = {until}, more \
+                     than the {:.0e} a run takes",
+                    c.name,
+                    c.sample.unwrap_or(f64::NAN),
+                    gmpc_runtime::MAX_RUN_ROWS
+                ),
+            )
+            .with_hint("raise SAMPLE (the interval between two moves, in seconds)")
+        })
+    })
 }
 
 /// Records to reserve per controller: the schedule's integration time (CONTINUE FOR durations;
@@ -83,8 +117,8 @@ fn expected_samples(schedule: Option<&FlatTask>, ts: f64) -> usize {
 
 /// What [`finish`] did.
 pub struct Finished {
-    /// Writing the metrics failed.
-    pub failed: bool,
+    /// The `--metrics` file could not be written.
+    pub metrics_unwritten: bool,
     /// Time taken to add the controller columns to the trajectory (widening it in place).
     pub columns: Duration,
 }
@@ -101,6 +135,12 @@ pub fn finish(bank: &ControllerBank, outcome: &mut RunOutcome, args: &SimulateAr
     }
     if args.verbose > 0 {
         eprint!("{}", report::time_split(ctrls));
+    }
+    for w in ctrls
+        .iter()
+        .filter_map(|c| c.discretisation_warning.as_ref())
+    {
+        eprintln!("warning: {w}");
     }
     eprint!("{}", report::metrics_table(ctrls));
     for c in ctrls {
@@ -140,13 +180,13 @@ pub fn finish(bank: &ControllerBank, outcome: &mut RunOutcome, args: &SimulateAr
         if let Err(e) = gmpc_runtime::write_atomic(path, text.as_bytes()) {
             eprintln!("error: {e}");
             return Finished {
-                failed: true,
+                metrics_unwritten: true,
                 columns,
             };
         }
     }
     Finished {
-        failed: false,
+        metrics_unwritten: false,
         columns,
     }
 }

@@ -10,7 +10,9 @@
 //!   (`/work/shared/bench/README.md`, `mpc-qp-sequence/1`): solves the exported condensed QPs in
 //!   order with our active-set solver, timing each solve in-process, so that DAQP and qpOASES
 //!   are measured on identical QPs in the same run. `--no-dual-residual` skips the final
-//!   residual certificate (`ActiveSetSettings::compute_dual_residual`). DAQP's reported time
+//!   residual certificate (`ActiveSetSettings::compute_dual_residual`), `--range-form-from N`
+//!   sets `ActiveSetSettings::range_form_from` (0: the range-space form of the working-set
+//!   factors at every size; 1000000: the dense J). DAQP's reported time
 //!   leaves out its per-QP update (`daqp_update_ldp`); `benches/daqp_split/` times update and
 //!   solve of the same sequences in C, as two more `--ext-qp` tools of the same run.
 //! - `<binary> slmpc` — the SL-MPC case (a new model every sample): per-sample median / p95 of
@@ -680,8 +682,21 @@ fn main() {
         Some("slmpc") => sl_stats(args.get(2).map(String::as_str)),
         Some("slmpc-trace") => sl_trace(args.get(2).map_or("afti16_T10", String::as_str)),
         Some("qp") if args.len() >= 4 => {
+            // `--range-form-from N`: the working-set factorisation's switch (0 = range-space
+            // form at every size, a huge N = dense J), for A/B runs of the two on one QP.
+            let range_form_from = match args.iter().position(|a| a == "--range-form-from") {
+                Some(i) => match args.get(i + 1).and_then(|v| v.parse().ok()) {
+                    Some(v) => v,
+                    None => {
+                        eprintln!("error: --range-form-from needs a number of variables");
+                        std::process::exit(2);
+                    }
+                },
+                None => ActiveSetSettings::default().range_form_from,
+            };
             let settings = ActiveSetSettings {
                 compute_dual_residual: !args.iter().any(|a| a == "--no-dual-residual"),
+                range_form_from,
                 ..Default::default()
             };
             if let Err(e) = external_qp(&args[2], &args[3], settings) {

@@ -93,8 +93,10 @@ pub struct ActiveSetSettings {
     /// (`L⁻¹N = Q₁R`, n×q; an addition costs two triangular solves and O(nq)) instead of the
     /// dense Goldfarb–Idnani `J = L⁻ᵀQ` (n×n; a Givens sweep of O(n(n − q)) per addition).
     /// Both find the same iterates in exact arithmetic; 0 = always the range-space form,
-    /// `usize::MAX` = never. Default 64 (the crossover measured in BENCHMARKS.md: AFTI-16 at
-    /// n = 20–40 is faster dense, the mass–spring chains at n ≥ 80 in the range-space form).
+    /// `usize::MAX` = never. Default 64. Which is faster depends on the working-set size q
+    /// (the per-addition flops cross at q ≈ 0.6n; BENCHMARKS.md): the mass–spring chains
+    /// (q ≈ 5–30 of n = 60–320) gain 20–30 % at p95 in the range-space form, AFTI-16 at
+    /// T = 30–50 (q up to n) loses 7–38 %; below 64 both are close or the dense form wins.
     pub range_form_from: usize,
 }
 
@@ -1087,7 +1089,7 @@ pub(super) mod tests {
     /// minimiser from them (the split solve, multipliers then x) against a dense KKT solve, for
     /// bounds and general rows mixed, both sides, and a row that is a 1e-5 perturbation of an
     /// active one (most of `L⁻¹n` cancels: the repeated Gram–Schmidt pass must keep Q₁
-    /// orthonormal; without it Q₁'Q₁ is off by 4e-11).
+    /// orthonormal; without it Q₁'Q₁ is off by 1e-11).
     #[test]
     fn factors_and_working_set_solve_match_a_dense_kkt_solve_in_both_forms() {
         for range_form_from in [0, usize::MAX] {
@@ -1097,12 +1099,14 @@ pub(super) mod tests {
 
     fn factors_and_working_set_solve(range_form_from: usize) {
         let (n, m) = (9, 7);
-        let mut seed = 17;
+        let mut seed: u64 = 17;
         let mut uniform = || {
-            seed = seed * 6364136223846793005u64 % 0x7fff_ffff_ffff_ffff + 1442695040888963407;
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
         };
-        // H = M'M + I (column-major), A dense; row 6 = row 0 + 1e-7 · noise.
+        // H = M'M + I (column-major), A dense; row 6 = row 0 + 1e-5 · noise.
         let f: Vec<f64> = (0..n * n).map(|_| uniform()).collect();
         let mut h = vec![0.0; n * n];
         for i in 0..n {

@@ -17,7 +17,9 @@
 //! Below [`super::ActiveSetSettings::range_form_from`] variables the dense form is used: at
 //! n = 20–40 its sweeps are short contiguous loops, while the two triangular solves per
 //! addition are short dot products and axpys dominated by loop overhead, and the working sets
-//! of AFTI-16 (q up to n) make `n − q` small (callgrind in BENCHMARKS.md).
+//! of AFTI-16 (q up to n) make `n − q` small (callgrind in BENCHMARKS.md). The flop counts per
+//! addition cross at q ≈ 0.6n, so the size threshold is a compromise: AFTI-16 at T = 40–50
+//! (n = 80–100) is slower at p95 in this form, the mass–spring chains from n = 60 faster.
 
 use super::range_space::{back_solve_transposed, forward_solve, reflect};
 use super::{ActiveSet, Factors, QpData, dot, gaxpy};

@@ -6,7 +6,10 @@
 //! Givens on R's subdiagonal, the equality-constrained solve `x = −H⁻¹g + J₁v`, `λ = R⁻¹v`,
 //! the dependence test and pure dual steps, iterative refinement of the working set and the
 //! final accuracy check. Only the soft-bound status test is switched at generation time; the
-//! settings are `#define`d constants.
+//! settings are `#define`d constants. The Rust solver factors the working set in a range-space
+//! form from `ActiveSetSettings::range_form_from` (64) variables on; the C keeps the dense J at
+//! every size (the same iterates in exact arithmetic; `tests/codegen_active_set.rs` compares it
+//! with the Rust solver in both forms).
 
 use super::ControllerSpec;
 use super::active_set::FixedQp;

@@ -18,13 +18,19 @@ pub mod codes {
     pub const UNDEFINED_NAME: Code = Code("E101");
     /// A name declared twice in the same scope (also a clash with an inherited name).
     pub const DUPLICATE: Code = Code("E102");
-    /// `EXTENDS` chains that return to their start.
+    /// `EXTENDS` chains that return to their start, or run deeper than
+    /// [`MAX_EXTENDS_DEPTH`](super::MAX_EXTENDS_DEPTH) models.
     pub const CYCLIC_EXTENDS: Code = Code("E103");
     /// No PROCESS to compile, or the requested one does not exist.
     pub const NO_PROCESS: Code = Code("E104");
     /// A name used as the wrong kind of thing (a model where a type is expected, …).
     pub const WRONG_KIND: Code = Code("E105");
 }
+
+/// The most models one `EXTENDS` chain may hold (the model and its bases). Real chains are a few
+/// models deep; without a bound a generated chain of 10 000 took minutes, every model's chain
+/// being walked and checked for cycles (cubic in the depth).
+pub const MAX_EXTENDS_DEPTH: usize = 64;
 
 /// The declarations of all files, by name.
 #[derive(Debug, Default)]
@@ -97,6 +103,10 @@ impl<'a> Declarations<'a> {
         let mut chain = vec![model];
         let mut current = model;
         while let Some(base) = &current.extends {
+            if chain.len() == MAX_EXTENDS_DEPTH {
+                too_deep(model, base.span, diags);
+                break;
+            }
             match self.models.get(base.name.as_str()) {
                 Some(&b) if chain.iter().any(|m| std::ptr::eq(*m, b)) => {
                     let names: Vec<&str> = chain.iter().map(|m| m.name.name.as_str()).collect();
@@ -130,6 +140,23 @@ impl<'a> Declarations<'a> {
         chain.reverse();
         chain
     }
+}
+
+/// The `E103` of an EXTENDS chain cut at [`MAX_EXTENDS_DEPTH`] models, at the base `at` where
+/// it was cut; once per compilation (every model above the cut would repeat it).
+fn too_deep(model: &Model, at: Span, diags: &mut Vec<Diagnostic>) {
+    let message = format!("EXTENDS chain deeper than {MAX_EXTENDS_DEPTH} models");
+    if diags.iter().any(|d| d.message == message) {
+        return;
+    }
+    diags.push(
+        Diagnostic::error(codes::CYCLIC_EXTENDS, at, message)
+            .with_label(format!(
+                "the chain of `{}` reaches its {MAX_EXTENDS_DEPTH}th base here",
+                model.name.name
+            ))
+            .with_hint("EXTENDS chains are a few models deep: use UNITs for composition"),
+    );
 }
 
 /// An `E101` "undefined name" diagnostic with a did-you-mean hint from `candidates`. `what` is

@@ -114,6 +114,12 @@ pub enum MpcError {
     },
 }
 
+/// The most entries of the largest dense matrix of the condensed problem (its constraint matrix
+/// `(N·(nu+ny))×(N·nu)`, the move Hessian `(N·nu)²` being smaller) that
+/// [`MpcProblem::validate`] accepts: 5e7 `f64`s, 400 MB. A larger problem (say `horizon` 100 000) would abort the process with an
+/// allocation failure, or exhaust the machine, in the condensed solvers instead of being refused.
+pub const MAX_CONDENSED_ENTRIES: f64 = 5e7;
+
 impl MpcProblem {
     /// Number of (non-augmented) states.
     pub fn nx(&self) -> usize {
@@ -137,12 +143,35 @@ impl MpcProblem {
         self.free_moves() < self.horizon
     }
 
+    /// [`MpcError::Invalid`] on `horizon` when the condensed problem's largest dense matrix has
+    /// more than [`MAX_CONDENSED_ENTRIES`] entries (computed in `f64`: no overflow).
+    fn check_size(&self) -> Result<(), MpcError> {
+        let horizon = self.horizon as f64;
+        let moves = horizon * self.nu() as f64;
+        let rows = horizon * (self.nu() + self.ny()) as f64;
+        let entries = moves * rows;
+        if entries <= MAX_CONDENSED_ENTRIES {
+            return Ok(());
+        }
+        Err(MpcError::Invalid {
+            field: "horizon",
+            reason: format!(
+                "= {} with {} inputs and {} outputs makes a condensed matrix of {entries:.3e} \
+                 entries, more than {MAX_CONDENSED_ENTRIES:.0e}: shorten the horizon",
+                self.horizon,
+                self.nu(),
+                self.ny()
+            ),
+        })
+    }
+
     /// Checks dimensions, finiteness, bound order and the weights' symmetry and definiteness.
     pub fn validate(&self) -> Result<(), MpcError> {
         let (nx, nu, ny) = (self.nx(), self.nu(), self.ny());
         if self.horizon == 0 {
             return Err(MpcError::Horizon);
         }
+        self.check_size()?;
         if let Some(nc) = self.control_horizon
             && !(1..=self.horizon).contains(&nc)
         {

@@ -32,8 +32,8 @@ pub use hook::SampleHook;
 pub use init::{BltBlock, InitOptions, InitReport, InitSpec, StateInit, initialise};
 pub use interrupt::Interrupt;
 pub use schedule::{
-    DEFAULT_END_TIME, DEFAULT_REPORTS_PER_END_TIME, RunError, RunEvent, RunOutcome, RunSettings,
-    planned_end, run, run_with_hook,
+    DEFAULT_END_TIME, DEFAULT_REPORTS_PER_END_TIME, MAX_RUN_ROWS, RunError, RunEvent, RunOutcome,
+    RunSettings, planned_end, run, run_with_hook,
 };
 pub use simulate::{
     AcceptedStep, LinearSolverKind, Method, SimulationOptions, Simulator, Statistics,

@@ -84,6 +84,11 @@ use crate::trajectory::Trajectory;
 pub const DEFAULT_END_TIME: f64 = 100.0;
 /// Reporting points per `EndTime` when `ReportingInterval` is not given.
 pub const DEFAULT_REPORTS_PER_END_TIME: f64 = 100.0;
+/// The most reporting-grid rows a run may plan (`(t_end - t0) / ReportingInterval`): the rows
+/// are held in memory, and a horizon like `CONTINUE FOR 1E300` or an interval like `1E-300`
+/// would otherwise exhaust it (or never advance, the interval being below the float
+/// resolution of `t`) instead of being refused before the work.
+pub const MAX_RUN_ROWS: f64 = 1e8;
 
 /// Settings of one run, from SOLUTIONPARAMETERS with the defaults of the module docs.
 #[derive(Debug, Clone, PartialEq)]
@@ -134,7 +139,7 @@ impl RunSettings {
                 "AbsTol" => simulation.atol = positive()?,
                 "MaxStep" => simulation.max_step = Some(positive()?),
                 "EndTime" => end_time = positive()?,
-                "ReportingInterval" => interval = Some(positive()?),
+                "ReportingInterval" => interval = Some((positive()?, p.span)),
                 "Solver" => {
                     let SolutionValue::Text(name) = &p.value else {
                         return Err(bad("expected a solver name in quotes"));
@@ -158,11 +163,34 @@ impl RunSettings {
             }
         }
         simulation.reporting_interval = None;
-        Ok(Self {
+        let settings = Self {
             simulation,
             end_time,
-            reporting_interval: interval.unwrap_or(end_time / DEFAULT_REPORTS_PER_END_TIME),
+            reporting_interval: interval.map_or(end_time / DEFAULT_REPORTS_PER_END_TIME, |i| i.0),
             output_file,
+        };
+        if let Some((h, span)) = interval {
+            settings.check_interval(procedure, h, span)?;
+        }
+        Ok(settings)
+    }
+
+    /// [`RunError::TooManyRows`] when the given `ReportingInterval` `h` makes more than
+    /// [`MAX_RUN_ROWS`] rows over the schedule ([`planned_end`]), before any work (the
+    /// simulator would otherwise start by stepping through the grid points near `t0` one by
+    /// one). A CONTINUE FOR too long for the default interval is refused at its task.
+    fn check_interval(&self, procedure: &Procedure, h: f64, span: Span) -> Result<(), RunError> {
+        let until = planned_end(procedure, self);
+        let rows = until / h;
+        if rows <= MAX_RUN_ROWS {
+            return Ok(());
+        }
+        Err(RunError::TooManyRows {
+            task: "the schedule",
+            until,
+            interval: h,
+            rows,
+            span,
         })
     }
 }
@@ -205,6 +233,14 @@ pub enum RunError {
     },
     /// A CONTINUE FOR with a negative or non-finite duration.
     BadDuration { duration: f64, span: Span },
+    /// A task whose reporting grid up to `until` would have more than [`MAX_RUN_ROWS`] rows.
+    TooManyRows {
+        task: &'static str,
+        until: f64,
+        interval: f64,
+        rows: f64,
+        span: Span,
+    },
     /// A CONTROLLER could not act (activation, a sample, a TARGET reset).
     Controller { message: String, span: Span },
     /// A LINEARISE task failed (its `E3xx` code leads the message).
@@ -235,6 +271,7 @@ impl RunError {
             | RunError::ResetNotInput { span, .. }
             | RunError::ResetOutOfBounds { span, .. }
             | RunError::BadDuration { span, .. }
+            | RunError::TooManyRows { span, .. }
             | RunError::Controller { span, .. }
             | RunError::Linearise { span, .. }
             | RunError::Chattering { span, .. } => Some(*span),
@@ -264,6 +301,9 @@ impl RunError {
             RunError::ResetNotInput { .. } => Some("only ASSIGNed variables can be RESET"),
             RunError::ResetOutOfBounds { .. } => Some(
                 "RESET a value within the bounds, or widen the variable's LOWER/UPPER bounds if the value is physical",
+            ),
+            RunError::TooManyRows { .. } => Some(
+                "raise ReportingInterval in SOLUTIONPARAMETERS, or shorten the CONTINUE (EndTime bounds a CONTINUE UNTIL)",
             ),
             RunError::Chattering { .. } => Some(
                 "the branch taken after the switch drives its condition straight back (e.g. a relay without hysteresis); add hysteresis (a state or input that remembers the branch), a continuous transition between the branches, or reformulate the IF",
@@ -341,11 +381,33 @@ impl std::fmt::Display for RunError {
                     "CONTINUE FOR {duration}: the duration must be finite and not negative"
                 )
             }
+            RunError::TooManyRows {
+                task,
+                until,
+                interval,
+                rows,
+                ..
+            } => write!(
+                f,
+                "{task} to t = {} with ReportingInterval = {} would record {rows:.3e} rows, more than the {MAX_RUN_ROWS:.0e} a run keeps",
+                short(*until),
+                short(*interval)
+            ),
         }
     }
 }
 
 impl std::error::Error for RunError {}
+
+/// `v` as written in a model for ordinary magnitudes, in exponent form beyond them (`{}` of
+/// `1e300` is 301 digits).
+fn short(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e7).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
 
 /// What the runner reports while it works.
 pub enum RunEvent<'m> {
@@ -639,6 +701,23 @@ impl<'m, 'a> Runner<'m, 'a> {
         (t - (self.t0 + k * h)).abs() <= 1e-12 * t.abs().max(1.0)
     }
 
+    /// [`RunError::TooManyRows`] when the grid from `t0` to `until` has more than
+    /// [`MAX_RUN_ROWS`] points (checked before a task integrates).
+    fn check_rows(&self, task: &'static str, until: f64, span: Span) -> Result<(), RunError> {
+        let interval = self.settings.reporting_interval;
+        let rows = (until - self.t0) / interval;
+        if rows <= MAX_RUN_ROWS {
+            return Ok(());
+        }
+        Err(RunError::TooManyRows {
+            task,
+            until,
+            interval,
+            rows,
+            span,
+        })
+    }
+
     /// The first point of the run's reporting grid after `t`.
     fn next_grid_point(&self, t: f64) -> f64 {
         let h = self.settings.reporting_interval;
@@ -735,6 +814,7 @@ impl<'m, 'a> Runner<'m, 'a> {
                     });
                 }
                 let target = self.sim.time() + d;
+                self.check_rows("CONTINUE FOR", target, *span)?;
                 self.advance(target, *span, outcome, observer)?;
             }
             FlatTask::ContinueUntil(c, span) => self.until(*c, *span, outcome, observer)?,
@@ -862,6 +942,7 @@ impl<'m, 'a> Runner<'m, 'a> {
     ) -> Result<(), RunError> {
         let condition = Condition::new(self.model, cond);
         let bound = self.settings.end_time;
+        self.check_rows("CONTINUE UNTIL", bound, span)?;
         if self.integrate(bound, Some(&condition), span, outcome, observer)? {
             return Ok(());
         }

@@ -138,7 +138,8 @@ fn read(label: &str, file: &Path, vars: &[String]) -> Result<Series, (u8, String
     let mut time = Vec::new();
     let mut columns = vec![Vec::new(); vars.len()];
     for (row, line) in lines.enumerate() {
-        let cells: Vec<&str> = line.split(',').collect();
+        let cells = row_fields(line, header.len())
+            .map_err(|e| (1, format!("{}: row {}: {e}", file.display(), row + 2)))?;
         let value = |k: usize| -> Result<f64, (u8, String)> {
             cells.get(k).and_then(|c| c.parse().ok()).ok_or((
                 1,
@@ -160,6 +161,19 @@ fn read(label: &str, file: &Path, vars: &[String]) -> Result<Series, (u8, String
         time,
         columns,
     })
+}
+
+/// The fields of one data row, which must have as many as the header (`header` of them): a
+/// ragged row is a truncated or hand-edited file, whose values would land in wrong columns.
+fn row_fields(line: &str, header: usize) -> Result<Vec<String>, String> {
+    let cells = csv_fields(line)?;
+    if cells.len() != header {
+        return Err(format!(
+            "{} fields, but the header has {header}",
+            cells.len()
+        ));
+    }
+    Ok(cells)
 }
 
 /// The fields of one CSV line (RFC 4180: a field in double quotes may hold commas, and a
@@ -205,22 +219,30 @@ fn csv_fields(line: &str) -> Result<Vec<String>, String> {
     }
 }
 
-/// (min, max) of the finite values, widened when flat so the axis has a span.
-fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+/// (min, max) of the finite values, widened when flat so the axis has a span. `Err` when the
+/// padded span is not a finite float (values near ±1.8e308): the axis would be infinite and
+/// the tick layout would never end.
+fn range(values: impl Iterator<Item = f64>) -> Result<(f64, f64), String> {
     let (lo, hi) = values
         .filter(|v| v.is_finite())
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
             (a.min(v), b.max(v))
         });
     if !lo.is_finite() {
-        return (0.0, 1.0);
+        return Ok((0.0, 1.0));
     }
     let pad = if hi > lo {
         0.05 * (hi - lo)
     } else {
         0.5 * lo.abs().max(1e-12)
     };
-    (lo - pad, hi + pad)
+    let (a, b) = (lo - pad, hi + pad);
+    if !(b - a).is_finite() {
+        return Err(format!(
+            "the values from {lo:e} to {hi:e} span more than a float axis can (about 1.8e308)"
+        ));
+    }
+    Ok((a, b))
 }
 
 fn draw<DB: DrawingBackend>(
@@ -233,9 +255,11 @@ fn draw<DB: DrawingBackend>(
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
     let panels = root.split_evenly((vars.len(), 1));
-    let (t0, t1) = range(series.iter().flat_map(|s| s.time.iter().copied()));
+    let (t0, t1) = range(series.iter().flat_map(|s| s.time.iter().copied()))
+        .map_err(|e| format!("time: {e}"))?;
     for (p, (panel, var)) in panels.iter().zip(vars).enumerate() {
-        let (y0, y1) = range(series.iter().flat_map(|s| s.columns[p].iter().copied()));
+        let (y0, y1) = range(series.iter().flat_map(|s| s.columns[p].iter().copied()))
+            .map_err(|e| format!("{var}: {e}"))?;
         let unit = units.get(p).map_or("-", String::as_str);
         let ylabel = if unit == "-" || unit.is_empty() {
             var.clone()

@@ -32,6 +32,9 @@ pub fn prepare(
     if diags.iter().any(Diagnostic::is_error) || configs.len() != flat.len() {
         return Err(diags);
     }
+    if let Some(d) = too_many_samples(compiled) {
+        return Err(vec![d]);
+    }
     if !diags.is_empty() {
         for d in &diags {
             eprintln!("warning[{}]: {}", d.code.0, d.message);
@@ -55,6 +58,36 @@ pub fn prepare(
         bank.dump_qp(k, PathBuf::from("."));
     }
     Ok(Some(bank))
+}
+
+/// An `E410` for the first controller whose SAMPLE makes more than
+/// [`gmpc_runtime::MAX_RUN_ROWS`] samples over the schedule's planned end: `SAMPLE 1E-300` ran
+/// for ever, one QP per sample, instead of being refused.
+fn too_many_samples(compiled: &CompiledProcess) -> Option<Diagnostic> {
+    let settings = gmpc_runtime::RunSettings::from_procedure(&compiled.procedure).ok()?;
+    let end = gmpc_runtime::planned_end(&compiled.procedure, &settings);
+    let until = if end < 1e7 {
+        format!("{end}")
+    } else {
+        format!("{end:e}")
+    };
+    compiled.procedure.controllers.iter().find_map(|c| {
+        let samples = end / c.sample?;
+        (samples > gmpc_runtime::MAX_RUN_ROWS).then(|| {
+            Diagnostic::error(
+                config::BAD_CONTROLLER,
+                c.span,
+                format!(
+                    "CONTROLLER {}: SAMPLE {:e} makes {samples:.3e} samples up to t = {until}, more \
+                     than the {:.0e} a run takes",
+                    c.name,
+                    c.sample.unwrap_or(f64::NAN),
+                    gmpc_runtime::MAX_RUN_ROWS
+                ),
+            )
+            .with_hint("raise SAMPLE (the interval between two moves, in seconds)")
+        })
+    })
 }
 
 /// Records to reserve per controller: the schedule's integration time (CONTINUE FOR durations;

@@ -19,6 +19,11 @@ use indexmap::IndexMap;
 /// Largest number of scalar elements of one declaration (a guard against runaway sizes).
 const MAX_ELEMENTS: usize = 10_000_000;
 
+/// Deepest nesting of UNITs (an instance inside an instance …) that is instantiated: real
+/// hierarchies are a few levels deep, and instantiation recurses per level (a generated chain
+/// of 10 000 models overflowed the stack).
+pub const MAX_UNIT_DEPTH: usize = 64;
+
 impl<'a> Flattener<'a> {
     /// Creates instance `name` of `model` under `parent` and instantiates it completely.
     pub(crate) fn instantiate(
@@ -37,6 +42,17 @@ impl<'a> Flattener<'a> {
                 span,
                 format!("model `{}` instantiates itself", model.name.name),
             );
+            return id;
+        }
+        if ancestors.len() >= MAX_UNIT_DEPTH {
+            let d = gmpc_lang::Diagnostic::error(
+                codes::RECURSIVE_INSTANCE,
+                span,
+                format!("UNITs nested deeper than {MAX_UNIT_DEPTH} levels"),
+            )
+            .with_label(format!("`{}` is instantiated here, {MAX_UNIT_DEPTH} UNITs down", model.name.name))
+            .with_hint("model hierarchies are a few levels deep: check for a chain of models each holding the next");
+            self.push(d);
             return id;
         }
         ancestors.push(model);

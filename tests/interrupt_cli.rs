@@ -3,7 +3,7 @@
 //! or JSON, an earlier file replaced), the report of a closed loop, and no temporary file left.
 //!
 //! Deterministic on a loaded machine: each run would go on for far longer than any test
-//! (`CONTINUE FOR 1E9`); the signal is sent once the run is known to be integrating (its
+//! (1e7 reporting rows, a tenth of the runtime's `MAX_RUN_ROWS`); the signal is sent once the run is known to be integrating (its
 //! MESSAGE printed, or its streamed file has rows), and every wait polls with a generous
 //! timeout instead of assuming a speed.
 #![cfg(unix)]
@@ -44,22 +44,22 @@ PROCESS Forever
   UNIT O AS Oscillator
   INITIAL O.x = 1.0 ; O.v = 0.0 ;
   SOLUTIONPARAMETERS
-    RelTol := 1E-10 ;  AbsTol := 1E-12 ;  ReportingInterval := 0.1 ;  EndTime := 1E9 ;
+    RelTol := 1E-10 ;  AbsTol := 1E-12 ;  ReportingInterval := 0.1 ;  EndTime := 1E6 ;
   SCHEDULE
     SEQUENCE
       MESSAGE "running"
-      CONTINUE FOR 1E9
+      CONTINUE FOR 1E6
     END
 END
 "#;
 
-/// The CSTR loop of `control_common::cstr_loop` for ever (its CSV is streamed at the samples).
+/// The CSTR loop of `control_common::cstr_loop` for 1e5 min (its CSV is streamed at the samples).
 fn closed_loop(dir: &Path) -> PathBuf {
     control_common::cstr_loop(
         dir,
-        "ReportingInterval := 0.01 ;  Solver := \"bdf\" ;  EndTime := 1E9 ;",
+        "ReportingInterval := 0.01 ;  Solver := \"bdf\" ;  EndTime := 1E5 ;",
         "MESSAGE \"running\"
-      CONTINUE FOR 1E9",
+      CONTINUE FOR 1E5",
     )
 }
 

@@ -311,7 +311,7 @@ fn write_atomic_with(
     write: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), SimError> {
     let mut tmp = temporary_next_to(path)?;
-    write(tmp.file.as_file_mut()).map_err(|e| io_error(path, &e))?;
+    write(tmp.file_mut()).map_err(|e| io_error(path, &e))?;
     persist(tmp, path)
 }
 
@@ -325,13 +325,49 @@ fn io_error(path: &Path, e: &std::io::Error) -> SimError {
 /// The temporary files being written, by path: what [`discard_unfinished_files`] removes.
 static UNFINISHED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
-/// A results file being written: deleted when dropped unpersisted, listed in [`UNFINISHED`]
-/// while it exists.
+/// A results file being written: a temporary file deleted when dropped unpersisted, listed in
+/// [`UNFINISHED`] while it exists, and renamed to `target` when complete; or, for a target that
+/// is not a regular file, the target itself.
 struct Temporary {
-    file: tempfile::NamedTempFile,
+    file: Sink,
+    /// Where the finished file is renamed to: the output path, or the file a symbolic link
+    /// there points to (renaming over the link would replace it).
+    target: PathBuf,
     /// Dropped after `file` (field order): the path leaves the list once the file is gone or
-    /// renamed.
-    listed: Listed,
+    /// renamed. `None` for a [`Sink::Direct`] target, which is never deleted.
+    listed: Option<Listed>,
+}
+
+/// Where a results file's bytes go.
+enum Sink {
+    /// A hidden file next to the target, renamed over it when complete.
+    Temporary(tempfile::NamedTempFile),
+    /// The target itself, when it exists and is not a regular file: a device such as
+    /// `/dev/null`, a FIFO, a terminal. Renaming over one would replace it with a regular
+    /// file (as root, `--out /dev/null` would have turned `/dev/null` into a file).
+    Direct(std::fs::File),
+}
+
+impl Temporary {
+    fn write_all(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        self.file_mut().write_all(bytes)
+    }
+
+    fn file_mut(&mut self) -> &mut std::fs::File {
+        match &mut self.file {
+            Sink::Temporary(t) => t.as_file_mut(),
+            Sink::Direct(f) => f,
+        }
+    }
+
+    /// Sync what was written to disk (a temporary file only: devices and FIFOs have nothing
+    /// to sync, and `fsync` fails on some of them).
+    fn sync_data(&self) -> std::io::Result<()> {
+        match &self.file {
+            Sink::Temporary(t) => t.as_file().sync_data(),
+            Sink::Direct(_) => Ok(()),
+        }
+    }
 }
 
 /// A path in [`UNFINISHED`] until dropped.
@@ -375,8 +411,29 @@ pub fn discard_unfinished_files() -> usize {
 }
 
 /// A new temporary file in `path`'s directory, `.<name>.<random>.tmp` (hidden, and named after
-/// its target should a killed process leave it behind).
+/// its target should a killed process leave it behind). A symbolic link is followed to its
+/// file; an existing target that is not a regular file (a device, a FIFO) is opened for writing
+/// instead, and written in place.
 fn temporary_next_to(path: &Path) -> Result<Temporary, SimError> {
+    let target = match std::fs::metadata(path) {
+        Ok(meta) if !meta.is_file() && !meta.is_dir() => {
+            let file = std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .map_err(|e| io_error(path, &e))?;
+            return Ok(Temporary {
+                file: Sink::Direct(file),
+                target: path.to_path_buf(),
+                listed: None,
+            });
+        }
+        // A link to an existing file: the file is replaced, the link kept.
+        Ok(_) if path.is_symlink() => {
+            std::fs::canonicalize(path).map_err(|e| io_error(path, &e))?
+        }
+        _ => path.to_path_buf(),
+    };
+    let path = target.as_path();
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -390,13 +447,26 @@ fn temporary_next_to(path: &Path) -> Result<Temporary, SimError> {
         .suffix(".tmp")
         .tempfile_in(dir)
         .map_err(|e| io_error(path, &e))?;
-    let listed = Listed::new(file.path());
-    Ok(Temporary { file, listed })
+    let listed = Some(Listed::new(file.path()));
+    Ok(Temporary {
+        file: Sink::Temporary(file),
+        target,
+        listed,
+    })
 }
 
-/// Make the written temporary file `tmp` an ordinary document, sync it and rename it to `path`.
+/// Make the written temporary file `tmp` an ordinary document, sync it and rename it to its
+/// target (`path` as the user gave it names the errors); a direct target is complete as it is.
 fn persist(tmp: Temporary, path: &Path) -> Result<(), SimError> {
-    let Temporary { file: tmp, listed } = tmp;
+    let Temporary {
+        file,
+        target,
+        listed,
+    } = tmp;
+    let tmp = match file {
+        Sink::Temporary(tmp) => tmp,
+        Sink::Direct(_) => return Ok(()),
+    };
     let io = |e: std::io::Error| io_error(path, &e);
     // Temporary files are created owner-only (0600); a results file is an ordinary document.
     #[cfg(unix)]
@@ -406,7 +476,7 @@ fn persist(tmp: Temporary, path: &Path) -> Result<(), SimError> {
         tmp.as_file().set_permissions(mode).map_err(io)?;
     }
     tmp.as_file().sync_all().map_err(io)?;
-    tmp.persist(path).map_err(|e| io(e.error))?;
+    tmp.persist(&target).map_err(|e| io(e.error))?;
     drop(listed);
     Ok(())
 }

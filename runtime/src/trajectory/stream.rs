@@ -17,7 +17,7 @@
 //! outright, SIGKILL, leaves it behind, hidden and named after the target). An IO error stops
 //! the writer; the finish returns it.
 
-use std::io::{self, Write};
+use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::thread::JoinHandle;
@@ -204,7 +204,7 @@ fn write_batches(
         let batch = match message {
             Message::Rows(batch) => batch,
             Message::Finish => {
-                file.file.write_all(&out).map_err(io)?;
+                file.write_all(&out).map_err(io)?;
                 return super::persist(file, target);
             }
         };
@@ -214,11 +214,11 @@ fn write_batches(
         // The caller may be gone (finished): the batch is dropped then.
         give_back.send(batch).ok();
         if out.len() >= WRITE_BYTES {
-            file.file.write_all(&out).map_err(io)?;
+            file.write_all(&out).map_err(io)?;
             unsynced += out.len();
             out.clear();
             if unsynced >= SYNC_BYTES {
-                file.file.as_file().sync_data().map_err(io)?;
+                file.sync_data().map_err(io)?;
                 unsynced = 0;
             }
         }

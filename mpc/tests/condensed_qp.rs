@@ -463,6 +463,21 @@ fn perturbed_hessian(qp: &Qp, eps: f64, rng: &mut Rng) -> Qp {
     out
 }
 
+/// Sample `k`: `qp` solved warm by `warm` and cold by `cold`, both `Solved`, to the same solution.
+fn solve_warm_and_cold(warm: &mut ActiveSet, cold: &mut ActiveSet, qp: &Qp, k: usize) {
+    assert_eq!(
+        warm.solve(&qp.data(), true, true),
+        QpStatus::Solved,
+        "sample {k}"
+    );
+    assert_eq!(
+        cold.solve(&qp.data(), true, false),
+        QpStatus::Solved,
+        "sample {k}"
+    );
+    assert_same_solution(warm, cold, qp, &format!("sample {k}"));
+}
+
 fn assert_same_solution(warm: &ActiveSet, cold: &ActiveSet, qp: &Qp, what: &str) {
     for (a, b) in warm.x().iter().zip(cold.x()) {
         assert!(
@@ -488,17 +503,7 @@ fn a_new_hessian_with_the_same_optimal_working_set_is_solved_by_the_range_space_
             for i in 0..n {
                 qp.g[i] = base.g[i] + 1e-3 * k as f64 * rng.range(-1.0, 1.0);
             }
-            assert_eq!(
-                warm.solve(&qp.data(), true, true),
-                QpStatus::Solved,
-                "sample {k}"
-            );
-            assert_eq!(
-                cold.solve(&qp.data(), true, false),
-                QpStatus::Solved,
-                "sample {k}"
-            );
-            assert_same_solution(&warm, &cold, &qp, &format!("sample {k}"));
+            solve_warm_and_cold(&mut warm, &mut cold, &qp, k);
             assert!(warm.dual_residual() < 1e-9, "sample {k}: certificate");
             if warm.range_space_accepted() {
                 accepted += 1;
@@ -581,17 +586,7 @@ fn a_working_set_that_is_no_longer_optimal_is_iterated_from_its_qr_factors() {
             for i in 0..n {
                 qp.g[i] = sign * base.g[i] * rng.range(0.5, 1.5);
             }
-            assert_eq!(
-                warm.solve(&qp.data(), true, true),
-                QpStatus::Solved,
-                "sample {k}"
-            );
-            assert_eq!(
-                cold.solve(&qp.data(), true, false),
-                QpStatus::Solved,
-                "sample {k}"
-            );
-            assert_same_solution(&warm, &cold, &qp, &format!("sample {k}"));
+            solve_warm_and_cold(&mut warm, &mut cold, &qp, k);
             fallbacks += usize::from(!warm.range_space_accepted());
         }
         assert!(

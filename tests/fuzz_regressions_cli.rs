@@ -35,6 +35,13 @@ fn gmpc(args: &[&str]) -> (Option<i32>, String) {
     )
 }
 
+/// `gmpc simulate file --out csv`, asserting its exit code; its stderr.
+fn simulate(file: &Path, csv: &Path, code: i32) -> String {
+    let (status, err) = gmpc(&["simulate", path(file), "--out", path(csv)]);
+    assert_eq!(status, Some(code), "{err}");
+    err
+}
+
 fn path(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -51,8 +58,7 @@ fn a_continue_for_of_1e300_is_refused_before_it_runs_instead_of_exhausting_memor
         "SEQUENCE CONTINUE FOR 2 CONTINUE FOR 1E300 END",
     );
     let csv = dir.path().join("out.csv");
-    let (code, err) = gmpc(&["simulate", path(&file), "--out", path(&csv)]);
-    assert_eq!(code, Some(1), "{err}");
+    let err = simulate(&file, &csv, 1);
     assert!(
         err.contains(
             "[E401] Error: CONTINUE FOR to t = 1e300 with ReportingInterval = 1 would record \
@@ -72,8 +78,7 @@ fn a_continue_for_of_1e300_is_refused_before_it_runs_instead_of_exhausting_memor
         "ReportingInterval := 0.5 ;",
         "SEQUENCE CONTINUE FOR 2 CONTINUE FOR 1E300 END",
     );
-    let (code, err) = gmpc(&["simulate", path(&file), "--out", path(&csv)]);
-    assert_eq!(code, Some(1), "{err}");
+    let err = simulate(&file, &csv, 1);
     assert!(
         err.contains(
             "[E401] Error: the schedule to t = 1e300 with ReportingInterval = 0.5 would record \
@@ -95,8 +100,7 @@ fn a_reporting_interval_of_1e_300_is_refused_at_the_setting_instead_of_hanging()
         "CONTINUE FOR 5",
     );
     let csv = dir.path().join("out.csv");
-    let (code, err) = gmpc(&["simulate", path(&file), "--out", path(&csv)]);
-    assert_eq!(code, Some(1), "{err}");
+    let err = simulate(&file, &csv, 1);
     assert!(
         err.contains(
             "[E401] Error: the schedule to t = 5 with ReportingInterval = 1e-300 would record \
@@ -117,8 +121,7 @@ fn a_reporting_interval_within_the_row_limit_still_runs() {
         "CONTINUE FOR 2",
     );
     let csv = dir.path().join("out.csv");
-    let (code, err) = gmpc(&["simulate", path(&file), "--out", path(&csv)]);
-    assert_eq!(code, Some(0), "{err}");
+    simulate(&file, &csv, 0);
     assert_eq!(
         std::fs::read_to_string(&csv).unwrap().lines().count(),
         1 + 2001
@@ -170,8 +173,7 @@ fn a_controller_prediction_of_100000_is_an_error_not_an_allocation_abort() {
     let file = dir.path().join("mpc.gpm");
     std::fs::write(&file, text).unwrap();
     let csv = dir.path().join("out.csv");
-    let (code, err) = gmpc(&["simulate", path(&file), "--out", path(&csv)]);
-    assert_eq!(code, Some(1), "{err}");
+    let err = simulate(&file, &csv, 1);
     assert!(
         err.contains("[E401] Error: CONTROLLER LC at t = 0: `horizon` = 100000"),
         "{err}"
@@ -230,8 +232,7 @@ fn a_controller_sample_of_1e_300_is_refused_instead_of_running_for_ever() {
     let file = dir.path().join("mpc.gpm");
     std::fs::write(&file, text).unwrap();
     let csv = dir.path().join("out.csv");
-    let (code, err) = gmpc(&["simulate", path(&file), "--out", path(&csv)]);
-    assert_eq!(code, Some(1), "{err}");
+    let err = simulate(&file, &csv, 1);
     assert!(
         err.contains("[E410] Error: CONTROLLER LC: SAMPLE 1e-300 makes"),
         "{err}"

@@ -3,26 +3,13 @@
 //! period is shorter than the steps the integrator takes with the branch locked, an IF and a
 //! CONTINUE UNTIL on a state that touches its threshold only inside one step.
 
-use gmpc_compiler::{CompiledProcess, Library, compile};
-use gmpc_runtime::{CompiledDae, RunOutcome, RunSettings, run};
+mod gpm;
 
-fn compiled(name: &str, text: &str) -> CompiledProcess {
-    let mut lib = Library::new();
-    lib.add(name.to_string(), text.to_string());
-    compile(&lib, None).unwrap_or_else(|d| panic!("{name} does not compile: {d:?}"))
-}
+use gmpc_runtime::RunOutcome;
+use gpm::column;
 
 fn simulate(text: &str) -> RunOutcome {
-    let process = compiled("model.gpm", text);
-    let model = CompiledDae::new(&process.dae).expect("adapter");
-    let settings = RunSettings::from_procedure(&process.procedure).expect("settings");
-    run(&model, &process.procedure, &settings, &mut |_| {})
-}
-
-fn column(o: &RunOutcome, name: &str) -> Vec<f64> {
-    o.trajectory
-        .column(name)
-        .unwrap_or_else(|| panic!("no column {name}: {:?}", o.trajectory.names()))
+    gpm::simulate(&gpm::compiled("model.gpm", text))
 }
 
 /// Rows whose time repeats: the (before, after) pairs of events.

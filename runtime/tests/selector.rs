@@ -2,8 +2,11 @@
 //! against its closed-form trajectory (switch times and levels to 1e-8), the hysteresis an IF
 //! cannot give, INITIALSELECTOR and RESET of a selector, and chattering caught as for IF.
 
-use gmpc_compiler::{CompiledProcess, Library, compile};
-use gmpc_runtime::{CompiledDae, RunError, RunOutcome, RunSettings, run};
+mod gpm;
+
+use gmpc_compiler::CompiledProcess;
+use gmpc_runtime::{RunError, RunOutcome};
+use gpm::column;
 
 const THERMOSTAT: &str = include_str!("../../examples/thermostat.gpm");
 
@@ -21,22 +24,11 @@ fn edit(src: &str, from: &str, to: &str) -> String {
 }
 
 fn compiled(text: &str) -> CompiledProcess {
-    let mut lib = Library::new();
-    lib.add("thermostat.gpm".to_string(), text.to_string());
-    compile(&lib, None).unwrap_or_else(|d| panic!("does not compile: {d:#?}"))
+    gpm::compiled("thermostat.gpm", text)
 }
 
 fn simulate(text: &str) -> RunOutcome {
-    let process = compiled(text);
-    let model = CompiledDae::new(&process.dae).expect("adapter");
-    let settings = RunSettings::from_procedure(&process.procedure).expect("settings");
-    run(&model, &process.procedure, &settings, &mut |_| {})
-}
-
-fn column(o: &RunOutcome, name: &str) -> Vec<f64> {
-    o.trajectory
-        .column(name)
-        .unwrap_or_else(|| panic!("no column {name}: {:?}", o.trajectory.names()))
+    gpm::simulate(&compiled(text))
 }
 
 /// One segment of the analytic trajectory: from `t0` at level `h0` in state `on`.

@@ -2,32 +2,14 @@
 //! re-initialisation) and CONTINUE UNTIL with a controller's zero-order-hold moves, against
 //! analytic solutions.
 
-use gmpc_compiler::{CompiledProcess, Library, compile};
-use gmpc_runtime::{
-    CompiledDae, RunError, RunOutcome, RunSettings, SampleHook, run, run_with_hook,
-};
+mod gpm;
+
+use gmpc_runtime::{CompiledDae, RunError, RunOutcome, RunSettings, SampleHook, run_with_hook};
+use gpm::{column, compiled, simulate};
 
 fn case(name: &str) -> String {
     let path = format!("{}/../tests/cases/{name}", env!("CARGO_MANIFEST_DIR"));
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
-}
-
-fn compiled(name: &str, text: &str) -> CompiledProcess {
-    let mut lib = Library::new();
-    lib.add(name.to_string(), text.to_string());
-    compile(&lib, None).unwrap_or_else(|d| panic!("{name} does not compile: {d:?}"))
-}
-
-fn simulate(process: &CompiledProcess) -> RunOutcome {
-    let model = CompiledDae::new(&process.dae).expect("adapter");
-    let settings = RunSettings::from_procedure(&process.procedure).expect("settings");
-    run(&model, &process.procedure, &settings, &mut |_| {})
-}
-
-fn column(o: &RunOutcome, name: &str) -> Vec<f64> {
-    o.trajectory
-        .column(name)
-        .unwrap_or_else(|| panic!("no column {name}: {:?}", o.trajectory.names()))
 }
 
 /// Rows whose time repeats: the (before, after) pairs of events.

@@ -143,26 +143,42 @@ impl<'a> Flattener<'a> {
         None
     }
 
+    /// `WITHIN scope DO body END` of a PROCESS section: each spec of `body` given to `each` in the
+    /// scope of the unit instance `scope` names; a `scope` that is not one is an error.
+    pub(super) fn within_specs(
+        &mut self,
+        ctx: &Ctx<'_>,
+        scope: &Path,
+        body: &'a [Spec],
+        mut each: impl FnMut(&mut Self, &Ctx<'_>, &'a Spec),
+    ) {
+        match self.resolve(ctx, scope) {
+            Some(Target::Instance(inner)) => {
+                let inner_ctx = Ctx {
+                    scope: inner,
+                    ..*ctx
+                };
+                for s in body {
+                    each(self, &inner_ctx, s);
+                }
+            }
+            Some(_) => self.error(
+                crate::resolve::codes::WRONG_KIND,
+                scope.span,
+                "WITHIN needs a unit instance",
+            ),
+            None => {}
+        }
+    }
+
     /// ASSIGN (`assign = true`) or PRESET spec, with WITHIN scoping.
     fn value_spec(&mut self, ctx: &Ctx<'_>, spec: &'a Spec, assign: bool) {
         match &spec.kind {
-            SpecKind::Within { scope, body } => match self.resolve(ctx, scope) {
-                Some(Target::Instance(inner)) => {
-                    let inner_ctx = Ctx {
-                        scope: inner,
-                        ..*ctx
-                    };
-                    for s in body {
-                        self.value_spec(&inner_ctx, s, assign);
-                    }
-                }
-                Some(_) => self.error(
-                    crate::resolve::codes::WRONG_KIND,
-                    scope.span,
-                    "WITHIN needs a unit instance",
-                ),
-                None => {}
-            },
+            SpecKind::Within { scope, body } => {
+                self.within_specs(ctx, scope, body, |f, inner, s| {
+                    f.value_spec(inner, s, assign)
+                });
+            }
             SpecKind::Assign { target, value } => {
                 let what = if assign { "ASSIGN" } else { "PRESET" };
                 let ids = self.vars_of(ctx, target, what);
@@ -534,23 +550,9 @@ impl<'a> Flattener<'a> {
 
     fn reset_spec(&mut self, ctx: &Ctx<'_>, spec: &'a Spec, out: &mut Vec<ResetSpec>) {
         match &spec.kind {
-            SpecKind::Within { scope, body } => match self.resolve(ctx, scope) {
-                Some(Target::Instance(inner)) => {
-                    let inner_ctx = Ctx {
-                        scope: inner,
-                        ..*ctx
-                    };
-                    for s in body {
-                        self.reset_spec(&inner_ctx, s, out);
-                    }
-                }
-                Some(_) => self.error(
-                    crate::resolve::codes::WRONG_KIND,
-                    scope.span,
-                    "WITHIN needs a unit instance",
-                ),
-                None => {}
-            },
+            SpecKind::Within { scope, body } => {
+                self.within_specs(ctx, scope, body, |f, inner, s| f.reset_spec(inner, s, out));
+            }
             SpecKind::Assign { target, value } => {
                 let Some(targets) = self.reset_targets(ctx, target) else {
                     return;

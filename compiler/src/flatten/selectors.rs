@@ -172,23 +172,9 @@ impl<'a> Flattener<'a> {
     /// `INITIALSELECTOR path := State ;` (with WITHIN scoping).
     pub(crate) fn initial_selector(&mut self, ctx: &Ctx<'_>, spec: &'a Spec) {
         match &spec.kind {
-            SpecKind::Within { scope, body } => match self.resolve(ctx, scope) {
-                Some(Target::Instance(inner)) => {
-                    let inner_ctx = Ctx {
-                        scope: inner,
-                        ..*ctx
-                    };
-                    for s in body {
-                        self.initial_selector(&inner_ctx, s);
-                    }
-                }
-                Some(_) => self.error(
-                    crate::resolve::codes::WRONG_KIND,
-                    scope.span,
-                    "WITHIN needs a unit instance",
-                ),
-                None => {}
-            },
+            SpecKind::Within { scope, body } => {
+                self.within_specs(ctx, scope, body, |f, inner, s| f.initial_selector(inner, s));
+            }
             SpecKind::Assign { target, value } => {
                 let Some(sel) = self.selector_at(ctx, target, "INITIALSELECTOR") else {
                     return;

@@ -1084,6 +1084,31 @@ fn rotate_columns(m: &mut [f64], n: usize, i: usize, k: usize, c: f64, s: f64) {
 pub(super) mod tests {
     use super::{ActiveSet, ActiveSetSettings, QpData, gaxpy};
 
+    /// Uniform in (−1, 1), a fixed LCG (tests must not depend on a crate's RNG stream).
+    pub(super) struct Lcg(pub(super) u64);
+    impl Lcg {
+        pub(super) fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        }
+    }
+
+    /// A random SPD H = F'F + I (n×n, column-major).
+    pub(super) fn spd(n: usize, rng: &mut Lcg) -> Vec<f64> {
+        let f: Vec<f64> = (0..n * n).map(|_| rng.next()).collect();
+        let mut h = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                h[j * n + i] = (0..n).map(|k| f[i * n + k] * f[j * n + k]).sum::<f64>();
+            }
+            h[i * n + i] += 1.0;
+        }
+        h
+    }
+
     /// The factors after every addition and after drops, in both forms (range-space:
     /// `Q₁'Q₁ = I` and `L⁻¹N = Q₁R`; dense: `J'HJ = I` and `J'N = [R; 0]`), and the working-set
     /// minimiser from them (the split solve, multipliers then x) against a dense KKT solve, for
@@ -1099,26 +1124,13 @@ pub(super) mod tests {
 
     fn factors_and_working_set_solve(range_form_from: usize) {
         let (n, m) = (9, 7);
-        let mut seed: u64 = 17;
-        let mut uniform = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut rng = Lcg(17);
         // H = M'M + I (column-major), A dense; row 6 = row 0 + 1e-5 · noise.
-        let f: Vec<f64> = (0..n * n).map(|_| uniform()).collect();
-        let mut h = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                let s: f64 = (0..n).map(|k| f[i * n + k] * f[j * n + k]).sum();
-                h[j * n + i] = s + if i == j { 1.0 } else { 0.0 };
-            }
-        }
-        let g: Vec<f64> = (0..n).map(|_| uniform()).collect();
-        let mut a: Vec<f64> = (0..m * n).map(|_| uniform()).collect();
+        let h = spd(n, &mut rng);
+        let g: Vec<f64> = (0..n).map(|_| rng.next()).collect();
+        let mut a: Vec<f64> = (0..m * n).map(|_| rng.next()).collect();
         for k in 0..n {
-            a[6 * n + k] = a[k] + 1e-5 * uniform();
+            a[6 * n + k] = a[k] + 1e-5 * rng.next();
         }
         let row_len = vec![n; m];
         let (lb, ub) = (vec![-1.0; n], vec![1.0; n]);

@@ -242,34 +242,9 @@ pub(super) fn back_solve_transposed(l: &[f64], n: usize, x: &mut [f64]) {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::gauss;
+    use super::super::tests::{Lcg, gauss, spd};
     use super::super::{ActiveSet, ActiveSetSettings, QpData};
     use super::{forward_solve, forward_solve_columns};
-
-    /// Uniform in (−1, 1), a fixed LCG (tests must not depend on a crate's RNG stream).
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        }
-    }
-
-    /// A random SPD H = F'F + I (n×n, column-major).
-    fn spd(n: usize, rng: &mut Lcg) -> Vec<f64> {
-        let f: Vec<f64> = (0..n * n).map(|_| rng.next()).collect();
-        let mut h = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                h[j * n + i] = (0..n).map(|k| f[i * n + k] * f[j * n + k]).sum::<f64>();
-            }
-            h[i * n + i] += 1.0;
-        }
-        h
-    }
 
     #[test]
     fn four_column_forward_solve_is_bit_identical_to_one_column_at_a_time() {
